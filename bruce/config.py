@@ -1,0 +1,228 @@
+"""Loading the TOML configuration in ``config/`` into typed, immutable objects.
+
+``config/robot.toml`` is the single source of truth for the robot's parameters. This module only parses and
+validates; it derives nothing. The directory is found, in order, from the ``BRUCE_CONFIG_DIR`` environment
+variable, or ``config/`` next to the package (the repository checkout installed with ``pip install -e``).
+"""
+
+from __future__ import annotations
+
+import os
+import tomllib
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bruce.errors import ConfigError
+
+LEGS = ("r", "l")
+"""Leg suffixes, right first (see the package docstring)."""
+
+LINK_NAMES = ("hip_yaw", "hip_roll", "hip_pitch", "knee", "ankle")
+"""Per-leg link names; link i is moved by DH joint theta_i."""
+
+
+def config_dir() -> Path:
+    """The configuration directory (``$BRUCE_CONFIG_DIR`` or the repository's ``config/``)."""
+    env = os.environ.get("BRUCE_CONFIG_DIR")
+    if env:
+        return Path(env)
+    return Path(__file__).resolve().parents[1] / "config"
+
+
+def load_toml(name_or_path: str | os.PathLike[str]) -> dict[str, Any]:
+    """Parse a TOML file; ``name_or_path`` is a path or a bare name looked up in :func:`config_dir`."""
+    p = Path(name_or_path)
+    if not p.suffix:
+        p = p.with_suffix(".toml")
+    if not p.exists() and not p.is_absolute():
+        p = config_dir() / p.name
+    try:
+        with open(p, "rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError(f"config file not found: {p}") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"cannot parse {p}: {e}") from None
+
+
+@dataclass(frozen=True)
+class LinkInertia:
+    """Mass properties of one rigid body in its own (DH link) frame.
+
+    ``com`` [m] is the centre of mass in the link frame; ``inertia`` [kg m^2] is the 3x3 inertia tensor about the COM,
+    axes of the link frame.
+    """
+
+    mass: float
+    com: np.ndarray
+    inertia: np.ndarray
+
+
+@dataclass(frozen=True)
+class Kinematics:
+    """Leg geometry constants of dissertation eqs. 2.8-2.25 [m]. ``hy`` is the magnitude (right leg is -hy)."""
+
+    hx: float
+    hy: float
+    hz: float
+    d2: float
+    a3: float
+    a4: float
+    a5: float
+    a_toe: float
+    a_heel: float
+
+    def hy_leg(self, leg: str) -> float:
+        """Signed lateral hip offset: -hy for the right leg, +hy for the left."""
+        return -self.hy if leg == "r" else self.hy
+
+    def as_array(self) -> np.ndarray:
+        """``[hx, hy, hz, d2, a3, a4, a5, a_toe, a_heel]`` as float64 (the order numba kernels expect)."""
+        return np.array([self.hx, self.hy, self.hz, self.d2, self.a3, self.a4, self.a5, self.a_toe, self.a_heel])
+
+
+@dataclass(frozen=True)
+class Foot:
+    width: float
+    contact_radius: float
+    toe_switch_N: float
+    heel_switch_N: float
+
+
+@dataclass(frozen=True)
+class Actuators:
+    ids_right: tuple[int, ...]
+    ids_left: tuple[int, ...]
+    torque_constant: float
+    iq_max: float
+    iq_clamp: float
+    torque_max: float
+    reduction: float
+    reflected_inertia: float
+    motor_lower: np.ndarray
+    motor_upper: np.ndarray
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """DH joint limits [rad] per joint of one leg, plus the knee-dependent ankle table (dissertation Table 2.3,
+    physical convention in degrees as stored in the file)."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+    straight: np.ndarray
+    stand: np.ndarray
+    ankle_knee_deg: np.ndarray
+    ankle_min_deg: np.ndarray
+    ankle_max_deg: np.ndarray
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """Everything in ``config/robot.toml``."""
+
+    name: str
+    kin: Kinematics
+    foot: Foot
+    joints: JointLimits
+    actuators: Actuators
+    body: LinkInertia
+    links: dict[str, LinkInertia]  # keys like "hip_pitch_r"
+    imu_position: np.ndarray
+    geometry: dict[str, Any] = field(default_factory=dict)
+    source: str = ""
+
+    @property
+    def mass_total(self) -> float:
+        """Total mass [kg] of the modelled bodies."""
+        return self.body.mass + sum(li.mass for li in self.links.values())
+
+    def link(self, name: str, leg: str) -> LinkInertia:
+        return self.links[f"{name}_{leg}"]
+
+
+def _vec(d: dict[str, Any], key: str, n: int, where: str) -> np.ndarray:
+    try:
+        v = np.asarray(d[key], dtype=float)
+    except KeyError:
+        raise ConfigError(f"{where}: missing key '{key}'") from None
+    if v.shape != (n,) or not np.all(np.isfinite(v)):
+        raise ConfigError(f"{where}.{key}: expected {n} finite numbers, got {d[key]!r}")
+    return v
+
+
+def _inertia(d: dict[str, Any], where: str) -> LinkInertia:
+    m = float(d.get("mass", -1.0))
+    if not np.isfinite(m) or m < 0:
+        raise ConfigError(f"{where}.mass: must be >= 0, got {d.get('mass')!r}")
+    com = _vec(d, "com", 3, where)
+    ixx, iyy, izz, ixy, ixz, iyz = _vec(d, "inertia", 6, where)
+    I = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    if m > 0 and np.min(np.linalg.eigvalsh(I)) <= 0:
+        raise ConfigError(f"{where}.inertia: not positive definite")
+    return LinkInertia(m, com, I)
+
+
+def _float(d: dict[str, Any], key: str, where: str, positive: bool = False) -> float:
+    try:
+        v = float(d[key])
+    except KeyError:
+        raise ConfigError(f"{where}: missing key '{key}'") from None
+    except (TypeError, ValueError):
+        raise ConfigError(f"{where}.{key}: not a number: {d[key]!r}") from None
+    if not np.isfinite(v) or (positive and v <= 0):
+        raise ConfigError(f"{where}.{key}: must be {'> 0' if positive else 'finite'}, got {v}")
+    return v
+
+
+def parse_robot(d: dict[str, Any], source: str = "") -> RobotConfig:
+    """Validate a parsed ``robot.toml`` dictionary."""
+    try:
+        k = d["kinematics"]
+        kin = Kinematics(**{f: _float(k, f, "kinematics", positive=f not in ("d2",)) for f in
+                            ("hx", "hy", "hz", "d2", "a3", "a4", "a5", "a_toe", "a_heel")})
+        f = d["foot"]
+        foot = Foot(*(_float(f, x, "foot", positive=True) for x in ("width", "contact_radius", "toe_switch_N",
+                                                                     "heel_switch_N")))
+        j = d["joints"]
+        ar = j["ankle_range"]
+        na = len(ar["knee_deg"])
+        joints = JointLimits(
+            _vec(j, "lower", 5, "joints"), _vec(j, "upper", 5, "joints"), _vec(j, "straight", 5, "joints"),
+            _vec(j, "stand", 5, "joints"), _vec(ar, "knee_deg", na, "joints.ankle_range"),
+            _vec(ar, "ankle_min_deg", na, "joints.ankle_range"), _vec(ar, "ankle_max_deg", na, "joints.ankle_range"))
+        if np.any(joints.lower >= joints.upper):
+            raise ConfigError("joints: every lower limit must be below its upper limit")
+        a = d["actuators"]
+        act = Actuators(tuple(int(x) for x in a["ids_right"]), tuple(int(x) for x in a["ids_left"]),
+                        _float(a, "torque_constant", "actuators", True), _float(a, "iq_max", "actuators", True),
+                        _float(a, "iq_clamp", "actuators", True), _float(a, "torque_max", "actuators", True),
+                        _float(a, "reduction", "actuators", True), _float(a, "reflected_inertia", "actuators"),
+                        _vec(a, "motor_lower", 5, "actuators"), _vec(a, "motor_upper", 5, "actuators"))
+        links_d = d["links"]
+        body = _inertia(links_d["body"], "links.body")
+        links = {}
+        for leg in LEGS:
+            for n in LINK_NAMES:
+                key = f"{n}_{leg}"
+                links[key] = _inertia(links_d[key], f"links.{key}")
+        imu = _vec(d.get("imu", {"position": [0, 0, 0]}), "position", 3, "imu")
+    except KeyError as e:
+        raise ConfigError(f"{source or 'robot config'}: missing section or key {e}") from None
+    return RobotConfig(str(d.get("name", "bruce")), kin, foot, joints, act, body, links, imu,
+                       dict(d.get("geometry", {})), source)
+
+
+@lru_cache(maxsize=8)
+def _load_robot_cached(path: str) -> RobotConfig:
+    return parse_robot(load_toml(path), source=path)
+
+
+def load_robot(path: str | os.PathLike[str] | None = None) -> RobotConfig:
+    """Load and validate ``config/robot.toml`` (or the given file). Cached per path; the result is immutable."""
+    p = Path(path) if path is not None else config_dir() / "robot.toml"
+    return _load_robot_cached(str(p.resolve()))
