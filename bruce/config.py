@@ -105,6 +105,8 @@ class Actuators:
     reflected_inertia: float
     motor_lower: np.ndarray
     motor_upper: np.ndarray
+    joint_armature: np.ndarray
+    """Joint-space reflected rotor inertia per leg joint [kg m^2] (same for both legs)."""
 
 
 @dataclass(frozen=True)
@@ -202,7 +204,8 @@ def parse_robot(d: dict[str, Any], source: str = "") -> RobotConfig:
                         _float(a, "torque_constant", "actuators", True), _float(a, "iq_max", "actuators", True),
                         _float(a, "iq_clamp", "actuators", True), _float(a, "torque_max", "actuators", True),
                         _float(a, "reduction", "actuators", True), _float(a, "reflected_inertia", "actuators"),
-                        _vec(a, "motor_lower", 5, "actuators"), _vec(a, "motor_upper", 5, "actuators"))
+                        _vec(a, "motor_lower", 5, "actuators"), _vec(a, "motor_upper", 5, "actuators"),
+                        _vec(a, "joint_armature", 5, "actuators"))
         links_d = d["links"]
         body = _inertia(links_d["body"], "links.body")
         links = {}

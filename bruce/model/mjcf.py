@@ -41,9 +41,10 @@ def _inertial(li) -> str:
 
 
 def build_mjcf(robot: RobotConfig, timestep: float = TIMESTEP, floor: bool = True, extra_world: str = "",
-               contact_solref: str = "0.005 1") -> str:
+               contact_solref: str = "0.005 1", extra_actuator: str = "") -> str:
     """MJCF XML text of BRUCE standing on a floor (when ``floor``), with ``extra_world`` inserted in the worldbody
-    (terrain) and foot contact parameters ``contact_solref``."""
+    (terrain), ``extra_actuator`` appended after the ten leg motors (so ``ctrl[:10]`` are always the legs, in the
+    package's joint order) and foot contact parameters ``contact_solref``."""
     g = robot.geometry
     box_half = g.get("torso_box_half", [0.05, 0.07, 0.09])
     box_c = g.get("torso_box_center", [0.02, 0.0, 0.08])
@@ -78,7 +79,8 @@ def build_mjcf(robot: RobotConfig, timestep: float = TIMESTEP, floor: bool = Tru
                 axis = np.where(np.abs(axis) < 1e-15, 0.0, axis)
                 anchor = np.where(np.abs(anchor) < 1e-15, 0.0, anchor)
                 joint_tags.append(f'<joint name="{c.name}" type="hinge" pos="{_f(anchor)}" axis="{_f(axis)}" '
-                                  f'range="{c.lower:.17g} {c.upper:.17g}" limited="false"/>')
+                                  f'range="{c.lower:.17g} {c.upper:.17g}" limited="false" '
+                                  f'armature="{robot.actuators.joint_armature[c.index]:.17g}"/>')
             pending = []
             body = [f'<body name="{js.name}" pos="{_f(p_body)}" quat="{_f(_quat_wxyz(R_body))}">',
                     *joint_tags, _inertial(js.inertia)]
@@ -106,14 +108,15 @@ def build_mjcf(robot: RobotConfig, timestep: float = TIMESTEP, floor: bool = Tru
         legs_xml.append(xml)
 
     floor_xml = ('<geom name="floor" type="plane" size="5 5 0.1" rgba="0.8 0.85 0.9 1" condim="3" '
-                 'friction="1.0 0.02 0.001"/>') if floor else ""
+                 'contype="0" conaffinity="1" friction="1.0 0.02 0.001"/>') if floor else ""
     return f"""<mujoco model="{robot.name}">
   <compiler angle="radian" autolimits="true" inertiafromgeom="false"/>
   <option timestep="{timestep:.17g}" gravity="0 0 -9.81" integrator="implicitfast">
     <flag contact="enable"/>
   </option>
   <default>
-    <geom contype="1" conaffinity="1"/>
+    <!-- robot geoms collide with the world (conaffinity 1) but never with each other (conaffinity 0) -->
+    <geom contype="1" conaffinity="0"/>
     <motor ctrllimited="false"/>
   </default>
   <visual><global offwidth="640" offheight="480"/></visual>
@@ -124,7 +127,7 @@ def build_mjcf(robot: RobotConfig, timestep: float = TIMESTEP, floor: bool = Tru
     <body name="base" pos="0 0 0.5">
       <freejoint name="root"/>
       {_inertial(robot.body)}
-      <geom name="torso" type="box" size="{_f(box_half)}" pos="{_f(box_c)}" mass="0" contype="0" conaffinity="0"
+      <geom name="torso" type="box" size="{_f(box_half)}" pos="{_f(box_c)}" mass="0"
             rgba="0.85 0.5 0.2 1"/>
       <site name="imu" pos="{_f(robot.imu_position)}" size="0.005"/>
       {legs_xml[0]}
@@ -133,6 +136,7 @@ def build_mjcf(robot: RobotConfig, timestep: float = TIMESTEP, floor: bool = Tru
   </worldbody>
   <actuator>
     {"".join(f'<motor name="{js.name}" joint="{js.name}"/>' for leg in LEGS for js in leg_joints(robot, leg))}
+    {extra_actuator}
   </actuator>
   <sensor>
     <accelerometer name="imu_acc" site="imu"/>

@@ -23,7 +23,8 @@ def _pin_inertia(li) -> pin.Inertia:
 
 
 def build_model(robot: RobotConfig) -> pin.Model:
-    """Free-flyer base + 10 revolute leg joints (DH angles), link inertias about their COM, foot frames."""
+    """Free-flyer base + 10 revolute leg joints (DH angles), link inertias about their COM, joint armature
+    (reflected rotor inertia, config ``actuators.joint_armature``), foot frames."""
     model = pin.Model()
     model.name = robot.name
     base = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "root")
@@ -41,6 +42,7 @@ def build_model(robot: RobotConfig) -> pin.Model:
             parent = jid
         for fp in foot_points(robot, leg):
             model.addFrame(pin.Frame(fp.name, parent, 0, pin.SE3(fp.R_5f, fp.p_5), pin.FrameType.OP_FRAME))
+    model.armature[6:] = np.tile(robot.actuators.joint_armature, 2)
     return model
 
 

@@ -1,0 +1,57 @@
+"""Simulator settings from ``config/sim.toml`` (physics rate, driver fallback, IMU noise, terrain parameters)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from bruce.config import load_toml
+from bruce.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class SimSettings:
+    timestep: float = 0.0005
+    control_rate_hz: float = 500.0
+    contact_solref: str = "0.005 1"
+    start_height_margin: float = 0.002
+    command_deadline_s: float = 0.010
+    damping_kd: float = 0.5
+    accel_noise_std: float = 0.0
+    gyro_noise_std: float = 0.0
+    accel_bias: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    gyro_bias: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    seed: int = 0
+    terrain: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per control tick."""
+        return int(round(1.0 / (self.timestep * self.control_rate_hz)))
+
+    @property
+    def control_dt(self) -> float:
+        return self.substeps * self.timestep
+
+
+def load_sim_settings(path: str | None = None, **overrides: Any) -> SimSettings:
+    """Parse ``config/sim.toml`` (or ``path``); keyword overrides replace single fields."""
+    d = load_toml(path or "sim")
+    try:
+        ph, dr, imu = d["physics"], d["driver"], d["imu"]
+        s = dict(timestep=float(ph["timestep"]), control_rate_hz=float(ph["control_rate_hz"]),
+                 contact_solref=str(ph["contact_solref"]), start_height_margin=float(ph["start_height_margin"]),
+                 command_deadline_s=float(dr["command_deadline_s"]), damping_kd=float(dr["damping_kd"]),
+                 accel_noise_std=float(imu["accel_noise_std"]), gyro_noise_std=float(imu["gyro_noise_std"]),
+                 accel_bias=np.asarray(imu["accel_bias"], float), gyro_bias=np.asarray(imu["gyro_bias"], float),
+                 seed=int(imu["seed"]), terrain=dict(d.get("terrain", {})))
+    except (KeyError, TypeError, ValueError) as e:
+        raise ConfigError(f"sim.toml: bad or missing entry: {e}") from None
+    s.update(overrides)
+    out = SimSettings(**s)
+    n = 1.0 / (out.timestep * out.control_rate_hz)
+    if out.timestep <= 0 or abs(n - round(n)) > 1e-9 or round(n) < 1:
+        raise ConfigError("sim.toml: 1/(timestep*control_rate_hz) must be a positive integer")
+    return out
