@@ -1,0 +1,29 @@
+"""Errors of the blackboard. All are :class:`bruce.errors.UserError` (the CLI prints one line, exit 2)."""
+
+from __future__ import annotations
+
+from bruce.errors import UserError
+
+
+class ShmError(UserError):
+    """Base class of blackboard errors."""
+
+
+class SegmentNotFound(ShmError):
+    """No segment of that name exists in the namespace."""
+
+
+class SchemaMismatch(ShmError):
+    """The segment holds records of another schema than the caller expects (the message names both)."""
+
+
+class WriterExists(ShmError):
+    """A live process already writes this segment (one writer per segment)."""
+
+
+class StaleWriter(ShmError):
+    """The writer died in the middle of a write: no consistent record until a new writer reclaims the segment."""
+
+
+class NotWritable(ShmError):
+    """An operator tried to set a field of a segment that is not operator-writable, or an unknown field."""

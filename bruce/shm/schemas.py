@@ -1,0 +1,351 @@
+"""The stack's blackboard segments, declared in one place: one small table of fields per segment.
+
+Each :class:`Field` has a numpy type, a shape, a unit and a doc; fields of operator-writable segments (``user``)
+also carry the range that ``bruce shm set``, ``bruce teleop``, the zenoh bridge and scripts all check through
+:func:`validate_update` / :func:`validate_user_update`. A segment's name on the blackboard is its schema's name
+(``/bruce.<robot>.<name>``). Frames, units and names follow the conventions of :mod:`bruce` (SI, world z up,
+right leg first, joint order hip yaw, hip roll, hip pitch, knee, ankle; joint space = DH angles).
+
+To add a field: append a ``F(...)`` line to the table and bump the schema's ``version`` (readers built against
+the old table then fail to attach with a clear SchemaMismatch instead of misreading the record).
+
+Common fields: ``tick`` is the lockstep tick the record belongs to (-1 when running in real time), ``t_ns`` the time
+(ns, monotonic or simulated) of the data it holds. The segment header separately stamps every write.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import IntEnum
+from functools import cached_property
+from typing import Any, Mapping
+
+import numpy as np
+
+from bruce.errors import UserError
+from bruce.shm.errors import NotWritable, ShmError
+
+N_JOINTS = 10  # 5 per leg, right leg first (a shape, not a robot parameter: the DH chain of the package)
+LEGS = ("r", "l")
+FOOT_POINTS = ("toe", "heel", "mid", "ankle")
+CONTACTS = ("toe_r", "heel_r", "toe_l", "heel_l")
+N_PROC_SLOTS = 8  # supervisor: processes tracked
+
+
+class CommandMode(IntEnum):
+    """Mode of ``command_joints``. 0 is the safe default: a zero record (or a stale one) means damping."""
+
+    DAMPING = 0    # tau = -kd_damp * dq (driver's own damping gains); ignores the references
+    TORQUE = 1     # tau = tau_ff
+    PD_TORQUE = 2  # tau = tau_ff + kp (q_ref - q) + kd (dq_ref - dq)
+
+
+class UserMode(IntEnum):
+    """Operator's requested mode in ``user``."""
+
+    DAMPING = 0  # joints damped, no balance
+    STAND = 1    # stand and balance (walks while ``walk`` = 1)
+
+
+class Phase(IntEnum):
+    """Gait phase (``state.phase``, ``plan.phase``)."""
+
+    DOUBLE = 0    # double support
+    STANCE_R = 1  # right foot stance, left swing
+    STANCE_L = 2  # left foot stance, right swing
+
+
+class ProcState(IntEnum):
+    """State of a supervised process (``supervisor.state``)."""
+
+    EMPTY = 0     # slot unused
+    STARTING = 1
+    RUNNING = 2
+    STOPPED = 3
+    FAULT = 4
+
+
+class Source(IntEnum):
+    """Who wrote a ``user`` record."""
+
+    UNKNOWN = 0
+    CLI = 1      # bruce shm set
+    TELEOP = 2   # bruce teleop
+    BRIDGE = 3   # network bridge
+    SCRIPT = 4
+
+
+@dataclass(frozen=True)
+class Field:
+    """One field of a record: numpy type, shape, unit, doc; ``lo``/``hi``/``enum`` for operator-settable fields."""
+
+    name: str
+    type: str
+    shape: tuple[int, ...] = ()
+    unit: str = ""
+    doc: str = ""
+    lo: float | None = None
+    hi: float | None = None
+    enum: type[IntEnum] | None = None
+
+    @property
+    def settable(self) -> bool:
+        """Whether an operator may set it (it has a range or an enum)."""
+        return self.enum is not None or (self.lo is not None and self.hi is not None)
+
+    def range_text(self) -> str:
+        if self.enum is not None:
+            return "|".join(f"{m.name.lower()}({m.value})" for m in self.enum)
+        if self.lo is not None and self.hi is not None:
+            return f"[{self.lo:g}, {self.hi:g}]"
+        return ""
+
+
+def F(name: str, type: str, shape: tuple[int, ...] | int = (), unit: str = "", doc: str = "",
+      lo: float | None = None, hi: float | None = None, enum: type[IntEnum] | None = None) -> Field:
+    """Shorthand for a :class:`Field` (``shape`` may be an int)."""
+    return Field(name, type, (shape,) if isinstance(shape, int) else tuple(shape), unit, doc, lo, hi, enum)
+
+
+@dataclass(frozen=True)
+class Schema:
+    """A segment's record type. ``dtype`` is the aligned numpy structured dtype of ``fields`` in order."""
+
+    name: str
+    version: int
+    writer: str
+    doc: str
+    fields: tuple[Field, ...]
+    operator_writable: bool = False
+    defaults: Mapping[str, Any] = field(default_factory=dict)
+
+    @cached_property
+    def dtype(self) -> np.dtype:
+        return np.dtype([(f.name, f.type, f.shape) for f in self.fields], align=True)
+
+    @cached_property
+    def by_name(self) -> dict[str, Field]:
+        return {f.name: f for f in self.fields}
+
+    def field(self, name: str) -> Field:
+        try:
+            return self.by_name[name]
+        except KeyError:
+            raise ShmError(f"segment {self.name!r} has no field {name!r} (fields: "
+                           f"{', '.join(self.by_name)})") from None
+
+    def zeros(self) -> np.void:
+        """A fresh record: zeros, then this schema's ``defaults``."""
+        rec = np.zeros((), self.dtype)
+        for k, v in self.defaults.items():
+            rec[k] = v
+        return rec[()]
+
+    def record(self, **values: Any) -> np.void:
+        """A fresh record with the given fields set (others from :meth:`zeros`); unknown names raise ShmError."""
+        rec = self.zeros()
+        for k, v in values.items():
+            self.field(k)
+            rec[k] = v
+        return rec
+
+
+def _hdr() -> tuple[Field, Field]:
+    return (F("tick", "i8", doc="lockstep tick of this record (-1: real time)"),
+            F("t_ns", "i8", unit="ns", doc="time of the data (monotonic or simulated)"))
+
+
+SENSE = Schema("sense", 1, "driver", "IMU and foot contacts, as sampled.", (
+    *_hdr(),
+    F("t_sample_ns", "i8", unit="ns", doc="time the IMU sample was taken"),
+    F("accel", "f8", 3, "m/s^2", "IMU specific force, IMU frame (= base frame b)"),
+    F("gyro", "f8", 3, "rad/s", "IMU angular velocity, IMU frame (= base frame b)"),
+    F("contacts", "u1", 4, "bool", "foot switches toe_r, heel_r, toe_l, heel_l (1 = closed)"),
+    F("imu_fresh", "u1", doc="1 if accel/gyro are a new sample since the previous record"),
+), defaults={"tick": -1})
+
+JOINTS = Schema("joints", 1, "driver", "Measured joints, joint (DH) space and actuator space.", (
+    *_hdr(),
+    F("t_sample_ns", "i8", unit="ns", doc="time the joint sample was taken"),
+    F("q", "f8", N_JOINTS, "rad", "joint (DH) angles, right leg first"),
+    F("dq", "f8", N_JOINTS, "rad/s", "joint velocities"),
+    F("tau", "f8", N_JOINTS, "N m", "joint torques"),
+    F("q_act", "f8", N_JOINTS, "rad", "actuator (motor) angles as read"),
+    F("dq_act", "f8", N_JOINTS, "rad/s", "actuator velocities as read"),
+    F("tau_act", "f8", N_JOINTS, "N m", "actuator torques as read (from current)"),
+    F("temperature", "f4", N_JOINTS, "degC", "actuator temperatures"),
+    F("voltage", "f4", unit="V", doc="lowest actuator bus voltage"),
+    F("fault", "u2", N_JOINTS, doc="actuator error flags (0 = ok)"),
+), defaults={"tick": -1})
+
+COMMAND_JOINTS = Schema("command_joints", 1, "low_level", "Joint command for the driver (joint space).", (
+    *_hdr(),
+    F("deadline_ns", "i8", unit="ns", doc="the driver damps if this command is not replaced by then"),
+    F("mode", "u1", doc="command mode", enum=CommandMode),
+    F("tau_ff", "f8", N_JOINTS, "N m", "feed-forward joint torques"),
+    F("q_ref", "f8", N_JOINTS, "rad", "joint position references"),
+    F("dq_ref", "f8", N_JOINTS, "rad/s", "joint velocity references"),
+    F("kp", "f8", N_JOINTS, "N m/rad", "joint stiffness"),
+    F("kd", "f8", N_JOINTS, "N m s/rad", "joint damping"),
+), defaults={"tick": -1})
+
+STATE = Schema("state", 1, "estimation", "Estimated floating-base state, CoM, DCM and feet (world frame w).", (
+    *_hdr(),
+    F("p_wb", "f8", 3, "m", "base position, world"),
+    F("R_wb", "f8", (3, 3), "", "base orientation (columns: base axes in world)"),
+    F("v_wb", "f8", 3, "m/s", "base velocity, world"),
+    F("w_bb", "f8", 3, "rad/s", "base angular velocity, base frame"),
+    F("p_wcom", "f8", 3, "m", "centre of mass, world"),
+    F("v_wcom", "f8", 3, "m/s", "CoM velocity, world"),
+    F("dcm", "f8", 3, "m", "divergent component of motion, world"),
+    F("p_w_foot", "f8", (2, 4, 3), "m", "foot points [leg r,l][toe, heel, mid, ankle][xyz], world"),
+    F("v_w_foot", "f8", (2, 4, 3), "m/s", "foot point velocities, same indexing, world"),
+    F("R_wf", "f8", (2, 3, 3), "", "foot orientations [leg r,l], world"),
+    F("contact", "u1", 4, "bool", "estimated contacts toe_r, heel_r, toe_l, heel_l"),
+    F("phase", "u1", doc="gait phase", enum=Phase),
+    F("valid", "u1", doc="1 once the estimator has converged"),
+), defaults={"tick": -1, "R_wb": np.eye(3), "R_wf": np.stack([np.eye(3)] * 2)})
+
+PLAN = Schema("plan", 1, "high_level", "Gait plan: phase and timing, footholds, swing and CoM references.", (
+    *_hdr(),
+    F("phase", "u1", doc="planned gait phase", enum=Phase),
+    F("stance_leg", "i1", doc="0 right, 1 left, -1 both (double support)"),
+    F("step_count", "i8", doc="steps taken since walking started"),
+    F("t_in_step", "f8", unit="s", doc="time since the current step started"),
+    F("T_step", "f8", unit="s", doc="duration of the current step"),
+    F("p_w_stance", "f8", 3, "m", "current stance foot (mid point), world"),
+    F("p_w_target", "f8", 3, "m", "planned landing point of the swing foot (mid point), world"),
+    F("yaw_target", "f8", unit="rad", doc="planned swing foot yaw, world"),
+    F("p_w_swing_ref", "f8", 3, "m", "swing foot position reference, world"),
+    F("v_w_swing_ref", "f8", 3, "m/s", "swing foot velocity reference, world"),
+    F("a_w_swing_ref", "f8", 3, "m/s^2", "swing foot acceleration reference, world"),
+    F("p_wcom_ref", "f8", 3, "m", "CoM position reference, world"),
+    F("v_wcom_ref", "f8", 3, "m/s", "CoM velocity reference, world"),
+    F("dcm_ref", "f8", 3, "m", "DCM reference, world"),
+    F("yaw_ref", "f8", unit="rad", doc="base yaw reference, world"),
+), defaults={"tick": -1, "stance_leg": -1})
+
+# Operator command. The ranges are interface sanity bounds (what an operator may ask for); the planner clamps the
+# request further to the gait limits of config/gait.toml.
+USER = Schema("user", 1, "command", "Operator command: mode, walking velocity, posture offsets, e-stop.", (
+    F("t_ns", "i8", unit="ns", doc="time the command was issued"),
+    F("source", "u1", doc="who wrote it", enum=Source),
+    F("mode", "u1", doc="requested mode", enum=UserMode),
+    F("walk", "u1", doc="1 = walk (in stand mode), 0 = stand still", lo=0, hi=1),
+    F("vx", "f8", unit="m/s", doc="forward velocity, heading frame", lo=-0.5, hi=0.5),
+    F("vy", "f8", unit="m/s", doc="lateral velocity (left +), heading frame", lo=-0.3, hi=0.3),
+    F("yaw_rate", "f8", unit="rad/s", doc="yaw rate (counter-clockwise +)", lo=-1.5, hi=1.5),
+    F("dz_com", "f8", unit="m", doc="CoM height offset from nominal", lo=-0.10, hi=0.05),
+    F("roll", "f8", unit="rad", doc="torso roll offset", lo=-0.3, hi=0.3),
+    F("pitch", "f8", unit="rad", doc="torso pitch offset", lo=-0.3, hi=0.3),
+    F("yaw", "f8", unit="rad", doc="torso yaw offset", lo=-0.3, hi=0.3),
+    F("gait", "u1", doc="gait id (config/gait.toml)", lo=0, hi=15),
+    F("estop", "u1", doc="1 = software e-stop: damp all joints", lo=0, hi=1),
+), operator_writable=True)
+
+SUPERVISOR = Schema("supervisor", 1, "supervisor", f"Health of up to {N_PROC_SLOTS} supervised processes.", (
+    F("t_ns", "i8", unit="ns", doc="time of this report"),
+    F("n_proc", "u1", doc="slots in use"),
+    F("stack_state", "u1", doc="overall state (worst of the processes)", enum=ProcState),
+    F("name", "S16", N_PROC_SLOTS, doc="process name per slot"),
+    F("pid", "i4", N_PROC_SLOTS, doc="process id per slot"),
+    F("state", "u1", N_PROC_SLOTS, doc="process state per slot (ProcState)"),
+    F("heartbeat_ns", "i8", N_PROC_SLOTS, "ns", "last heartbeat seen (monotonic)"),
+    F("period_p50_us", "f4", N_PROC_SLOTS, "us", "loop period, median over the last window"),
+    F("period_p99_us", "f4", N_PROC_SLOTS, "us", "loop period, 99th percentile over the last window"),
+    F("overruns", "i8", N_PROC_SLOTS, doc="deadline misses since start"),
+    F("fault_code", "i4", N_PROC_SLOTS, doc="0 = no fault"),
+    F("fault_text", "S48", N_PROC_SLOTS, doc="last fault, one line"),
+))
+
+GAINS = Schema("gains", 1, "analysis", "Balance capability monitor (generalized gains, dissertation/DeHart).", (
+    F("t_ns", "i8", unit="ns", doc="time of the state the gains were computed for"),
+    F("valid", "u1", doc="1 if the numbers below are current"),
+    F("k_dcm", "f8", 2, "1/s", "DCM feedback gains x, y"),
+    F("margin", "f8", 2, "m", "capture margin x, y (distance of the DCM to the support boundary)"),
+    F("induced_norm", "f8", doc="weighted induced norm of the disturbance-to-error map"),
+))
+
+MODEL = Schema("model", 1, "estimation", "Rigid-body model terms at the current state (pinocchio, 16 DoF).", (
+    *_hdr(),
+    F("H", "f8", (16, 16), "kg, kg m, kg m^2", "joint-space mass matrix"),
+    F("h", "f8", 16, "N, N m", "C(q, qdot) qdot + G(q)"),
+    F("A_G", "f8", (6, 16), "kg m, kg m^2", "centroidal momentum matrix [linear; angular]"),
+    F("J_foot", "f8", (2, 4, 3, 16), "m/rad, 1", "foot point Jacobians [leg][toe, heel, mid, ankle], world"),
+    F("dJdq_foot", "f8", (2, 4, 3), "m/s^2", "foot point J_dot qdot, world"),
+), defaults={"tick": -1})
+
+SCHEMAS: dict[str, Schema] = {s.name: s for s in (SENSE, JOINTS, COMMAND_JOINTS, STATE, PLAN, USER, SUPERVISOR,
+                                                  GAINS, MODEL)}
+
+
+def get_schema(name: str) -> Schema:
+    """The schema registered for segment ``name``; ShmError naming the known ones otherwise."""
+    try:
+        return SCHEMAS[name]
+    except KeyError:
+        raise ShmError(f"no schema for segment {name!r} (known: {', '.join(SCHEMAS)})") from None
+
+
+def _parse_value(schema: Schema, f: Field, value: Any) -> float | int:
+    """One operator value: numbers or numeric strings; enum names for enum fields; checked finite and in range."""
+    label = f"{schema.name}.{f.name}"
+    if f.enum is not None:
+        if isinstance(value, str) and not value.strip().lstrip("+-").isdigit():
+            try:
+                return int(f.enum[value.strip().upper()])
+            except KeyError:
+                raise UserError(f"{label}: {value!r} is not one of {f.range_text()}") from None
+        try:
+            num = float(value)
+        except (TypeError, ValueError):
+            raise UserError(f"{label}: expected one of {f.range_text()}, got {value!r}") from None
+        if not num.is_integer() or int(num) not in {m.value for m in f.enum}:
+            raise UserError(f"{label}: {value!r} is not one of {f.range_text()}")
+        return int(num)
+    if isinstance(value, bool):
+        value = int(value)
+    try:
+        num = float(value)
+    except (TypeError, ValueError):
+        raise UserError(f"{label}: expected a number, got {value!r}") from None
+    if not math.isfinite(num):
+        raise UserError(f"{label}: must be finite, got {value!r}")
+    assert f.lo is not None and f.hi is not None
+    if not f.lo <= num <= f.hi:
+        raise UserError(f"{label}: {num:g} {f.unit} is out of range {f.range_text()}".replace("  ", " "))
+    if np.dtype(f.type).kind in "iu":
+        if not num.is_integer():
+            raise UserError(f"{label}: expected an integer, got {value!r}")
+        return int(num)
+    return num
+
+
+def validate_update(schema: Schema, fields: Mapping[str, Any], base: np.void | None = None) -> np.void:
+    """Check an operator update of an operator-writable segment and return the new record (nothing is written).
+
+    ``fields``: field name -> value (number, numeric string, or enum name). ``base``: the current record (default:
+    the schema's fresh record). Raises UserError (NotWritable for a segment or field that an operator may not
+    set) on the first bad entry; on error the caller must write nothing.
+    """
+    if not schema.operator_writable:
+        raise NotWritable(f"segment {schema.name!r} is not operator-writable (only: "
+                          f"{', '.join(s.name for s in SCHEMAS.values() if s.operator_writable)})")
+    if not fields:
+        raise UserError(f"{schema.name}: no field to set")
+    rec = np.array(schema.zeros() if base is None else base, dtype=schema.dtype)
+    for name, value in fields.items():
+        if name not in schema.by_name:
+            settable = ", ".join(f.name for f in schema.fields if f.settable)
+            raise NotWritable(f"segment {schema.name!r} has no field {name!r} (settable: {settable})")
+        f = schema.by_name[name]
+        if not f.settable or f.shape != ():
+            raise NotWritable(f"{schema.name}.{name} is not operator-settable")
+        rec[name] = _parse_value(schema, f, value)
+    return rec[()]
+
+
+def validate_user_update(fields: Mapping[str, Any], base: np.void | None = None) -> np.void:
+    """:func:`validate_update` for the ``user`` segment (used by ``bruce shm set``, teleop, bridges, scripts)."""
+    return validate_update(USER, fields, base)

@@ -1,0 +1,419 @@
+"""A blackboard segment: one fixed-dtype record in POSIX shared memory, one writer, many readers.
+
+Frames/units are those of the record's schema (:mod:`bruce.shm.schemas`). Time stamps are integer nanoseconds:
+``t_ns`` is what the writer stamped (``time.monotonic_ns()`` by default, simulated time in a lockstep run), while the
+header also keeps the monotonic time of every write for ages and rates.
+
+Guarantees (see docs/blackboard.md for what was verified where):
+
+* ``read()`` returns a copy taken between two equal even sequence numbers (seqlock): never torn, never a live view.
+* ``write()`` is wait-free for the writer; readers never block the writer.
+* ``wait_newer(k)`` blocks in the kernel (futex on a word of the header) until a record with sequence > k is
+  published; every blocked reader is woken by every write (FUTEX_WAKE of all waiters).
+* One writer per segment: the writer holds an exclusive ``flock`` on the segment for its lifetime and stores its
+  pid and process start time in the header, so a dead writer (even with its pid reused) is reported as stale and a
+  new writer can reclaim the segment in place (readers that stay attached carry on seeing its records).
+* Segments are created with mode 0600 and never touched by CPython's resource tracker (posix_ipc + mmap).
+"""
+
+from __future__ import annotations
+
+import fcntl
+import mmap
+import os
+import time
+import weakref
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import numpy as np
+import posix_ipc
+
+from bruce.shm import layout as L
+from bruce.shm.backend import seqlock_class
+from bruce.shm.errors import SchemaMismatch, SegmentNotFound, ShmError, StaleWriter, WriterExists
+from bruce.shm.names import resolve_namespace, shm_name, shm_path
+from bruce.shm.proc import is_alive, self_identity
+
+GIVE_UP_NS = 20_000_000  # a read retries this long on an odd sequence before checking whether the writer lives
+
+
+@dataclass(frozen=True)
+class SegmentStatus:
+    """A snapshot of a segment's header, as ``bruce shm ls`` shows it."""
+
+    namespace: str
+    name: str
+    schema: str
+    schema_version: int
+    schema_hash: str
+    payload_bytes: int
+    total_bytes: int
+    writer_pid: int
+    writer_state: str  # "live", "stale" (writer died), "closed" (writer closed cleanly), "none" (never written)
+    seq: int
+    write_count: int
+    t_stamp_ns: int
+    t_mono_ns: int
+    heartbeat_ns: int
+    waiters: int
+    orphaned: bool
+
+    def age_ms(self, now_ns: int | None = None) -> float | None:
+        """Milliseconds since the last write (monotonic), None if never written."""
+        if self.write_count == 0:
+            return None
+        return ((time.monotonic_ns() if now_ns is None else now_ns) - self.t_mono_ns) / 1e6
+
+
+def _split_schema(dtype: Any) -> tuple[np.dtype, str, int]:
+    """``(dtype, schema name, schema version)`` from a numpy dtype or a schema object (``.dtype .name .version``)."""
+    if isinstance(dtype, np.dtype):
+        return dtype, "", 0
+    inner = getattr(dtype, "dtype", None)
+    if isinstance(inner, np.dtype) and hasattr(dtype, "name"):
+        return inner, str(dtype.name), int(getattr(dtype, "version", 0))
+    return np.dtype(dtype), "", 0
+
+
+class _Mapping:
+    """The OS resources of an open segment; closed explicitly or by a finalizer (never by a resource tracker)."""
+
+    def __init__(self, path: str, posix_name: str, fd: int | None, mm: mmap.mmap, seqlock: Any, writer: bool,
+                 ino: int):
+        self.path = path
+        self.posix_name = posix_name
+        self.fd = fd  # kept open (with its flock) by the writer only
+        self.mm = mm
+        self.mv = memoryview(mm)
+        self.seqlock = seqlock
+        self.writer = writer
+        self.ino = ino  # inode of the shm file, to tell whether the name still refers to this segment
+        self.closed = False
+
+    def close(self, unlink: bool) -> None:
+        if self.closed:
+            return
+        self.closed = True
+        if self.writer:
+            L.write_fmt(self.mv, "<i", L.OFF_PID, 0)
+            L.write_fmt(self.mv, "<Q", L.OFF_START, 0)
+            L.write_fmt(self.mv, "<I", L.OFF_FLAGS, L.FLAG_CLOSED)
+            self.seqlock.wake()
+            if unlink:
+                try:
+                    if os.stat(self.path).st_ino == self.ino:  # never unlink a successor's segment
+                        posix_ipc.unlink_shared_memory(self.posix_name)
+                except (FileNotFoundError, posix_ipc.ExistentialError):
+                    pass
+        self.seqlock.release()
+        self.mv.release()
+        self.mm.close()
+        if self.fd is not None:
+            os.close(self.fd)  # releases the writer's flock
+            self.fd = None
+
+
+class Segment:
+    """One segment of the blackboard. Make it with :meth:`create` (writer) or :meth:`attach` (reader)."""
+
+    def __init__(self, namespace: str, name: str, dtype: np.dtype, schema_name: str, schema_version: int,
+                 res: _Mapping, payload_off: int, unlink_on_exit: bool) -> None:
+        self.namespace = namespace
+        self.name = name
+        self.dtype = dtype
+        self.schema_name = schema_name
+        self.schema_version = schema_version
+        self.payload_offset = payload_off
+        self._res = res
+        self._sl = res.seqlock
+        self._mv = res.mv
+        self._fin = weakref.finalize(self, res.close, unlink_on_exit)
+
+    # ------------------------------------------------------------------ opening
+    @classmethod
+    def create(cls, name: str, dtype: Any = None, namespace: str | None = None, *,
+               unlink_on_exit: bool = True) -> "Segment":
+        """Open segment ``name`` for writing (creating it, owner-only 0600).
+
+        ``dtype``: a structured numpy dtype, or a schema of :mod:`bruce.shm.schemas` (None: the schema registered
+        under ``name``). ``namespace``: robot name (default ``load_robot().name``). Raises :class:`WriterExists` if
+        a live process writes it. A stale segment (writer dead, or closed) of the same schema is reclaimed in place
+        (its sequence continues, attached readers keep working); one of another schema is replaced.
+        ``unlink_on_exit``: remove the segment when this object is garbage-collected or the interpreter exits
+        without an explicit :meth:`close`.
+        """
+        if dtype is None:
+            from bruce.shm.schemas import get_schema
+
+            dtype = get_schema(name)
+        dt, sname, sver = _split_schema(dtype)
+        ns = resolve_namespace(namespace)
+        pname, path = shm_name(ns, name), shm_path(ns, name)
+        text = L.dtype_text(dt)
+        size = L.segment_size(dt)
+        want_hash = L.dtype_hash(dt)
+        for _attempt in range(3):
+            fresh = True
+            try:
+                shm = posix_ipc.SharedMemory(pname, posix_ipc.O_CREX, mode=0o600, size=size)
+            except posix_ipc.ExistentialError:
+                fresh = False
+                try:
+                    shm = posix_ipc.SharedMemory(pname, 0)
+                except posix_ipc.ExistentialError:
+                    continue  # removed meanwhile: try to create again
+            except posix_ipc.PermissionsError as e:
+                raise ShmError(f"{pname}: permission denied ({e})") from None
+            fd = os.dup(shm.fd)
+            shm.close_fd()
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                pid = _peek_pid(fd)
+                os.close(fd)
+                raise WriterExists(f"{pname} is already written by live pid {pid} (one writer per segment)") from None
+            st = os.fstat(fd)
+            if not fresh:
+                ok = st.st_size == size and _peek_hash(fd) == want_hash
+                if not ok:  # stale segment of another schema/size: replace it (old readers see orphaned=True)
+                    try:
+                        if os.stat(path).st_ino == st.st_ino:
+                            posix_ipc.unlink_shared_memory(pname)
+                    except (FileNotFoundError, posix_ipc.ExistentialError):
+                        pass
+                    os.close(fd)
+                    continue
+            os.fchmod(fd, 0o600)
+            mm = mmap.mmap(fd, size)
+            if fresh:
+                L.write_static(memoryview(mm), dt, sname, sver, time.time_ns())
+            else:  # reclaim in place: keep seq, refresh schema label (same dtype, maybe a new name/version)
+                mv = memoryview(mm)
+                mv[L.OFF_SCHEMA_VERSION:L.OFF_SCHEMA_VERSION + 4] = int(sver).to_bytes(4, "little")
+                mv[L.OFF_SCHEMA_NAME:L.OFF_SCHEMA_NAME + L.SCHEMA_NAME_LEN] = \
+                    sname.encode()[:L.SCHEMA_NAME_LEN].ljust(L.SCHEMA_NAME_LEN, b"\0")
+                mv.release()
+            off = L.payload_offset(len(text.encode()))
+            sl = seqlock_class()(mm, off, dt.itemsize)
+            res = _Mapping(path, pname, fd, mm, sl, writer=True, ino=st.st_ino)
+            pid, start = self_identity()
+            L.write_fmt(res.mv, "<Q", L.OFF_START, start)
+            L.write_fmt(res.mv, "<I", L.OFF_FLAGS, 0)
+            L.write_fmt(res.mv, "<i", L.OFF_PID, pid)
+            return cls(ns, name, dt, sname, sver, res, off, unlink_on_exit)
+        raise ShmError(f"{pname}: could not create the segment (it keeps being replaced by another process)")
+
+    @classmethod
+    def attach(cls, name: str, dtype: Any = None, namespace: str | None = None, *,
+               timeout: float = 0.0) -> "Segment":
+        """Open segment ``name`` for reading.
+
+        ``dtype``: the dtype or schema the caller expects; :class:`SchemaMismatch` (naming both schemas) if the
+        segment holds another. None: take the dtype stored in the segment (tools such as ``bruce shm show``).
+        ``timeout``: seconds to wait for the segment to appear (default: fail at once with
+        :class:`SegmentNotFound`). Attaching to a stale segment succeeds: check :attr:`stale`.
+        """
+        ns = resolve_namespace(namespace)
+        pname, path = shm_name(ns, name), shm_path(ns, name)
+        deadline = time.monotonic() + max(timeout, 0.0)
+        while True:
+            try:
+                shm = posix_ipc.SharedMemory(pname, 0)
+                break
+            except posix_ipc.ExistentialError:
+                if time.monotonic() >= deadline:
+                    raise SegmentNotFound(f"no segment {pname} (namespace {ns!r}; `bruce shm ls --robot {ns}` "
+                                          "lists it)") from None
+                time.sleep(0.005)
+            except posix_ipc.PermissionsError as e:
+                raise ShmError(f"{pname}: permission denied ({e})") from None
+        try:
+            st = os.fstat(shm.fd)
+            size = st.st_size
+            if size < L.HEADER_SIZE:
+                raise ShmError(f"{pname} is not a bruce segment ({size} bytes)")
+            mm = mmap.mmap(shm.fd, size)
+        finally:
+            shm.close_fd()
+        mv = memoryview(mm)
+        hdr = L.HeaderInfo(mv)
+        t_init = time.monotonic() + 0.2
+        while not hdr.magic_ok and time.monotonic() < t_init:  # a writer may be initialising it right now
+            time.sleep(0.002)
+            hdr = L.HeaderInfo(mv)
+        try:
+            if not hdr.magic_ok:
+                raise ShmError(f"{pname} is not an initialised bruce segment (bad magic or layout); "
+                               "`bruce shm reset` removes it")
+            if hdr.payload_off + hdr.payload_size > size:
+                raise ShmError(f"{pname} is truncated ({size} bytes)")
+            stored = hdr.dtype()
+            if dtype is not None:
+                dt, sname, sver = _split_schema(dtype)
+                mismatch = L.dtype_hash(dt) != hdr.schema_hash or (sname and hdr.schema_name and (
+                    sname != hdr.schema_name or sver != hdr.schema_version))
+                if mismatch:
+                    raise SchemaMismatch(f"{pname} holds schema {hdr.label()}, expected "
+                                         f"{L.schema_label(sname, sver, dt)}")
+            else:
+                dt, sname, sver = stored, hdr.schema_name, hdr.schema_version
+            sl = seqlock_class()(mm, hdr.payload_off, hdr.payload_size)
+        except BaseException:
+            mv.release()
+            mm.close()
+            raise
+        mv.release()
+        res = _Mapping(path, pname, None, mm, sl, writer=False, ino=st.st_ino)
+        return cls(ns, name, dt, sname, sver, res, hdr.payload_off, False)
+
+    # ------------------------------------------------------------------ records
+    def zeros(self) -> np.void:
+        """A zero record of this segment's dtype (a fresh copy)."""
+        return np.zeros((), self.dtype)[()]
+
+    def write(self, record: Any, t_ns: int | None = None) -> int:
+        """Publish ``record`` (structured scalar/0-d or 1-element array of this dtype, or a mapping of fields).
+
+        ``t_ns``: the record's time stamp (int ns): default ``time.monotonic_ns()``; a lockstep simulator passes
+        its simulated time. Returns the new sequence number (even, +2 per write).
+        """
+        mono = time.monotonic_ns()
+        dt = getattr(record, "dtype", None)
+        if dt is not self.dtype and dt != self.dtype:
+            record = self._coerce(record)
+        return self._sl.write(record, mono if t_ns is None else int(t_ns), mono)
+
+    def _coerce(self, record: Any) -> np.ndarray:
+        if isinstance(record, Mapping):
+            out = np.zeros((), self.dtype)
+            for k, v in record.items():
+                if k not in self.dtype.names:
+                    raise ShmError(f"{self.name}: unknown field {k!r}")
+                out[k] = v
+            return out
+        dt = getattr(record, "dtype", None)
+        if dt is not None:
+            raise SchemaMismatch(f"{self.name}: record dtype {dt} is not the segment's dtype {self.dtype}")
+        raise TypeError(f"{self.name}: cannot write a {type(record).__name__} (want a record of {self.dtype})")
+
+    def read(self) -> tuple[np.void, int, int]:
+        """``(record, seq, t_ns)``: a consistent copy, its sequence (0: nothing written yet) and its time stamp."""
+        out = np.empty((), self.dtype)
+        seq, t = self.read_into(out)
+        return out[()], seq, t
+
+    def read_into(self, out: np.ndarray) -> tuple[int, int]:
+        """Copy the current record into ``out`` (a contiguous 0-d/1-element array of this dtype): ``(seq, t_ns)``."""
+        while True:
+            r = self._sl.read_into(out, GIVE_UP_NS)
+            if r is not None:
+                return r
+            if not self.writer_alive():
+                raise StaleWriter(f"{self._res.posix_name}: writer pid {self.writer_pid} died during a write; "
+                                  "no consistent record until a new writer reclaims the segment")
+
+    def seq(self) -> int:
+        """The current sequence number (no copy; odd while a write is in progress)."""
+        return self._sl.seq()
+
+    def wait_newer(self, seq: int, timeout: float) -> tuple[np.void, int, int]:
+        """Block (futex, no polling) until a record newer than ``seq`` is published, then :meth:`read` it.
+
+        Raises TimeoutError after ``timeout`` seconds. Returns at once if a newer record is already there.
+        """
+        if not self._sl.wait(int(seq), int(timeout * 1e9)):
+            state = "alive" if self.writer_alive() else "not alive"
+            raise TimeoutError(f"{self._res.posix_name}: no record newer than seq {seq} within {timeout:g} s "
+                               f"(writer pid {self.writer_pid} {state})")
+        return self.read()
+
+    def heartbeat(self, t_ns: int | None = None) -> None:
+        """Writer: mark itself alive without publishing a record (monotonic ns, default now)."""
+        self._sl.heartbeat(time.monotonic_ns() if t_ns is None else int(t_ns))
+
+    # ------------------------------------------------------------------ writer / health
+    @property
+    def is_writer(self) -> bool:
+        return self._res.writer
+
+    @property
+    def writer_pid(self) -> int:
+        """Pid stored by the current (or last, if stale) writer; 0 if none."""
+        return L.read_i32(self._mv, L.OFF_PID)
+
+    def writer_alive(self) -> bool:
+        """Whether the writer recorded in the header runs (pid alive with the recorded start time)."""
+        return is_alive(L.read_i32(self._mv, L.OFF_PID), L.read_u64(self._mv, L.OFF_START))
+
+    @property
+    def stale(self) -> bool:
+        """True if a writer was recorded and is dead (crashed or killed without closing)."""
+        return self.writer_pid != 0 and not self.writer_alive()
+
+    def is_orphaned(self) -> bool:
+        """True if the name now refers to another segment (or none): this mapping is no longer on the blackboard."""
+        try:
+            return os.stat(self._res.path).st_ino != self._res.ino
+        except FileNotFoundError:
+            return True
+
+    def last_write_ns(self) -> int:
+        """Monotonic ns of the last write (0 if none)."""
+        return L.read_i64(self._mv, L.OFF_T_MONO)
+
+    def heartbeat_ns(self) -> int:
+        return L.read_i64(self._mv, L.OFF_HEARTBEAT)
+
+    def status(self) -> SegmentStatus:
+        mv = self._mv
+        hdr = L.HeaderInfo(mv)
+        pid, start = L.read_i32(mv, L.OFF_PID), L.read_u64(mv, L.OFF_START)
+        count = L.read_u64(mv, L.OFF_WRITE_COUNT)
+        if pid != 0:
+            state = "live" if is_alive(pid, start) else "stale"
+        else:
+            state = "closed" if L.read_u32(mv, L.OFF_FLAGS) & L.FLAG_CLOSED else "none"
+        return SegmentStatus(self.namespace, self.name, hdr.schema_name, hdr.schema_version, hdr.schema_hash.hex(),
+                             hdr.payload_size, len(mv), pid, state, self.seq(), count,
+                             L.read_i64(mv, L.OFF_T_STAMP), L.read_i64(mv, L.OFF_T_MONO),
+                             L.read_i64(mv, L.OFF_HEARTBEAT), L.read_u32(mv, L.OFF_WAITERS), self.is_orphaned())
+
+    # ------------------------------------------------------------------ closing
+    def close(self, unlink: bool = False) -> None:
+        """Unmap. A writer also clears its pid (state "closed"); ``unlink=True`` removes the segment's name."""
+        self._fin.detach()
+        self._res.close(unlink and self._res.writer)
+
+    @property
+    def closed(self) -> bool:
+        return self._res.closed
+
+    def __enter__(self) -> "Segment":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close(unlink=self._res.writer)
+
+    def __repr__(self) -> str:
+        role = "writer" if self._res.writer else "reader"
+        return f"<Segment {self._res.posix_name} {role} {self.schema_name or self.dtype}>"
+
+
+def _peek(fd: int, n: int) -> bytes:
+    try:
+        return os.pread(fd, n, 0)
+    except OSError:
+        return b""
+
+
+def _peek_pid(fd: int) -> int:
+    b = _peek(fd, L.OFF_PID + 4)
+    return int.from_bytes(b[L.OFF_PID:L.OFF_PID + 4], "little", signed=True) if len(b) >= L.OFF_PID + 4 else 0
+
+
+def _peek_hash(fd: int) -> bytes:
+    b = _peek(fd, L.OFF_SCHEMA_HASH + 16)
+    if b[:8] != L.MAGIC:
+        return b""
+    return b[L.OFF_SCHEMA_HASH:L.OFF_SCHEMA_HASH + 16]
