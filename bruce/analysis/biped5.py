@@ -40,6 +40,8 @@ ACTUATED = ("stance_knee", "stance_hip_x", "stance_hip_y", "swing_hip_y", "swing
 LINKS = ("stance_shank", "stance_thigh", "body", "swing_thigh", "swing_shank")
 NORM_KEYS = ("1", "2", "inf")
 NA = 6
+BOUND_TOL = 1e-4
+"""Parameters typed up to this far outside a Table II bound are accepted and clipped onto it."""
 
 
 @dataclass(frozen=True)
@@ -122,14 +124,13 @@ def parse_params(text: str, cfg: Biped5Config | None = None) -> Biped5Params:
     missing = [n for n in PARAM_NAMES[:7] if n not in vals]
     if missing:
         raise UserError(f"--params: missing {', '.join(missing)}")
-    p = Biped5Params(**vals)
     if cfg is not None:
-        for n in PARAM_NAMES:
+        for n, x in vals.items():
             lo, hi = cfg.bounds[n]
-            x = getattr(p, n)
-            if not (lo - 1e-12 <= x <= hi + 1e-12):
+            if not (lo - BOUND_TOL <= x <= hi + BOUND_TOL):
                 raise UserError(f"--params: {n}={x:g} outside Table II bounds [{lo:g}, {hi:g}]")
-    return p
+            vals[n] = min(max(x, lo), hi)  # values typed with a few digits (1/3 as 0.33333) snap onto the bound
+    return Biped5Params(**vals)
 
 
 def physical(p: Biped5Params, m: float = 50.0, l: float = 1.0, hip_width_ratio: float = 0.2) -> np.ndarray:
