@@ -1,0 +1,319 @@
+"""The QP whole-body controller of dissertation section 4.4 (pure component: no I/O, no clocks).
+
+Per tick (:meth:`WholeBodyController.step`):
+
+1. Model terms at the estimated state (:class:`bruce.model.dynamics.RobotDynamics`).
+2. Phase tables (weights, gains, contact normal-force bounds) blended from the previous phase's values over
+   ``transition.ramp_s`` after a phase change (4.4.6, no chatter).
+3. Task rows (33 x 16, layout :data:`bruce.control.wbc.params.ROWS`): centroidal angular-momentum damping (4.30),
+   linear momentum (CoM, CMM rows as Jacobian), torso orientation (4.28, world axes), zero acceleration of the four
+   contact points (4.32, soft), swing ankle position (4.27) and swing foot pitch/yaw (foot frame).
+4. The QP (4.44-4.50) on OSQP (:class:`bruce.control.wbc.qp.WbcQP`), updated in place.
+5. Joint torques (4.29), clamped to the actuator limit (saturation counted); joint references: stance legs hold the
+   one-tick prediction, the swing leg gets the IK compensation (4.43).
+6. Safety: a failed solve gives the last good torque for a few ticks, then gravity compensation, with joint damping;
+   excessive tilt or lost contact latches a damping command (vendor rules, ``[safety]`` in wbc.toml).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from bruce.config import RobotConfig
+from bruce.control.contact import Phase, stance_legs
+from bruce.control.rotations import log3, rot_y, rot_z
+from bruce.control.wbc.command import MODE_DAMPING, MODE_PD, JointCommand
+from bruce.control.wbc.params import N_ROWS, ROWS, WbcParams, load_wbc_params, torque_limit
+from bruce.control.wbc.qp import NQDD, WbcQP
+from bruce.control.wbc.references import WbcReferences
+from bruce.control.wbc.swing_ik import PinocchioSwingIK, SwingLegIK
+from bruce.model.dynamics import RobotDynamics
+
+_DT_MAX = 0.02
+
+
+class WholeBodyController:
+    """Weighted-QP whole-body controller. ``step`` returns the same :class:`JointCommand` object every tick."""
+
+    def __init__(self, robot: RobotConfig, params: WbcParams | None = None, ik: SwingLegIK | None = None):
+        self.robot = robot
+        self.params = p = params or load_wbc_params()
+        self.dyn = RobotDynamics(robot)
+        self.qp = WbcQP(p.mu, p.osqp, p.residual_check)
+        self.ik: SwingLegIK = ik or PinocchioSwingIK(robot)
+        self.tau_max = torque_limit(robot, p)
+        self.cmd = JointCommand()
+        self.J = np.zeros((N_ROWS, NQDD))      # stacked task Jacobian
+        self.e = np.zeros(N_ROWS)              # desired task acceleration minus drift
+        tab = p.phases[int(Phase.DOUBLE)]
+        self._w = tab.w.copy()
+        self._kp = tab.kp.copy()
+        self._kd = tab.kd.copy()
+        self._fzmin = tab.fz_min.copy()
+        self._fzmax = tab.fz_max.copy()
+        self._from = [a.copy() for a in (self._w, self._kp, self._kd, self._fzmin, self._fzmax)]
+        self._ramp = 1.0
+        self._phase = int(Phase.DOUBLE)
+        self._t_prev: float | None = None
+        self._dt = 0.0
+        self._last_good_tau = np.zeros(10)
+        self._fail_streak = 0
+        self._tilt_time = 0.0
+        self._no_contact_time = 0.0
+        self._theta_ik = np.zeros((2, 5))
+        self._ik_valid = np.zeros(2, dtype=bool)
+        self._tau = np.zeros(10)
+        self._eye16 = np.eye(NQDD)
+
+    def reset(self) -> None:
+        """Clear the latched safety stop and the timers (e.g. after the robot is put back on its feet)."""
+        s = self.cmd.status
+        s.safety_stop = False
+        s.safety_reason = ""
+        self._tilt_time = 0.0
+        self._no_contact_time = 0.0
+        self._fail_streak = 0
+        self._t_prev = None
+
+    # ------------------------------------------------------------------ phase blending (4.4.6)
+    def _update_phase(self, phase: int) -> None:
+        p = self.params
+        cur = (self._w, self._kp, self._kd, self._fzmin, self._fzmax)
+        if phase != self._phase:
+            for src, dst in zip(cur, self._from):
+                dst[:] = src
+            self._phase = phase
+            self._ramp = 0.0
+        tab = p.phases[phase]
+        tgt = (tab.w, tab.kp, tab.kd, tab.fz_min, tab.fz_max)
+        if p.ramp_s > 0.0 and self._ramp < 1.0:
+            self._ramp = min(1.0, self._ramp + self._dt / p.ramp_s)
+        else:
+            self._ramp = 1.0
+        s = self._ramp
+        for a, b, dst in zip(self._from, tgt, cur):
+            np.multiply(a, 1.0 - s, out=dst)
+            dst += s * b
+
+    # ------------------------------------------------------------------ tasks
+    def _assemble_tasks(self, ref: WbcReferences) -> None:
+        d = self.dyn
+        J, e = self.J, self.e
+        kp, kd = self._kp, self._kd
+        v = d.v
+        h = d.A_G @ v
+        # angular momentum damping (4.30)
+        r = ROWS["angular_momentum"]
+        J[r] = d.A_G[3:6]
+        e[r] = -kd[r] * h[3:6] - d.A_G_dot_v[3:6]
+        # linear momentum: m (a_ref + Kp (c_ref - c) + Kd (v_ref - cdot))
+        r = ROWS["linear_momentum"]
+        J[r] = d.A_G[0:3]
+        e[r] = d.mass * (ref.a_com + kp[r] * (ref.p_com - d.p_com) + kd[r] * (ref.v_com - d.v_com)) \
+            - d.A_G_dot_v[0:3]
+        # torso orientation, world axes: w_world = R w_bb, so J = [0 R 0], no drift
+        r = ROWS["torso"]
+        J[r] = 0.0
+        J[r, 3:6] = d.R_wb
+        w_world = d.R_wb @ v[3:6]
+        e[r] = ref.dw_torso + kp[r] * log3(ref.R_torso @ d.R_wb.T) + kd[r] * (ref.w_torso - w_world)
+        # stance contacts: zero acceleration (4.32)
+        for j in range(4):
+            rj = slice(9 + 3 * j, 12 + 3 * j)
+            J[rj] = d.J_c[j]
+            e[rj] = -d.Jdv_c[j]
+        # swing ankle position and foot orientation (foot frame, roll row weight 0)
+        for i, leg in enumerate("rl"):
+            r = ROWS[f"swing_pos_{leg}"]
+            J[r] = d.J_a[i]
+            v_a = d.J_a[i] @ v
+            e[r] = ref.a_ankle[i] + kp[r] * (ref.p_ankle[i] - d.p_a[i]) + kd[r] * (ref.v_ankle[i] - v_a) \
+                - d.Jdv_a[i]
+            r = ROWS[f"swing_ori_{leg}"]
+            Rf = d.R_f[i]
+            J[r] = Rf.T @ d.J_w_f[i]
+            w_f = J[r] @ v
+            R_des = rot_z(float(ref.foot_yaw[i])) @ rot_y(float(ref.foot_pitch[i]))
+            w_des = Rf.T @ np.array([0.0, 0.0, float(ref.foot_yaw_rate[i])])
+            e[r] = kp[r] * log3(Rf.T @ R_des) + kd[r] * (w_des - w_f) - Rf.T @ d.Jdw_f[i]
+
+    def _fill_qp(self) -> None:
+        d, p, qp = self.dyn, self.params, self.qp
+        w = self._w
+        Jw = self.J * w[:, None]
+        P = qp.P
+        np.matmul(self.J.T, Jw, out=P[:NQDD, :NQDD])
+        P[:NQDD, :NQDD] += p.w_qdd * self._eye16
+        P[:NQDD, :NQDD] *= 2.0
+        idx = np.arange(NQDD, P.shape[0])
+        P[idx, idx] = 2.0 * p.w_f
+        qp.q[:NQDD] = -2.0 * (Jw.T @ self.e)
+        qp.q[NQDD:] = 0.0
+        A = qp.A
+        A[:6, :NQDD] = d.H[:6]
+        for j in range(4):
+            A[:6, NQDD + 3 * j:NQDD + 3 * j + 3] = -d.J_c[j][:, :6].T
+        qp.l[:6] = -d.Cv_G[:6]
+        qp.u[:6] = -d.Cv_G[:6]
+        for j in range(4):
+            r = 6 + 5 * j + 4
+            qp.l[r] = self._fzmin[j]
+            qp.u[r] = self._fzmax[j]
+
+    # ------------------------------------------------------------------ outputs
+    def _torques_from(self, qdd: np.ndarray, f: np.ndarray, out: np.ndarray) -> None:
+        d = self.dyn
+        tau = d.H[6:] @ qdd + d.Cv_G[6:]
+        for j in range(4):
+            tau -= d.J_c[j][:, 6:].T @ f[3 * j:3 * j + 3]
+        out[:] = tau
+
+    def _gravity_compensation(self, out: np.ndarray) -> None:
+        """Static torques for qdd = 0 with the weight shared equally by the phase's stance contact points
+        (zero if none)."""
+        active = self._fzmax > 0.0
+        n = int(active.sum())
+        if n == 0:
+            out[:] = 0.0
+            return
+        f = np.zeros(12)
+        f[2::3][active] = self.dyn.weight / n
+        self._torques_from(np.zeros(NQDD), f, out)
+
+    def _clamp(self, tau: np.ndarray) -> int:
+        lim = self.tau_max
+        sat = int(np.count_nonzero(np.abs(tau) > lim))
+        np.clip(tau, -lim, lim, out=tau)
+        return sat
+
+    def _joint_references(self, est, ref: WbcReferences, qdd: np.ndarray) -> None:
+        p, c = self.params, self.cmd
+        dt = self._dt
+        q, dq = est.q_joints, est.dq_joints
+        c.dq_ref[:] = dq + qdd[6:] * dt
+        c.q_ref[:] = q + c.dq_ref * dt
+        stance = stance_legs(self._phase)
+        R = est.R_wb
+        for i in range(2):
+            sl = slice(5 * i, 5 * i + 5)
+            if stance[i]:
+                c.kp[sl] = p.stance_kp
+                c.kd[sl] = p.stance_kd
+                self._ik_valid[i] = False
+                continue
+            c.kp[sl] = p.swing_kp
+            c.kd[sl] = p.swing_kd
+            if not p.swing_ik:
+                continue
+            p_ab = R.T @ (ref.p_ankle[i] - est.p_wb)
+            R_bf = R.T @ rot_z(float(ref.foot_yaw[i])) @ rot_y(float(ref.foot_pitch[i]))
+            theta0 = self._theta_ik[i] if self._ik_valid[i] else q[sl]
+            ok = self.ik.solve(i, p_ab, R_bf, theta0, self._theta_ik[i])
+            self._ik_valid[i] = ok
+            if not ok:
+                continue
+            w_b = est.w_bb
+            v_ab = R.T @ (ref.v_ankle[i] - est.v_wb) - np.cross(w_b, p_ab)
+            w_bf = R.T @ np.array([0.0, 0.0, float(ref.foot_yaw_rate[i])]) - w_b
+            dth = np.zeros(5)
+            if self.ik.velocity(i, self._theta_ik[i], v_ab, w_bf, dth):
+                c.q_ref[sl] = self._theta_ik[i]
+                c.dq_ref[sl] = dth
+
+    def _safety(self, est, phase: int) -> str:
+        p = self.params
+        dt = self._dt
+        tilt = np.degrees(np.arccos(np.clip(est.R_wb[2, 2], -1.0, 1.0)))
+        self._tilt_time = self._tilt_time + dt if tilt > p.tilt_max_deg else 0.0
+        if phase != int(Phase.FLIGHT) and not np.any(est.contacts):
+            self._no_contact_time += dt
+        else:
+            self._no_contact_time = 0.0
+        if self._tilt_time > p.tilt_time_s:
+            return f"tilt {tilt:.0f} deg > {p.tilt_max_deg:.0f} deg for {p.tilt_time_s} s"
+        if self._no_contact_time > p.no_contact_time_s:
+            return f"no foot contact for {p.no_contact_time_s} s outside flight"
+        return ""
+
+    # ------------------------------------------------------------------ the tick
+    def step(self, t: float, est, ref: WbcReferences) -> JointCommand:
+        """One control tick for the estimated state ``est`` (:class:`bruce.control.estimator.EstimatorOutput`) and
+        the references ``ref`` at time ``t`` [s]."""
+        p, c = self.params, self.cmd
+        s = c.status
+        s.ticks += 1
+        c.t = float(t)
+        self._dt = 0.0 if self._t_prev is None else float(np.clip(t - self._t_prev, 0.0, _DT_MAX))
+        self._t_prev = float(t)
+        phase = int(ref.phase)
+        if phase not in p.phases:
+            phase = int(Phase.DOUBLE)
+        finite = bool(np.all(np.isfinite(est.q)) and np.all(np.isfinite(est.v)))
+        if finite and not s.safety_stop:
+            reason = self._safety(est, phase)
+            if reason:
+                s.safety_stop = True
+                s.safety_reason = reason
+        if s.safety_stop or not finite:
+            return self._damping(est, finite)
+        self.dyn.update(est.q, est.v)
+        self._update_phase(phase)
+        self._assemble_tasks(ref)
+        self._fill_qp()
+        res = self.qp.solve()
+        s.solver_ok = res.ok
+        s.solver_status = res.status
+        s.solver_iterations = res.iterations
+        tau = self._tau
+        if res.ok:
+            x = self.qp.x
+            c.qdd[:] = x[:NQDD]
+            c.forces[:] = x[NQDD:].reshape(4, 3)
+            self._torques_from(c.qdd, x[NQDD:], tau)
+        if res.ok and np.all(np.isfinite(tau)):
+            self._fail_streak = 0
+            s.fallback = False
+            self._last_good_tau[:] = tau
+            self._joint_references(est, ref, c.qdd)
+            c.mode = MODE_PD
+        else:
+            s.solver_failures += 1
+            self._fail_streak += 1
+            s.fallback = True
+            s.fallback_ticks += 1
+            if self._fail_streak <= p.max_solver_fail_hold:
+                tau[:] = self._last_good_tau
+            else:
+                self._gravity_compensation(tau)
+            if not np.all(np.isfinite(tau)):
+                tau[:] = 0.0
+            c.qdd[:] = 0.0
+            c.forces[:] = 0.0
+            c.mode = MODE_PD
+            c.q_ref[:] = est.q_joints
+            c.dq_ref[:] = 0.0
+            c.kp[:] = 0.0
+            c.kd[:] = p.fallback_kd
+        sat = self._clamp(tau)
+        c.tau_ff[:] = tau
+        s.saturated = sat
+        if sat:
+            s.saturation_ticks += 1
+            s.saturated_joints += sat
+        return c
+
+    def _damping(self, est, finite: bool) -> JointCommand:
+        c, s = self.cmd, self.cmd.status
+        s.fallback = True
+        s.fallback_ticks += 1
+        s.solver_ok = False
+        s.saturated = 0
+        c.mode = MODE_DAMPING
+        c.tau_ff[:] = 0.0
+        c.q_ref[:] = est.q_joints if finite and np.all(np.isfinite(est.q_joints)) else 0.0
+        c.dq_ref[:] = 0.0
+        c.kp[:] = 0.0
+        c.kd[:] = self.params.fallback_kd
+        c.qdd[:] = 0.0
+        c.forces[:] = 0.0
+        return c

@@ -1,0 +1,139 @@
+"""Parameters of the whole-body controller, parsed from ``config/wbc.toml``.
+
+The QP's task rows have a fixed layout (:data:`ROWS`); per phase the config gives a weight, P gain and D gain for
+every row, and the normal-force bounds of the four contact points follow from the phase's stance legs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from bruce.config import RobotConfig, load_toml
+from bruce.control.contact import Phase, stance_legs
+from bruce.errors import ConfigError
+
+ROWS: dict[str, slice] = {
+    "angular_momentum": slice(0, 3),    # world axes, about the CoM
+    "linear_momentum": slice(3, 6),     # world axes
+    "torso": slice(6, 9),               # world axes
+    "contact_r": slice(9, 15),          # toe_r (3), heel_r (3), world
+    "contact_l": slice(15, 21),         # toe_l (3), heel_l (3), world
+    "swing_pos_r": slice(21, 24),       # ankle centre, world
+    "swing_pos_l": slice(24, 27),
+    "swing_ori_r": slice(27, 30),       # foot frame (x roll unused)
+    "swing_ori_l": slice(30, 33),
+}
+"""Task rows of the stacked task Jacobian (33 x 16)."""
+N_ROWS = 33
+
+PHASE_KEYS = {Phase.DOUBLE: "double", Phase.RIGHT_STANCE: "right_stance", Phase.LEFT_STANCE: "left_stance",
+              Phase.FLIGHT: "flight"}
+
+
+@dataclass(frozen=True)
+class PhaseTable:
+    """Row weights/gains (33 each) and contact normal-force bounds (4) of one phase."""
+
+    w: np.ndarray
+    kp: np.ndarray
+    kd: np.ndarray
+    fz_min: np.ndarray
+    fz_max: np.ndarray
+
+
+@dataclass(frozen=True)
+class WbcParams:
+    """Everything in ``config/wbc.toml`` (see the comments there), validated."""
+
+    mu: float
+    fz_min: float
+    fz_max: float
+    w_qdd: float
+    w_f: float
+    osqp: dict[str, Any]
+    residual_check: float
+    ramp_s: float
+    torque_margin: float
+    max_solver_fail_hold: int
+    fallback_kd: float
+    swing_ik: bool
+    tilt_max_deg: float
+    tilt_time_s: float
+    no_contact_time_s: float
+    stance_kp: np.ndarray
+    stance_kd: np.ndarray
+    swing_kp: np.ndarray
+    swing_kd: np.ndarray
+    phases: dict[int, PhaseTable]
+
+
+def _vec3(d: dict[str, Any], key: str, where: str, default: bool = False) -> np.ndarray:
+    if key not in d:
+        if default:
+            return np.zeros(3)
+        raise ConfigError(f"wbc.toml {where}: missing '{key}'")
+    v = np.asarray(d[key], float)
+    if v.shape != (3,) or not np.all(np.isfinite(v)) or np.any(v < 0):
+        raise ConfigError(f"wbc.toml {where}.{key}: expected 3 finite numbers >= 0, got {d[key]!r}")
+    return v
+
+
+def _phase_table(d: dict[str, Any], phase: Phase, mu: float, fz_min: float, fz_max: float) -> PhaseTable:
+    where = f"phase.{PHASE_KEYS[phase]}"
+    w, kp, kd = np.zeros(N_ROWS), np.zeros(N_ROWS), np.zeros(N_ROWS)
+    for task, rows in ROWS.items():
+        if task not in d:
+            raise ConfigError(f"wbc.toml {where}: missing task '{task}'")
+        t = d[task]
+        if task.startswith("contact"):
+            w[rows] = np.tile(_vec3(t, "w", f"{where}.{task}"), 2)
+            continue
+        w[rows] = _vec3(t, "w", f"{where}.{task}")
+        kp[rows] = _vec3(t, "kp", f"{where}.{task}", default=(task == "angular_momentum"))
+        kd[rows] = _vec3(t, "kd", f"{where}.{task}")
+    sr, sl = stance_legs(phase)
+    active = np.array([sr, sr, sl, sl], dtype=float)
+    return PhaseTable(w, kp, kd, active * fz_min, active * fz_max)
+
+
+def parse_wbc_params(d: dict[str, Any]) -> WbcParams:
+    try:
+        qp, tr, out, saf, pd = d["qp"], d["transition"], d["output"], d["safety"], d["pd"]
+        mu, fz_min, fz_max = float(qp["friction_mu"]), float(qp["fz_min"]), float(qp["fz_max"])
+        osqp_settings = dict(eps_abs=float(qp["eps_abs"]), eps_rel=float(qp["eps_rel"]),
+                             max_iter=int(qp["max_iter"]), adaptive_rho_interval=int(qp["adaptive_rho_interval"]),
+                             scaling=int(qp["scaling"]), check_termination=int(qp["check_termination"]))
+        gains = {k: np.asarray(pd[k], float) for k in ("stance_kp", "stance_kd", "swing_kp", "swing_kd")}
+        phases = {int(ph): _phase_table(d["phase"][key], ph, mu, fz_min, fz_max) for ph, key in PHASE_KEYS.items()}
+        p = WbcParams(mu=mu, fz_min=fz_min, fz_max=fz_max, w_qdd=float(qp["w_qdd"]), w_f=float(qp["w_f"]),
+                      osqp=osqp_settings, residual_check=float(qp["residual_check"]), ramp_s=float(tr["ramp_s"]),
+                      torque_margin=float(out["torque_margin"]),
+                      max_solver_fail_hold=int(out["max_solver_fail_hold"]), fallback_kd=float(out["fallback_kd"]),
+                      swing_ik=bool(out["swing_ik"]), tilt_max_deg=float(saf["tilt_max_deg"]),
+                      tilt_time_s=float(saf["tilt_time_s"]), no_contact_time_s=float(saf["no_contact_time_s"]),
+                      phases=phases, **gains)
+    except KeyError as e:
+        raise ConfigError(f"wbc.toml: missing section or key {e}") from None
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"wbc.toml: bad value: {e}") from None
+    if not (0 < p.mu and 0 <= p.fz_min <= p.fz_max and p.w_qdd > 0 and p.w_f > 0 and p.ramp_s >= 0):
+        raise ConfigError("wbc.toml: need mu > 0, 0 <= fz_min <= fz_max, w_qdd > 0, w_f > 0, ramp_s >= 0")
+    for k in ("stance_kp", "stance_kd", "swing_kp", "swing_kd"):
+        v = getattr(p, k)
+        if v.shape != (5,) or np.any(v < 0) or not np.all(np.isfinite(v)):
+            raise ConfigError(f"wbc.toml pd.{k}: expected 5 finite numbers >= 0")
+    return p
+
+
+def load_wbc_params(path: str | None = None) -> WbcParams:
+    """Parse ``config/wbc.toml`` (or ``path``)."""
+    return parse_wbc_params(load_toml(path or "wbc"))
+
+
+def torque_limit(robot: RobotConfig, params: WbcParams) -> float:
+    """Joint torque clamp [N m]: the actuator peak torque, the current clamp (Kt * iq_clamp) and the margin."""
+    a = robot.actuators
+    return min(a.torque_max, a.torque_constant * a.iq_clamp) - params.torque_margin

@@ -1,0 +1,137 @@
+"""The whole-body QP (dissertation eqs. 4.44-4.50) on OSQP with one fixed sparsity pattern.
+
+Decision variables ``x = [qdd (16), f_toe_r, f_heel_r, f_toe_l, f_heel_l (3 each, world)]`` (28).
+Constraints (26 rows): 6 floating-base dynamics equalities (4.25/4.49-4.50), then per contact point 5 rows of the
+friction pyramid (4.31) in the world frame (flat ground, normal +z): ``fx - mu fz <= 0``, ``fx + mu fz >= 0``,
+``fy - mu fz <= 0``, ``fy + mu fz >= 0``, ``fz_min <= fz <= fz_max`` (``[0, 0]`` for a swing contact, which also
+zeroes its tangential force).
+
+The pattern is the union over all phases: the qdd block of P is dense (upper triangle), the force block diagonal;
+the dynamics rows of A are dense, the friction rows constant. The problem is set up once; every tick only the
+values (``Px``, ``Ax``, ``q``, ``l``, ``u``) are updated in place. Because OSQP silently keeps the old matrices when an
+update is rejected (dependency-notes.md), the caller's dense matrices are validated before the update and the
+solution's KKT residuals are checked against them after the solve.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+NQDD = 16
+NF = 12
+NX = NQDD + NF
+N_DYN = 6
+N_FRIC = 20
+NC = N_DYN + N_FRIC
+_INF = np.inf
+
+
+@dataclass
+class QPResult:
+    """Outcome of one solve. ``x`` is owned by the solver wrapper (overwritten next solve)."""
+
+    ok: bool
+    status: str
+    status_val: int
+    iterations: int
+    primal_residual: float
+    dual_residual: float
+
+
+class WbcQP:
+    """OSQP problem with a fixed pattern. Fill :attr:`P` (full symmetric 28x28; its upper triangle is pushed),
+    :attr:`q`, the dynamics rows ``A[:6]`` with ``l[:6] = u[:6]`` and the normal-force bounds (rows ``6 + 5 j + 4``),
+    then :meth:`solve`."""
+
+    def __init__(self, mu: float, settings: dict, residual_check: float):
+        self.mu = float(mu)
+        self.residual_check = float(residual_check)
+        # dense working matrices (the caller writes into them)
+        self.P = np.zeros((NX, NX))
+        self.q = np.zeros(NX)
+        self.A = np.zeros((NC, NX))
+        self.l = np.zeros(NC)
+        self.u = np.zeros(NC)
+        self.x = np.zeros(NX)
+        self.y = np.zeros(NC)
+        # constant friction rows
+        for j in range(4):
+            r = N_DYN + 5 * j
+            c = NQDD + 3 * j
+            self.A[r, c], self.A[r, c + 2] = 1.0, -self.mu
+            self.A[r + 1, c], self.A[r + 1, c + 2] = 1.0, self.mu
+            self.A[r + 2, c + 1], self.A[r + 2, c + 2] = 1.0, -self.mu
+            self.A[r + 3, c + 1], self.A[r + 3, c + 2] = 1.0, self.mu
+            self.A[r + 4, c + 2] = 1.0
+            self.l[r:r + 5] = (-_INF, 0.0, -_INF, 0.0, 0.0)
+            self.u[r:r + 5] = (0.0, _INF, 0.0, _INF, 0.0)
+        # sparsity patterns (union over phases)
+        p_mask = np.zeros((NX, NX), dtype=bool)
+        p_mask[:NQDD, :NQDD] = np.triu(np.ones((NQDD, NQDD), dtype=bool))
+        p_mask[np.arange(NQDD, NX), np.arange(NQDD, NX)] = True
+        a_mask = self.A != 0.0
+        a_mask[:N_DYN, :] = True
+        self._p_idx = self._csc_flat_index(p_mask)
+        self._a_idx = self._csc_flat_index(a_mask)
+        self._Px = np.zeros(self._p_idx.size)
+        self._Ax = np.zeros(self._a_idx.size)
+        # set up with a placeholder that has every pattern entry non-zero (so scipy keeps the pattern)
+        P0 = np.where(p_mask, 1.0, 0.0) + np.eye(NX)
+        A0 = np.where(a_mask, np.where(self.A != 0.0, self.A, 1.0), 0.0)
+        self._P_csc = sp.csc_matrix(P0)
+        self._A_csc = sp.csc_matrix(A0)
+        assert self._P_csc.nnz == self._p_idx.size and self._A_csc.nnz == self._a_idx.size
+        self.solver = osqp.OSQP()
+        self.solver.setup(self._P_csc, self.q, self._A_csc, np.maximum(self.l, -1e30), np.minimum(self.u, 1e30),
+                          verbose=False, warm_starting=True, polishing=False, **settings)
+        self.solves = 0
+        self.failures = 0
+        self.rejected_updates = 0
+
+    @staticmethod
+    def _csc_flat_index(mask: np.ndarray) -> np.ndarray:
+        """Flat (row-major) indices of the mask's entries in CSC order (column by column, rows ascending)."""
+        cols, rows = np.nonzero(mask.T)      # nonzero of the transpose: sorted by column, then row
+        return (rows * mask.shape[1] + cols).astype(np.int64)
+
+    def solve(self) -> QPResult:
+        """Push the current dense values and solve. Never raises; check ``ok``."""
+        self.solves += 1
+        P, A = self.P, self.A
+        if not (np.isfinite(P).all() and np.isfinite(self.q).all() and np.isfinite(A).all()
+                and not np.isnan(self.l).any() and not np.isnan(self.u).any() and np.all(self.l <= self.u)):
+            self.rejected_updates += 1
+            self.failures += 1
+            return QPResult(False, "invalid data (non-finite or l > u)", -1, 0, np.inf, np.inf)
+        np.take(P.ravel(), self._p_idx, out=self._Px)
+        np.take(A.ravel(), self._a_idx, out=self._Ax)
+        self.solver.update(Px=self._Px, Ax=self._Ax, q=self.q, l=self.l, u=self.u)
+        res = self.solver.solve(raise_error=False)
+        info = res.info
+        st = int(info.status_val)
+        if st not in (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE) or res.x is None:
+            self.failures += 1
+            return QPResult(False, str(info.status), st, int(info.iter), np.inf, np.inf)
+        x, y = res.x, res.y
+        if not (np.isfinite(x).all() and np.isfinite(y).all()):
+            self.failures += 1
+            return QPResult(False, "non-finite solution", st, int(info.iter), np.inf, np.inf)
+        # KKT residuals against OUR matrices (P is the full symmetric matrix; only its upper triangle is pushed)
+        Ax = A @ x
+        r_prim = float(np.max(np.maximum(self.l - Ax, 0.0) + np.maximum(Ax - self.u, 0.0)))
+        Psym_x = P @ x
+        g = Psym_x + self.q + A.T @ y
+        r_dual = float(np.max(np.abs(g)))
+        scale_p = 1.0 + float(np.max(np.abs(Ax)))
+        scale_d = 1.0 + float(max(np.max(np.abs(Psym_x)), np.max(np.abs(self.q))))
+        if r_prim > self.residual_check * scale_p or r_dual > self.residual_check * scale_d:
+            self.failures += 1
+            return QPResult(False, "residual check failed (stale or rejected update?)", st, int(info.iter),
+                            r_prim, r_dual)
+        self.x[:] = x
+        self.y[:] = y
+        return QPResult(True, str(info.status), st, int(info.iter), r_prim, r_dual)

@@ -1,0 +1,121 @@
+"""Inline closed loop for tests: MuJoCo driver (bruce.sim.driver) + Estimator + WholeBodyController, stepped in
+order in one process (no shared memory), with MuJoCo ground truth recorded per control tick.
+
+Not a pytest module (no ``test_`` prefix); imported by tests/test_wbc*.py and tests/test_estimator*.py.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import mujoco
+import numpy as np
+
+from bruce.control.estimator import Estimator, EstimatorOutput
+from bruce.control.wbc import JointCommand, WbcReferences, WholeBodyController
+from bruce.sim.driver import JointTarget, MujocoDriver, Push
+from bruce.sim.settings import load_sim_settings
+
+RefFn = Callable[[float, EstimatorOutput, WbcReferences], None]
+"""Updates the references in place at time t from the estimate (and the initial hold references)."""
+
+
+@dataclass
+class Log:
+    """Per control tick: time, truth and estimate, commands, contact forces (MuJoCo, world, per contact geom)."""
+
+    t: list = field(default_factory=list)
+    p_true: list = field(default_factory=list)
+    R_true: list = field(default_factory=list)
+    v_true: list = field(default_factory=list)
+    w_true: list = field(default_factory=list)
+    com_true: list = field(default_factory=list)
+    p_est: list = field(default_factory=list)
+    R_est: list = field(default_factory=list)
+    v_est: list = field(default_factory=list)
+    com_est: list = field(default_factory=list)
+    f_mj: list = field(default_factory=list)      # (4, 3) world contact forces on the toe/heel capsules
+    f_qp: list = field(default_factory=list)      # (4, 3) QP forces
+    tau: list = field(default_factory=list)
+    ok: list = field(default_factory=list)
+    fallback: list = field(default_factory=list)
+    mode: list = field(default_factory=list)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {k: np.asarray(v) for k, v in self.__dict__.items()}
+
+
+def contact_forces_world(drv: MujocoDriver) -> np.ndarray:
+    """World-frame force (4, 3) the ground applies to each foot contact capsule (toe_r, heel_r, toe_l, heel_l)."""
+    m, d = drv.model, drv.data
+    out = np.zeros((4, 3))
+    f6 = np.zeros(6)
+    for i in range(d.ncon):
+        c = d.contact[i]
+        for k, g in enumerate(drv._foot_geoms):
+            if c.geom1 == g or c.geom2 == g:
+                mujoco.mj_contactForce(m, d, i, f6)
+                frame = c.frame.reshape(3, 3)          # rows: contact normal, tangents (world)
+                f = frame.T @ f6[:3]                   # force on geom2 from geom1, world
+                out[k] += f if c.geom2 == g else -f
+    return out
+
+
+class Loop:
+    """Driver + estimator + controller; ``run(T)`` steps the closed loop for ``T`` seconds of simulated time."""
+
+    def __init__(self, robot, pushes: tuple[Push, ...] = (), ref_fn: RefFn | None = None,
+                 estimator: Estimator | None = None, controller: WholeBodyController | None = None,
+                 use_truth: bool = False, **sim_overrides):
+        self.robot = robot
+        self.drv = MujocoDriver(robot, load_sim_settings(**sim_overrides), pushes=pushes)
+        self.est = estimator or Estimator(robot)
+        self.wbc = controller or WholeBodyController(robot)
+        self.ref_fn = ref_fn
+        self.ref: WbcReferences | None = None
+        self.ref0: WbcReferences | None = None
+        self.log = Log()
+        self.use_truth = use_truth
+        self.cmd: JointCommand | None = None
+
+    def tick(self) -> None:
+        drv = self.drv
+        q, dq, _ = drv.read_joints()
+        acc, gyr, con = drv.read_sense()
+        o = self.est.step(drv.t, acc, gyr, q, dq, con, phase_hint=None if self.ref is None else self.ref.phase)
+        if self.ref is None:
+            self.ref = WbcReferences.hold(o)
+            self.ref0 = WbcReferences.hold(o)
+        if self.ref_fn is not None:
+            self.ref_fn(drv.t, o, self.ref)
+        c = self.wbc.step(drv.t, o, self.ref)
+        self.cmd = c
+        drv.apply(JointTarget(c.mode, c.tau_ff.copy(), c.q_ref.copy(), c.dq_ref.copy(), c.kp.copy(), c.kd.copy(),
+                              drv.t))
+        L = self.log
+        p, R = drv.base_pose()
+        v, w = drv.base_twist()
+        L.t.append(drv.t)
+        L.p_true.append(p)
+        L.R_true.append(R)
+        L.v_true.append(v)
+        L.w_true.append(w)
+        L.com_true.append(drv.com())
+        L.p_est.append(o.p_wb.copy())
+        L.R_est.append(o.R_wb.copy())
+        L.v_est.append(o.v_wb.copy())
+        L.com_est.append(o.p_com.copy())
+        L.f_mj.append(contact_forces_world(drv))
+        L.f_qp.append(c.forces.copy())
+        L.tau.append(c.tau_ff.copy())
+        L.ok.append(c.status.solver_ok)
+        L.fallback.append(c.status.fallback)
+        L.mode.append(c.mode)
+        drv.step()
+
+    def run(self, T: float) -> dict[str, np.ndarray]:
+        n = int(round(T / self.drv.settings.control_dt))
+        for _ in range(n):
+            self.tick()
+        return self.log.arrays()
