@@ -1,0 +1,186 @@
+"""Cross-checks of the robot models built from ``config/robot.toml`` (``bruce model check``).
+
+At ``n`` random states (joint angles uniform within the limits, random base pose and velocity):
+
+- ``fk_pinocchio_m`` / ``fk_mujoco_m``: closed-form whole-body foot points (all 8) vs pinocchio frames and MuJoCo
+  sites [m]; ``rotation_pinocchio``: foot orientations vs pinocchio (max abs element);
+- ``jacobian_fd``: leg linear/angular Jacobians vs central finite differences of FK, ``jacobian_dot_fd``: their
+  time derivatives vs finite differences of the Jacobians along ``thetadot`` (max abs, m or rad per rad);
+- ``wholebody_pinocchio``: closed-form whole-body J, J_dot v, J_w, J_w_dot v vs :class:`RobotDynamics` (pinocchio);
+- ``H_rel``: mass matrix pinocchio vs MuJoCo in the same coordinates (MuJoCo's free-joint linear velocity is in
+  world axes: ``v_mj = T v``, ``T = blkdiag(R_wb, I, I)``, so ``H = T^T M_mj T``), max abs error / max abs entry;
+- ``mass``: total mass of pinocchio and MuJoCo vs the config [kg];
+- ``ik_roundtrip_rad``: IK of FK for every foot point (knee theta_4 <= 0: the IK branch), max angle error [rad];
+- ``actuator_roundtrip``: position, velocity and torque maps composed with their inverses;
+- ``stand``: the configured ``joints.stand`` (within limits; CoM over the mid-feet and at the gait's
+  ``com_height`` above the soles, feet flat: reported with tolerances, see :mod:`bruce.model.stand`).
+
+:func:`run_check` returns ``{"ok": bool, "checks": {name: {"value", "tol", "ok"}}, ...}``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from bruce.config import RobotConfig
+
+TOLERANCES = {
+    "fk_pinocchio_m": 1e-9,
+    "fk_mujoco_m": 1e-9,
+    "rotation_pinocchio": 1e-9,
+    "jacobian_fd": 1e-6,
+    "jacobian_dot_fd": 1e-6,
+    "wholebody_pinocchio": 1e-9,
+    "H_rel": 1e-6,
+    "mass_kg": 1e-9,
+    "ik_roundtrip_rad": 1e-9,
+    "actuator_roundtrip": 1e-12,
+    "stand_com_offset_m": 0.005,
+    "stand_com_height_m": 0.005,
+    "stand_foot_tilt_rad": 1e-3,
+}
+
+
+def _random_theta(robot: RobotConfig, rng: np.random.Generator, knee_nonpositive: bool = False) -> np.ndarray:
+    from bruce.model.limits import LegLimits
+
+    L = LegLimits.from_robot(robot)
+    th = rng.uniform(L.lower, L.upper)
+    if knee_nonpositive:
+        th[3] = rng.uniform(L.lower[3], min(0.0, L.upper[3]))
+    lo, hi = L.ankle_range(th[3])
+    th[4] = rng.uniform(lo, hi)
+    return th
+
+
+def _com_height_target() -> float | None:
+    from bruce.config import load_toml
+    from bruce.errors import ConfigError
+
+    try:
+        return float(load_toml("gait")["bruce"]["walk"]["com_height"])
+    except (ConfigError, KeyError, TypeError, ValueError):
+        return None
+
+
+def run_check(robot: RobotConfig, n: int = 100, seed: int = 0) -> dict[str, Any]:
+    import mujoco
+
+    from bruce.model import actuator as act
+    from bruce.model.dynamics import RobotDynamics, q_from_mujoco
+    from bruce.model.ik import LegIK
+    from bruce.model.kinematics import FOOT_POINTS, kin_params, leg_fk, leg_fk_jac, leg_fk_jac_dot
+    from bruce.model.limits import LegLimits
+    from bruce.model.mjcf import build_mujoco_model
+    from bruce.model.stand import stand_metrics
+    from bruce.model.structure import CONTACT_POINTS
+    from bruce.model.wholebody import WholeBodyKinematics
+
+    rng = np.random.default_rng(seed)
+    kin = kin_params(robot)
+    dyn = RobotDynamics(robot)
+    pm, pd = dyn.model, dyn.data
+    mm = build_mujoco_model(robot)
+    md = mujoco.MjData(mm)
+    wb = WholeBodyKinematics(robot)
+    M = np.zeros((mm.nv, mm.nv))
+    err = {k: 0.0 for k in TOLERANCES if not k.startswith("stand")}
+    pidx = {p: i for i, p in enumerate(FOOT_POINTS)}
+    fids = {(k, p): pm.getFrameId(f"{p}_{leg}") for k, leg in enumerate("rl") for p in FOOT_POINTS}
+    p = np.zeros((4, 3))
+    R = np.zeros((3, 3))
+    Jv, Jw, dJv, dJw = np.zeros((4, 3, 5)), np.zeros((3, 5)), np.zeros((4, 3, 5)), np.zeros((3, 5))
+    pp, pm_, Rp, Rm = np.zeros((4, 3)), np.zeros((4, 3)), np.zeros((3, 3)), np.zeros((3, 3))
+    Jp, Jm, Jwp, Jwm = np.zeros((4, 3, 5)), np.zeros((4, 3, 5)), np.zeros((3, 5)), np.zeros((3, 5))
+    eps = 1e-6
+    iks = [LegIK(robot, leg, check_limits=False) for leg in "rl"]
+    for _ in range(n):
+        th = np.r_[_random_theta(robot, rng), _random_theta(robot, rng)]
+        quat = rng.normal(size=4)
+        quat /= np.linalg.norm(quat)
+        qpos = np.r_[rng.normal(scale=0.5, size=3), quat, th]
+        v = rng.normal(size=16)
+        q = q_from_mujoco(qpos)
+        # MuJoCo
+        md.qpos[:] = qpos
+        mujoco.mj_forward(mm, md)
+        mujoco.mj_fullM(mm, md, M)
+        # pinocchio (through the shared wrapper) and closed form
+        dyn.update(q, v)
+        wb.update_q(q, v)
+        for k, leg in enumerate("rl"):
+            for pt in FOOT_POINTS:
+                i = pidx[pt]
+                err["fk_pinocchio_m"] = max(err["fk_pinocchio_m"],
+                                            np.abs(pd.oMf[fids[(k, pt)]].translation - wb.p[k, i]).max())
+                err["fk_mujoco_m"] = max(err["fk_mujoco_m"], np.abs(md.site(f"{pt}_{leg}").xpos - wb.p[k, i]).max())
+            err["rotation_pinocchio"] = max(err["rotation_pinocchio"], np.abs(dyn.R_f[k] - wb.R[k]).max())
+            wbe = max(np.abs(dyn.J_a[k] - wb.J[k, pidx["ankle"]]).max(),
+                      np.abs(dyn.Jdv_a[k] - wb.Jdv[k, pidx["ankle"]]).max(),
+                      np.abs(dyn.J_w_f[k] - wb.Jw[k]).max(), np.abs(dyn.Jdw_f[k] - wb.Jdw[k]).max())
+            err["wholebody_pinocchio"] = max(err["wholebody_pinocchio"], wbe)
+        for c, (pt, leg) in enumerate(CONTACT_POINTS):
+            k = "rl".index(leg)
+            e = max(np.abs(dyn.J_c[c] - wb.J[k, pidx[pt]]).max(), np.abs(dyn.Jdv_c[c] - wb.Jdv[k, pidx[pt]]).max())
+            err["wholebody_pinocchio"] = max(err["wholebody_pinocchio"], e)
+        T = np.eye(16)
+        T[:3, :3] = dyn.R_wb
+        err["H_rel"] = max(err["H_rel"], np.abs(T.T @ M @ T - dyn.H).max() / np.abs(dyn.H).max())
+        # leg Jacobians vs finite differences, and IK round trip
+        for k in range(2):
+            t0 = np.ascontiguousarray(th[5 * k:5 * k + 5])
+            td = np.ascontiguousarray(v[6 + 5 * k:11 + 5 * k])
+            leg_fk_jac_dot(t0, td, kin, k, p, R, Jv, Jw, dJv, dJw)
+            for j in range(5):
+                e = np.zeros(5)
+                e[j] = eps
+                leg_fk(t0 + e, kin, k, pp, Rp)
+                leg_fk(t0 - e, kin, k, pm_, Rm)
+                fd = (pp - pm_) / (2 * eps)
+                W = (Rp - Rm) / (2 * eps) @ R.T
+                wfd = np.array([W[2, 1], W[0, 2], W[1, 0]])
+                err["jacobian_fd"] = max(err["jacobian_fd"], np.abs(fd - Jv[:, :, j]).max(),
+                                         np.abs(wfd - Jw[:, j]).max())
+            leg_fk_jac(t0 + eps * td, kin, k, pp, Rp, Jp, Jwp)
+            leg_fk_jac(t0 - eps * td, kin, k, pm_, Rm, Jm, Jwm)
+            err["jacobian_dot_fd"] = max(err["jacobian_dot_fd"], np.abs((Jp - Jm) / (2 * eps) - dJv).max(),
+                                         np.abs((Jwp - Jwm) / (2 * eps) - dJw).max())
+            tk = _random_theta(robot, rng, knee_nonpositive=True)
+            leg_fk(tk, kin, k, p, R)
+            xd = np.ascontiguousarray(R[:, 0])
+            for i in range(4):
+                st = iks[k].solve_status(np.ascontiguousarray(p[i]), xd, i)
+                e = np.inf if st != 0 else np.abs(iks[k].theta - tk).max()
+                err["ik_roundtrip_rad"] = max(err["ik_roundtrip_rad"], e)
+        # actuator maps
+        x = rng.normal(size=10)
+        y, z = np.empty(10), np.empty(10)
+        for fwd, inv in ((act.actuator_from_joint_pos, act.joint_from_actuator_pos),
+                         (act.actuator_from_joint_vel, act.joint_from_actuator_vel),
+                         (act.actuator_from_joint_torque, act.joint_from_actuator_torque)):
+            fwd(x, y)
+            inv(y, z)
+            err["actuator_roundtrip"] = max(err["actuator_roundtrip"], np.abs(z - x).max())
+    import pinocchio as pin
+
+    err["mass_kg"] = max(abs(pin.computeTotalMass(pm) - robot.mass_total), abs(mm.body_mass.sum() - robot.mass_total))
+    checks = {k: {"value": float(v), "tol": TOLERANCES[k], "ok": bool(v <= TOLERANCES[k])} for k, v in err.items()}
+    # standing pose
+    L = LegLimits.from_robot(robot)
+    st = stand_metrics(robot, robot.joints.stand)
+    viol = L.violations(robot.joints.stand)
+    checks["stand_within_limits"] = {"value": "; ".join(viol) or "ok", "tol": None, "ok": not viol}
+    checks["stand_com_offset_m"] = {"value": float(np.hypot(st["com_offset_x"], st["com_offset_y"])),
+                                    "tol": TOLERANCES["stand_com_offset_m"]}
+    checks["stand_foot_tilt_rad"] = {"value": st["foot_tilt"], "tol": TOLERANCES["stand_foot_tilt_rad"]}
+    h = _com_height_target()
+    if h is not None:
+        checks["stand_com_height_m"] = {"value": abs(st["com_height"] - h), "tol": TOLERANCES["stand_com_height_m"],
+                                        "target": h}
+    for k in ("stand_com_offset_m", "stand_foot_tilt_rad", "stand_com_height_m"):
+        if k in checks:
+            checks[k]["ok"] = bool(checks[k]["value"] <= checks[k]["tol"])
+    return {"ok": all(c["ok"] for c in checks.values()), "n": n, "seed": seed, "checks": checks,
+            "stand": st, "mass_total": robot.mass_total}
