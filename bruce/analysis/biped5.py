@@ -208,7 +208,7 @@ def _kinematics(phys: np.ndarray, q: np.ndarray, pz: float, com: np.ndarray, zax
     orig[3] = H2
     axis[4] = Rj[:, 0]
     orig[4] = H2
-    axis[5] = Rl[:, 0]
+    axis[5] = -Rl[:, 0]  # the knee coordinate is k (flexion), R_s = R_l Rx(-k)
     orig[5] = K2
 
 
@@ -238,12 +238,12 @@ def _augmented(phys: np.ndarray, q: np.ndarray, pz: float, H: np.ndarray, c: np.
             Jl[d, d] = 1.0
             Jw[d, 3 + d] = 1.0
         # passive: e_k x r
-        Jl[1, 3] = r2
-        Jl[2, 3] = -r1
-        Jl[0, 4] = -r2
-        Jl[2, 4] = r0
-        Jl[0, 5] = r1
-        Jl[1, 5] = -r0
+        Jl[1, 3] = -r2
+        Jl[2, 3] = r1
+        Jl[0, 4] = r2
+        Jl[2, 4] = -r0
+        Jl[0, 5] = -r1
+        Jl[1, 5] = r0
         for j in range(n_anc[b]):
             a0, a1, a2 = axis[j, 0], axis[j, 1], axis[j, 2]
             d0, d1, d2 = r0 - orig[j, 0], r1 - orig[j, 1], r2 - orig[j, 2]
