@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import sys
 from typing import Any, Sequence
 
@@ -14,7 +15,15 @@ from bruce.errors import UserError
 
 
 class Parser(argparse.ArgumentParser):
-    """ArgumentParser that reports bad arguments in one line (``bruce <cmd>: error: ...``) and exits with 2."""
+    """ArgumentParser that reports bad arguments in one line (``bruce <cmd>: error: ...``) and exits with 2.
+
+    Values starting with a negative number (``--theta -1.57,1.57,0,0,0``) are taken as values, not options
+    (Python 3.13's rule; 3.11 only accepted plain numbers like ``-1.5``).
+    """
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = re.compile(r"^-\.?\d")
 
     def error(self, message: str) -> None:  # type: ignore[override]
         sys.stderr.write(f"{self.prog}: error: {message} (see --help)\n")
