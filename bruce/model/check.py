@@ -55,16 +55,6 @@ def _random_theta(robot: RobotConfig, rng: np.random.Generator, knee_nonpositive
     return th
 
 
-def _com_height_target() -> float | None:
-    from bruce.config import load_toml
-    from bruce.errors import ConfigError
-
-    try:
-        return float(load_toml("gait")["bruce"]["walk"]["com_height"])
-    except (ConfigError, KeyError, TypeError, ValueError):
-        return None
-
-
 def run_check(robot: RobotConfig, n: int = 100, seed: int = 0) -> dict[str, Any]:
     import mujoco
 
@@ -74,7 +64,7 @@ def run_check(robot: RobotConfig, n: int = 100, seed: int = 0) -> dict[str, Any]
     from bruce.model.kinematics import FOOT_POINTS, kin_params, leg_fk, leg_fk_jac, leg_fk_jac_dot
     from bruce.model.limits import LegLimits
     from bruce.model.mjcf import build_mujoco_model
-    from bruce.model.stand import stand_metrics
+    from bruce.model.stand import gait_com_height, stand_metrics
     from bruce.model.structure import CONTACT_POINTS
     from bruce.model.wholebody import WholeBodyKinematics
 
@@ -175,7 +165,7 @@ def run_check(robot: RobotConfig, n: int = 100, seed: int = 0) -> dict[str, Any]
     checks["stand_com_offset_m"] = {"value": float(np.hypot(st["com_offset_x"], st["com_offset_y"])),
                                     "tol": TOLERANCES["stand_com_offset_m"]}
     checks["stand_foot_tilt_rad"] = {"value": st["foot_tilt"], "tol": TOLERANCES["stand_foot_tilt_rad"]}
-    h = _com_height_target()
+    h = gait_com_height()
     if h is not None:
         checks["stand_com_height_m"] = {"value": abs(st["com_height"] - h), "tol": TOLERANCES["stand_com_height_m"],
                                         "target": h}

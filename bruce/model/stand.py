@@ -20,6 +20,18 @@ from bruce.model.ik import ik
 from bruce.model.kinematics import fk
 
 
+def gait_com_height() -> float | None:
+    """The nominal CoM height above the stance foot [m] of ``config/gait.toml`` (``bruce.walk.com_height``), or
+    ``None`` if that file or key is absent."""
+    from bruce.config import load_toml
+    from bruce.errors import ConfigError
+
+    try:
+        return float(load_toml("gait")["bruce"]["walk"]["com_height"])
+    except (ConfigError, KeyError, TypeError, ValueError):
+        return None
+
+
 def _com_base(robot: RobotConfig, theta_r: np.ndarray, theta_l: np.ndarray) -> np.ndarray:
     import pinocchio as pin
 
