@@ -47,3 +47,11 @@ def test_forces_inside_friction_pyramids(standing):
         assert np.all(fz >= -1e-6)
         assert np.all(np.abs(f[..., 0]) <= mu * fz + 1e-3)
         assert np.all(np.abs(f[..., 1]) <= mu * fz + 1e-3)
+
+
+def test_estimator_vs_truth_while_standing(standing):
+    loop, log = standing
+    ori = np.degrees([np.linalg.norm(log3(a.T @ b)) for a, b in zip(log["R_true"], log["R_est"])])
+    dv = log["v_true"] - log["v_est"]
+    assert ori.max() <= 1.0
+    assert np.sqrt(np.mean(np.sum(dv ** 2, axis=1))) <= 0.05

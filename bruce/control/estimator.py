@@ -48,9 +48,9 @@ class EstimatorParams:
     gravity: float = 9.81
     alpha_joint_velocity: float = 0.1
     alpha_tilt: float = 0.001
+    tilt_gate: float = 0.5
     alpha_position: float = 0.1
     alpha_velocity: float = 0.1
-    initial_height: float = 0.40
     debounce_ticks: int = 2
     use_phase_hint: bool = True
     lip_height: float = 0.365
@@ -64,8 +64,8 @@ class EstimatorParams:
                 gyro_bias=np.asarray(imu["gyro_bias"], float), accel_bias=np.asarray(imu["accel_bias"], float),
                 alpha_gyro=float(imu["alpha_gyro"]), alpha_accel=float(imu["alpha_accel"]),
                 gravity=float(imu["gravity"]), alpha_joint_velocity=float(jt["alpha_velocity"]),
-                alpha_tilt=float(ori["alpha_tilt"]), alpha_position=float(pos["alpha_position"]),
-                alpha_velocity=float(pos["alpha_velocity"]), initial_height=float(pos["initial_height"]),
+                alpha_tilt=float(ori["alpha_tilt"]), tilt_gate=float(ori["tilt_gate"]), alpha_position=float(pos["alpha_position"]),
+                alpha_velocity=float(pos["alpha_velocity"]),
                 debounce_ticks=int(con["debounce_ticks"]), use_phase_hint=bool(con["use_phase_hint"]),
                 lip_height=float(d["dcm"]["lip_height"]), dt_max=float(d["limits"]["dt_max"]))
         except (KeyError, TypeError, ValueError) as e:
@@ -81,6 +81,8 @@ class EstimatorParams:
                 raise ConfigError(f"estimator: {name} must be in [0, 1], got {a}")
         if self.gyro_bias.shape != (3,) or self.accel_bias.shape != (3,):
             raise ConfigError("estimator: biases must have 3 components")
+        if self.tilt_gate < 0:
+            raise ConfigError("estimator: tilt_gate must be >= 0")
         if self.lip_height <= 0 or self.gravity <= 0 or self.dt_max <= 0:
             raise ConfigError("estimator: lip_height, gravity and dt_max must be > 0")
 
@@ -164,6 +166,12 @@ class Estimator:
         self._was_stance = np.zeros(2, dtype=bool)
 
     # ------------------------------------------------------------------ helpers
+    def _gravity_like(self, f: np.ndarray) -> bool:
+        """True when the specific force's magnitude is within ``tilt_gate * g`` of ``g`` (small external
+        acceleration: the assumption of the tilt correction, eq. 4.7)."""
+        g = self.params.gravity
+        return abs(float(np.sqrt(f @ f)) - g) <= self.params.tilt_gate * g
+
     def _leg_kinematics(self, theta: np.ndarray, dtheta: np.ndarray, w: np.ndarray) -> None:
         """Foot points, velocities (w x p + J dtheta) and orientations in the base frame."""
         m, d = self.model, self.data
@@ -191,13 +199,16 @@ class Estimator:
         self._w[:] = gyr - p.gyro_bias
         self._f[:] = acc - p.accel_bias
         self._dq[:] = dq_j
-        o.R_wb[:] = tilt_correction(np.eye(3), self._f, 1.0)    # tilt from gravity, zero yaw
+        # tilt from gravity with zero yaw, if the accelerometer reads about g (not e.g. free fall before landing)
+        o.R_wb[:] = tilt_correction(np.eye(3), self._f, 1.0) if self._gravity_like(self._f) else np.eye(3)
         self._leg_kinematics(q_j, self._dq, self._w)
+        # world origin under the base; height from the stance feet's mid points (on the ground, z = 0), or with no
+        # contact yet from the lowest sole point (the robot starts on, or just above, the ground)
         if stance.any():
             z = np.mean([(o.R_wb @ self._bp_m[i])[2] for i in range(2) if stance[i]])
-            o.p_wb[:] = [0.0, 0.0, -z]
         else:
-            o.p_wb[:] = [0.0, 0.0, p.initial_height]
+            z = float(np.min((self._p_b @ o.R_wb.T)[:, 2]))
+        o.p_wb[:] = [0.0, 0.0, -z]
         o.v_wb[:] = 0.0
         o.a_wb[:] = 0.0
         for i in range(2):
@@ -248,7 +259,8 @@ class Estimator:
         # --- 4.6-4.15: orientation
         if dt > 0.0:
             R = R_prev @ exp3(w_prev * dt)
-            R = tilt_correction(R, self._f, p.alpha_tilt) @ R
+            if self._gravity_like(self._f):
+                R = tilt_correction(R, self._f, p.alpha_tilt) @ R
             # re-orthonormalise (drift of the products)
             u, _, vt = np.linalg.svd(R)
             o.R_wb[:] = u @ vt
