@@ -88,11 +88,13 @@ class Field:
     lo: float | None = None
     hi: float | None = None
     enum: type[IntEnum] | None = None
+    fixed: bool = False
 
     @property
     def settable(self) -> bool:
-        """Whether an operator may set it (it has a range or an enum)."""
-        return self.enum is not None or (self.lo is not None and self.hi is not None)
+        """Whether an operator may set it: it has a range or an enum, is scalar, and is not marked ``fixed``."""
+        ranged = self.enum is not None or (self.lo is not None and self.hi is not None)
+        return ranged and not self.fixed and self.shape == ()
 
     def range_text(self) -> str:
         if self.enum is not None:
@@ -103,9 +105,10 @@ class Field:
 
 
 def F(name: str, type: str, shape: tuple[int, ...] | int = (), unit: str = "", doc: str = "",
-      lo: float | None = None, hi: float | None = None, enum: type[IntEnum] | None = None) -> Field:
-    """Shorthand for a :class:`Field` (``shape`` may be an int)."""
-    return Field(name, type, (shape,) if isinstance(shape, int) else tuple(shape), unit, doc, lo, hi, enum)
+      lo: float | None = None, hi: float | None = None, enum: type[IntEnum] | None = None,
+      fixed: bool = False) -> Field:
+    """Shorthand for a :class:`Field` (``shape`` may be an int; ``fixed``: never operator-settable)."""
+    return Field(name, type, (shape,) if isinstance(shape, int) else tuple(shape), unit, doc, lo, hi, enum, fixed)
 
 
 @dataclass(frozen=True)
@@ -230,7 +233,7 @@ PLAN = Schema("plan", 1, "high_level", "Gait plan: phase and timing, footholds, 
 # request further to the gait limits of config/gait.toml.
 USER = Schema("user", 1, "command", "Operator command: mode, walking velocity, posture offsets, e-stop.", (
     F("t_ns", "i8", unit="ns", doc="time the command was issued"),
-    F("source", "u1", doc="who wrote it", enum=Source),
+    F("source", "u1", doc="who wrote it (set by the writing tool)", enum=Source, fixed=True),
     F("mode", "u1", doc="requested mode", enum=UserMode),
     F("walk", "u1", doc="1 = walk (in stand mode), 0 = stand still", lo=0, hi=1),
     F("vx", "f8", unit="m/s", doc="forward velocity, heading frame", lo=-0.5, hi=0.5),
@@ -340,7 +343,7 @@ def validate_update(schema: Schema, fields: Mapping[str, Any], base: np.void | N
             settable = ", ".join(f.name for f in schema.fields if f.settable)
             raise NotWritable(f"segment {schema.name!r} has no field {name!r} (settable: {settable})")
         f = schema.by_name[name]
-        if not f.settable or f.shape != ():
+        if not f.settable:
             raise NotWritable(f"{schema.name}.{name} is not operator-settable")
         rec[name] = _parse_value(schema, f, value)
     return rec[()]

@@ -1,0 +1,275 @@
+"""``bruce shm``: inspect and drive the shared-memory blackboard (ls, show, watch, set, reset).
+
+Extensions: a module ``bruce/cli/shm_<name>.py``, or ``bruce/shm/record.py``, defining
+``register_shm(subparsers, parent)`` adds its own subcommand (``parent`` is the parser holding ``--robot``; pass it
+as ``parents=[parent]``). The recording issue adds ``record`` this way.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import pkgutil
+import sys
+import time
+from typing import Any
+
+from bruce.cli.common import Parser, add_json_flag, positive_float, print_json
+from bruce.errors import UserError
+
+
+def _robot_parent() -> argparse.ArgumentParser:
+    parent = argparse.ArgumentParser(add_help=False)
+    parent.add_argument("--robot", default=None, metavar="NAME",
+                        help="namespace (robot name) of the segments, /bruce.<NAME>.<segment>; default: the name "
+                        "in config/robot.toml")
+    return parent
+
+
+def _nonneg_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0: {text!r}")
+    return v
+
+
+def _extensions() -> list[Any]:
+    """Modules that add shm subcommands: bruce.cli.shm_* and bruce.shm.record, when present."""
+    import bruce.cli
+
+    mods = []
+    for info in sorted(pkgutil.iter_modules(bruce.cli.__path__), key=lambda m: m.name):
+        if info.name.startswith("shm_"):
+            mods.append(importlib.import_module(f"bruce.cli.{info.name}"))
+    try:
+        mods.append(importlib.import_module("bruce.shm.record"))
+    except ModuleNotFoundError as e:
+        if e.name != "bruce.shm.record":
+            raise
+    return [m for m in mods if hasattr(m, "register_shm")]
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("shm", help="the shared-memory blackboard: ls, show, watch, set, reset",
+                       description="Inspect and drive the blackboard: one POSIX shared-memory segment per record "
+                       "type, named /bruce.<robot>.<segment> (see docs/blackboard.md).")
+    p.set_defaults(_parser=p)
+    s = p.add_subparsers(dest="shm_command", metavar="<subcommand>", parser_class=Parser)
+    parent = _robot_parent()
+
+    ls = s.add_parser("ls", parents=[parent], help="list the segments of the namespace",
+                      description="Every segment of the namespace: schema, writer pid and state (live / stale = "
+                      "writer died / closed), sequence, age of the last write, write rate, size.")
+    add_json_flag(ls)
+    ls.add_argument("--window", type=positive_float, default=0.2, metavar="S",
+                    help="seconds over which the write rate is measured (default 0.2)")
+    ls.set_defaults(func=_cmd_ls)
+
+    show = s.add_parser("show", parents=[parent], help="print the current record of a segment",
+                        description="The current record of SEG with units (for the stack's schemas).")
+    show.add_argument("segment", metavar="SEG")
+    show.add_argument("--field", "-f", action="append", metavar="F", help="only field F (repeatable)")
+    add_json_flag(show)
+    show.set_defaults(func=_cmd_show)
+
+    watch = s.add_parser("watch", parents=[parent], help="live view of a segment (Ctrl-C exits)",
+                         description="Refresh the record of SEG in the terminal until Ctrl-C.")
+    watch.add_argument("segment", metavar="SEG")
+    watch.add_argument("--field", "-f", action="append", metavar="F", help="only field F (repeatable)")
+    watch.add_argument("--hz", type=positive_float, default=10.0, help="refresh rate (default 10)")
+    watch.add_argument("--count", type=_nonneg_int, default=0, help="stop after N refreshes (default 0: never)")
+    watch.set_defaults(func=_cmd_watch)
+
+    st = s.add_parser("set", parents=[parent], help="set fields of an operator-writable segment (user)",
+                      description="Set FIELD=VALUE on an operator-writable segment (the `user` command). Values "
+                      "are type- and range-checked; on any error nothing is written. Refused while a live process "
+                      "writes the segment (one writer per segment). Enum fields take names or numbers.")
+    st.add_argument("segment", metavar="SEG")
+    st.add_argument("assignments", nargs="+", metavar="FIELD=VALUE")
+    add_json_flag(st)
+    st.set_defaults(func=_cmd_set)
+
+    rs = s.add_parser("reset", parents=[parent], help="remove stale segments (--all: every segment)",
+                      description="Remove the segments whose writer is dead or closed (and unreadable ones). "
+                      "--all removes every segment of the namespace, refusing while a live writer exists unless "
+                      "--force.")
+    rs.add_argument("--all", action="store_true", help="remove every segment of the namespace")
+    rs.add_argument("--force", action="store_true", help="with --all: also remove segments with a live writer")
+    add_json_flag(rs)
+    rs.set_defaults(func=_cmd_reset)
+
+    for mod in _extensions():
+        mod.register_shm(s, parent)
+
+
+# ---------------------------------------------------------------------------------------------------- commands
+def _namespace(args: argparse.Namespace) -> str:
+    from bruce.shm.names import resolve_namespace
+
+    return resolve_namespace(args.robot)
+
+
+def _cmd_ls(args: argparse.Namespace) -> int:
+    from bruce.shm.admin import scan
+
+    ns = _namespace(args)
+    entries = scan(ns, window=args.window)
+    if args.json:
+        print_json({"namespace": ns, "segments": [e.to_json() for e in entries]})
+        return 0
+    if not entries:
+        print(f"no segments in namespace {ns!r}")
+        return 0
+    rows = [("SEGMENT", "SCHEMA", "PID", "STATE", "SEQ", "AGE_MS", "RATE_HZ", "BYTES")]
+    for e in entries:
+        st = e.status
+        if st is None:
+            rows.append((e.name, "?", "-", "corrupt", "-", "-", "-", "-"))
+            continue
+        age = st.age_ms()
+        rows.append((e.name, f"{st.schema or 'ad-hoc'} v{st.schema_version}", str(st.writer_pid or "-"),
+                     st.writer_state + (" orphan" if st.orphaned else ""), str(st.seq),
+                     "-" if age is None else f"{age:.1f}", "-" if e.rate_hz is None else f"{e.rate_hz:.1f}",
+                     str(st.payload_bytes)))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    print(f"namespace {ns}")
+    for r in rows:
+        print("  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip())
+    for e in entries:
+        if e.status is None:
+            print(f"{e.name}: {e.error}")
+    return 0
+
+
+def _open(args: argparse.Namespace):
+    from bruce.shm import Segment
+
+    return Segment.attach(args.segment, None, namespace=_namespace(args))
+
+
+def _header_line(seg, seq: int, t_ns: int) -> str:
+    st = seg.status()
+    age = st.age_ms()
+    return (f"/bruce.{seg.namespace}.{seg.name}  schema {st.schema or 'ad-hoc'} v{st.schema_version}  "
+            f"writer {st.writer_pid or '-'} {st.writer_state}  seq {seq}  t_ns {t_ns}  "
+            f"age {'-' if age is None else f'{age:.1f} ms'}")
+
+
+def _cmd_show(args: argparse.Namespace) -> int:
+    from bruce.shm.display import check_fields, format_record, record_json
+
+    seg = _open(args)
+    try:
+        names = check_fields(seg, args.field)
+        rec, seq, t_ns = seg.read()
+        if args.json:
+            st = seg.status()
+            print_json({"segment": seg.name, "namespace": seg.namespace, "schema": st.schema,
+                        "schema_version": st.schema_version, "writer_pid": st.writer_pid,
+                        "writer_state": st.writer_state, "seq": seq, "t_ns": t_ns, "age_ms": st.age_ms(),
+                        "record": record_json(rec, names)})
+        else:
+            print(_header_line(seg, seq, t_ns))
+            print("\n".join(format_record(seg, rec, names)))
+    finally:
+        seg.close()
+    return 0
+
+
+def _cmd_watch(args: argparse.Namespace) -> int:
+    from bruce.shm.display import check_fields, format_record
+
+    seg = _open(args)
+    tty = sys.stdout.isatty()
+    try:
+        names = check_fields(seg, args.field)
+        period = 1.0 / args.hz
+        n = 0
+        next_t = time.monotonic()
+        while args.count == 0 or n < args.count:
+            rec, seq, t_ns = seg.read()
+            block = [_header_line(seg, seq, t_ns), *format_record(seg, rec, names)]
+            if tty:
+                sys.stdout.write("\x1b[H\x1b[J" + "\n".join(block) + "\n")
+            else:
+                sys.stdout.write("\n".join(block) + "\n\n")
+            sys.stdout.flush()
+            n += 1
+            next_t += period
+            time.sleep(max(0.0, next_t - time.monotonic()))
+    except KeyboardInterrupt:
+        sys.stdout.write("\n")
+    finally:
+        seg.close()
+    return 0
+
+
+def _parse_assignments(items: list[str]) -> dict[str, str]:
+    out: dict[str, str] = {}
+    for item in items:
+        name, eq, value = item.partition("=")
+        name, value = name.strip(), value.strip()
+        if not eq or not name or not value:
+            raise UserError(f"expected FIELD=VALUE, got {item!r}")
+        if name in out:
+            raise UserError(f"field {name!r} given twice")
+        out[name] = value
+    return out
+
+
+def _cmd_set(args: argparse.Namespace) -> int:
+    from bruce.shm import Segment, SegmentNotFound
+    from bruce.shm.display import record_json
+    from bruce.shm.schemas import Source, get_schema, validate_update
+
+    ns = _namespace(args)
+    schema = get_schema(args.segment)
+    updates = _parse_assignments(args.assignments)
+    base = None
+    try:
+        cur = Segment.attach(args.segment, schema, namespace=ns)
+    except SegmentNotFound:
+        cur = None
+    if cur is not None:
+        try:
+            rec, seq, _t = cur.read()
+            if seq > 0:
+                base = rec
+        finally:
+            cur.close()
+    new = validate_update(schema, updates, base)  # raises before anything is opened for writing
+    new["t_ns"] = time.monotonic_ns()
+    if "source" in (schema.dtype.names or ()):
+        new["source"] = int(Source.CLI)
+    w = Segment.create(args.segment, schema, namespace=ns, unlink_on_exit=False)
+    try:
+        seq = w.write(new, t_ns=int(new["t_ns"]))
+    finally:
+        w.close(unlink=False)
+    if args.json:
+        print_json({"segment": args.segment, "namespace": ns, "seq": seq,
+                    "record": record_json(new, list(schema.dtype.names or ()))})
+    else:
+        print(f"/bruce.{ns}.{args.segment} seq {seq}: " + ", ".join(f"{k}={record_json(new, [k])[k]}"
+                                                                    for k in updates))
+    return 0
+
+
+def _cmd_reset(args: argparse.Namespace) -> int:
+    from bruce.shm.admin import reset
+
+    if args.force and not args.all:
+        raise UserError("--force only applies with --all")
+    ns = _namespace(args)
+    removed = reset(ns, everything=args.all, force=args.force)
+    if args.json:
+        print_json({"namespace": ns, "removed": [{"name": e.name, "state": e.state} for e in removed]})
+    else:
+        if not removed:
+            print(f"nothing to remove in namespace {ns!r}")
+        for e in removed:
+            print(f"removed /bruce.{ns}.{e.name} ({e.state})")
+    return 0
