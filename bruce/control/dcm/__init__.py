@@ -1,0 +1,1 @@
+"""DCM footstep planning (dissertation chapter 3)."""

@@ -1,0 +1,636 @@
+"""The DCM footstep QP with step timing (dissertation 3.93-3.108) and the stateful planner the runtime calls each tick.
+
+Frames and units: world frame ``w`` (x forward at start, y left), SI units, horizontal 2-vectors ``[x, y]``. The
+nominal gait (lengths ``L``, offsets ``b``, velocities ``cd``) lives in the robot/heading frame and is rotated into the
+world by ``R_k = Rz(yaw + k * yaw_rate * (T_s + T_f))``, the desired heading of gait cycle ``k`` (steering, 3.93).
+
+Decision variables (Table 3.1), ``n = 4N + 2``, in coordinates relative to the current stance foot ``p_tau``:
+``x = [p_1, b_1, p_2, b_2, ..., p_N, b_N, eta, T_f]`` with the footholds ``p_k``, the initial DCM offsets ``b_k`` of the
+next ``N`` cycles, ``eta = exp(omega T_s)`` of the current stance and the current flight duration ``T_f``.
+
+Cost (3.93): ``sum_k |L_k - R_k L_k^nom|^2_{W_L} + |b_k - R_k b_k^nom|^2_{W_b} + w_s (eta - eta_nom)^2 +
+w_f (T_f - T_f^nom)^2`` with ``L_1 = p_1 - p_tau``, ``L_k = p_k - p_{k-1}`` (3.99); the diagonal weights act on the
+heading-frame axes (``R_k W R_k^T`` in the world).
+
+Constraints (``4N + 2`` rows, one fixed sparsity pattern, values updated in place):
+- DCM at the next touchdown (3.94): stance ``p_1 + b_1 = exp(-omega tau) b_tau eta + p_tau + T_f cd_1`` with ``cd_1``
+  from (3.46) evaluated at the previous solution ``T_s*`` (the nominal ``T_s`` on the first tick, section 3.4.5);
+  flight ``p_1 + b_1 = xi_tau + (T_f - tau) cd_tau``.
+- DCM propagation (3.95): ``p_{k+1} + b_{k+1} = eta_nom b_k + p_k + T_f^nom R_k cd_{k+1}^nom``.
+- Kinematic reachability per stance leg (3.96), heading frame of the step: ``L_min <= R_k^T (L_k - T_f cd_k) <= L_max``.
+  "With flight phase considered" is read as the footstep region travelling with the robot during the flight (the
+  assumption behind 3.76-3.77): for ``k = 1`` the drift uses the optimized ``T_f`` and the predicted ``cd_1`` (linear in
+  ``T_f``), for ``k >= 2`` the nominal ones. For walking (``T_f = 0``) this is the plain step-length box. The lateral
+  limits keep the sign of the step per stance leg, so the legs never cross.
+- Durations (3.97)-(3.98) plus the causality / timing-gap rules of section 3.4.5: the current phase lasts at least
+  ``tau + T_g``. Re-planning stops (the plan is frozen) once ``tau + T_g >= T*`` for the cycle; ``eta`` is frozen once
+  ``tau + T_g >= T_s*`` (so the stance can end) and is not a variable in flight (its column is zeroed and it is pinned).
+- Fixed-timing mode: ``eta`` and ``T_f`` pinned to their nominal values (only the footholds are optimized).
+
+Solver: OSQP 1.x, set up once (``polishing``, ``warm_starting``), updated with ``q, l, u, Ax`` (``Px`` only when the
+heading changes with anisotropic weights), solved with ``raise_error=False``. Every pushed value is checked finite.
+A solve that is not ``SOLVED`` (or returns non-finite numbers) keeps the last valid plan and increments
+``fail_count``: the planner never outputs NaN.
+
+Runtime API (issue 6 drives the MuJoCo robot with it at 500 Hz, N = 3)::
+
+    planner = FootstepPlanner(load_gait("bruce.walk"))
+    planner.start_step("r", p_stance_xy)                   # optional: the first update() also starts a step
+    plan = planner.update(t_in_step, "r", p_stance_xy, dcm_xy, yaw, (vx, vy, yaw_rate), com_xy, comv_xy)
+    plan.footholds[0]   # next foothold (world xy);  plan.T_s / plan.T_s_remaining: optimized stance duration
+    ...                 # on touchdown (foot switch after plan.T_s_min_reached / T_s_min):
+    planner.touchdown(p_new_stance_xy)                     # == start_step(other leg, p_new_stance_xy)
+
+``update`` also starts a new step by itself when ``stance_leg`` differs from the current one.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+
+from bruce.control.dcm.nominal import NominalGait, nominal_gait
+from bruce.control.dcm.params import GaitParams
+
+OTHER = {"l": "r", "r": "l"}
+
+DEFAULT_OSQP: dict[str, Any] = {
+    "verbose": False, "polishing": True, "warm_starting": True, "eps_abs": 1e-5, "eps_rel": 1e-5,
+    "max_iter": 4000, "adaptive_rho": True, "check_termination": 10,
+}
+
+
+@dataclass(frozen=True)
+class StepPlan:
+    """The output of one planner tick. World frame xy [m], durations [s].
+
+    ``footholds[k-1]`` is ``p_k`` (``footholds[0]`` the next touchdown), ``dcm_offsets[k-1]`` the planned ``b_k``
+    (world axes), ``dcm_offsets_nom[k-1]`` the nominal ``R_k b_k^nom`` it is pulled toward. ``T_s`` is the planned
+    duration of the current stance measured from its start, ``T_f`` the planned flight duration, ``T_remaining`` the
+    time left until the next touchdown (from this tick). ``status`` is ``"solved"``, ``"frozen"`` (cut-off, plan kept),
+    ``"failed"`` (OSQP status in ``osqp_status``; last valid plan kept) or ``"bad_input"`` (non-finite input; kept).
+    """
+
+    stance_leg: str
+    flight: bool
+    tau: float
+    footholds: np.ndarray
+    dcm_offsets: np.ndarray
+    dcm_offsets_nom: np.ndarray
+    steps_nom: np.ndarray
+    yaw: np.ndarray
+    T_s: float
+    T_f: float
+    T_remaining: float
+    status: str
+    osqp_status: int
+    iterations: int
+    fail_count: int
+    solve_count: int
+
+    @property
+    def p_next(self) -> np.ndarray:
+        """The next foothold ``p_1`` (world xy)."""
+        return self.footholds[0]
+
+    @property
+    def xi_touchdown(self) -> np.ndarray:
+        """Planned DCM at the next touchdown, ``p_1 + b_1``."""
+        return self.footholds[0] + self.dcm_offsets[0]
+
+    @property
+    def T_s_remaining(self) -> float:
+        """Time left in the current stance (0 in flight)."""
+        return 0.0 if self.flight else max(self.T_s - self.tau, 0.0)
+
+    @property
+    def next_leg(self) -> str:
+        return OTHER[self.stance_leg]
+
+
+def _rot(yaw: float) -> np.ndarray:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s], [s, c]])
+
+
+def _finite(*xs: Any) -> bool:
+    for x in xs:
+        if x is None:
+            continue
+        if not np.all(np.isfinite(np.asarray(x, dtype=float))):
+            return False
+    return True
+
+
+class FootstepQP:
+    """The OSQP problem of the module docstring for ``N`` preview steps: built once, updated in place.
+
+    ``solve(...)`` takes everything in coordinates relative to the current stance foot and returns ``(x, status,
+    iterations)``; ``x`` is ``None`` unless the status is ``SOLVED`` with finite numbers.
+    """
+
+    def __init__(self, N: int, settings: dict[str, Any] | None = None) -> None:
+        import osqp
+        import scipy.sparse as sp
+
+        if N < 1:
+            raise ValueError(f"N must be >= 1, got {N}")
+        self.N = N
+        n, m = 4 * N + 2, 4 * N + 2
+        self.n, self.m = n, m
+        self.i_eta, self.i_tf = 4 * N, 4 * N + 1
+        self._osqp = osqp
+        # ---- P: union pattern (upper triangle) ----
+        pr, pc = [], []
+
+        def pblock(r0: int, c0: int, upper: bool) -> list[tuple[int, int]]:
+            ent = [(r0 + i, c0 + j) for i in range(2) for j in range(2) if not (upper and j < i)]
+            return ent
+
+        self._p_pp, self._p_pq, self._p_bb = [], [], []
+        for k in range(N):
+            self._p_pp.append(pblock(4 * k, 4 * k, True))
+            self._p_bb.append(pblock(4 * k + 2, 4 * k + 2, True))
+            if k + 1 < N:
+                self._p_pq.append(pblock(4 * k, 4 * (k + 1), False))
+        ent_P = [e for blk in self._p_pp + self._p_bb + self._p_pq for e in blk]
+        ent_P += [(self.i_eta, self.i_eta), (self.i_tf, self.i_tf)]
+        pr, pc = zip(*ent_P)
+        P = sp.csc_matrix((np.ones(len(ent_P)), (pr, pc)), shape=(n, n))
+        P.sort_indices()
+        self._P = P
+        self._pidx = self._index_map(P)
+        # ---- A ----
+        ent_A: list[tuple[int, int, float]] = []
+        # rows 0,1: p_1 + b_1 - e*eta - cd1*T_f
+        for i in range(2):
+            ent_A += [(i, i, 1.0), (i, 2 + i, 1.0), (i, self.i_eta, 0.0), (i, self.i_tf, 0.0)]
+        self.eta_nom_entries = []
+        for k in range(N - 1):          # rows 2+2k: p_{k+2} + b_{k+2} - p_{k+1} - eta_nom b_{k+1}
+            r = 2 + 2 * k
+            for i in range(2):
+                ent_A += [(r + i, 4 * (k + 1) + i, 1.0), (r + i, 4 * (k + 1) + 2 + i, 1.0),
+                          (r + i, 4 * k + i, -1.0), (r + i, 4 * k + 2 + i, 0.0)]
+                self.eta_nom_entries.append((r + i, 4 * k + 2 + i))
+        self.r_reach = 2 * N
+        for k in range(N):              # rows 2N+2k: R_k^T p_k - R_k^T p_{k-1} (- R_1^T cd1 T_f for k = 0)
+            r = self.r_reach + 2 * k
+            for i in range(2):
+                for j in range(2):
+                    ent_A.append((r + i, 4 * k + j, 0.0))
+                    if k > 0:
+                        ent_A.append((r + i, 4 * (k - 1) + j, 0.0))
+                if k == 0:
+                    ent_A.append((r + i, self.i_tf, 0.0))
+        ent_A += [(4 * N, self.i_eta, 1.0), (4 * N + 1, self.i_tf, 1.0)]
+        ar, ac, av = zip(*ent_A)
+        A = sp.csc_matrix((np.ones(len(ent_A)), (ar, ac)), shape=(m, n))
+        A.sort_indices()
+        amap = self._index_map(A)
+        self._Ax = np.zeros(A.nnz)
+        for r_, c_, v_ in ent_A:
+            self._Ax[amap[(r_, c_)]] = v_
+        self._amap = amap
+        self.idx_eta_col = np.array([amap[(i, self.i_eta)] for i in range(2)])
+        self.idx_tf_col = np.array([amap[(i, self.i_tf)] for i in range(2)])
+        self.idx_tf_reach = np.array([amap[(self.r_reach + i, self.i_tf)] for i in range(2)])
+        self.idx_eta_nom = np.array([amap[e] for e in self.eta_nom_entries], dtype=int)
+        self.idx_rot = np.array([[amap[(self.r_reach + 2 * k + i, 4 * k + j)] for i in range(2) for j in range(2)]
+                                 for k in range(N)])
+        self.idx_rotm = np.array([[amap[(self.r_reach + 2 * k + i, 4 * (k - 1) + j)] for i in range(2)
+                                   for j in range(2)] for k in range(1, N)], dtype=int).reshape(-1, 4)
+        self._Px = np.zeros(P.nnz)
+        self._P_entries = ent_P
+        self.q = np.zeros(n)
+        self.l = np.zeros(m)
+        self.u = np.zeros(m)
+        self._last_Px: np.ndarray | None = None
+        # initial values: identity rotations, unit weights
+        self._fill_P([np.eye(2)] * N, [np.eye(2)] * N, 1.0, 1.0)
+        s = dict(DEFAULT_OSQP)
+        if settings:
+            s.update(settings)
+        self.settings = s
+        self.solver = osqp.OSQP()
+        Ps = P.copy()
+        Ps.data = self._Px.copy()
+        As = A.copy()
+        As.data = self._Ax.copy()
+        self._l0 = np.full(m, -1.0)
+        self._u0 = np.full(m, 1.0)
+        self.solver.setup(Ps, self.q, As, self._l0, self._u0, **s)
+        self._last_Px = self._Px.copy()
+        self._SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
+
+    @staticmethod
+    def _index_map(M: Any) -> dict[tuple[int, int], int]:
+        out = {}
+        for c in range(M.shape[1]):
+            for k in range(M.indptr[c], M.indptr[c + 1]):
+                out[(int(M.indices[k]), c)] = k
+        return out
+
+    def _fill_P(self, QL: Sequence[np.ndarray], QB: Sequence[np.ndarray], ws: float, wf: float) -> None:
+        """P = 2 * Hessian of the cost. ``QL[k] = R_k W_L R_k^T``, ``QB[k] = R_k W_b R_k^T``."""
+        N = self.N
+        Px = self._Px
+        pidx = self._pidx
+        for k in range(N):
+            H = QL[k] + (QL[k + 1] if k + 1 < N else 0.0)
+            for (r, c) in self._p_pp[k]:
+                Px[pidx[(r, c)]] = 2.0 * H[r - 4 * k, c - 4 * k]
+            for (r, c) in self._p_bb[k]:
+                Px[pidx[(r, c)]] = 2.0 * QB[k][r - 4 * k - 2, c - 4 * k - 2]
+            if k + 1 < N:
+                for (r, c) in self._p_pq[k]:
+                    Px[pidx[(r, c)]] = -2.0 * QL[k + 1][r - 4 * k, c - 4 * (k + 1)]
+        Px[pidx[(self.i_eta, self.i_eta)]] = 2.0 * ws
+        Px[pidx[(self.i_tf, self.i_tf)]] = 2.0 * wf
+
+    def solve(self, Px_new: bool, Ax: np.ndarray, q: np.ndarray, l: np.ndarray,
+              u: np.ndarray) -> tuple[np.ndarray | None, int, int]:
+        """Push the new values (validated finite, ``l <= u``) and solve. ``(x | None, status_val, iterations)``."""
+        if not (np.all(np.isfinite(Ax)) and np.all(np.isfinite(q)) and np.all(np.isfinite(l))
+                and np.all(np.isfinite(u)) and np.all(l <= u)):
+            return None, -1, 0
+        kw: dict[str, Any] = {"q": q, "l": l, "u": u, "Ax": Ax}
+        if Px_new:
+            if not np.all(np.isfinite(self._Px)):
+                return None, -1, 0
+            kw["Px"] = self._Px
+        self.solver.update(**kw)
+        res = self.solver.solve(raise_error=False)
+        st = int(res.info.status_val)
+        it = int(res.info.iter)
+        x = res.x
+        if st != self._SOLVED or x is None or not np.all(np.isfinite(x)):
+            return None, st, it
+        return np.array(x, dtype=float), st, it
+
+    def warm_start(self, x: np.ndarray) -> None:
+        if np.all(np.isfinite(x)):
+            self.solver.warm_start(x=x, y=np.zeros(self.m))
+
+
+@dataclass
+class _StepState:
+    leg: str
+    p0: np.ndarray
+    T_s: float
+    T_f: float
+    eta: float
+    plan: StepPlan | None = None
+    x_rel: np.ndarray | None = None
+    flight: bool = False
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+class FootstepPlanner:
+    """Stateful, pure (no I/O, no clock) DCM footstep planner with step timing; call :meth:`update` every tick.
+
+    ``params``: a :class:`~bruce.control.dcm.params.GaitParams` set; ``preview``: N (default ``params.preview``);
+    ``fixed_timing``: pin the current stance/flight durations to their nominal values; ``osqp_settings``: overrides of
+    :data:`DEFAULT_OSQP`.
+    """
+
+    def __init__(self, params: GaitParams, preview: int | None = None, fixed_timing: bool = False,
+                 osqp_settings: dict[str, Any] | None = None) -> None:
+        self.params = params
+        self.N = int(preview if preview is not None else params.preview)
+        self.fixed_timing = bool(fixed_timing)
+        self.omega = params.omega
+        self.eta_nom = math.exp(self.omega * params.T_s)
+        self.eta_min = math.exp(self.omega * params.T_s_min)
+        self.eta_max = math.exp(self.omega * params.T_s_max)
+        self.qp = FootstepQP(self.N, osqp_settings)
+        self.qp._Ax[self.qp.idx_eta_nom] = -self.eta_nom
+        self.fail_count = 0
+        self.solve_count = 0
+        self.frozen_count = 0
+        self._cmd_key: tuple[float, ...] | None = None
+        self._nom: NominalGait | None = None
+        self._yaw_key: float | None = None
+        self._QL: list[np.ndarray] = []
+        self._QB: list[np.ndarray] = []
+        self._R: list[np.ndarray] = []
+        self._step: _StepState | None = None
+        self._P_dirty = True
+        self._yaw = 0.0
+        self._cmd = (0.0, 0.0, 0.0)
+        WL, Wb = np.diag(params.W_L), np.diag(params.W_b)
+        self._WL, self._Wb = WL, Wb
+        self._isotropic = params.W_L[0] == params.W_L[1] and params.W_b[0] == params.W_b[1]
+        self._b_off = np.array(params.b_offset, dtype=float)
+        Lx = params.L_x
+        self._Lmin = {leg: np.array([Lx[0], params.L_y(leg)[0]]) for leg in "lr"}
+        self._Lmax = {leg: np.array([Lx[1], params.L_y(leg)[1]]) for leg in "lr"}
+
+    # ------------------------------------------------------------------ nominal
+    def nominal(self, vx: float, vy: float) -> NominalGait:
+        """Nominal gait (robot frame) for the commanded velocity, cached on the command."""
+        key = (vx, vy)
+        if self._nom is None or key != self._cmd_key:
+            p = self.params
+            self._nom = nominal_gait(self.omega, p.T_s, p.T_f, vx, vy, p.d_y, p.d_x)
+            self._cmd_key = key
+        return self._nom
+
+    def _legs(self, leg: str) -> list[str]:
+        """Stance legs of cycles 0..N+1."""
+        return [leg if k % 2 == 0 else OTHER[leg] for k in range(self.N + 2)]
+
+    def _rotations(self, yaw: float, yaw_rate: float) -> bool:
+        """Update R_k, k = 1..N (returns True when P must be re-pushed)."""
+        T = self.params.T_s + self.params.T_f
+        key = (yaw, yaw_rate)
+        if key == self._yaw_key:
+            return False
+        self._yaw_key = key  # type: ignore[assignment]
+        self._R = [_rot(yaw + (k + 1) * yaw_rate * T) for k in range(self.N)]
+        self._R0 = _rot(yaw)
+        if self._isotropic and self._QL:
+            return False
+        self._QL = [R @ self._WL @ R.T for R in self._R]
+        self._QB = [R @ self._Wb @ R.T for R in self._R]
+        self.qp._fill_P(self._QL, self._QB, self.params.w_s, self.params.w_f)
+        self._P_dirty = True
+        return True
+
+    def _nominal_plan(self, st: _StepState, tau: float, status: str) -> StepPlan:
+        nom = self.nominal(self._cmd[0], self._cmd[1])
+        legs = self._legs(st.leg)
+        N = self.N
+        foot = np.empty((N, 2))
+        bn = np.empty((N, 2))
+        Ln = np.empty((N, 2))
+        p = st.p0.copy()
+        for k in range(N):
+            R = self._R[k]
+            Ln[k] = R @ nom.L[legs[k]]
+            p = p + Ln[k]
+            foot[k] = p
+            bn[k] = R @ (nom.b[legs[k + 1]] + self._b_off)
+        return self._make_plan(st, tau, foot, bn.copy(), bn, Ln, status, 0, 0)
+
+    def _make_plan(self, st: _StepState, tau: float, foot: np.ndarray, b: np.ndarray, bn: np.ndarray,
+                   Ln: np.ndarray, status: str, osqp_status: int, iters: int) -> StepPlan:
+        T_rem = (st.T_s + st.T_f - tau) if not st.flight else (st.T_f - tau)
+        yaws = np.array([math.atan2(R[1, 0], R[0, 0]) for R in self._R])
+        return StepPlan(st.leg, st.flight, tau, foot, b, bn, Ln, yaws, st.T_s, st.T_f, max(T_rem, 0.0), status,
+                        osqp_status, iters, self.fail_count, self.solve_count)
+
+    # ------------------------------------------------------------------ step switching
+    def start_step(self, stance_leg: str, p_stance: Sequence[float]) -> None:
+        """Begin a new gait cycle standing on ``stance_leg`` (``"l"``/``"r"``) at world xy ``p_stance``.
+
+        The previous solution, shifted by one step, warm-starts the QP; the nominal plan is the fallback plan.
+        """
+        if stance_leg not in OTHER:
+            raise ValueError(f"stance_leg must be 'l' or 'r', got {stance_leg!r}")
+        p0 = np.array(p_stance, dtype=float).reshape(2)
+        if not np.all(np.isfinite(p0)):
+            raise ValueError(f"p_stance must be finite, got {p_stance!r}")
+        prev = self._step
+        P = self.params
+        T_s0 = P.T_s
+        st = _StepState(stance_leg, p0, T_s0, P.T_f, self.eta_nom)
+        if not self._R:
+            self._rotations(self._yaw, self._cmd[2])
+        if prev is not None and prev.x_rel is not None:
+            x = prev.x_rel
+            N = self.N
+            xs = np.empty_like(x)
+            shift = prev.p0 - p0
+            for k in range(N - 1):
+                xs[4 * k:4 * k + 2] = x[4 * (k + 1):4 * (k + 1) + 2] + shift
+                xs[4 * k + 2:4 * k + 4] = x[4 * (k + 1) + 2:4 * (k + 1) + 4]
+            xs[4 * (N - 1):4 * N] = xs[4 * (N - 2):4 * (N - 1)] if N > 1 else 0.0
+            xs[4 * N] = self.eta_nom
+            xs[4 * N + 1] = P.T_f
+            self.qp.warm_start(xs)
+        self._step = st
+        st.plan = self._nominal_plan(st, 0.0, "nominal")
+
+    def touchdown(self, p_stance: Sequence[float]) -> None:
+        """The swing foot touched down at world xy ``p_stance``: it becomes the stance foot of the next cycle."""
+        if self._step is None:
+            raise RuntimeError("touchdown() before any start_step()")
+        self.start_step(OTHER[self._step.leg], p_stance)
+
+    @property
+    def plan(self) -> StepPlan | None:
+        """The last returned plan (``None`` before the first step)."""
+        return None if self._step is None else self._step.plan
+
+    # ------------------------------------------------------------------ the tick
+    def update(self, t_phase: float, stance_leg: str, p_stance: Sequence[float], xi: Sequence[float],
+               yaw: float = 0.0, cmd: Sequence[float] = (0.0, 0.0, 0.0), c: Sequence[float] | None = None,
+               cd: Sequence[float] | None = None, flight: bool = False) -> StepPlan:
+        """One re-plan.
+
+        ``t_phase`` [s]: time since the current stance began (or since lift-off when ``flight``); ``stance_leg``:
+        ``"l"``/``"r"`` (a change starts a new step); ``p_stance``: current stance foot (world xy; in flight the foot
+        that lifted off); ``xi``: measured DCM (world xy); ``yaw``: heading of the current cycle [rad];
+        ``cmd = (vx, vy, yaw_rate)`` in the heading frame [m/s, m/s, rad/s]; ``c``, ``cd``: CoM position/velocity
+        (world xy), needed for the flight prediction (3.46) when ``T_f > 0`` (nominal values are used if omitted).
+        """
+        if stance_leg not in OTHER:
+            raise ValueError(f"stance_leg must be 'l' or 'r', got {stance_leg!r}")
+        P = self.params
+        st = self._step
+        if not _finite(t_phase, p_stance, xi, yaw, cmd, c, cd) or t_phase < 0:
+            self.fail_count += 1
+            if st is None:
+                raise ValueError("first planner update with non-finite input")
+            return self._replace_status(st, "bad_input")
+        if st is None or st.leg != stance_leg:
+            self._yaw, self._cmd = float(yaw), (float(cmd[0]), float(cmd[1]), float(cmd[2]))
+            self.start_step(stance_leg, p_stance)
+            st = self._step
+            assert st is not None
+        self._yaw = float(yaw)
+        self._cmd = (float(cmd[0]), float(cmd[1]), float(cmd[2]))
+        tau = float(t_phase)
+        if flight and not st.flight:
+            st.flight = True
+        self._rotations(self._yaw, self._cmd[2])
+        new_P = self._P_dirty
+        # ---- cut-off rules (section 3.4.5) ----
+        Tg = P.T_g
+        if st.flight:
+            if tau + Tg >= st.T_f or P.T_f_max <= 0.0:
+                self.frozen_count += 1
+                return self._replace_status(st, "frozen", tau)
+        elif tau + Tg >= st.T_s + st.T_f:
+            self.frozen_count += 1
+            return self._replace_status(st, "frozen", tau)
+        self._solve(st, tau, np.asarray(p_stance, float), np.asarray(xi, float), c, cd, new_P)
+        return self._step.plan  # type: ignore[union-attr]
+
+    def _replace_status(self, st: _StepState, status: str, tau: float | None = None) -> StepPlan:
+        old = st.plan
+        assert old is not None
+        t = old.tau if tau is None else tau
+        T_rem = (st.T_s + st.T_f - t) if not st.flight else (st.T_f - t)
+        st.plan = StepPlan(old.stance_leg, st.flight, t, old.footholds, old.dcm_offsets, old.dcm_offsets_nom,
+                           old.steps_nom, old.yaw, st.T_s, st.T_f, max(T_rem, 0.0), status, old.osqp_status, 0,
+                           self.fail_count, self.solve_count)
+        return st.plan
+
+    def _solve(self, st: _StepState, tau: float, p_tau: np.ndarray, xi: np.ndarray, c: Any, cd: Any,
+               new_P: bool) -> None:
+        P = self.params
+        qp = self.qp
+        N = self.N
+        om = self.omega
+        nom = self.nominal(self._cmd[0], self._cmd[1])
+        legs = self._legs(st.leg)
+        R = self._R
+        o = p_tau                                   # origin of the QP coordinates
+        Ax = qp._Ax
+        q, l, u = qp.q, qp.l, qp.u
+        Tg = P.T_g
+        # ---- current-cycle prediction ----
+        if st.flight:
+            cd_t = np.asarray(cd, float) if cd is not None else R[0] @ nom.cd[legs[1]]
+            e = np.zeros(2)
+            cd1 = cd_t
+            rhs1 = (xi - o) - tau * cd_t
+            eta_lo = eta_hi = st.eta
+            tf_lo, tf_hi = max(P.T_f_min, tau + Tg), P.T_f_max
+        else:
+            b_tau = xi - o
+            e = math.exp(-om * tau) * b_tau
+            if P.T_f_max > 0.0:
+                if c is not None and cd is not None:
+                    rem = max(st.T_s - tau, 0.0)
+                    ch, sh = math.cosh(om * rem), math.sinh(om * rem)
+                    cd1 = om * sh * (np.asarray(c, float) - o) + ch * np.asarray(cd, float)
+                else:
+                    cd1 = R[0] @ nom.cd[legs[1]]
+            else:
+                cd1 = np.zeros(2)
+            rhs1 = np.zeros(2)
+            if self.fixed_timing:
+                eta_lo = eta_hi = self.eta_nom
+                tf_lo = tf_hi = P.T_f
+            else:
+                if tau + Tg >= st.T_s:                      # stance duration frozen: it can end
+                    eta_lo = eta_hi = st.eta
+                    tf_lo = max(P.T_f_min, tau + Tg - st.T_s)
+                else:
+                    eta_lo = max(self.eta_min, math.exp(om * (tau + Tg)))
+                    eta_hi = self.eta_max
+                    tf_lo = P.T_f_min
+                tf_hi = P.T_f_max
+        if self.fixed_timing:
+            tf_lo = tf_hi = P.T_f
+        if tf_lo > tf_hi:
+            tf_lo = tf_hi
+        # ---- A values ----
+        Ax[qp.idx_eta_col] = -e
+        Ax[qp.idx_tf_col] = -cd1
+        for k in range(N):
+            RT = R[k].T
+            Ax[qp.idx_rot[k]] = RT.ravel()
+            if k > 0:
+                Ax[qp.idx_rotm[k - 1]] = -RT.ravel()
+        Ax[qp.idx_tf_reach] = -(R[0].T @ cd1)
+        # ---- bounds ----
+        l[0:2] = rhs1
+        u[0:2] = rhs1
+        Tfn = P.T_f
+        Ln = np.empty((N, 2))
+        bn = np.empty((N, 2))
+        for k in range(N):
+            Ln[k] = R[k] @ nom.L[legs[k]]
+            bn[k] = R[k] @ (nom.b[legs[k + 1]] + self._b_off)
+        for k in range(N - 1):
+            v = Tfn * (R[k] @ nom.cd[legs[k + 2]])
+            l[2 + 2 * k:4 + 2 * k] = v
+            u[2 + 2 * k:4 + 2 * k] = v
+        rr = qp.r_reach
+        for k in range(N):
+            lo, hi = self._Lmin[legs[k]], self._Lmax[legs[k]]
+            if k == 0:
+                shift = 0.0
+            else:
+                shift = Tfn * (R[k].T @ (R[k - 1] @ nom.cd[legs[k + 1]]))
+            l[rr + 2 * k:rr + 2 * k + 2] = lo + shift
+            u[rr + 2 * k:rr + 2 * k + 2] = hi + shift
+        l[4 * N], u[4 * N] = eta_lo, eta_hi
+        l[4 * N + 1], u[4 * N + 1] = tf_lo, tf_hi
+        # ---- q ----
+        QL = self._QL
+        QB = self._QB
+        q[:] = 0.0
+        for k in range(N):
+            g = QL[k] @ Ln[k]
+            q[4 * k:4 * k + 2] += -2.0 * g
+            if k > 0:
+                q[4 * (k - 1):4 * (k - 1) + 2] += 2.0 * g
+            q[4 * k + 2:4 * k + 4] = -2.0 * (QB[k] @ bn[k])
+        q[4 * N] = -2.0 * P.w_s * self.eta_nom
+        q[4 * N + 1] = -2.0 * P.w_f * Tfn
+        x, status, iters = qp.solve(new_P, Ax, q, l, u)
+        self.solve_count += 1
+        if status != -1:
+            self._P_dirty = False
+        if x is None:
+            self.fail_count += 1
+            self._replace_status(st, "failed", tau)
+            st.plan = StepPlan(**{**st.plan.__dict__, "osqp_status": status})  # type: ignore[union-attr]
+            return
+        foot = x[0:4 * N].reshape(N, 4)[:, 0:2] + o
+        b = x[0:4 * N].reshape(N, 4)[:, 2:4].copy()
+        if not st.flight:
+            eta = min(max(x[4 * N], eta_lo), eta_hi)
+            st.eta = eta
+            st.T_s = max(min(math.log(eta) / om, P.T_s_max), P.T_s_min, tau)
+        st.T_f = min(max(x[4 * N + 1], tf_lo, 0.0), tf_hi) if tf_hi >= 0 else 0.0
+        st.x_rel = x.copy()
+        st.p0 = o.copy()
+        st.plan = self._make_plan(st, tau, foot, b, bn, Ln, "solved", status, iters)
+
+
+def constraint_residuals(plan: StepPlan, params: GaitParams, xi: np.ndarray, p_tau: np.ndarray, tau: float,
+                         cmd: Sequence[float] = (0.0, 0.0, 0.0), cd1: np.ndarray | None = None,
+                         fixed_timing: bool = False) -> dict[str, float]:
+    """Largest violation of every QP constraint by a stance-phase plan (for tests and the ``bruce plan step`` CLI).
+
+    Returns ``{"dcm_touchdown", "dcm_propagation", "reach", "T_s", "T_f"}`` in metres / seconds (0 = satisfied).
+    """
+    om = params.omega
+    N = plan.footholds.shape[0]
+    nom = nominal_gait(om, params.T_s, params.T_f, cmd[0], cmd[1], params.d_y, params.d_x)
+    legs = [plan.stance_leg if k % 2 == 0 else OTHER[plan.stance_leg] for k in range(N + 2)]
+    R = [_rot(float(y)) for y in plan.yaw]
+    cd1 = np.zeros(2) if cd1 is None else np.asarray(cd1, float)
+    eta = math.exp(om * plan.T_s)
+    xi1 = math.exp(-om * tau) * (xi - p_tau) * eta + p_tau + plan.T_f * cd1
+    r_td = float(np.max(np.abs(plan.footholds[0] + plan.dcm_offsets[0] - xi1)))
+    eta_n = math.exp(om * params.T_s)
+    r_pr = 0.0
+    for k in range(N - 1):
+        lhs = plan.footholds[k + 1] + plan.dcm_offsets[k + 1]
+        rhs = eta_n * plan.dcm_offsets[k] + plan.footholds[k] + params.T_f * (R[k] @ nom.cd[legs[k + 2]])
+        r_pr = max(r_pr, float(np.max(np.abs(lhs - rhs))))
+    r_re = 0.0
+    prev = p_tau
+    for k in range(N):
+        L = plan.footholds[k] - prev
+        drift = plan.T_f * cd1 if k == 0 else params.T_f * (R[k - 1] @ nom.cd[legs[k + 1]])
+        Lh = R[k].T @ (L - drift)
+        lo = np.array([params.L_x[0], params.L_y(legs[k])[0]])
+        hi = np.array([params.L_x[1], params.L_y(legs[k])[1]])
+        r_re = max(r_re, float(np.max(np.maximum(lo - Lh, 0.0))), float(np.max(np.maximum(Lh - hi, 0.0))))
+        prev = plan.footholds[k]
+    ts_lo = params.T_s if fixed_timing else max(params.T_s_min, min(tau + params.T_g, params.T_s_max))
+    ts_hi = params.T_s if fixed_timing else params.T_s_max
+    r_ts = max(ts_lo - plan.T_s, plan.T_s - ts_hi, 0.0)
+    tf_lo, tf_hi = (params.T_f, params.T_f) if fixed_timing else (params.T_f_min, params.T_f_max)
+    r_tf = max(tf_lo - plan.T_f, plan.T_f - tf_hi, 0.0)
+    return {"dcm_touchdown": r_td, "dcm_propagation": r_pr, "reach": r_re, "T_s": r_ts, "T_f": r_tf}

@@ -1,0 +1,1 @@
+"""Reduced-order (LIP + ballistic) push-recovery experiments of dissertation section 3.5."""
