@@ -35,6 +35,7 @@ class Log:
     R_est: list = field(default_factory=list)
     v_est: list = field(default_factory=list)
     com_est: list = field(default_factory=list)
+    feet_true: list = field(default_factory=list)  # (4, 3) toe/heel sites in world
     f_mj: list = field(default_factory=list)      # (4, 3) world contact forces on the toe/heel capsules
     f_qp: list = field(default_factory=list)      # (4, 3) QP forces
     tau: list = field(default_factory=list)
@@ -78,6 +79,8 @@ class Loop:
         self.log = Log()
         self.use_truth = use_truth
         self.cmd: JointCommand | None = None
+        self._site_ids = [mujoco.mj_name2id(self.drv.model, mujoco.mjtObj.mjOBJ_SITE, n)
+                          for n in ("toe_r", "heel_r", "toe_l", "heel_l")]
 
     def tick(self) -> None:
         drv = self.drv
@@ -106,6 +109,7 @@ class Loop:
         L.R_est.append(o.R_wb.copy())
         L.v_est.append(o.v_wb.copy())
         L.com_est.append(o.p_com.copy())
+        L.feet_true.append(np.array([drv.data.site_xpos[i] for i in self._site_ids]))
         L.f_mj.append(contact_forces_world(drv))
         L.f_qp.append(c.forces.copy())
         L.tau.append(c.tau_ff.copy())
