@@ -54,6 +54,7 @@ class Phase(IntEnum):
     DOUBLE = 0    # double support
     STANCE_R = 1  # right foot stance, left swing
     STANCE_L = 2  # left foot stance, right swing
+    FLIGHT = 3    # no foot in contact (running, hopping)
 
 
 class ProcState(IntEnum):
@@ -193,7 +194,7 @@ COMMAND_JOINTS = Schema("command_joints", 1, "low_level", "Joint command for the
     F("kd", "f8", N_JOINTS, "N m s/rad", "joint damping"),
 ), defaults={"tick": -1})
 
-STATE = Schema("state", 1, "estimation", "Estimated floating-base state, CoM, DCM and feet (world frame w).", (
+STATE = Schema("state", 2, "estimation", "Estimated floating-base state, CoM, DCM and feet (world frame w).", (
     *_hdr(),
     F("p_wb", "f8", 3, "m", "base position, world"),
     F("R_wb", "f8", (3, 3), "", "base orientation (columns: base axes in world)"),
@@ -208,9 +209,14 @@ STATE = Schema("state", 1, "estimation", "Estimated floating-base state, CoM, DC
     F("contact", "u1", 4, "bool", "estimated contacts toe_r, heel_r, toe_l, heel_l"),
     F("phase", "u1", doc="gait phase", enum=Phase),
     F("valid", "u1", doc="1 once the estimator has converged"),
-), defaults={"tick": -1, "R_wb": np.eye(3), "R_wf": np.stack([np.eye(3)] * 2)})
+    F("q_model", "f8", 17, "m, 1, rad", "model configuration [p_wb, quat_wb (x,y,z,w), theta (10)] (pinocchio)"),
+    F("v_model", "f8", 16, "m/s, rad/s", "model velocity [v_b (base frame), w_bb, thetadot (10, filtered)]"),
+    F("omega", "f8", unit="1/s", doc="LIP natural frequency used for the DCM"),
+    F("bad_input", "i8", doc="ticks with non-finite sensor input (estimate held)"),
+), defaults={"tick": -1, "R_wb": np.eye(3), "R_wf": np.stack([np.eye(3)] * 2),
+             "q_model": np.r_[np.zeros(6), 1.0, np.zeros(10)]})
 
-PLAN = Schema("plan", 1, "high_level", "Gait plan: phase and timing, footholds, swing and CoM references.", (
+PLAN = Schema("plan", 2, "high_level", "Gait plan: phase and timing, footholds, swing and CoM references.", (
     *_hdr(),
     F("phase", "u1", doc="planned gait phase", enum=Phase),
     F("stance_leg", "i1", doc="0 right, 1 left, -1 both (double support)"),
@@ -227,6 +233,14 @@ PLAN = Schema("plan", 1, "high_level", "Gait plan: phase and timing, footholds, 
     F("v_wcom_ref", "f8", 3, "m/s", "CoM velocity reference, world"),
     F("dcm_ref", "f8", 3, "m", "DCM reference, world"),
     F("yaw_ref", "f8", unit="rad", doc="base yaw reference, world"),
+    F("a_wcom_ref", "f8", 3, "m/s^2", "CoM feed-forward acceleration reference, world"),
+    F("torso_rpy_ref", "f8", 3, "rad", "torso orientation reference as roll, pitch, yaw (Z-Y-X), world"),
+    F("foot_pitch_ref", "f8", unit="rad", doc="swing sole pitch reference (0 = level)"),
+    F("yaw_rate_target", "f8", unit="rad/s", doc="swing foot yaw rate reference"),
+    F("mode", "u1", doc="planner mode: 0 damping, 1 balance (standing), 2 walking"),
+    F("T_flight", "f8", unit="s", doc="planned flight duration after the current stance"),
+    F("qp_failures", "i8", doc="footstep QP solves that failed (last valid plan kept)"),
+    F("gait", "u1", doc="active gait id"),
 ), defaults={"tick": -1, "stance_leg": -1})
 
 # Operator command. The ranges are interface sanity bounds (what an operator may ask for); the planner clamps the
