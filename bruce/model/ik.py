@@ -54,7 +54,8 @@ def leg_ik(p, x_dir, kin, lim, leg, point, check_limits, theta) -> int:
     """Solve one leg. ``p`` (3) target of foot point index ``point`` (FOOT_POINTS order), ``x_dir`` (3) foot x
     direction, both base frame; ``kin`` from :func:`bruce.model.kinematics.kin_params`, ``lim`` from
     :func:`bruce.model.limits.limit_params`; ``leg`` 0 right / 1 left. Writes ``theta`` (5) and returns :data:`OK`,
-    or returns an error code (``theta`` then holds no meaningful values, but no NaN)."""
+    or returns an error code (``theta`` then holds no meaningful angles, but no NaN; for :data:`UNREACHABLE`,
+    ``theta[0]`` is the hip-pitch-to-ankle distance the target needs [m])."""
     for i in range(5):
         theta[i] = 0.0
     for i in range(3):
@@ -90,6 +91,7 @@ def leg_ik(p, x_dir, kin, lim, leg, point, check_limits, theta) -> int:
     k4 = dy * c1 - dx * s1 - a5 * s345 - a6 * c345 - d2            # 2.111
     c4 = (k3 * k3 + k4 * k4 - a3 * a3 - a4 * a4) / (2.0 * a3 * a4)  # 2.112
     if c4 > 1.0 + 1e-12 or c4 < -1.0 - 1e-12:
+        theta[0] = math.sqrt(k3 * k3 + k4 * k4)    # the required hip-pitch-to-ankle distance, for the message
         return UNREACHABLE
     c4 = min(1.0, max(-1.0, c4))
     s4 = -math.sqrt(1.0 - c4 * c4)
@@ -130,8 +132,8 @@ def explain(status: int, leg: str, point: str, p, x_dir, theta, robot: RobotConf
         return f"{target}: invalid foot direction (parallel to the hip-to-foot line, hip yaw undefined)"
     if status == UNREACHABLE:
         k = robot.kin
-        return (f"{target}: unreachable (the ankle would have to be outside {abs(k.a3 - k.a4):.4f}..{k.a3 + k.a4:.4f} m"
-                " from the hip pitch axis)")
+        return (f"{target}: unreachable (needs the ankle {float(theta[0]):.4f} m from the hip pitch axis; the leg "
+                f"reaches {abs(k.a3 - k.a4):.4f}..{k.a3 + k.a4:.4f} m)")
     if status == NO_SOLUTION:
         return f"{target}: unreachable with the nominal leg branch (target above the hip or foot reversed)"
     if status >= LIMIT:
