@@ -1,0 +1,312 @@
+"""A chain of BEAR actuators emulated byte-exactly on a pseudo-terminal.
+
+Each emulated BEAR has the configuration and status register tables of hardware-protocols.md section 4, answers
+PING / READ_* / BULK_COMM with status packets and executes WRITE_* / SAVE_CFG silently. Behaviour modelled:
+
+- ``torque_enable``: 0 disabled, 1 enabled, 3 damping (E-STOP); writing 3 enters damping and sets ERR bit 3;
+  leaving damping needs the E-STOP line released and a write of 0; 1 is refused while in damping;
+- modes 0 torque (goal_iq), 1 velocity, 2 position, 3 direct force (goal_iq + Pf (goal_pos - p) + Df (goal_vel - v));
+  a goal_iq above ``limit_i_max`` is not executed (the previous goal stays);
+- the watchdog (config ``watchdog_timeout`` in us, mode 0 while enabled): no packet for this motor within the
+  timeout -> damping + ERR bit 3;
+- the external E-STOP line (:meth:`BearChainEmulator.set_estop`);
+- injectable faults (:class:`bruce.hw.faults.Faults`): corrupt reply bytes, dropped / delayed replies, wrong IDs,
+  garbage before a reply, missing motors, forced error bits, a dead bus.
+
+The motors are moved by a physics backend (:mod:`bruce.hw.physics`): torque = Kt * iq.
+"""
+
+from __future__ import annotations
+
+import struct
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bruce.hw import bear_protocol as bp
+from bruce.hw.faults import Faults
+from bruce.hw.physics import MotorDrive, PhysicsBackend, RigidRotors
+from bruce.hw.pty_device import PtyDevice
+
+CFG_DEFAULTS = {  # reference section 4.1 (manual defaults); registers not listed default to 0
+    "id": 1, "mode": 0, "baudrate": 8, "p_gain_id": 0.001, "i_gain_id": 0.0001, "p_gain_iq": 0.001,
+    "i_gain_iq": 0.0001, "p_gain_velocity": 0.2, "i_gain_velocity": 0.001, "p_gain_position": 0.01,
+    "i_gain_position": 2e-5, "limit_acc_max": 5.0, "limit_i_max": 5.0, "limit_velocity_max": 100.0,
+    "limit_position_min": -8 * np.pi, "limit_position_max": 8 * np.pi, "min_voltage": 6.0, "max_voltage": 40.0,
+    "watchdog_timeout": 0, "temp_limit_low": 80.0, "temp_limit_high": 100.0,
+}
+FIRMWARE_VERSION = 0x0002_0B02
+
+
+def _f32(x: float) -> float:
+    return struct.unpack("<f", struct.pack("<f", x))[0]
+
+
+@dataclass
+class EmulatedBear:
+    """Register state of one BEAR (values stored as they would round-trip through the wire)."""
+
+    ident: int
+    cfg: dict[int, float | int] = field(default_factory=dict)
+    stat: dict[int, float | int] = field(default_factory=dict)
+    err: int = bp.ERR_OK
+    last_rx_ns: int = 0
+    saves: int = 0
+    saves_while_enabled: int = 0
+    packets: int = 0
+
+    def __post_init__(self) -> None:
+        for r in bp.CFG.values():
+            self.cfg[r.addr] = CFG_DEFAULTS.get(r.name, 0)
+        self.cfg[bp.CFG["id"].addr] = self.ident
+        for r in bp.STAT.values():
+            self.stat[r.addr] = 0 if r.kind == "u" else 0.0
+        self.stat[bp.STAT["input_voltage"].addr] = _f32(16.0)
+        for name in ("winding_temperature", "powerstage_temperature", "ic_temperature"):
+            self.stat[bp.STAT[name].addr] = _f32(30.0)
+
+    def c(self, name: str):
+        return self.cfg[bp.CFG[name].addr]
+
+    def s(self, name: str):
+        return self.stat[bp.STAT[name].addr]
+
+    @property
+    def torque_enable(self) -> int:
+        return int(self.s("torque_enable"))
+
+
+class BearChainEmulator(PtyDevice):
+    """``ids`` BEARs on one emulated RS-485 chain. ``physics`` moves them (default :class:`RigidRotors`);
+    ``kt`` [N*m/A] converts iq to torque; ``damping`` [A per rad/s] is the firmware's damping-mode gain."""
+
+    idle_s = 0.002
+
+    def __init__(self, ids: list[int] | tuple[int, ...], physics: PhysicsBackend | None = None,
+                 faults: Faults | None = None, kt: float = 0.35, damping: float = 2.0,
+                 turnaround_s: float = 0.0) -> None:
+        super().__init__()
+        self.ids = tuple(ids)
+        self.index = {i: k for k, i in enumerate(self.ids)}
+        self.motors = {i: EmulatedBear(i) for i in self.ids}
+        self.physics = physics if physics is not None else RigidRotors(len(self.ids))
+        self.faults = faults if faults is not None else Faults()
+        self.kt = kt
+        self.damping = damping
+        self.turnaround_s = turnaround_s
+        self.estop_line = False
+        self.parser = bp.FrameParser()
+        self.requests = 0
+        self.watchdog_trips = 0
+        self._state = None
+        self._refresh(time.monotonic_ns())
+
+    # ------------------------------------------------------------------ control from tests / HIL
+    def set_estop(self, active: bool) -> None:
+        """The external E-STOP line (True = released to high/floating = E-STOP)."""
+        with self._lock:
+            self.estop_line = active
+            if active:
+                for m in self.motors.values():
+                    m.err |= bp.ErrBit.ESTOP
+                    if m.torque_enable == bp.TorqueEnable.ENABLED:
+                        m.stat[bp.STAT["torque_enable"].addr] = int(bp.TorqueEnable.DAMPING)
+
+    def motor(self, ident: int) -> EmulatedBear:
+        return self.motors[ident]
+
+    def positions(self) -> np.ndarray:
+        with self._lock:
+            return self._state.p.copy()
+
+    # ------------------------------------------------------------------ the firmware
+    def _drive(self) -> MotorDrive:
+        n = len(self.ids)
+        d = MotorDrive.off(n)
+        kt = self.kt
+        for k, i in enumerate(self.ids):
+            m = self.motors[i]
+            te = m.torque_enable
+            d.tau_max[k] = kt * float(m.c("limit_i_max"))
+            if te == bp.TorqueEnable.DAMPING:
+                d.kd[k] = kt * self.damping
+                d.tau_max[k] = max(d.tau_max[k], kt * 5.0)
+                continue
+            if te != bp.TorqueEnable.ENABLED:
+                continue
+            mode = int(m.c("mode"))
+            if mode == bp.Mode.TORQUE:
+                d.tau_ff[k] = kt * float(m.s("goal_iq"))
+            elif mode == bp.Mode.VELOCITY:
+                d.v_ref[k] = float(m.s("goal_velocity"))
+                d.kd[k] = kt * float(m.c("p_gain_velocity"))
+            elif mode == bp.Mode.POSITION:
+                d.p_ref[k] = float(m.s("goal_position"))
+                d.kp[k] = kt * float(m.c("p_gain_position"))
+                d.kd[k] = kt * float(m.c("d_gain_position"))
+            elif mode == bp.Mode.FORCE:
+                d.tau_ff[k] = kt * float(m.s("goal_iq"))
+                d.p_ref[k] = float(m.s("goal_position"))
+                d.v_ref[k] = float(m.s("goal_velocity"))
+                d.kp[k] = kt * float(m.c("p_gain_force"))
+                d.kd[k] = kt * float(m.c("d_gain_force"))
+        return d
+
+    def _refresh(self, t_ns: int) -> None:
+        st = self.physics.exchange(t_ns, self._drive())
+        self._state = st
+        for k, i in enumerate(self.ids):
+            m = self.motors[i]
+            m.stat[bp.STAT["present_position"].addr] = _f32(float(st.p[k]))
+            m.stat[bp.STAT["present_velocity"].addr] = _f32(float(st.v[k]))
+            m.stat[bp.STAT["present_iq"].addr] = _f32(float(st.tau[k]) / self.kt)
+
+    def on_idle(self, t_ns: int) -> None:
+        for m in self.motors.values():
+            wd = int(m.c("watchdog_timeout"))
+            if (wd > 0 and m.torque_enable == bp.TorqueEnable.ENABLED and int(m.c("mode")) == bp.Mode.TORQUE
+                    and t_ns - m.last_rx_ns > wd * 1000):
+                m.stat[bp.STAT["torque_enable"].addr] = int(bp.TorqueEnable.DAMPING)
+                m.err |= bp.ErrBit.ESTOP
+                self.watchdog_trips += 1
+
+    def on_bytes(self, data: bytes, t_ns: int) -> None:
+        frames = self.parser.feed(data)
+        if self.faults.dead:
+            return
+        for fr in frames:
+            self.requests += 1
+            self._handle(fr, t_ns)
+
+    def _write_reg(self, m: EmulatedBear, table: str, addr: int, raw: bytes) -> None:
+        regs = bp.CFG_BY_ADDR if table == "cfg" else bp.STAT_BY_ADDR
+        reg = regs.get(addr)
+        if reg is None:
+            m.err |= bp.ErrBit.COMMUNICATION
+            return
+        val = bp.unpack_value(reg, raw)
+        if table == "cfg":
+            if reg.name == "id":
+                return  # ID changes are not emulated
+            m.cfg[addr] = val
+            return
+        if reg.name == "torque_enable":
+            te = m.torque_enable
+            if val == bp.TorqueEnable.DAMPING:
+                m.stat[addr] = int(bp.TorqueEnable.DAMPING)
+                m.err |= bp.ErrBit.ESTOP
+            elif val == bp.TorqueEnable.DISABLED:
+                if not self.estop_line:
+                    m.err &= ~bp.ErrBit.ESTOP
+                    m.stat[addr] = 0
+                elif te == bp.TorqueEnable.ENABLED:
+                    m.stat[addr] = int(bp.TorqueEnable.DAMPING)
+            elif val == bp.TorqueEnable.ENABLED:
+                if te == bp.TorqueEnable.DISABLED and not (m.err & bp.FAULT_MASK) and not self.estop_line:
+                    m.stat[addr] = 1
+            return
+        if reg.name == "goal_iq" and abs(val) > float(m.c("limit_i_max")):
+            return  # the BEAR refuses (does not saturate) a goal above its limit
+        if reg.kind == "f" and not np.isfinite(val):
+            return
+        m.stat[addr] = val
+
+    def _status(self, m: EmulatedBear, data: bytes) -> bytes:
+        err = (m.err | self.faults.error_bits.get(m.ident, 0) | 0x80) & 0xFF
+        m.err &= ~bp.ErrBit.COMMUNICATION  # a warning applies to one exchange
+        return bp.encode_status(m.ident, err, data)
+
+    def _reply(self, m: EmulatedBear, data: bytes) -> None:
+        f = self.faults
+        if f.hit("drop"):
+            return
+        pkt = self._status(m, data)
+        if f.hit("wrong_id"):
+            bad = bytearray(pkt)
+            bad[2] = (m.ident % 250) + 100  # an ID nobody has, with a valid checksum
+            bad[-1] = bp.checksum(bad[2:-1])
+            pkt = bytes(bad)
+        if f.hit("garbage"):
+            pkt = f.garbage_bytes() + pkt
+        pkt = f.corrupt_bytes(pkt)
+        if f.hit("delay"):
+            time.sleep(f.delay_s)
+        if self.turnaround_s:
+            time.sleep(self.turnaround_s)
+        self.send(pkt)
+
+    def _values(self, m: EmulatedBear, table: str, addrs: bytes) -> bytes:
+        regs = bp.CFG_BY_ADDR if table == "cfg" else bp.STAT_BY_ADDR
+        tab = m.cfg if table == "cfg" else m.stat
+        out = bytearray()
+        for a in addrs:
+            reg = regs.get(a)
+            if reg is None:
+                out += b"\0\0\0\0"
+                m.err |= bp.ErrBit.COMMUNICATION
+            else:
+                out += bp.pack_value(reg, tab[a])
+        return bytes(out)
+
+    def _present(self, ident: int) -> EmulatedBear | None:
+        if ident in self.faults.missing:
+            return None
+        return self.motors.get(ident)
+
+    def _handle(self, fr: bp.Frame, t_ns: int) -> None:
+        code, p = fr.code, fr.payload
+        if fr.ident == bp.BROADCAST_ID and code == bp.Inst.BULK_COMM:
+            self._bulk(p, t_ns)
+            return
+        m = self._present(fr.ident)
+        if m is None:
+            return
+        m.last_rx_ns = t_ns
+        m.packets += 1
+        if code == bp.Inst.PING:
+            self._reply(m, struct.pack("<I", FIRMWARE_VERSION))
+        elif code in (bp.Inst.READ_STAT, bp.Inst.READ_CFG):
+            if code == bp.Inst.READ_STAT:
+                self._refresh(t_ns)
+            self._reply(m, self._values(m, "stat" if code == bp.Inst.READ_STAT else "cfg", p))
+        elif code in (bp.Inst.WRITE_STAT, bp.Inst.WRITE_CFG):
+            if len(p) % 5:
+                m.err |= bp.ErrBit.COMMUNICATION
+                return
+            for k in range(0, len(p), 5):
+                self._write_reg(m, "stat" if code == bp.Inst.WRITE_STAT else "cfg", p[k], p[k + 1: k + 5])
+            self._refresh(t_ns)
+        elif code == bp.Inst.SAVE_CFG:
+            m.saves += 1
+            if m.torque_enable == bp.TorqueEnable.ENABLED:
+                m.saves_while_enabled += 1
+        else:
+            m.err |= bp.ErrBit.COMMUNICATION
+
+    def _bulk(self, p: bytes, t_ns: int) -> None:
+        if len(p) < 2:
+            return
+        mcount, rw = p[0], p[1]
+        r, w = rw >> 4, rw & 0x0F
+        if len(p) != 2 + r + w + mcount * (1 + 4 * w):
+            return  # malformed bulk: ignored by everyone
+        raddr, waddr = p[2: 2 + r], p[2 + r: 2 + r + w]
+        off = 2 + r + w
+        listed: list[EmulatedBear] = []
+        for _ in range(mcount):
+            ident = p[off]
+            vals = p[off + 1: off + 1 + 4 * w]
+            off += 1 + 4 * w
+            m = self._present(ident)
+            if m is None:
+                continue
+            m.last_rx_ns = t_ns
+            m.packets += 1
+            for k, a in enumerate(waddr):
+                self._write_reg(m, "stat", a, vals[4 * k: 4 * k + 4])
+            listed.append(m)
+        self._refresh(t_ns)
+        if r:
+            for m in listed:
+                self._reply(m, self._values(m, "stat", raddr))

@@ -1,0 +1,248 @@
+"""The hardware driver component: devices -> ``sense`` / ``joints`` records; ``command_joints`` -> actuators.
+
+Same contract as the MuJoCo driver (:mod:`bruce.sim.driver`), in DH joint space, command modes of
+:class:`bruce.shm.schemas.CommandMode`:
+
+- ``TORQUE``: ``tau = tau_ff``; ``PD_TORQUE``: ``tau = tau_ff + kp (q_ref - q) + kd (dq_ref - dq)`` evaluated on the
+  host every bus cycle with the newest measurement ("torque" actuator mode; in "force" mode the actuators run their
+  own PD around ``q_ref``/``dq_ref`` with their configured gains and ``tau_ff`` is fed forward);
+- ``DAMPING`` or a stale command (older than ``command_deadline_s``, or past its own ``deadline_ns``):
+  ``tau = -damping_kd dq`` computed on the host; stale for longer than ``stale_latch_s`` -> latched hardware damping.
+
+State machine: ``IDLE`` -> :meth:`start` (configure, enable) -> ``RAMP`` (host PD from the measured pose to
+``joints.stand`` over ``ramp_s``) -> ``HOLD`` (keep the standing pose until the first fresh command) -> ``RUN``.
+Any actuator fault, an actuator silent for ``joint_deadline_s``, an E-STOP seen on the bus, or :meth:`estop`
+-> ``DAMPED``: every reachable actuator is put in its own hardware damping, latched until restart.
+
+:meth:`step` does no shared-memory I/O: it returns plain records (field names of the ``sense`` and ``joints``
+schemas), so tests drive it directly and :mod:`bruce.hw.process` publishes them.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from enum import IntEnum
+
+import numpy as np
+
+from bruce.config import RobotConfig
+from bruce.hw.backend import ActuatorBackend, ActuatorCommand, ActuatorMeasurement, HardwareError
+from bruce.hw.imu_driver import ImuBoard
+from bruce.hw.joint_map import JointMap
+from bruce.hw.settings import HardwareSettings
+from bruce.shm.schemas import CommandMode
+
+
+class DriverState(IntEnum):
+    IDLE = 0
+    RAMP = 1
+    HOLD = 2
+    RUN = 3
+    DAMPED = 4
+
+
+@dataclass
+class JointCommand:
+    """A ``command_joints`` record as the driver uses it (DH joint space, 10 joints). ``t_ns`` is when it was
+    issued (monotonic); ``deadline_ns`` (0 = none) is the issuer's own deadline."""
+
+    mode: int
+    tau_ff: np.ndarray
+    q_ref: np.ndarray
+    dq_ref: np.ndarray
+    kp: np.ndarray
+    kd: np.ndarray
+    t_ns: int
+    deadline_ns: int = 0
+
+    @classmethod
+    def from_record(cls, rec) -> "JointCommand":
+        return cls(int(rec["mode"]), np.array(rec["tau_ff"]), np.array(rec["q_ref"]), np.array(rec["dq_ref"]),
+                   np.array(rec["kp"]), np.array(rec["kd"]), int(rec["t_ns"]), int(rec["deadline_ns"]))
+
+
+@dataclass
+class StepOutput:
+    sense: dict[str, object]
+    joints: dict[str, object]
+    state: DriverState
+    damping: bool
+    reason: str = ""
+
+
+@dataclass
+class DriverCounters:
+    cycles: int = 0
+    stale_cycles: int = 0
+    damping_cycles: int = 0
+    imu_stale_cycles: int = 0
+    overruns: int = 0
+    extra: dict[str, int] = field(default_factory=dict)
+
+
+class HardwareDriver:
+    """Owns the actuator backend and the IMU board (either may be shared with an emulator in tests)."""
+
+    def __init__(self, robot: RobotConfig, settings: HardwareSettings, actuators: ActuatorBackend,
+                 imu: ImuBoard | None = None, joint_map: JointMap | None = None) -> None:
+        self.robot = robot
+        self.s = settings.driver
+        self.force = settings.bear.mode == "force" if settings.bear.backend == "bear" else False
+        self.act = actuators
+        self.imu = imu
+        self.map = joint_map or JointMap()
+        self.state = DriverState.IDLE
+        self.reason = ""
+        self.counters = DriverCounters()
+        self.stand = np.concatenate([robot.joints.stand, robot.joints.stand])
+        self._ramp_t0 = 0
+        self._ramp_q0 = self.stand.copy()
+        self._stale_since: int | None = None
+        self._last_fresh = np.zeros(actuators.n, dtype=np.int64)
+        self._meas: ActuatorMeasurement | None = None
+        self.q = np.zeros(10)
+        self.dq = np.zeros(10)
+        self.tau = np.zeros(10)
+        self.tau_cmd = np.zeros(10)
+        self.report: dict[str, object] = {}
+
+    # ------------------------------------------------------------------ lifecycle
+    def start(self, skip_ramp: bool = False) -> dict[str, object]:
+        """Configure and verify every device, enable the actuators, read the pose, begin the ramp to standing."""
+        self.report["actuators"] = self.act.start()
+        if self.imu is not None:
+            self.report["imu"] = self.imu.start()
+        now = time.monotonic_ns()
+        meas = self.act.cycle(ActuatorCommand.zeros(self.act.n))  # not yet enabled: a read-only cycle
+        if not meas.fresh.all():
+            raise HardwareError(f"actuators {list(np.flatnonzero(~meas.fresh))} silent after configuration")
+        self._absorb(meas, now)
+        self.act.enable()
+        self._last_fresh[:] = time.monotonic_ns()
+        self._ramp_q0 = self.q.copy()
+        self._ramp_t0 = now
+        self.state = DriverState.HOLD if skip_ramp else DriverState.RAMP
+        return self.report
+
+    def estop(self, reason: str = "e-stop requested") -> None:
+        """Latched hardware damping on every actuator."""
+        if self.state != DriverState.DAMPED:
+            self.state = DriverState.DAMPED
+            self.reason = reason
+            self.act.damp()
+
+    def stop(self) -> None:
+        """End in damping (always), then idle the IMU board."""
+        self.estop(self.reason or "stopped")
+        if self.imu is not None:
+            self.imu.stop()
+
+    # ------------------------------------------------------------------ the cycle
+    def _stale(self, cmd: JointCommand | None, now: int) -> bool:
+        if cmd is None:
+            return True
+        if cmd.deadline_ns and now > cmd.deadline_ns:
+            return True
+        return now - cmd.t_ns > self.s.command_deadline_s * 1e9
+
+    def _joint_torque(self, cmd: JointCommand | None, now: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+        """Joint torque (and force-mode references q, dq) for this cycle; the bool says "damping"."""
+        q, dq = self.q, self.dq
+        s = self.s
+        if self.state in (DriverState.RAMP, DriverState.HOLD):
+            if self.state == DriverState.RAMP:
+                a = min(1.0, (now - self._ramp_t0) / max(s.ramp_s * 1e9, 1.0))
+                a = a * a * (3.0 - 2.0 * a)  # smoothstep: zero velocity at both ends
+                if a >= 1.0:
+                    self.state = DriverState.HOLD
+            else:
+                a = 1.0
+            q_ref = self._ramp_q0 + a * (self.stand - self._ramp_q0)
+            if self.state == DriverState.HOLD and cmd is not None and not self._stale(cmd, now):
+                self.state = DriverState.RUN
+            else:
+                return s.ramp_kp * (q_ref - q) - s.ramp_kd * dq, q_ref, np.zeros(10), False
+        if self.state != DriverState.RUN:
+            return np.zeros(10), q.copy(), np.zeros(10), True
+        if self._stale(cmd, now):
+            self.counters.stale_cycles += 1
+            if self._stale_since is None:
+                self._stale_since = now
+            elif now - self._stale_since > s.stale_latch_s * 1e9:
+                self.estop(f"command stale for more than {s.stale_latch_s} s")
+            return -s.damping_kd * dq, q.copy(), np.zeros(10), True
+        self._stale_since = None
+        if cmd.mode == CommandMode.TORQUE:
+            return np.array(cmd.tau_ff, float), q.copy(), np.zeros(10), False
+        if cmd.mode == CommandMode.PD_TORQUE:
+            if self.force:
+                return np.array(cmd.tau_ff, float), cmd.q_ref, cmd.dq_ref, False
+            tau = cmd.tau_ff + cmd.kp * (cmd.q_ref - q) + cmd.kd * (cmd.dq_ref - dq)
+            return tau, cmd.q_ref, cmd.dq_ref, False
+        return -s.damping_kd * dq, q.copy(), np.zeros(10), True
+
+    def _absorb(self, meas: ActuatorMeasurement, now: int) -> None:
+        self._meas = meas
+        self.q, self.dq, self.tau = self.map.joints_from_actuators(meas.p, meas.v, meas.tau)
+        self._last_fresh[meas.fresh] = now
+
+    def step(self, cmd: JointCommand | None, now_ns: int | None = None, user_estop: bool = False) -> StepOutput:
+        """One bus cycle. ``cmd`` is the newest command (None: none yet); ``user_estop`` latches damping."""
+        now = time.monotonic_ns() if now_ns is None else now_ns
+        if self.state == DriverState.IDLE:
+            raise HardwareError("HardwareDriver.step before start()")
+        if user_estop:
+            self.estop("software e-stop (user)")
+        tau_j, q_ref, dq_ref, damping = self._joint_torque(cmd, now)
+        tau_j = np.where(np.isfinite(tau_j), tau_j, 0.0)
+        self.tau_cmd = tau_j
+        if self.force and damping:
+            q_ref, dq_ref = self.q.copy(), np.zeros(10)
+        act = ActuatorCommand(self.map.actuator_torque(tau_j), self.map.actuator_pos(q_ref),
+                              self.map.actuator_vel(dq_ref))
+        meas = self.act.cycle(act)
+        t_meas = time.monotonic_ns()
+        self._absorb(meas, t_meas)
+        self.counters.cycles += 1
+        if self.state != DriverState.DAMPED:
+            silent = (t_meas - self._last_fresh) > self.s.joint_deadline_s * 1e9
+            if meas.estop:
+                self.estop("E-STOP reported by the actuators")
+            elif meas.faulted:
+                self.estop(f"actuator fault: {meas.fault_reason}")
+            elif silent.any():
+                self.estop(f"actuators {list(np.flatnonzero(silent))} silent for > {self.s.joint_deadline_s} s")
+        damping = damping or self.state == DriverState.DAMPED
+        if damping:
+            self.counters.damping_cycles += 1
+        return StepOutput(self._sense(t_meas), self._joints(meas, t_meas), self.state, damping, self.reason)
+
+    def _sense(self, t: int) -> dict[str, object]:
+        if self.imu is None:
+            return {"t_ns": t, "t_sample_ns": 0, "accel": np.zeros(3), "gyro": np.zeros(3),
+                    "contacts": np.zeros(4, np.uint8), "imu_fresh": 0}
+        seq0 = self.imu.sample.seq
+        smp = self.imu.poll(t)
+        if smp.stale:
+            self.counters.imu_stale_cycles += 1
+        return {"t_ns": t, "t_sample_ns": smp.t_ns, "accel": smp.acc.copy(), "gyro": smp.gyro.copy(),
+                "contacts": smp.contact.astype(np.uint8), "imu_fresh": int(smp.seq > seq0 and not smp.stale)}
+
+    def _joints(self, meas: ActuatorMeasurement, t: int) -> dict[str, object]:
+        fault = (meas.err.astype(np.int64) & 0x7F) | np.where(meas.fresh, 0, 0x100)
+        temp = getattr(self.act, "temperature", np.full(10, np.nan))
+        volt = getattr(self.act, "voltage", np.full(10, np.nan))
+        vmin = float(np.nanmin(volt)) if np.isfinite(volt).any() else float("nan")
+        return {"t_ns": t, "t_sample_ns": meas.t_ns, "q": self.q, "dq": self.dq, "tau": self.tau,
+                "q_act": meas.p, "dq_act": meas.v, "tau_act": meas.tau, "temperature": np.asarray(temp, np.float32),
+                "voltage": vmin, "fault": fault.astype(np.uint16)}
+
+    def health(self) -> dict[str, object]:
+        c = self.counters
+        out: dict[str, object] = {"state": self.state.name.lower(), "reason": self.reason, "cycles": c.cycles,
+                                  "stale_cycles": c.stale_cycles, "damping_cycles": c.damping_cycles,
+                                  "imu_stale_cycles": c.imu_stale_cycles, "actuators": self.act.health()}
+        if self.imu is not None:
+            out["imu"] = self.imu.health()
+        return out

@@ -1,0 +1,96 @@
+"""A serial byte link with hard deadlines: every read returns by its deadline, whatever the device does.
+
+The port is opened with pyserial (which configures baud and raw mode, also on a pseudo-terminal) in non-blocking
+mode; reads wait on the file descriptor with ``poll`` until a monotonic deadline, so a silent, truncated or
+babbling device can never hang the caller. Writes are bounded by ``write_timeout``.
+"""
+
+from __future__ import annotations
+
+import os
+import select
+import time
+
+import serial
+
+from bruce.errors import UserError
+
+
+class LinkError(IOError):
+    """The port failed (unplugged, closed, hung up)."""
+
+
+class SerialLink:
+    """A raw serial port (or pseudo-terminal) with deadline-bounded I/O.
+
+    ``read_until(deadline_ns)`` returns the bytes available as soon as there are any, or ``b""`` at the deadline.
+    ``flush_input()`` discards what the OS has buffered (stale replies) without blocking.
+    """
+
+    def __init__(self, port: str, baud: int, write_timeout_s: float = 0.05) -> None:
+        try:
+            self._ser = serial.Serial(port=port, baudrate=baud, timeout=0, write_timeout=write_timeout_s,
+                                      exclusive=True)
+        except (serial.SerialException, OSError, ValueError) as e:
+            raise UserError(f"cannot open serial port {port}: {e}") from None
+        self.port = port
+        self.baud = baud
+        self._fd = self._ser.fileno()
+        self._poll = select.poll()
+        self._poll.register(self._fd, select.POLLIN | select.POLLERR | select.POLLHUP)
+        self.bytes_out = 0
+        self.bytes_in = 0
+
+    def write(self, data: bytes) -> None:
+        try:
+            n = self._ser.write(data)
+        except (serial.SerialException, OSError) as e:
+            raise LinkError(f"{self.port}: write failed: {e}") from None
+        if n != len(data):
+            raise LinkError(f"{self.port}: short write ({n} of {len(data)} bytes)")
+        self.bytes_out += len(data)
+
+    def read_until(self, deadline_ns: int) -> bytes:
+        """Bytes available now, or the first to arrive before ``deadline_ns``; ``b""`` when none arrived."""
+        while True:
+            try:
+                data = os.read(self._fd, 4096)
+            except BlockingIOError:
+                data = b""
+            except OSError as e:
+                raise LinkError(f"{self.port}: read failed: {e}") from None
+            if data:
+                self.bytes_in += len(data)
+                return data
+            left_ms = (deadline_ns - time.monotonic_ns()) / 1e6
+            if left_ms <= 0:
+                return b""
+            ev = self._poll.poll(max(left_ms, 0.05))
+            if not ev:
+                return b""
+            if ev[0][1] & (select.POLLERR | select.POLLHUP | select.POLLNVAL) and not ev[0][1] & select.POLLIN:
+                raise LinkError(f"{self.port}: device hung up")
+
+    def flush_input(self) -> int:
+        """Discard buffered input; returns the number of bytes discarded."""
+        n = 0
+        while True:
+            try:
+                data = os.read(self._fd, 4096)
+            except (BlockingIOError, OSError):
+                return n
+            if not data:
+                return n
+            n += len(data)
+
+    def close(self) -> None:
+        try:
+            self._ser.close()
+        except Exception:  # noqa: BLE001 - closing must not raise
+            pass
+
+    def __enter__(self) -> "SerialLink":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
