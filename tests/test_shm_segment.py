@@ -1,0 +1,351 @@
+"""Segment API: round trip, schema mismatch, dead writers, reclaiming, permissions, namespaces, waits, cleanup."""
+
+from __future__ import annotations
+
+import os
+import stat
+import struct
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from bruce.shm import SchemaMismatch, Segment, SegmentNotFound, StaleWriter, WriterExists
+from bruce.shm import layout as L
+from bruce.shm import schemas
+from bruce.shm.admin import reset, scan
+from bruce.shm.backend import backend_name
+from bruce.shm.names import list_segments, shm_path
+from bruce.shm.proc import is_alive, self_identity
+from test_shm_helpers import (DEMO_DTYPE, DEMO_DTYPE_CODE, dead_writer, leftovers, ns,  # noqa: F401 (fixture)
+                              run_child)
+
+
+@pytest.fixture(params=["c", "python"])
+def backend(request, monkeypatch):
+    """Run a test with the compiled helper and with the pure-Python fallback."""
+    monkeypatch.setenv("BRUCE_SHM_BACKEND", request.param)
+    assert backend_name() == request.param
+    return request.param
+
+
+def demo(k: int) -> np.ndarray:
+    rec = np.zeros((), DEMO_DTYPE)
+    rec["counter"] = k
+    rec["x"] = [k, 2 * k, 3 * k, 4 * k]
+    return rec
+
+
+def test_round_trip_sequence_and_time_stamps(ns, backend):
+    w = Segment.create("demo", DEMO_DTYPE, namespace=ns)
+    r = Segment.attach("demo", DEMO_DTYPE, namespace=ns)
+    rec, seq, t = r.read()
+    assert (seq, t, int(rec["counter"])) == (0, 0, 0)  # nothing written yet
+    t0 = time.monotonic_ns()
+    assert w.write(demo(1)) == 2
+    rec, seq, t = r.read()
+    assert seq == 2 and int(rec["counter"]) == 1 and list(rec["x"]) == [1, 2, 3, 4]
+    assert t0 <= t <= time.monotonic_ns()  # default stamp: monotonic time of the write
+    assert w.write(demo(2), t_ns=123_456) == 4  # a lockstep simulator stamps simulated time
+    rec2, seq2, t2 = r.read()
+    assert (seq2, t2, int(rec2["counter"])) == (4, 123_456, 2)
+    assert int(rec["counter"]) == 1  # the first copy is a copy, not a live view
+    assert r.seq() == w.seq() == 4
+    out = np.empty((), DEMO_DTYPE)
+    assert r.read_into(out) == (4, 123_456) and int(out["counter"]) == 2
+    w.write({"counter": 3})
+    assert int(r.read()[0]["counter"]) == 3
+    r.close()
+    w.close(unlink=True)
+    assert leftovers(ns) == []
+
+
+def test_heartbeat_without_a_record(ns):
+    with Segment.create("demo", DEMO_DTYPE, namespace=ns) as w:
+        w.write(demo(1))
+        hb0 = w.heartbeat_ns()
+        w.heartbeat()
+        assert w.heartbeat_ns() > hb0 and w.seq() == 2
+        assert w.last_write_ns() <= hb0
+
+
+def test_write_rejects_foreign_records(ns):
+    with Segment.create("demo", DEMO_DTYPE, namespace=ns) as w:
+        with pytest.raises(SchemaMismatch):
+            w.write(np.zeros((), np.dtype([("counter", "i8"), ("y", "f8", (4,))])))
+        with pytest.raises(Exception, match="unknown field"):
+            w.write({"nope": 1})
+        assert w.seq() == 0
+
+
+def test_schema_mismatch_names_both_schemas(ns):
+    with Segment.create("sense", schemas.SENSE, namespace=ns):
+        with pytest.raises(SchemaMismatch) as e:
+            Segment.attach("sense", schemas.JOINTS, namespace=ns)
+        msg = str(e.value)
+        assert "'sense' v1" in msg and "'joints' v1" in msg
+        with pytest.raises(SchemaMismatch):
+            Segment.attach("sense", DEMO_DTYPE, namespace=ns)
+        # the same dtype under another schema version is a mismatch too
+        v2 = schemas.Schema("sense", 2, "driver", "", schemas.SENSE.fields)
+        with pytest.raises(SchemaMismatch, match="v2"):
+            Segment.attach("sense", v2, namespace=ns)
+        # a reader that does not know the schema gets the stored one
+        r = Segment.attach("sense", None, namespace=ns)
+        assert r.dtype == schemas.SENSE.dtype and r.schema_name == "sense"
+        r.close()
+
+
+def test_missing_segment_and_attach_timeout(ns):
+    with pytest.raises(SegmentNotFound, match=f"/bruce.{ns}.demo"):
+        Segment.attach("demo", DEMO_DTYPE, namespace=ns)
+    timer = threading.Timer(0.05, lambda: holder.append(Segment.create("demo", DEMO_DTYPE, namespace=ns)))
+    holder: list[Segment] = []
+    timer.start()
+    r = Segment.attach("demo", DEMO_DTYPE, namespace=ns, timeout=10.0)
+    timer.join()
+    r.close()
+    holder[0].close(unlink=True)
+
+
+def test_one_live_writer_only(ns):
+    w = Segment.create("demo", DEMO_DTYPE, namespace=ns)
+    with pytest.raises(WriterExists, match=str(os.getpid())):
+        Segment.create("demo", DEMO_DTYPE, namespace=ns)
+    p = run_child(f"""
+from bruce.shm import Segment, WriterExists
+import numpy as np
+try:
+    Segment.create("demo", {DEMO_DTYPE_CODE}, namespace={ns!r})
+except WriterExists as e:
+    print("refused:", e)
+""")
+    assert "refused:" in p.stdout, p.stderr
+    w.close(unlink=True)
+
+
+def test_dead_writer_is_stale_then_reclaimed_in_place(ns, backend):
+    pid = dead_writer(ns, "demo", n_writes=3)
+    r = Segment.attach("demo", DEMO_DTYPE, namespace=ns)  # attaching to a stale segment works ...
+    assert r.stale and not r.writer_alive() and r.writer_pid == pid  # ... and reports it
+    st = r.status()
+    assert st.writer_state == "stale" and st.seq == 6 and st.write_count == 3
+    rec, seq, _ = r.read()
+    assert int(rec["counter"]) == 3 and seq == 6  # the last record stays readable; the reader judges its age
+    w = Segment.create("demo", DEMO_DTYPE, namespace=ns)  # a fresh writer reclaims it in place
+    assert w.writer_pid == os.getpid() and not r.stale and r.writer_alive()
+    assert w.write(demo(4)) == 8  # the sequence continues
+    rec, seq, _ = r.wait_newer(6, timeout=5.0)  # the reader attached before the restart keeps working
+    assert int(rec["counter"]) == 4 and seq == 8 and not r.is_orphaned()
+    r.close()
+    w.close(unlink=True)
+    assert leftovers(ns) == []
+
+
+def test_stale_segment_of_another_schema_is_replaced(ns):
+    dead_writer(ns, "demo")
+    old = Segment.attach("demo", DEMO_DTYPE, namespace=ns)
+    w = Segment.create("demo", schemas.SENSE, namespace=ns)
+    assert old.is_orphaned() and w.seq() == 0
+    with pytest.raises(SchemaMismatch):
+        Segment.attach("demo", DEMO_DTYPE, namespace=ns)
+    old.close()
+    w.close(unlink=True)
+
+
+def test_writer_killed_mid_write(ns, backend):
+    dead_writer(ns, "demo", n_writes=2, mid_write=True)
+    r = Segment.attach("demo", DEMO_DTYPE, namespace=ns)
+    with pytest.raises(StaleWriter, match="died during a write"):
+        r.read()
+    w = Segment.create("demo", DEMO_DTYPE, namespace=ns)
+    w.write(demo(9))  # the first write of the new writer completes the odd sequence
+    rec, seq, _ = r.read()
+    assert seq % 2 == 0 and int(rec["counter"]) == 9
+    r.close()
+    w.close(unlink=True)
+
+
+def test_pid_reuse_is_not_alive():
+    pid, start = self_identity()
+    assert is_alive(pid, start)
+    assert not is_alive(pid, start + 1)  # same pid, another process start time: a reused pid
+    assert not is_alive(0, 0)
+
+
+def test_owner_only_permissions_even_with_a_permissive_umask(ns):
+    old = os.umask(0)
+    try:
+        w = Segment.create("demo", DEMO_DTYPE, namespace=ns)
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE(os.stat(shm_path(ns, "demo")).st_mode) == 0o600
+    w.close(unlink=True)
+
+
+def test_namespaces_do_not_collide(ns):
+    other = ns + "b"
+    try:
+        a = Segment.create("demo", DEMO_DTYPE, namespace=ns)
+        b = Segment.create("demo", DEMO_DTYPE, namespace=other)  # same name, other robot: no WriterExists
+        a.write(demo(1))
+        b.write(demo(2))
+        b.write(demo(3))
+        ra = Segment.attach("demo", DEMO_DTYPE, namespace=ns)
+        rb = Segment.attach("demo", DEMO_DTYPE, namespace=other)
+        assert int(ra.read()[0]["counter"]) == 1 and int(rb.read()[0]["counter"]) == 3
+        assert list_segments(ns) == ["demo"] and list_segments(other) == ["demo"]
+        for s in (ra, rb):
+            s.close()
+        a.close(unlink=True)
+        b.close(unlink=True)
+    finally:
+        from test_shm_helpers import remove_all
+
+        remove_all(other)
+
+
+def test_wait_newer_times_out_without_burning_cpu(ns, backend):
+    with Segment.create("demo", DEMO_DTYPE, namespace=ns) as w:
+        r = Segment.attach("demo", DEMO_DTYPE, namespace=ns)
+        w.write(demo(1))
+        assert r.wait_newer(0, timeout=0.1)[1] == 2  # already newer: returns at once
+        t0, c0 = time.monotonic(), time.process_time()
+        with pytest.raises(TimeoutError, match="newer than seq 2"):
+            r.wait_newer(2, timeout=0.3)
+        waited, cpu = time.monotonic() - t0, time.process_time() - c0
+        assert waited >= 0.29  # it really waited ...
+        assert cpu < 0.1  # ... blocked in the kernel, not polling
+        assert r.status().waiters == 0
+        r.close()
+
+
+def test_wait_newer_wakes_on_write_from_a_thread(ns, backend):
+    with Segment.create("demo", DEMO_DTYPE, namespace=ns) as w:
+        r = Segment.attach("demo", DEMO_DTYPE, namespace=ns)
+        t = threading.Timer(0.05, lambda: w.write(demo(5)))
+        t.start()
+        rec, seq, _ = r.wait_newer(0, timeout=10.0)
+        t.join()
+        assert int(rec["counter"]) == 5 and seq == 2
+        r.close()
+
+
+def test_every_waiting_reader_process_wakes(ns):
+    """Three reader processes block in wait_newer on one segment; one write must wake all of them."""
+    import subprocess
+    import sys
+
+    n = 3
+    with Segment.create("demo", DEMO_DTYPE, namespace=ns) as w:
+        code = f"""
+import numpy as np
+from bruce.shm import Segment
+r = Segment.attach("demo", {DEMO_DTYPE_CODE}, namespace={ns!r})
+print("ready", flush=True)
+rec, seq, t = r.wait_newer(0, timeout=30.0)
+print("woke", int(rec["counter"]), seq, flush=True)
+"""
+        procs = [subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                  text=True) for _ in range(n)]
+        for p in procs:
+            assert p.stdout.readline().strip() == "ready"
+        deadline = time.monotonic() + 20
+        while w.status().waiters < n and time.monotonic() < deadline:  # all blocked in the futex
+            time.sleep(0.01)
+        assert w.status().waiters == n
+        w.write(demo(7))
+        outs = [p.communicate(timeout=30) for p in procs]
+    for (out, err), p in zip(outs, procs):
+        assert p.returncode == 0, err
+        assert out.strip() == "woke 7 2"
+
+
+def test_c_writer_python_reader_interoperate(ns, monkeypatch):
+    monkeypatch.setenv("BRUCE_SHM_BACKEND", "c")
+    w = Segment.create("demo", DEMO_DTYPE, namespace=ns)
+    monkeypatch.setenv("BRUCE_SHM_BACKEND", "python")
+    r = Segment.attach("demo", DEMO_DTYPE, namespace=ns)
+    w.write(demo(3))
+    assert int(r.read()[0]["counter"]) == 3
+    r.close()
+    w.close(unlink=True)
+
+
+def test_close_states_and_orphans(ns):
+    w = Segment.create("demo", DEMO_DTYPE, namespace=ns)
+    r = Segment.attach("demo", DEMO_DTYPE, namespace=ns)
+    w.write(demo(1))
+    w.close(unlink=False)  # closed cleanly, segment kept (state "closed", not stale)
+    assert leftovers(ns) == [f"bruce.{ns}.demo"]
+    st = r.status()
+    assert st.writer_state == "closed" and st.writer_pid == 0 and not r.stale
+    with pytest.raises(ValueError):
+        w.write(demo(2))
+    w2 = Segment.create("demo", DEMO_DTYPE, namespace=ns)  # reclaim a closed segment
+    w2.close(unlink=True)
+    assert leftovers(ns) == [] and r.is_orphaned()
+    r.close()
+
+
+def test_attaching_process_exit_leaves_the_segment(ns):
+    """No resource tracker: a reader process that exits must not unlink or warn about the segment."""
+    with Segment.create("demo", DEMO_DTYPE, namespace=ns) as w:
+        w.write(demo(1))
+        p = run_child(f"""
+from bruce.shm import Segment
+r = Segment.attach("demo", None, namespace={ns!r})
+print(int(r.read()[0]["counter"]))
+""")
+        assert p.returncode == 0 and p.stdout.strip() == "1" and p.stderr == ""
+        assert leftovers(ns) == [f"bruce.{ns}.demo"]
+    assert leftovers(ns) == []
+
+
+def test_writer_unlinks_at_garbage_collection(ns):
+    w = Segment.create("demo", DEMO_DTYPE, namespace=ns)
+    del w
+    import gc
+
+    gc.collect()
+    assert leftovers(ns) == []
+    w = Segment.create("demo", DEMO_DTYPE, namespace=ns, unlink_on_exit=False)
+    del w
+    gc.collect()
+    assert leftovers(ns) == [f"bruce.{ns}.demo"]
+
+
+def test_scan_and_reset(ns):
+    dead_writer(ns, "stale")
+    live = Segment.create("live", DEMO_DTYPE, namespace=ns)
+    closed = Segment.create("closed", DEMO_DTYPE, namespace=ns)
+    closed.close(unlink=False)
+    with open(shm_path(ns, "junk"), "wb") as f:
+        f.write(b"\0" * 300)
+    states = {e.name: e.state for e in scan(ns)}
+    assert states == {"stale": "stale", "live": "live", "closed": "closed", "junk": "corrupt"}
+    removed = {e.name for e in reset(ns)}
+    assert removed == {"stale", "closed", "junk"} and list_segments(ns) == ["live"]
+    with pytest.raises(Exception, match="live writers: live"):
+        reset(ns, everything=True)
+    assert list_segments(ns) == ["live"]
+    assert {e.name for e in reset(ns, everything=True, force=True)} == {"live"}
+    assert list_segments(ns) == []
+    live.close(unlink=True)  # its name is gone already: nothing to unlink, no error
+
+
+def test_layout_offsets_agree_with_the_c_helper():
+    from bruce.shm import _seqlock
+
+    for name in ("OFF_SEQ", "OFF_FUTEX", "OFF_T_STAMP", "OFF_T_MONO", "OFF_WRITE_COUNT", "OFF_HEARTBEAT",
+                 "OFF_WAITERS"):
+        assert getattr(_seqlock, name) == getattr(L, name)
+
+
+def test_header_is_self_describing(ns):
+    with Segment.create("state", schemas.STATE, namespace=ns) as w:
+        hdr = L.HeaderInfo(w._mv)
+        assert hdr.magic_ok and hdr.dtype() == schemas.STATE.dtype and hdr.schema_name == "state"
+        assert hdr.payload_off % 64 == 0 and hdr.payload_size == schemas.STATE.dtype.itemsize
+        assert struct.unpack_from("<i", w._mv, L.OFF_PID)[0] == os.getpid()
