@@ -6,9 +6,18 @@ non-zero length), find the five DH angles. The leg has 5 DoF, so the foot's roll
 follows from the leg plane. The branch is the dissertation's (theta_1 ~ -pi/2 with s_1 < 0, s_2 > 0, knee
 theta_4 <= 0).
 
-Two deviations from the printed equations, both exact rewrites: ``s345`` (2.109) and the first term of ``k3`` (2.110)
-use the branch-free combinations ``s345 = s2 r31 - c2 (r11 c1 + r21 s1)`` and ``A = -s2 (pz + hz) + c2 ((px - hx) c1
-+ (py - hy) s1)``, which equal both printed cases (``s2^2 + c2^2 = 1``) and avoid the division by ``s2`` or ``c2``.
+Deviations from the printed equations (same solution on the dissertation's branch):
+
+- theta_1, theta_2 (2.101-2.102) are taken from the leg-plane normal ``z_3 = [c1 s2, s1 s2, c2]``, parallel to
+  ``(p - hip) x x_dir = [k2, -k1, kz]``, with its sign chosen so that ``s1 <= 0`` as the text prescribes. Printed
+  ``atan2(-k1, k2)`` gives that only while the foot direction stays on one side of the hip-to-foot line; with the
+  hip pitched beyond ~90 deg (inside the joint limits) it silently picks the mirrored branch and the IK fails.
+- ``s345`` (2.109) and the first term of ``k3`` (2.110) use the branch-free combinations
+  ``s345 = s2 r31 - c2 (r11 c1 + r21 s1)`` and ``A = -s2 (pz + hz) + c2 ((px - hx) c1 + (py - hy) s1)``, which equal
+  both printed cases (``s2^2 + c2^2 = 1``) and avoid the division by ``s2`` or ``c2``.
+
+Only the knee branch ``theta_4 <= 0`` is returned (2.97); a hyperextended target (theta_4 in (0, 0.25], inside the
+joint limits) comes back on the flexed branch or fails the limit check.
 
 The kernel :func:`leg_ik` never raises and never returns NaN: it returns a status code (:data:`OK` and the others
 below) and, on success, writes ``theta``; the result is verified by forward kinematics. :func:`ik` and
@@ -81,6 +90,8 @@ def leg_ik(p, x_dir, kin, lim, leg, point, check_limits, theta) -> int:
     sg = -1.0 if -k1 > 0.0 else 1.0
     zx, zy, zz = sg * k2, -sg * k1, sg * kz
     t1 = math.atan2(zy, zx)                                        # 2.101
+    if t1 > 0.0:                                                   # only zy == +0 with zx < 0: pi == -pi
+        t1 -= 2.0 * math.pi
     c1, s1 = math.cos(t1), math.sin(t1)
     t2 = math.atan2(math.sqrt(zx * zx + zy * zy), zz)              # 2.102 (from the plane normal)
     c2, s2 = math.cos(t2), math.sin(t2)
@@ -129,7 +140,8 @@ def explain(status: int, leg: str, point: str, p, x_dir, theta, robot: RobotConf
     if status == BAD_DIRECTION:
         return f"{target}: invalid foot direction (zero length)"
     if status == DEGENERATE:
-        return f"{target}: invalid foot direction (parallel to the hip-to-foot line, hip yaw undefined)"
+        return (f"{target}: invalid foot direction (hip yaw undefined: x_dir parallel to the hip-to-foot line, "
+                "or the leg plane horizontal)")
     if status == UNREACHABLE:
         k = robot.kin
         return (f"{target}: unreachable (needs the ankle {float(theta[0]):.4f} m from the hip pitch axis; the leg "
