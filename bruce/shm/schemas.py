@@ -197,7 +197,7 @@ COMMAND_JOINTS = Schema("command_joints", 1, "low_level", "Joint command for the
 STATE = Schema("state", 2, "estimation", "Estimated floating-base state, CoM, DCM and feet (world frame w).", (
     *_hdr(),
     F("p_wb", "f8", 3, "m", "base position, world"),
-    F("R_wb", "f8", (3, 3), "", "base orientation (columns: base axes in world)"),
+    F("R_wb", "f8", (3, 3), "1", "base orientation (columns: base axes in world)"),
     F("v_wb", "f8", 3, "m/s", "base velocity, world"),
     F("w_bb", "f8", 3, "rad/s", "base angular velocity, base frame"),
     F("p_wcom", "f8", 3, "m", "centre of mass, world"),
@@ -205,7 +205,7 @@ STATE = Schema("state", 2, "estimation", "Estimated floating-base state, CoM, DC
     F("dcm", "f8", 3, "m", "divergent component of motion, world"),
     F("p_w_foot", "f8", (2, 4, 3), "m", "foot points [leg r,l][toe, heel, mid, ankle][xyz], world"),
     F("v_w_foot", "f8", (2, 4, 3), "m/s", "foot point velocities, same indexing, world"),
-    F("R_wf", "f8", (2, 3, 3), "", "foot orientations [leg r,l], world"),
+    F("R_wf", "f8", (2, 3, 3), "1", "foot orientations [leg r,l], world"),
     F("contact", "u1", 4, "bool", "estimated contacts toe_r, heel_r, toe_l, heel_l"),
     F("phase", "u1", doc="gait phase", enum=Phase),
     F("valid", "u1", doc="1 once the estimator has converged"),
@@ -276,12 +276,14 @@ SUPERVISOR = Schema("supervisor", 1, "supervisor", f"Health of up to {N_PROC_SLO
     F("fault_text", "S48", N_PROC_SLOTS, doc="last fault, one line"),
 ))
 
-GAINS = Schema("gains", 1, "analysis", "Balance capability monitor (generalized gains, dissertation/DeHart).", (
+GAINS = Schema("gains", 1, "analysis", "Balance gain monitor (bruce.analysis.monitor), per stance leg.", (
     F("t_ns", "i8", unit="ns", doc="time of the state the gains were computed for"),
     F("valid", "u1", doc="1 if the numbers below are current"),
-    F("k_dcm", "f8", 2, "1/s", "DCM feedback gains x, y"),
-    F("margin", "f8", 2, "m", "capture margin x, y (distance of the DCM to the support boundary)"),
-    F("induced_norm", "f8", doc="weighted induced norm of the disturbance-to-error map"),
+    F("G", "f8", (2, 4, 2, 10), "per gain", "gain matrices [stance leg r,l][va, wa, ma, oa][row world x, y]"
+      "[joint] (units of bruce.analysis.gains)"),
+    F("norms", "f8", (2, 4, 3, 3), "per gain", "[stance leg][gain][rows xy, x, y][norm 1, 2, inf]"),
+    F("c", "f8", (2, 3), "m", "contact point (stance mid-foot) -> CoM, world, per stance leg"),
+    F("singular", "u1", 2, "bool", "1 if Hbar_aa was pseudo-inverted for that stance leg"),
 ))
 
 MODEL = Schema("model", 1, "estimation", "Rigid-body model terms at the current state (pinocchio, 16 DoF).", (

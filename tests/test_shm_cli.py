@@ -1,0 +1,254 @@
+"""``bruce shm``: every subcommand and every error path (exit 2, one line on stderr, nothing written)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from bruce.cli.main import main
+from bruce.shm import Segment
+from bruce.shm import schemas
+from bruce.shm.names import shm_path
+from test_shm_helpers import DEMO_DTYPE, dead_writer, leftovers, ns  # noqa: F401 (fixture)
+
+
+def run(capsys, *args: str) -> tuple[int, str, str]:
+    """``bruce <args>`` in-process: (exit code, stdout, stderr)."""
+    try:
+        rc = main(list(args))
+    except SystemExit as e:  # argparse errors
+        rc = int(e.code or 0)
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def assert_error(capsys, *args: str, match: str = "") -> str:
+    rc, out, err = run(capsys, *args)
+    assert rc == 2, (rc, out, err)
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "error" in lines[0], err
+    assert match in lines[0], (match, lines[0])
+    return lines[0]
+
+
+def user_seq(ns: str) -> int:
+    r = Segment.attach("user", schemas.USER, namespace=ns)
+    try:
+        return r.seq()
+    finally:
+        r.close()
+
+
+# ------------------------------------------------------------------------------------------- happy paths
+def test_ls_show_set_watch_reset(capsys, ns):
+    rc, out, _ = run(capsys, "shm", "ls", "--robot", ns)
+    assert rc == 0 and "no segments" in out
+    w = Segment.create("sense", schemas.SENSE, namespace=ns)
+    w.write(schemas.SENSE.record(accel=[0.0, 0.0, 9.81], contacts=[1, 1, 0, 0]))
+    rc, out, _ = run(capsys, "shm", "set", "user", "vx=0.2", "mode=stand", "walk=1", "--robot", ns)
+    assert rc == 0 and "vx=0.2" in out
+    rc, out, _ = run(capsys, "shm", "ls", "--robot", ns, "--json", "--window", "0.05")
+    assert rc == 0
+    doc = json.loads(out)
+    segs = {s["name"]: s for s in doc["segments"]}
+    assert doc["namespace"] == ns and set(segs) == {"sense", "user"}
+    assert segs["sense"]["state"] == "live" and segs["sense"]["writer_pid"] == os.getpid()
+    assert segs["user"]["state"] == "closed" and segs["user"]["seq"] == 2 and segs["sense"]["rate_hz"] == 0.0
+    rc, out, _ = run(capsys, "shm", "ls", "--robot", ns)
+    assert rc == 0 and "sense" in out and "live" in out and "RATE_HZ" in out
+    rc, out, _ = run(capsys, "shm", "show", "sense", "--robot", ns)
+    assert rc == 0 and "[m/s^2]" in out and "9.81" in out
+    rc, out, _ = run(capsys, "shm", "show", "user", "--robot", ns, "--json", "-f", "vx", "-f", "mode")
+    doc = json.loads(out)
+    assert doc["record"] == {"vx": 0.2, "mode": 1} and doc["writer_state"] == "closed"
+    rc, out, _ = run(capsys, "shm", "show", "user", "--robot", ns, "-f", "mode")
+    assert "stand (1)" in out
+    # a second set keeps the other fields (read-modify-write) and records its source
+    rc, out, _ = run(capsys, "shm", "set", "user", "vy=-0.1", "--robot", ns)
+    rec = Segment.attach("user", schemas.USER, namespace=ns)
+    r, seq, _ = rec.read()
+    assert seq == 4 and float(r["vx"]) == 0.2 and float(r["vy"]) == -0.1 and int(r["walk"]) == 1
+    assert int(r["source"]) == int(schemas.Source.CLI)
+    rec.close()
+    rc, out, _ = run(capsys, "shm", "watch", "sense", "--robot", ns, "--count", "2", "--hz", "50", "-f", "gyro")
+    assert rc == 0 and out.count("gyro") == 2
+    rc, out, _ = run(capsys, "shm", "reset", "--robot", ns, "--json")
+    assert rc == 0 and json.loads(out)["removed"] == [{"name": "user", "state": "closed"}]
+    assert leftovers(ns) == [f"bruce.{ns}.sense"]
+    w.close(unlink=True)
+    rc, out, _ = run(capsys, "shm", "reset", "--robot", ns)
+    assert rc == 0 and "nothing to remove" in out
+
+
+def test_show_any_dtype_and_stale_state(capsys, ns):
+    dead_writer(ns, "demo", n_writes=2)
+    rc, out, _ = run(capsys, "shm", "show", "demo", "--robot", ns, "--json")
+    doc = json.loads(out)
+    assert rc == 0 and doc["writer_state"] == "stale" and doc["record"]["counter"] == 2
+    rc, out, _ = run(capsys, "shm", "ls", "--robot", ns)
+    assert "stale" in out
+    rc, out, _ = run(capsys, "shm", "reset", "--robot", ns)
+    assert rc == 0 and "removed" in out and leftovers(ns) == []
+
+
+def test_reset_all_refuses_live_writers_unless_forced(capsys, ns):
+    w = Segment.create("demo", DEMO_DTYPE, namespace=ns)
+    assert_error(capsys, "shm", "reset", "--all", "--robot", ns, match="live writers")
+    assert leftovers(ns) == [f"bruce.{ns}.demo"]
+    rc, out, _ = run(capsys, "shm", "reset", "--all", "--force", "--robot", ns)
+    assert rc == 0 and leftovers(ns) == []
+    w.close(unlink=True)
+
+
+def test_watch_exits_cleanly_on_ctrl_c(ns):
+    w = Segment.create("demo", DEMO_DTYPE, namespace=ns)
+    w.write({"counter": 1})
+    p = subprocess.Popen([sys.executable, "-m", "bruce.cli.main", "shm", "watch", "demo", "--robot", ns,
+                          "--hz", "20"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert "counter" in p.stdout.readline() + p.stdout.readline()
+        time.sleep(0.2)
+        p.send_signal(signal.SIGINT)
+        out, err = p.communicate(timeout=30)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 0 and "Traceback" not in err
+    w.close(unlink=True)
+
+
+# ------------------------------------------------------------------------------------------- error paths
+BAD_ROBOT = ["a.b", "", "x/y"]
+
+
+@pytest.mark.parametrize("sub", [["ls"], ["show", "user"], ["watch", "user"], ["set", "user", "vx=0"],
+                                 ["reset"]])
+@pytest.mark.parametrize("robot", BAD_ROBOT)
+def test_bad_robot_name(capsys, sub, robot):
+    assert_error(capsys, "shm", *sub, "--robot", robot, match="namespace")
+
+
+@pytest.mark.parametrize("args,match", [
+    (["shm"], ""),
+    (["shm", "nope"], "invalid choice"),
+    (["shm", "ls", "--window", "0"], "must be > 0"),
+    (["shm", "ls", "--window", "nan"], "finite"),
+    (["shm", "show"], "required"),
+    (["shm", "watch", "demo", "--hz", "0"], "must be > 0"),
+    (["shm", "watch", "demo", "--hz", "inf"], "finite"),
+    (["shm", "watch", "demo", "--count", "-1"], ">= 0"),
+    (["shm", "watch", "demo", "--count", "x"], "integer"),
+    (["shm", "set", "user"], "required"),
+    (["shm", "reset", "--force"], "--force only applies with --all"),
+])
+def test_argument_errors(capsys, ns, args, match):
+    rc, out, err = run(capsys, *args, *(["--robot", ns] if len(args) > 1 else []))
+    assert rc == 2
+    if args == ["shm"]:
+        assert "usage" in err  # a group without its subcommand prints its help, exit 2
+        return
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and match in lines[0], err
+
+
+def test_missing_and_corrupt_segments(capsys, ns):
+    for sub in (["show", "demo"], ["watch", "demo", "--count", "1"]):
+        assert_error(capsys, "shm", *sub, "--robot", ns, match="no segment")
+    with open(shm_path(ns, "junk"), "wb") as f:
+        f.write(b"x" * 400)
+    assert_error(capsys, "shm", "show", "junk", "--robot", ns, match="not an initialised bruce segment")
+    with open(shm_path(ns, "tiny"), "wb") as f:
+        f.write(b"x" * 10)
+    assert_error(capsys, "shm", "show", "tiny", "--robot", ns, match="not a bruce segment")
+    rc, out, _ = run(capsys, "shm", "ls", "--robot", ns)
+    assert rc == 0 and "corrupt" in out
+
+
+def test_unknown_field_in_show_and_watch(capsys, ns):
+    with Segment.create("demo", DEMO_DTYPE, namespace=ns):
+        for sub in ("show", "watch"):
+            assert_error(capsys, "shm", sub, "demo", "-f", "nope", "--robot", ns, match="no field 'nope'")
+
+
+@pytest.mark.parametrize("assign,match", [
+    (["vx=nan"], "finite"),
+    (["vx=inf"], "finite"),
+    (["vx=-inf"], "finite"),
+    (["vx=0.9"], "out of range"),
+    (["yaw_rate=-9"], "out of range"),
+    (["vx=fast"], "expected a number"),
+    (["walk=0.5"], "integer"),
+    (["walk=2"], "out of range"),
+    (["mode=run"], "not one of"),
+    (["mode=7"], "not one of"),
+    (["mode=1.5"], "not one of"),
+    (["nope=1"], "no field 'nope'"),
+    (["t_ns=5"], "not operator-settable"),
+    (["source=cli"], "not operator-settable"),
+    (["vx"], "expected FIELD=VALUE"),
+    (["vx="], "expected FIELD=VALUE"),
+    (["=1"], "expected FIELD=VALUE"),
+    (["vx=0.1", "vx=0.2"], "given twice"),
+    (["vx=0.1", "vy=9"], "out of range"),  # one bad value: nothing written, not even vx
+])
+def test_set_rejects_bad_values_and_writes_nothing(capsys, ns, assign, match):
+    rc, _, _ = run(capsys, "shm", "set", "user", "vx=0.05", "--robot", ns)
+    assert rc == 0 and user_seq(ns) == 2
+    assert_error(capsys, "shm", "set", "user", *assign, "--robot", ns, match=match)
+    r = Segment.attach("user", schemas.USER, namespace=ns)
+    rec, seq, _ = r.read()
+    r.close()
+    assert seq == 2 and float(rec["vx"]) == 0.05
+
+
+def test_set_refuses_segments_that_are_not_operator_writable(capsys, ns):
+    assert_error(capsys, "shm", "set", "sense", "accel=1", "--robot", ns, match="not operator-writable")
+    assert_error(capsys, "shm", "set", "nosuch", "x=1", "--robot", ns, match="no schema for segment")
+    assert leftovers(ns) == []
+
+
+def test_set_refuses_while_a_live_writer_owns_the_segment(capsys, ns):
+    w = Segment.create("user", schemas.USER, namespace=ns)
+    w.write(schemas.USER.record(vx=0.1))
+    assert_error(capsys, "shm", "set", "user", "vx=0.2", "--robot", ns, match="already written by live pid")
+    assert user_seq(ns) == 2
+    w.close(unlink=True)
+
+
+def test_set_refuses_a_user_segment_of_another_schema(capsys, ns):
+    w = Segment.create("user", DEMO_DTYPE, namespace=ns)
+    assert_error(capsys, "shm", "set", "user", "vx=0.2", "--robot", ns, match="holds schema")
+    w.close(unlink=True)
+
+
+def test_default_robot_namespace_comes_from_config(capsys, robot):
+    from bruce.shm.names import default_namespace
+
+    assert default_namespace() == robot.name
+    rc, out, _ = run(capsys, "shm", "ls", "--json", "--window", "0.01")
+    assert rc == 0 and json.loads(out)["namespace"] == robot.name
+
+
+def test_extension_hook_registers_subcommands(monkeypatch, capsys):
+    """A module bruce.shm.record with register_shm(subparsers, parent) gets its subcommand (the record issue)."""
+    import types
+
+    import bruce.cli.shm as cli_shm
+
+    mod = types.ModuleType("bruce.shm.record")
+
+    def register_shm(sub, parent):
+        p = sub.add_parser("record", parents=[parent], help="record segments")
+        p.set_defaults(func=lambda a: print("recording", a.robot) or 0)
+
+    mod.register_shm = register_shm  # type: ignore[attr-defined]
+    monkeypatch.setitem(sys.modules, "bruce.shm.record", mod)
+    assert mod in cli_shm._extensions()
+    rc, out, _ = run(capsys, "shm", "record", "--robot", "x")
+    assert rc == 0 and out.strip() == "recording x"

@@ -1,0 +1,99 @@
+"""The segment schemas of the stack and the shared operator-update validation."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from bruce.errors import UserError
+from bruce.shm import NotWritable, ShmError
+from bruce.shm import layout as L
+from bruce.shm import schemas as S
+
+
+def test_the_stack_segments_are_declared():
+    for name in ("sense", "joints", "command_joints", "state", "plan", "user", "supervisor", "gains"):
+        assert S.get_schema(name).name == name
+    with pytest.raises(ShmError, match="known: sense"):
+        S.get_schema("nope")
+
+
+@pytest.mark.parametrize("schema", list(S.SCHEMAS.values()), ids=list(S.SCHEMAS))
+def test_schema_is_well_formed(schema):
+    dt = schema.dtype
+    assert dt.isalignedstruct and dt.names == tuple(f.name for f in schema.fields)
+    assert L.dtype_from_text(L.dtype_text(dt)) == dt  # the header's self-description round-trips
+    for f in schema.fields:
+        assert f.doc, f"{schema.name}.{f.name} has no doc"
+        kind = np.dtype(f.type).kind
+        if kind == "f":
+            assert f.unit, f"{schema.name}.{f.name} (a float) has no unit"
+        if f.name.endswith("_ns"):
+            assert f.unit == "ns"
+    zero = schema.zeros()
+    assert zero.dtype == dt
+    for k, v in schema.defaults.items():
+        assert np.array_equal(zero[k], v)
+
+
+def test_safe_defaults():
+    assert int(S.COMMAND_JOINTS.zeros()["mode"]) == S.CommandMode.DAMPING  # zero/stale command = damping
+    assert int(S.USER.zeros()["mode"]) == S.UserMode.DAMPING and int(S.USER.zeros()["walk"]) == 0
+    assert np.array_equal(S.STATE.zeros()["R_wb"], np.eye(3))
+    assert S.MODEL.dtype.itemsize < 8192  # the 8 KB benchmark size covers the model segment
+
+
+def test_only_user_is_operator_writable_and_its_ranges_hold_the_defaults():
+    assert [s.name for s in S.SCHEMAS.values() if s.operator_writable] == ["user"]
+    zero = S.USER.zeros()
+    settable = [f for f in S.USER.fields if f.settable]
+    assert {f.name for f in settable} >= {"mode", "walk", "vx", "vy", "yaw_rate", "dz_com", "roll", "pitch", "yaw",
+                                          "gait", "estop"}
+    for f in settable:
+        if f.enum is None:
+            assert f.lo < f.hi and f.lo <= float(zero[f.name]) <= f.hi, f.name
+
+
+def test_validate_user_update_builds_the_record():
+    base = S.USER.record(vy=0.1, gait=2)
+    rec = S.validate_user_update({"vx": "0.25", "mode": "stand", "walk": 1, "yaw_rate": -0.5}, base)
+    assert rec.dtype == S.USER.dtype
+    assert float(rec["vx"]) == 0.25 and int(rec["mode"]) == S.UserMode.STAND and int(rec["walk"]) == 1
+    assert float(rec["vy"]) == 0.1 and int(rec["gait"]) == 2  # untouched fields kept from the base
+    assert float(base["vx"]) == 0.0  # the base is not modified
+    assert int(S.validate_user_update({"mode": 0})["mode"]) == S.UserMode.DAMPING
+    assert float(S.validate_user_update({"vx": 0.5})["vx"]) == 0.5  # bounds inclusive
+
+
+@pytest.mark.parametrize("fields,match", [
+    ({"vx": math.nan}, "finite"),
+    ({"vx": math.inf}, "finite"),
+    ({"vx": "-0.51"}, "out of range"),
+    ({"dz_com": 1.0}, "out of range"),
+    ({"walk": True, "estop": 3}, "out of range"),
+    ({"gait": 1.5}, "integer"),
+    ({"mode": "jump"}, "not one of"),
+    ({"mode": None}, "expected one of"),
+    ({"vx": None}, "expected a number"),
+    ({"vx": [0.1]}, "expected a number"),
+    ({"t_ns": 1}, "not operator-settable"),
+    ({"wat": 1}, "no field"),
+    ({}, "no field to set"),
+])
+def test_validate_user_update_rejects(fields, match):
+    with pytest.raises(UserError, match=match):
+        S.validate_user_update(fields)
+
+
+def test_validate_update_refuses_other_segments():
+    with pytest.raises(NotWritable, match="not operator-writable"):
+        S.validate_update(S.SENSE, {"accel": 1})
+
+
+def test_record_helper_checks_field_names():
+    rec = S.SENSE.record(accel=[1, 2, 3], imu_fresh=1)
+    assert list(rec["accel"]) == [1, 2, 3] and int(rec["tick"]) == -1
+    with pytest.raises(ShmError, match="no field"):
+        S.SENSE.record(acc=[1, 2, 3])
