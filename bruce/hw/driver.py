@@ -88,7 +88,7 @@ class HardwareDriver:
                  imu: ImuBoard | None = None, joint_map: JointMap | None = None) -> None:
         self.robot = robot
         self.s = settings.driver
-        self.force = settings.bear.mode == "force" if settings.bear.backend == "bear" else False
+        self.force = settings.bear.mode == "force"
         self.act = actuators
         self.imu = imu
         self.map = joint_map or JointMap()
@@ -114,9 +114,15 @@ class HardwareDriver:
         if self.imu is not None:
             self.report["imu"] = self.imu.start()
         now = time.monotonic_ns()
-        meas = self.act.cycle(ActuatorCommand.zeros(self.act.n))  # not yet enabled: a read-only cycle
-        if not meas.fresh.all():
-            raise HardwareError(f"actuators {list(np.flatnonzero(~meas.fresh))} silent after configuration")
+        seen = np.zeros(self.act.n, bool)
+        for _ in range(5):  # not yet enabled: read-only cycles until every actuator reported its pose (bounded)
+            meas = self.act.cycle(ActuatorCommand.zeros(self.act.n))
+            seen |= meas.fresh
+            if seen.all():
+                break
+        if not seen.all():
+            raise HardwareError(f"actuators {[int(k) for k in np.flatnonzero(~seen)]} silent after configuration")
+        meas.fresh = seen
         self._absorb(meas, now)
         self.act.enable()
         self._last_fresh[:] = time.monotonic_ns()

@@ -43,7 +43,7 @@ def make_can_backend(robot: RobotConfig, settings: HardwareSettings, bus=None) -
     from bruce.hw.can_driver import CanBackend, open_can_bus
 
     c = settings.can
-    return CanBackend(bus if bus is not None else open_can_bus(c), c, names=_names(robot))
+    return CanBackend(bus if bus is not None else open_can_bus(c), c, names=_names(robot), mode=settings.bear.mode)
 
 
 def open_devices(robot: RobotConfig, settings: HardwareSettings, with_imu: bool = True) -> HardwareDriver:
