@@ -152,75 +152,85 @@ def physical(p: Biped5Params, m: float = 50.0, l: float = 1.0, hip_width_ratio: 
 # --------------------------------------------------------------------------------------------- kernels (numba)
 
 @nb.njit(cache=True)
-def _rx(a: float) -> np.ndarray:
+def _mul_rx(R: np.ndarray, a: float, out: np.ndarray) -> None:
+    """``out = R Rx(a)`` (out must not alias R)."""
     c, s = np.cos(a), np.sin(a)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+    for i in range(3):
+        out[i, 0] = R[i, 0]
+        out[i, 1] = R[i, 1] * c + R[i, 2] * s
+        out[i, 2] = -R[i, 1] * s + R[i, 2] * c
 
 
 @nb.njit(cache=True)
-def _ry(a: float) -> np.ndarray:
+def _mul_ry(R: np.ndarray, a: float, out: np.ndarray) -> None:
+    """``out = R Ry(a)`` (out must not alias R)."""
     c, s = np.cos(a), np.sin(a)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-
-
-@nb.njit(cache=True)
-def _rz(a: float) -> np.ndarray:
-    c, s = np.cos(a), np.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    for i in range(3):
+        out[i, 0] = R[i, 0] * c - R[i, 2] * s
+        out[i, 1] = R[i, 1]
+        out[i, 2] = R[i, 0] * s + R[i, 2] * c
 
 
 @nb.njit(cache=True)
 def _kinematics(phys: np.ndarray, q: np.ndarray, pz: float, com: np.ndarray, zax: np.ndarray, axis: np.ndarray,
-                orig: np.ndarray) -> None:
+                orig: np.ndarray, Rw: np.ndarray) -> None:
     """Link COMs ``com`` (5, 3) and link axes ``zax`` (5, 3), joint axes ``axis`` (6, 3) and joint origins
-    ``orig`` (6, 3) in world, contact at the origin."""
+    ``orig`` (6, 3) in world, contact at the origin. ``Rw`` (7, 3, 3) is scratch (link/intermediate frames)."""
     lh, ls, lt, cs, ct, cb = phys[1], phys[2], phys[3], phys[4], phys[5], phys[6]
     px, py, bx, by, lx, ly, k = q[0], q[1], q[2], q[3], q[4], q[5], q[6]
-    Rp = _rz(pz) @ _ry(py) @ _rx(px)
-    Ri = Rp @ _rx(bx - px)
-    Rb = Ri @ _ry(by - py)
-    Rj = Rb @ _ry(ly - by)
-    Rl = Rj @ _rx(lx - bx)
-    Rs = Rl @ _rx(-k)
-    zp = Rp[:, 2]
-    K1 = ls * zp
-    H1 = K1 + lt * zp
-    H2 = H1 + lh * Rb[:, 0]
-    Mh = H1 + 0.5 * lh * Rb[:, 0]
-    K2 = H2 - lt * Rl[:, 2]
-    com[0] = cs * zp
-    com[1] = K1 + ct * zp
-    com[2] = Mh + cb * Rb[:, 2]
-    com[3] = K2 + ct * Rl[:, 2]
-    com[4] = K2 - (ls - cs) * Rs[:, 2]
-    zax[0] = zp
-    zax[1] = zp
-    zax[2] = Rb[:, 2]
-    zax[3] = Rl[:, 2]
-    zax[4] = Rs[:, 2]
-    axis[0] = Rp[:, 0]
-    orig[0] = K1
-    axis[1] = Rp[:, 0]
-    orig[1] = H1
-    axis[2] = Ri[:, 1]
-    orig[2] = H1
-    axis[3] = Rb[:, 1]
-    orig[3] = H2
-    axis[4] = Rj[:, 0]
-    orig[4] = H2
-    axis[5] = -Rl[:, 0]  # the knee coordinate is k (flexion), R_s = R_l Rx(-k)
-    orig[5] = K2
+    Rz, Rp, Ri, Rb, Rj, Rl, Rs = Rw[0], Rw[1], Rw[2], Rw[3], Rw[4], Rw[5], Rw[6]
+    cz, sz = np.cos(pz), np.sin(pz)
+    Rz[0, 0], Rz[0, 1], Rz[0, 2] = cz, -sz, 0.0
+    Rz[1, 0], Rz[1, 1], Rz[1, 2] = sz, cz, 0.0
+    Rz[2, 0], Rz[2, 1], Rz[2, 2] = 0.0, 0.0, 1.0
+    _mul_ry(Rz, py, Ri)
+    _mul_rx(Ri, px, Rp)          # R_p = Rz(pz) Ry(py) Rx(px)
+    _mul_rx(Rp, bx - px, Ri)     # stance hip x (thigh side)
+    _mul_ry(Ri, by - py, Rb)     # stance hip y (pelvis side) -> body
+    _mul_ry(Rb, ly - by, Rj)     # swing hip y (pelvis side)
+    _mul_rx(Rj, lx - bx, Rl)     # swing hip x (thigh side) -> swing thigh
+    _mul_rx(Rl, -k, Rs)          # swing knee flexion -> swing shank
+    for d in range(3):
+        zp = Rp[d, 2]
+        K1 = ls * zp
+        H1 = K1 + lt * zp
+        H2 = H1 + lh * Rb[d, 0]
+        Mh = H1 + 0.5 * lh * Rb[d, 0]
+        K2 = H2 - lt * Rl[d, 2]
+        com[0, d] = cs * zp
+        com[1, d] = K1 + ct * zp
+        com[2, d] = Mh + cb * Rb[d, 2]
+        com[3, d] = K2 + ct * Rl[d, 2]
+        com[4, d] = K2 - (ls - cs) * Rs[d, 2]
+        zax[0, d] = zp
+        zax[1, d] = zp
+        zax[2, d] = Rb[d, 2]
+        zax[3, d] = Rl[d, 2]
+        zax[4, d] = Rs[d, 2]
+        axis[0, d] = Rp[d, 0]
+        orig[0, d] = K1
+        axis[1, d] = Rp[d, 0]
+        orig[1, d] = H1
+        axis[2, d] = Ri[d, 1]
+        orig[2, d] = H1
+        axis[3, d] = Rb[d, 1]
+        orig[3, d] = H2
+        axis[4, d] = Rj[d, 0]
+        orig[4, d] = H2
+        axis[5, d] = -Rl[d, 0]  # the knee coordinate is k (flexion), R_s = R_l Rx(-k)
+        orig[5, d] = K2
 
 
 @nb.njit(cache=True)
 def _augmented(phys: np.ndarray, q: np.ndarray, pz: float, H: np.ndarray, c: np.ndarray, com: np.ndarray,
-               zax: np.ndarray, axis: np.ndarray, orig: np.ndarray, Jl: np.ndarray, Jw: np.ndarray) -> None:
+               zax: np.ndarray, axis: np.ndarray, orig: np.ndarray, Jl: np.ndarray, Jw: np.ndarray,
+               Rw: np.ndarray) -> None:
     """Augmented inertia ``H`` (12, 12) ``= sum_i m_i Jl_i^T Jl_i + Jw_i^T I_i Jw_i`` and COM ``c`` (3,)."""
     m = phys[0]
     masses = (phys[7], phys[8], phys[9], phys[8], phys[7])
     inert = (phys[10], phys[11], phys[12], phys[11], phys[10])
     n_anc = (0, 1, 3, 5, 6)
-    _kinematics(phys, q, pz, com, zax, axis, orig)
+    _kinematics(phys, q, pz, com, zax, axis, orig, Rw)
     for r in range(12):
         for s in range(12):
             H[r, s] = 0.0
@@ -283,6 +293,7 @@ def _grid_kernel(phys: np.ndarray, grid: np.ndarray, wg: np.ndarray, Wa_inv: np.
     orig = np.zeros((6, 3))
     Jl = np.zeros((3, 12))
     Jw = np.zeros((3, 12))
+    Rw = np.zeros((7, 3, 3))
     Hpp_inv = np.zeros((3, 3))
     X = np.zeros((3, 6))
     Hb0a = np.zeros((3, 6))
@@ -301,7 +312,7 @@ def _grid_kernel(phys: np.ndarray, grid: np.ndarray, wg: np.ndarray, Wa_inv: np.
         for d in range(6, -1, -1):
             q[d] = grid[d, rem % N]
             rem //= N
-        _augmented(phys, q, 0.0, H, c, com, zax, axis, orig, Jl, Jw)
+        _augmented(phys, q, 0.0, H, c, com, zax, axis, orig, Jl, Jw, Rw)
         if K.gains_and_norms_kernel(H, c, phys[0], wg, Wa_inv, Hpp_inv, X, Hb0a, Hbaa, L, M, A, G, nrm):
             n_sing += 1
         for g in range(4):
@@ -321,6 +332,7 @@ class _Work:
         self.orig = np.zeros((6, 3))
         self.Jl = np.zeros((3, 12))
         self.Jw = np.zeros((3, 12))
+        self.Rw = np.zeros((7, 3, 3))
 
 
 def augmented_inertia(p: Biped5Params, pose: np.ndarray, m: float = 50.0, l: float = 1.0,
@@ -330,7 +342,7 @@ def augmented_inertia(p: Biped5Params, pose: np.ndarray, m: float = 50.0, l: flo
     H = np.zeros((12, 12))
     c = np.zeros(3)
     _augmented(physical(p, m, l, hip_width_ratio), np.asarray(pose, float), float(pz), H, c, w.com, w.zax,
-               w.axis, w.orig, w.Jl, w.Jw)
+               w.axis, w.orig, w.Jl, w.Jw, w.Rw)
     return H, c
 
 
@@ -339,7 +351,7 @@ def stick_points(p: Biped5Params, pose: np.ndarray, m: float = 50.0, l: float = 
     """World points for drawing: the chain contact-knee-hip-hip-knee-foot (6, 3) and link COMs (5, 3)."""
     phys = physical(p, m, l, hip_width_ratio)
     w = _Work()
-    _kinematics(phys, np.asarray(pose, float), 0.0, w.com, w.zax, w.axis, w.orig)
+    _kinematics(phys, np.asarray(pose, float), 0.0, w.com, w.zax, w.axis, w.orig, w.Rw)
     ls = phys[2]
     foot2 = w.orig[5] - ls * w.zax[4]
     chain = np.array([np.zeros(3), w.orig[0], w.orig[1], w.orig[3], w.orig[5], foot2])

@@ -20,7 +20,7 @@ SING_RTOL = 1e-9
 
 @nb.njit(cache=True)
 def inv3_sym(A: np.ndarray, out: np.ndarray) -> None:
-    """Inverse of a 3x3 matrix by the adjugate (A is the SPD H_pp)."""
+    """Inverse of a 3x3 matrix by the adjugate (A is the SPD H_pp); ``out`` must not alias ``A``."""
     a, b, c = A[0, 0], A[0, 1], A[0, 2]
     d, e, f = A[1, 0], A[1, 1], A[1, 2]
     g, h, i = A[2, 0], A[2, 1], A[2, 2]
@@ -44,10 +44,7 @@ def inv3_sym(A: np.ndarray, out: np.ndarray) -> None:
 def hbar_blocks(H: np.ndarray, na: int, Hpp_inv: np.ndarray, X: np.ndarray, Hb0a: np.ndarray,
                 Hbaa: np.ndarray) -> None:
     """Eq. (6) for ``p = 3..5``: ``Hb0a`` (3, na) and ``Hbaa`` (na, na). ``X`` (3, na) is scratch."""
-    for r in range(3):
-        for s in range(3):
-            Hpp_inv[r, s] = H[3 + r, 3 + s]
-    inv3_sym(Hpp_inv.copy(), Hpp_inv)
+    inv3_sym(H[3:6, 3:6], Hpp_inv)
     for r in range(3):
         for j in range(na):
             acc = 0.0
