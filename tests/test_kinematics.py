@@ -127,3 +127,18 @@ def test_fk_rejects_wrong_shapes_and_legs(robot):
         fk(robot, "r", [0.0, 1.0])
     with pytest.raises(ValueError):
         leg_index("middle")
+
+
+def test_warm_up_loads_every_public_kernel():
+    """After ``import bruce.model.warmup`` every numba kernel of the kinematics modules has a compiled signature, so
+    a control loop never compiles (or loads from the cache) at its first call."""
+    from numba.core.registry import CPUDispatcher
+
+    import bruce.model.warmup as warmup
+    from bruce.model import actuator, ik, kinematics, limits, wholebody
+
+    assert warmup.warm_up()["seconds"] == 0.0          # idempotent: already done at import
+    for mod in (kinematics, ik, limits, actuator, wholebody):
+        for name, f in vars(mod).items():
+            if isinstance(f, CPUDispatcher) and f.__module__ == mod.__name__ and not name.startswith("_"):
+                assert f.signatures, f"{mod.__name__}.{name} not warmed up"

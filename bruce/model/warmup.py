@@ -42,6 +42,7 @@ def warm_up() -> dict[str, float]:
     kinematics.leg_fk_jac_dot(th, td, kin, 0, p, R, Jv, Jw, dJv, dJw)
     q3 = np.zeros(3)
     kinematics.point_fk(th, kin, 0, 0.024, 0.0, q3)
+    kinematics.point_offsets(kin, 0)
     out5 = np.zeros(5)
     ik.leg_ik(p[1].copy(), R[:, 0].copy(), kin, lim, 0, 1, True, out5)
     limits.violation(th, lim, 1e-9)
