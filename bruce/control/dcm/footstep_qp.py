@@ -224,6 +224,9 @@ class FootstepQP:
         self.solver.setup(Ps, self.q, As, self._l0, self._u0, **s)
         self._last_Px = self._Px.copy()
         self._SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
+        ext = getattr(self.solver, "_solver", None)
+        self._ext = ext if (ext is not None and hasattr(ext, "update_data_vec")
+                            and hasattr(ext, "update_data_mat")) else None
 
     @staticmethod
     def _index_map(M: Any) -> dict[tuple[int, int], int]:
@@ -252,20 +255,32 @@ class FootstepQP:
 
     def solve(self, Px_new: bool, Ax: np.ndarray, q: np.ndarray, l: np.ndarray,
               u: np.ndarray) -> tuple[np.ndarray | None, int, int]:
-        """Push the new values (validated finite, ``l <= u``) and solve. ``(x | None, status_val, iterations)``."""
-        if not (np.all(np.isfinite(Ax)) and np.all(np.isfinite(q)) and np.all(np.isfinite(l))
-                and np.all(np.isfinite(u)) and np.all(l <= u)):
+        """Push the new values (validated: finite, ``l <= u``) and solve. ``(x | None, status_val, iterations)``.
+
+        Calls the OSQP 1.x extension object directly (``OSQP._solver``): the Python wrapper's ``update``/``solve``
+        add ~40 us per tick (a SimpleNamespace of the info, derivative caches). The update return codes are checked.
+        """
+        from bruce.control.dcm._qp_kernel import valid_push
+
+        if not valid_push(Ax, q, l, u) or (Px_new and not valid_push(self._Px, q, l, u)):
             return None, -1, 0
-        kw: dict[str, Any] = {"q": q, "l": l, "u": u, "Ax": Ax}
-        if Px_new:
-            if not np.all(np.isfinite(self._Px)):
-                return None, -1, 0
-            kw["Px"] = self._Px
-        self.solver.update(**kw)
-        res = self.solver.solve(raise_error=False)
-        st = int(res.info.status_val)
-        it = int(res.info.iter)
-        x = res.x
+        ext = self._ext
+        if ext is None:                                   # public API fallback
+            kw: dict[str, Any] = {"q": q, "l": l, "u": u, "Ax": Ax}
+            if Px_new:
+                kw["Px"] = self._Px
+            self.solver.update(**kw)
+            res = self.solver.solve(raise_error=False)
+            st, it, x = int(res.info.status_val), int(res.info.iter), res.x
+        else:
+            if ext.update_data_vec(q, l, u) != 0:
+                return None, -2, 0
+            if ext.update_data_mat(self._Px if Px_new else None, None, Ax, None) != 0:
+                return None, -2, 0
+            ext.solve()
+            info = ext.info
+            st, it = int(info.status_val), int(info.iter)
+            x = ext.solution.x
         if st != self._SOLVED or x is None or not np.all(np.isfinite(x)):
             return None, st, it
         return np.array(x, dtype=float), st, it
@@ -325,8 +340,26 @@ class FootstepPlanner:
         self._isotropic = params.W_L[0] == params.W_L[1] and params.W_b[0] == params.W_b[1]
         self._b_off = np.array(params.b_offset, dtype=float)
         Lx = params.L_x
-        self._Lmin = {leg: np.array([Lx[0], params.L_y(leg)[0]]) for leg in "lr"}
-        self._Lmax = {leg: np.array([Lx[1], params.L_y(leg)[1]]) for leg in "lr"}
+        # arrays for the compiled assembly (leg code 0 = right, 1 = left)
+        self._Lmin_a = np.array([[Lx[0], params.L_y_right[0]], [Lx[0], params.L_y_left[0]]])
+        self._Lmax_a = np.array([[Lx[1], params.L_y_right[1]], [Lx[1], params.L_y_left[1]]])
+        N = self.N
+        self._codes = {leg: np.array([(1 if lg == "l" else 0) for lg in self._legs(leg)], dtype=np.int64)
+                       for leg in "lr"}
+        self._Lnom = np.zeros((2, 2))
+        self._bnom = np.zeros((2, 2))
+        self._cdnom = np.zeros((2, 2))
+        self._Ra = np.zeros((N, 2, 2))
+        self._QLa = np.zeros((N, 2, 2))
+        self._QBa = np.zeros((N, 2, 2))
+        self._yaws = np.zeros(N)
+        self._e = np.zeros(2)
+        self._cd1 = np.zeros(2)
+        self._rhs1 = np.zeros(2)
+        self._bounds = np.zeros(8)
+        self._Ln = np.zeros((N, 2))
+        self._bn = np.zeros((N, 2))
+        self._warm_kernel()
 
     # ------------------------------------------------------------------ nominal
     def nominal(self, vx: float, vy: float) -> NominalGait:
@@ -336,7 +369,22 @@ class FootstepPlanner:
             p = self.params
             self._nom = nominal_gait(self.omega, p.T_s, p.T_f, vx, vy, p.d_y, p.d_x)
             self._cmd_key = key
+            for code, leg in ((0, "r"), (1, "l")):
+                self._Lnom[code] = self._nom.L[leg]
+                self._bnom[code] = self._nom.b[leg] + self._b_off
+                self._cdnom[code] = self._nom.cd[leg]
         return self._nom
+
+    def _warm_kernel(self) -> None:
+        """Compile/load the numba kernels once (before any real-time loop)."""
+        from bruce.control.dcm._qp_kernel import assemble, valid_push
+
+        qp = self.qp
+        Ax, q, l, u = qp._Ax.copy(), qp.q.copy(), qp.l.copy(), qp.u.copy()
+        assemble(self.N, self._codes["r"], self._Lnom, self._bnom, self._cdnom, self._Ra, self._QLa, self._QBa,
+                 self._e, self._cd1, self._rhs1, self._bounds, self._Lmin_a, self._Lmax_a, qp.idx_eta_col,
+                 qp.idx_tf_col, qp.idx_tf_reach, qp.idx_rot, qp.idx_rotm, Ax, q, l, u, self._Ln, self._bn)
+        valid_push(Ax, q, l, u)
 
     def _legs(self, leg: str) -> list[str]:
         """Stance legs of cycles 0..N+1."""
@@ -350,11 +398,16 @@ class FootstepPlanner:
             return False
         self._yaw_key = key  # type: ignore[assignment]
         self._R = [_rot(yaw + (k + 1) * yaw_rate * T) for k in range(self.N)]
-        self._R0 = _rot(yaw)
+        for k in range(self.N):
+            self._Ra[k] = self._R[k]
+            self._yaws[k] = yaw + (k + 1) * yaw_rate * T
         if self._isotropic and self._QL:
             return False
         self._QL = [R @ self._WL @ R.T for R in self._R]
         self._QB = [R @ self._Wb @ R.T for R in self._R]
+        for k in range(self.N):
+            self._QLa[k] = self._QL[k]
+            self._QBa[k] = self._QB[k]
         self.qp._fill_P(self._QL, self._QB, self.params.w_s, self.params.w_f)
         self._P_dirty = True
         return True
@@ -378,8 +431,7 @@ class FootstepPlanner:
     def _make_plan(self, st: _StepState, tau: float, foot: np.ndarray, b: np.ndarray, bn: np.ndarray,
                    Ln: np.ndarray, status: str, osqp_status: int, iters: int) -> StepPlan:
         T_rem = (st.T_s + st.T_f - tau) if not st.flight else (st.T_f - tau)
-        yaws = np.array([math.atan2(R[1, 0], R[0, 0]) for R in self._R])
-        return StepPlan(st.leg, st.flight, tau, foot, b, bn, Ln, yaws, st.T_s, st.T_f, max(T_rem, 0.0), status,
+        return StepPlan(st.leg, st.flight, tau, foot, b, bn, Ln, self._yaws.copy(), st.T_s, st.T_f, max(T_rem, 0.0), status,
                         osqp_status, iters, self.fail_count, self.solve_count)
 
     # ------------------------------------------------------------------ step switching
@@ -441,23 +493,30 @@ class FootstepPlanner:
             raise ValueError(f"stance_leg must be 'l' or 'r', got {stance_leg!r}")
         P = self.params
         st = self._step
-        if not _finite(t_phase, p_stance, xi, yaw, cmd, c, cd) or t_phase < 0:
+        isf = math.isfinite
+        try:
+            tau = float(t_phase)
+            px, py, xx, xy = float(p_stance[0]), float(p_stance[1]), float(xi[0]), float(xi[1])
+            yaw_f = float(yaw)
+            cmd_t = (float(cmd[0]), float(cmd[1]), float(cmd[2]))
+            ok = (isf(tau) and tau >= 0.0 and isf(px) and isf(py) and isf(xx) and isf(xy) and isf(yaw_f)
+                  and isf(cmd_t[0]) and isf(cmd_t[1]) and isf(cmd_t[2]) and _finite(c, cd))
+        except (TypeError, ValueError, IndexError):
+            ok = False
+        if not ok:
             self.fail_count += 1
             if st is None:
                 raise ValueError("first planner update with non-finite input")
             return self._replace_status(st, "bad_input")
+        self._yaw, self._cmd = yaw_f, cmd_t
         if st is None or st.leg != stance_leg:
-            self._yaw, self._cmd = float(yaw), (float(cmd[0]), float(cmd[1]), float(cmd[2]))
-            self.start_step(stance_leg, p_stance)
+            self.start_step(stance_leg, (px, py))
             st = self._step
             assert st is not None
-        self._yaw = float(yaw)
-        self._cmd = (float(cmd[0]), float(cmd[1]), float(cmd[2]))
-        tau = float(t_phase)
         if flight and not st.flight:
             st.flight = True
-        self._rotations(self._yaw, self._cmd[2])
-        new_P = self._P_dirty
+        self._rotations(yaw_f, cmd_t[2])
+        self.nominal(cmd_t[0], cmd_t[1])
         # ---- cut-off rules (section 3.4.5) ----
         Tg = P.T_g
         if st.flight:
@@ -467,53 +526,59 @@ class FootstepPlanner:
         elif tau + Tg >= st.T_s + st.T_f:
             self.frozen_count += 1
             return self._replace_status(st, "frozen", tau)
-        self._solve(st, tau, np.asarray(p_stance, float), np.asarray(xi, float), c, cd, new_P)
-        return self._step.plan  # type: ignore[union-attr]
+        self._solve(st, tau, px, py, xx, xy, c, cd, self._P_dirty)
+        return st.plan  # type: ignore[return-value]
 
-    def _replace_status(self, st: _StepState, status: str, tau: float | None = None) -> StepPlan:
+    def _replace_status(self, st: _StepState, status: str, tau: float | None = None,
+                        osqp_status: int | None = None) -> StepPlan:
         old = st.plan
         assert old is not None
         t = old.tau if tau is None else tau
         T_rem = (st.T_s + st.T_f - t) if not st.flight else (st.T_f - t)
         st.plan = StepPlan(old.stance_leg, st.flight, t, old.footholds, old.dcm_offsets, old.dcm_offsets_nom,
-                           old.steps_nom, old.yaw, st.T_s, st.T_f, max(T_rem, 0.0), status, old.osqp_status, 0,
+                           old.steps_nom, old.yaw, st.T_s, st.T_f, max(T_rem, 0.0), status,
+                           old.osqp_status if osqp_status is None else osqp_status, 0,
                            self.fail_count, self.solve_count)
         return st.plan
 
-    def _solve(self, st: _StepState, tau: float, p_tau: np.ndarray, xi: np.ndarray, c: Any, cd: Any,
+    def _solve(self, st: _StepState, tau: float, px: float, py: float, xx: float, xy: float, c: Any, cd: Any,
                new_P: bool) -> None:
+        from bruce.control.dcm._qp_kernel import assemble
+
         P = self.params
         qp = self.qp
         N = self.N
         om = self.omega
         nom = self.nominal(self._cmd[0], self._cmd[1])
-        legs = self._legs(st.leg)
-        R = self._R
-        o = p_tau                                   # origin of the QP coordinates
-        Ax = qp._Ax
-        q, l, u = qp.q, qp.l, qp.u
+        codes = self._codes[st.leg]
         Tg = P.T_g
-        # ---- current-cycle prediction ----
+        e, cd1, rhs1 = self._e, self._cd1, self._rhs1
+        bx, by = xx - px, xy - py                           # DCM offset b_tau (QP origin = stance foot)
+        nxt = 1 if codes[1] == 1 else 0
         if st.flight:
-            cd_t = np.asarray(cd, float) if cd is not None else R[0] @ nom.cd[legs[1]]
-            e = np.zeros(2)
-            cd1 = cd_t
-            rhs1 = (xi - o) - tau * cd_t
+            if cd is not None:
+                cd1[0], cd1[1] = float(cd[0]), float(cd[1])
+            else:
+                R0 = self._R[0]
+                cd1[:] = R0 @ self._cdnom[nxt]
+            e[0] = e[1] = 0.0
+            rhs1[0], rhs1[1] = bx - tau * cd1[0], by - tau * cd1[1]
             eta_lo = eta_hi = st.eta
             tf_lo, tf_hi = max(P.T_f_min, tau + Tg), P.T_f_max
         else:
-            b_tau = xi - o
-            e = math.exp(-om * tau) * b_tau
+            f = math.exp(-om * tau)
+            e[0], e[1] = f * bx, f * by
             if P.T_f_max > 0.0:
                 if c is not None and cd is not None:
                     rem = max(st.T_s - tau, 0.0)
                     ch, sh = math.cosh(om * rem), math.sinh(om * rem)
-                    cd1 = om * sh * (np.asarray(c, float) - o) + ch * np.asarray(cd, float)
+                    cd1[0] = om * sh * (float(c[0]) - px) + ch * float(cd[0])
+                    cd1[1] = om * sh * (float(c[1]) - py) + ch * float(cd[1])
                 else:
-                    cd1 = R[0] @ nom.cd[legs[1]]
+                    cd1[:] = self._R[0] @ self._cdnom[nxt]
             else:
-                cd1 = np.zeros(2)
-            rhs1 = np.zeros(2)
+                cd1[0] = cd1[1] = 0.0
+            rhs1[0] = rhs1[1] = 0.0
             if self.fixed_timing:
                 eta_lo = eta_hi = self.eta_nom
                 tf_lo = tf_hi = P.T_f
@@ -530,70 +595,32 @@ class FootstepPlanner:
             tf_lo = tf_hi = P.T_f
         if tf_lo > tf_hi:
             tf_lo = tf_hi
-        # ---- A values ----
-        Ax[qp.idx_eta_col] = -e
-        Ax[qp.idx_tf_col] = -cd1
-        for k in range(N):
-            RT = R[k].T
-            Ax[qp.idx_rot[k]] = RT.ravel()
-            if k > 0:
-                Ax[qp.idx_rotm[k - 1]] = -RT.ravel()
-        Ax[qp.idx_tf_reach] = -(R[0].T @ cd1)
-        # ---- bounds ----
-        l[0:2] = rhs1
-        u[0:2] = rhs1
-        Tfn = P.T_f
-        Ln = np.empty((N, 2))
-        bn = np.empty((N, 2))
-        for k in range(N):
-            Ln[k] = R[k] @ nom.L[legs[k]]
-            bn[k] = R[k] @ (nom.b[legs[k + 1]] + self._b_off)
-        for k in range(N - 1):
-            v = Tfn * (R[k] @ nom.cd[legs[k + 2]])
-            l[2 + 2 * k:4 + 2 * k] = v
-            u[2 + 2 * k:4 + 2 * k] = v
-        rr = qp.r_reach
-        for k in range(N):
-            lo, hi = self._Lmin[legs[k]], self._Lmax[legs[k]]
-            if k == 0:
-                shift = 0.0
-            else:
-                shift = Tfn * (R[k].T @ (R[k - 1] @ nom.cd[legs[k + 1]]))
-            l[rr + 2 * k:rr + 2 * k + 2] = lo + shift
-            u[rr + 2 * k:rr + 2 * k + 2] = hi + shift
-        l[4 * N], u[4 * N] = eta_lo, eta_hi
-        l[4 * N + 1], u[4 * N + 1] = tf_lo, tf_hi
-        # ---- q ----
-        QL = self._QL
-        QB = self._QB
-        q[:] = 0.0
-        for k in range(N):
-            g = QL[k] @ Ln[k]
-            q[4 * k:4 * k + 2] += -2.0 * g
-            if k > 0:
-                q[4 * (k - 1):4 * (k - 1) + 2] += 2.0 * g
-            q[4 * k + 2:4 * k + 4] = -2.0 * (QB[k] @ bn[k])
-        q[4 * N] = -2.0 * P.w_s * self.eta_nom
-        q[4 * N + 1] = -2.0 * P.w_f * Tfn
-        x, status, iters = qp.solve(new_P, Ax, q, l, u)
+        bd = self._bounds
+        bd[0], bd[1], bd[2], bd[3] = eta_lo, eta_hi, tf_lo, tf_hi
+        bd[4], bd[5], bd[6], bd[7] = P.T_f, P.w_s, P.w_f, self.eta_nom
+        assemble(N, codes, self._Lnom, self._bnom, self._cdnom, self._Ra, self._QLa, self._QBa, e, cd1, rhs1, bd,
+                 self._Lmin_a, self._Lmax_a, qp.idx_eta_col, qp.idx_tf_col, qp.idx_tf_reach, qp.idx_rot,
+                 qp.idx_rotm, qp._Ax, qp.q, qp.l, qp.u, self._Ln, self._bn)
+        x, status, iters = qp.solve(new_P, qp._Ax, qp.q, qp.l, qp.u)
         self.solve_count += 1
         if status != -1:
             self._P_dirty = False
         if x is None:
             self.fail_count += 1
-            self._replace_status(st, "failed", tau)
-            st.plan = StepPlan(**{**st.plan.__dict__, "osqp_status": status})  # type: ignore[union-attr]
+            self._replace_status(st, "failed", tau, status)
             return
-        foot = x[0:4 * N].reshape(N, 4)[:, 0:2] + o
-        b = x[0:4 * N].reshape(N, 4)[:, 2:4].copy()
+        o = np.array([px, py])
+        xr = x[0:4 * N].reshape(N, 4)
+        foot = xr[:, 0:2] + o
+        b = xr[:, 2:4].copy()
         if not st.flight:
             eta = min(max(x[4 * N], eta_lo), eta_hi)
             st.eta = eta
             st.T_s = max(min(math.log(eta) / om, P.T_s_max), P.T_s_min, tau)
-        st.T_f = min(max(x[4 * N + 1], tf_lo, 0.0), tf_hi) if tf_hi >= 0 else 0.0
-        st.x_rel = x.copy()
-        st.p0 = o.copy()
-        st.plan = self._make_plan(st, tau, foot, b, bn, Ln, "solved", status, iters)
+        st.T_f = min(max(x[4 * N + 1], tf_lo, 0.0), tf_hi)
+        st.x_rel = x
+        st.p0 = o
+        st.plan = self._make_plan(st, tau, foot, b, self._bn.copy(), self._Ln.copy(), "solved", status, iters)
 
 
 def constraint_residuals(plan: StepPlan, params: GaitParams, xi: np.ndarray, p_tau: np.ndarray, tau: float,

@@ -165,7 +165,7 @@ def load_gait(set_name: str = "bruce.walk", path: str | os.PathLike[str] | None 
     A set may name another set in ``base`` whose keys it inherits.
     """
     table = load_gait_table(path)
-    d = _resolve(table, set_name, depth=0)
+    d = resolve_set(table, set_name, depth=0)
     g = parse_gait(d, set_name)
     return g.with_overrides(**overrides)
 
@@ -181,14 +181,14 @@ def _lookup(table: Mapping[str, Any], set_name: str) -> Mapping[str, Any]:
     return node
 
 
-def _resolve(table: Mapping[str, Any], set_name: str, depth: int) -> dict[str, Any]:
+def resolve_set(table: Mapping[str, Any], set_name: str, depth: int) -> dict[str, Any]:
     if depth > 8:
         raise ConfigError(f"gait set '{set_name}': 'base' chain too deep")
     node = dict(_lookup(table, set_name))
     base = node.pop("base", None)
     if base is None:
         return node
-    d = _resolve(table, str(base), depth + 1)
+    d = resolve_set(table, str(base), depth + 1)
     d.update(node)
     return d
 
@@ -213,4 +213,4 @@ def experiment_table(set_name: str = "rom", path: str | os.PathLike[str] | None 
     return dict(exp) if isinstance(exp, Mapping) else {}
 
 
-__all__ = ["G", "GaitParams", "parse_gait", "load_gait", "load_gait_table", "gait_set_names", "experiment_table"]
+__all__ = ["G", "GaitParams", "parse_gait", "resolve_set", "load_gait", "load_gait_table", "gait_set_names", "experiment_table"]

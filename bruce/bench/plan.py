@@ -1,0 +1,77 @@
+"""Footstep-planner re-plan timing: one FootstepPlanner.update (QP update + OSQP solve) per call, N = 1, 2, 3, 5.
+
+The inputs are a recorded reduced-order walk with the gait set (default ``bruce.walk``, the robot's 500 Hz case)
+including a lateral push, so every call sees a new state; ticks inside the cut-off window (plan frozen, no solve)
+are skipped, so every timed call solves a QP. The garbage collector is disabled while timing (as in the real-time
+loops). Extra figures per case: mean OSQP iterations, solved fraction, failures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+from typing import Any
+
+import numpy as np
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--gait", default="bruce.walk", help="gait set (default bruce.walk)")
+    p.add_argument("--n", type=int, default=5000, help="timed calls per case (default 5000)")
+    p.add_argument("--fixed-timing", action="store_true", help="benchmark the fixed-timing QP")
+
+
+def _record(params: Any, N: int, fixed: bool) -> list[tuple]:
+    from bruce.control.dcm.footstep_qp import FootstepPlanner
+    from bruce.control.rom.sim import Push, simulate
+
+    calls: list[tuple] = []
+
+    class Rec(FootstepPlanner):
+        def update(self, *a: Any, **k: Any):  # type: ignore[override]
+            plan = super().update(*a, **k)
+            if plan.status == "solved":
+                calls.append(tuple(np.array(x, copy=True) if isinstance(x, np.ndarray) else x for x in a))
+            return plan
+
+    f = 0.3 * 9.81 * params.mass
+    pl = Rec(params, preview=N, fixed_timing=fixed)
+    simulate(params, (0.1, 0.0), Push(np.array([0.0, f]), 1.0, 0.1), 4.0, 0.002, planner=pl)
+    return calls
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    from bruce.bench.harness import time_case
+    from bruce.control.dcm.footstep_qp import FootstepPlanner
+    from bruce.control.dcm.params import load_gait
+
+    params = load_gait(getattr(args, "gait", "bruce.walk"))
+    n = int(getattr(args, "n", 5000))
+    fixed = bool(getattr(args, "fixed_timing", False))
+    out: dict[str, Any] = {"gait": params.name, "fixed_timing": fixed}
+    for N in (1, 2, 3, 5):
+        calls = _record(params, N, fixed)
+        pl = FootstepPlanner(params, preview=N, fixed_timing=fixed)
+        state = {"i": 0}
+        iters: list[int] = []
+        status: list[str] = []
+
+        def setup(i: int) -> None:
+            state["i"] = i % len(calls)
+
+        def fn() -> None:
+            plan = pl.update(*calls[state["i"]])
+            iters.append(plan.iterations)
+            status.append(plan.status)
+
+        gc.collect()
+        gc.disable()                     # as in the real-time loops (dependency-notes: gc.freeze/disable)
+        try:
+            res = time_case(fn, n=n, warmup=500, setup=setup)
+        finally:
+            gc.enable()
+        res["mean_iterations"] = float(np.mean(iters))
+        res["solved_fraction"] = float(np.mean([s == "solved" for s in status]))
+        res["failures"] = pl.fail_count
+        out[f"qp_n{N}"] = res
+    return out

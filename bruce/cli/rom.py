@@ -1,0 +1,155 @@
+"""``bruce rom``: reduced-order (LIP + ballistic) push-recovery experiments of dissertation section 3.5.
+
+``push`` simulates one push; ``region`` finds the largest survived force per direction by bisection and the
+theoretical boundary (3.109-3.110 + viability kernel). Defaults: gait set ``rom`` (Table 3.2) and its
+``[rom.experiment]`` table in ``config/gait.toml``; every value can be overridden (``--set KEY=VALUE``, options below).
+"Fell" = the DCM offset from the stance foot exceeded fall_factor x (max step + max capture bound) on an axis (see
+``bruce.control.rom.sim``). Angles: 0 deg = +x (forward), 90 deg = +y (left).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from typing import Any
+
+from bruce.cli.common import add_json_flag, finite_float, positive_float, print_json
+from bruce.cli.plan import add_gait_args, gait_from_args
+from bruce.errors import UserError
+
+
+def _nonneg(text: str) -> float:
+    v = finite_float(text)
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0: {text!r}")
+    return v
+
+
+def _posint(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
+    return v
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    add_gait_args(p, "rom")
+    p.add_argument("--preview", type=_posint, default=None, help="preview steps N (default from the gait set)")
+    p.add_argument("--fixed-timing", action="store_true", help="do not optimize the stance/flight durations")
+    p.add_argument("--vx", type=finite_float, default=None, help="nominal forward velocity [m/s]")
+    p.add_argument("--vy", type=finite_float, default=None, help="nominal lateral velocity [m/s]")
+    p.add_argument("--push-time", type=_nonneg, default=None, help="push start [s]")
+    p.add_argument("--push-duration", type=_nonneg, default=None, help="push duration [s]")
+    p.add_argument("--dt", type=positive_float, default=None, help="re-planning period [s] (default 0.002)")
+    p.add_argument("--duration", type=positive_float, default=None, help="simulated time [s]")
+    add_json_flag(p)
+    p.add_argument("--plot", default=None, metavar="FILE", help="write a figure (PNG/PDF/SVG by extension)")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("rom", help="reduced-order push-recovery experiments and force regions (--json, plots)",
+                       description=__doc__)
+    p.set_defaults(_parser=p)
+    s = p.add_subparsers(dest="rom_cmd", metavar="<subcommand>", parser_class=type(p))
+    q = s.add_parser("push", help="simulate one push (figure 3.7)", description="Simulate one constant push on the "
+                     "CoM of the reduced-order walker with the footstep planner in the loop.")
+    q.add_argument("--force", type=_nonneg, required=True, help="push magnitude [N] (>= 0)")
+    q.add_argument("--angle", type=finite_float, default=90.0, help="push direction [deg] (0 = +x, 90 = +y)")
+    _common(q)
+    q.set_defaults(func=cmd_push)
+    r = s.add_parser("region", help="largest survived force per direction vs theory (figure 3.6)",
+                     description="For K push directions, the largest survived force (bisection) and the theoretical "
+                     "boundary from (3.109)-(3.110) and the viability kernel.")
+    r.add_argument("--angles", type=_posint, default=16, help="number of evenly spaced directions (default 16)")
+    r.add_argument("--tol", type=positive_float, default=1.0, help="bisection tolerance [N] (default 1)")
+    _common(r)
+    r.set_defaults(func=cmd_region)
+
+
+def _setup(args: argparse.Namespace) -> tuple[Any, Any]:
+    from bruce.control.dcm.params import experiment_table
+    from bruce.control.rom.experiments import Experiment
+
+    g = gait_from_args(args)
+    try:
+        table = experiment_table(args.gait, args.gait_file)
+    except UserError:
+        table = {}
+    exp = Experiment.from_table(table)
+    ov: dict[str, Any] = {}
+    if args.vx is not None or args.vy is not None:
+        ov["velocity"] = (args.vx if args.vx is not None else exp.velocity[0],
+                          args.vy if args.vy is not None else exp.velocity[1])
+    for k in ("push_time", "push_duration", "dt", "duration"):
+        if getattr(args, k) is not None:
+            ov[k] = getattr(args, k)
+    exp = Experiment(**{**exp.__dict__, **ov})
+    exp.validate()
+    if args.preview is not None and args.preview < 1:
+        raise UserError(f"--preview must be >= 1, got {args.preview}")
+    return g, exp
+
+
+def cmd_push(args: argparse.Namespace) -> int:
+    from bruce.control.rom.experiments import run_push, summarize
+
+    g, exp = _setup(args)
+    res = run_push(g, exp, args.force, args.angle, args.preview, args.fixed_timing, exp.duration)
+    out = summarize(res, exp)
+    out.update({"force": args.force, "angle_deg": args.angle, "preview": args.preview or g.preview,
+                "fixed_timing": args.fixed_timing, "gait": g.name})
+    if args.plot:
+        from bruce.control.rom.plot import plot_push
+
+        mode = "fixed timing" if args.fixed_timing else "optimized timing"
+        plot_push(res, args.plot, f"push {args.force:g} N at {args.angle:g} deg, N = {out['preview']}, {mode}: "
+                  f"{'survived' if out['survived'] else 'fell'}", (exp.push_time, exp.push_duration))
+        out["plot"] = args.plot
+    if args.json:
+        print_json(out)
+    else:
+        for k, v in out.items():
+            print(f"{k}: {v}")
+    return 0
+
+
+def cmd_region(args: argparse.Namespace) -> int:
+    from bruce.control.rom.experiments import force_region
+
+    g, exp = _setup(args)
+    tty = sys.stderr.isatty()
+
+    def progress(i: int, n: int) -> None:
+        bar = "#" * int(30 * i / n)
+        lead, end = ("\r", "") if tty else ("", "\n")
+        sys.stderr.write(f"{lead}rom region [{bar:<30}] {i}/{n} directions{end}")
+        if tty and i == n:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+    out = force_region(g, exp, args.angles, args.preview, args.fixed_timing, args.tol, progress)
+    diffs = [abs(s - t) for s, t in zip(out["max_force_sim"], out["max_force_theory"])
+             if math.isfinite(s) and math.isfinite(t)]
+    rel = [abs(s - t) / t for s, t in zip(out["max_force_sim"], out["max_force_theory"])
+           if math.isfinite(s) and math.isfinite(t) and t > 0]
+    out.update({"max_abs_disagreement": max(diffs) if diffs else None,
+                "max_rel_disagreement": max(rel) if rel else None,
+                "preview": args.preview or g.preview, "fixed_timing": args.fixed_timing, "tol": args.tol,
+                "gait": g.name})
+    if args.plot:
+        from bruce.control.rom.plot import plot_region
+
+        label = f"N={out['preview']}, {'fixed' if args.fixed_timing else 'optimized'} timing"
+        plot_region(out["angles_deg"], {label: (out["max_force_sim"], out["max_force_theory"])}, args.plot)
+        out["plot"] = args.plot
+    if args.json:
+        print_json(out)
+    else:
+        for a, s, t in zip(out["angles_deg"], out["max_force_sim"], out["max_force_theory"]):
+            print(f"{a:7.1f} deg: sim {s:9.1f} N   theory {t:9.1f} N")
+        print(f"largest disagreement: {out['max_abs_disagreement']} N ({out['max_rel_disagreement']})")
+    return 0
