@@ -24,12 +24,12 @@ class WbcStatus:
     fallback: bool = False             # this tick's command is the fallback (solver failure or safety stop)
     safety_stop: bool = False          # latched safety damping (tilt or lost contact); reset() clears it
     safety_reason: str = ""
-    saturated: int = 0                 # joints clamped this tick
+    saturated: int = 0                 # actuators clamped this tick (current/torque limit, actuator space)
     ticks: int = 0
     solver_failures: int = 0
     fallback_ticks: int = 0
     saturation_ticks: int = 0          # ticks with at least one clamped joint
-    saturated_joints: int = 0          # joint-ticks clamped in total
+    saturated_joints: int = 0          # actuator-ticks clamped in total
 
 
 @dataclass

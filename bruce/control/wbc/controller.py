@@ -9,7 +9,7 @@ Per tick (:meth:`WholeBodyController.step`):
    linear momentum (CoM, CMM rows as Jacobian), torso orientation (4.28, world axes), zero acceleration of the four
    contact points (4.32, soft), swing ankle position (4.27) and swing foot pitch/yaw (foot frame).
 4. The QP (4.44-4.50) on OSQP (:class:`bruce.control.wbc.qp.WbcQP`), updated in place.
-5. Joint torques (4.29), clamped to the actuator limit (saturation counted); joint references: stance legs hold the
+5. Joint torques (4.29), clamped to the actuator torque/current limit in actuator space (saturation counted); joint references: stance legs hold the
    one-tick prediction, the swing leg gets the IK compensation (4.43).
 6. Safety: a failed solve gives the last good torque for a few ticks, then gravity compensation, with joint damping;
    excessive tilt or lost contact latches a damping command (vendor rules, ``[safety]`` in wbc.toml).
@@ -26,7 +26,8 @@ from bruce.control.wbc.command import MODE_DAMPING, MODE_PD, JointCommand
 from bruce.control.wbc.params import N_ROWS, ROWS, WbcParams, load_wbc_params, torque_limit
 from bruce.control.wbc.qp import NQDD, WbcQP
 from bruce.control.wbc.references import WbcReferences
-from bruce.control.wbc.swing_ik import PinocchioSwingIK, SwingLegIK
+from bruce.control.wbc.swing_ik import ClosedFormSwingIK, SwingLegIK
+from bruce.model.actuator import actuator_from_joint_torque, joint_from_actuator_torque
 from bruce.model.dynamics import RobotDynamics
 
 _DT_MAX = 0.02
@@ -40,7 +41,7 @@ class WholeBodyController:
         self.params = p = params or load_wbc_params()
         self.dyn = RobotDynamics(robot)
         self.qp = WbcQP(p.mu, p.osqp, p.residual_check)
-        self.ik: SwingLegIK = ik or PinocchioSwingIK(robot)
+        self.ik: SwingLegIK = ik or ClosedFormSwingIK(robot)
         self.tau_max = torque_limit(robot, p)
         self.cmd = JointCommand()
         self.J = np.zeros((N_ROWS, NQDD))      # stacked task Jacobian
@@ -51,7 +52,9 @@ class WholeBodyController:
         self._kd = tab.kd.copy()
         self._fzmin = tab.fz_min.copy()
         self._fzmax = tab.fz_max.copy()
-        self._from = [a.copy() for a in (self._w, self._kp, self._kd, self._fzmin, self._fzmax)]
+        # blended (ungated) phase values; the working arrays above are these times the contact gate
+        self._blend = [a.copy() for a in (self._w, self._kp, self._kd, self._fzmin, self._fzmax)]
+        self._from = [a.copy() for a in self._blend]
         self._ramp = 1.0
         self._phase = int(Phase.DOUBLE)
         self._t_prev: float | None = None
@@ -63,7 +66,9 @@ class WholeBodyController:
         self._theta_ik = np.zeros((2, 5))
         self._ik_valid = np.zeros(2, dtype=bool)
         self._tau = np.zeros(10)
+        self._kappa = np.zeros(10)
         self._eye16 = np.eye(NQDD)
+        self._gate = np.ones(1)               # contact gate (any foot switch closed), ramped like the phases
 
     def reset(self) -> None:
         """Clear the latched safety stop and the timers (e.g. after the robot is put back on its feet)."""
@@ -76,10 +81,13 @@ class WholeBodyController:
         self._t_prev = None
 
     # ------------------------------------------------------------------ phase blending (4.4.6)
-    def _update_phase(self, phase: int) -> None:
+    def _update_phase(self, phase: int, first: bool) -> None:
         p = self.params
-        cur = (self._w, self._kp, self._kd, self._fzmin, self._fzmax)
-        if phase != self._phase:
+        cur = self._blend
+        if first:                       # the first tick starts in the requested phase, no blend
+            self._phase = phase
+            self._ramp = 1.0
+        elif phase != self._phase:
             for src, dst in zip(cur, self._from):
                 dst[:] = src
             self._phase = phase
@@ -94,6 +102,26 @@ class WholeBodyController:
         for a, b, dst in zip(self._from, tgt, cur):
             np.multiply(a, 1.0 - s, out=dst)
             dst += s * b
+        for src, dst in zip(cur, (self._w, self._kp, self._kd, self._fzmin, self._fzmax)):
+            dst[:] = src
+
+    def _apply_contact_gate(self, est, first: bool) -> None:
+        """When NO foot switch is closed (robot lifted or airborne while the phase says stance), the contact rows'
+        weights and the normal-force bounds are scaled toward zero (ramped over ramp_s), so the QP does not push on
+        ground that is not there; they come back when any switch closes. A single stance foot rocking open while
+        the other foot is down keeps its contact task (the phase rules). ``qp.gate_contacts = false`` disables it."""
+        p = self.params
+        if not p.gate_contacts:
+            return
+        step = 1.0 if (first or p.ramp_s <= 0.0) else self._dt / p.ramp_s
+        g = self._gate[0]
+        g = min(1.0, g + step) if bool(np.any(est.contacts)) else max(0.0, g - step)
+        self._gate[:] = g
+        if g < 1.0:
+            self._w[ROWS["contact_r"]] *= g
+            self._w[ROWS["contact_l"]] *= g
+            self._fzmin *= g
+            self._fzmax *= g
 
     # ------------------------------------------------------------------ tasks
     def _assemble_tasks(self, ref: WbcReferences) -> None:
@@ -181,9 +209,16 @@ class WholeBodyController:
         self._torques_from(np.zeros(NQDD), f, out)
 
     def _clamp(self, tau: np.ndarray) -> int:
+        """Clamp in ACTUATOR space (the hip differential and the knee/ankle linkage couple the joints, so the
+        current limit binds on the motor torques kappa = V^T tau), then map back. Returns the number of clamped
+        actuators."""
         lim = self.tau_max
-        sat = int(np.count_nonzero(np.abs(tau) > lim))
-        np.clip(tau, -lim, lim, out=tau)
+        kappa = self._kappa
+        actuator_from_joint_torque(tau, kappa)
+        sat = int(np.count_nonzero(np.abs(kappa) > lim))
+        if sat:
+            np.clip(kappa, -lim, lim, out=kappa)
+            joint_from_actuator_torque(kappa, tau)
         return sat
 
     def _joint_references(self, est, ref: WbcReferences, qdd: np.ndarray) -> None:
@@ -243,7 +278,8 @@ class WholeBodyController:
         s = c.status
         s.ticks += 1
         c.t = float(t)
-        self._dt = 0.0 if self._t_prev is None else float(np.clip(t - self._t_prev, 0.0, _DT_MAX))
+        first = self._t_prev is None
+        self._dt = 0.0 if first else float(np.clip(t - self._t_prev, 0.0, _DT_MAX))
         self._t_prev = float(t)
         phase = int(ref.phase)
         if phase not in p.phases:
@@ -257,7 +293,8 @@ class WholeBodyController:
         if s.safety_stop or not finite:
             return self._damping(est, finite)
         self.dyn.update(est.q, est.v)
-        self._update_phase(phase)
+        self._update_phase(phase, first)
+        self._apply_contact_gate(est, first)
         self._assemble_tasks(ref)
         self._fill_qp()
         res = self.qp.solve()

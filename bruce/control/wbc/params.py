@@ -55,6 +55,7 @@ class WbcParams:
     w_f: float
     osqp: dict[str, Any]
     residual_check: float
+    gate_contacts: bool
     ramp_s: float
     torque_margin: float
     max_solver_fail_hold: int
@@ -109,7 +110,8 @@ def parse_wbc_params(d: dict[str, Any]) -> WbcParams:
         gains = {k: np.asarray(pd[k], float) for k in ("stance_kp", "stance_kd", "swing_kp", "swing_kd")}
         phases = {int(ph): _phase_table(d["phase"][key], ph, mu, fz_min, fz_max) for ph, key in PHASE_KEYS.items()}
         p = WbcParams(mu=mu, fz_min=fz_min, fz_max=fz_max, w_qdd=float(qp["w_qdd"]), w_f=float(qp["w_f"]),
-                      osqp=osqp_settings, residual_check=float(qp["residual_check"]), ramp_s=float(tr["ramp_s"]),
+                      osqp=osqp_settings, residual_check=float(qp["residual_check"]),
+                      gate_contacts=bool(qp["gate_contacts"]), ramp_s=float(tr["ramp_s"]),
                       torque_margin=float(out["torque_margin"]),
                       max_solver_fail_hold=int(out["max_solver_fail_hold"]), fallback_kd=float(out["fallback_kd"]),
                       swing_ik=bool(out["swing_ik"]), tilt_max_deg=float(saf["tilt_max_deg"]),
@@ -134,6 +136,7 @@ def load_wbc_params(path: str | None = None) -> WbcParams:
 
 
 def torque_limit(robot: RobotConfig, params: WbcParams) -> float:
-    """Joint torque clamp [N m]: the actuator peak torque, the current clamp (Kt * iq_clamp) and the margin."""
+    """Actuator torque clamp [N m] (applied to the actuator torques kappa, not the joint torques): the actuator peak
+    torque, the current clamp (Kt * iq_clamp) and the margin."""
     a = robot.actuators
     return min(a.torque_max, a.torque_constant * a.iq_clamp) - params.torque_margin

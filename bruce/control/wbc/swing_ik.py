@@ -103,3 +103,51 @@ class PinocchioSwingIK:
             return False
         out[:] = dth
         return True
+
+
+class ClosedFormSwingIK:
+    """The analytic leg IK of :mod:`bruce.model.ik` (ankle point, foot x direction) and the closed-form Jacobians of
+    :mod:`bruce.model.kinematics` for the velocities. Solutions are clipped to the joint limits; an unreachable or
+    degenerate target returns False."""
+
+    def __init__(self, robot: RobotConfig, damping: float = 1e-6):
+        from bruce.model.ik import OK, LegIK
+        from bruce.model.kinematics import POINT_INDEX, LegKinematics
+
+        self._ok = OK
+        self._ik = [LegIK(robot, leg, check_limits=False) for leg in LEGS]
+        self._kin = [LegKinematics(robot, leg) for leg in LEGS]
+        self._ankle = POINT_INDEX["ankle"]
+        self._lo = np.asarray(robot.joints.lower, float)
+        self._hi = np.asarray(robot.joints.upper, float)
+        self.damping = damping
+        self._J = np.zeros((5, 5))
+        self._p = np.zeros(3)
+        self._x = np.zeros(3)
+
+    def solve(self, leg: int, p_ab: np.ndarray, R_bf: np.ndarray, theta0: np.ndarray, out: np.ndarray) -> bool:
+        self._p[:] = p_ab
+        self._x[:] = R_bf[:, 0]
+        ik = self._ik[leg]
+        st = ik.solve_status(self._p, self._x, self._ankle)
+        if st != self._ok or not np.all(np.isfinite(ik.theta)):
+            out[:] = np.clip(theta0, self._lo, self._hi)
+            return False
+        np.clip(ik.theta, self._lo, self._hi, out=out)
+        return True
+
+    def velocity(self, leg: int, theta: np.ndarray, v_ab: np.ndarray, w_bf: np.ndarray, out: np.ndarray) -> bool:
+        k = self._kin[leg]
+        k.update(np.ascontiguousarray(theta, dtype=np.float64))
+        J = self._J
+        J[:3] = k.Jv[self._ankle]
+        J[3:] = (k.R.T @ k.Jw)[1:3]
+        rhs = np.empty(5)
+        rhs[:3] = v_ab
+        rhs[3:] = (k.R.T @ w_bf)[1:3]
+        dth = J.T @ np.linalg.solve(J @ J.T + self.damping * np.eye(5), rhs)
+        if not np.all(np.isfinite(dth)):
+            out[:] = 0.0
+            return False
+        out[:] = dth
+        return True

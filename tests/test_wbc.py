@@ -1,0 +1,194 @@
+"""WBC unit tests without the simulator: QP pattern and update validation, torques, fallbacks, safe commands."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from bruce.control.contact import Phase
+from bruce.control.estimator import Estimator
+from bruce.control.wbc import MODE_DAMPING, MODE_PD, WbcReferences, WholeBodyController, load_wbc_params
+from bruce.control.wbc import command as wbc_command
+from bruce.control.wbc.params import parse_wbc_params, torque_limit
+from bruce.control.wbc.qp import WbcQP
+from bruce.config import load_toml
+from bruce.errors import ConfigError
+from bruce.model.actuator import actuator_from_joint_torque
+
+G = 9.81
+
+
+def _state(robot, legs=None, contacts=True, t=0.0, est=None):
+    """An EstimatorOutput for a static robot with both legs at ``legs`` (default: the standing pose)."""
+    legs = robot.joints.stand if legs is None else np.asarray(legs, float)
+    est = est or Estimator(robot)
+    return est.step(t, np.array([0.0, 0.0, G]), np.zeros(3), np.tile(legs, 2), np.zeros(10),
+                    np.full(4, contacts, dtype=bool))
+
+
+def _finite(cmd):
+    return all(np.all(np.isfinite(a)) for a in (cmd.tau_ff, cmd.q_ref, cmd.dq_ref, cmd.kp, cmd.kd))
+
+
+def test_modes_match_the_simulator_driver():
+    from bruce.sim import driver
+
+    assert (wbc_command.MODE_DAMPING, wbc_command.MODE_TORQUE, wbc_command.MODE_PD) == \
+        (driver.MODE_DAMPING, driver.MODE_TORQUE, driver.MODE_PD)
+
+
+def test_config_table_4_1(robot):
+    p = load_wbc_params()
+    from bruce.control.wbc.params import ROWS
+
+    d = p.phases[int(Phase.DOUBLE)]
+    np.testing.assert_allclose(d.kp[ROWS["linear_momentum"]], [50, 50, 200])
+    np.testing.assert_allclose(d.fz_max, [100.0] * 4)
+    rs = p.phases[int(Phase.RIGHT_STANCE)]
+    np.testing.assert_allclose(rs.fz_max, [100.0, 100.0, 0.0, 0.0])
+    np.testing.assert_allclose(rs.w[ROWS["swing_ori_l"]], [0, 1, 1])
+    assert p.phases[int(Phase.FLIGHT)].fz_max.sum() == 0.0
+    assert torque_limit(robot, p) == pytest.approx(min(10.5, 0.35 * 29.5))
+    bad = load_toml("wbc")
+    bad["qp"]["fz_min"] = 200.0
+    with pytest.raises(ConfigError):
+        parse_wbc_params(bad)
+
+
+def test_static_standing_solution(robot):
+    """Standing still: forces carry the weight, inside the pyramids, and the torques are consistent with (4.23)."""
+    wbc = WholeBodyController(robot)
+    o = _state(robot)
+    ref = WbcReferences.hold(o)
+    for k in range(5):
+        o = _state(robot, t=0.002 * k)
+        cmd = wbc.step(0.002 * k, o, ref)
+    s = cmd.status
+    assert s.solver_ok and not s.fallback and cmd.mode == MODE_PD
+    f = cmd.forces
+    assert f[:, 2].sum() == pytest.approx(wbc.dyn.weight, rel=0.02)
+    mu = wbc.params.mu
+    assert np.all(np.abs(f[:, :2]) <= mu * f[:, 2:3] + 1e-6)
+    d = wbc.dyn
+    gen = d.H @ cmd.qdd + d.Cv_G - sum(d.J_c[j].T @ f[j] for j in range(4))
+    np.testing.assert_allclose(gen[:6], 0.0, atol=0.05)              # floating-base rows (QP tolerance)
+    np.testing.assert_allclose(gen[6:], cmd.tau_ff, atol=1e-9)       # joint rows = the output torques (4.29)
+
+
+def test_qp_detects_a_rejected_update(robot):
+    """OSQP keeps the old matrices when an update breaks quasi-definiteness (dependency-notes.md): the residual check
+    against our own matrices must flag the solve as failed."""
+    p = load_wbc_params()
+    qp = WbcQP(p.mu, p.osqp, p.residual_check)
+    qp.P[:] = np.eye(28)
+    qp.A[:6, :16] = np.eye(6, 16)
+    qp.l[:6] = qp.u[:6] = 1.0
+    assert qp.solve().ok
+    qp.P[:] = -np.eye(28)                                   # not convex: OSQP rejects the update
+    qp.q[:] = 1.0
+    res = qp.solve()
+    assert not res.ok
+    qp.P[:] = np.eye(28)
+    qp.P[3, 3] = np.nan                                     # non-finite: never pushed
+    res = qp.solve()
+    assert not res.ok and "invalid" in res.status
+
+
+def test_solver_failure_falls_back(robot):
+    """Every solve fails: last good torque for a few ticks, then gravity compensation + damping."""
+    from bruce.control.wbc.qp import QPResult
+
+    wbc = WholeBodyController(robot)
+    o = _state(robot)
+    ref = WbcReferences.hold(o)
+    good = wbc.step(0.0, o, ref).tau_ff.copy()
+    real_solve = wbc.qp.solve
+    wbc.qp.solve = lambda: QPResult(False, "maximum iterations reached", 7, 1000, np.inf, np.inf)
+    hold = wbc.params.max_solver_fail_hold
+    for k in range(1, hold + 3):
+        cmd = wbc.step(0.002 * k, _state(robot, t=0.002 * k), ref)
+        assert cmd.status.fallback and not cmd.status.solver_ok and _finite(cmd)
+        assert np.all(cmd.kp == 0.0) and np.all(cmd.kd > 0.0)
+        if k <= hold:
+            np.testing.assert_allclose(cmd.tau_ff, good)
+    # gravity compensation: close to the standing solution's torques
+    assert np.abs(cmd.tau_ff - good).max() < 1.0
+    assert cmd.status.solver_failures == hold + 2
+    wbc.qp.solve = real_solve
+    cmd = wbc.step(0.002 * (hold + 3), o, ref)
+    assert cmd.status.solver_ok and not cmd.status.fallback
+
+
+def test_both_feet_off_the_ground_gives_damping(robot):
+    """Phase says double stance but no foot switch closes (robot lifted): after no_contact_time_s the controller
+    latches a damping command; before that it returns finite commands. reset() clears the latch."""
+    wbc = WholeBodyController(robot)
+    est = Estimator(robot)
+    o = _state(robot, contacts=False, est=est)
+    ref = WbcReferences.hold(o)
+    n = int(wbc.params.no_contact_time_s / 0.002) + 5
+    for k in range(n):
+        o = _state(robot, contacts=False, t=0.002 * k, est=est)
+        cmd = wbc.step(0.002 * k, o, ref)
+        assert _finite(cmd)
+    assert cmd.mode == MODE_DAMPING and cmd.status.safety_stop
+    assert "contact" in cmd.status.safety_reason
+    assert np.all(cmd.tau_ff == 0.0)
+    wbc.reset()
+    o = _state(robot, contacts=True, t=0.002 * n, est=est)
+    assert wbc.step(0.002 * n, o, ref).mode == MODE_PD
+
+
+def test_flight_phase_is_a_valid_qp(robot):
+    """Flight: no contact forces allowed, the QP is still feasible (free fall), the swing tasks drive both legs."""
+    wbc = WholeBodyController(robot)
+    o = _state(robot, contacts=False)
+    ref = WbcReferences.hold(o)
+    ref.phase = int(Phase.FLIGHT)
+    for k in range(10):
+        cmd = wbc.step(0.002 * k, o, ref)
+    assert cmd.status.solver_ok and _finite(cmd)
+    np.testing.assert_allclose(cmd.forces, 0.0, atol=1e-2)       # OSQP eps 1e-3
+    # the base falls freely: its vertical acceleration is about -g (world z = R v-dot, R = I)
+    assert cmd.qdd[2] == pytest.approx(-G, abs=0.5)
+
+
+def test_singular_straight_legs(robot):
+    """Straight knees (a kinematic singularity of the legs): finite, limited command, no exception."""
+    wbc = WholeBodyController(robot)
+    o = _state(robot, legs=robot.joints.straight)
+    ref = WbcReferences.hold(o)
+    ref.p_com[2] += 0.05                                   # ask for an unreachable height
+    for phase in (Phase.DOUBLE, Phase.RIGHT_STANCE, Phase.FLIGHT):
+        ref.phase = int(phase)
+        ref.p_ankle[:] = o.p_wa + [0.0, 0.0, 0.1]
+        for k in range(5):
+            cmd = wbc.step(0.01 * k, o, ref)
+            assert _finite(cmd)
+    kappa = np.zeros(10)
+    actuator_from_joint_torque(cmd.tau_ff, kappa)
+    assert np.abs(kappa).max() <= wbc.tau_max + 1e-9
+
+
+def test_nan_state_gives_damping(robot):
+    wbc = WholeBodyController(robot)
+    o = _state(robot)
+    ref = WbcReferences.hold(o)
+    o.v[3] = np.nan
+    cmd = wbc.step(0.0, o, ref)
+    assert cmd.mode == MODE_DAMPING and _finite(cmd)
+
+
+def test_torque_saturation_is_counted(robot):
+    """Huge swing-foot accelerations in flight saturate the actuators: torques are clamped in actuator space and
+    counted."""
+    wbc = WholeBodyController(robot)
+    o = _state(robot, contacts=False)
+    ref = WbcReferences.hold(o)
+    ref.phase = int(Phase.FLIGHT)
+    ref.a_ankle[:] = [[500.0, 0.0, 500.0], [-500.0, 0.0, 500.0]]
+    cmd = wbc.step(0.0, o, ref)
+    kappa = np.zeros(10)
+    actuator_from_joint_torque(cmd.tau_ff, kappa)
+    assert cmd.status.saturated > 0 and cmd.status.saturation_ticks == 1
+    assert np.abs(kappa).max() <= wbc.tau_max + 1e-9
