@@ -1,0 +1,54 @@
+"""``bruce sim``: run a scenario of the full stack in MuJoCo, headless by default, and summarise it."""
+
+from __future__ import annotations
+
+import argparse
+
+from bruce.cli.common import Parser, finite_float, positive_float
+
+RUNNERS = ("inline", "lockstep", "realtime")
+
+
+def add_scenario_arguments(p: argparse.ArgumentParser, default_runner: str) -> None:
+    """Options shared by ``bruce sim`` and ``bruce launch sim``."""
+    from bruce.sim.scenario import SCENARIOS
+    from bruce.sim.terrain import TERRAINS
+
+    p.add_argument("--scenario", default="demo", metavar="NAME",
+                   help="named scenario: " + "; ".join(f"{k}: {v.description}" for k, v in SCENARIOS.items())
+                   + " (default: demo)")
+    p.add_argument("--duration", type=positive_float, metavar="S", help="simulated seconds (default: the scenario's)")
+    p.add_argument("--vx", type=finite_float, metavar="V", help="forward velocity command [m/s] while walking")
+    p.add_argument("--vy", type=finite_float, metavar="V", help="lateral velocity command [m/s] (left positive)")
+    p.add_argument("--yaw-rate", type=finite_float, metavar="W", help="yaw rate command [rad/s] (CCW positive)")
+    p.add_argument("--push", action="append", default=[], metavar="T:F:ANGLE[:DUR]",
+                   help="push on the torso at time T [s], F [N], ANGLE [deg] in the heading frame (0 forward, 90 "
+                        "left, 180 back, -90 right), for DUR [s] (default 0.1); repeatable; replaces the scenario's")
+    p.add_argument("--terrain", choices=TERRAINS, help="terrain (default: the scenario's)")
+    p.add_argument("--gait", metavar="G", help="gait parameter set from config/gait.toml (default: walk)")
+    p.add_argument("--runner", choices=RUNNERS, default=default_runner,
+                   help=f"inline: one process; lockstep: one process per component, the simulator is the clock "
+                        f"(deterministic); realtime: processes paced by the wall clock (default: {default_runner})")
+    p.add_argument("--robot", metavar="NAME", help="robot name = shared-memory namespace (default: from config, "
+                   "with a per-run suffix for sim)")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.add_argument("--plot", metavar="FILE", help="write a plot like dissertation fig. 4.4 (PNG)")
+    p.add_argument("--video", metavar="FILE", help="render an offscreen MP4 (needs an OpenGL backend: EGL or OSMesa)")
+    p.add_argument("--viewer", action="store_true", help="open the interactive MuJoCo viewer (needs a display)")
+    p.add_argument("--record", metavar="FILE", help="record every blackboard segment to MCAP")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("sim", help="run a scenario in MuJoCo (headless) and print a summary",
+                       description="Run the full stack (estimation, DCM planner, whole-body QP) on the simulated "
+                       "BRUCE. With no options: the default demo (stand, walk at 0.3 m/s, four 12 N pushes, stop), "
+                       "writing bruce-sim.png. Everything in the JSON outside 'timing' is a pure function of the "
+                       "scenario (inline and lockstep runners).")
+    add_scenario_arguments(p, default_runner="lockstep")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from bruce.threads.simrun import run_sim_command
+
+    return run_sim_command(args)

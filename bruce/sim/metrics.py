@@ -1,0 +1,78 @@
+"""Scenario outcome metrics computed from simulator ground truth (pure; fed once per control tick).
+
+Definitions (documented once, used by ``bruce sim`` and the tests):
+
+- **fell**: at any time the whole-body CoM is below 60 % of its nominal standing height above the ground, or the
+  torso tilt (angle between the base z axis and world z) exceeds 45 deg.
+- **distance_m**: horizontal distance between the CoM at the start and at the end.
+- **mean_velocity**: ``[vx, vy, yaw_rate]`` of the base in the heading frame, averaged over the walking part of the
+  run (the operator commands walking) after its first second.
+- **pushes**: each push is survived when the robot has not fallen by the earlier of the next push or 2 s after
+  the push ends (and not later than the end of the run).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bruce.sim.driver import Push
+
+FALL_HEIGHT_FRACTION = 0.6
+FALL_TILT_DEG = 45.0
+
+
+@dataclass
+class Metrics:
+    nominal_com_height: float
+    pushes: tuple[Push, ...] = ()
+    ground_height: float = 0.0
+    fell: bool = False
+    t_fell: float | None = None
+    max_tilt_deg: float = 0.0
+    _p0: np.ndarray | None = None
+    _p_last: np.ndarray | None = None
+    _walk_start: float | None = None
+    _v_sum: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    _v_n: int = 0
+    _t_last: float = 0.0
+
+    def update(self, t: float, p_wcom: np.ndarray, R_wb: np.ndarray, v_wb: np.ndarray, w_bb: np.ndarray,
+               walking: bool) -> None:
+        """One tick of ground truth: CoM position, base orientation, base velocity (world), base rate (base)."""
+        if self._p0 is None:
+            self._p0 = p_wcom.copy()
+        self._p_last = p_wcom.copy()
+        self._t_last = t
+        tilt = float(np.degrees(np.arccos(np.clip(R_wb[2, 2], -1.0, 1.0))))
+        self.max_tilt_deg = max(self.max_tilt_deg, tilt)
+        h = p_wcom[2] - self.ground_height
+        if not self.fell and (h < FALL_HEIGHT_FRACTION * self.nominal_com_height or tilt > FALL_TILT_DEG):
+            self.fell = True
+            self.t_fell = t
+        if walking:
+            if self._walk_start is None:
+                self._walk_start = t
+            if t >= self._walk_start + 1.0:
+                yaw = np.arctan2(R_wb[1, 0], R_wb[0, 0])
+                c, s = np.cos(yaw), np.sin(yaw)
+                vh = np.array([c * v_wb[0] + s * v_wb[1], -s * v_wb[0] + c * v_wb[1], (R_wb @ w_bb)[2]])
+                self._v_sum += vh
+                self._v_n += 1
+        else:
+            self._walk_start = None if self._v_n == 0 else self._walk_start
+
+    def summary(self) -> dict:
+        dist = 0.0 if self._p0 is None else float(np.linalg.norm((self._p_last - self._p0)[:2]))
+        mean_v = (self._v_sum / self._v_n).tolist() if self._v_n else [0.0, 0.0, 0.0]
+        pushes = []
+        for i, p in enumerate(self.pushes):
+            nxt = self.pushes[i + 1].t if i + 1 < len(self.pushes) else float("inf")
+            judge = min(nxt, p.t + p.duration + 2.0, self._t_last)
+            applied = self._t_last >= p.t
+            survived = applied and not (self.fell and self.t_fell is not None and self.t_fell <= judge)
+            pushes.append({"t": p.t, "force": p.force, "angle": p.angle_deg, "duration": p.duration,
+                           "applied": applied, "survived": bool(survived)})
+        return {"fell": self.fell, "t_fell": self.t_fell, "distance_m": dist, "mean_velocity": mean_v,
+                "max_tilt_deg": self.max_tilt_deg, "pushes": pushes}

@@ -1,0 +1,126 @@
+"""Simulation scenarios: what the operator commands over time, which pushes hit the robot, on which terrain.
+
+A scenario is pure data. :func:`scenario` builds the named ones; the ``bruce sim`` options override fields.
+Times are simulated seconds from the start; velocities are in the heading frame (vx forward, vy left, yaw rate
+counter-clockwise).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+from bruce.errors import UserError
+from bruce.sim.driver import Push
+
+
+@dataclass(frozen=True)
+class CommandStep:
+    """From time ``t`` on, the operator commands ``walk`` with velocity ``(vx, vy, yaw_rate)`` [m/s, m/s, rad/s]."""
+
+    t: float
+    walk: bool
+    vx: float = 0.0
+    vy: float = 0.0
+    yaw_rate: float = 0.0
+    gait: str = "walk"
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    duration: float
+    commands: tuple[CommandStep, ...]
+    pushes: tuple[Push, ...] = ()
+    terrain: str = "flat"
+    description: str = ""
+    extra: dict = field(default_factory=dict)
+
+    def command_at(self, t: float) -> CommandStep:
+        """The operator command in force at time ``t``."""
+        cur = CommandStep(0.0, False)
+        for c in self.commands:
+            if c.t <= t + 1e-12:
+                cur = c
+        return cur
+
+
+DISSERTATION_PUSHES = (Push(2.0, 12.0, 90.0), Push(4.0, 12.0, -90.0), Push(6.0, 12.0, 0.0), Push(8.0, 12.0, 180.0))
+"""Section 4.5.1: 12 N for 0.1 s at t = 2, 4, 6, 8 s to the left, right, forward, backward."""
+
+
+def _walk(name: str, vx: float = 0.0, vy: float = 0.0, wz: float = 0.0, duration: float = 10.0,
+          desc: str = "", **kw) -> Scenario:
+    return Scenario(name, duration, (CommandStep(0.0, True, vx, vy, wz),), description=desc, **kw)
+
+
+SCENARIOS: dict[str, Scenario] = {
+    "demo": Scenario(
+        "demo", 12.0,
+        (CommandStep(0.0, False), CommandStep(0.5, True, 0.3), CommandStep(10.0, True, 0.0), CommandStep(11.0, False)),
+        DISSERTATION_PUSHES,
+        description="stand, walk forward at 0.3 m/s, survive the dissertation's four 12 N pushes, stop and stand"),
+    "stand": Scenario("stand", 10.0, (CommandStep(0.0, False),), description="balance on both feet"),
+    "walk": _walk("walk", 0.3, desc="walk forward at 0.3 m/s"),
+    "push": _walk("push", 0.3, pushes=DISSERTATION_PUSHES,
+                  desc="walk at 0.3 m/s; 12 N 0.1 s pushes at 2, 4, 6, 8 s: left, right, forward, backward"),
+    "backward": _walk("backward", -0.2, desc="walk backward at 0.2 m/s"),
+    "sideways": _walk("sideways", 0.0, 0.1, desc="walk sideways (left) at 0.1 m/s"),
+    "turn": _walk("turn", 0.0, 0.0, 0.3, desc="turn in place at 0.3 rad/s"),
+    "march": _walk("march", 0.0, desc="step in place"),
+    "slats": _walk("slats", 0.3, terrain="slats", desc="walk at 0.3 m/s over random 1 cm slats (fig. 4.7a)"),
+}
+
+
+def scenario(name: str) -> Scenario:
+    """The named scenario, or :class:`UserError` listing the names."""
+    try:
+        return SCENARIOS[name]
+    except KeyError:
+        raise UserError(f"unknown scenario {name!r} (choose from {', '.join(SCENARIOS)})") from None
+
+
+def parse_push(text: str) -> Push:
+    """``T:F:ANGLE[:DUR]`` -> :class:`Push` (seconds, newtons, degrees in the heading frame, seconds)."""
+    parts = text.split(":")
+    if len(parts) not in (3, 4):
+        raise UserError(f"--push {text!r}: expected T:F:ANGLE[:DUR]")
+    try:
+        vals = [float(p) for p in parts]
+    except ValueError:
+        raise UserError(f"--push {text!r}: T, F, ANGLE, DUR must be numbers") from None
+    if any(v != v or abs(v) == float("inf") for v in vals):
+        raise UserError(f"--push {text!r}: values must be finite")
+    t, f, a = vals[:3]
+    dur = vals[3] if len(vals) == 4 else 0.1
+    if t < 0 or f < 0 or dur <= 0:
+        raise UserError(f"--push {text!r}: need T >= 0, F >= 0, DUR > 0")
+    return Push(t, f, a, dur)
+
+
+def with_overrides(base: Scenario, duration: float | None = None, vx: float | None = None, vy: float | None = None,
+                   yaw_rate: float | None = None, pushes: list[Push] | None = None, terrain: str | None = None,
+                   gait: str | None = None) -> Scenario:
+    """Apply command-line overrides. A velocity override replaces every walking command's velocity."""
+    s = base
+    if vx is not None or vy is not None or yaw_rate is not None:
+        moving = [c for c in s.commands if c.walk and (c.vx or c.vy or c.yaw_rate)]
+        targets = moving or [c for c in s.commands if c.walk]
+        if not targets:
+            raise UserError(f"scenario {s.name!r} never walks: velocity options need a walking scenario "
+                            "(e.g. --scenario walk)")
+        ids = {id(c) for c in targets}
+        s = replace(s, commands=tuple(
+            replace(c, vx=c.vx if vx is None else vx, vy=c.vy if vy is None else vy,
+                    yaw_rate=c.yaw_rate if yaw_rate is None else yaw_rate) if id(c) in ids else c
+            for c in s.commands))
+    if gait is not None:
+        s = replace(s, commands=tuple(replace(c, gait=gait) for c in s.commands))
+    if duration is not None:
+        if duration <= 0:
+            raise UserError(f"--duration must be > 0, got {duration}")
+        s = replace(s, duration=duration)
+    if pushes:
+        s = replace(s, pushes=tuple(pushes))
+    if terrain is not None:
+        s = replace(s, terrain=terrain)
+    return s

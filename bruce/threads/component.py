@@ -1,0 +1,33 @@
+"""The component contract shared by every runner.
+
+A component declares the blackboard segments it reads (``inputs``) and writes (``outputs``) and does its work in
+``step(tick, t, inputs) -> outputs`` without any I/O. In lockstep the runner calls ``step`` once per simulator tick,
+when the ``trigger`` input of that tick has arrived; the other inputs are read as they are (they are guaranteed to
+belong to the same tick by the order of the pipeline driver -> estimation -> high level -> low level -> driver).
+"""
+
+from __future__ import annotations
+
+from typing import Mapping
+
+import numpy as np
+
+
+class Component:
+    """Base class: subclasses set the class attributes and implement :meth:`step`."""
+
+    name: str = ""
+    inputs: tuple[str, ...] = ()
+    outputs: tuple[str, ...] = ()
+    trigger: str | None = None     # input whose new record starts a step (None: the component is the clock)
+    rate_hz: float = 500.0
+
+    def warmup(self) -> None:
+        """Compile/prime everything before the first real tick (numba, OSQP)."""
+
+    def step(self, tick: int, t: float, inputs: Mapping[str, np.void]) -> dict[str, np.void]:
+        raise NotImplementedError
+
+    def safe_outputs(self, tick: int, t: float) -> dict[str, np.void]:
+        """What to publish when stopping (e.g. a damping command). Default: nothing."""
+        return {}

@@ -1,0 +1,34 @@
+"""High-level process: the walking state machine and DCM footstep planner (:mod:`bruce.control.walking`)."""
+
+from __future__ import annotations
+
+from typing import Mapping
+
+import numpy as np
+
+from bruce.config import RobotConfig
+from bruce.control.dcm.params import load_gait
+from bruce.control.walking import OperatorCommand, WalkingController
+from bruce.shm.schemas import PLAN
+from bruce.threads.component import Component
+from bruce.threads.records import StateView, user_to_command, walking_to_plan
+
+
+class HighLevelComponent(Component):
+    name = "high_level"
+    inputs = ("state", "user")
+    outputs = ("plan",)
+    trigger = "state"
+
+    def __init__(self, robot: RobotConfig, gait: str = "walk") -> None:
+        self.walk = WalkingController(load_gait(f"bruce.{gait}"), a5=robot.kin.a5)
+        self.view = StateView()
+        self.cmd = OperatorCommand()
+        self.rec = PLAN.zeros()
+
+    def step(self, tick: int, t: float, inputs: Mapping[str, np.void]) -> dict[str, np.void]:
+        st = self.view.load(inputs["state"])
+        user_to_command(inputs["user"], self.cmd)
+        w = self.walk.step(t, st, self.cmd)
+        walking_to_plan(w, self.rec)
+        return {"plan": self.rec}

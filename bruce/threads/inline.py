@@ -1,0 +1,43 @@
+"""The inline runner: every component stepped in pipeline order inside one process, no shared memory.
+
+Same components, same order and same records as the lockstep process runner, so both give the same outcome.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Sequence
+
+import numpy as np
+
+from bruce.shm.schemas import SCHEMAS
+from bruce.threads.component import Component
+
+
+def stamp(rec: np.void, tick: int, t_ns: int) -> None:
+    """Set the ``tick`` and ``t_ns`` fields of a record (where the schema has them)."""
+    names = rec.dtype.names
+    if "tick" in names:
+        rec["tick"] = tick
+    if "t_ns" in names:
+        rec["t_ns"] = t_ns
+
+
+def run_inline(driver, components: Sequence[Component], n_ticks: int,
+               on_tick: Callable[[int, dict[str, np.void]], bool] | None = None) -> dict[str, np.void]:
+    """Run ``n_ticks`` control ticks. ``driver`` is the clock (``start()``, ``step(tick, t, inputs)``, ``t``);
+    ``components`` run in order after it each tick. ``on_tick(k, blackboard)`` may return True to stop early.
+    Returns the final blackboard (segment name -> record)."""
+    bb: dict[str, np.void] = {name: s.zeros() for name, s in SCHEMAS.items()}
+    bb.update(driver.start())
+    for k in range(n_ticks):
+        t = driver.t
+        t_ns = int(round(t * 1e9))
+        for c in components:
+            out = c.step(k, t, {name: bb[name] for name in c.inputs})
+            for name, rec in out.items():
+                stamp(rec, k, t_ns)
+                bb[name] = rec
+        bb.update(driver.step(k + 1, t, {name: bb[name] for name in driver.inputs}))
+        if on_tick is not None and on_tick(k, bb):
+            break
+    return bb

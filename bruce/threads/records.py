@@ -1,0 +1,164 @@
+"""Conversions between the pure components' objects and the blackboard records (:mod:`bruce.shm.schemas`).
+
+The pure algorithms (estimator, walking controller, WBC) know nothing about shared memory; the process wrappers
+use these functions to fill or read records. Every function writes into a preallocated object (no allocation per
+tick beyond numpy's small temporaries).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from bruce.control.estimator import EstimatorOutput
+from bruce.control.walking import OperatorCommand, WalkingOutput
+from bruce.control.wbc import JointCommand, WbcReferences
+from bruce.shm.schemas import COMMAND_JOINTS, PLAN, STATE, USER
+
+_POINT = {"toe": 0, "heel": 1, "mid": 2, "ankle": 3}
+
+
+def state_to_record(o: EstimatorOutput, rec: np.void, phase: int) -> None:
+    """Fill a ``state`` record from an estimator output."""
+    rec["p_wb"] = o.p_wb
+    rec["R_wb"] = o.R_wb
+    rec["v_wb"] = o.v_wb
+    rec["w_bb"] = o.w_bb
+    rec["p_wcom"] = o.p_com
+    rec["v_wcom"] = o.v_com
+    rec["dcm"] = o.dcm
+    pf = rec["p_w_foot"]
+    vf = rec["v_w_foot"]
+    for leg in range(2):
+        pf[leg, 0], pf[leg, 1] = o.p_wc[2 * leg], o.p_wc[2 * leg + 1]
+        vf[leg, 0], vf[leg, 1] = o.v_wc[2 * leg], o.v_wc[2 * leg + 1]
+        pf[leg, 2], vf[leg, 2] = o.p_wm[leg], o.v_wm[leg]
+        pf[leg, 3], vf[leg, 3] = o.p_wa[leg], o.v_wa[leg]
+    rec["p_w_foot"] = pf
+    rec["v_w_foot"] = vf
+    rec["R_wf"] = o.R_wf
+    rec["contact"] = o.contacts
+    rec["phase"] = phase
+    rec["valid"] = 1
+    rec["q_model"] = o.q
+    rec["v_model"] = o.v
+    rec["omega"] = o.omega
+    rec["bad_input"] = o.bad_input
+
+
+class StateView:
+    """An :class:`EstimatorOutput`-like read view of a ``state`` record (the attributes the high and low levels
+    use). Call :meth:`load` with each new record."""
+
+    def __init__(self) -> None:
+        z = STATE.zeros()
+        self.load(z)
+
+    def load(self, rec: np.void) -> "StateView":
+        self.t = 0.0
+        self.p_wb = rec["p_wb"]
+        self.R_wb = rec["R_wb"]
+        self.v_wb = rec["v_wb"]
+        self.w_bb = rec["w_bb"]
+        self.p_com = rec["p_wcom"]
+        self.v_com = rec["v_wcom"]
+        self.dcm = rec["dcm"]
+        pf, vf = rec["p_w_foot"], rec["v_w_foot"]
+        self.p_wm = pf[:, _POINT["mid"]]
+        self.v_wm = vf[:, _POINT["mid"]]
+        self.p_wa = pf[:, _POINT["ankle"]]
+        self.v_wa = vf[:, _POINT["ankle"]]
+        self.p_wc = pf[:, :2].reshape(4, 3)
+        self.v_wc = vf[:, :2].reshape(4, 3)
+        self.R_wf = rec["R_wf"]
+        self.contacts = rec["contact"].astype(bool)
+        self.q = rec["q_model"]
+        self.v = rec["v_model"]
+        self.q_joints = self.q[7:]
+        self.dq_joints = self.v[6:]
+        self.omega = float(rec["omega"])
+        return self
+
+
+def user_to_command(rec: np.void, out: OperatorCommand) -> OperatorCommand:
+    """Read a ``user`` record (already validated by whoever wrote it) into an :class:`OperatorCommand`."""
+    out.mode = int(rec["mode"])
+    out.walk = bool(rec["walk"])
+    out.vx, out.vy, out.yaw_rate = float(rec["vx"]), float(rec["vy"]), float(rec["yaw_rate"])
+    out.dz_com = float(rec["dz_com"])
+    out.roll, out.pitch, out.yaw = float(rec["roll"]), float(rec["pitch"]), float(rec["yaw"])
+    out.estop = bool(rec["estop"])
+    return out
+
+
+def walking_to_plan(w: WalkingOutput, rec: np.void) -> None:
+    """Fill a ``plan`` record from the walking controller's output."""
+    r = w.refs
+    rec["phase"] = r.phase
+    rec["stance_leg"] = w.stance_leg
+    rec["step_count"] = w.step_count
+    rec["t_in_step"] = w.t_in_step
+    rec["T_step"] = w.T_step
+    rec["p_w_stance"] = w.p_w_stance
+    rec["p_w_target"] = w.p_w_target
+    rec["yaw_target"] = w.yaw_target
+    sw = 1 - w.stance_leg if w.stance_leg >= 0 else 0
+    rec["p_w_swing_ref"] = r.p_ankle[sw]
+    rec["v_w_swing_ref"] = r.v_ankle[sw]
+    rec["a_w_swing_ref"] = r.a_ankle[sw]
+    rec["p_wcom_ref"] = r.p_com
+    rec["v_wcom_ref"] = r.v_com
+    rec["a_wcom_ref"] = r.a_com
+    rec["dcm_ref"] = w.dcm_ref
+    rec["yaw_ref"] = w.yaw_ref
+    rec["torso_rpy_ref"] = w.torso_rpy
+    rec["foot_pitch_ref"] = r.foot_pitch[sw]
+    rec["yaw_rate_target"] = r.foot_yaw_rate[sw]
+    rec["mode"] = w.mode
+    rec["T_flight"] = w.T_flight
+    rec["qp_failures"] = w.qp_failures
+
+
+def plan_to_references(rec: np.void, st: StateView, ref: WbcReferences) -> WbcReferences:
+    """Rebuild the WBC references from a ``plan`` record and the current state (stance rows from the state)."""
+    from bruce.control.rotations import rot_x, rot_y, rot_z, yaw_of
+
+    ref.phase = int(rec["phase"])
+    ref.p_com[:] = rec["p_wcom_ref"]
+    ref.v_com[:] = rec["v_wcom_ref"]
+    ref.a_com[:] = rec["a_wcom_ref"]
+    roll, pitch, yaw = rec["torso_rpy_ref"]
+    ref.R_torso[:] = rot_z(float(yaw)) @ rot_y(float(pitch)) @ rot_x(float(roll))
+    ref.w_torso[:] = 0.0
+    ref.dw_torso[:] = 0.0
+    ref.p_ankle[:] = st.p_wa
+    ref.v_ankle[:] = 0.0
+    ref.a_ankle[:] = 0.0
+    for i in range(2):
+        ref.foot_yaw[i] = yaw_of(st.R_wf[i])
+    ref.foot_yaw_rate[:] = 0.0
+    ref.foot_pitch[:] = 0.0
+    leg = int(rec["stance_leg"])
+    if leg >= 0:
+        sw = 1 - leg
+        ref.p_ankle[sw] = rec["p_w_swing_ref"]
+        ref.v_ankle[sw] = rec["v_w_swing_ref"]
+        ref.a_ankle[sw] = rec["a_w_swing_ref"]
+        ref.foot_yaw[sw] = rec["yaw_target"]
+        ref.foot_yaw_rate[sw] = rec["yaw_rate_target"]
+        ref.foot_pitch[sw] = rec["foot_pitch_ref"]
+    return ref
+
+
+def command_to_record(c: JointCommand, rec: np.void, deadline_ns: int) -> None:
+    """Fill a ``command_joints`` record from the WBC's command."""
+    rec["mode"] = c.mode
+    rec["tau_ff"] = c.tau_ff
+    rec["q_ref"] = c.q_ref
+    rec["dq_ref"] = c.dq_ref
+    rec["kp"] = c.kp
+    rec["kd"] = c.kd
+    rec["deadline_ns"] = deadline_ns
+
+
+__all__ = ["StateView", "state_to_record", "user_to_command", "walking_to_plan", "plan_to_references",
+           "command_to_record", "STATE", "PLAN", "USER", "COMMAND_JOINTS"]

@@ -1,0 +1,137 @@
+"""The simulator process: the MuJoCo driver (:mod:`bruce.sim.driver`) as the clock of the stack.
+
+Each tick it applies the latest ``command_joints`` (stale -> damping, as the real driver does), advances the
+physics one control period and publishes ``joints`` and ``sense``. When it runs a scenario it is also the scenario's
+operator: it writes ``user`` from the scenario's command schedule before ``sense``, so every process sees the
+command of the same tick (deterministic lockstep). Ground truth feeds the outcome :class:`~bruce.sim.metrics.Metrics`
+and a trajectory log for plots (it also reads ``state`` and ``plan``, for the log only).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Mapping
+
+import numpy as np
+
+from bruce.config import RobotConfig
+from bruce.control.dcm.params import load_gait
+from bruce.model.structure import CONTACT_POINTS
+from bruce.shm.schemas import JOINTS, SENSE, USER, Source, UserMode
+from bruce.sim.driver import JointTarget, MujocoDriver
+from bruce.sim.metrics import Metrics
+from bruce.sim.scenario import Scenario
+from bruce.sim.settings import SimSettings
+from bruce.threads.component import Component
+
+
+@dataclass
+class TrajectoryLog:
+    """Per-tick samples for plots and summaries (ground truth unless named ``_est``/``_plan``)."""
+
+    t: list = field(default_factory=list)
+    com: list = field(default_factory=list)
+    dcm_est: list = field(default_factory=list)
+    feet: list = field(default_factory=list)          # (2, 3) mid-foot sites
+    contact: list = field(default_factory=list)       # (2,) any switch closed per foot
+    stance_plan: list = field(default_factory=list)   # -1 double, 0 right, 1 left
+    T_step_plan: list = field(default_factory=list)
+    steps_plan: list = field(default_factory=list)
+    mode_plan: list = field(default_factory=list)
+    damping: list = field(default_factory=list)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {k: np.asarray(v) for k, v in self.__dict__.items()}
+
+
+class SimDriverComponent(Component):
+    name = "driver"
+    inputs = ("command_joints", "state", "plan")
+    outputs = ("joints", "sense", "user")
+    trigger = None
+
+    def __init__(self, robot: RobotConfig, settings: SimSettings, scenario: Scenario | None,
+                 log_every: int = 5) -> None:
+        self.robot = robot
+        self.settings = settings
+        self.scenario = scenario
+        self.drv = MujocoDriver(robot, settings, terrain=scenario.terrain if scenario else "flat",
+                                pushes=scenario.pushes if scenario else ())
+        if scenario is None:
+            self.outputs = ("joints", "sense")
+        self.joints = JOINTS.zeros()
+        self.sense = SENSE.zeros()
+        self.user = USER.zeros()
+        gait = load_gait("bruce.walk")
+        self.metrics = Metrics(gait.com_height, scenario.pushes if scenario else (), self.drv.ground_height)
+        self.log = TrajectoryLog()
+        self.log_every = max(1, int(log_every))
+        self._mid_sites = [self.drv.data.site(f"mid_{leg}") for leg in "rl"]
+        self.damping_events: list[float] = []
+        self._was_damping = True
+
+    @property
+    def t(self) -> float:
+        return self.drv.t
+
+    def _publish(self, tick: int) -> dict[str, np.void]:
+        d = self.drv
+        t_ns = int(round(d.t * 1e9))
+        q, dq, tau = d.read_joints()
+        acc, gyr, con = d.read_sense()
+        j, s = self.joints, self.sense
+        j["tick"], j["t_ns"], j["t_sample_ns"] = tick, t_ns, t_ns
+        j["q"], j["dq"], j["tau"] = q, dq, tau
+        s["tick"], s["t_ns"], s["t_sample_ns"] = tick, t_ns, t_ns
+        s["accel"], s["gyro"], s["contacts"], s["imu_fresh"] = acc, gyr, con, 1
+        out = {"joints": j, "sense": s}
+        if self.scenario is not None:
+            c = self.scenario.command_at(d.t)
+            u = self.user
+            u["t_ns"], u["source"], u["mode"] = t_ns, int(Source.SCRIPT), int(UserMode.STAND)
+            u["walk"], u["vx"], u["vy"], u["yaw_rate"] = int(c.walk), c.vx, c.vy, c.yaw_rate
+            out["user"] = u
+        return out
+
+    def start(self) -> dict[str, np.void]:
+        """The records of tick 0 (before any command)."""
+        return self._publish(0)
+
+    def step(self, tick: int, t: float, inputs: Mapping[str, np.void]) -> dict[str, np.void]:
+        """Apply the command computed for tick ``tick - 1``, advance one control period, publish tick ``tick``."""
+        cmd = inputs.get("command_joints")
+        d = self.drv
+        if cmd is not None and int(cmd["tick"]) >= 0:
+            d.apply(JointTarget(int(cmd["mode"]), cmd["tau_ff"].copy(), cmd["q_ref"].copy(), cmd["dq_ref"].copy(),
+                                cmd["kp"].copy(), cmd["kd"].copy(), int(cmd["t_ns"]) * 1e-9))
+        self._log(tick - 1, inputs)
+        d.step()
+        damping = d.damping_since is not None
+        if damping and not self._was_damping:
+            self.damping_events.append(float(d.damping_since))
+        self._was_damping = damping
+        p, R = d.base_pose()
+        v, w = d.base_twist()
+        walking = self.scenario is not None and self.scenario.command_at(d.t).walk
+        self.metrics.update(d.t, d.com(), R, v, w, walking)
+        return self._publish(tick)
+
+    def _log(self, tick: int, inputs: Mapping[str, np.void]) -> None:
+        if tick % self.log_every:
+            return
+        L, d = self.log, self.drv
+        st, pl = inputs.get("state"), inputs.get("plan")
+        L.t.append(d.t)
+        L.com.append(d.com())
+        L.feet.append(np.array([s.xpos.copy() for s in self._mid_sites]))
+        con = d.contact_forces() > 0.0
+        L.contact.append(np.array([con[0] or con[1], con[2] or con[3]]))
+        L.dcm_est.append(st["dcm"].copy() if st is not None else np.full(3, np.nan))
+        L.stance_plan.append(int(pl["stance_leg"]) if pl is not None else -1)
+        L.T_step_plan.append(float(pl["T_step"]) if pl is not None else 0.0)
+        L.steps_plan.append(int(pl["step_count"]) if pl is not None else 0)
+        L.mode_plan.append(int(pl["mode"]) if pl is not None else 0)
+        L.damping.append(d.damping_since is not None)
+
+
+__all__ = ["SimDriverComponent", "TrajectoryLog", "CONTACT_POINTS"]

@@ -1,0 +1,159 @@
+"""Running a simulation scenario end to end (``bruce sim``): pick the runner, collect the summary, plot.
+
+The summary is a pure function of the scenario for the inline and lockstep runners; every wall-clock figure is under
+``"timing"``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from bruce.errors import UserError
+
+
+@dataclass
+class SimResult:
+    summary: dict[str, Any]
+    log: dict[str, np.ndarray]
+
+
+def build_scenario(args: argparse.Namespace):
+    """The scenario named by ``--scenario`` with the command-line overrides applied."""
+    from bruce.sim.scenario import parse_push, scenario, with_overrides
+
+    pushes = [parse_push(p) for p in (args.push or [])]
+    return with_overrides(scenario(args.scenario), duration=args.duration, vx=args.vx, vy=args.vy,
+                          yaw_rate=args.yaw_rate, pushes=pushes, terrain=args.terrain, gait=args.gait)
+
+
+def summarize(driver, scenario, wall_s: float, timing_extra: dict | None = None) -> dict[str, Any]:
+    """The JSON summary of a finished run (``driver``: the :class:`SimDriverComponent`)."""
+    s = driver.metrics.summary()
+    log = driver.log.arrays()
+    steps = int(log["steps_plan"].max()) if len(log["steps_plan"]) else 0
+    t_sim = driver.t
+    out = {"scenario": scenario.name, "fell": s["fell"], "t_fell": s["t_fell"], "duration_s": round(t_sim, 6),
+           "distance_m": s["distance_m"], "mean_velocity": s["mean_velocity"], "max_tilt_deg": s["max_tilt_deg"],
+           "steps": steps, "pushes": s["pushes"], "terrain": scenario.terrain,
+           "timing": {"wall_s": wall_s, "realtime_factor": t_sim / wall_s if wall_s > 0 else None,
+                      **(timing_extra or {})}}
+    return out
+
+
+def run_inline_scenario(robot, scenario, settings=None, gait: str = "walk") -> tuple[Any, dict]:
+    """Run a scenario with the inline runner; returns ``(driver_component, summary)``."""
+    from bruce.sim.settings import load_sim_settings
+    from bruce.threads.inline import run_inline
+    from bruce.threads.sim_driver import SimDriverComponent
+    from bruce.threads.stack import PIPELINE, make_component
+
+    settings = settings or load_sim_settings()
+    drv = SimDriverComponent(robot, settings, scenario)
+    comps = [make_component(n, robot, gait) for n in PIPELINE]
+    n = int(round(scenario.duration / settings.control_dt))
+    t0 = time.perf_counter()
+    run_inline(drv, comps, n)
+    wall = time.perf_counter() - t0
+    return drv, summarize(drv, scenario, wall)
+
+
+def plot_run(log: dict[str, np.ndarray], summary: dict, path: str) -> None:
+    """Figure in the style of dissertation fig. 4.4: (a) CoM, DCM and feet in the plane, (b) planned step duration
+    over time with stance shading and push markers."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a, b) = plt.subplots(2, 1, figsize=(9, 7.5), gridspec_kw={"height_ratios": [1.3, 1]})
+    com, dcm, feet = log["com"], log["dcm_est"], log["feet"]
+    a.plot(com[:, 0], com[:, 1], label="CoM (truth)", lw=1.5)
+    a.plot(dcm[:, 0], dcm[:, 1], label="DCM (estimated)", lw=1.0, alpha=0.8)
+    for leg, (name, col) in enumerate((("right foot", "tab:green"), ("left foot", "tab:orange"))):
+        on = log["contact"][:, leg]
+        a.plot(feet[on, leg, 0], feet[on, leg, 1], ".", ms=2, color=col, label=name)
+    for p in summary["pushes"]:
+        k = int(np.searchsorted(log["t"], p["t"]))
+        if k < len(com):
+            ang = np.deg2rad(p["angle"])
+            a.annotate("", xy=(com[k, 0], com[k, 1]),
+                       xytext=(com[k, 0] - 0.08 * np.cos(ang), com[k, 1] - 0.08 * np.sin(ang)),
+                       arrowprops=dict(arrowstyle="->", color="red"))
+    a.set_xlabel("x [m]")
+    a.set_ylabel("y [m]")
+    a.set_aspect("equal", adjustable="datalim")
+    a.legend(loc="upper left", fontsize=8)
+    a.set_title(f"{summary['scenario']}: fell={summary['fell']}, steps={summary['steps']}, "
+                f"v={summary['mean_velocity'][0]:.2f} m/s")
+    t = log["t"]
+    st = log["stance_plan"]
+    T = np.where(st >= 0, log["T_step_plan"], np.nan)
+    b.plot(t, T, color="k", lw=1.2, label="planned step duration T_s")
+    for leg, col in ((0, "tab:green"), (1, "tab:orange")):
+        b.fill_between(t, 0, 1, where=st == leg, color=col, alpha=0.25, transform=b.get_xaxis_transform(),
+                       label=("right" if leg == 0 else "left") + " stance")
+    for p in summary["pushes"]:
+        b.axvspan(p["t"], p["t"] + p["duration"], color="gray", alpha=0.5)
+    b.set_xlabel("t [s]")
+    b.set_ylabel("T_s [s]")
+    b.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def human_summary(s: dict) -> str:
+    lines = [f"scenario {s['scenario']} ({s['duration_s']:.2f} s simulated, terrain {s['terrain']}): "
+             + ("FELL at t = %.2f s" % s["t_fell"] if s["fell"] else "stayed up"),
+             f"  distance {s['distance_m']:.2f} m, mean velocity vx {s['mean_velocity'][0]:+.3f} m/s, "
+             f"vy {s['mean_velocity'][1]:+.3f} m/s, yaw rate {s['mean_velocity'][2]:+.3f} rad/s "
+             f"(walking part after its first second)",
+             f"  steps {s['steps']}, max torso tilt {s['max_tilt_deg']:.1f} deg"]
+    for p in s["pushes"]:
+        lines.append(f"  push t={p['t']:.2f} s {p['force']:.0f} N at {p['angle']:.0f} deg for {p['duration']:.2f} s: "
+                     + ("survived" if p["survived"] else ("not applied" if not p["applied"] else "FELL")))
+    tm = s["timing"]
+    lines.append(f"  wall {tm['wall_s']:.1f} s, real-time factor {tm['realtime_factor']:.2f}")
+    return "\n".join(lines)
+
+
+def run_sim_command(args: argparse.Namespace) -> int:
+    """``bruce sim``."""
+    import json
+
+    from bruce.cli.common import to_jsonable
+    from bruce.config import load_robot
+
+    scenario = build_scenario(args)
+    if args.video or args.viewer:
+        raise UserError("--video/--viewer: not available in this build (headless runs only); see README")
+    if args.record:
+        raise UserError("--record: recording is not implemented yet")
+    robot = load_robot()
+    gait = args.gait or "walk"
+    if args.runner == "inline":
+        drv, summary = run_inline_scenario(robot, scenario, gait=gait)
+    else:
+        from bruce.threads.supervisor import run_process_scenario
+
+        drv, summary = run_process_scenario(robot, scenario, runner=args.runner, gait=gait, robot_name=args.robot)
+    plot = args.plot
+    if plot is None and args.scenario == "demo" and not args.json:
+        plot = "bruce-sim.png"
+    if plot:
+        plot_run(drv.log.arrays() if hasattr(drv, "log") else drv["log"], summary, plot)
+        summary["plot"] = os.path.abspath(plot)
+    if args.json:
+        print(json.dumps(to_jsonable(summary)))
+    else:
+        print(human_summary(summary))
+        if plot:
+            print(f"  plot written to {plot}")
+    return 1 if summary["fell"] else 0
