@@ -349,3 +349,18 @@ def test_header_is_self_describing(ns):
         assert hdr.magic_ok and hdr.dtype() == schemas.STATE.dtype and hdr.schema_name == "state"
         assert hdr.payload_off % 64 == 0 and hdr.payload_size == schemas.STATE.dtype.itemsize
         assert struct.unpack_from("<i", w._mv, L.OFF_PID)[0] == os.getpid()
+
+
+def test_backend_choice(monkeypatch):
+    import platform
+
+    from bruce.shm import backend
+
+    monkeypatch.setenv("BRUCE_SHM_BACKEND", "python")
+    monkeypatch.setattr(platform, "machine", lambda: "aarch64")
+    with pytest.raises(RuntimeError, match="weak memory model"):  # no barriers in the fallback: refused on ARM
+        backend.seqlock_class()
+    monkeypatch.setenv("BRUCE_SHM_ALLOW_UNSAFE", "1")
+    assert backend.seqlock_class().__module__ == "bruce.shm._pyseqlock"
+    monkeypatch.setenv("BRUCE_SHM_BACKEND", "")
+    assert backend.seqlock_class().__module__ == "bruce.shm._seqlock"  # the compiled helper works on any CPU
