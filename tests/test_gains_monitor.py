@@ -9,7 +9,6 @@ import uuid
 
 import numpy as np
 import pinocchio as pin
-import pytest
 
 from bruce.analysis.bruce_gains import BruceGains, configuration, named_poses
 from bruce.shm.schemas import GAINS, JOINTS, STATE
