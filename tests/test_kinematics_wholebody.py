@@ -77,3 +77,20 @@ def test_foot_frame_angular_jacobian_and_quaternion(robot):
     np.testing.assert_allclose(wb.R[1] @ wb.Jdw_foot(1), wb.Jdw[1], atol=1e-12)
     R = rotation_from_quat_xyzw(*q[3:7])
     np.testing.assert_allclose(R, pin.Quaternion(q[6], q[3], q[4], q[5]).toRotationMatrix(), atol=1e-12)
+
+
+def test_wrappers_accept_pinocchio_views_without_recompiling(robot):
+    """pinocchio rotations are Fortran-ordered views; the wrapper converts them so the warmed-up kernel is reused."""
+    import bruce.model.warmup  # noqa: F401
+    from bruce.model.wholebody import wholebody
+
+    dyn = RobotDynamics(robot)
+    q, v = next(_states(robot, 1, seed=4))
+    dyn.update(q, v)
+    R = dyn.data.oMi[1].rotation
+    assert not R.flags.c_contiguous
+    n_sig = len(wholebody.signatures)
+    wb = WholeBodyKinematics(robot)
+    wb.update(R, dyn.data.oMi[1].translation, v, q[7:])
+    assert len(wholebody.signatures) == n_sig
+    np.testing.assert_allclose(wb.J[0, 0], dyn.J_c[0], atol=1e-9)

@@ -10,6 +10,9 @@ Cases (each called from Python with preallocated outputs, inputs varied per call
 - ``pinocchio_update``: :meth:`bruce.model.dynamics.RobotDynamics.update`: H, C v + G, A_G, A_G_dot v, CoM, the
   4 contact-point Jacobians with J_dot v, ankle and foot-orientation Jacobians;
 - ``wholebody``: :meth:`bruce.model.wholebody.WholeBodyKinematics.update` (both legs, 8 points, closed form);
+- ``pinocchio_terms_closed_form_kinematics``: the same outputs as ``pinocchio_update`` obtained as pinocchio
+  ``computeAllTerms`` (H, C v + G, A_G) + ``computeCentroidalMomentumTimeVariation`` (A_G_dot v) + the closed-form
+  whole-body kinematics for every foot-point Jacobian and drift (a candidate layout for RobotDynamics);
 - ``actuator_maps``: position, velocity and torque maps joint -> actuator, both legs.
 """
 
@@ -84,6 +87,22 @@ def run(args) -> dict:
     Rs = np.array([np.eye(3)] * m)
     out["wholebody"] = time_case(
         lambda: wb.update(Rs[cur["i"]], qs[cur["i"], :3], vs[cur["i"]], qs[cur["i"], 7:]), n, 500, setup)
+    import pinocchio as pin
+
+    pm, pd = dyn.model, dyn.data
+    H, nle, Ag, dAg, z16 = np.zeros((16, 16)), np.zeros(16), np.zeros((6, 16)), np.zeros(6), np.zeros(16)
+
+    def lean() -> None:
+        q, v = qs[cur["i"]], vs[cur["i"]]
+        pin.computeAllTerms(pm, pd, q, v)
+        H[:] = pd.M
+        nle[:] = pd.nle
+        Ag[:] = pd.Ag
+        wb.update(pd.oMi[1].rotation, q[:3], v, q[7:])
+        pin.computeCentroidalMomentumTimeVariation(pm, pd, q, v, z16)
+        dAg[:] = pd.dhg.vector
+
+    out["pinocchio_terms_closed_form_kinematics"] = time_case(lean, n, 500, setup)
     x10 = np.ascontiguousarray(qs[:, 7:])
     y10 = np.zeros(10)
 

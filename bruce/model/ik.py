@@ -169,7 +169,9 @@ class LegIK:
 
     def solve_status(self, p: np.ndarray, x_dir: np.ndarray, point: int = 1) -> int:
         """Kernel call only (no exception): status code, solution in ``self.theta``."""
-        return leg_ik(p, x_dir, self.kin, self.lim, self.leg, point, self.check_limits, self.theta)
+        c = np.ascontiguousarray
+        return leg_ik(c(p, dtype=np.float64), c(x_dir, dtype=np.float64), self.kin, self.lim, self.leg, int(point),
+                      bool(self.check_limits), self.theta)
 
     def solve(self, p, x_dir, point: str = "mid") -> np.ndarray:
         """Joint angles for foot point ``point`` at ``p`` with foot x direction ``x_dir`` (base frame).

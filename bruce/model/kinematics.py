@@ -18,7 +18,10 @@ Kernels (``cache=True``; they allocate nothing and write into the caller's array
   derivatives (eqs. 2.51-2.66 and 2.71-2.86), so ``^ba = Jv thetadd + dJv thetadot``.
 
 ``kin`` is :meth:`bruce.config.Kinematics.as_array` (``[hx, hy, hz, d2, a3, a4, a5, a_toe, a_heel]``, see
-:func:`kin_params`). Call :func:`bruce.model.warmup.warm_up` (or import that module) before a real-time loop so no
+:func:`kin_params`). Pass C-contiguous float64 arrays: numba compiles one version per argument layout, and e.g. a
+pinocchio rotation (Fortran-ordered) or a column view ``R[:, 0]`` would compile a new one at its first call. The
+wrapper classes (:class:`LegKinematics`, :class:`bruce.model.ik.LegIK`,
+:class:`bruce.model.wholebody.WholeBodyKinematics`) convert their inputs. Call :func:`bruce.model.warmup.warm_up` (or import that module) before a real-time loop so no
 call compiles or loads from the cache inside the loop.
 """
 
@@ -245,10 +248,12 @@ class LegKinematics:
         self.dJw = np.zeros((3, 5))
 
     def update(self, theta: np.ndarray, thetadot: np.ndarray | None = None) -> None:
+        th = np.ascontiguousarray(theta, dtype=np.float64)
         if thetadot is None:
-            leg_fk_jac(theta, self.kin, self.leg, self.p, self.R, self.Jv, self.Jw)
+            leg_fk_jac(th, self.kin, self.leg, self.p, self.R, self.Jv, self.Jw)
         else:
-            leg_fk_jac_dot(theta, thetadot, self.kin, self.leg, self.p, self.R, self.Jv, self.Jw, self.dJv, self.dJw)
+            leg_fk_jac_dot(th, np.ascontiguousarray(thetadot, dtype=np.float64), self.kin, self.leg, self.p, self.R,
+                           self.Jv, self.Jw, self.dJv, self.dJw)
 
 
 def fk(robot: RobotConfig, leg: str, theta) -> dict[str, np.ndarray]:

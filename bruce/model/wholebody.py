@@ -137,12 +137,15 @@ class WholeBodyKinematics:
 
     def update(self, R_wb: np.ndarray, p_wb: np.ndarray, v: np.ndarray, theta: np.ndarray) -> None:
         """Recompute everything at base pose (``R_wb``, ``p_wb``), velocity ``v`` (16) and DH angles ``theta`` (10)."""
-        wholebody(R_wb, p_wb, v, theta, self.kin, self.p, self.J, self.Jdv, self.R, self.Jw, self.Jdw)
+        # C-contiguous float64 inputs keep the one compiled specialisation (pinocchio's rotations are F-ordered)
+        c = np.ascontiguousarray
+        wholebody(c(R_wb, dtype=np.float64), c(p_wb, dtype=np.float64), c(v, dtype=np.float64),
+                  c(theta, dtype=np.float64), self.kin, self.p, self.J, self.Jdv, self.R, self.Jw, self.Jdw)
 
     def update_q(self, q: np.ndarray, v: np.ndarray) -> None:
         """Same, from a pinocchio configuration ``q`` (17: position, quaternion x y z w, 10 angles)."""
         R = rotation_from_quat_xyzw(q[3], q[4], q[5], q[6])
-        self.update(R, np.ascontiguousarray(q[:3]), v, np.ascontiguousarray(q[7:]))
+        self.update(R, q[:3], v, q[7:])
 
     def Jw_foot(self, leg: int) -> np.ndarray:
         """Angular velocity Jacobian of foot ``leg`` in its own foot frame (eq. 2.144), a new 3x16 array."""
