@@ -364,3 +364,16 @@ def test_backend_choice(monkeypatch):
     assert backend.seqlock_class().__module__ == "bruce.shm._pyseqlock"
     monkeypatch.setenv("BRUCE_SHM_BACKEND", "")
     assert backend.seqlock_class().__module__ == "bruce.shm._seqlock"  # the compiled helper works on any CPU
+
+
+def test_create_without_dtype_uses_the_registered_schema(ns):
+    with Segment.create("command_joints", namespace=ns) as w:
+        assert w.dtype == schemas.COMMAND_JOINTS.dtype and w.schema_name == "command_joints"
+        r = Segment.attach("command_joints", schemas.COMMAND_JOINTS, namespace=ns)
+        rec, seq, _ = r.read()
+        assert seq == 0 and int(rec["mode"]) == schemas.CommandMode.DAMPING and int(rec["tick"]) == -1
+        r.close()
+    with Segment.create("state", namespace=ns):  # before the first write, readers see the schema's defaults
+        r = Segment.attach("state", namespace=ns)
+        assert np.array_equal(r.read()[0]["R_wb"], np.eye(3))
+        r.close()

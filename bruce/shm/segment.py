@@ -170,8 +170,11 @@ class Segment:
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
-                pid = _peek_pid(fd)
+                pid, start = _peek_pid(fd)
                 os.close(fd)
+                if pid and not is_alive(pid, start):
+                    raise WriterExists(f"{pname} is locked by another process although its writer pid {pid} is "
+                                       "dead (a child forked by that writer may still hold it)") from None
                 raise WriterExists(f"{pname} is already written by live pid {pid} (one writer per segment)") from None
             st = os.fstat(fd)
             if not fresh:
@@ -195,6 +198,8 @@ class Segment:
                     sname.encode()[:L.SCHEMA_NAME_LEN].ljust(L.SCHEMA_NAME_LEN, b"\0")
                 mv.release()
             off = L.payload_offset(len(text.encode()))
+            if fresh and callable(getattr(dtype, "zeros", None)):  # a schema: seq 0 holds its default record
+                mm[off:off + dt.itemsize] = np.asarray(dtype.zeros(), dtype=dt).tobytes()
             sl = seqlock_class()(mm, off, dt.itemsize)
             res = _Mapping(path, pname, fd, mm, sl, writer=True, ino=st.st_ino)
             pid, start = self_identity()
@@ -407,9 +412,12 @@ def _peek(fd: int, n: int) -> bytes:
         return b""
 
 
-def _peek_pid(fd: int) -> int:
-    b = _peek(fd, L.OFF_PID + 4)
-    return int.from_bytes(b[L.OFF_PID:L.OFF_PID + 4], "little", signed=True) if len(b) >= L.OFF_PID + 4 else 0
+def _peek_pid(fd: int) -> tuple[int, int]:
+    """``(writer pid, writer start time)`` from a segment's header, (0, 0) if unreadable."""
+    b = _peek(fd, L.OFF_START + 8)
+    if len(b) < L.OFF_START + 8:
+        return 0, 0
+    return L.read_i32(memoryview(b), L.OFF_PID), L.read_u64(memoryview(b), L.OFF_START)
 
 
 def _peek_hash(fd: int) -> bytes:
