@@ -25,6 +25,10 @@ READ_FAST = (S["present_position"], S["present_velocity"], S["present_iq"])
 READ_STATUS = (S["torque_enable"], S["winding_temperature"], S["input_voltage"])
 WRITE_TORQUE = (S["goal_iq"],)
 WRITE_FORCE = (S["goal_iq"], S["goal_position"], S["goal_velocity"])
+_ESTOP = int(bp.ErrBit.ESTOP)
+_FAULTS = int(bp.FAULT_MASK & ~bp.ErrBit.ESTOP)  # faults other than E-STOP
+_DAMPING = int(bp.TorqueEnable.DAMPING)
+_DISABLED = int(bp.TorqueEnable.DISABLED)
 
 
 @dataclass
@@ -148,6 +152,7 @@ class BearBus:
         rows = dict(zip(ids, values)) if write else {}
         pending = list(ids)
         t0 = time.monotonic_ns()
+        unpack = bp.regs_struct(read).unpack if read else None
         for attempt in range(1 + self.retries):
             pkt = bp.encode_bulk(pending, read, write, [rows[i] for i in pending] if write else ())
             self._send(pkt)
@@ -156,11 +161,11 @@ class BearBus:
             got = self._collect(set(pending), len(read),
                                 self._deadline(len(pkt), len(pending) * bp.reply_size(len(read))))
             for ident, fr in got.items():
-                vals = bp.decode_values(read, fr.payload)
-                res.values[ident] = vals
+                res.values[ident] = list(unpack(fr.payload))  # length checked by classify_status
                 res.err[ident] = fr.code
-                self._note_err(ident, fr.code)
-                m = self.motor(ident)
+                if fr.code != bp.ERR_OK:
+                    self._note_err(ident, fr.code)
+                m = self.motors.get(ident) or self.motor(ident)
                 m.ok += 1
                 m.consecutive_misses = 0
             pending = [i for i in pending if i not in got]
@@ -220,6 +225,7 @@ class BearBackend:
         self._cycle = 0
         self.damped = False
         self.enabled = False
+        self._mc = [bus.motor(i) for i in self.ids]
 
     # ------------------------------------------------------------------ configuration
     def config_values(self, k: int) -> list[tuple[bp.Register, float | int]]:
@@ -320,8 +326,9 @@ class BearBackend:
         if over.any():
             iq = np.clip(iq, -self.iq_clamp, self.iq_clamp)
             for k in np.flatnonzero(over):
-                self.bus.motor(self.ids[k]).clamped += 1
-        iq = np.where(np.isfinite(iq), iq, 0.0)
+                self._mc[k].clamped += 1
+        if not np.isfinite(iq).all():
+            iq = np.where(np.isfinite(iq), iq, 0.0)
         try:
             if self.damped or not self.enabled:
                 res = self.bus.bulk(self.ids, read)
@@ -337,14 +344,16 @@ class BearBackend:
                 self.bus.motor(ident).consecutive_misses += 1
             return self._measurement(np.zeros(self.n, bool), reason=str(e))
         fresh = np.zeros(self.n, bool)
+        values, errd = res.values, res.err
+        p, v, tau, err, kt = self._p, self._v, self._tau, self._err, self.kt
         for k, ident in enumerate(self.ids):
-            vals = res.values.get(ident)
+            vals = values.get(ident)
             if vals is None:
                 continue
             fresh[k] = True
-            self._p[k], self._v[k] = vals[0], vals[1]
-            self._tau[k] = self.kt * vals[2]
-            self._err[k] = res.err[ident]
+            p[k], v[k] = vals[0], vals[1]
+            tau[k] = kt * vals[2]
+            err[k] = errd[ident]
             if status:
                 self.torque_enable[k] = int(vals[3])
                 self.temperature[k] = vals[4]
@@ -353,17 +362,20 @@ class BearBackend:
 
     def _measurement(self, fresh: np.ndarray, reason: str = "") -> ActuatorMeasurement:
         errs = self._err
-        estop = bool(np.any(errs & bp.ErrBit.ESTOP)) or bool(np.any(self.torque_enable == bp.TorqueEnable.DAMPING))
-        faults = [f"{self.names[k]}: {','.join(bp.decode_err(int(e)).names())}" for k, e in enumerate(errs)
-                  if e & (bp.FAULT_MASK & ~bp.ErrBit.ESTOP)]
-        silent = [self.names[k] for k, i in enumerate(self.ids)
-                  if self.bus.motor(i).consecutive_misses >= self.s.max_consecutive_misses]
-        if silent:
-            faults.append(f"silent for {self.s.max_consecutive_misses} cycles: {silent}")
+        merged = int(np.bitwise_or.reduce(errs))
+        estop = bool(merged & _ESTOP) or _DAMPING in self.torque_enable
+        faults = []
+        if merged & _FAULTS:
+            faults = [f"{self.names[k]}: {','.join(bp.decode_err(int(e)).names())}" for k, e in enumerate(errs)
+                      if e & _FAULTS]
+        limit = self.s.max_consecutive_misses
+        if any(m.consecutive_misses >= limit for m in self._mc):
+            silent = [self.names[k] for k, m in enumerate(self._mc) if m.consecutive_misses >= limit]
+            faults.append(f"silent for {limit} cycles: {silent}")
         if reason:
             faults.append(reason)
-        if self.enabled and not self.damped and np.any(self.torque_enable == bp.TorqueEnable.DISABLED):
-            off = [self.names[k] for k in np.flatnonzero(self.torque_enable == bp.TorqueEnable.DISABLED)]
+        if self.enabled and not self.damped and _DISABLED in self.torque_enable:
+            off = [self.names[k] for k in np.flatnonzero(self.torque_enable == _DISABLED)]
             faults.append(f"disabled unexpectedly: {off}")
         return ActuatorMeasurement(self._p.copy(), self._v.copy(), self._tau.copy(), fresh, errs.copy(),
                                    time.monotonic_ns(), estop=estop, faulted=bool(faults),

@@ -13,7 +13,8 @@ PING / READ_* / BULK_COMM with status packets and executes WRITE_* / SAVE_CFG si
 - injectable faults (:class:`bruce.hw.faults.Faults`): corrupt reply bytes, dropped / delayed replies, wrong IDs,
   garbage before a reply, missing motors, forced error bits, a dead bus.
 
-The motors are moved by a physics backend (:mod:`bruce.hw.physics`): torque = Kt * iq.
+The motors are moved by a physics backend (:mod:`bruce.hw.physics`, in encoder coordinates): torque = Kt * iq,
+``present_position = encoder + homing_offset``.
 """
 
 from __future__ import annotations
@@ -142,12 +143,12 @@ class BearChainEmulator(PtyDevice):
                 d.v_ref[k] = float(m.s("goal_velocity"))
                 d.kd[k] = kt * float(m.c("p_gain_velocity"))
             elif mode == bp.Mode.POSITION:
-                d.p_ref[k] = float(m.s("goal_position"))
+                d.p_ref[k] = float(m.s("goal_position")) - float(m.c("homing_offset"))
                 d.kp[k] = kt * float(m.c("p_gain_position"))
                 d.kd[k] = kt * float(m.c("d_gain_position"))
             elif mode == bp.Mode.FORCE:
                 d.tau_ff[k] = kt * float(m.s("goal_iq"))
-                d.p_ref[k] = float(m.s("goal_position"))
+                d.p_ref[k] = float(m.s("goal_position")) - float(m.c("homing_offset"))
                 d.v_ref[k] = float(m.s("goal_velocity"))
                 d.kp[k] = kt * float(m.c("p_gain_force"))
                 d.kd[k] = kt * float(m.c("d_gain_force"))
@@ -158,7 +159,7 @@ class BearChainEmulator(PtyDevice):
         self._state = st
         for k, i in enumerate(self.ids):
             m = self.motors[i]
-            m.stat[bp.STAT["present_position"].addr] = _f32(float(st.p[k]))
+            m.stat[bp.STAT["present_position"].addr] = _f32(float(st.p[k]) + float(m.c("homing_offset")))
             m.stat[bp.STAT["present_velocity"].addr] = _f32(float(st.v[k]))
             m.stat[bp.STAT["present_iq"].addr] = _f32(float(st.tau[k]) / self.kt)
 

@@ -16,8 +16,9 @@ from __future__ import annotations
 
 import struct
 from dataclasses import dataclass
+from functools import lru_cache
 from enum import IntEnum
-from typing import Iterable, Mapping, Sequence
+from typing import Iterable, Mapping, NamedTuple, Sequence
 
 HEADER = b"\xff\xff"
 BROADCAST_ID = 0xFE
@@ -191,14 +192,21 @@ def encode_bulk(ids: Sequence[int], read: Sequence[Register], write: Sequence[Re
         raise ValueError("bulk: one row of write values per motor")
     out = bytearray((m, (r << 4) | w))
     out += bytes(x.addr for x in read) + bytes(x.addr for x in write)
+    kinds = "".join(x.kind for x in write)
+    st = _struct_for("B" + kinds)
     for k, ident in enumerate(ids):
-        out.append(ident)
         if w:
             row = values[k]
             if len(row) != w:
                 raise ValueError("bulk: wrong number of write values")
-            for reg, v in zip(write, row):
-                out += pack_value(reg, v)
+            if "u" in kinds:
+                row = [int(round(v)) if x.kind == "u" else float(v) for x, v in zip(write, row)]
+            try:
+                out += st.pack(ident, *row)
+            except struct.error as e:
+                raise ValueError(f"bulk: value out of range for motor {ident}: {e}") from None
+        else:
+            out.append(ident)
     return frame(BROADCAST_ID, Inst.BULK_COMM, bytes(out))
 
 
@@ -216,8 +224,7 @@ def encode_status_values(ident: int, err: int, regs: Sequence[Register], vals: S
     return encode_status(ident, err, b"".join(pack_value(r, v) for r, v in zip(regs, vals)))
 
 
-@dataclass(frozen=True)
-class Frame:
+class Frame(NamedTuple):
     """One checksum-valid packet: ``code`` is INST (instruction packet) or ERR (status packet)."""
 
     ident: int
@@ -261,35 +268,42 @@ class FrameParser:
         buf = self._buf
         buf += data
         out: list[Frame] = []
+        n = len(buf)
+        pos = 0
+        garbage = 0
+        find = buf.find
         while True:
-            i = buf.find(HEADER)
+            i = find(HEADER, pos)
             if i < 0:
                 # keep a trailing 0xFF: it may be the first header byte of the next chunk
-                keep = 1 if buf and buf[-1] == 0xFF else 0
-                self.garbage_bytes += len(buf) - keep
-                del buf[: len(buf) - keep]
-                return out
-            if i:
-                self.garbage_bytes += i
-                del buf[:i]
-            if len(buf) < 4:
-                return out
-            ident, n = buf[2], buf[3]
-            if ident == 0xFF or n < 2:
-                self.garbage_bytes += 1
-                del buf[:1]
+                keep = 1 if n > pos and buf[n - 1] == 0xFF else 0
+                garbage += n - pos - keep
+                pos = n - keep
+                break
+            garbage += i - pos
+            pos = i
+            if n - pos < 4:
+                break
+            ident, ln = buf[pos + 2], buf[pos + 3]
+            if ident == 0xFF or ln < 2:
+                garbage += 1
+                pos += 1
                 continue
-            total = n + 4
-            if len(buf) < total:
-                return out
-            if (~sum(buf[2: total - 1])) & 0xFF != buf[total - 1]:
+            end = pos + ln + 3  # index of CHK
+            if end >= n:
+                break
+            if (~sum(buf[pos + 2: end])) & 0xFF != buf[end]:
                 self.checksum_errors += 1
-                self.garbage_bytes += 1
-                del buf[:1]
+                garbage += 1
+                pos += 1
                 continue
-            out.append(Frame(ident, buf[4], bytes(buf[5: total - 1])))
-            self.frames += 1
-            del buf[:total]
+            out.append(Frame(ident, buf[pos + 4], bytes(buf[pos + 5: end])))
+            pos = end + 1
+        if pos:
+            del buf[:pos]
+        self.garbage_bytes += garbage
+        self.frames += len(out)
+        return out
 
 
 @dataclass(frozen=True)
@@ -329,11 +343,26 @@ def decode_err(err: int) -> ErrorState:
     return ErrorState(err & 0xFF)
 
 
+@lru_cache(maxsize=256)
+def _struct_for(kinds: str) -> struct.Struct:
+    return struct.Struct("<" + kinds.replace("u", "I"))
+
+
+@lru_cache(maxsize=256)
+def _regs_struct(regs: tuple[Register, ...]) -> struct.Struct:
+    return _struct_for("".join(r.kind for r in regs))
+
+
+def regs_struct(regs: Sequence[Register]) -> struct.Struct:
+    """The little-endian ``struct.Struct`` decoding a payload of ``regs`` (cached)."""
+    return _regs_struct(tuple(regs))
+
+
 def decode_values(regs: Sequence[Register], payload: bytes) -> list[float | int] | None:
     """Register values of a status payload, or None when its length is not ``4 * len(regs)``."""
     if len(payload) != 4 * len(regs):
         return None
-    return [unpack_value(r, payload[4 * k: 4 * k + 4]) for k, r in enumerate(regs)]
+    return list(_regs_struct(tuple(regs)).unpack(payload))
 
 
 REPLY_OK = "ok"

@@ -35,6 +35,7 @@ class SerialLink:
             raise UserError(f"cannot open serial port {port}: {e}") from None
         self.port = port
         self.baud = baud
+        self._write_timeout_s = write_timeout_s
         self._fd = self._ser.fileno()
         self._poll = select.poll()
         self._poll.register(self._fd, select.POLLIN | select.POLLERR | select.POLLHUP)
@@ -42,12 +43,24 @@ class SerialLink:
         self.bytes_in = 0
 
     def write(self, data: bytes) -> None:
-        try:
-            n = self._ser.write(data)
-        except (serial.SerialException, OSError) as e:
-            raise LinkError(f"{self.port}: write failed: {e}") from None
-        if n != len(data):
-            raise LinkError(f"{self.port}: short write ({n} of {len(data)} bytes)")
+        """Write all of ``data`` within ``write_timeout_s`` (non-blocking fd, polled for space)."""
+        view = memoryview(data)
+        deadline = 0
+        while view:
+            try:
+                n = os.write(self._fd, view)
+            except BlockingIOError:
+                n = 0
+            except OSError as e:
+                raise LinkError(f"{self.port}: write failed: {e}") from None
+            view = view[n:]
+            if view:
+                now = time.monotonic_ns()
+                if not deadline:
+                    deadline = now + int(self._write_timeout_s * 1e9)
+                elif now >= deadline:
+                    raise LinkError(f"{self.port}: write timed out ({len(view)} of {len(data)} bytes left)")
+                select.select([], [self._fd], [], max(0.0, (deadline - now) / 1e9))
         self.bytes_out += len(data)
 
     def read_until(self, deadline_ns: int) -> bytes:

@@ -78,11 +78,19 @@ class CanSettings:
 
 
 @dataclass(frozen=True)
+class CalibrationSettings:
+    jig_right: tuple[float, ...] = (1.5707963267948966, -0.0391, 0.0391, -0.2945, 0.0)
+    jig_left: tuple[float, ...] = (1.5707963267948966, -0.0391, 0.0391, 0.2945, 0.0)
+    samples: int = 10
+
+
+@dataclass(frozen=True)
 class HardwareSettings:
     bear: BearSettings
     imu: ImuSettings
     driver: DriverSettings
     can: CanSettings
+    calibration: CalibrationSettings = CalibrationSettings()
 
     def with_(self, **sections: dict[str, Any]) -> "HardwareSettings":
         """A copy with some fields of some sections replaced: ``s.with_(bear={"retries": 3})``."""
@@ -97,7 +105,7 @@ def _section(cls, data: dict[str, Any], name: str):
     unknown = set(data) - set(known)
     if unknown:
         raise ConfigError(f"hardware.toml [{name}]: unknown keys {sorted(unknown)}")
-    kw = {k: tuple(v) if isinstance(v, list) and k.startswith(("gains", "ids")) else v for k, v in data.items()}
+    kw = {k: tuple(v) if isinstance(v, list) and k.startswith(("gains", "ids", "jig")) else v for k, v in data.items()}
     return cls(**kw)
 
 
@@ -107,7 +115,8 @@ def load_hardware(path: str = "hardware") -> HardwareSettings:
     s = HardwareSettings(bear=_section(BearSettings, d.get("bear", {}), "bear"),
                          imu=_section(ImuSettings, d.get("imu", {}), "imu"),
                          driver=_section(DriverSettings, d.get("driver", {}), "driver"),
-                         can=_section(CanSettings, d.get("can", {}), "can"))
+                         can=_section(CanSettings, d.get("can", {}), "can"),
+                         calibration=_section(CalibrationSettings, d.get("calibration", {}), "calibration"))
     if s.bear.mode not in ("torque", "force"):
         raise ConfigError(f"hardware.toml [bear] mode must be 'torque' or 'force', got {s.bear.mode!r}")
     if s.bear.backend not in ("bear", "can"):

@@ -1,0 +1,50 @@
+"""``bruce hw`` commands against the emulators (subprocesses, like a user runs them)."""
+
+from __future__ import annotations
+
+import json
+
+
+def test_selftest_emulated_json(cli):
+    r = cli("hw", "selftest", "--emulated", "--json", "--cycles", "200")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["ok"] is True and out["errors"] == []
+    assert out["actuators"]["config_verified"] and out["bus_cycle"]["n"] == 200
+    assert out["imu"]["rate_hz"] > 0 and "health" in out["imu"]
+
+
+def test_selftest_can_backend(cli):
+    r = cli("hw", "selftest", "--emulated", "--backend", "can", "--no-imu", "--json", "--cycles", "100")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["ok"] is True
+
+
+def test_scan_and_ping_emulated(cli):
+    r = cli("hw", "scan", "--emulated", "--json", "--max-id", "12")
+    assert r.returncode == 0, r.stderr
+    assert sorted(int(i) for i in json.loads(r.stdout)["found"]) == list(range(1, 11))
+    r = cli("hw", "ping", "--emulated", "--json")
+    out = json.loads(r.stdout)
+    assert r.returncode == 0 and out["ok"] and not out["missing"] and out["latency"]["n"] == 10
+
+
+def test_calibrate_refuses_without_tty_and_runs_with_yes(cli):
+    r = cli("hw", "calibrate", "--emulated")
+    assert r.returncode == 2 and "--yes" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    r = cli("hw", "calibrate", "--emulated", "--yes", "--json", "--what", "bear")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["ok"] and out["bear"]["saved"] and len(out["bear"]["new"]) == 10
+
+
+def test_bad_input_one_line_exit_2(cli):
+    for args in (("hw", "scan", "--max-id", "999", "--emulated"), ("hw", "selftest", "--cycles", "0", "--emulated"),
+                 ("hw", "ping", "--bogus")):
+        r = cli(*args)
+        assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, (args, r.stderr)
+
+
+def test_missing_port_is_reported(cli):
+    r = cli("hw", "ping", "--port", "/dev/nonexistent-bruce-port")
+    assert r.returncode == 2 and "cannot open serial port" in r.stderr
