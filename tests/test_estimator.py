@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bruce.control.contact import Debouncer, Phase
+from bruce.control.contact import Phase
 from bruce.control.estimator import Estimator, EstimatorParams, load_estimator_params
 from bruce.control.rotations import exp3, log3, quat_xyzw, tilt_correction
 from bruce.errors import ConfigError
@@ -123,12 +123,30 @@ def test_bad_input_holds_estimate(robot):
     assert np.all(np.isfinite(o.q))
 
 
-def test_debouncer():
-    d = Debouncer(2, 3)
-    assert list(d.update([True, False])) == [True, False]
-    for _ in range(2):
-        assert list(d.update([False, True])) == [True, False]
-    assert list(d.update([False, True])) == [False, True]
-    # a single glitch does not flip
-    d.update([True, True])
-    assert list(d.update([False, True])) == [False, True]
+def test_contact_debouncing(robot):
+    """A switch must read its new state debounce_ticks (2) consecutive ticks to flip; a one-tick glitch does not."""
+    est = Estimator(robot)
+    acc, gyr, q, dq, con = _static_inputs(robot)
+    o = est.step(0.0, acc, gyr, q, dq, con)
+    assert o.contacts.all()
+    off = np.array([True, True, False, True])
+    o = est.step(0.002, acc, gyr, q, dq, off)
+    assert o.contacts.all()                              # one tick: not yet
+    o = est.step(0.004, acc, gyr, q, dq, con)
+    o = est.step(0.006, acc, gyr, q, dq, off)
+    assert o.contacts.all()                              # the glitch reset the streak
+    o = est.step(0.008, acc, gyr, q, dq, off)
+    assert list(o.contacts) == list(off)
+
+
+def test_kernel_tilt_matches_reference():
+    from bruce.control.estimator_kernels import tilt_rotation
+
+    rng = np.random.default_rng(0)
+    out = np.zeros((3, 3))
+    for _ in range(20):
+        R = exp3(rng.normal(size=3))
+        f = rng.normal(size=3) * 5
+        a = rng.uniform(0, 1)
+        tilt_rotation(R, f, a, out)
+        np.testing.assert_allclose(out, tilt_correction(R, f, a), atol=1e-12)

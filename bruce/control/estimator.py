@@ -29,12 +29,12 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from bruce.config import LEGS, RobotConfig, load_toml
-from bruce.control.contact import Debouncer, stance_legs
-from bruce.control.rotations import exp3, quat_xyzw, tilt_correction
+from bruce.config import RobotConfig, load_toml
+from bruce.control import estimator_kernels as K
+from bruce.control.contact import stance_legs
+from bruce.control.rotations import quat_xyzw
 from bruce.errors import ConfigError
 from bruce.model.pin_model import NQ, NV, build_model
-from bruce.model.structure import CONTACT_POINTS
 
 
 @dataclass(frozen=True)
@@ -133,186 +133,91 @@ class EstimatorOutput:
 
 class Estimator:
     """Complementary-filter state estimator (see the module docstring). ``step`` returns the same
-    :class:`EstimatorOutput` object every tick (overwritten in place)."""
+    :class:`EstimatorOutput` object every tick (overwritten in place). The per-tick arithmetic runs in one numba
+    kernel (:func:`bruce.control.estimator_kernels.cf_step`); the CoM comes from pinocchio."""
 
     def __init__(self, robot: RobotConfig, params: EstimatorParams | None = None):
+        from bruce.model.kinematics import kin_params
+
         self.robot = robot
-        self.params = params or load_estimator_params()
+        self.params = p = params or load_estimator_params()
         self.model = build_model(robot)
         self.data = self.model.createData()
-        self._fid_c = [self.model.getFrameId(f"{p}_{leg}") for p, leg in CONTACT_POINTS]
-        self._fid_a = [self.model.getFrameId(f"ankle_{leg}") for leg in LEGS]
-        self._fid_m = [self.model.getFrameId(f"mid_{leg}") for leg in LEGS]
-        self._debounce = Debouncer(4, self.params.debounce_ticks)
         self.out = EstimatorOutput()
-        self.out.omega = float(np.sqrt(self.params.gravity / self.params.lip_height))
-        self._g = np.array([0.0, 0.0, -self.params.gravity])
-        # base-frame kinematics buffers: q with identity base, v with zero base linear velocity
+        self.out.omega = float(np.sqrt(p.gravity / p.lip_height))
+        self._kin = kin_params(robot)
+        prm = np.zeros(K.N_PARAMS)
+        prm[K.P_ALPHA_GYRO], prm[K.P_ALPHA_ACCEL], prm[K.P_ALPHA_DQ] = p.alpha_gyro, p.alpha_accel, \
+            p.alpha_joint_velocity
+        prm[K.P_ALPHA_TILT], prm[K.P_TILT_GATE] = p.alpha_tilt, p.tilt_gate
+        prm[K.P_ALPHA_P], prm[K.P_ALPHA_V], prm[K.P_G], prm[K.P_DT_MAX] = p.alpha_position, p.alpha_velocity, \
+            p.gravity, p.dt_max
+        prm[K.P_DEBOUNCE] = max(1, p.debounce_ticks)
+        prm[K.P_GYRO_BIAS:K.P_GYRO_BIAS + 3] = p.gyro_bias
+        prm[K.P_ACCEL_BIAS:K.P_ACCEL_BIAS + 3] = p.accel_bias
+        self._prm = prm
+        self._misc = np.zeros(K.N_MISC)
+        self._f = np.zeros(3)
+        self._streak = np.zeros(4, dtype=np.int64)
+        self._lp = np.zeros((2, 4, 3))
+        self._lR = np.zeros((2, 3, 3))
+        self._lJv = np.zeros((2, 4, 3, 5))
+        self._lJw = np.zeros((2, 3, 5))
+        self._bvel = np.zeros((2, 4, 3))
+        self._raw = np.zeros(4, dtype=np.bool_)
+        self._allow = np.ones(2, dtype=np.bool_)
+        self._acc = np.zeros(3)
+        self._gyr = np.zeros(3)
+        self._qj = np.zeros(10)
+        self._dqj = np.zeros(10)
+        # base-frame CoM: q with identity base, v with the base angular velocity only
         self._qb = np.zeros(NQ)
         self._qb[6] = 1.0
         self._vb = np.zeros(NV)
-        self._w = np.zeros(3)          # filtered gyro (current)
-        self._f = np.zeros(3)          # filtered specific force (current)
-        self._dq = np.zeros(10)
-        self._bp_m = np.zeros((2, 3))  # mid-foot points in base frame
-        self._bv_m = np.zeros((2, 3))  # their velocities relative to the base, incl. w x p, base frame
-        self._p_b = np.zeros((4, 3))
-        self._v_b = np.zeros((4, 3))
-        self._pa_b = np.zeros((2, 3))
-        self._va_b = np.zeros((2, 3))
-        self._Rf_b = np.zeros((2, 3, 3))
-        self._started = False
-        self._t_prev = 0.0
-        self._was_stance = np.zeros(2, dtype=bool)
+        K.warm_up()
 
-    # ------------------------------------------------------------------ helpers
-    def _gravity_like(self, f: np.ndarray) -> bool:
-        """True when the specific force's magnitude is within ``tilt_gate * g`` of ``g`` (small external
-        acceleration: the assumption of the tilt correction, eq. 4.7)."""
-        g = self.params.gravity
-        return abs(float(np.sqrt(f @ f)) - g) <= self.params.tilt_gate * g
-
-    def _leg_kinematics(self, theta: np.ndarray, dtheta: np.ndarray, w: np.ndarray) -> None:
-        """Foot points, velocities (w x p + J dtheta) and orientations in the base frame."""
-        m, d = self.model, self.data
-        self._qb[7:] = theta
-        self._vb[3:6] = w
-        self._vb[6:] = dtheta
-        pin.forwardKinematics(m, d, self._qb, self._vb)
-        pin.updateFramePlacements(m, d)
-        lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-        for i, fid in enumerate(self._fid_c):
-            self._p_b[i] = d.oMf[fid].translation
-            self._v_b[i] = pin.getFrameVelocity(m, d, fid, lwa).linear
-        for i in range(2):
-            fa, fm = self._fid_a[i], self._fid_m[i]
-            self._pa_b[i] = d.oMf[fa].translation
-            self._Rf_b[i] = d.oMf[fa].rotation
-            self._va_b[i] = pin.getFrameVelocity(m, d, fa, lwa).linear
-            self._bp_m[i] = d.oMf[fm].translation
-            self._bv_m[i] = pin.getFrameVelocity(m, d, fm, lwa).linear
-        pin.centerOfMass(m, d, pin.KinematicLevel.VELOCITY, False)
-
-    def _initialise(self, t: float, acc: np.ndarray, gyr: np.ndarray, q_j: np.ndarray, dq_j: np.ndarray,
-                    stance: np.ndarray) -> None:
-        o, p = self.out, self.params
-        self._w[:] = gyr - p.gyro_bias
-        self._f[:] = acc - p.accel_bias
-        self._dq[:] = dq_j
-        # tilt from gravity with zero yaw, if the accelerometer reads about g (not e.g. free fall before landing)
-        o.R_wb[:] = tilt_correction(np.eye(3), self._f, 1.0) if self._gravity_like(self._f) else np.eye(3)
-        self._leg_kinematics(q_j, self._dq, self._w)
-        # world origin under the base; height from the stance feet's mid points (on the ground, z = 0), or with no
-        # contact yet from the lowest sole point (the robot starts on, or just above, the ground)
-        if stance.any():
-            z = np.mean([(o.R_wb @ self._bp_m[i])[2] for i in range(2) if stance[i]])
-        else:
-            z = float(np.min((self._p_b @ o.R_wb.T)[:, 2]))
-        o.p_wb[:] = [0.0, 0.0, -z]
-        o.v_wb[:] = 0.0
-        o.a_wb[:] = 0.0
-        for i in range(2):
-            o.anchors[i] = o.p_wb + o.R_wb @ self._bp_m[i]
-        self._was_stance[:] = stance
-        self._t_prev = t
-        self._started = True
-
-    # ------------------------------------------------------------------ the tick
     def step(self, t: float, imu_acc: np.ndarray, imu_gyro: np.ndarray, q_joints: np.ndarray,
              dq_joints: np.ndarray, contacts: np.ndarray, phase_hint: int | None = None) -> EstimatorOutput:
         """One estimator tick at time ``t`` [s]: IMU specific force [m/s^2] and rate [rad/s] (base frame), DH joint
         angles [rad] and velocities [rad/s] (10, right leg first), foot switches (4 bools: toe_r, heel_r, toe_l,
         heel_l), optional planner phase (:class:`bruce.control.contact.Phase`)."""
         p, o = self.params, self.out
-        acc = np.asarray(imu_acc, float)
-        gyr = np.asarray(imu_gyro, float)
-        q_j = np.asarray(q_joints, float)
-        dq_j = np.asarray(dq_joints, float)
-        if not (np.all(np.isfinite(acc)) and np.all(np.isfinite(gyr)) and np.all(np.isfinite(q_j))
-                and np.all(np.isfinite(dq_j)) and np.isfinite(t)):
-            o.bad_input += 1          # hold the previous estimate
-            return o
-        con = self._debounce.update(np.asarray(contacts, dtype=bool))
-        o.contacts[:] = con
-        stance = np.array([con[0] or con[1], con[2] or con[3]])
+        self._acc[:] = imu_acc
+        self._gyr[:] = imu_gyro
+        self._qj[:] = q_joints
+        self._dqj[:] = dq_joints
+        self._raw[:] = contacts
         if p.use_phase_hint and phase_hint is not None:
-            sr, sl = stance_legs(phase_hint)
-            stance &= (sr, sl)
-        if not self._started:
-            self._initialise(t, acc, gyr, q_j, dq_j, stance)
-            dt = 0.0
+            self._allow[:] = stance_legs(phase_hint)
         else:
-            dt = t - self._t_prev
-            if dt > p.dt_max:
-                o.dt_clamped += 1
-                dt = p.dt_max
-            dt = max(dt, 0.0)
-            self._t_prev = t
-        o.dt = dt
-        # --- 4.1-4.5: bias and exponential filters. Predictions use the previous tick's filtered values.
-        w_prev = self._w.copy()
-        f_prev = self._f.copy()
-        R_prev = o.R_wb.copy()
-        self._w += p.alpha_gyro * ((gyr - p.gyro_bias) - self._w)
-        self._f += p.alpha_accel * ((acc - p.accel_bias) - self._f)
-        self._dq += p.alpha_joint_velocity * (dq_j - self._dq)
-        # --- 4.6-4.15: orientation
-        if dt > 0.0:
-            R = R_prev @ exp3(w_prev * dt)
-            if self._gravity_like(self._f):
-                R = tilt_correction(R, self._f, p.alpha_tilt) @ R
-            # re-orthonormalise (drift of the products)
-            u, _, vt = np.linalg.svd(R)
-            o.R_wb[:] = u @ vt
-        R = o.R_wb
-        # --- 4.16-4.18: IMU prediction with the previous acceleration
-        a_prev = R_prev @ f_prev + self._g
-        p_pred = o.p_wb + o.v_wb * dt + 0.5 * a_prev * dt * dt
-        v_pred = o.v_wb + a_prev * dt
-        o.a_wb[:] = R @ self._f + self._g
-        # --- leg kinematics in the base frame
-        self._leg_kinematics(q_j, self._dq, self._w)
-        # --- contact anchoring and 4.19-4.22
-        n = 0
-        p_bar = np.zeros(3)
-        v_bar = np.zeros(3)
-        for i in range(2):
-            if stance[i]:
-                if not self._was_stance[i]:
-                    o.anchors[i] = p_pred + R @ self._bp_m[i]     # touchdown: re-anchor from the estimate
-                p_bar += o.anchors[i] - R @ self._bp_m[i]
-                v_bar -= R @ self._bv_m[i]
-                n += 1
-        self._was_stance[:] = stance
-        o.stance[:] = stance
-        if n > 0:
-            o.p_wb[:] = p.alpha_position * (p_bar / n) + (1.0 - p.alpha_position) * p_pred
-            o.v_wb[:] = p.alpha_velocity * (v_bar / n) + (1.0 - p.alpha_velocity) * v_pred
-        else:
-            o.p_wb[:] = p_pred
-            o.v_wb[:] = v_pred
-        # --- outputs
+            self._allow[:] = True
+        ok = K.cf_step(float(t), self._acc, self._gyr, self._qj, self._dqj, self._raw, self._allow, self._prm,
+                       self._kin, self._misc, self._f, self._streak, self._lp, self._lR, self._lJv, self._lJw,
+                       self._bvel, o.R_wb, o.p_wb, o.v_wb, o.a_wb, o.w_bb, o.dq_joints, o.contacts, o.stance,
+                       o.anchors, o.p_wc, o.v_wc, o.p_wa, o.v_wa, o.p_wm, o.v_wm, o.R_wf)
+        m = self._misc
+        o.bad_input = int(m[K.M_BAD_INPUT])
+        if not ok:
+            return o
         o.t = float(t)
-        o.ticks += 1
-        o.w_bb[:] = self._w
+        o.dt = float(m[K.M_DT])
+        o.ticks = int(m[K.M_TICKS])
+        o.dt_clamped = int(m[K.M_DT_CLAMPED])
+        R = o.R_wb
         quat_xyzw(R, o.quat_wb)
-        o.q_joints[:] = q_j
-        o.dq_joints[:] = self._dq
+        o.q_joints[:] = self._qj
         o.q[:3] = o.p_wb
         o.q[3:7] = o.quat_wb
-        o.q[7:] = q_j
-        o.v[:3] = R.T @ o.v_wb
-        o.v[3:6] = self._w
-        o.v[6:] = self._dq
-        d = self.data
-        o.p_com[:] = o.p_wb + R @ d.com[0]
-        o.v_com[:] = o.v_wb + R @ d.vcom[0]
+        o.q[7:] = self._qj
+        o.v[:3] = o.v_wb @ R
+        o.v[3:6] = o.w_bb
+        o.v[6:] = o.dq_joints
+        # CoM: base-frame position and velocity (incl. w x c) from pinocchio, then to world
+        self._qb[7:] = self._qj
+        self._vb[3:6] = o.w_bb
+        self._vb[6:] = o.dq_joints
+        c_b = pin.centerOfMass(self.model, self.data, self._qb, self._vb, False)
+        o.p_com[:] = o.p_wb + R @ c_b
+        o.v_com[:] = o.v_wb + R @ self.data.vcom[0]
         o.dcm[:] = o.p_com + o.v_com / o.omega
-        o.p_wc[:] = o.p_wb + self._p_b @ R.T
-        o.v_wc[:] = o.v_wb + self._v_b @ R.T
-        o.p_wa[:] = o.p_wb + self._pa_b @ R.T
-        o.v_wa[:] = o.v_wb + self._va_b @ R.T
-        o.p_wm[:] = o.p_wb + self._bp_m @ R.T
-        o.v_wm[:] = o.v_wb + self._bv_m @ R.T
-        o.R_wf[:] = R @ self._Rf_b
         return o

@@ -1,0 +1,312 @@
+"""Numba kernel of the complementary-filter estimator (:mod:`bruce.control.estimator`), one call per tick.
+
+The kernel allocates nothing: the estimator's persistent state lives in the caller's arrays (most of them the output
+record's own arrays), and the leg kinematics come from the closed-form kernels of :mod:`bruce.model.kinematics`.
+The equations and conventions are documented in :mod:`bruce.control.estimator`; ``P_*`` below index the
+parameter vector, ``M_*`` the scalar state vector.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from bruce.model.kinematics import leg_fk_jac
+
+# parameter vector
+P_ALPHA_GYRO, P_ALPHA_ACCEL, P_ALPHA_DQ, P_ALPHA_TILT, P_TILT_GATE, P_ALPHA_P, P_ALPHA_V, P_G, P_DT_MAX, \
+    P_DEBOUNCE = range(10)
+P_GYRO_BIAS = 10     # 3 values
+P_ACCEL_BIAS = 13    # 3 values
+N_PARAMS = 16
+# scalar state vector
+M_STARTED, M_T_PREV, M_TICKS, M_DT_CLAMPED, M_BAD_INPUT, M_DT = range(6)
+N_MISC = 6
+# leg-kinematics point rows (bruce.model.kinematics.POINT_INDEX)
+_TOE, _MID, _HEEL, _ANKLE = 0, 1, 2, 3
+
+
+@njit(cache=True)
+def exp3(w, out):
+    """Rotation matrix Exp(w) (Rodrigues) into ``out`` (3x3)."""
+    th = math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+    if th < 1e-12:
+        a, b = 1.0, 0.5
+    else:
+        a = math.sin(th) / th
+        b = (1.0 - math.cos(th)) / (th * th)
+    x, y, z = w[0], w[1], w[2]
+    out[0, 0] = 1.0 - b * (y * y + z * z)
+    out[0, 1] = -a * z + b * x * y
+    out[0, 2] = a * y + b * x * z
+    out[1, 0] = a * z + b * x * y
+    out[1, 1] = 1.0 - b * (x * x + z * z)
+    out[1, 2] = -a * x + b * y * z
+    out[2, 0] = -a * y + b * x * z
+    out[2, 1] = a * x + b * y * z
+    out[2, 2] = 1.0 - b * (x * x + y * y)
+
+
+@njit(cache=True)
+def _matmul3(A, B, out):
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
+
+
+@njit(cache=True)
+def _matvec3(A, x, out):
+    for i in range(3):
+        out[i] = A[i, 0] * x[0] + A[i, 1] * x[1] + A[i, 2] * x[2]
+
+
+@njit(cache=True)
+def tilt_rotation(R, f, alpha, out):
+    """World-frame rotation turning ``R f`` a fraction ``alpha`` of the way toward +z (eqs. 4.9-4.15)."""
+    g = np.empty(3)
+    _matvec3(R, f, g)
+    ng = math.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2])
+    w = np.zeros(3)
+    if ng > 1e-6 and alpha > 0.0:
+        s = math.sqrt(g[0] * g[0] + g[1] * g[1])
+        if s < 1e-12 * ng:
+            if g[2] < 0.0:
+                w[0] = alpha * math.pi
+        else:
+            dphi = math.atan2(s, g[2])
+            w[0] = g[1] / s * alpha * dphi
+            w[1] = -g[0] / s * alpha * dphi
+    exp3(w, out)
+
+
+@njit(cache=True)
+def _orthonormalise(R):
+    """Gram-Schmidt on the columns (keeps R a rotation against round-off)."""
+    n = math.sqrt(R[0, 0] ** 2 + R[1, 0] ** 2 + R[2, 0] ** 2)
+    for i in range(3):
+        R[i, 0] /= n
+    d = R[0, 0] * R[0, 1] + R[1, 0] * R[1, 1] + R[2, 0] * R[2, 1]
+    for i in range(3):
+        R[i, 1] -= d * R[i, 0]
+    n = math.sqrt(R[0, 1] ** 2 + R[1, 1] ** 2 + R[2, 1] ** 2)
+    for i in range(3):
+        R[i, 1] /= n
+    R[0, 2] = R[1, 0] * R[2, 1] - R[2, 0] * R[1, 1]
+    R[1, 2] = R[2, 0] * R[0, 1] - R[0, 0] * R[2, 1]
+    R[2, 2] = R[0, 0] * R[1, 1] - R[1, 0] * R[0, 1]
+
+
+@njit(cache=True)
+def cf_step(t, acc, gyr, qj, dqj, raw_con, phase_allow, prm, kin,
+            misc, f_filt, streak, lp, lR, lJv, lJw, bvel,
+            R, p, v, a_w, w, dq, con, stance, anchors, p_wc, v_wc, p_wa, v_wa, p_wm, v_wm, R_wf):
+    """One estimator tick. Inputs: ``t`` [s], ``acc``/``gyr`` (3), ``qj``/``dqj`` (10), ``raw_con`` (4 bool),
+    ``phase_allow`` (2 bool: legs the planner phase allows as stance). Scratch: ``lp`` (2,4,3), ``lR`` (2,3,3),
+    ``lJv`` (2,4,3,5), ``lJw`` (2,3,5), ``bvel`` (2,4,3). State/outputs: the rest. Returns False (state held) on
+    non-finite input."""
+    for i in range(3):
+        if not (math.isfinite(acc[i]) and math.isfinite(gyr[i])):
+            misc[M_BAD_INPUT] += 1
+            return False
+    for i in range(10):
+        if not (math.isfinite(qj[i]) and math.isfinite(dqj[i])):
+            misc[M_BAD_INPUT] += 1
+            return False
+    if not math.isfinite(t):
+        misc[M_BAD_INPUT] += 1
+        return False
+    g = prm[P_G]
+    first = misc[M_STARTED] == 0.0
+    # --- contact debouncing
+    n_deb = prm[P_DEBOUNCE]
+    for j in range(4):
+        if first:
+            con[j] = raw_con[j]
+            streak[j] = 0
+        elif raw_con[j] != con[j]:
+            streak[j] += 1
+            if streak[j] >= n_deb:
+                con[j] = raw_con[j]
+                streak[j] = 0
+        else:
+            streak[j] = 0
+    st = np.empty(2, dtype=np.bool_)
+    st[0] = (con[0] or con[1]) and phase_allow[0]
+    st[1] = (con[2] or con[3]) and phase_allow[1]
+    # --- filters (4.1-4.5); keep the previous values for the predictions
+    w_prev = np.empty(3)
+    f_prev = np.empty(3)
+    R_prev = np.empty((3, 3))
+    for i in range(3):
+        w_prev[i] = w[i]
+        f_prev[i] = f_filt[i]
+        for k in range(3):
+            R_prev[i, k] = R[i, k]
+    if first:
+        for i in range(3):
+            w[i] = gyr[i] - prm[P_GYRO_BIAS + i]
+            f_filt[i] = acc[i] - prm[P_ACCEL_BIAS + i]
+            w_prev[i] = w[i]
+            f_prev[i] = f_filt[i]
+        for i in range(10):
+            dq[i] = dqj[i]
+        dt = 0.0
+    else:
+        dt = t - misc[M_T_PREV]
+        if dt > prm[P_DT_MAX]:
+            misc[M_DT_CLAMPED] += 1
+            dt = prm[P_DT_MAX]
+        if dt < 0.0:
+            dt = 0.0
+        aw, af = prm[P_ALPHA_GYRO], prm[P_ALPHA_ACCEL]
+        for i in range(3):
+            w[i] += aw * ((gyr[i] - prm[P_GYRO_BIAS + i]) - w[i])
+            f_filt[i] += af * ((acc[i] - prm[P_ACCEL_BIAS + i]) - f_filt[i])
+        ad = prm[P_ALPHA_DQ]
+        for i in range(10):
+            dq[i] += ad * (dqj[i] - dq[i])
+    misc[M_T_PREV] = t
+    misc[M_DT] = dt
+    nf = math.sqrt(f_filt[0] ** 2 + f_filt[1] ** 2 + f_filt[2] ** 2)
+    gravity_like = abs(nf - g) <= prm[P_TILT_GATE] * g
+    # --- orientation (4.6-4.15)
+    tmp = np.empty((3, 3))
+    dR = np.empty((3, 3))
+    if first:
+        eye = np.eye(3)
+        if gravity_like:
+            tilt_rotation(eye, f_filt, 1.0, dR)
+            for i in range(3):
+                for k in range(3):
+                    R[i, k] = dR[i, k]
+        else:
+            for i in range(3):
+                for k in range(3):
+                    R[i, k] = eye[i, k]
+    elif dt > 0.0:
+        wdt = np.empty(3)
+        for i in range(3):
+            wdt[i] = w_prev[i] * dt
+        exp3(wdt, dR)
+        _matmul3(R_prev, dR, tmp)
+        if gravity_like:
+            tilt_rotation(tmp, f_filt, prm[P_ALPHA_TILT], dR)
+            _matmul3(dR, tmp, R)
+        else:
+            for i in range(3):
+                for k in range(3):
+                    R[i, k] = tmp[i, k]
+        _orthonormalise(R)
+    # --- leg kinematics in the base frame: points, velocities w x p + J dtheta
+    for leg in range(2):
+        leg_fk_jac(qj[5 * leg:5 * leg + 5], kin, leg, lp[leg], lR[leg], lJv[leg], lJw[leg])
+        for k in range(4):
+            for i in range(3):
+                s = 0.0
+                for j in range(5):
+                    s += lJv[leg, k, i, j] * dq[5 * leg + j]
+                bvel[leg, k, i] = s
+            px, py, pz = lp[leg, k, 0], lp[leg, k, 1], lp[leg, k, 2]
+            bvel[leg, k, 0] += w[1] * pz - w[2] * py
+            bvel[leg, k, 1] += w[2] * px - w[0] * pz
+            bvel[leg, k, 2] += w[0] * py - w[1] * px
+    # --- position/velocity (4.16-4.22)
+    Rp = np.empty(3)
+    if first:
+        # world origin under the base; height from the stance mid points (z = 0) or the lowest sole point
+        zsum, n = 0.0, 0
+        zmin = 1e300
+        for leg in range(2):
+            _matvec3(R, lp[leg, _MID], Rp)
+            if st[leg]:
+                zsum += Rp[2]
+                n += 1
+            for k in (_TOE, _HEEL):
+                _matvec3(R, lp[leg, k], Rp)
+                zmin = min(zmin, Rp[2])
+        p[0] = 0.0
+        p[1] = 0.0
+        p[2] = -(zsum / n if n > 0 else zmin)
+        for i in range(3):
+            v[i] = 0.0
+        for leg in range(2):
+            _matvec3(R, lp[leg, _MID], Rp)
+            for i in range(3):
+                anchors[leg, i] = p[i] + Rp[i]
+            stance[leg] = st[leg]
+        misc[M_STARTED] = 1.0
+    a_prev = np.empty(3)
+    _matvec3(R_prev, f_prev, a_prev)
+    a_prev[2] -= g
+    p_pred = np.empty(3)
+    v_pred = np.empty(3)
+    for i in range(3):
+        p_pred[i] = p[i] + v[i] * dt + 0.5 * a_prev[i] * dt * dt
+        v_pred[i] = v[i] + a_prev[i] * dt
+    _matvec3(R, f_filt, a_w)
+    a_w[2] -= g
+    p_bar = np.zeros(3)
+    v_bar = np.zeros(3)
+    Rv = np.empty(3)
+    n = 0
+    for leg in range(2):
+        if st[leg]:
+            _matvec3(R, lp[leg, _MID], Rp)
+            if not stance[leg]:
+                for i in range(3):
+                    anchors[leg, i] = p_pred[i] + Rp[i]      # touchdown: re-anchor from the estimate
+            _matvec3(R, bvel[leg, _MID], Rv)
+            for i in range(3):
+                p_bar[i] += anchors[leg, i] - Rp[i]
+                v_bar[i] -= Rv[i]
+            n += 1
+        stance[leg] = st[leg]
+    if n > 0:
+        ap, av = prm[P_ALPHA_P], prm[P_ALPHA_V]
+        for i in range(3):
+            p[i] = ap * p_bar[i] / n + (1.0 - ap) * p_pred[i]
+            v[i] = av * v_bar[i] / n + (1.0 - av) * v_pred[i]
+    else:
+        for i in range(3):
+            p[i] = p_pred[i]
+            v[i] = v_pred[i]
+    misc[M_TICKS] += 1
+    # --- world-frame foot outputs
+    for leg in range(2):
+        for c, k in ((0, _TOE), (1, _HEEL)):
+            _matvec3(R, lp[leg, k], Rp)
+            _matvec3(R, bvel[leg, k], Rv)
+            for i in range(3):
+                p_wc[2 * leg + c, i] = p[i] + Rp[i]
+                v_wc[2 * leg + c, i] = v[i] + Rv[i]
+        _matvec3(R, lp[leg, _ANKLE], Rp)
+        _matvec3(R, bvel[leg, _ANKLE], Rv)
+        for i in range(3):
+            p_wa[leg, i] = p[i] + Rp[i]
+            v_wa[leg, i] = v[i] + Rv[i]
+        _matvec3(R, lp[leg, _MID], Rp)
+        _matvec3(R, bvel[leg, _MID], Rv)
+        for i in range(3):
+            p_wm[leg, i] = p[i] + Rp[i]
+            v_wm[leg, i] = v[i] + Rv[i]
+        _matmul3(R, lR[leg], R_wf[leg])
+    return True
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) :func:`cf_step` with the argument types the estimator uses."""
+    z3, z10 = np.zeros(3), np.zeros(10)
+    prm = np.zeros(N_PARAMS)
+    prm[P_G] = 9.81
+    prm[P_DEBOUNCE] = 1.0
+    kin = np.array([0.03, 0.075, 0.04, 0.0, 0.2, 0.2, 0.024, 0.05, 0.035])
+    q = np.tile(np.array([-np.pi / 2, np.pi / 2, 0.5, -1.0, 0.5]), 2)
+    cf_step(0.0, np.array([0.0, 0.0, 9.81]), z3.copy(), q, z10.copy(), np.ones(4, dtype=np.bool_),
+            np.ones(2, dtype=np.bool_), prm, kin, np.zeros(N_MISC), z3.copy(), np.zeros(4, dtype=np.int64),
+            np.zeros((2, 4, 3)), np.zeros((2, 3, 3)), np.zeros((2, 4, 3, 5)), np.zeros((2, 3, 5)),
+            np.zeros((2, 4, 3)), np.eye(3), z3.copy(), z3.copy(), z3.copy(), z3.copy(), z10.copy(),
+            np.zeros(4, dtype=np.bool_), np.zeros(2, dtype=np.bool_), np.zeros((2, 3)), np.zeros((4, 3)),
+            np.zeros((4, 3)), np.zeros((2, 3)), np.zeros((2, 3)), np.zeros((2, 3)), np.zeros((2, 3)),
+            np.zeros((2, 3, 3)))
