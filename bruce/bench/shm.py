@@ -6,6 +6,8 @@ Cases (each {p50_us, p99_us, n}):
                                  wakes and reads; latency = reader's monotonic_ns after the read - stamp
   latency_8k_3readers            same with three reader processes waiting on the same segment (all samples)
   baseline_write_8k / _read_8k   numpy copy into / out of a multiprocessing.shared_memory block (no seqlock)
+  roundtrip_8k                   lockstep-style ping-pong: this process writes `ping`, another process blocked in
+                                 wait_newer answers on `pong`, this process blocks until the answer (two wake-ups)
   baseline_latency_sem_8k        the same wake-up through a POSIX named semaphore (posix_ipc) instead of the futex
 """
 
@@ -90,6 +92,56 @@ def _futex_reader(ns: str, name: str, n: int, ready: Any, q: Any) -> None:
         i += 1
     r.close()
     q.put(lat[:i])
+
+
+def _ponger(ns: str, n: int, ready: Any) -> None:
+    from bruce.shm import Segment
+
+    dt = _dtype(8192)
+    ping = Segment.attach("ping", dt, namespace=ns, timeout=5.0)
+    pong = Segment.create("pong", dt, namespace=ns)
+    ready.set()
+    seq = 0
+    for _ in range(n):
+        rec, seq, _t = ping.wait_newer(seq, timeout=5.0)
+        pong.write(rec)
+    ping.close()
+    pong.close(unlink=False)
+
+
+def _roundtrip_case(n: int) -> dict[str, Any]:
+    from bruce.shm import Segment
+
+    ctx = mp.get_context("spawn")
+    ns, dt, warm = _namespace(), _dtype(8192), 100
+    ping = Segment.create("ping", dt, namespace=ns)
+    ready = ctx.Event()
+    p = ctx.Process(target=_ponger, args=(ns, n + warm, ready))
+    out = np.empty(n + warm, np.int64)
+    pong = None
+    try:
+        p.start()
+        ready.wait(30)
+        pong = Segment.attach("pong", dt, namespace=ns, timeout=5.0)
+        rec = np.zeros((), dt)
+        seq = pong.seq()
+        for i in range(n + warm):
+            rec["counter"] = i
+            t0 = time.perf_counter_ns()
+            ping.write(rec)
+            _r, seq, _t = pong.wait_newer(seq, timeout=5.0)
+            out[i] = time.perf_counter_ns() - t0
+        p.join(10)
+    finally:
+        if p.is_alive():
+            p.terminate()
+        if pong is not None:
+            pong.close()
+        from bruce.shm.admin import remove
+
+        remove(ns, "pong")
+        ping.close(unlink=True)
+    return percentiles_us(out[warm:])
 
 
 def _sem_reader(sem_name: str, shm_name: str, n: int, ready: Any, q: Any) -> None:
@@ -197,6 +249,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     out.update(_baseline_cases(n))
     out["latency_8k"] = _latency_case(nl, period, 1)
     out["latency_8k_3readers"] = _latency_case(nl, period, 3)
+    out["roundtrip_8k"] = _roundtrip_case(nl)
     out["baseline_latency_sem_8k"] = _sem_latency_case(nl, period)
     out["backend"] = backend_name()
     return out

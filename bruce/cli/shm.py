@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import pkgutil
 import sys
 import time
@@ -44,11 +45,10 @@ def _extensions() -> list[Any]:
     for info in sorted(pkgutil.iter_modules(bruce.cli.__path__), key=lambda m: m.name):
         if info.name.startswith("shm_"):
             mods.append(importlib.import_module(f"bruce.cli.{info.name}"))
-    try:
-        mods.append(importlib.import_module("bruce.shm.record"))
-    except ModuleNotFoundError as e:
-        if e.name != "bruce.shm.record":
-            raise
+    shm_dir = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "shm")
+    if "bruce.shm.record" in sys.modules or any(
+            os.path.exists(os.path.join(shm_dir, f)) for f in ("record.py", "record")):
+        mods.append(importlib.import_module("bruce.shm.record"))  # only imported if present: keeps --help fast
     return [m for m in mods if hasattr(m, "register_shm")]
 
 
