@@ -67,6 +67,7 @@ def test_heartbeat_without_a_record(ns):
         hb0 = w.heartbeat_ns()
         w.heartbeat()
         assert w.heartbeat_ns() > hb0 and w.seq() == 2
+        assert 0 <= w.status().heartbeat_age_ms() < w.status().age_ms()
         assert w.last_write_ns() <= hb0
 
 

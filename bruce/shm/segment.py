@@ -65,6 +65,12 @@ class SegmentStatus:
             return None
         return ((time.monotonic_ns() if now_ns is None else now_ns) - self.t_mono_ns) / 1e6
 
+    def heartbeat_age_ms(self, now_ns: int | None = None) -> float | None:
+        """Milliseconds since the writer's last heartbeat or write (monotonic), None if neither happened."""
+        if self.heartbeat_ns == 0:
+            return None
+        return ((time.monotonic_ns() if now_ns is None else now_ns) - self.heartbeat_ns) / 1e6
+
 
 def _split_schema(dtype: Any) -> tuple[np.dtype, str, int]:
     """``(dtype, schema name, schema version)`` from a numpy dtype or a schema object (``.dtype .name .version``)."""
