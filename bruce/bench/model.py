@@ -19,6 +19,7 @@ Cases (each called from Python with preallocated outputs, inputs varied per call
 from __future__ import annotations
 
 import argparse
+import os
 
 import numpy as np
 
@@ -114,4 +115,5 @@ def run(args) -> dict:
 
     out["actuator_maps"] = time_case(maps, n, 500, setup)
     out["targets_p99_us"] = {"fk_jacobian": 5.0, "ik": 5.0, "pinocchio_update": 60.0}
+    out["load_average_1min"] = os.getloadavg()[0]      # p99 on 2 shared cores depends on it: judge with it
     return out
