@@ -4,15 +4,18 @@ Frames and units: world frame ``w`` (x forward at start, y left), SI units, hori
 nominal gait (lengths ``L``, offsets ``b``, velocities ``cd``) lives in the robot/heading frame and is rotated into the
 world by ``R_k = Rz(yaw + k * yaw_rate * (T_s + T_f))``, the desired heading of gait cycle ``k`` (steering, 3.93).
 
-Decision variables (Table 3.1), ``n = 4N + 2``, in coordinates relative to the current stance foot ``p_tau``:
-``x = [p_1, b_1, p_2, b_2, ..., p_N, b_N, eta, T_f]`` with the footholds ``p_k``, the initial DCM offsets ``b_k`` of the
-next ``N`` cycles, ``eta = exp(omega T_s)`` of the current stance and the current flight duration ``T_f``.
+Decision variables (Table 3.1): the footholds ``p_k`` and initial DCM offsets ``b_k`` of the next ``N`` cycles,
+``eta = exp(omega T_s)`` of the current stance and the current flight duration ``T_f``. The offsets enter only through
+the DCM equalities below, so they are eliminated (condensed form, ``b_k = G_k z + h_k``): OSQP solves over
+``z = [p_1, ..., p_N, eta, T_f]`` (``n = 2N + 2``, coordinates relative to the current stance foot ``p_tau``) with
+``2N + 2`` inequality rows. This is the same QP as Table 3.1 (4N + 2 variables, 2N equalities) with the equalities
+substituted; OSQP needs far fewer iterations on it (random cold starts: median 70 vs 270, worst ~300 vs >4000).
 
 Cost (3.93): ``sum_k |L_k - R_k L_k^nom|^2_{W_L} + |b_k - R_k b_k^nom|^2_{W_b} + w_s (eta - eta_nom)^2 +
 w_f (T_f - T_f^nom)^2`` with ``L_1 = p_1 - p_tau``, ``L_k = p_k - p_{k-1}`` (3.99); the diagonal weights act on the
 heading-frame axes (``R_k W R_k^T`` in the world).
 
-Constraints (``4N + 2`` rows, one fixed sparsity pattern, values updated in place):
+Constraints (one fixed sparsity pattern, values updated in place; the first two are substituted):
 - DCM at the next touchdown (3.94): stance ``p_1 + b_1 = exp(-omega tau) b_tau eta + p_tau + T_f cd_1`` with ``cd_1``
   from (3.46) evaluated at the previous solution ``T_s*`` (the nominal ``T_s`` on the first tick, section 3.4.5);
   flight ``p_1 + b_1 = xi_tau + (T_f - tau) cd_tau``.
@@ -27,8 +30,10 @@ Constraints (``4N + 2`` rows, one fixed sparsity pattern, values updated in plac
   ``tau + T_g >= T_s*`` (so the stance can end) and is not a variable in flight (its column is zeroed and it is pinned).
 - Fixed-timing mode: ``eta`` and ``T_f`` pinned to their nominal values (only the footholds are optimized).
 
-Solver: OSQP 1.x, set up once (``polishing``, ``warm_starting``), updated with ``q, l, u, Ax`` (``Px`` only when the
-heading changes with anisotropic weights), solved with ``raise_error=False``. Every pushed value is checked finite.
+Solver: OSQP 1.x, set up once (``warm_starting`` on; ``polishing`` off: OSQP 1.1 prints "Polishing not needed" on
+stdout whenever no constraint is active, and the unpolished solution at eps 1e-6 is within ~1e-6 m), updated in place
+with ``Px, q, Ax, l, u`` each tick (``P`` depends on the state through the eliminated offsets) via the extension
+object, never re-set-up. Every pushed value is checked finite and ``l <= u``; OSQP's update return codes are checked.
 A solve that is not ``SOLVED`` (or returns non-finite numbers) keeps the last valid plan and increments
 ``fail_count``: the planner never outputs NaN.
 
@@ -37,11 +42,15 @@ Runtime API (issue 6 drives the MuJoCo robot with it at 500 Hz, N = 3)::
     planner = FootstepPlanner(load_gait("bruce.walk"))
     planner.start_step("r", p_stance_xy)                   # optional: the first update() also starts a step
     plan = planner.update(t_in_step, "r", p_stance_xy, dcm_xy, yaw, (vx, vy, yaw_rate), com_xy, comv_xy)
-    plan.footholds[0]   # next foothold (world xy);  plan.T_s / plan.T_s_remaining: optimized stance duration
-    ...                 # on touchdown (foot switch after plan.T_s_min_reached / T_s_min):
+    plan.footholds[0]   # next foothold (world xy), plan.footholds[1:] the preview steps
+    plan.T_s, plan.T_s_remaining, plan.T_f, plan.T_remaining   # optimized timing of the current cycle [s]
+    plan.dcm_offsets, plan.dcm_offsets_nom, plan.status, plan.fail_count
+    ...                 # touchdown detected (foot switch, after T_s_min):
     planner.touchdown(p_new_stance_xy)                     # == start_step(other leg, p_new_stance_xy)
 
-``update`` also starts a new step by itself when ``stance_leg`` differs from the current one.
+``update`` also starts a new step by itself when ``stance_leg`` differs from the current one. If the foot has not
+touched down at ``plan.T_s`` the plan stays frozen (``T_remaining = 0``) until ``touchdown``. ``yaw`` is the desired
+heading of the current cycle (integrate the yaw-rate command in the runtime; feed ``plan.yaw[0]`` at touchdown).
 """
 
 from __future__ import annotations
@@ -58,7 +67,7 @@ from bruce.control.dcm.params import GaitParams
 OTHER = {"l": "r", "r": "l"}
 
 DEFAULT_OSQP: dict[str, Any] = {
-    "verbose": False, "polishing": True, "warm_starting": True, "eps_abs": 1e-5, "eps_rel": 1e-5,
+    "verbose": False, "polishing": False, "warm_starting": True, "eps_abs": 1e-6, "eps_rel": 1e-6,
     "max_iter": 4000, "adaptive_rho": True, "check_termination": 10,
 }
 
@@ -126,10 +135,11 @@ def _finite(*xs: Any) -> bool:
 
 
 class FootstepQP:
-    """The OSQP problem of the module docstring for ``N`` preview steps: built once, updated in place.
+    """The condensed OSQP problem of the module docstring for ``N`` preview steps: built once, updated in place.
 
-    ``solve(...)`` takes everything in coordinates relative to the current stance foot and returns ``(x, status,
-    iterations)``; ``x`` is ``None`` unless the status is ``SOLVED`` with finite numbers.
+    Variables ``z = [p_1, ..., p_N, eta, T_f]`` (``n = 2N + 2``, relative to the current stance foot); the offsets
+    ``b_k = G_k z + h_k`` are eliminated. Rows: ``2N`` reachability rows, then the ``eta`` and ``T_f`` rows. ``P`` is
+    stored as a dense upper triangle (its values change every tick with the state through ``G``).
     """
 
     def __init__(self, N: int, settings: dict[str, Any] | None = None) -> None:
@@ -139,53 +149,27 @@ class FootstepQP:
         if N < 1:
             raise ValueError(f"N must be >= 1, got {N}")
         self.N = N
-        n, m = 4 * N + 2, 4 * N + 2
+        n, m = 2 * N + 2, 2 * N + 2
         self.n, self.m = n, m
-        self.i_eta, self.i_tf = 4 * N, 4 * N + 1
-        self._osqp = osqp
-        # ---- P: union pattern (upper triangle) ----
-        pr, pc = [], []
-
-        def pblock(r0: int, c0: int, upper: bool) -> list[tuple[int, int]]:
-            ent = [(r0 + i, c0 + j) for i in range(2) for j in range(2) if not (upper and j < i)]
-            return ent
-
-        self._p_pp, self._p_pq, self._p_bb = [], [], []
-        for k in range(N):
-            self._p_pp.append(pblock(4 * k, 4 * k, True))
-            self._p_bb.append(pblock(4 * k + 2, 4 * k + 2, True))
-            if k + 1 < N:
-                self._p_pq.append(pblock(4 * k, 4 * (k + 1), False))
-        ent_P = [e for blk in self._p_pp + self._p_bb + self._p_pq for e in blk]
-        ent_P += [(self.i_eta, self.i_eta), (self.i_tf, self.i_tf)]
-        pr, pc = zip(*ent_P)
-        P = sp.csc_matrix((np.ones(len(ent_P)), (pr, pc)), shape=(n, n))
+        self.i_eta, self.i_tf = 2 * N, 2 * N + 1
+        # ---- P: dense upper triangle ----
+        rows = [i for j in range(n) for i in range(j + 1)]
+        cols = [j for j in range(n) for i in range(j + 1)]
+        P = sp.csc_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
         P.sort_indices()
-        self._P = P
-        self._pidx = self._index_map(P)
+        assert P.nnz == len(rows)
         # ---- A ----
         ent_A: list[tuple[int, int, float]] = []
-        # rows 0,1: p_1 + b_1 - e*eta - cd1*T_f
-        for i in range(2):
-            ent_A += [(i, i, 1.0), (i, 2 + i, 1.0), (i, self.i_eta, 0.0), (i, self.i_tf, 0.0)]
-        self.eta_nom_entries = []
-        for k in range(N - 1):          # rows 2+2k: p_{k+2} + b_{k+2} - p_{k+1} - eta_nom b_{k+1}
-            r = 2 + 2 * k
-            for i in range(2):
-                ent_A += [(r + i, 4 * (k + 1) + i, 1.0), (r + i, 4 * (k + 1) + 2 + i, 1.0),
-                          (r + i, 4 * k + i, -1.0), (r + i, 4 * k + 2 + i, 0.0)]
-                self.eta_nom_entries.append((r + i, 4 * k + 2 + i))
-        self.r_reach = 2 * N
-        for k in range(N):              # rows 2N+2k: R_k^T p_k - R_k^T p_{k-1} (- R_1^T cd1 T_f for k = 0)
-            r = self.r_reach + 2 * k
+        for k in range(N):              # rows 2k: R_k^T p_k - R_k^T p_{k-1} (- R_1^T cd1 T_f for k = 0)
+            r = 2 * k
             for i in range(2):
                 for j in range(2):
-                    ent_A.append((r + i, 4 * k + j, 0.0))
+                    ent_A.append((r + i, 2 * k + j, 1.0 if i == j else 0.0))
                     if k > 0:
-                        ent_A.append((r + i, 4 * (k - 1) + j, 0.0))
+                        ent_A.append((r + i, 2 * (k - 1) + j, -1.0 if i == j else 0.0))
                 if k == 0:
                     ent_A.append((r + i, self.i_tf, 0.0))
-        ent_A += [(4 * N, self.i_eta, 1.0), (4 * N + 1, self.i_tf, 1.0)]
+        ent_A += [(2 * N, self.i_eta, 1.0), (2 * N + 1, self.i_tf, 1.0)]
         ar, ac, av = zip(*ent_A)
         A = sp.csc_matrix((np.ones(len(ent_A)), (ar, ac)), shape=(m, n))
         A.sort_indices()
@@ -193,23 +177,20 @@ class FootstepQP:
         self._Ax = np.zeros(A.nnz)
         for r_, c_, v_ in ent_A:
             self._Ax[amap[(r_, c_)]] = v_
-        self._amap = amap
-        self.idx_eta_col = np.array([amap[(i, self.i_eta)] for i in range(2)])
-        self.idx_tf_col = np.array([amap[(i, self.i_tf)] for i in range(2)])
-        self.idx_tf_reach = np.array([amap[(self.r_reach + i, self.i_tf)] for i in range(2)])
-        self.idx_eta_nom = np.array([amap[e] for e in self.eta_nom_entries], dtype=int)
-        self.idx_rot = np.array([[amap[(self.r_reach + 2 * k + i, 4 * k + j)] for i in range(2) for j in range(2)]
+        self.idx_tf_reach = np.array([amap[(i, self.i_tf)] for i in range(2)])
+        self.idx_rot = np.array([[amap[(2 * k + i, 2 * k + j)] for i in range(2) for j in range(2)]
                                  for k in range(N)])
-        self.idx_rotm = np.array([[amap[(self.r_reach + 2 * k + i, 4 * (k - 1) + j)] for i in range(2)
-                                   for j in range(2)] for k in range(1, N)], dtype=int).reshape(-1, 4)
+        self.idx_rotm = np.array([[amap[(2 * k + i, 2 * (k - 1) + j)] for i in range(2) for j in range(2)]
+                                  for k in range(1, N)], dtype=np.int64).reshape(-1, 4)
         self._Px = np.zeros(P.nnz)
-        self._P_entries = ent_P
+        for m_, (i, j) in enumerate(zip(rows, cols)):
+            self._Px[m_] = 1.0 if i == j else 0.0
         self.q = np.zeros(n)
         self.l = np.zeros(m)
         self.u = np.zeros(m)
-        self._last_Px: np.ndarray | None = None
-        # initial values: identity rotations, unit weights
-        self._fill_P([np.eye(2)] * N, [np.eye(2)] * N, 1.0, 1.0)
+        self.G = np.zeros((N, 2, n))
+        self.h = np.zeros((N, 2))
+        self.H = np.zeros((n, n))
         s = dict(DEFAULT_OSQP)
         if settings:
             s.update(settings)
@@ -219,10 +200,7 @@ class FootstepQP:
         Ps.data = self._Px.copy()
         As = A.copy()
         As.data = self._Ax.copy()
-        self._l0 = np.full(m, -1.0)
-        self._u0 = np.full(m, 1.0)
-        self.solver.setup(Ps, self.q, As, self._l0, self._u0, **s)
-        self._last_Px = self._Px.copy()
+        self.solver.setup(Ps, self.q, As, np.full(m, -1.0), np.full(m, 1.0), **s)
         self._SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
         ext = getattr(self.solver, "_solver", None)
         self._ext = ext if (ext is not None and hasattr(ext, "update_data_vec")
@@ -236,46 +214,26 @@ class FootstepQP:
                 out[(int(M.indices[k]), c)] = k
         return out
 
-    def _fill_P(self, QL: Sequence[np.ndarray], QB: Sequence[np.ndarray], ws: float, wf: float) -> None:
-        """P = 2 * Hessian of the cost. ``QL[k] = R_k W_L R_k^T``, ``QB[k] = R_k W_b R_k^T``."""
-        N = self.N
-        Px = self._Px
-        pidx = self._pidx
-        for k in range(N):
-            H = QL[k] + (QL[k + 1] if k + 1 < N else 0.0)
-            for (r, c) in self._p_pp[k]:
-                Px[pidx[(r, c)]] = 2.0 * H[r - 4 * k, c - 4 * k]
-            for (r, c) in self._p_bb[k]:
-                Px[pidx[(r, c)]] = 2.0 * QB[k][r - 4 * k - 2, c - 4 * k - 2]
-            if k + 1 < N:
-                for (r, c) in self._p_pq[k]:
-                    Px[pidx[(r, c)]] = -2.0 * QL[k + 1][r - 4 * k, c - 4 * (k + 1)]
-        Px[pidx[(self.i_eta, self.i_eta)]] = 2.0 * ws
-        Px[pidx[(self.i_tf, self.i_tf)]] = 2.0 * wf
-
-    def solve(self, Px_new: bool, Ax: np.ndarray, q: np.ndarray, l: np.ndarray,
-              u: np.ndarray) -> tuple[np.ndarray | None, int, int]:
-        """Push the new values (validated: finite, ``l <= u``) and solve. ``(x | None, status_val, iterations)``.
+    def solve(self) -> tuple[np.ndarray | None, int, int]:
+        """Push the current values (validated: finite, ``l <= u``) and solve. ``(z | None, status_val, iterations)``.
 
         Calls the OSQP 1.x extension object directly (``OSQP._solver``): the Python wrapper's ``update``/``solve``
         add ~40 us per tick (a SimpleNamespace of the info, derivative caches). The update return codes are checked.
         """
         from bruce.control.dcm._qp_kernel import valid_push
 
-        if not valid_push(Ax, q, l, u) or (Px_new and not valid_push(self._Px, q, l, u)):
+        Px, Ax, q, l, u = self._Px, self._Ax, self.q, self.l, self.u
+        if not valid_push(Px, Ax, q, l, u):
             return None, -1, 0
         ext = self._ext
         if ext is None:                                   # public API fallback
-            kw: dict[str, Any] = {"q": q, "l": l, "u": u, "Ax": Ax}
-            if Px_new:
-                kw["Px"] = self._Px
-            self.solver.update(**kw)
+            self.solver.update(q=q, l=l, u=u, Px=Px, Ax=Ax)
             res = self.solver.solve(raise_error=False)
             st, it, x = int(res.info.status_val), int(res.info.iter), res.x
         else:
             if ext.update_data_vec(q, l, u) != 0:
                 return None, -2, 0
-            if ext.update_data_mat(self._Px if Px_new else None, None, Ax, None) != 0:
+            if ext.update_data_mat(Px, None, Ax, None) != 0:
                 return None, -2, 0
             ext.solve()
             info = ext.info
@@ -321,7 +279,6 @@ class FootstepPlanner:
         self.eta_min = math.exp(self.omega * params.T_s_min)
         self.eta_max = math.exp(self.omega * params.T_s_max)
         self.qp = FootstepQP(self.N, osqp_settings)
-        self.qp._Ax[self.qp.idx_eta_nom] = -self.eta_nom
         self.fail_count = 0
         self.solve_count = 0
         self.frozen_count = 0
@@ -332,7 +289,6 @@ class FootstepPlanner:
         self._QB: list[np.ndarray] = []
         self._R: list[np.ndarray] = []
         self._step: _StepState | None = None
-        self._P_dirty = True
         self._yaw = 0.0
         self._cmd = (0.0, 0.0, 0.0)
         WL, Wb = np.diag(params.W_L), np.diag(params.W_b)
@@ -377,14 +333,16 @@ class FootstepPlanner:
 
     def _warm_kernel(self) -> None:
         """Compile/load the numba kernels once (before any real-time loop)."""
-        from bruce.control.dcm._qp_kernel import assemble, valid_push
+        from bruce.control.dcm._qp_kernel import assemble, offsets, valid_push
 
         qp = self.qp
-        Ax, q, l, u = qp._Ax.copy(), qp.q.copy(), qp.l.copy(), qp.u.copy()
+        Px, Ax, q, l, u = qp._Px.copy(), qp._Ax.copy(), qp.q.copy(), qp.l.copy(), qp.u.copy()
+        G, h, H = qp.G.copy(), qp.h.copy(), qp.H.copy()
         assemble(self.N, self._codes["r"], self._Lnom, self._bnom, self._cdnom, self._Ra, self._QLa, self._QBa,
-                 self._e, self._cd1, self._rhs1, self._bounds, self._Lmin_a, self._Lmax_a, qp.idx_eta_col,
-                 qp.idx_tf_col, qp.idx_tf_reach, qp.idx_rot, qp.idx_rotm, Ax, q, l, u, self._Ln, self._bn)
-        valid_push(Ax, q, l, u)
+                 self._e, self._cd1, self._rhs1, self._bounds, self._Lmin_a, self._Lmax_a, qp.idx_tf_reach,
+                 qp.idx_rot, qp.idx_rotm, G, h, H, Px, Ax, q, l, u, self._Ln, self._bn)
+        offsets(self.N, G, h, q, self._bn.copy())
+        valid_push(Px, Ax, q, l, u)
 
     def _legs(self, leg: str) -> list[str]:
         """Stance legs of cycles 0..N+1."""
@@ -408,8 +366,6 @@ class FootstepPlanner:
         for k in range(self.N):
             self._QLa[k] = self._QL[k]
             self._QBa[k] = self._QB[k]
-        self.qp._fill_P(self._QL, self._QB, self.params.w_s, self.params.w_f)
-        self._P_dirty = True
         return True
 
     def _nominal_plan(self, st: _StepState, tau: float, status: str) -> StepPlan:
@@ -457,11 +413,11 @@ class FootstepPlanner:
             xs = np.empty_like(x)
             shift = prev.p0 - p0
             for k in range(N - 1):
-                xs[4 * k:4 * k + 2] = x[4 * (k + 1):4 * (k + 1) + 2] + shift
-                xs[4 * k + 2:4 * k + 4] = x[4 * (k + 1) + 2:4 * (k + 1) + 4]
-            xs[4 * (N - 1):4 * N] = xs[4 * (N - 2):4 * (N - 1)] if N > 1 else 0.0
-            xs[4 * N] = self.eta_nom
-            xs[4 * N + 1] = P.T_f
+                xs[2 * k:2 * k + 2] = x[2 * (k + 1):2 * (k + 1) + 2] + shift
+            xs[2 * (N - 1):2 * N] = (2.0 * xs[2 * (N - 2):2 * (N - 1)] - (xs[2 * (N - 3):2 * (N - 2)] if N > 2
+                                     else 0.0)) if N > 1 else 0.0
+            xs[2 * N] = self.eta_nom
+            xs[2 * N + 1] = P.T_f
             self.qp.warm_start(xs)
         self._step = st
         st.plan = self._nominal_plan(st, 0.0, "nominal")
@@ -526,7 +482,7 @@ class FootstepPlanner:
         elif tau + Tg >= st.T_s + st.T_f:
             self.frozen_count += 1
             return self._replace_status(st, "frozen", tau)
-        self._solve(st, tau, px, py, xx, xy, c, cd, self._P_dirty)
+        self._solve(st, tau, px, py, xx, xy, c, cd)
         return st.plan  # type: ignore[return-value]
 
     def _replace_status(self, st: _StepState, status: str, tau: float | None = None,
@@ -541,9 +497,9 @@ class FootstepPlanner:
                            self.fail_count, self.solve_count)
         return st.plan
 
-    def _solve(self, st: _StepState, tau: float, px: float, py: float, xx: float, xy: float, c: Any, cd: Any,
-               new_P: bool) -> None:
-        from bruce.control.dcm._qp_kernel import assemble
+    def _solve(self, st: _StepState, tau: float, px: float, py: float, xx: float, xy: float, c: Any,
+               cd: Any) -> None:
+        from bruce.control.dcm._qp_kernel import assemble, offsets
 
         P = self.params
         qp = self.qp
@@ -599,25 +555,23 @@ class FootstepPlanner:
         bd[0], bd[1], bd[2], bd[3] = eta_lo, eta_hi, tf_lo, tf_hi
         bd[4], bd[5], bd[6], bd[7] = P.T_f, P.w_s, P.w_f, self.eta_nom
         assemble(N, codes, self._Lnom, self._bnom, self._cdnom, self._Ra, self._QLa, self._QBa, e, cd1, rhs1, bd,
-                 self._Lmin_a, self._Lmax_a, qp.idx_eta_col, qp.idx_tf_col, qp.idx_tf_reach, qp.idx_rot,
-                 qp.idx_rotm, qp._Ax, qp.q, qp.l, qp.u, self._Ln, self._bn)
-        x, status, iters = qp.solve(new_P, qp._Ax, qp.q, qp.l, qp.u)
+                 self._Lmin_a, self._Lmax_a, qp.idx_tf_reach, qp.idx_rot, qp.idx_rotm, qp.G, qp.h, qp.H, qp._Px,
+                 qp._Ax, qp.q, qp.l, qp.u, self._Ln, self._bn)
+        x, status, iters = qp.solve()
         self.solve_count += 1
-        if status != -1:
-            self._P_dirty = False
         if x is None:
             self.fail_count += 1
             self._replace_status(st, "failed", tau, status)
             return
         o = np.array([px, py])
-        xr = x[0:4 * N].reshape(N, 4)
-        foot = xr[:, 0:2] + o
-        b = xr[:, 2:4].copy()
+        foot = x[0:2 * N].reshape(N, 2) + o
+        b = np.empty((N, 2))
+        offsets(N, qp.G, qp.h, x, b)
         if not st.flight:
-            eta = min(max(x[4 * N], eta_lo), eta_hi)
+            eta = min(max(x[2 * N], eta_lo), eta_hi)
             st.eta = eta
             st.T_s = max(min(math.log(eta) / om, P.T_s_max), P.T_s_min, tau)
-        st.T_f = min(max(x[4 * N + 1], tf_lo, 0.0), tf_hi)
+        st.T_f = min(max(x[2 * N + 1], tf_lo, 0.0), tf_hi)
         st.x_rel = x
         st.p0 = o
         st.plan = self._make_plan(st, tau, foot, b, self._bn.copy(), self._Ln.copy(), "solved", status, iters)
