@@ -74,7 +74,7 @@ def test_check_passes(capsys):
     assert rc == 0 and out["ok"] is True
     c = out["checks"]
     assert c["fk_pinocchio_m"]["value"] < 1e-9 and c["fk_mujoco_m"]["value"] < 1e-9
-    assert c["H_rel"]["value"] < 1e-6 and c["mass_kg"]["ok"]
+    assert c["H_rel"]["value"] < 1e-6 and c["Cv_G_rel"]["value"] < 1e-6 and c["mass_kg"]["ok"]
     assert all(v["ok"] for v in c.values())
 
 

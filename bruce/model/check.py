@@ -9,6 +9,8 @@ At ``n`` random states (joint angles uniform within the limits, random base pose
 - ``wholebody_pinocchio``: closed-form whole-body J, J_dot v, J_w, J_w_dot v vs :class:`RobotDynamics` (pinocchio);
 - ``H_rel``: mass matrix pinocchio vs MuJoCo in the same coordinates (MuJoCo's free-joint linear velocity is in
   world axes: ``v_mj = T v``, ``T = blkdiag(R_wb, I, I)``, so ``H = T^T M_mj T``), max abs error / max abs entry;
+- ``Cv_G_rel``: C(q, v) v + G pinocchio vs MuJoCo's ``qfrc_bias`` in the same coordinates: with ``v_mj = T v``,
+  ``Cv_G = T^T (qfrc_bias + M_mj [R_wb (w_bb x v_b); 0])`` (the second term is ``M_mj Tdot v``);
 - ``mass``: total mass of pinocchio and MuJoCo vs the config [kg];
 - ``ik_roundtrip_rad``: IK of FK for every foot point (knee theta_4 <= 0: the IK branch), max angle error [rad];
 - ``actuator_roundtrip``: position, velocity and torque maps composed with their inverses;
@@ -34,6 +36,7 @@ TOLERANCES = {
     "jacobian_dot_fd": 1e-6,
     "wholebody_pinocchio": 1e-9,
     "H_rel": 1e-6,
+    "Cv_G_rel": 1e-6,
     "mass_kg": 1e-9,
     "ik_roundtrip_rad": 1e-9,
     "actuator_roundtrip": 1e-12,
@@ -94,11 +97,13 @@ def run_check(robot: RobotConfig, n: int = 100, seed: int = 0) -> dict[str, Any]
         v = rng.normal(size=16)
         q = q_from_mujoco(qpos)
         # MuJoCo
-        md.qpos[:] = qpos
-        mujoco.mj_forward(mm, md)
-        mujoco.mj_fullM(mm, md, M)
         # pinocchio (through the shared wrapper) and closed form
         dyn.update(q, v)
+        md.qpos[:] = qpos
+        md.qvel[:3] = dyn.R_wb @ v[:3]
+        md.qvel[3:] = v[3:]
+        mujoco.mj_forward(mm, md)
+        mujoco.mj_fullM(mm, md, M)
         wb.update_q(q, v)
         for k, leg in enumerate("rl"):
             for pt in FOOT_POINTS:
@@ -118,6 +123,10 @@ def run_check(robot: RobotConfig, n: int = 100, seed: int = 0) -> dict[str, Any]
         T = np.eye(16)
         T[:3, :3] = dyn.R_wb
         err["H_rel"] = max(err["H_rel"], np.abs(T.T @ M @ T - dyn.H).max() / np.abs(dyn.H).max())
+        tdv = np.zeros(16)
+        tdv[:3] = dyn.R_wb @ np.cross(v[3:6], v[:3])
+        bias = T.T @ (md.qfrc_bias + M @ tdv)
+        err["Cv_G_rel"] = max(err["Cv_G_rel"], np.abs(bias - dyn.Cv_G).max() / np.abs(dyn.Cv_G).max())
         # leg Jacobians vs finite differences, and IK round trip
         for k in range(2):
             t0 = np.ascontiguousarray(th[5 * k:5 * k + 5])
