@@ -57,7 +57,7 @@ def test_ls_show_set_watch_reset(capsys, ns):
     assert rc == 0
     doc = json.loads(out)
     segs = {s["name"]: s for s in doc["segments"]}
-    assert doc["namespace"] == ns and set(segs) == {"sense", "user"}
+    assert doc["namespace"] == ns and set(segs) == {"sense", "user"} and doc["backend"] == "c"
     assert segs["sense"]["state"] == "live" and segs["sense"]["writer_pid"] == os.getpid()
     assert segs["user"]["state"] == "closed" and segs["user"]["seq"] == 2 and segs["sense"]["rate_hz"] == 0.0
     rc, out, _ = run(capsys, "shm", "ls", "--robot", ns)

@@ -114,11 +114,12 @@ def _namespace(args: argparse.Namespace) -> str:
 
 def _cmd_ls(args: argparse.Namespace) -> int:
     from bruce.shm.admin import scan
+    from bruce.shm.backend import backend_name
 
     ns = _namespace(args)
     entries = scan(ns, window=args.window)
     if args.json:
-        print_json({"namespace": ns, "segments": [e.to_json() for e in entries]})
+        print_json({"namespace": ns, "backend": backend_name(), "segments": [e.to_json() for e in entries]})
         return 0
     if not entries:
         print(f"no segments in namespace {ns!r}")
@@ -135,7 +136,7 @@ def _cmd_ls(args: argparse.Namespace) -> int:
                      "-" if age is None else f"{age:.1f}", "-" if e.rate_hz is None else f"{e.rate_hz:.1f}",
                      str(st.payload_bytes)))
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
-    print(f"namespace {ns}")
+    print(f"namespace {ns} (seqlock backend: {backend_name()})")
     for r in rows:
         print("  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip())
     for e in entries:
