@@ -124,3 +124,21 @@ def with_overrides(base: Scenario, duration: float | None = None, vx: float | No
     if terrain is not None:
         s = replace(s, terrain=terrain)
     return s
+
+
+def scenario_to_json(s: Scenario) -> str:
+    """Serialise a scenario (to hand it to the driver process)."""
+    import json
+    from dataclasses import asdict
+
+    return json.dumps(asdict(s))
+
+
+def scenario_from_json(text: str) -> Scenario:
+    """Inverse of :func:`scenario_to_json`."""
+    import json
+
+    d = json.loads(text)
+    return Scenario(d["name"], float(d["duration"]), tuple(CommandStep(**c) for c in d["commands"]),
+                    tuple(Push(**p) for p in d["pushes"]), d["terrain"], d.get("description", ""),
+                    d.get("extra", {}))

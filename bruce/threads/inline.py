@@ -30,8 +30,8 @@ def run_inline(driver, components: Sequence[Component], n_ticks: int,
     bb: dict[str, np.void] = {name: s.zeros() for name, s in SCHEMAS.items()}
     bb.update(driver.start())
     for k in range(n_ticks):
-        t = driver.t
-        t_ns = int(round(t * 1e9))
+        t_ns = int(round(driver.t * 1e9))
+        t = t_ns * 1e-9              # exactly what a process reads from a record stamp: inline == lockstep
         for c in components:
             out = c.step(k, t, {name: bb[name] for name in c.inputs})
             for name, rec in out.items():

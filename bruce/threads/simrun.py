@@ -47,6 +47,17 @@ def summarize(driver, scenario, wall_s: float, timing_extra: dict | None = None)
     return out
 
 
+def summary_from_result(scenario, result: dict, wall_s: float, stats: dict, total_wall_s: float) -> dict[str, Any]:
+    """The JSON summary of a process run from the driver's result file and the processes' loop statistics."""
+    m = result["metrics"]
+    t_sim = float(result["t"])
+    return {"scenario": scenario.name, "fell": m["fell"], "t_fell": m["t_fell"], "duration_s": round(t_sim, 6),
+            "distance_m": m["distance_m"], "mean_velocity": m["mean_velocity"], "max_tilt_deg": m["max_tilt_deg"],
+            "steps": int(result["steps"]), "pushes": m["pushes"], "terrain": scenario.terrain,
+            "timing": {"wall_s": wall_s, "realtime_factor": t_sim / wall_s if wall_s > 0 else None,
+                       "total_wall_s": total_wall_s, "driver_stalls": result["stalls"], "processes": stats}}
+
+
 def run_inline_scenario(robot, scenario, settings=None, gait: str = "walk") -> tuple[Any, dict]:
     """Run a scenario with the inline runner; returns ``(driver_component, summary)``."""
     from bruce.sim.settings import load_sim_settings
