@@ -378,3 +378,27 @@ def test_create_without_dtype_uses_the_registered_schema(ns):
         r = Segment.attach("state", namespace=ns)
         assert np.array_equal(r.read()[0]["R_wb"], np.eye(3))
         r.close()
+
+
+def test_closing_while_another_thread_waits(ns, backend):
+    """close() makes a thread blocked in wait_newer leave (ValueError) before unmapping: no use after unmap."""
+    with Segment.create("demo", DEMO_DTYPE, namespace=ns):
+        r = Segment.attach("demo", DEMO_DTYPE, namespace=ns)
+        errors: list[BaseException] = []
+
+        def waiter() -> None:
+            try:
+                r.wait_newer(0, timeout=30.0)
+            except BaseException as e:  # noqa: BLE001 (reported below)
+                errors.append(e)
+
+        t = threading.Thread(target=waiter)
+        t.start()
+        deadline = time.monotonic() + 10
+        while r.status().waiters == 0 and time.monotonic() < deadline:
+            time.sleep(0.005)
+        t0 = time.monotonic()
+        r.close()
+        t.join(10)
+        assert not t.is_alive() and time.monotonic() - t0 < 10
+        assert len(errors) == 1 and isinstance(errors[0], ValueError) and "closed" in str(errors[0])

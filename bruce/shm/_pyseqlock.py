@@ -50,6 +50,8 @@ class Seqlock:
         self._lib = _libc()
         self._nr = _SYS_FUTEX.get(os.uname().machine, 202)
         self._addr = ctypes.c_void_p(self._futex.ctypes.data)
+        self._inwait = 0
+        self._closing = False
 
     def write(self, src, t_stamp: int, t_mono: int) -> int:
         data = np.frombuffer(src, dtype=np.uint8)
@@ -99,9 +101,14 @@ class Seqlock:
 
     def wait(self, k: int, timeout_ns: int) -> bool:
         deadline = time.monotonic_ns() + max(timeout_ns, 0)
+        if self._closing:
+            raise ValueError("segment closed")
+        self._inwait += 1
         self._waiters[0] += 1
         try:
             while True:
+                if self._closing:
+                    raise ValueError("segment closed while waiting")
                 f = int(self._futex[0])
                 s = int(self._seq[0])
                 if s > k and s % 2 == 0:
@@ -112,8 +119,13 @@ class Seqlock:
                 ts = _Timespec(rem // 1_000_000_000, rem % 1_000_000_000)
                 self._lib.syscall(self._nr, self._addr, _FUTEX_WAIT, ctypes.c_uint32(f), ctypes.byref(ts), None, 0)
         finally:
-            self._waiters[0] -= 1
+            self._waiters[0] -= 1  # release() keeps the mapping until _inwait is back to 0
+            self._inwait -= 1
 
     def release(self) -> None:
+        self._closing = True
+        while self._inwait:  # let threads waiting in wait() leave before the mapping goes (the GIL is released
+            self.wake()      # during their futex syscall, so they can run)
+            time.sleep(0.0001)
         self._seq = self._futex = self._t = self._waiters = self._payload = self._arr = None  # type: ignore
 

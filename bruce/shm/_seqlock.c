@@ -45,6 +45,8 @@ typedef struct {
     char *base;
     Py_ssize_t payload_off;
     Py_ssize_t payload_size;
+    int inwait;  /* threads of this process inside wait() (GIL released): the mapping must outlive them */
+    int closing; /* set by release(): waiters leave at once */
 } Seqlock;
 
 #define U64(p, off) ((uint64_t *)((p)->base + (off)))
@@ -75,6 +77,8 @@ static int Seqlock_init(Seqlock *self, PyObject *args, PyObject *kw) {
     }
     if (PyObject_GetBuffer(mem, &self->view, PyBUF_WRITABLE) < 0) return -1;
     self->has_view = 1;
+    self->inwait = 0;
+    self->closing = 0;
     if (off < HEADER_MIN || (off % 64) != 0 || size < 0 || off + size > self->view.len) {
         PyBuffer_Release(&self->view);
         self->has_view = 0;
@@ -99,18 +103,28 @@ static void Seqlock_dealloc(Seqlock *self) {
     Py_TYPE(self)->tp_free((PyObject *)self);
 }
 
-static PyObject *Seqlock_release(Seqlock *self, PyObject *Py_UNUSED(ignored)) {
-    if (self->has_view) {
-        PyBuffer_Release(&self->view);
-        self->has_view = 0;
-    }
-    Py_RETURN_NONE;
-}
-
 static void futex_wake_all(Seqlock *self) {
 #ifdef __linux__
     syscall(SYS_futex, U32(self, OFF_FUTEX), FUTEX_WAKE, INT_MAX, NULL, NULL, 0);
 #endif
+}
+
+/* release(): drop the mapping's buffer; first make every thread of this process that waits in wait() leave */
+static PyObject *Seqlock_release(Seqlock *self, PyObject *Py_UNUSED(ignored)) {
+    if (!self->has_view) Py_RETURN_NONE;
+    __atomic_store_n(&self->closing, 1, __ATOMIC_SEQ_CST);
+    if (__atomic_load_n(&self->inwait, __ATOMIC_SEQ_CST) != 0) {
+        Py_BEGIN_ALLOW_THREADS
+        while (__atomic_load_n(&self->inwait, __ATOMIC_ACQUIRE) != 0) {
+            futex_wake_all(self);
+            struct timespec ts = {0, 100000};
+            nanosleep(&ts, NULL);
+        }
+        Py_END_ALLOW_THREADS
+    }
+    PyBuffer_Release(&self->view);
+    self->has_view = 0;
+    Py_RETURN_NONE;
 }
 
 /* publish(): the end of a write -- stable even sequence, futex word, wake every waiter */
@@ -217,9 +231,14 @@ static PyObject *Seqlock_wait(Seqlock *self, PyObject *args) {
     int64_t deadline = mono_ns() + (timeout_ns > 0 ? timeout_ns : 0);
     uint32_t *fw = U32(self, OFF_FUTEX);
     uint32_t *waiters = U32(self, OFF_WAITERS);
+    __atomic_fetch_add(&self->inwait, 1, __ATOMIC_SEQ_CST);
     __atomic_fetch_add(waiters, 1u, __ATOMIC_SEQ_CST);
     int result = 0;
     for (;;) {
+        if (__atomic_load_n(&self->closing, __ATOMIC_SEQ_CST)) {
+            result = -1;
+            break;
+        }
         uint32_t f = __atomic_load_n(fw, __ATOMIC_ACQUIRE);
         uint64_t s = __atomic_load_n(U64(self, OFF_SEQ), __ATOMIC_ACQUIRE);
         if (s > k && (s & 1u) == 0) {
@@ -237,8 +256,8 @@ static PyObject *Seqlock_wait(Seqlock *self, PyObject *args) {
         if (r == -1) err = errno;
         Py_END_ALLOW_THREADS
         if (r == -1 && err == EINTR && PyErr_CheckSignals() < 0) {
-            __atomic_fetch_sub(waiters, 1u, __ATOMIC_SEQ_CST);
-            return NULL;
+            result = -2;
+            break;
         }
 #else
         struct timespec ts = {0, 50000};
@@ -246,12 +265,18 @@ static PyObject *Seqlock_wait(Seqlock *self, PyObject *args) {
         nanosleep(&ts, NULL);
         Py_END_ALLOW_THREADS
         if (PyErr_CheckSignals() < 0) {
-            __atomic_fetch_sub(waiters, 1u, __ATOMIC_SEQ_CST);
-            return NULL;
+            result = -2;
+            break;
         }
 #endif
     }
     __atomic_fetch_sub(waiters, 1u, __ATOMIC_SEQ_CST);
+    __atomic_fetch_sub(&self->inwait, 1, __ATOMIC_SEQ_CST); /* last access to the mapping is above */
+    if (result == -2) return NULL; /* a signal handler raised (KeyboardInterrupt) */
+    if (result == -1) {
+        PyErr_SetString(PyExc_ValueError, "segment closed while waiting");
+        return NULL;
+    }
     return PyBool_FromLong(result);
 }
 
