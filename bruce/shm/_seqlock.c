@@ -37,6 +37,7 @@
 #define OFF_HEARTBEAT 168
 #define OFF_WAITERS 192
 #define HEADER_MIN 256
+#define HELPER_VERSION 2 /* bump on any change; bruce/shm/backend.py refuses a helper of another version */
 
 typedef struct {
     PyObject_HEAD
@@ -318,6 +319,7 @@ PyMODINIT_FUNC PyInit__seqlock(void) {
         Py_DECREF(m);
         return NULL;
     }
+    PyModule_AddIntConstant(m, "HELPER_VERSION", HELPER_VERSION);
     PyModule_AddIntConstant(m, "OFF_SEQ", OFF_SEQ);
     PyModule_AddIntConstant(m, "OFF_FUTEX", OFF_FUTEX);
     PyModule_AddIntConstant(m, "OFF_T_STAMP", OFF_T_STAMP);

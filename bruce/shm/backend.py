@@ -15,7 +15,13 @@ from bruce.shm import layout as L
 TSO_MACHINES = ("x86_64", "amd64", "i686", "i386")
 
 
+HELPER_VERSION = 2  # must equal HELPER_VERSION in _seqlock.c
+
+
 def _check_offsets(mod: ModuleType) -> None:
+    if getattr(mod, "HELPER_VERSION", None) != HELPER_VERSION:
+        raise ImportError(f"bruce.shm._seqlock is version {getattr(mod, 'HELPER_VERSION', '?')}, this bruce needs "
+                          f"{HELPER_VERSION}: rebuild it with `pip install -e .`")
     for name in ("OFF_SEQ", "OFF_FUTEX", "OFF_T_STAMP", "OFF_T_MONO", "OFF_WRITE_COUNT", "OFF_HEARTBEAT",
                  "OFF_WAITERS"):
         if getattr(mod, name) != getattr(L, name):
@@ -39,6 +45,10 @@ def seqlock_class() -> type:
         except ImportError as e:
             if want == "c":
                 raise RuntimeError(f"BRUCE_SHM_BACKEND=c but the compiled helper is missing: {e}") from None
+            if "rebuild" in str(e):
+                import warnings
+
+                warnings.warn(f"{e}; using the pure-Python seqlock meanwhile", RuntimeWarning, stacklevel=2)
     machine = platform.machine().lower()
     if machine not in TSO_MACHINES and os.environ.get("BRUCE_SHM_ALLOW_UNSAFE") != "1":
         raise RuntimeError(
