@@ -74,6 +74,7 @@ class StepOutput:
 @dataclass
 class DriverCounters:
     cycles: int = 0
+    run_cycles: int = 0
     stale_cycles: int = 0
     damping_cycles: int = 0
     imu_stale_cycles: int = 0
@@ -222,6 +223,8 @@ class HardwareDriver:
         damping = damping or self.state == DriverState.DAMPED
         if damping:
             self.counters.damping_cycles += 1
+        elif self.state == DriverState.RUN:
+            self.counters.run_cycles += 1
         return StepOutput(self._sense(t_meas), self._joints(meas, t_meas), self.state, damping, self.reason)
 
     def _sense(self, t: int) -> dict[str, object]:
@@ -247,7 +250,7 @@ class HardwareDriver:
     def health(self) -> dict[str, object]:
         c = self.counters
         out: dict[str, object] = {"state": self.state.name.lower(), "reason": self.reason, "cycles": c.cycles,
-                                  "stale_cycles": c.stale_cycles, "damping_cycles": c.damping_cycles,
+                                  "run_cycles": c.run_cycles, "stale_cycles": c.stale_cycles, "damping_cycles": c.damping_cycles,
                                   "imu_stale_cycles": c.imu_stale_cycles, "actuators": self.act.health()}
         if self.imu is not None:
             out["imu"] = self.imu.health()

@@ -38,3 +38,8 @@ class JointMap:
         out = np.empty(10)
         am.actuator_from_joint_torque(np.ascontiguousarray(tau, float), out)
         return out
+
+    def joint_torque(self, kappa: np.ndarray) -> np.ndarray:
+        out = np.empty(10)
+        am.joint_from_actuator_torque(np.ascontiguousarray(kappa, float), out)
+        return out

@@ -53,8 +53,8 @@ class DriverSettings:
     stale_latch_s: float = 0.5
     damping_kd: float = 0.5
     ramp_s: float = 3.0
-    ramp_kp: float = 20.0
-    ramp_kd: float = 0.5
+    ramp_kp: float = 60.0
+    ramp_kd: float = 1.0
 
 
 @dataclass(frozen=True)

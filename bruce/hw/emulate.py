@@ -1,0 +1,84 @@
+"""An emulated robot in its own process: the BEAR chain and IMU board emulators on pseudo-terminals, backed by
+MuJoCo (hardware-in-the-loop) or by simple rotors, until SIGTERM/SIGINT.
+
+The process writes ``{"bear": "/dev/pts/N", "imu": "/dev/pts/M", "pid": ...}`` to ``ports_file`` once the devices
+are up; the hardware driver (``bruce.hw.process --ports-file F``) opens those ports exactly like the robot's USB
+devices. Running the emulators in a separate process keeps their Python work out of the driver's interpreter, as
+on the real robot.
+
+    python -m bruce.hw.emulate --ports-file /tmp/bruce-ports.json [--no-hil] [--inject corrupt:0.005 ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import threading
+import time
+from pathlib import Path
+
+from bruce.config import load_robot
+from bruce.hw.bear_emulator import BearChainEmulator
+from bruce.hw.faults import Faults
+from bruce.hw.imu_emulator import ImuBoardEmulator
+from bruce.hw.rig import actuator_ids
+
+
+def run(ports_file: str, hil: bool = True, inject: tuple[str, ...] = (), duration: float | None = None,
+        summary_file: str | None = None, seed: int = 0) -> dict[str, object]:
+    robot = load_robot()
+    faults = Faults.parse(list(inject), seed=seed)
+    imu_faults = Faults.parse(list(inject), seed=seed + 1)
+    physics, source, sim = None, None, None
+    if hil:
+        from bruce.hw.hil import MujocoHil
+
+        sim = MujocoHil(robot)
+        physics, source = sim, sim.imu_source
+    stop = threading.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stop.set())
+    bear = BearChainEmulator(actuator_ids(robot), physics, faults, kt=robot.actuators.torque_constant).start()
+    imu = ImuBoardEmulator(source, imu_faults, nominal_cmd_period_s=1.0).start()
+    try:
+        tmp = Path(ports_file).with_suffix(".tmp")
+        tmp.write_text(json.dumps({"bear": bear.port, "imu": imu.port, "pid": os.getpid()}))
+        os.replace(tmp, ports_file)
+        t_end = time.monotonic() + duration if duration else None
+        while not stop.is_set() and (t_end is None or time.monotonic() < t_end):
+            stop.wait(0.1)
+        out: dict[str, object] = {"injected_bear": dict(faults.injected), "injected_imu": dict(imu_faults.injected),
+                                  "bear_requests": bear.requests, "imu_frames": imu.frames_sent,
+                                  "errors": [repr(e) for e in (bear.error, imu.error) if e]}
+        if sim is not None:
+            p, R = sim.base()
+            out.update({"sim_t": sim.sim.t, "p_wb": p.tolist(), "upright": float(R[2, 2]),
+                        "dilated_s": sim.dilated_s})
+        if summary_file:
+            Path(summary_file).write_text(json.dumps(out))
+        return out
+    finally:
+        bear.stop()
+        imu.stop()
+        try:
+            os.unlink(ports_file)
+        except OSError:
+            pass
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m bruce.hw.emulate", description=__doc__.splitlines()[0])
+    ap.add_argument("--ports-file", required=True, help="where to write the JSON with the pty names")
+    ap.add_argument("--no-hil", action="store_true", help="simple rotors instead of MuJoCo")
+    ap.add_argument("--inject", action="append", default=[], metavar="KIND:RATE", help="fault injection")
+    ap.add_argument("--duration", type=float, help="stop after this many seconds")
+    ap.add_argument("--summary-file", help="write a JSON summary here at exit")
+    a = ap.parse_args(argv)
+    run(a.ports_file, hil=not a.no_hil, inject=tuple(a.inject), duration=a.duration, summary_file=a.summary_file)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

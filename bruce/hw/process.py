@@ -1,0 +1,212 @@
+"""The hardware driver process: :class:`bruce.hw.driver.HardwareDriver` looped over the blackboard.
+
+Writes ``sense``, ``joints`` (every cycle) and ``hw_health`` (every ``health_every`` cycles); reads
+``command_joints`` (the newest record; stale by its header time stamp + ``command_deadline_s``, or by its own
+``deadline_ns``) and ``user.estop``. Those two segments may appear later (attached lazily). Paced at
+``driver.rate_hz`` by sleeping to each deadline. Always ends in damping (SIGTERM, SIGINT, an exception, the end of
+``--duration``), then removes its segments.
+
+    python -m bruce.hw.process [--robot NS] [--emulated [--no-hil] [--inject KIND:RATE ...]]
+                               [--ports-file F] [--duration S] [--summary-file F]
+
+``--emulated`` starts ``bruce.hw.emulate`` (the devices on pseudo-terminals, MuJoCo-backed unless ``--no-hil``)
+as a child process and drives it through the real serial code; ``--ports-file`` connects to an emulator already
+running; neither: the real ports of config/hardware.toml.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections import deque
+from pathlib import Path
+
+import numpy as np
+
+from bruce.config import load_robot
+from bruce.hw.driver import HardwareDriver, JointCommand
+from bruce.hw.health import HW_HEALTH, health_record
+from bruce.hw.settings import HardwareSettings, load_hardware
+
+
+def _try_attach(name: str, ns: str):
+    from bruce.shm import Segment
+    from bruce.shm.errors import ShmError
+
+    try:
+        return Segment.attach(name, None if name == "hw_health" else _schema(name), namespace=ns)
+    except ShmError:
+        return None
+
+
+def _schema(name: str):
+    from bruce.shm.schemas import get_schema
+
+    return get_schema(name)
+
+
+def emulated_settings(s: HardwareSettings) -> HardwareSettings:
+    """Emulation on a shared development machine: wider deadlines (the emulator is Python, sharing 2 cores with
+    the whole stack) and a 200 ms actuator watchdog (20 ms trips on scheduler stalls that no real BEAR sees)."""
+    return s.with_(bear={"timeout_margin_s": max(s.bear.timeout_margin_s, 0.005),
+                         "watchdog_us": max(s.bear.watchdog_us, 200_000)},
+                   driver={"joint_deadline_s": max(s.driver.joint_deadline_s, 0.1)})
+
+
+def start_emulator(hil: bool, inject: list[str], workdir: str) -> tuple[subprocess.Popen, dict, str]:
+    pf = os.path.join(workdir, "ports.json")
+    sf = os.path.join(workdir, "emulator-summary.json")
+    cmd = [sys.executable, "-m", "bruce.hw.emulate", "--ports-file", pf, "--summary-file", sf]
+    if not hil:
+        cmd.append("--no-hil")
+    for x in inject:
+        cmd += ["--inject", x]
+    proc = subprocess.Popen(cmd)
+    t_end = time.monotonic() + 60.0
+    while not os.path.exists(pf):
+        if proc.poll() is not None or time.monotonic() > t_end:
+            proc.kill()
+            raise RuntimeError("the emulator process did not start")
+        time.sleep(0.02)
+    return proc, json.loads(Path(pf).read_text()), sf
+
+
+def run(ns: str | None = None, emulated: bool = False, hil: bool = True, inject: list[str] | None = None,
+        ports_file: str | None = None, duration: float | None = None, summary_file: str | None = None,
+        skip_ramp: bool = False, health_every: int = 100, stop: threading.Event | None = None) -> dict:
+    from bruce.hw.imu_driver import ImuBoard
+    from bruce.hw.link import SerialLink
+    from bruce.hw.rig import make_bear_backend, open_devices
+    from bruce.shm import Segment
+    from bruce.shm.schemas import JOINTS, SENSE
+
+    robot = load_robot()
+    ns = ns or robot.name
+    settings = load_hardware()
+    stop = stop or threading.Event()
+    emu_proc, emu_summary, tmpdir = None, None, None
+    if emulated:
+        tmpdir = tempfile.mkdtemp(prefix="bruce-hw-")
+        emu_proc, ports, emu_summary = start_emulator(hil, inject or [], tmpdir)
+    elif ports_file:
+        ports = json.loads(Path(ports_file).read_text())
+    else:
+        ports = None
+    if ports is not None:
+        settings = emulated_settings(settings)
+        drv = HardwareDriver(robot, settings, make_bear_backend(robot, settings, ports["bear"]),
+                             ImuBoard(SerialLink(ports["imu"], settings.imu.baud), settings.imu))
+    else:
+        drv = open_devices(robot, settings)
+    segs = [Segment.create("sense", SENSE, namespace=ns), Segment.create("joints", JOINTS, namespace=ns),
+            Segment.create("hw_health", HW_HEALTH, namespace=ns)]
+    sense_seg, joints_seg, health_seg = segs
+    cmd_seg = user_seg = None
+    period_ns = int(1e9 / settings.driver.rate_hz)
+    durations: deque[int] = deque(maxlen=2000)
+    overruns = 0
+    summary: dict = {}
+    try:
+        gc.collect()
+        gc.freeze()  # before enabling: a full collection must not stall the first cycles (actuator watchdog)
+        summary["start"] = drv.start(skip_ramp=skip_ramp)
+        t_end = time.monotonic() + duration if duration else None
+        next_t = time.monotonic_ns()
+        k = 0
+        last_cmd_seq = -1
+        cmd = None
+        while not stop.is_set() and (t_end is None or time.monotonic() < t_end):
+            t0 = time.monotonic_ns()
+            if cmd_seg is None and k % 100 == 0:
+                cmd_seg = _try_attach("command_joints", ns)
+            if user_seg is None and k % 100 == 50:
+                user_seg = _try_attach("user", ns)
+            if cmd_seg is not None:
+                rec, seq, t_rec = cmd_seg.read()
+                if seq and seq != last_cmd_seq:
+                    cmd = JointCommand.from_record(rec)
+                    cmd.t_ns = t_rec  # the writer's stamp of this record (monotonic in real time)
+                    last_cmd_seq = seq
+            estop = False
+            if user_seg is not None:
+                urec, useq, _ = user_seg.read()
+                estop = bool(useq and urec["estop"])
+            out = drv.step(cmd, user_estop=estop)
+            sense_seg.write(SENSE.record(**out.sense))
+            joints_seg.write(JOINTS.record(**out.joints))
+            dur = time.monotonic_ns() - t0
+            durations.append(dur)
+            if k % health_every == 0:
+                d = np.asarray(durations, float) / 1e3
+                health_seg.write(health_record(drv, float(np.percentile(d, 50)), float(np.percentile(d, 99)),
+                                               overruns))
+            k += 1
+            next_t += period_ns
+            now = time.monotonic_ns()
+            if now > next_t:
+                overruns += 1
+                next_t = now
+            else:
+                time.sleep((next_t - now) / 1e9)
+    finally:
+        try:
+            drv.stop()
+        finally:
+            gc.unfreeze()
+            d = np.asarray(durations, float) / 1e3 if durations else np.array([np.nan])
+            summary["hw_faults"] = drv.health()
+            summary["cycle_p50_us"] = float(np.percentile(d, 50))
+            summary["cycle_p99_us"] = float(np.percentile(d, 99))
+            summary["overruns"] = overruns
+            summary["final_state"] = drv.state.name.lower()
+            summary["reason"] = drv.reason
+            for s in segs:
+                s.close(unlink=True)
+            for seg in (cmd_seg, user_seg):
+                if seg is not None:
+                    seg.close()
+            if emu_proc is not None:
+                emu_proc.send_signal(signal.SIGTERM)
+                try:
+                    emu_proc.wait(10)
+                except subprocess.TimeoutExpired:
+                    emu_proc.kill()
+                if emu_summary and os.path.exists(emu_summary):
+                    summary["emulator"] = json.loads(Path(emu_summary).read_text())
+            if summary_file:
+                from bruce.cli.common import to_jsonable
+
+                Path(summary_file).write_text(json.dumps(to_jsonable(summary)))
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m bruce.hw.process", description=__doc__.splitlines()[0])
+    ap.add_argument("--robot", help="blackboard namespace (default: robot name from config)")
+    ap.add_argument("--emulated", action="store_true", help="start the device emulators (HIL) as a child process")
+    ap.add_argument("--no-hil", action="store_true", help="with --emulated: simple rotors instead of MuJoCo")
+    ap.add_argument("--inject", action="append", default=[], metavar="KIND:RATE",
+                    help="with --emulated: fault injection, e.g. corrupt:0.005 drop:0.01")
+    ap.add_argument("--ports-file", help="connect to a running emulator (JSON written by bruce.hw.emulate)")
+    ap.add_argument("--duration", type=float, help="stop (in damping) after this many seconds")
+    ap.add_argument("--summary-file", help="write the JSON summary (hw_faults, timing) here at exit")
+    ap.add_argument("--skip-ramp", action="store_true", help="hold the measured pose instead of ramping to stand")
+    a = ap.parse_args(argv)
+    stop = threading.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stop.set())
+    out = run(a.robot, a.emulated, not a.no_hil, a.inject, a.ports_file, a.duration, a.summary_file, a.skip_ramp,
+              stop=stop)
+    return 0 if out.get("final_state") == "damped" else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,61 @@
+"""The hardware driver process over the blackboard, with the emulated devices in a child process (no MuJoCo)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from bruce.shm import Segment
+from bruce.shm.schemas import COMMAND_JOINTS, JOINTS, SENSE
+from bruce.shm.errors import ShmError
+
+
+def _attach(name, schema, ns, timeout):
+    t_end = time.monotonic() + timeout
+    while True:
+        try:
+            return Segment.attach(name, schema, namespace=ns)
+        except ShmError:
+            if time.monotonic() > t_end:
+                raise
+            time.sleep(0.05)
+
+
+def test_process_publishes_applies_commands_and_ends_damped(tmp_path):
+    ns = f"hwt{os.getpid()}"
+    summary = tmp_path / "summary.json"
+    cmd_seg = Segment.create("command_joints", COMMAND_JOINTS, namespace=ns)
+    proc = subprocess.Popen([sys.executable, "-m", "bruce.hw.process", "--robot", ns, "--emulated", "--no-hil",
+                             "--duration", "6", "--summary-file", str(summary), "--skip-ramp"])
+    try:
+        joints = _attach("joints", JOINTS, ns, 60.0)
+        sense = _attach("sense", SENSE, ns, 10.0)
+        rec, seq, _ = joints.wait_newer(0, timeout=60.0)
+        assert seq > 0 and np.all(np.isfinite(rec["q"]))
+        q0 = rec["q"].copy()
+        t_end = time.monotonic() + 2.0
+        while time.monotonic() < t_end:  # fresh PD commands holding the measured pose
+            cmd_seg.write(COMMAND_JOINTS.record(mode=2, q_ref=q0, kp=np.full(10, 20.0), kd=np.full(10, 0.5)))
+            time.sleep(0.002)
+        rec, seq2, _ = joints.read()
+        assert seq2 > seq
+        srec, sseq, _ = sense.read()
+        assert sseq > 0 and abs(srec["accel"][2] - 9.80665) < 1e-4 and srec["contacts"].all()
+        # then the commands stop: the driver damps (stale), and latches after stale_latch_s
+        assert proc.wait(timeout=120) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        cmd_seg.close(unlink=True)
+    out = json.loads(summary.read_text())
+    assert out["final_state"] == "damped"
+    h = out["hw_faults"]
+    assert h["stale_cycles"] > 0 and h["cycles"] > 100 and h["run_cycles"] > 50  # commanded, then stale
+    assert out["emulator"]["bear_requests"] > 100 and out["emulator"]["errors"] == []
+    left = [n for n in os.listdir("/dev/shm") if ns in n]
+    assert left == []
