@@ -1,6 +1,6 @@
 """Multi-process hammer: one writer at full speed, two reader processes verifying every copy (>= 10^6 reads).
 
-Each record is ~4.9 KB and every field carries the same counter k; record k must come with sequence 2 k. As a
+Each record is ~4.8 KB and every field carries the same counter k; record k must come with sequence 2 k. As a
 control, each reader also takes plain copies of the payload without the seqlock: those must tear (that proves the
 writer and the readers really overlapped, so zero torn seqlock reads means something).
 """
@@ -66,7 +66,7 @@ raw_torn = 0
 for i in range(n_raw):
     c = raw[0].copy()
     k = int(c["counter"])
-    if not ((c["a"] == k).all() and (c["b"] == k).all()):
+    if not hammer_consistent(c, 2 * k):
         raw_torn += 1
 del raw
 r.close()

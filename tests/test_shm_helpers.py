@@ -15,10 +15,9 @@ from bruce.shm.names import SHM_DIR
 DEMO_DTYPE = np.dtype([("counter", "i8"), ("x", "f8", (4,))])
 DEMO_DTYPE_CODE = 'np.dtype([("counter", "i8"), ("x", "f8", (4,))])'
 
-# hammer record: several KB, every field carries the same counter
-HAMMER_DTYPE = np.dtype([("counter", "i8"), ("a", "i8", (256,)), ("b", "f8", (256,)), ("c", "i4", (128,)),
-                         ("d", "f4", (64,))], align=True)
-
+# hammer record: ~4.8 KB, every field carries the same counter
+HAMMER_DTYPE = np.dtype([("counter", "i8"), ("a", "i8", (300,)), ("b", "f8", (300,))])
+_N_INT = 301  # counter + a, as int64 words at the start of the record
 
 def new_namespace() -> str:
     return f"t{os.getpid()}_{uuid.uuid4().hex[:8]}"
@@ -76,15 +75,13 @@ def fill_hammer(rec: np.ndarray, k: int) -> None:
     rec["counter"] = k
     rec["a"] = k
     rec["b"] = k
-    rec["c"] = k % (2 ** 31)
-    rec["d"] = k % (2 ** 24)  # exact in float32
 
 
 def hammer_consistent(rec, seq: int) -> bool:
     """True if every field of ``rec`` carries the same counter k and the sequence is the one of record k (2 k)."""
-    k = int(rec["counter"])
-    return (seq == 2 * k and bool((rec["a"] == k).all()) and bool((rec["b"] == k).all())
-            and bool((rec["c"] == k % (2 ** 31)).all()) and bool((rec["d"] == k % (2 ** 24)).all()))
+    words = np.frombuffer(rec, dtype=np.int64)
+    k = int(words[0])
+    return seq == 2 * k and bool((words[:_N_INT] == k).all()) and bool((words[_N_INT:].view(np.float64) == k).all())
 
 
 def test_hammer_check_detects_a_torn_record():
@@ -92,10 +89,13 @@ def test_hammer_check_detects_a_torn_record():
     fill_hammer(rec, 7)
     assert hammer_consistent(rec, 14)
     assert not hammer_consistent(rec, 16)  # sequence of another record
-    for field in ("a", "b", "c", "d"):
-        torn = rec.copy()
-        torn[field][-1] = 8  # the tail of one field from the next record
-        assert not hammer_consistent(torn, 14), field
+    for field in ("a", "b"):
+        for i in (0, -1):
+            torn = rec.copy()
+            torn[field][i] = 8  # part of one field from the next record
+            assert not hammer_consistent(torn, 14), field
+    assert not hammer_consistent(rec[()], 16)  # works on the np.void that read() returns too
+    assert hammer_consistent(rec[()], 14)
 
 
 def test_namespace_fixture_cleans_up(ns):
