@@ -192,3 +192,23 @@ def test_torque_saturation_is_counted(robot):
     actuator_from_joint_torque(cmd.tau_ff, kappa)
     assert cmd.status.saturated > 0 and cmd.status.saturation_ticks == 1
     assert np.abs(kappa).max() <= wbc.tau_max + 1e-9
+
+
+def test_kernel_log3_matches_pinocchio():
+    import pinocchio as pin
+
+    from bruce.control.wbc.kernels import log3
+
+    rng = np.random.default_rng(4)
+    out = np.zeros(3)
+    axes = rng.normal(size=(40, 3))
+    angles = np.r_[rng.uniform(0, np.pi, 30), [0.0, 1e-9, 1e-5, np.pi - 1e-3, np.pi - 1e-6, np.pi, 2.0, 3.0, 3.1, 0.5]]
+    for ax, th in zip(axes, angles):
+        w = ax / np.linalg.norm(ax) * th
+        R = pin.exp3(w)
+        log3(R, out)
+        ref = pin.log3(R)
+        if th > np.pi - 1e-5:              # at pi, +-axis are the same rotation
+            np.testing.assert_allclose(pin.exp3(out), R, atol=1e-6)
+        else:
+            np.testing.assert_allclose(out, ref, atol=1e-6)

@@ -27,10 +27,9 @@ import pinocchio as pin
 
 from bruce.config import LEGS, RobotConfig
 from bruce.model.pin_model import NQ, NV, build_model
+from bruce.model.kinematics import POINT_INDEX
 from bruce.model.structure import CONTACT_POINTS
-
-_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-
+from bruce.model.wholebody import WholeBodyKinematics, rotation_from_quat_xyzw
 
 class RobotDynamics:
     """Preallocated pinocchio wrapper; see the module docstring for the outputs and their frames."""
@@ -45,10 +44,8 @@ class RobotDynamics:
         self.mass = float(pin.computeTotalMass(self.model))
         self.gravity = 9.81
         self.contact_names = tuple(f"{p}_{leg}" for p, leg in CONTACT_POINTS)
-        self._fid_c = [self.model.getFrameId(n) for n in self.contact_names]
-        self._fid_a = [self.model.getFrameId(f"ankle_{leg}") for leg in LEGS]
-        self._fid_m = [self.model.getFrameId(f"mid_{leg}") for leg in LEGS]
-        self._zero_v = np.zeros(NV)
+        self._c_rows = [(LEGS.index(leg), POINT_INDEX[p]) for p, leg in CONTACT_POINTS]
+        self._wb = WholeBodyKinematics(robot)
         self.q = np.zeros(NQ)
         self.q[6] = 1.0
         self.v = np.zeros(NV)
@@ -72,39 +69,38 @@ class RobotDynamics:
         self.Jdw_f = np.zeros((2, 3))
 
     def update(self, q: np.ndarray, v: np.ndarray) -> None:
-        """Compute all model terms at configuration ``q`` (17) and velocity ``v`` (16) (pinocchio convention)."""
+        """Compute all model terms at configuration ``q`` (17) and velocity ``v`` (16) (pinocchio convention).
+
+        pinocchio gives H (crba), C v + G (nonLinearEffects), A_G, A_G_dot and the CoM (dccrba); the point and foot
+        Jacobians and drifts come from the closed-form whole-body kinematics (:mod:`bruce.model.wholebody`, numba),
+        which ``tests/test_dynamics.py`` checks against MuJoCo and finite differences."""
         m, d = self.model, self.data
         self.q[:] = q
         self.v[:] = v
-        # computeAllTerms: M (symmetric in pinocchio 4), nle, joint Jacobians, com/vcom, Ag (ccrba), and the
-        # kinematics with zero acceleration, so classical frame accelerations are the J_dot v drifts.
-        pin.computeAllTerms(m, d, self.q, self.v)
-        self.H[:] = d.M
-        self.Cv_G[:] = d.nle
+        self.H[:] = pin.crba(m, d, self.q)               # symmetric copy in pinocchio 4
+        self.Cv_G[:] = pin.nonLinearEffects(m, d, self.q, self.v)
+        pin.computeCentroidalMapTimeVariation(m, d, self.q, self.v)
         self.A_G[:] = d.Ag
+        np.matmul(d.dAg, self.v, out=self.A_G_dot_v)
         self.p_com[:] = d.com[0]
-        self.v_com[:] = d.vcom[0]
-        self.p_wb[:] = d.oMi[1].translation
-        self.R_wb[:] = d.oMi[1].rotation
-        pin.updateFramePlacements(m, d)
-        for i, fid in enumerate(self._fid_c):
-            self.p_c[i] = d.oMf[fid].translation
-            self.J_c[i] = pin.getFrameJacobian(m, d, fid, _LWA)[:3]
-            self.Jdv_c[i] = pin.getFrameClassicalAcceleration(m, d, fid, _LWA).linear
-        for i, fid in enumerate(self._fid_a):
-            self.p_a[i] = d.oMf[fid].translation
-            self.R_f[i] = d.oMf[fid].rotation
-            J = pin.getFrameJacobian(m, d, fid, _LWA)
-            self.J_a[i] = J[:3]
-            self.J_w_f[i] = J[3:]
-            acc = pin.getFrameClassicalAcceleration(m, d, fid, _LWA)
-            self.Jdv_a[i] = acc.linear
-            self.Jdw_f[i] = acc.angular
-            self.p_m[i] = d.oMf[self._fid_m[i]].translation
-        # A_G_dot v = dh_G/dt at zero acceleration (last: it overwrites the kinematics' accelerations).
-        pin.computeCentroidalMomentumTimeVariation(m, d, self.q, self.v, self._zero_v)
-        self.A_G_dot_v[:3] = d.dhg.linear
-        self.A_G_dot_v[3:] = d.dhg.angular
+        np.matmul(self.A_G[:3], self.v, out=self.v_com)
+        self.v_com /= self.mass
+        self.p_wb[:] = self.q[:3]
+        self.R_wb[:] = rotation_from_quat_xyzw(self.q[3], self.q[4], self.q[5], self.q[6])
+        wb = self._wb
+        wb.update(self.R_wb, self.p_wb, self.v, self.q[7:])
+        for i, (leg, k) in enumerate(self._c_rows):
+            self.p_c[i] = wb.p[leg, k]
+            self.J_c[i] = wb.J[leg, k]
+            self.Jdv_c[i] = wb.Jdv[leg, k]
+        a, mid = POINT_INDEX["ankle"], POINT_INDEX["mid"]
+        self.p_a[:] = wb.p[:, a]
+        self.J_a[:] = wb.J[:, a]
+        self.Jdv_a[:] = wb.Jdv[:, a]
+        self.p_m[:] = wb.p[:, mid]
+        self.R_f[:] = wb.R
+        self.J_w_f[:] = wb.Jw
+        self.Jdw_f[:] = wb.Jdw
 
     @property
     def weight(self) -> float:

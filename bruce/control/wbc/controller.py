@@ -17,11 +17,14 @@ Per tick (:meth:`WholeBodyController.step`):
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from bruce.config import RobotConfig
 from bruce.control.contact import Phase, stance_legs
-from bruce.control.rotations import log3, rot_y, rot_z
+from bruce.control.rotations import rot_y, rot_z
+from bruce.control.wbc.kernels import assemble_tasks, fill_qp, joint_torques
 from bruce.control.wbc.command import MODE_DAMPING, MODE_PD, JointCommand
 from bruce.control.wbc.params import N_ROWS, ROWS, WbcParams, load_wbc_params, torque_limit
 from bruce.control.wbc.qp import NQDD, WbcQP
@@ -125,76 +128,39 @@ class WholeBodyController:
 
     # ------------------------------------------------------------------ tasks
     def _assemble_tasks(self, ref: WbcReferences) -> None:
+        """Task rows (numba, :func:`bruce.control.wbc.kernels.assemble_tasks`):
+
+        - angular momentum (rows 0-2): ``A_G[3:]``, target ``-Kd k_G`` (4.30);
+        - linear momentum (3-5): ``A_G[:3]``, target ``m (a_ref + Kp (c_ref - c) + Kd (v_ref - cdot))``;
+        - torso (6-8): ``[0 R_wb 0]``, target ``dw_ref + Kp Log(R_ref R^T) + Kd (w_ref - R w_bb)`` (world axes);
+        - contacts (9-20): ``J_c``, target 0 (4.32);
+        - swing ankles (21-26): ``J_a``, PD on the world ankle position (4.27);
+        - swing foot orientation (27-32): ``R_f^T J_w``, PD on ``Log(R_f^T Rz(yaw) Ry(pitch))`` (foot frame, 4.28).
+        """
         d = self.dyn
-        J, e = self.J, self.e
-        kp, kd = self._kp, self._kd
-        v = d.v
-        h = d.A_G @ v
-        # angular momentum damping (4.30)
-        r = ROWS["angular_momentum"]
-        J[r] = d.A_G[3:6]
-        e[r] = -kd[r] * h[3:6] - d.A_G_dot_v[3:6]
-        # linear momentum: m (a_ref + Kp (c_ref - c) + Kd (v_ref - cdot))
-        r = ROWS["linear_momentum"]
-        J[r] = d.A_G[0:3]
-        e[r] = d.mass * (ref.a_com + kp[r] * (ref.p_com - d.p_com) + kd[r] * (ref.v_com - d.v_com)) \
-            - d.A_G_dot_v[0:3]
-        # torso orientation, world axes: w_world = R w_bb, so J = [0 R 0], no drift
-        r = ROWS["torso"]
-        J[r] = 0.0
-        J[r, 3:6] = d.R_wb
-        w_world = d.R_wb @ v[3:6]
-        e[r] = ref.dw_torso + kp[r] * log3(ref.R_torso @ d.R_wb.T) + kd[r] * (ref.w_torso - w_world)
-        # stance contacts: zero acceleration (4.32)
-        for j in range(4):
-            rj = slice(9 + 3 * j, 12 + 3 * j)
-            J[rj] = d.J_c[j]
-            e[rj] = -d.Jdv_c[j]
-        # swing ankle position and foot orientation (foot frame, roll row weight 0)
-        for i, leg in enumerate("rl"):
-            r = ROWS[f"swing_pos_{leg}"]
-            J[r] = d.J_a[i]
-            v_a = d.J_a[i] @ v
-            e[r] = ref.a_ankle[i] + kp[r] * (ref.p_ankle[i] - d.p_a[i]) + kd[r] * (ref.v_ankle[i] - v_a) \
-                - d.Jdv_a[i]
-            r = ROWS[f"swing_ori_{leg}"]
-            Rf = d.R_f[i]
-            J[r] = Rf.T @ d.J_w_f[i]
-            w_f = J[r] @ v
-            R_des = rot_z(float(ref.foot_yaw[i])) @ rot_y(float(ref.foot_pitch[i]))
-            w_des = Rf.T @ np.array([0.0, 0.0, float(ref.foot_yaw_rate[i])])
-            e[r] = kp[r] * log3(Rf.T @ R_des) + kd[r] * (w_des - w_f) - Rf.T @ d.Jdw_f[i]
+        assemble_tasks(d.mass, d.v, d.A_G, d.A_G_dot_v, d.p_com, d.v_com, d.R_wb, d.J_c, d.Jdv_c, d.p_a, d.J_a,
+                       d.Jdv_a, d.R_f, d.J_w_f, d.Jdw_f, self._r3(ref.p_com), self._r3(ref.v_com),
+                       self._r3(ref.a_com), np.ascontiguousarray(ref.R_torso, dtype=float), self._r3(ref.w_torso),
+                       self._r3(ref.dw_torso), np.ascontiguousarray(ref.p_ankle, dtype=float),
+                       np.ascontiguousarray(ref.v_ankle, dtype=float), np.ascontiguousarray(ref.a_ankle, dtype=float),
+                       np.ascontiguousarray(ref.foot_yaw, dtype=float),
+                       np.ascontiguousarray(ref.foot_yaw_rate, dtype=float),
+                       np.ascontiguousarray(ref.foot_pitch, dtype=float), self._kp, self._kd, self.J, self.e)
+
+    @staticmethod
+    def _r3(x) -> np.ndarray:
+        return np.ascontiguousarray(x, dtype=float)
 
     def _fill_qp(self) -> None:
         d, p, qp = self.dyn, self.params, self.qp
-        w = self._w
-        Jw = self.J * w[:, None]
-        P = qp.P
-        np.matmul(self.J.T, Jw, out=P[:NQDD, :NQDD])
-        P[:NQDD, :NQDD] += p.w_qdd * self._eye16
-        P[:NQDD, :NQDD] *= 2.0
-        idx = np.arange(NQDD, P.shape[0])
-        P[idx, idx] = 2.0 * p.w_f
-        qp.q[:NQDD] = -2.0 * (Jw.T @ self.e)
-        qp.q[NQDD:] = 0.0
-        A = qp.A
-        A[:6, :NQDD] = d.H[:6]
-        for j in range(4):
-            A[:6, NQDD + 3 * j:NQDD + 3 * j + 3] = -d.J_c[j][:, :6].T
-        qp.l[:6] = -d.Cv_G[:6]
-        qp.u[:6] = -d.Cv_G[:6]
-        for j in range(4):
-            r = 6 + 5 * j + 4
-            qp.l[r] = self._fzmin[j]
-            qp.u[r] = self._fzmax[j]
+        fill_qp(self.J, self.e, self._w, p.w_qdd, p.w_f, d.H, d.Cv_G, d.J_c, self._fzmin, self._fzmax, qp.P, qp.q,
+                qp.A, qp.l, qp.u)
 
     # ------------------------------------------------------------------ outputs
     def _torques_from(self, qdd: np.ndarray, f: np.ndarray, out: np.ndarray) -> None:
         d = self.dyn
-        tau = d.H[6:] @ qdd + d.Cv_G[6:]
-        for j in range(4):
-            tau -= d.J_c[j][:, 6:].T @ f[3 * j:3 * j + 3]
-        out[:] = tau
+        joint_torques(d.H, d.Cv_G, d.J_c, np.ascontiguousarray(qdd, dtype=float), np.ascontiguousarray(f, dtype=float),
+                      out)
 
     def _gravity_compensation(self, out: np.ndarray) -> None:
         """Static torques for qdd = 0 with the weight shared equally by the phase's stance contact points
@@ -258,9 +224,9 @@ class WholeBodyController:
     def _safety(self, est, phase: int) -> str:
         p = self.params
         dt = self._dt
-        tilt = np.degrees(np.arccos(np.clip(est.R_wb[2, 2], -1.0, 1.0)))
+        tilt = math.degrees(math.acos(min(1.0, max(-1.0, float(est.R_wb[2, 2])))))
         self._tilt_time = self._tilt_time + dt if tilt > p.tilt_max_deg else 0.0
-        if phase != int(Phase.FLIGHT) and not np.any(est.contacts):
+        if phase != int(Phase.FLIGHT) and not est.contacts.any():
             self._no_contact_time += dt
         else:
             self._no_contact_time = 0.0

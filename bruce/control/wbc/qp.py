@@ -21,13 +21,15 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
+from bruce.control.wbc.kernels import kkt_residuals, pack_qp
+
 NQDD = 16
 NF = 12
 NX = NQDD + NF
 N_DYN = 6
 N_FRIC = 20
 NC = N_DYN + N_FRIC
-_INF = np.inf
+_INF = 1e30          # OSQP_INFTY: bounds at or beyond it are infinite (the extension takes them as they are)
 
 
 @dataclass
@@ -86,8 +88,15 @@ class WbcQP:
         self._A_csc = sp.csc_matrix(A0)
         assert self._P_csc.nnz == self._p_idx.size and self._A_csc.nnz == self._a_idx.size
         self.solver = osqp.OSQP()
-        self.solver.setup(self._P_csc, self.q, self._A_csc, np.maximum(self.l, -1e30), np.minimum(self.u, 1e30),
+        self.solver.setup(self._P_csc, self.q, self._A_csc, self.l, self.u,
                           verbose=False, warm_starting=True, polishing=False, **settings)
+        # OSQP 1.x extension object: its update calls return an error code (the Python wrapper drops it) and skip
+        # ~40 us of wrapper bookkeeping per tick; fall back to the public API if a version lacks it
+        ext = getattr(self.solver, "_solver", None)
+        self._ext = ext if (ext is not None and hasattr(ext, "update_data_vec")
+                            and hasattr(ext, "update_data_mat")) else None
+        self._ok_status = (int(osqp.SolverStatus.OSQP_SOLVED), int(osqp.SolverStatus.OSQP_SOLVED_INACCURATE))
+        self._res = np.zeros(4)
         self.solves = 0
         self.failures = 0
         self.rejected_updates = 0
@@ -101,34 +110,36 @@ class WbcQP:
     def solve(self) -> QPResult:
         """Push the current dense values and solve. Never raises; check ``ok``."""
         self.solves += 1
-        P, A = self.P, self.A
-        if not (np.isfinite(P).all() and np.isfinite(self.q).all() and np.isfinite(A).all()
-                and not np.isnan(self.l).any() and not np.isnan(self.u).any() and np.all(self.l <= self.u)):
+        if not pack_qp(self.P, self.A, self.q, self.l, self.u, self._p_idx, self._a_idx, self._Px, self._Ax):
             self.rejected_updates += 1
             self.failures += 1
             return QPResult(False, "invalid data (non-finite or l > u)", -1, 0, np.inf, np.inf)
-        np.take(P.ravel(), self._p_idx, out=self._Px)
-        np.take(A.ravel(), self._a_idx, out=self._Ax)
-        self.solver.update(Px=self._Px, Ax=self._Ax, q=self.q, l=self.l, u=self.u)
-        res = self.solver.solve(raise_error=False)
-        info = res.info
+        ext = self._ext
+        if ext is None:
+            self.solver.update(Px=self._Px, Ax=self._Ax, q=self.q, l=self.l, u=self.u)
+            res = self.solver.solve(raise_error=False)
+            info, x, y = res.info, res.x, res.y
+        else:
+            if ext.update_data_vec(self.q, self.l, self.u) != 0 or \
+                    ext.update_data_mat(self._Px, None, self._Ax, None) != 0:
+                self.rejected_updates += 1
+                self.failures += 1
+                return QPResult(False, "update rejected by OSQP", -2, 0, np.inf, np.inf)
+            ext.solve()
+            info = ext.info
+            x, y = ext.solution.x, ext.solution.y
         st = int(info.status_val)
-        if st not in (osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE) or res.x is None:
+        if st not in self._ok_status or x is None:
             self.failures += 1
             return QPResult(False, str(info.status), st, int(info.iter), np.inf, np.inf)
-        x, y = res.x, res.y
-        if not (np.isfinite(x).all() and np.isfinite(y).all()):
+        x = np.asarray(x, dtype=float)
+        y = np.asarray(y, dtype=float)
+        r = self._res
+        if not kkt_residuals(self.P, self.A, self.q, self.l, self.u, x, y, r):
             self.failures += 1
             return QPResult(False, "non-finite solution", st, int(info.iter), np.inf, np.inf)
-        # KKT residuals against OUR matrices (P is the full symmetric matrix; only its upper triangle is pushed)
-        Ax = A @ x
-        r_prim = float(np.max(np.maximum(self.l - Ax, 0.0) + np.maximum(Ax - self.u, 0.0)))
-        Psym_x = P @ x
-        g = Psym_x + self.q + A.T @ y
-        r_dual = float(np.max(np.abs(g)))
-        scale_p = 1.0 + float(np.max(np.abs(Ax)))
-        scale_d = 1.0 + float(max(np.max(np.abs(Psym_x)), np.max(np.abs(self.q))))
-        if r_prim > self.residual_check * scale_p or r_dual > self.residual_check * scale_d:
+        r_prim, r_dual = float(r[0]), float(r[1])
+        if r_prim > self.residual_check * r[2] or r_dual > self.residual_check * r[3]:
             self.failures += 1
             return QPResult(False, "residual check failed (stale or rejected update?)", st, int(info.iter),
                             r_prim, r_dual)

@@ -1,0 +1,90 @@
+"""Recorded closed-loop states for the estimator and WBC benchmarks (private helper of ``bench wbc|estimator``).
+
+A MuJoCo run of the inline loop (driver -> Estimator -> WholeBodyController): CoM shifts in double stance, steps in
+place alternating right and left (0.25 s of single stance each, the swing ankle lifted 2 cm), and 5 N torso pushes.
+Every control tick records the raw sensor inputs of the estimator and the (estimate, references) pair the controller
+saw. Walking states come from the lead's walking scenario once it exists; until then this stepping-in-place mix
+covers all phases the controller distinguishes except flight.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class Tick:
+    t: float
+    acc: np.ndarray
+    gyr: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    contacts: np.ndarray
+    phase: int
+    est: object          # EstimatorOutput (a copy)
+    ref: object          # WbcReferences (a copy)
+
+
+def _smooth(s: float) -> float:
+    s = min(max(s, 0.0), 1.0)
+    return s * s * (3 - 2 * s)
+
+
+def record(robot, seconds: float = 25.0) -> list[Tick]:
+    """Run the scenario for ``seconds`` of simulated time; one :class:`Tick` per 2 ms control tick."""
+    from bruce.control.contact import Phase
+    from bruce.control.estimator import Estimator
+    from bruce.control.wbc import WbcReferences, WholeBodyController
+    from bruce.sim.driver import JointTarget, MujocoDriver, Push
+    from bruce.sim.settings import load_sim_settings
+
+    pushes = tuple(Push(t=2.05 + 5.0 * k, force=5.0, angle_deg=90.0 * k, duration=0.1) for k in range(int(seconds / 5)))
+    drv = MujocoDriver(robot, load_sim_settings(), pushes=pushes)
+    est, wbc = Estimator(robot), WholeBodyController(robot)
+    ticks: list[Tick] = []
+    ref = ref0 = None
+    cycle = 2.5                       # s per step in place: shift 0.8, settle 0.4, single stance 0.25, back 0.55,
+    t_ss, d_ss = 1.2, 0.25            # rest 0.5
+    n = int(round(seconds / drv.settings.control_dt))
+    for _ in range(n):
+        t = drv.t
+        q, dq, _tau = drv.read_joints()
+        acc, gyr, con = drv.read_sense()
+        phase = int(Phase.DOUBLE) if ref is None else int(ref.phase)
+        o = est.step(t, acc, gyr, q, dq, con, phase_hint=phase)
+        if ref is None:
+            ref, ref0 = WbcReferences.hold(o), WbcReferences.hold(o)
+            mids = o.p_wm.copy()
+            k_prev = 0
+        k, tc = divmod(t, cycle)
+        if int(k) != k_prev:          # a new cycle starts from where the feet are now (estimator frame)
+            k_prev = int(k)
+            mids[:] = o.p_wm
+            ref0.p_ankle[:] = o.p_wa
+            ref0.p_com[:2] = mids.mean(axis=0)[:2]
+        leg = int(k) % 2                               # stance leg of this cycle: 0 right, 1 left
+        sw = 1 - leg
+        target = 0.3 * ref0.p_com[:2] + 0.7 * mids[leg, :2]
+        ref.phase = int(Phase.DOUBLE)
+        ref.p_ankle[:] = ref0.p_ankle
+        ref.v_ankle[:] = 0.0
+        if tc < t_ss:
+            s = _smooth(tc / 0.8)
+            ref.p_com[:2] = (1 - s) * ref0.p_com[:2] + s * target
+        elif tc < t_ss + d_ss:
+            ref.phase = int(Phase.LEFT_STANCE if leg == 1 else Phase.RIGHT_STANCE)
+            ph = np.pi * (tc - t_ss) / d_ss
+            ref.p_ankle[sw, 2] = ref0.p_ankle[sw, 2] + 0.02 * np.sin(ph) ** 2
+            ref.v_ankle[sw, 2] = 0.02 * np.sin(2 * ph) * np.pi / d_ss
+            ref.p_com[:2] = target
+        else:
+            b = _smooth((tc - t_ss - d_ss) / 0.55)
+            ref.p_com[:2] = (1 - b) * target + b * ref0.p_com[:2]
+        c = wbc.step(t, o, ref)
+        ticks.append(Tick(t, acc, gyr, q, dq, con.copy(), phase, copy.deepcopy(o), copy.deepcopy(ref)))
+        drv.apply(JointTarget(c.mode, c.tau_ff.copy(), c.q_ref.copy(), c.dq_ref.copy(), c.kp.copy(), c.kd.copy(), t))
+        drv.step()
+    return ticks

@@ -1,0 +1,46 @@
+"""State-estimator tick (:class:`bruce.control.estimator.Estimator.step`): filters, orientation, leg odometry, CoM.
+
+Inputs: >= 10^4 recorded raw sensor readings (IMU, joint encoders in joint space, foot switches, planner phase) of a
+MuJoCo closed-loop run (:mod:`bruce.bench._lowlevel_states`: standing, CoM shifts, steps in place, 5 N pushes),
+replayed in order into a fresh estimator. The garbage collector is disabled while timing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+from typing import Any
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--seconds", type=float, default=25.0, help="simulated seconds to record (default 25 = 12500 "
+                   "ticks)")
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    from bruce.bench._lowlevel_states import record
+    from bruce.bench.harness import time_case
+    from bruce.config import load_robot
+    from bruce.control.estimator import Estimator
+
+    robot = load_robot()
+    ticks = record(robot, float(getattr(args, "seconds", 25.0)))
+    n = len(ticks)
+    est = Estimator(robot)
+    cur = {"i": 0}
+
+    def setup(i: int) -> None:
+        cur["i"] = i % n
+
+    def tick() -> None:
+        k = ticks[cur["i"]]
+        est.step(k.t, k.acc, k.gyr, k.q, k.dq, k.contacts, k.phase)
+
+    gc.collect()
+    gc.disable()
+    try:
+        res = time_case(tick, n=n, warmup=200, setup=setup)
+    finally:
+        gc.enable()
+    res["target_p99_us"] = 200.0
+    return {"states": n, "estimator_tick": res}
