@@ -312,3 +312,17 @@ def test_backend_on_real_port_name_error(robot, hw):
 
     with pytest.raises(UserError, match="cannot open serial port"):
         make_bear_backend(robot, hw, port="/dev/does-not-exist-bruce")
+
+
+def test_damp_tool_damps_while_the_driver_holds_the_port(robot, hw):
+    from bruce.hw.damp import damp_all
+
+    with EmulatedRig(robot, hw, with_imu=False) as rig:
+        d = rig.driver
+        d.start(skip_ramp=True)
+        d.step(None)
+        damp_all(rig.bear_emu.port, hw.bear.baud, actuator_ids(robot), repeat=2)  # the driver still owns the port
+        assert eventually(lambda: all(rig.bear_emu.motor(i).torque_enable == 3 for i in actuator_ids(robot)))
+        out = d.step(None)
+        out = d.step(None)
+        assert out.state.name == "DAMPED"  # the driver notices (ERR bit 3) and latches too

@@ -48,6 +48,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     q.add_argument("--yes", action="store_true", help="answer yes to every confirmation (no terminal needed)")
     q.set_defaults(func=_guard(cmd_calibrate))
 
+    q = s.add_parser("emulate", help="run emulated devices (BEAR chain + IMU board on ptys, MuJoCo-backed)",
+                     description="Start the BEAR chain and IMU board emulators on pseudo-terminals, backed by MuJoCo "
+                     "physics (hardware-in-the-loop) unless --no-hil, and write their port names as JSON to "
+                     "--ports-file; `python -m bruce.hw.process --ports-file F` then drives them. Ctrl-C stops.")
+    q.add_argument("--ports-file", default="bruce-ports.json", help="JSON file for the port names")
+    q.add_argument("--no-hil", action="store_true", help="simple rotors instead of MuJoCo")
+    q.add_argument("--inject", action="append", default=[], metavar="KIND:RATE",
+                   help="fault injection (corrupt, drop, delay, wrong_id, garbage), e.g. corrupt:0.005")
+    q.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+    add_json_flag(q)
+    q.set_defaults(func=_guard(cmd_emulate))
+
 
 def _settings(args=None):
     """config/hardware.toml; with --emulated, deadlines are widened to 20 ms: the emulators run in this process,
@@ -235,3 +247,19 @@ def cmd_calibrate(args) -> int:
     else:
         print("calibration saved" if ok else "calibration NOT saved")
     return 0 if ok else 1
+
+
+def cmd_emulate(args) -> int:
+    from bruce.errors import UserError
+    from bruce.hw.emulate import run
+    from bruce.hw.faults import Faults
+
+    try:
+        Faults.parse(args.inject)
+    except ValueError as e:
+        raise UserError(str(e)) from None
+    sys.stderr.write(f"emulated devices: ports in {args.ports_file} (Ctrl-C to stop)\n")
+    out = run(args.ports_file, hil=not args.no_hil, inject=tuple(args.inject), duration=args.duration)
+    if args.json:
+        print_json(out)
+    return 0

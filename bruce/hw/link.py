@@ -27,10 +27,10 @@ class SerialLink:
     ``flush_input()`` discards what the OS has buffered (stale replies) without blocking.
     """
 
-    def __init__(self, port: str, baud: int, write_timeout_s: float = 0.05) -> None:
+    def __init__(self, port: str, baud: int, write_timeout_s: float = 0.05, exclusive: bool = True) -> None:
         try:
             self._ser = serial.Serial(port=port, baudrate=baud, timeout=0, write_timeout=write_timeout_s,
-                                      exclusive=True)
+                                      exclusive=exclusive)
         except (serial.SerialException, OSError, ValueError) as e:
             raise UserError(f"cannot open serial port {port}: {e}") from None
         self.port = port
