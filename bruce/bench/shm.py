@@ -165,7 +165,7 @@ def _sem_reader(sem_name: str, shm_name: str, n: int, ready: Any, q: Any) -> Non
     q.put(lat)
 
 
-def _latency_case(n: int, period_s: float, readers: int) -> dict[str, Any]:
+def _latency_samples(n: int, period_s: float, readers: int) -> tuple[np.ndarray, int]:
     from bruce.shm import Segment
 
     ctx = mp.get_context("spawn")
@@ -173,7 +173,7 @@ def _latency_case(n: int, period_s: float, readers: int) -> dict[str, Any]:
     dt = _dtype(8192)
     w = Segment.create(name, dt, namespace=ns)
     q = ctx.Queue()
-    warm = 100
+    warm = 50
     evs = [ctx.Event() for _ in range(readers)]
     procs = [ctx.Process(target=_futex_reader, args=(ns, name, n + warm, e, q)) for e in evs]
     try:
@@ -197,12 +197,11 @@ def _latency_case(n: int, period_s: float, readers: int) -> dict[str, Any]:
             if p.is_alive():
                 p.terminate()
         w.close(unlink=True)
-    res = percentiles_us(np.concatenate(lats))
-    res["missed"] = int(readers * n - res["n"])  # records a reader did not see (it was not waiting yet)
-    return res
+    all_lat = np.concatenate(lats)
+    return all_lat, int(readers * n - all_lat.size)  # missed: records a reader did not see (not waiting yet)
 
 
-def _sem_latency_case(n: int, period_s: float) -> dict[str, Any]:
+def _sem_samples(n: int, period_s: float) -> np.ndarray:
     import mmap
 
     import posix_ipc
@@ -214,7 +213,7 @@ def _sem_latency_case(n: int, period_s: float) -> dict[str, Any]:
     mm = mmap.mmap(shm.fd, 8192)
     shm.close_fd()
     arr = np.ndarray((1024,), np.int64, buffer=mm)
-    q, ready, warm = ctx.Queue(), ctx.Event(), 100
+    q, ready, warm = ctx.Queue(), ctx.Event(), 50
     p = ctx.Process(target=_sem_reader, args=(sem_name, shm_name, n + warm, ready, q))
     try:
         p.start()
@@ -235,7 +234,28 @@ def _sem_latency_case(n: int, period_s: float) -> dict[str, Any]:
         mm.close()
         sem.unlink()
         posix_ipc.unlink_shared_memory(shm_name)
-    return percentiles_us(lat)
+    return lat
+
+
+def _latency_cases(n: int, period_s: float, rounds: int = 4) -> dict[str, Any]:
+    """The three wake-up cases, interleaved in ``rounds`` chunks so that they see the same machine load."""
+    lat1: list[np.ndarray] = []
+    lat3: list[np.ndarray] = []
+    sem: list[np.ndarray] = []
+    missed1 = missed3 = 0
+    m = max(n // rounds, 1)
+    for _ in range(rounds):
+        a, k = _latency_samples(m, period_s, 1)
+        lat1.append(a)
+        missed1 += k
+        sem.append(_sem_samples(m, period_s))
+        a, k = _latency_samples(m, period_s, 3)
+        lat3.append(a)
+        missed3 += k
+    out: dict[str, Any] = {"latency_8k": {**percentiles_us(np.concatenate(lat1)), "missed": missed1},
+                           "latency_8k_3readers": {**percentiles_us(np.concatenate(lat3)), "missed": missed3},
+                           "baseline_latency_sem_8k": percentiles_us(np.concatenate(sem))}
+    return out
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
@@ -247,9 +267,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     out: dict[str, Any] = {}
     out.update(_rw_cases(n))
     out.update(_baseline_cases(n))
-    out["latency_8k"] = _latency_case(nl, period, 1)
-    out["latency_8k_3readers"] = _latency_case(nl, period, 3)
+    out.update(_latency_cases(nl, period))
     out["roundtrip_8k"] = _roundtrip_case(nl)
-    out["baseline_latency_sem_8k"] = _sem_latency_case(nl, period)
+    out["load_avg_1min"] = os.getloadavg()[0]  # other work on the machine dominates the wake-up tails
     out["backend"] = backend_name()
     return out
