@@ -150,3 +150,21 @@ def test_kernel_tilt_matches_reference():
         a = rng.uniform(0, 1)
         tilt_rotation(R, f, a, out)
         np.testing.assert_allclose(out, tilt_correction(R, f, a), atol=1e-12)
+
+
+def test_actuator_space_input_equals_joint_space(robot):
+    from bruce.model.actuator import actuator_from_joint_pos, actuator_from_joint_vel
+
+    a, b = Estimator(robot), Estimator(robot)
+    acc, gyr, q, _, con = _static_inputs(robot)
+    rng = np.random.default_rng(5)
+    for k in range(20):
+        th = q + rng.normal(0, 0.02, 10)
+        thd = rng.normal(0, 0.5, 10)
+        phi, phid = np.zeros(10), np.zeros(10)
+        actuator_from_joint_pos(th, phi)
+        actuator_from_joint_vel(thd, phid)
+        oa = a.step(0.002 * k, acc, gyr, th, thd, con)
+        ob = b.step_actuator(0.002 * k, acc, gyr, phi, phid, con)
+        np.testing.assert_allclose(ob.q, oa.q, atol=1e-12)
+        np.testing.assert_allclose(ob.v, oa.v, atol=1e-12)

@@ -174,7 +174,21 @@ class Estimator:
         self._qb = np.zeros(NQ)
         self._qb[6] = 1.0
         self._vb = np.zeros(NV)
+        self._th = np.zeros(10)
+        self._thd = np.zeros(10)
         K.warm_up()
+
+    def step_actuator(self, t: float, imu_acc: np.ndarray, imu_gyro: np.ndarray, phi: np.ndarray,
+                      phidot: np.ndarray, contacts: np.ndarray, phase_hint: int | None = None) -> EstimatorOutput:
+        """:meth:`step` from BEAR motor angles ``phi`` [rad] and velocities ``phidot`` [rad/s] (10, actuator space):
+        converted to DH joint space by eqs. 2.114-2.117 (:mod:`bruce.model.actuator`). The map is linear, so
+        filtering the joint velocities (in :meth:`step`) equals filtering the motor velocities (4.5) and mapping."""
+        from bruce.model.actuator import joint_from_actuator_pos, joint_from_actuator_vel
+
+        self._th[:] = 0.0
+        joint_from_actuator_pos(np.ascontiguousarray(phi, dtype=float), self._th)
+        joint_from_actuator_vel(np.ascontiguousarray(phidot, dtype=float), self._thd)
+        return self.step(t, imu_acc, imu_gyro, self._th, self._thd, contacts, phase_hint)
 
     def step(self, t: float, imu_acc: np.ndarray, imu_gyro: np.ndarray, q_joints: np.ndarray,
              dq_joints: np.ndarray, contacts: np.ndarray, phase_hint: int | None = None) -> EstimatorOutput:
