@@ -137,7 +137,8 @@ def run(args: argparse.Namespace) -> int:
             ins[n] = Segment.attach(n, SCHEMAS[n], namespace=ns, timeout=60.0)
         if args.ready_fd is not None:
             os.write(args.ready_fd, f"ready {args.name} {os.getpid()}\n".encode())
-            os.close(args.ready_fd)
+            if not args.pause_at:
+                os.close(args.ready_fd)
         _wait_running(ns, parent)
         stats = LoopStats(1.0 / comp.rate_hz)
         if args.name == "driver":
@@ -190,6 +191,7 @@ def _drive(comp, outs, ins, args, stats: LoopStats, parent: int) -> dict[str, An
     lost = False
     stalls = 0
     dt = comp.settings.control_dt
+    pauses = sorted(float(x) for x in args.pause_at.split(",")) if args.pause_at else []
     t_wall0 = time.monotonic()
     for k in range(n_ticks):
         t0 = time.perf_counter_ns()
@@ -210,6 +212,12 @@ def _drive(comp, outs, ins, args, stats: LoopStats, parent: int) -> dict[str, An
             rec = cmd_seg.read()[0]
         inputs = {"command_joints": rec, "state": ins["state"].read()[0], "plan": ins["plan"].read()[0]}
         recs = comp.step(k + 1, comp.t, inputs)
+        while pauses and comp.t >= pauses[0] - 1e-9:
+            # deterministic fault injection: hold the clock before publishing this tick until the supervisor has
+            # applied the faults scheduled at this time (it answers on our stdin)
+            os.write(args.ready_fd, f"pause {pauses.pop(0)!r} {comp.t!r}\n".encode())
+            if sys.stdin.readline().strip() != "go":
+                break
         _publish(outs, recs, k + 1, int(round(comp.t * 1e9)))
         stats.tick(t0, time.perf_counter_ns())
         if args.runner == "realtime":
@@ -265,6 +273,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--result", help="result JSON file (driver)")
     p.add_argument("--stats", help="loop statistics JSON file")
     p.add_argument("--ready-fd", type=int)
+    p.add_argument("--pause-at", default="", help="driver: comma-separated simulated times at which to hold the "
+                   "clock and ask the supervisor (on --ready-fd, answer on stdin) to inject its faults")
     p.add_argument("--stall-timeout", type=float, default=60.0,
                    help="lockstep driver: wall seconds to wait for a command before free-running (a last resort: "
                         "a dead or stopped controller is reported by the supervisor at once)")

@@ -71,15 +71,19 @@ class Supervisor:
             r["heartbeat_ns"][i] = r["t_ns"] if rc is None else r["heartbeat_ns"][i]
         self.seg.write(r)
 
-    def spawn(self, name: str, extra: list[str]) -> Child:
+    def spawn(self, name: str, extra: list[str], keep_channel: bool = False) -> Child:
+        """Start a component process. ``keep_channel``: keep its ready pipe open afterwards and give it a stdin pipe
+        (the driver's fault-injection handshake)."""
         rfd, wfd = os.pipe()
         stats = os.path.join(self.workdir, f"{name}.stats.json")
         cmd = [sys.executable, "-m", "bruce.threads.process", name, "--robot", self.namespace, "--runner", self.runner,
                "--ready-fd", str(wfd), "--stats", stats, *extra]
-        proc = subprocess.Popen(cmd, pass_fds=(wfd,), stdin=subprocess.DEVNULL)
+        proc = subprocess.Popen(cmd, pass_fds=(wfd,), stdin=subprocess.PIPE if keep_channel else subprocess.DEVNULL,
+                                text=True if keep_channel else None)
         os.close(wfd)
         c = Child(name, proc, stats)
         c._ready_fd = rfd  # type: ignore[attr-defined]
+        c._keep = keep_channel  # type: ignore[attr-defined]
         self.children.append(c)
         return c
 
@@ -94,7 +98,8 @@ class Supervisor:
             for fd in r:
                 c = pending.pop(fd)
                 data = os.read(fd, 256)
-                os.close(fd)
+                if not c._keep:  # type: ignore[attr-defined]
+                    os.close(fd)
                 if not data.startswith(b"ready"):
                     raise RuntimeError(f"process {c.name} exited during start-up (exit code {c.proc.poll()})")
                 c.ready = True
@@ -179,63 +184,131 @@ def remove_namespace(ns: str) -> int:
 
 
 def run_process_scenario(robot, scenario, runner: str = "lockstep", gait: str = "walk",
-                         robot_name: str | None = None, faults: list[tuple[str, str, float]] = ()):
-    """Run a scenario as a supervised stack of processes. ``faults``: ``(process, "kill"|"stop", t_sim)``.
+                         robot_name: str | None = None, faults: list[tuple[str, str, float]] = (),
+                         duration: float | None = None, on_running=None):
+    """Run a scenario as a supervised stack of processes. ``faults``: ``(process, "kill"|"stop", t_sim)``, applied
+    deterministically: the driver holds the clock at ``t_sim`` until the fault is in place. ``scenario`` None: no
+    scenario operator (the ``user`` segment is left to ``bruce teleop`` / ``bruce shm set``) and the stack runs for
+    ``duration`` (default: until interrupted). ``on_running(namespace)`` is called once every process is ready.
 
-    Returns ``(log_dict_holder, summary)`` like the inline runner (the first item has ``.log.arrays()``).
+    Returns ``(log_holder, summary)`` like the inline runner (``log_holder.log.arrays()``).
     """
     from bruce.sim.scenario import scenario_to_json
     from bruce.threads.simrun import summary_from_result
 
     ns = robot_name or f"sim{os.getpid()}"
+    _refuse_live_writer(ns)
     sup = Supervisor(ns, runner)
     result_path = os.path.join(sup.workdir, "result.json")
     scen_path = os.path.join(sup.workdir, "scenario.json")
-    Path(scen_path).write_text(scenario_to_json(scenario))
-    interrupted = False
+    if scenario is not None:
+        Path(scen_path).write_text(scenario_to_json(scenario))
+        duration = scenario.duration if duration is None else duration
+    else:
+        _create_user_segment(ns)
+    duration = 1e9 if duration is None else duration
+    by_time: dict[float, list[tuple[str, str]]] = {}
+    for proc_name, kind, t_f in faults:
+        by_time.setdefault(float(t_f), []).append((proc_name, kind))
+    fault_log: list[dict[str, Any]] = []
     t0 = time.perf_counter()
+    wall = 0.0
     try:
         for name in START_ORDER:
             extra = ["--gait", gait]
             if name == "driver":
-                extra += ["--scenario", scen_path, "--duration", str(scenario.duration), "--result", result_path]
-            sup.spawn(name, extra)
+                extra += ["--duration", repr(duration), "--result", result_path]
+                if scenario is not None:
+                    extra += ["--scenario", scen_path]
+                if by_time:
+                    extra += ["--pause-at", ",".join(repr(t) for t in sorted(by_time))]
+            sup.spawn(name, extra, keep_channel=(name == "driver" and bool(by_time)))
         sup.wait_ready()
+        if on_running is not None:
+            on_running(ns)
         t_start = time.perf_counter()
         driver = next(c for c in sup.children if c.name == "driver")
-        pending = sorted(faults, key=lambda f: f[2])
-        sense = Segment.attach("sense", SCHEMAS["sense"], namespace=ns, timeout=10.0) if pending else None
-        fault_log = []
+        chan = driver._ready_fd if by_time else None  # type: ignore[attr-defined]
+        buf = b""
         while driver.proc.poll() is None:
-            if pending and sense is not None:
-                t_sim = int(sense.read()[0]["t_ns"]) * 1e-9
-                while pending and t_sim >= pending[0][2]:
-                    proc_name, kind, t_f = pending.pop(0)
-                    c = next(c for c in sup.children if c.name == proc_name)
-                    os.kill(c.proc.pid, signal.SIGKILL if kind == "kill" else signal.SIGSTOP)
-                    fault_log.append({"process": proc_name, "kind": kind, "t_requested": t_f, "t_sim": t_sim})
+            if chan is not None:
+                r, _, _ = select.select([chan], [], [], 0.05)
+                if r:
+                    data = os.read(chan, 256)
+                    buf += data
+                    while b"\n" in buf:
+                        line, buf = buf.split(b"\n", 1)
+                        parts = line.decode().split()
+                        if parts and parts[0] == "pause":
+                            t_req, t_sim = float(parts[1]), float(parts[2])
+                            for proc_name, kind in by_time.get(t_req, []):
+                                _inject(sup, proc_name, kind)
+                                fault_log.append({"process": proc_name, "kind": kind, "t": t_sim})
+                            sup.poll()
+                            driver.proc.stdin.write("go\n")
+                            driver.proc.stdin.flush()
+                    if not data:
+                        chan = None
+            else:
+                time.sleep(0.05)
             sup.poll()
-            time.sleep(0.001 if pending else 0.05)
-        if sense is not None:
-            sense.close()
         sup.poll()
         wall = time.perf_counter() - t_start
         if driver.proc.returncode != 0 or not os.path.exists(result_path):
             raise RuntimeError(f"the driver process failed (exit code {driver.proc.returncode})")
-    except KeyboardInterrupt:
-        interrupted = True
-        raise
     finally:
-        stats_wait = time.perf_counter()
         sup.stop()
-        _ = stats_wait, interrupted
     result = json.loads(Path(result_path).read_text())
     log = dict(np.load(result_path + ".npz"))
     summary = summary_from_result(scenario, result, wall, sup.stats(), time.perf_counter() - t0)
     if faults:
-        summary["fault"] = {"injected": fault_log, "supervisor": sup.faults}
+        t_fault = min(f["t"] for f in fault_log) if fault_log else None
+        damp = [t for t in result["damping_events"] if t_fault is not None and t >= t_fault - 1e-9]
+        summary["damping_after_ms"] = (damp[0] - t_fault) * 1e3 if damp else None
+        summary["fault"] = {"injected": fault_log,
+                            "reported": [{"process": f["process"], "reason": f["reason"]} for f in sup.faults]}
     holder = type("RunLog", (), {"log": type("L", (), {"arrays": staticmethod(lambda: log)})})()
     return holder, summary
+
+
+def _inject(sup: Supervisor, proc_name: str, kind: str) -> None:
+    """SIGKILL or SIGSTOP a child and wait until the kernel has done it."""
+    c = next((c for c in sup.children if c.name == proc_name), None)
+    if c is None:
+        raise UserError(f"no process named {proc_name!r} (processes: {', '.join(START_ORDER)})")
+    if kind == "kill":
+        c.proc.send_signal(signal.SIGKILL)
+        c.proc.wait()
+    else:
+        c.proc.send_signal(signal.SIGSTOP)
+        deadline = time.monotonic() + 5.0
+        while not _is_stopped(c.proc.pid) and time.monotonic() < deadline:
+            time.sleep(0.001)
+
+
+def _refuse_live_writer(ns: str) -> None:
+    """Refuse to start a second stack in a namespace that a live stack uses."""
+    try:
+        seg = Segment.attach("supervisor", SCHEMAS["supervisor"], namespace=ns)
+    except Exception:  # noqa: BLE001 - no segment: free
+        return
+    try:
+        if seg.writer_alive():
+            raise UserError(f"a stack is already running in namespace {ns!r} (supervisor pid {seg.writer_pid}); "
+                            "stop it or choose another --robot")
+    finally:
+        seg.close()
+
+
+def _create_user_segment(ns: str) -> None:
+    """Create the operator's ``user`` segment with a safe default (stand, no walking) and release it, so
+    ``bruce teleop`` / ``bruce shm set`` can write it."""
+    u = Segment.create("user", SCHEMAS["user"], namespace=ns, unlink_on_exit=False)
+    rec = SCHEMAS["user"].zeros()
+    rec["mode"] = 1
+    rec["t_ns"] = time.monotonic_ns()
+    u.write(rec)
+    u.close(unlink=False)
 
 
 def check_runner(runner: str) -> None:
