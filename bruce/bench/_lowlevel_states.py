@@ -1,10 +1,13 @@
 """Recorded closed-loop states for the estimator and WBC benchmarks (private helper of ``bench wbc|estimator``).
 
-A MuJoCo run of the inline loop (driver -> Estimator -> WholeBodyController): CoM shifts in double stance, steps in
+:func:`record_walking` (the default): the full stack's inline runner (``bruce sim --scenario push``: walk at 0.3 m/s
+with the dissertation's four 12 N pushes, then walking on), recording what the estimation and low-level components
+pass to :meth:`Estimator.step` and :meth:`WholeBodyController.step` every tick.
+
+:func:`record` (``--states step``, also the fallback if the stack is unavailable): a MuJoCo run of the inline loop (driver -> Estimator -> WholeBodyController): CoM shifts in double stance, steps in
 place alternating right and left (0.25 s of single stance each, the swing ankle lifted 2 cm), and 5 N torso pushes.
 Every control tick records the raw sensor inputs of the estimator and the (estimate, references) pair the controller
-saw. Walking states come from the lead's walking scenario once it exists; until then this stepping-in-place mix
-covers all phases the controller distinguishes except flight.
+saw.
 """
 
 from __future__ import annotations
@@ -88,3 +91,47 @@ def record(robot, seconds: float = 25.0) -> list[Tick]:
         drv.apply(JointTarget(c.mode, c.tau_ff.copy(), c.q_ref.copy(), c.dq_ref.copy(), c.kp.copy(), c.kd.copy(), t))
         drv.step()
     return ticks
+
+
+def record_walking(robot, seconds: float = 25.0) -> list[Tick]:
+    """Walking states from the full inline stack (see the module docstring)."""
+    from bruce.sim.scenario import scenario, with_overrides
+    from bruce.sim.settings import load_sim_settings
+    from bruce.threads.inline import run_inline
+    from bruce.threads.sim_driver import SimDriverComponent
+    from bruce.threads.stack import PIPELINE, make_component
+
+    settings = load_sim_settings()
+    sc = with_overrides(scenario("push"), duration=seconds)
+    drv = SimDriverComponent(robot, settings, sc)
+    comps = {n: make_component(n, robot) for n in PIPELINE}
+    est, wbc = comps["estimation"].est, comps["low_level"].wbc
+    sensed: list[tuple] = []
+    ticks: list[Tick] = []
+    est_step, wbc_step = est.step, wbc.step
+
+    def est_rec(t, acc, gyr, q, dq, con, phase_hint=None):
+        sensed.append((float(t), np.array(acc, float), np.array(gyr, float), np.array(q, float),
+                       np.array(dq, float), np.array(con, bool), phase_hint))
+        return est_step(t, acc, gyr, q, dq, con, phase_hint=phase_hint)
+
+    def wbc_rec(t, st, ref):
+        s = sensed[-1] if sensed else (t, np.zeros(3), np.zeros(3), np.zeros(10), np.zeros(10),
+                                        np.zeros(4, bool), None)
+        ticks.append(Tick(s[0], s[1], s[2], s[3], s[4], s[5], s[6], copy.deepcopy(st), copy.deepcopy(ref)))
+        return wbc_step(t, st, ref)
+
+    est.step = est_rec
+    wbc.step = wbc_rec
+    run_inline(drv, [comps[n] for n in PIPELINE], int(round(seconds / settings.control_dt)))
+    return ticks
+
+
+def record_states(robot, seconds: float, source: str) -> tuple[list[Tick], str]:
+    """``(ticks, source_used)`` for ``source`` "walk" (falls back to "step" if the stack cannot run) or "step"."""
+    if source == "walk":
+        try:
+            return record_walking(robot, seconds), "walk (bruce sim --scenario push, inline runner)"
+        except (ImportError, AttributeError, KeyError) as e:     # stack not available: say so in the output
+            return record(robot, seconds), f"step (walking stack unavailable: {e})"
+    return record(robot, seconds), "step (steps in place, CoM shifts, 5 N pushes)"

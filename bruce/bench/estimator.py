@@ -1,8 +1,8 @@
 """State-estimator tick (:class:`bruce.control.estimator.Estimator.step`): filters, orientation, leg odometry, CoM.
 
 Inputs: >= 10^4 recorded raw sensor readings (IMU, joint encoders in joint space, foot switches, planner phase) of a
-MuJoCo closed-loop run (:mod:`bruce.bench._lowlevel_states`: standing, CoM shifts, steps in place, 5 N pushes),
-replayed in order into a fresh estimator. The garbage collector is disabled while timing.
+MuJoCo closed-loop run (:mod:`bruce.bench._lowlevel_states`; default: the full stack walking at 0.3 m/s with four
+12 N pushes), replayed in order into a fresh estimator. The garbage collector is disabled while timing.
 """
 
 from __future__ import annotations
@@ -15,16 +15,19 @@ from typing import Any
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seconds", type=float, default=25.0, help="simulated seconds to record (default 25 = 12500 "
                    "ticks)")
+    p.add_argument("--states", choices=("walk", "step"), default="walk",
+                   help="recorded states: walk = the full stack walking with 12 N pushes (default); step = steps in "
+                   "place, CoM shifts and 5 N pushes with the estimator + WBC alone")
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    from bruce.bench._lowlevel_states import record
+    from bruce.bench._lowlevel_states import record_states
     from bruce.bench.harness import time_case
     from bruce.config import load_robot
     from bruce.control.estimator import Estimator
 
     robot = load_robot()
-    ticks = record(robot, float(getattr(args, "seconds", 25.0)))
+    ticks, source = record_states(robot, float(getattr(args, "seconds", 25.0)), getattr(args, "states", "walk"))
     n = len(ticks)
     est = Estimator(robot)
     cur = {"i": 0}
@@ -43,4 +46,4 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     finally:
         gc.enable()
     res["target_p99_us"] = 200.0
-    return {"states": n, "estimator_tick": res}
+    return {"states": n, "states_source": source, "estimator_tick": res}

@@ -1,7 +1,7 @@
 """Whole-body controller tick: model terms + task Jacobians + QP update + OSQP solve + torques + joint references.
 
-Inputs: >= 10^4 recorded closed-loop states (MuJoCo, :mod:`bruce.bench._lowlevel_states`: standing, CoM shifts,
-steps in place alternating legs, 5 N pushes), replayed in order into a fresh WholeBodyController so warm starts
+Inputs: >= 10^4 recorded closed-loop states (:mod:`bruce.bench._lowlevel_states`; default: the full stack walking
+at 0.3 m/s with four 12 N pushes in MuJoCo), replayed in order into a fresh WholeBodyController so warm starts
 see realistic successive problems. The garbage collector is disabled while timing (as in the real-time loops).
 Cases: ``wbc_tick`` (the whole ``step``), ``wbc_model_terms`` (RobotDynamics.update alone), ``wbc_qp_solve``
 (QP value update + solve + residual check alone). Extra figures: mean OSQP iterations, solver failures.
@@ -19,16 +19,19 @@ import numpy as np
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seconds", type=float, default=25.0, help="simulated seconds to record (default 25 = 12500 "
                    "ticks)")
+    p.add_argument("--states", choices=("walk", "step"), default="walk",
+                   help="recorded states: walk = the full stack walking with 12 N pushes (default); step = steps in "
+                   "place, CoM shifts and 5 N pushes with the estimator + WBC alone")
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    from bruce.bench._lowlevel_states import record
+    from bruce.bench._lowlevel_states import record_states
     from bruce.bench.harness import time_case
     from bruce.config import load_robot
     from bruce.control.wbc import WholeBodyController
 
     robot = load_robot()
-    ticks = record(robot, float(getattr(args, "seconds", 25.0)))
+    ticks, source = record_states(robot, float(getattr(args, "seconds", 25.0)), getattr(args, "states", "walk"))
     n = len(ticks)
     wbc = WholeBodyController(robot)
     cur = {"i": 0}
@@ -42,7 +45,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         c = wbc.step(k.t, k.est, k.ref)
         iters.append(c.status.solver_iterations)
 
-    out: dict[str, Any] = {"states": n}
+    out: dict[str, Any] = {"states": n, "states_source": source}
     gc.collect()
     gc.disable()
     try:
