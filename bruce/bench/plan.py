@@ -3,13 +3,16 @@
 The inputs are a recorded reduced-order walk with the gait set (default ``bruce.walk``, the robot's 500 Hz case)
 including a lateral push, so every call sees a new state; ticks inside the cut-off window (plan frozen, no solve)
 are skipped, so every timed call solves a QP. The garbage collector is disabled while timing (as in the real-time
-loops). Extra figures per case: mean OSQP iterations, solved fraction, failures.
+loops). Extra figures per case: ``cpu_p50_us``/``cpu_p99_us`` (the same calls timed with the thread CPU clock, which
+excludes preemption by other processes: on a shared 2-core machine the wall-clock p99 is dominated by it), mean OSQP
+iterations, solved fraction, failures.
 """
 
 from __future__ import annotations
 
 import argparse
 import gc
+import time
 from typing import Any
 
 import numpy as np
@@ -68,8 +71,18 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         gc.disable()                     # as in the real-time loops (dependency-notes: gc.freeze/disable)
         try:
             res = time_case(fn, n=n, warmup=500, setup=setup)
+            # the same calls timed in thread CPU time: excludes preemption by other processes on a loaded machine
+            cpu = np.empty(n, dtype=np.int64)
+            tt = time.thread_time_ns
+            for i in range(n):
+                setup(i)
+                t0 = tt()
+                fn()
+                cpu[i] = tt() - t0
         finally:
             gc.enable()
+        res["cpu_p50_us"] = float(np.percentile(cpu, 50) / 1e3)
+        res["cpu_p99_us"] = float(np.percentile(cpu, 99) / 1e3)
         res["mean_iterations"] = float(np.mean(iters))
         res["solved_fraction"] = float(np.mean([s == "solved" for s in status]))
         res["failures"] = pl.fail_count
