@@ -1,0 +1,335 @@
+"""The Zenoh bridge process: blackboard segments -> Zenoh samples, and (only if allowed) remote commands -> ``user``.
+
+One thread per published segment blocks in ``Segment.wait_newer`` (futex, no polling) and puts each new record on
+``bruce/<robot>/<segment>`` (wire format: :mod:`bruce.bridge.wire`), or at most ``rate_hz`` records a second (the
+latest one). It only reads the blackboard, so it never slows a control loop; a record it misses (the bridge was
+not scheduled for a whole writer period) shows up as a sequence gap at the receiver and in :meth:`stats`.
+
+Remote commands (``allow_commands=True``): the bridge becomes the ``user`` segment's writer while it runs (like
+``bruce shm set`` it creates/reclaims it and closes it without unlinking) and applies
+:class:`bruce.bridge.commands.CommandGate`'s verdicts; every verdict is answered on ``bruce/<robot>/user/ack``.
+Without it, commands are answered "disabled" and nothing is written.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import queue
+import threading
+import time
+from dataclasses import dataclass, field
+from functools import partial
+from typing import Any
+
+from bruce.bridge import wire
+from bruce.bridge.commands import CommandGate
+from bruce.bridge.session import SessionSpec, bridge_spec, open_session
+from bruce.errors import UserError
+
+ATTACH_RETRY_S = 0.5  # a segment that does not exist yet is looked for again this often
+WAIT_S = 0.25          # wait_newer timeout: how quickly a pump notices stop / a replaced segment
+
+
+@dataclass
+class PumpStats:
+    """Per published segment: records published, records the bridge missed (blackboard seq skipped), errors."""
+
+    published: int = 0
+    missed: int = 0
+    last_seq: int = 0
+    attached: bool = False
+    schema: str = ""
+    errors: list[str] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class BridgeOptions:
+    """What ``bruce bridge zenoh`` was asked for. ``segments``: None = every schema of the stack."""
+
+    robot: str
+    segments: tuple[str, ...] | None = None
+    rate_hz: float | None = None  # None: full rate
+    allow_commands: bool = False
+    deadline_s: float = 0.5
+    session: SessionSpec = field(default_factory=bridge_spec)
+
+
+class ZenohBridge:
+    """Run with :meth:`start` / :meth:`stop` (or as a context manager); :meth:`stats` reports counters."""
+
+    def __init__(self, opts: BridgeOptions) -> None:
+        from bruce.shm.schemas import SCHEMAS
+
+        self.opts = opts
+        wire.data_key(opts.robot, "user")  # validates the robot name
+        segs = tuple(SCHEMAS) if opts.segments is None else opts.segments
+        for s in segs:
+            wire.data_key(opts.robot, s)
+        if opts.rate_hz is not None and not opts.rate_hz > 0:
+            raise UserError(f"--rate must be > 0 Hz or 'full', got {opts.rate_hz!r}")
+        self.segments = segs
+        self.gate = CommandGate(opts.allow_commands, opts.deadline_s)
+        self._stop = threading.Event()
+        self._threads: list[threading.Thread] = []
+        self._stats = {s: PumpStats() for s in segs}
+        self._schemas: dict[str, bytes] = {}  # segment -> schema JSON (for queries)
+        self._current: dict[str, Any] = {}    # segment -> attached reader Segment (for queries)
+        self._lock = threading.Lock()
+        self._session: Any = None
+        self._user: Any = None  # the user Segment we write (allow_commands only)
+        self._cmd_q: "queue.Queue[bytes]" = queue.Queue(maxsize=256)
+        self._decls: list[Any] = []
+        self.command_errors: list[str] = []
+
+    # ------------------------------------------------------------------ life cycle
+    def start(self) -> "ZenohBridge":
+        import zenoh
+
+        if self.opts.allow_commands:
+            from bruce.shm import Segment, WriterExists
+            from bruce.shm.schemas import USER
+
+            try:
+                self._user = Segment.create("user", USER, namespace=self.opts.robot, unlink_on_exit=False)
+            except WriterExists as e:
+                raise UserError(f"--allow-commands: cannot become the writer of `user`: {e}") from None
+        try:
+            self._session = open_session(self.opts.session)
+        except BaseException:
+            self._close_user()
+            raise
+        s = self._session
+        r = self.opts.robot
+        self._decls.append(s.declare_queryable(wire.ls_key(r), self._on_ls_query))
+        for seg in self.segments:
+            self._decls.append(s.declare_queryable(wire.data_key(r, seg), partial(self._on_record_query, seg)))
+            self._decls.append(s.declare_queryable(wire.schema_key(r, seg), partial(self._on_schema_query, seg)))
+        self._ack_pub = s.declare_publisher(wire.ack_key(r), encoding=zenoh.Encoding(wire.ENCODING_JSON),
+                                            priority=zenoh.Priority.INTERACTIVE_HIGH, express=True)
+        self._decls.append(s.declare_subscriber(wire.data_key(r, "user"), self._on_command,
+                                                allowed_origin=zenoh.Locality.REMOTE))
+        for seg in self.segments:
+            t = threading.Thread(target=self._pump, args=(seg,), name=f"bridge-{seg}", daemon=True)
+            t.start()
+            self._threads.append(t)
+        t = threading.Thread(target=self._command_loop, name="bridge-commands", daemon=True)
+        t.start()
+        self._threads.append(t)
+        return self
+
+    def stop(self) -> None:
+        """Stop the threads; with commands allowed and a remote command in force, leave ``user`` at zero velocity."""
+        self._stop.set()
+        for t in self._threads:
+            t.join(timeout=2.0)
+        self._threads.clear()
+        if self._user is not None and self.gate.active:
+            self._write_user(self.gate.check_timeout(self._user_base(), time.monotonic_ns() + self.gate.deadline_ns
+                                                     + 1))
+        for d in self._decls:
+            try:
+                d.undeclare()
+            except Exception:  # noqa: BLE001 - the session may already be closed
+                pass
+        self._decls.clear()
+        if self._session is not None:
+            self._session.close()
+            self._session = None
+        with self._lock:
+            for seg in self._current.values():
+                seg.close()
+            self._current.clear()
+        self._close_user()
+
+    def _close_user(self) -> None:
+        if self._user is not None:
+            self._user.close(unlink=False)  # like `bruce shm set`: the last command stays on the blackboard
+            self._user = None
+
+    def __enter__(self) -> "ZenohBridge":
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def wait(self, timeout: float | None = None) -> bool:
+        """Block until :meth:`stop` is called from another thread (or ``timeout``); True if stopped."""
+        return self._stop.wait(timeout)
+
+    def stats(self) -> dict[str, Any]:
+        with self._lock:
+            segs = {k: {"published": v.published, "missed": v.missed, "last_seq": v.last_seq,
+                        "attached": v.attached, "schema": v.schema, "errors": list(v.errors[-5:])}
+                    for k, v in self._stats.items()}
+        return {"robot": self.opts.robot, "pid": os.getpid(), "rate_hz": self.opts.rate_hz,
+                "segments": segs, "commands": self.gate.stats()}
+
+    # ------------------------------------------------------------------ telemetry
+    def _note(self, seg: str, msg: str) -> None:
+        with self._lock:
+            errs = self._stats[seg].errors
+            if not errs or errs[-1] != msg:
+                errs.append(msg)
+                del errs[:-20]
+
+    def _attach(self, seg: str) -> Any:
+        """Attach to ``seg`` (retrying until it exists or stop); put its schema once; None if stopped."""
+        from bruce.shm import Segment, ShmError
+        from bruce.shm import layout as L
+
+        while not self._stop.is_set():
+            try:
+                reader = Segment.attach(seg, None, namespace=self.opts.robot)
+            except ShmError as e:
+                self._note(seg, str(e))
+                self._stop.wait(ATTACH_RETRY_S)
+                continue
+            doc = wire.schema_json(self.opts.robot, seg, reader.dtype, reader.schema_name, reader.schema_version,
+                                   self.opts.rate_hz)
+            with self._lock:
+                old = self._current.pop(seg, None)
+                self._current[seg] = reader
+                self._schemas[seg] = doc
+                st = self._stats[seg]
+                st.attached = True
+                st.schema = L.schema_label(reader.schema_name, reader.schema_version, reader.dtype)
+            if old is not None:
+                old.close()
+            self._session.put(wire.schema_key(self.opts.robot, seg), doc, encoding=wire.ENCODING_JSON)
+            return reader
+        return None
+
+    def _pump(self, seg: str) -> None:
+        import zenoh
+
+        from bruce.shm import ShmError
+        from bruce.shm import layout as L
+
+        pub = self._session.declare_publisher(wire.data_key(self.opts.robot, seg),
+                                              encoding=zenoh.Encoding(wire.ENCODING_RECORD),
+                                              congestion_control=zenoh.CongestionControl.DROP, express=True)
+        period_ns = None if self.opts.rate_hz is None else int(1e9 / self.opts.rate_hz)
+        st = self._stats[seg]
+        try:
+            while not self._stop.is_set():
+                reader = self._attach(seg)
+                if reader is None:
+                    return
+                h = L.dtype_hash(reader.dtype)
+                last = reader.seq() & ~1
+                if last > 0:  # publish the current record at once (a slow segment is visible immediately)
+                    last -= 2
+                next_ns = 0
+                while not self._stop.is_set():
+                    try:
+                        rec, seq, t_ns = reader.wait_newer(last, WAIT_S)
+                    except TimeoutError:
+                        if reader.is_orphaned():
+                            self._note(seg, "segment replaced: re-attaching")
+                            break
+                        continue
+                    except ShmError as e:  # a writer died mid-write: wait for a new one
+                        self._note(seg, str(e))
+                        self._stop.wait(WAIT_S)
+                        continue
+                    pub.put(rec.tobytes(), attachment=wire.pack_attachment(seq, t_ns, h))
+                    with self._lock:
+                        if st.published and seq > last + 2 and period_ns is None:
+                            st.missed += (seq - last) // 2 - 1
+                        st.published += 1
+                        st.last_seq = seq
+                    last = seq
+                    if period_ns is not None:
+                        now = time.monotonic_ns()
+                        next_ns = max(next_ns + period_ns, now)
+                        self._stop.wait((next_ns - now) / 1e9)
+        finally:
+            pub.undeclare()
+
+    def _reader(self, seg: str) -> Any:
+        with self._lock:
+            return self._current.get(seg)
+
+    def _on_record_query(self, seg: str, query: Any) -> None:
+        """A ``get`` on ``bruce/<robot>/<seg>``: reply with the current record (same format as a sample)."""
+        from bruce.shm import ShmError
+        from bruce.shm import layout as L
+
+        with self._lock:
+            reader = self._current.get(seg)
+            if reader is None:
+                return
+            try:
+                rec, seq, t_ns = reader.read()
+            except ShmError:
+                return
+            h = L.dtype_hash(reader.dtype)
+        query.reply(wire.data_key(self.opts.robot, seg), rec.tobytes(), encoding=wire.ENCODING_RECORD,
+                    attachment=wire.pack_attachment(seq, t_ns, h))
+
+    def _on_schema_query(self, seg: str, query: Any) -> None:
+        with self._lock:
+            doc = self._schemas.get(seg)
+        if doc is not None:
+            query.reply(wire.schema_key(self.opts.robot, seg), doc, encoding=wire.ENCODING_JSON)
+
+    def _on_ls_query(self, query: Any) -> None:
+        from bruce.shm.admin import scan
+
+        entries = [e.to_json() for e in scan(self.opts.robot, window=0.0)]
+        published = set(self.segments)
+        for e in entries:
+            e["published"] = e["name"] in published
+        doc = {"robot": self.opts.robot, "bridge": self.stats(), "segments": entries}
+        query.reply(wire.ls_key(self.opts.robot), json.dumps(doc, separators=(",", ":")).encode(),
+                    encoding=wire.ENCODING_JSON)
+
+    # ------------------------------------------------------------------ commands
+    def _on_command(self, sample: Any) -> None:
+        if str(sample.encoding) != wire.ENCODING_JSON:
+            return  # a record sample of the user segment (another bridge's telemetry), not a command
+        try:
+            self._cmd_q.put_nowait(bytes(sample.payload.to_bytes()))
+        except queue.Full:
+            self.gate.rejected += 1
+
+    def _user_base(self) -> Any:
+        if self._user is None:
+            return None
+        rec, seq, _t = self._user.read()
+        return rec if seq > 0 else None
+
+    def _write_user(self, rec: Any) -> int | None:
+        if rec is None or self._user is None:
+            return None
+        return self._user.write(rec, t_ns=int(rec["t_ns"]))
+
+    def _ack(self, doc: dict[str, Any]) -> None:
+        try:
+            self._ack_pub.put(json.dumps(doc, separators=(",", ":")).encode())
+        except Exception:  # noqa: BLE001 - session closing
+            pass
+
+    def _command_loop(self) -> None:
+        poll = min(0.05, self.gate.deadline_ns / 1e9 / 5)
+        while not self._stop.is_set():
+            try:
+                raw = self._cmd_q.get(timeout=poll)
+            except queue.Empty:
+                raw = None
+            if raw is not None:
+                v = self.gate.decide(raw, self._user_base(), time.time_ns(), time.monotonic_ns())
+                user_seq = self._write_user(v.record) if v.accepted else None
+                if not v.accepted:
+                    self.command_errors.append(v.error)
+                    del self.command_errors[:-20]
+                self._ack(v.ack(user_seq))
+            if self._user is not None:
+                rec = self.gate.check_timeout(self._user_base(), time.monotonic_ns())
+                if rec is not None:
+                    user_seq = self._write_user(rec)
+                    self._ack({"sender": self.gate.last_sender, "seq": None, "accepted": True, "event": "timeout",
+                               "error": f"no command for {self.gate.deadline_ns / 1e6:.0f} ms: zero velocity",
+                               "user_seq": user_seq})
+

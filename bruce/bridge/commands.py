@@ -1,0 +1,184 @@
+"""Remote ``user`` commands: the bridge's gate (validation, deadline, loss of the sender) and a sender.
+
+The gate is pure: it is given the clocks, decides, and returns the record to write (the bridge writes it).
+
+* Disabled gate (bridge without --allow-commands): every command is rejected, nothing is written.
+* A command is decoded (:func:`bruce.bridge.wire.decode_command`), checked for age (the sender's wall-clock
+  ``t_wall_ns`` against ours: older than ``deadline_s`` -> dropped; more than ``deadline_s`` in the future ->
+  dropped as clock skew), for order (a counter not above the sender's last one -> dropped), then validated by
+  :func:`bruce.shm.schemas.validate_user_update` (types, ranges, NaN) on top of the current ``user`` record.
+  Any failure: nothing is written.
+* Loss of the sender: once a command was accepted, if no further command is accepted within ``deadline_s``
+  (our monotonic clock), :meth:`CommandGate.check_timeout` returns the current record with vx = vy = yaw_rate = 0
+  and walk = 0 (validated the same way): the robot stops walking and stands. It does so once per loss.
+"""
+
+from __future__ import annotations
+
+import time
+import uuid
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+
+from bruce.bridge import wire
+from bruce.errors import UserError
+
+ZERO_VELOCITY = {"vx": 0.0, "vy": 0.0, "yaw_rate": 0.0, "walk": 0}
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """The gate's decision on one command: ``record`` to write if accepted, else ``error`` (one line)."""
+
+    accepted: bool
+    error: str = ""
+    record: np.void | None = None
+    sender: str = ""
+    seq: int = -1
+
+    def ack(self, user_seq: int | None = None) -> dict[str, Any]:
+        return {"sender": self.sender, "seq": self.seq, "accepted": self.accepted, "error": self.error,
+                "user_seq": user_seq}
+
+
+class CommandGate:
+    """Decides on remote commands for one ``user`` segment. Not thread-safe: one command thread calls it."""
+
+    def __init__(self, enabled: bool, deadline_s: float) -> None:
+        if not deadline_s > 0:
+            raise UserError(f"command deadline must be > 0 s, got {deadline_s!r}")
+        self.enabled = enabled
+        self.deadline_ns = int(deadline_s * 1e9)
+        self.last_sender = ""
+        self.last_seq = -1
+        self.active = False  # a remote command is in force (loss of the sender -> zero velocity)
+        self.last_accept_mono_ns = 0
+        self.accepted = 0
+        self.rejected = 0
+        self.timeouts = 0
+
+    def _reject(self, error: str, sender: str = "", seq: int = -1) -> Verdict:
+        self.rejected += 1
+        return Verdict(False, error, None, sender, seq)
+
+    def decide(self, raw: bytes, base: np.void | None, now_wall_ns: int, now_mono_ns: int) -> Verdict:
+        """The verdict on command bytes ``raw``; ``base``: the current ``user`` record (None: schema defaults)."""
+        from bruce.shm.schemas import Source, validate_user_update
+
+        try:
+            cmd = wire.decode_command(raw)
+        except wire.WireError as e:
+            return self._reject(str(e))
+        if not self.enabled:
+            return self._reject("remote commands are disabled (bridge started without --allow-commands)",
+                                cmd.sender, cmd.seq)
+        age = now_wall_ns - cmd.t_wall_ns
+        if age > self.deadline_ns:
+            return self._reject(f"command is {age / 1e6:.0f} ms old (deadline {self.deadline_ns / 1e6:.0f} ms)",
+                                cmd.sender, cmd.seq)
+        if -age > self.deadline_ns:
+            return self._reject(f"command is {-age / 1e6:.0f} ms in the future: clocks of sender and robot "
+                                "disagree (synchronise them, e.g. NTP)", cmd.sender, cmd.seq)
+        if cmd.sender == self.last_sender and cmd.seq <= self.last_seq:
+            return self._reject(f"command {cmd.seq} arrived after {self.last_seq} (out of order, dropped)",
+                                cmd.sender, cmd.seq)
+        try:
+            rec = validate_user_update(cmd.fields, base)
+        except UserError as e:
+            return self._reject(str(e), cmd.sender, cmd.seq)
+        rec["t_ns"] = now_mono_ns
+        rec["source"] = int(Source.BRIDGE)
+        self.last_sender, self.last_seq = cmd.sender, cmd.seq
+        self.active = True
+        self.last_accept_mono_ns = now_mono_ns
+        self.accepted += 1
+        return Verdict(True, "", rec, cmd.sender, cmd.seq)
+
+    def check_timeout(self, base: np.void | None, now_mono_ns: int) -> np.void | None:
+        """The zero-velocity record to write if the remote sender went silent for the deadline, else None."""
+        from bruce.shm.schemas import Source, validate_user_update
+
+        if not self.active or now_mono_ns - self.last_accept_mono_ns <= self.deadline_ns:
+            return None
+        self.active = False
+        self.timeouts += 1
+        rec = validate_user_update(ZERO_VELOCITY, base)
+        rec["t_ns"] = now_mono_ns
+        rec["source"] = int(Source.BRIDGE)
+        return rec
+
+    def stats(self) -> dict[str, Any]:
+        return {"enabled": self.enabled, "deadline_s": self.deadline_ns / 1e9, "accepted": self.accepted,
+                "rejected": self.rejected, "timeouts": self.timeouts, "active": self.active}
+
+
+class CommandSender:
+    """Sends ``user`` commands to a bridge over an open Zenoh session and collects the bridge's verdicts.
+
+    >>> s = CommandSender(session, "bruce")
+    >>> s.send({"mode": "stand", "walk": 1, "vx": 0.2}, wait=1.0)   # -> the ack dict; UserError if rejected
+    A teleop sends at >= 1 / deadline (e.g. 10 Hz for the default 0.5 s): when it stops, the robot stands.
+    """
+
+    def __init__(self, session: Any, robot: str, sender: str | None = None,
+                 clock: Callable[[], int] = time.time_ns) -> None:
+        import queue
+
+        import zenoh
+
+        self._session = session
+        self.robot = robot
+        self.sender = sender or f"{uuid.uuid4().hex[:12]}"
+        self._clock = clock
+        self._seq = 0
+        self._acks: "queue.Queue[dict[str, Any]]" = queue.Queue()
+        self._pub = session.declare_publisher(wire.data_key(robot, "user"), encoding=zenoh.Encoding(wire.ENCODING_JSON),
+                                              priority=zenoh.Priority.INTERACTIVE_HIGH, express=True)
+        self._sub = session.declare_subscriber(wire.ack_key(robot), self._on_ack)
+
+    def _on_ack(self, sample: Any) -> None:
+        import json
+
+        try:
+            doc = json.loads(bytes(sample.payload.to_bytes()))
+        except ValueError:
+            return
+        if isinstance(doc, dict) and doc.get("sender") in (self.sender, "*"):
+            self._acks.put(doc)
+
+    def send(self, fields: dict[str, Any], wait: float = 0.0, t_wall_ns: int | None = None) -> dict[str, Any] | None:
+        """Send one command; with ``wait`` > 0 s return the bridge's ack (UserError if rejected or none came)."""
+        import queue
+
+        self._seq += 1
+        seq = self._seq
+        self._pub.put(wire.encode_command(fields, self.sender, seq, self._clock() if t_wall_ns is None else t_wall_ns))
+        if wait <= 0:
+            return None
+        deadline = time.monotonic() + wait
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise UserError(f"no answer from a bridge of robot {self.robot!r} within {wait:g} s (is "
+                                "`bruce bridge zenoh` running and reachable?)")
+            try:
+                ack = self._acks.get(timeout=left)
+            except queue.Empty:
+                continue
+            if ack.get("seq") == seq and ack.get("sender") == self.sender:
+                if not ack.get("accepted"):
+                    raise UserError(f"command rejected by the bridge: {ack.get('error')}")
+                return ack
+
+    def acks(self) -> list[dict[str, Any]]:
+        """Verdicts received and not yet consumed by :meth:`send` (including time-out notices)."""
+        out = []
+        while not self._acks.empty():
+            out.append(self._acks.get_nowait())
+        return out
+
+    def close(self) -> None:
+        self._sub.undeclare()
+        self._pub.undeclare()
