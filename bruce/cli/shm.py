@@ -66,6 +66,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_json_flag(ls)
     ls.add_argument("--window", type=positive_float, default=0.2, metavar="S",
                     help="seconds over which the write rate is measured (default 0.2)")
+    _add_remote(ls)
     ls.set_defaults(func=_cmd_ls)
 
     show = s.add_parser("show", parents=[parent], help="print the current record of a segment",
@@ -73,6 +74,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     show.add_argument("segment", metavar="SEG")
     show.add_argument("--field", "-f", action="append", metavar="F", help="only field F (repeatable)")
     add_json_flag(show)
+    _add_remote(show)
     show.set_defaults(func=_cmd_show)
 
     watch = s.add_parser("watch", parents=[parent], help="live view of a segment (Ctrl-C exits)",
@@ -81,6 +83,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     watch.add_argument("--field", "-f", action="append", metavar="F", help="only field F (repeatable)")
     watch.add_argument("--hz", type=positive_float, default=10.0, help="refresh rate (default 10)")
     watch.add_argument("--count", type=_nonneg_int, default=0, help="stop after N refreshes (default 0: never)")
+    _add_remote(watch)
     watch.set_defaults(func=_cmd_watch)
 
     st = s.add_parser("set", parents=[parent], help="set fields of an operator-writable segment (user)",
@@ -112,7 +115,18 @@ def _namespace(args: argparse.Namespace) -> str:
     return resolve_namespace(args.robot)
 
 
+def _add_remote(p: argparse.ArgumentParser) -> None:
+    """``--remote ENDPOINT``: the same view of another machine's blackboard through its Zenoh bridge
+    (implemented in :mod:`bruce.bridge.tools`)."""
+    p.add_argument("--remote", default=None, metavar="ENDPOINT",
+                   help="view a remote robot through its Zenoh bridge (tcp/HOST:PORT, see docs/bridge.md)")
+
+
 def _cmd_ls(args: argparse.Namespace) -> int:
+    if getattr(args, "remote", None):
+        from bruce.bridge.tools import remote_ls
+
+        return remote_ls(args)
     from bruce.shm.admin import scan
     from bruce.shm.backend import backend_name
 
@@ -160,6 +174,10 @@ def _header_line(seg, seq: int, t_ns: int) -> str:
 
 
 def _cmd_show(args: argparse.Namespace) -> int:
+    if getattr(args, "remote", None):
+        from bruce.bridge.tools import remote_show
+
+        return remote_show(args)
     from bruce.shm.display import check_fields, format_record, record_json
 
     seg = _open(args)
@@ -181,6 +199,10 @@ def _cmd_show(args: argparse.Namespace) -> int:
 
 
 def _cmd_watch(args: argparse.Namespace) -> int:
+    if getattr(args, "remote", None):
+        from bruce.bridge.tools import remote_watch
+
+        return remote_watch(args)
     from bruce.shm.display import check_fields, format_record
 
     seg = _open(args)
