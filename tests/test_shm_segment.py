@@ -402,3 +402,49 @@ def test_closing_while_another_thread_waits(ns, backend):
         t.join(10)
         assert not t.is_alive() and time.monotonic() - t0 < 10
         assert len(errors) == 1 and isinstance(errors[0], ValueError) and "closed" in str(errors[0])
+
+
+def test_concurrent_creators_give_exactly_one_writer(ns):
+    """Several processes create the same segment at once (fresh, then over a stale one of another schema)."""
+    import subprocess
+    import sys
+
+    code = f"""
+import sys
+from bruce.shm import Segment, WriterExists
+from bruce.shm import schemas
+print("ready", flush=True)
+sys.stdin.readline()
+try:
+    w = Segment.create("demo", schemas.SENSE, namespace={ns!r})
+    print("writer", flush=True)
+    sys.stdin.readline()  # hold the segment until every process has reported
+    w.close(unlink=False)
+except WriterExists:
+    print("refused", flush=True)
+    sys.stdin.readline()
+"""
+    for round_ in range(2):
+        if round_ == 1:
+            dead_writer(ns, "demo")  # now a stale segment of another schema must be replaced exactly once
+        procs = [subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                  stderr=subprocess.PIPE, text=True) for _ in range(4)]
+        try:
+            for p in procs:
+                assert p.stdout.readline().strip() == "ready", p.stderr.read()
+            for p in procs:  # release them together
+                p.stdin.write("go\n")
+                p.stdin.flush()
+            results = sorted(p.stdout.readline().strip() for p in procs)
+            for p in procs:
+                p.stdin.write("done\n")
+                p.stdin.flush()
+            errs = [p.communicate(timeout=60)[1] for p in procs]
+        finally:
+            for p in procs:
+                if p.poll() is None:
+                    p.kill()
+        assert results == ["refused", "refused", "refused", "writer"], (results, errs)
+        r = Segment.attach("demo", schemas.SENSE, namespace=ns)
+        assert r.status().writer_state == "closed"
+        r.close()

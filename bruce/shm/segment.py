@@ -159,7 +159,7 @@ class Segment:
         text = L.dtype_text(dt)
         size = L.segment_size(dt)
         want_hash = L.dtype_hash(dt)
-        for _attempt in range(3):
+        for attempt in range(10):
             fresh = True
             try:
                 shm = posix_ipc.SharedMemory(pname, posix_ipc.O_CREX, mode=0o600, size=size)
@@ -184,6 +184,13 @@ class Segment:
                 raise WriterExists(f"{pname} is already written by live pid {pid} (one writer per segment)") from None
             st = os.fstat(fd)
             if not fresh:
+                if _linked_ino(path) != st.st_ino:  # replaced between our open and our lock: start again
+                    os.close(fd)
+                    continue
+                if not _peek_magic(fd) and attempt < 5:  # maybe a creator between O_EXCL and its lock: wait
+                    os.close(fd)
+                    time.sleep(0.02)
+                    continue
                 ok = st.st_size == size and _peek_hash(fd) == want_hash
                 if not ok:  # stale segment of another schema/size: replace it (old readers see orphaned=True)
                     try:
@@ -424,6 +431,18 @@ def _peek_pid(fd: int) -> tuple[int, int]:
     if len(b) < L.OFF_START + 8:
         return 0, 0
     return L.read_i32(memoryview(b), L.OFF_PID), L.read_u64(memoryview(b), L.OFF_START)
+
+
+def _linked_ino(path: str) -> int:
+    """Inode the name refers to now (0: none)."""
+    try:
+        return os.stat(path).st_ino
+    except FileNotFoundError:
+        return 0
+
+
+def _peek_magic(fd: int) -> bool:
+    return _peek(fd, 8) == L.MAGIC
 
 
 def _peek_hash(fd: int) -> bytes:
