@@ -71,9 +71,14 @@ def test_step_in_place(robot):
 
 
 def test_drop_from_two_centimetres(robot):
-    """Both feet off the ground at the start (2 cm free fall), phase double stance: the contact gate keeps the QP from
-    pushing on missing ground; BRUCE lands and stands, every command finite."""
-    loop = Loop(robot, start_height_margin=0.02)
+    """Both feet off the ground at the start (2 cm free fall), phase double stance: with the contact gate on
+    (``qp.gate_contacts``) the QP does not push on missing ground; BRUCE lands and stands, every command finite."""
+    import dataclasses
+
+    from bruce.control.wbc import WholeBodyController, load_wbc_params
+
+    wbc = WholeBodyController(robot, dataclasses.replace(load_wbc_params(), gate_contacts=True))
+    loop = Loop(robot, controller=wbc, start_height_margin=0.02)
     log = loop.run(1.5)
     assert np.all(log["f_mj"][:5, :, 2] == 0.0)                       # really airborne at first
     tilt = np.degrees([np.linalg.norm(log3(R)) for R in log["R_true"]])
