@@ -448,3 +448,49 @@ except WriterExists:
         r = Segment.attach("demo", schemas.SENSE, namespace=ns)
         assert r.status().writer_state == "closed"
         r.close()
+
+
+def test_forked_child_is_not_a_writer(ns):
+    """A child forked from a writer neither keeps the writer's lock nor writes nor unlinks at its exit."""
+    w = Segment.create("demo", DEMO_DTYPE, namespace=ns)
+    w.write(demo(1))
+    go_r, go_w = os.pipe()
+    ready_r, ready_w = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # child (the fork hook has already run when os.fork returns here)
+        code = 0
+        try:
+            os.close(go_w)
+            os.write(ready_w, b"r")
+            try:
+                w.write(demo(2))
+                code = 3
+            except Exception as e:  # noqa: BLE001
+                code = 0 if "not the writer" in str(e) else 4
+            if code == 0 and int(w.read()[0]["counter"]) != 1:
+                code = 5
+            os.read(go_r, 1)  # stay alive while the parent hands the segment to a new writer
+            w.close(unlink=True)  # a child's close must not clear the pid or unlink
+        finally:
+            os._exit(code)
+    os.close(go_r)
+    try:
+        assert os.read(ready_r, 1) == b"r"  # until then the child may not have dropped its copy of the lock
+        w.close(unlink=False)
+        w2 = Segment.create("demo", DEMO_DTYPE, namespace=ns)  # the live child does not hold the lock
+        os.write(go_w, b"x")
+    finally:
+        for fd in (go_w, ready_r, ready_w):
+            os.close(fd)
+        _, status = os.waitpid(pid, 0)
+    assert os.WEXITSTATUS(status) == 0
+    assert leftovers(ns) == [f"bruce.{ns}.demo"] and w2.writer_pid == os.getpid() and w2.seq() == 2
+    w2.close(unlink=True)
+
+
+def test_reader_cannot_write(ns):
+    with Segment.create("demo", DEMO_DTYPE, namespace=ns):
+        r = Segment.attach("demo", DEMO_DTYPE, namespace=ns)
+        with pytest.raises(Exception, match="not the writer"):
+            r.write(demo(1))
+        r.close()

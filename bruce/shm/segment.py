@@ -37,6 +37,18 @@ from bruce.shm.proc import is_alive, self_identity
 
 GIVE_UP_NS = 20_000_000  # a read retries this long on an odd sequence before checking whether the writer lives
 
+# The writer mappings of this process, for fork hygiene only: a forked child must not inherit the writer's lock or
+# role (it would otherwise keep the segment locked after the writer died, or unlink it at its own exit).
+_WRITERS: "weakref.WeakSet[_Mapping]" = weakref.WeakSet()
+
+
+def _after_fork_in_child() -> None:
+    for m in list(_WRITERS):
+        m.forked()
+
+
+os.register_at_fork(after_in_child=_after_fork_in_child)
+
 
 @dataclass(frozen=True)
 class SegmentStatus:
@@ -96,6 +108,14 @@ class _Mapping:
         self.writer = writer
         self.ino = ino  # inode of the shm file, to tell whether the name still refers to this segment
         self.closed = False
+
+    def forked(self) -> None:
+        """In a child forked from the writer: drop the inherited lock and writer role (the parent stays the writer;
+        the child may still read, and never clears the pid or unlinks on exit)."""
+        if self.writer and self.fd is not None:
+            os.close(self.fd)
+            self.fd = None
+        self.writer = False
 
     def close(self, unlink: bool) -> None:
         if self.closed:
@@ -201,7 +221,7 @@ class Segment:
                     os.close(fd)
                     continue
             os.fchmod(fd, 0o600)
-            mm = mmap.mmap(fd, size)
+            mm = _map_separately(fd, size)
             if fresh:
                 L.write_static(memoryview(mm), dt, sname, sver, time.time_ns())
             else:  # reclaim in place: keep seq, refresh schema label (same dtype, maybe a new name/version)
@@ -215,6 +235,7 @@ class Segment:
                 mm[off:off + dt.itemsize] = np.asarray(dtype.zeros(), dtype=dt).tobytes()
             sl = seqlock_class()(mm, off, dt.itemsize)
             res = _Mapping(path, pname, fd, mm, sl, writer=True, ino=st.st_ino)
+            _WRITERS.add(res)
             pid, start = self_identity()
             L.write_fmt(res.mv, "<Q", L.OFF_START, start)
             L.write_fmt(res.mv, "<I", L.OFF_FLAGS, 0)
@@ -296,6 +317,9 @@ class Segment:
         ``t_ns``: the record's time stamp (int ns): default ``time.monotonic_ns()``; a lockstep simulator passes
         its simulated time. Returns the new sequence number (even, +2 per write).
         """
+        if not self._res.writer:
+            raise ShmError(f"{self._res.posix_name}: this Segment is not the writer (attached for reading, or "
+                           "inherited by a forked child)")
         mono = time.monotonic_ns()
         dt = getattr(record, "dtype", None)
         if dt is not self.dtype and dt != self.dtype:
@@ -416,6 +440,22 @@ class Segment:
     def __repr__(self) -> str:
         role = "writer" if self._res.writer else "reader"
         return f"<Segment {self._res.posix_name} {role} {self.schema_name or self.dtype}>"
+
+
+def _map_separately(fd: int, size: int) -> mmap.mmap:
+    """Map the file of ``fd`` through a second open file description.
+
+    CPython's mmap keeps a dup of the fd it maps; mapping the locked fd would tie the writer's flock to the mapping
+    and keep it held in forked children (whose fork hook can only close the lock fd it knows).
+    """
+    try:
+        fd2 = os.open(f"/proc/self/fd/{fd}", os.O_RDWR)
+    except OSError:
+        return mmap.mmap(fd, size)
+    try:
+        return mmap.mmap(fd2, size)
+    finally:
+        os.close(fd2)
 
 
 def _peek(fd: int, n: int) -> bytes:
