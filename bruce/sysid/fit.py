@@ -1,0 +1,214 @@
+"""Regularized least-squares identification (dissertation eq. 2.192) with a physically consistent convex prior.
+
+    min_J   (1/N) || Y pi(J) - (tau - armature ddq) ||^2  +  lambda * sum_j D(J_j || J0_j)
+
+over the pseudo-inertias ``J_j`` (:mod:`bruce.sysid.params`) of the fitted bodies, where ``N`` is the number of
+torque rows (so the data term is the mean squared torque residual [N^2 m^2]) and
+
+    D(J || J0) = -log det(J0^-1 J) + tr(J0^-1 J) - 4
+
+is the log-det (Bregman / entropic) divergence of Lee, Wensing & Park (dissertation ref. [173]): convex in ``J``,
+zero at the nominal ``J0``, infinite at the boundary of the positive-definite cone, so every identified body has
+``m > 0`` and a positive definite pseudo-inertia. It also fixes the parameter directions that no measurement sees
+(:mod:`bruce.sysid.regressor`), at the physically consistent point nearest to the nominal in this metric.
+Implementation: ``J_j = L_j Jh_j L_j^T`` with ``L_j L_j^T = J0_j`` (so the variables ``Jh_j`` are near identity,
+well scaled) and ``D = -log det Jh_j + tr Jh_j - 4``; cvxpy with Clarabel (SCS as fallback), the data term as
+``||R pi - z||^2`` from the eigen-decomposition of the Gram matrix (a few dozen columns, any record length).
+
+Signals: ``ddq`` from central differences of the recorded ``dq`` (or MuJoCo's ``qacc`` with ``accel="sim"``);
+``dq``, ``ddq`` and ``tau`` pass the same zero-phase Butterworth low-pass; rows are decimated to ``sample_hz``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from bruce.config import RobotConfig
+from bruce.errors import UserError
+from bruce.sysid.params import BODY_NAMES, N_PARAMS, params_to_link, pseudo_inertia, robot_params
+from bruce.sysid.regressor import (FixedBaseRegressor, body_columns, identifiable_basis, identified_bodies,
+                                   param_scale)
+
+
+@dataclass(frozen=True)
+class FitSettings:
+    """``[fit]`` of ``config/sysid.toml``."""
+
+    sample_hz: float = 200.0
+    filter_cutoff_hz: float = 12.0
+    filter_order: int = 4
+    reg_weight: float = 1e-7
+    accel: str = "diff"
+
+    @classmethod
+    def from_dict(cls, d: dict, **override) -> "FitSettings":
+        base = cls(float(d.get("sample_hz", 200.0)), float(d.get("filter_cutoff_hz", 12.0)),
+                   int(d.get("filter_order", 4)), float(d.get("reg_weight", 1e-7)), str(d.get("accel", "diff")))
+        return cls(**{**base.__dict__, **{k: v for k, v in override.items() if v is not None}})
+
+
+@dataclass
+class Signals:
+    """Conditioned samples of one segment: ``q, dq, ddq, tau`` (N x 10)."""
+
+    q: np.ndarray
+    dq: np.ndarray
+    ddq: np.ndarray
+    tau: np.ndarray
+
+
+@dataclass
+class FitResult:
+    bodies: list[str]
+    params: np.ndarray                      # 110: identified (fitted bodies) or nominal (the others)
+    nominal: np.ndarray                     # 110
+    report: dict = field(default_factory=dict)
+
+
+def condition(rec: dict, s: FitSettings, segment: int) -> Signals:
+    """Filtered, differentiated, decimated samples of ``segment`` (1 excitation, 2 validation)."""
+    from scipy.signal import butter, filtfilt
+
+    dt = float(rec["dt_record"])
+    dq = np.asarray(rec["dq"], float)
+    if s.accel == "sim":
+        ddq = np.asarray(rec["ddq_sim"], float)
+    elif s.accel == "diff":
+        ddq = np.gradient(dq, dt, axis=0)
+    else:
+        raise UserError(f"accel must be 'diff' or 'sim', got {s.accel!r}")
+    tau = np.asarray(rec["tau"], float)
+    nyq = 0.5 / dt
+    if s.filter_cutoff_hz > 0 and s.filter_cutoff_hz < nyq:
+        b, a = butter(s.filter_order, s.filter_cutoff_hz / nyq)
+        dq, ddq, tau = (filtfilt(b, a, x, axis=0) for x in (dq, ddq, tau))
+    step = max(1, int(round(1.0 / (s.sample_hz * dt))))
+    seg = np.asarray(rec["segment"])
+    idx = np.flatnonzero(seg == segment)
+    if len(idx) == 0:
+        raise UserError(f"record has no samples of segment {segment}")
+    idx = idx[::step]
+    return Signals(np.asarray(rec["q"], float)[idx], dq[idx], ddq[idx], tau[idx])
+
+
+def _affine_params(J) -> list:
+    """cvxpy expressions of the 10 parameters of a (4 x 4 expression) pseudo-inertia."""
+    return [J[3, 3], J[0, 3], J[1, 3], J[2, 3], J[1, 1] + J[2, 2], -J[0, 1], J[0, 0] + J[2, 2], -J[0, 2], -J[1, 2],
+            J[0, 0] + J[1, 1]]
+
+
+def identify(robot: RobotConfig, sig: Signals, s: FitSettings, bodies: list[str] | None = None) -> FitResult:
+    """Fit the pseudo-inertias of ``bodies`` (default: every leg link with nominal mass) to ``sig``."""
+    import cvxpy as cp
+
+    reg = FixedBaseRegressor.from_robot(robot)
+    bodies = identified_bodies(robot) if bodies is None else bodies
+    pi0 = robot_params(robot)
+    cols = body_columns(bodies)
+    fixed = np.setdiff1d(np.arange(len(pi0)), cols)
+    Yall = reg.stack(sig.q, sig.dq, sig.ddq)
+    y = (sig.tau - sig.ddq * reg.armature).ravel() - Yall[:, fixed] @ pi0[fixed]
+    Y = Yall[:, cols]
+    n = len(y)
+    G = Y.T @ Y / n
+    g = Y.T @ y / n
+    e, V = np.linalg.eigh(G)
+    keep = e > 1e-14 * e[-1]
+    R = np.sqrt(e[keep])[:, None] * V[:, keep].T
+    z = (V[:, keep].T @ g) / np.sqrt(e[keep])
+
+    Jh = [cp.Variable((4, 4), symmetric=True) for _ in bodies]
+    Ls = [np.linalg.cholesky(pseudo_inertia(pi0[BODY_NAMES.index(b) * N_PARAMS:(BODY_NAMES.index(b) + 1)
+                                                * N_PARAMS])) for b in bodies]
+    pis = [cp.hstack(_affine_params(L @ X @ L.T)) for L, X in zip(Ls, Jh)]
+    pi = cp.hstack(pis)
+    div = sum(-cp.log_det(X) + cp.trace(X) - 4 for X in Jh)
+    obj = cp.sum_squares(R @ pi - z) + s.reg_weight * div
+    prob = cp.Problem(cp.Minimize(obj))
+    status = None
+    for solver in ("CLARABEL", "SCS"):
+        try:
+            prob.solve(solver=solver)
+            status = prob.status
+            if status in ("optimal", "optimal_inaccurate"):
+                break
+        except cp.error.SolverError:
+            continue
+    if status not in ("optimal", "optimal_inaccurate"):
+        raise RuntimeError(f"identification problem not solved (status {status})")
+    out = pi0.copy()
+    out[cols] = np.asarray(pi.value, float)
+    res = FitResult(bodies, out, pi0)
+    res.report["solver"] = prob.solver_stats.solver_name
+    res.report["status"] = status
+    res.report["data_rms_fit"] = float(np.sqrt(np.mean((Y @ out[cols] - y) ** 2)))
+    res.report["divergence"] = float(div.value)
+    return res
+
+
+def torque_rms(robot: RobotConfig, pi: np.ndarray, sig: Signals) -> float:
+    """RMS [N m] over all joints and samples of ``tau - prediction(pi)``."""
+    reg = FixedBaseRegressor.from_robot(robot)
+    return float(np.sqrt(np.mean((sig.tau - reg.torques(pi, sig.q, sig.dq, sig.ddq)) ** 2)))
+
+
+def body_table(res: FitResult, truth: np.ndarray | None) -> list[dict]:
+    """Per fitted body: nominal / identified (/ true) mass, COM, minimum pseudo-inertia eigenvalue."""
+    rows = []
+    for b in res.bodies:
+        i = BODY_NAMES.index(b) * N_PARAMS
+        p, p0 = res.params[i:i + N_PARAMS], res.nominal[i:i + N_PARAMS]
+        li, li0 = params_to_link(p), params_to_link(p0)
+        row = {"body": b, "mass_nominal": li0.mass, "mass": li.mass, "com": li.com.tolist(),
+               "com_nominal": li0.com.tolist(), "pseudo_inertia_min_eig": float(np.linalg.eigvalsh(pseudo_inertia(p))[0])}
+        if truth is not None:
+            lt = params_to_link(truth[i:i + N_PARAMS])
+            row["mass_true"] = lt.mass
+            row["mass_rel_err"] = abs(li.mass - lt.mass) / lt.mass
+            row["mass_rel_err_nominal"] = abs(li0.mass - lt.mass) / lt.mass
+            row["com_err_m"] = float(np.linalg.norm(li.com - lt.com))
+            row["com_err_nominal_m"] = float(np.linalg.norm(li0.com - lt.com))
+        rows.append(row)
+    return rows
+
+
+def identifiable_error(robot: RobotConfig, res: FitResult, truth: np.ndarray) -> tuple[float, float]:
+    """Relative error of the identifiable parameter combinations (scaled coordinates), identified and nominal."""
+    reg = FixedBaseRegressor.from_robot(robot)
+    cols = body_columns(res.bodies)
+    scale = param_scale(robot, res.bodies)
+    B = identifiable_basis(reg, robot, res.bodies)
+    x_t, x_i, x_0 = (B.T @ (v[cols] / scale) for v in (truth, res.params, res.nominal))
+    nt = float(np.linalg.norm(x_t))
+    return float(np.linalg.norm(x_i - x_t) / nt), float(np.linalg.norm(x_0 - x_t) / nt)
+
+
+def fit_record(robot: RobotConfig, rec: dict, s: FitSettings, holdout: dict | None = None) -> FitResult:
+    """Identify from segment 1 of ``rec`` and evaluate on the held-out segment 2 (of ``holdout``, default ``rec``);
+    the report holds ``rms_nominal``, ``rms_identified``, ``rms_reduction`` and, when the record carries the
+    simulated truth, ``rms_true``, per-body mass errors and ``mass_rel_err_max``."""
+    sig = condition(rec, s, 1)
+    res = identify(robot, sig, s)
+    val = condition(holdout if holdout is not None else rec, s, 2)
+    rep = res.report
+    rep["n_rows_fit"] = int(sig.tau.size)
+    rep["n_rows_validation"] = int(val.tau.size)
+    rep["rms_nominal"] = torque_rms(robot, res.nominal, val)
+    rep["rms_identified"] = torque_rms(robot, res.params, val)
+    rep["rms_reduction"] = rep["rms_nominal"] / max(rep["rms_identified"], 1e-300)
+    truth = None
+    if "true_params" in rec and int(np.asarray(rec.get("perturb_seed", -1))) >= -1:
+        truth = np.asarray(rec["true_params"], float)
+        rep["rms_true"] = torque_rms(robot, truth, val)
+        rep["identifiable_rel_err"], rep["identifiable_rel_err_nominal"] = identifiable_error(robot, res, truth)
+    rows = body_table(res, truth)
+    rep["bodies"] = rows
+    rep["physically_consistent"] = all(r["mass"] > 0 and r["pseudo_inertia_min_eig"] > 0 for r in rows)
+    if truth is not None:
+        rep["mass_rel_err_max"] = max(r["mass_rel_err"] for r in rows)
+        rep["mass_rel_err_max_nominal"] = max(r["mass_rel_err_nominal"] for r in rows)
+        legs_t = sum(r["mass_true"] for r in rows)
+        rep["leg_mass_rel_err"] = abs(sum(r["mass"] for r in rows) - legs_t) / legs_t
+    return res
