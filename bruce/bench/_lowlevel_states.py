@@ -135,3 +135,18 @@ def record_states(robot, seconds: float, source: str) -> tuple[list[Tick], str]:
         except (ImportError, AttributeError, KeyError) as e:     # stack not available: say so in the output
             return record(robot, seconds), f"step (walking stack unavailable: {e})"
     return record(robot, seconds), "step (steps in place, CoM shifts, 5 N pushes)"
+
+
+def time_cpu(fn, n: int, setup) -> dict[str, float]:
+    """``{"cpu_p50_us", "cpu_p99_us"}``: the same calls timed with the thread CPU clock (``time.thread_time_ns``),
+    which does not count time the thread spent preempted (the shared 2-core machine's noise)."""
+    import time
+
+    tt = time.thread_time_ns
+    out = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        setup(i)
+        t0 = tt()
+        fn()
+        out[i] = tt() - t0
+    return {"cpu_p50_us": float(np.percentile(out, 50) / 1e3), "cpu_p99_us": float(np.percentile(out, 99) / 1e3)}

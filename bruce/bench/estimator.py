@@ -2,7 +2,8 @@
 
 Inputs: >= 10^4 recorded raw sensor readings (IMU, joint encoders in joint space, foot switches, planner phase) of a
 MuJoCo closed-loop run (:mod:`bruce.bench._lowlevel_states`; default: the full stack walking at 0.3 m/s with four
-12 N pushes), replayed in order into a fresh estimator. The garbage collector is disabled while timing.
+12 N pushes), replayed in order into a fresh estimator. The garbage collector is disabled while timing. Extra figures
+``cpu_p50_us``/``cpu_p99_us``: the same calls on the thread CPU clock (robust to preemption).
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    from bruce.bench._lowlevel_states import record_states
+    from bruce.bench._lowlevel_states import record_states, time_cpu
     from bruce.bench.harness import time_case
     from bruce.config import load_robot
     from bruce.control.estimator import Estimator
@@ -43,6 +44,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     gc.disable()
     try:
         res = time_case(tick, n=n, warmup=200, setup=setup)
+        res.update(time_cpu(tick, n, setup))
     finally:
         gc.enable()
     res["target_p99_us"] = 200.0

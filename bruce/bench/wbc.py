@@ -4,7 +4,8 @@ Inputs: >= 10^4 recorded closed-loop states (:mod:`bruce.bench._lowlevel_states`
 at 0.3 m/s with four 12 N pushes in MuJoCo), replayed in order into a fresh WholeBodyController so warm starts
 see realistic successive problems. The garbage collector is disabled while timing (as in the real-time loops).
 Cases: ``wbc_tick`` (the whole ``step``), ``wbc_model_terms`` (RobotDynamics.update alone), ``wbc_qp_solve``
-(QP value update + solve + residual check alone). Extra figures: mean OSQP iterations, solver failures.
+(QP value update + solve + residual check alone). Extra figures: mean OSQP iterations, solver failures, and
+``cpu_p50_us``/``cpu_p99_us`` of ``wbc_tick`` (thread CPU time: robust to preemption on the shared machine).
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    from bruce.bench._lowlevel_states import record_states
+    from bruce.bench._lowlevel_states import record_states, time_cpu
     from bruce.bench.harness import time_case
     from bruce.config import load_robot
     from bruce.control.wbc import WholeBodyController
@@ -52,6 +53,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         out["wbc_tick"] = time_case(tick, n=n, warmup=200, setup=setup)
         iters_tick = iters[200:]
         fails = wbc.cmd.status.solver_failures
+        out["wbc_tick"].update(time_cpu(tick, n, setup))
         dyn = wbc.dyn
 
         def model_terms() -> None:
