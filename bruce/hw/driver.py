@@ -219,7 +219,9 @@ class HardwareDriver:
             elif meas.faulted:
                 self.estop(f"actuator fault: {meas.fault_reason}")
             elif silent.any():
-                self.estop(f"actuators {list(np.flatnonzero(silent))} silent for > {self.s.joint_deadline_s} s")
+                names = [getattr(self.act, "names", ())[k] if k < len(getattr(self.act, "names", ())) else str(k)
+                         for k in map(int, np.flatnonzero(silent))]
+                self.estop(f"actuators {names} silent for > {self.s.joint_deadline_s} s")
         damping = damping or self.state == DriverState.DAMPED
         if damping:
             self.counters.damping_cycles += 1

@@ -26,8 +26,32 @@ from bruce.hw.imu_emulator import ImuBoardEmulator
 from bruce.hw.rig import actuator_ids
 
 
+def _walking_from_user(ns: str):
+    """A callable telling whether the operator commands walking (``user.walk`` in stand mode), attached lazily."""
+    state = {"seg": None, "next": 0.0}
+
+    def walking() -> bool:
+        from bruce.shm import Segment
+        from bruce.shm.errors import ShmError
+        from bruce.shm.schemas import USER, UserMode
+
+        if state["seg"] is None:
+            now = time.monotonic()
+            if now < state["next"]:
+                return False
+            state["next"] = now + 0.5
+            try:
+                state["seg"] = Segment.attach("user", USER, namespace=ns)
+            except ShmError:
+                return False
+        rec, seq, _ = state["seg"].read()
+        return bool(seq and rec["walk"] and int(rec["mode"]) == int(UserMode.STAND))
+
+    return walking
+
+
 def run(ports_file: str, hil: bool = True, inject: tuple[str, ...] = (), duration: float | None = None,
-        summary_file: str | None = None, seed: int = 0) -> dict[str, object]:
+        summary_file: str | None = None, seed: int = 0, ns: str | None = None) -> dict[str, object]:
     robot = load_robot()
     faults = Faults.parse(list(inject), seed=seed)
     imu_faults = Faults.parse(list(inject), seed=seed + 1)
@@ -37,6 +61,8 @@ def run(ports_file: str, hil: bool = True, inject: tuple[str, ...] = (), duratio
 
         sim = MujocoHil(robot)
         physics, source = sim, sim.imu_source
+        if ns:
+            sim.walking = _walking_from_user(ns)
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
@@ -51,11 +77,12 @@ def run(ports_file: str, hil: bool = True, inject: tuple[str, ...] = (), duratio
             stop.wait(0.1)
         out: dict[str, object] = {"injected_bear": dict(faults.injected), "injected_imu": dict(imu_faults.injected),
                                   "bear_requests": bear.requests, "imu_frames": imu.frames_sent,
+                                  "watchdog_trips": bear.watchdog_trips,
                                   "errors": [repr(e) for e in (bear.error, imu.error) if e]}
         if sim is not None:
             p, R = sim.base()
             out.update({"sim_t": sim.sim.t, "p_wb": p.tolist(), "upright": float(R[2, 2]),
-                        "dilated_s": sim.dilated_s})
+                        "dilated_s": sim.dilated_s, "metrics": sim.metrics.summary()})
         if summary_file:
             Path(summary_file).write_text(json.dumps(out))
         return out
@@ -75,8 +102,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--inject", action="append", default=[], metavar="KIND:RATE", help="fault injection")
     ap.add_argument("--duration", type=float, help="stop after this many seconds")
     ap.add_argument("--summary-file", help="write a JSON summary here at exit")
+    ap.add_argument("--robot", help="namespace whose `user` segment says when the operator commands walking "
+                    "(for the walking metrics)")
     a = ap.parse_args(argv)
-    run(a.ports_file, hil=not a.no_hil, inject=tuple(a.inject), duration=a.duration, summary_file=a.summary_file)
+    run(a.ports_file, hil=not a.no_hil, inject=tuple(a.inject), duration=a.duration, summary_file=a.summary_file,
+        ns=a.robot)
     return 0
 
 

@@ -9,7 +9,7 @@
 - the IMU board emulator's :data:`bruce.hw.physics.ImuSource` (accelerometer, gyro, foot switches of the sim).
 
 So the real serial protocol, driver and HardwareDriver code run end to end while the robot stands and walks in
-simulation. Time: the simulation follows the wall clock; when the host stalls for more than ``max_gap_s`` the
+simulation. Ground truth feeds the same outcome metrics as ``bruce sim`` (:attr:`metrics`). Time: the simulation follows the wall clock; when the host stalls for more than ``max_gap_s`` the
 simulation advances at most ``max_gap_s`` (it runs slow rather than jumping), counted in :attr:`dilated_s`.
 Until the emulated actuators are first enabled (``hold_until_enabled``), the simulation does not advance: the robot
 is "held in its stand" while the driver configures the devices, as an operator holds the real robot.
@@ -47,6 +47,11 @@ class MujocoHil:
         self._kappa = np.zeros(10)
         self.hold_until_enabled = hold_until_enabled
         self.released = False
+        from bruce.control.dcm.params import load_gait
+        from bruce.sim.metrics import Metrics
+
+        self.metrics = Metrics(load_gait("bruce.walk").com_height, tuple(pushes), self.sim.ground_height)
+        self.walking = lambda: False  # set by the owner (e.g. from the operator's ``user`` segment)
 
     def _motor_state(self) -> MotorState:
         q, dq, _ = self.sim.read_joints()
@@ -79,6 +84,9 @@ class MujocoHil:
             self.steps += n
             if n:
                 self._t_ns += int(n * self.dt * 1e9)
+                p, R = self.sim.base_pose()
+                v, w = self.sim.base_twist()
+                self.metrics.update(self.sim.t, self.sim.com(), R, v, w, bool(self.walking()))
             if gap >= self.max_gap_s:
                 self._t_ns = t_ns
             self._drive = drive

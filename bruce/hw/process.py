@@ -1,8 +1,8 @@
 """The hardware driver process: :class:`bruce.hw.driver.HardwareDriver` looped over the blackboard.
 
 Writes ``sense``, ``joints`` (every cycle) and ``hw_health`` (every ``health_every`` cycles); reads
-``command_joints`` (the newest record; stale by its header time stamp + ``command_deadline_s``, or by its own
-``deadline_ns``) and ``user.estop``. Those two segments may appear later (attached lazily). Paced at
+``command_joints`` (the newest record; stale when its publication, the segment's monotonic write time, is older
+than ``command_deadline_s``, or past its own ``deadline_ns``) and ``user.estop``. Those two segments may appear later (attached lazily). Paced at
 ``driver.rate_hz`` by sleeping to each deadline. Always ends in damping (SIGTERM, SIGINT, an exception, the end of
 ``--duration``), then removes its segments.
 
@@ -55,16 +55,20 @@ def _schema(name: str):
 
 def emulated_settings(s: HardwareSettings) -> HardwareSettings:
     """Emulation on a shared development machine: wider deadlines (the emulator is Python, sharing 2 cores with
-    the whole stack) and a 200 ms actuator watchdog (20 ms trips on scheduler stalls that no real BEAR sees)."""
+    the whole stack; stalls of 100 ms were seen at load average 10) and a 1 s actuator watchdog (20 ms trips on
+    scheduler stalls that no real BEAR sees). The fault reactions themselves are tested with the real settings."""
     return s.with_(bear={"timeout_margin_s": max(s.bear.timeout_margin_s, 0.005),
-                         "watchdog_us": max(s.bear.watchdog_us, 200_000)},
-                   driver={"joint_deadline_s": max(s.driver.joint_deadline_s, 0.1)})
+                         "watchdog_us": max(s.bear.watchdog_us, 1_000_000)},
+                   driver={"joint_deadline_s": max(s.driver.joint_deadline_s, 0.5)})
 
 
-def start_emulator(hil: bool, inject: list[str], workdir: str) -> tuple[subprocess.Popen, dict, str]:
+def start_emulator(hil: bool, inject: list[str], workdir: str, ns: str | None = None
+                   ) -> tuple[subprocess.Popen, dict, str]:
     pf = os.path.join(workdir, "ports.json")
     sf = os.path.join(workdir, "emulator-summary.json")
     cmd = [sys.executable, "-m", "bruce.hw.emulate", "--ports-file", pf, "--summary-file", sf]
+    if ns:
+        cmd += ["--robot", ns]
     if not hil:
         cmd.append("--no-hil")
     for x in inject:
@@ -81,7 +85,8 @@ def start_emulator(hil: bool, inject: list[str], workdir: str) -> tuple[subproce
 
 def run(ns: str | None = None, emulated: bool = False, hil: bool = True, inject: list[str] | None = None,
         ports_file: str | None = None, duration: float | None = None, summary_file: str | None = None,
-        skip_ramp: bool = False, health_every: int = 100, stop: threading.Event | None = None) -> dict:
+        skip_ramp: bool = False, health_every: int = 100, stop: threading.Event | None = None,
+        ready_fd: int | None = None) -> dict:
     from bruce.hw.imu_driver import ImuBoard
     from bruce.hw.link import SerialLink
     from bruce.hw.rig import make_bear_backend, open_devices
@@ -95,7 +100,7 @@ def run(ns: str | None = None, emulated: bool = False, hil: bool = True, inject:
     emu_proc, emu_summary, tmpdir = None, None, None
     if emulated:
         tmpdir = tempfile.mkdtemp(prefix="bruce-hw-")
-        emu_proc, ports, emu_summary = start_emulator(hil, inject or [], tmpdir)
+        emu_proc, ports, emu_summary = start_emulator(hil, inject or [], tmpdir, ns)
     elif ports_file:
         ports = json.loads(Path(ports_file).read_text())
     else:
@@ -118,6 +123,9 @@ def run(ns: str | None = None, emulated: bool = False, hil: bool = True, inject:
         gc.collect()
         gc.freeze()  # before enabling: a full collection must not stall the first cycles (actuator watchdog)
         summary["start"] = drv.start(skip_ramp=skip_ramp)
+        if ready_fd is not None:  # the runtime's start-up handshake: devices configured, segments exist
+            os.write(ready_fd, f"ready driver {os.getpid()}\n".encode())
+            os.close(ready_fd)
         t_end = time.monotonic() + duration if duration else None
         next_t = time.monotonic_ns()
         k = 0
@@ -130,10 +138,12 @@ def run(ns: str | None = None, emulated: bool = False, hil: bool = True, inject:
             if user_seg is None and k % 100 == 50:
                 user_seg = _try_attach("user", ns)
             if cmd_seg is not None:
-                rec, seq, t_rec = cmd_seg.read()
+                rec, seq, _ = cmd_seg.read()
                 if seq and seq != last_cmd_seq:
                     cmd = JointCommand.from_record(rec)
-                    cmd.t_ns = t_rec  # the writer's stamp of this record (monotonic in real time)
+                    # age = time since the low-level controller published it (monotonic write time of the
+                    # segment header); the record's own deadline_ns, if set, can be stricter
+                    cmd.t_ns = cmd_seg.last_write_ns()
                     last_cmd_seq = seq
             estop = False
             if user_seg is not None:
@@ -199,12 +209,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, help="stop (in damping) after this many seconds")
     ap.add_argument("--summary-file", help="write the JSON summary (hw_faults, timing) here at exit")
     ap.add_argument("--skip-ramp", action="store_true", help="hold the measured pose instead of ramping to stand")
+    ap.add_argument("--ready-fd", type=int, help="write 'ready driver PID' here once the devices are up")
     a = ap.parse_args(argv)
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
     out = run(a.robot, a.emulated, not a.no_hil, a.inject, a.ports_file, a.duration, a.summary_file, a.skip_ramp,
-              stop=stop)
+              stop=stop, ready_fd=a.ready_fd)
     return 0 if out.get("final_state") == "damped" else 1
 
 
