@@ -3,7 +3,6 @@ MuJoCo. The robot is held until the actuators are enabled, ramps/holds its stand
 
 from __future__ import annotations
 
-import time
 
 import numpy as np
 

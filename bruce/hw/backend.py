@@ -73,8 +73,11 @@ class ActuatorBackend(Protocol):
     names: tuple[str, ...]
 
     def start(self) -> dict[str, object]:
-        """Find every motor, write and verify its configuration, program its watchdog, enable it holding zero
-        torque. Raises :class:`HardwareError` naming what is missing or wrong. Returns a report."""
+        """Find every motor, write and verify its configuration, program its watchdog (motors stay disabled).
+        Raises :class:`HardwareError` naming what is missing or wrong. Returns a report."""
+
+    def enable(self) -> None:
+        """Zero the goals (hold the present pose), then enable every motor; verified. Raises HardwareError."""
 
     def cycle(self, cmd: ActuatorCommand) -> ActuatorMeasurement:
         """One bounded bus cycle: send ``cmd``, read every motor. Never blocks longer than its deadline."""

@@ -8,8 +8,6 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Callable
-
 import numpy as np
 
 from bruce.config import RobotConfig
@@ -161,5 +159,3 @@ def open_bus(port: str, settings: HardwareSettings) -> BearBus:
     b = settings.bear
     return BearBus(SerialLink(port, b.baud), b.timeout_margin_s, b.retries)
 
-
-Confirm = Callable[[str], bool]
