@@ -1,0 +1,214 @@
+"""Read a bruce recording (MCAP, :mod:`bruce.log.format`) into numpy arrays, one per segment.
+
+A complete file is read through its index; a file without summary (the recorder was killed) is read record by record
+up to the last complete chunk and flagged ``truncated``. Both use the ``mcap`` package's own readers.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from bruce.errors import UserError
+from bruce.log import format as fmt
+
+
+@dataclass
+class Channel:
+    """Every recorded write of one segment, in recording order.
+
+    ``records``: structured array of the segment's dtype; ``seq``: sequence numbers (mod 2**32, as recorded);
+    ``t_ns``: writer stamps (ns, monotonic or simulated); ``log_ns``: recorder wall clock (Unix ns).
+    """
+
+    topic: str
+    segment: str
+    schema: fmt.SchemaInfo
+    records: np.ndarray
+    seq: np.ndarray
+    t_ns: np.ndarray
+    log_ns: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.seq)
+
+    def gaps(self) -> tuple[int, int, int]:
+        """``(missed writes, gap events, restarts)`` from the sequence numbers (+2 per write; a decrease is a
+        restart of the segment, not a gap)."""
+        if len(self.seq) < 2:
+            return 0, 0, 0
+        d = (np.diff(self.seq.astype(np.int64)) % fmt.SEQ_MOD).astype(np.int64)
+        restart = d >= fmt.SEQ_MOD // 2  # went backwards: a new segment of the same name
+        jump = (d > 2) & ~restart
+        return int(np.sum(d[jump] // 2 - 1)), int(np.sum(jump)), int(np.sum(restart))
+
+
+@dataclass
+class Log:
+    """A recording: its channels by segment name, the recorder's metadata, whether the file was cut short."""
+
+    path: str
+    channels: dict[str, Channel]
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    truncated: bool = False
+    chunks: int = 0
+
+    def channel(self, segment: str) -> Channel:
+        try:
+            return self.channels[segment]
+        except KeyError:
+            raise UserError(f"{self.path}: no segment {segment!r} recorded (segments: "
+                            f"{', '.join(self.channels) or 'none'})") from None
+
+
+def _open(path: str) -> Any:
+    if not os.path.exists(path):
+        raise UserError(f"{path}: no such file")
+    if os.path.isdir(path):
+        raise UserError(f"{path}: is a directory, not an MCAP file")
+    try:
+        f = open(path, "rb")
+    except OSError as e:
+        raise UserError(f"{path}: cannot read ({e.strerror})") from None
+    if f.read(8) != b"\x89MCAP0\r\n":
+        f.close()
+        raise UserError(f"{path}: not an MCAP file (bad magic)")
+    f.seek(0)
+    return f
+
+
+def _has_summary(f: Any) -> bool:
+    """Whether the file ends with a footer and magic (a cleanly closed MCAP)."""
+    f.seek(0, os.SEEK_END)
+    size = f.tell()
+    ok = False
+    if size >= 8 + 9 + 20 + 8:
+        f.seek(size - 8)
+        ok = f.read(8) == b"\x89MCAP0\r\n"
+    f.seek(0)
+    return ok
+
+
+def read_log(path: str, segments: list[str] | None = None) -> Log:
+    """Every message of the recording at ``path`` (``segments``: only these), decoded to numpy arrays.
+
+    Raises UserError (one line) for a missing file, a file that is not MCAP, or an MCAP without bruce channels.
+    """
+    from mcap.exceptions import McapError
+    from mcap.reader import SeekingReader
+    from mcap.records import Chunk, Metadata
+
+    f = _open(path)
+    raw: dict[int, list[tuple[bytes, int, int, int]]] = {}
+    chans: dict[int, Any] = {}
+    schemas: dict[int, Any] = {}
+    meta: dict[str, dict[str, str]] = {}
+    truncated = False
+    chunks = 0
+    try:
+        complete = _has_summary(f)
+        if complete:
+            try:
+                reader = SeekingReader(f)
+                summary = reader.get_summary()
+                if summary is None:
+                    complete = False
+            except (McapError, ValueError, EOFError):
+                complete = False
+                f.seek(0)
+        if complete:
+            assert summary is not None
+            chans.update(summary.channels)
+            schemas.update(summary.schemas)
+            chunks = len(summary.chunk_indexes)
+            for m in reader.iter_metadata():
+                meta[m.name] = dict(m.metadata)
+            for _s, ch, msg in reader.iter_messages(log_time_order=False):
+                raw.setdefault(ch.id, []).append((msg.data, msg.sequence, msg.publish_time, msg.log_time))
+        else:
+            from mcap.stream_reader import StreamReader
+
+            f.seek(0)
+            sr = StreamReader(f, emit_chunks=True)
+            try:
+                for rec in sr.records:
+                    if isinstance(rec, Chunk):
+                        chunks += 1
+                        _read_chunk(rec, schemas, chans, raw)
+                    elif isinstance(rec, Metadata):
+                        meta[rec.name] = dict(rec.metadata)
+                    else:
+                        _take(rec, schemas, chans, raw)
+            except (McapError, EOFError, ValueError, OSError):
+                truncated = True  # cut short by a crash: everything up to the last complete record is kept
+    finally:
+        f.close()
+    out: dict[str, Channel] = {}
+    for cid, ch in chans.items():
+        if ch.message_encoding != fmt.MESSAGE_ENCODING:
+            continue
+        sc = schemas.get(ch.schema_id)
+        if sc is None or sc.encoding != fmt.SCHEMA_ENCODING:
+            continue
+        try:
+            info = fmt.parse_schema(sc.data)
+        except ValueError as e:
+            raise UserError(f"{path}: channel {ch.topic}: {e}") from None
+        if segments is not None and info.segment not in segments:
+            continue
+        msgs = raw.get(cid, [])
+        out_ch = _decode(ch.topic, info, msgs)
+        if info.segment in out:  # the same segment re-created with another dtype: keep the longer channel
+            if len(out[info.segment]) >= len(out_ch):
+                continue
+        out[info.segment] = out_ch
+    if not out and not chans:
+        raise UserError(f"{path}: MCAP file without any channel" + (" (truncated before its first chunk)"
+                                                                      if truncated else ""))
+    if not out and segments is None:
+        raise UserError(f"{path}: not a bruce recording (no {fmt.MESSAGE_ENCODING} channel)")
+    return Log(path, dict(sorted(out.items())), meta, truncated, chunks)
+
+
+def _take(rec: Any, schemas: dict, chans: dict, raw: dict) -> None:
+    from mcap.records import Channel as McapChannel
+    from mcap.records import Message, Schema
+
+    if isinstance(rec, Schema):
+        schemas[rec.id] = rec
+    elif isinstance(rec, McapChannel):
+        chans[rec.id] = rec
+    elif isinstance(rec, Message):
+        raw.setdefault(rec.channel_id, []).append((rec.data, rec.sequence, rec.publish_time, rec.log_time))
+
+
+def _read_chunk(chunk: Any, schemas: dict, chans: dict, raw: dict) -> None:
+    from mcap.stream_reader import breakup_chunk
+
+    for r in breakup_chunk(chunk):
+        _take(r, schemas, chans, raw)
+
+
+def _decode(topic: str, info: fmt.SchemaInfo, msgs: list[tuple[bytes, int, int, int]]) -> Channel:
+    dt = info.dtype
+    good = [m for m in msgs if len(m[0]) == dt.itemsize]
+    records = np.frombuffer(b"".join(m[0] for m in good), dtype=dt) if good else np.zeros(0, dt)
+    return Channel(topic, info.segment, info, records,
+                   np.array([m[1] for m in good], dtype=np.uint32),
+                   np.array([m[2] for m in good], dtype=np.int64),
+                   np.array([m[3] for m in good], dtype=np.int64))
+
+
+def recorder_stats(log: Log) -> dict[str, Any] | None:
+    """The stats the recorder stored on a clean stop (None for a truncated file)."""
+    m = log.metadata.get(fmt.META_STATS)
+    if not m or "json" not in m:
+        return None
+    try:
+        return json.loads(m["json"])
+    except ValueError:
+        return None
