@@ -30,6 +30,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--starts", type=int, default=2, help="random starts (default 2)")
     c.add_argument("--seed", type=int, default=0)
     c.add_argument("--periods", type=int, help="excitation periods to execute (default from config/sysid.toml)")
+    c.add_argument("--base-frequency", type=positive_float, metavar="HZ",
+                   help="fundamental of the series [Hz] (default from config/sysid.toml)")
     c.add_argument("--force", action="store_true", help="replace an existing --out")
     add_json_flag(c)
     c.set_defaults(func=_plan)
@@ -82,6 +84,8 @@ def _settings():
 
 
 def _plan(args) -> int:
+    import dataclasses
+
     from bruce.config import load_robot
     from bruce.sysid.excitation import (ExcitationSettings, condition_number, feasibility_report,
                                         optimize_excitation, random_trajectory)
@@ -92,6 +96,8 @@ def _plan(args) -> int:
     robot = load_robot()
     cfg = _settings()
     s = ExcitationSettings.from_dict(cfg["excitation"])
+    if args.base_frequency is not None:
+        s = dataclasses.replace(s, f0=args.base_frequency)
     exc, cond, feasible = optimize_excitation(robot, s, seed=args.seed, iterations=args.iters, starts=args.starts)
     if not feasible:
         raise UserError("no feasible excitation found (try more --starts or another --seed)")

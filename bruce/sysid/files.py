@@ -110,7 +110,8 @@ def load_fit(path: str | Path) -> tuple[np.ndarray, list[str], dict]:
 def _link_block(name: str, params: np.ndarray) -> str:
     li = params_to_link(params)
     I = li.inertia
-    return (f"mass = {li.mass:.9g}\ncom = [{", ".join(f"{x:.9g}" for x in li.com)}]\n"
+    com = ", ".join(f"{x:.9g}" for x in li.com)
+    return (f"mass = {li.mass:.9g}\ncom = [{com}]\n"
             f"inertia = [{', '.join(f'{x:.9g}' for x in (I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]))}]\n")
 
 
