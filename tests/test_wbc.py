@@ -212,3 +212,51 @@ def test_kernel_log3_matches_pinocchio():
             np.testing.assert_allclose(pin.exp3(out), R, atol=1e-6)
         else:
             np.testing.assert_allclose(out, ref, atol=1e-6)
+
+
+def test_swing_ik_implementations_agree(robot):
+    """Closed-form IK (+ its one-kernel world-reference path) and the pinocchio Newton IK reproduce a known pose and
+    give the same joint velocities."""
+    import pinocchio as pin
+
+    from bruce.control.rotations import exp3, yaw_of
+    from bruce.control.wbc.swing_ik import ClosedFormSwingIK, PinocchioSwingIK
+    from bruce.model.pin_model import build_model, neutral_q
+
+    cf, pn = ClosedFormSwingIK(robot), PinocchioSwingIK(robot, iterations=20)
+    m = build_model(robot)
+    d = m.createData()
+    rng = np.random.default_rng(6)
+    for leg in (0, 1):
+        for _ in range(4):
+            th = np.asarray(robot.joints.stand) + rng.normal(0, 0.1, 5)
+            q = neutral_q(robot)
+            q[7 + 5 * leg:12 + 5 * leg] = th
+            pin.framesForwardKinematics(m, d, q)
+            f = d.oMf[m.getFrameId("ankle_" + "rl"[leg])]
+            a, b = np.zeros(5), np.zeros(5)
+            assert cf.solve(leg, f.translation.copy(), f.rotation.copy(), np.asarray(robot.joints.stand), a)
+            assert pn.solve(leg, f.translation.copy(), f.rotation.copy(), np.asarray(robot.joints.stand), b)
+            np.testing.assert_allclose(a, th, atol=1e-9)
+            np.testing.assert_allclose(b, th, atol=1e-4)
+            va, vb = np.zeros(5), np.zeros(5)
+            v_ab, w_bf = np.array([0.1, 0.2, -0.1]), np.array([0.0, 0.3, 0.5])
+            cf.velocity(leg, th, v_ab, w_bf, va)
+            pn.velocity(leg, th, v_ab, w_bf, vb)
+            np.testing.assert_allclose(va, vb, atol=1e-9)
+            # world-reference kernel: base rotated/moving, foot target = this pose (yaw/pitch of the foot x axis)
+            R_wb = exp3(rng.normal(0, 0.1, 3))
+            p_wb = rng.normal(0, 0.1, 3)
+            v_wb, w_bb = rng.normal(0, 0.2, 3), rng.normal(0, 0.3, 3)
+            R_wf = R_wb @ f.rotation
+            x = R_wf[:, 0]
+            yaw, pitch = yaw_of(R_wf), float(np.arctan2(-x[2], np.hypot(x[0], x[1])))
+            p_ref = p_wb + R_wb @ f.translation
+            v_ref = rng.normal(0, 0.2, 3)
+            t_k, dt_k = np.zeros(5), np.zeros(5)
+            assert cf.references(leg, R_wb, p_wb, v_wb, w_bb, p_ref, v_ref, yaw, 0.4, pitch, t_k, dt_k)
+            np.testing.assert_allclose(t_k, th, atol=1e-6)
+            v_ab = R_wb.T @ (v_ref - v_wb) - np.cross(w_bb, f.translation)
+            w_bf = R_wb.T @ np.array([0.0, 0.0, 0.4]) - w_bb
+            cf.velocity(leg, th, v_ab, w_bf, va)
+            np.testing.assert_allclose(dt_k, va, atol=1e-6)

@@ -68,6 +68,7 @@ class WholeBodyController:
         self._no_contact_time = 0.0
         self._theta_ik = np.zeros((2, 5))
         self._ik_valid = np.zeros(2, dtype=bool)
+        self._dtheta_ik = np.zeros((2, 5))
         self._tau = np.zeros(10)
         self._kappa = np.zeros(10)
         self._eye16 = np.eye(NQDD)
@@ -206,6 +207,14 @@ class WholeBodyController:
             c.kd[sl] = p.swing_kd
             if not p.swing_ik:
                 continue
+            if hasattr(self.ik, "references"):          # one-kernel path (ClosedFormSwingIK)
+                ok = self.ik.references(i, R, est.p_wb, est.v_wb, est.w_bb, ref.p_ankle[i], ref.v_ankle[i],
+                                        float(ref.foot_yaw[i]), float(ref.foot_yaw_rate[i]),
+                                        float(ref.foot_pitch[i]), self._theta_ik[i], self._dtheta_ik[i])
+                if ok:
+                    c.q_ref[sl] = self._theta_ik[i]
+                    c.dq_ref[sl] = self._dtheta_ik[i]
+                continue
             p_ab = R.T @ (ref.p_ankle[i] - est.p_wb)
             R_bf = R.T @ rot_z(float(ref.foot_yaw[i])) @ rot_y(float(ref.foot_pitch[i]))
             theta0 = self._theta_ik[i] if self._ik_valid[i] else q[sl]
@@ -216,10 +225,9 @@ class WholeBodyController:
             w_b = est.w_bb
             v_ab = R.T @ (ref.v_ankle[i] - est.v_wb) - np.cross(w_b, p_ab)
             w_bf = R.T @ np.array([0.0, 0.0, float(ref.foot_yaw_rate[i])]) - w_b
-            dth = np.zeros(5)
-            if self.ik.velocity(i, self._theta_ik[i], v_ab, w_bf, dth):
+            if self.ik.velocity(i, self._theta_ik[i], v_ab, w_bf, self._dtheta_ik[i]):
                 c.q_ref[sl] = self._theta_ik[i]
-                c.dq_ref[sl] = dth
+                c.dq_ref[sl] = self._dtheta_ik[i]
 
     def _safety(self, est, phase: int) -> str:
         p = self.params

@@ -11,13 +11,21 @@ the given angles. A closed-form leg IK (``bruce.model.ik``) can replace it behin
 
 from __future__ import annotations
 
+import math
 from typing import Protocol
 
 import numpy as np
 import pinocchio as pin
+from numba import njit
 
 from bruce.config import LEGS, RobotConfig
+from bruce.model.ik import OK as _IK_OK
+from bruce.model.ik import leg_ik
+from bruce.model.kinematics import POINT_INDEX, kin_params, leg_fk_jac
+from bruce.model.limits import limit_params
 from bruce.model.pin_model import NQ, build_model
+
+_ANKLE = POINT_INDEX["ankle"]
 
 
 class SwingLegIK(Protocol):
@@ -124,6 +132,19 @@ class ClosedFormSwingIK:
         self._J = np.zeros((5, 5))
         self._p = np.zeros(3)
         self._x = np.zeros(3)
+        self._kinp = kin_params(robot)
+        self._limp = limit_params(robot)
+
+    def references(self, leg: int, R_wb: np.ndarray, p_wb: np.ndarray, v_wb: np.ndarray, w_bb: np.ndarray,
+                   p_ref: np.ndarray, v_ref: np.ndarray, yaw: float, yaw_rate: float, pitch: float,
+                   theta: np.ndarray, dtheta: np.ndarray) -> bool:
+        """World references -> joint references of swing leg ``leg`` in one numba call
+        (:func:`swing_references`); same result as :meth:`solve` + :meth:`velocity` on the base-frame targets."""
+        c = np.ascontiguousarray
+        return bool(swing_references(leg, c(R_wb, dtype=float), c(p_wb, dtype=float), c(v_wb, dtype=float),
+                                     c(w_bb, dtype=float), c(p_ref, dtype=float), c(v_ref, dtype=float),
+                                     float(yaw), float(yaw_rate), float(pitch), self._kinp, self._limp, self._lo,
+                                     self._hi, self.damping, theta, dtheta))
 
     def solve(self, leg: int, p_ab: np.ndarray, R_bf: np.ndarray, theta0: np.ndarray, out: np.ndarray) -> bool:
         self._p[:] = p_ab
@@ -151,3 +172,68 @@ class ClosedFormSwingIK:
             return False
         out[:] = dth
         return True
+
+
+@njit(cache=True)
+def swing_references(leg, R_wb, p_wb, v_wb, w_bb, p_ref, v_ref, yaw, yaw_rate, pitch, kin, lim, lo, hi,
+                     damping, theta, dtheta):
+    """The whole IK compensation of one swing leg in one kernel (:class:`ClosedFormSwingIK` semantics): targets
+    from world references (ankle ``p_ref``/``v_ref``, foot ``yaw``/``yaw_rate``/``pitch``) and the base state,
+    analytic IK of the ankle point, joint velocities from the 5x5 task Jacobian. Writes ``theta``/``dtheta`` (5)
+    and returns True, or False (outputs untouched) if the target is unreachable or degenerate."""
+    p_ab = np.empty(3)
+    d = np.empty(3)
+    for i in range(3):
+        d[i] = p_ref[i] - p_wb[i]
+    for i in range(3):
+        p_ab[i] = R_wb[0, i] * d[0] + R_wb[1, i] * d[1] + R_wb[2, i] * d[2]
+    cy, sy, cp, sp = math.cos(yaw), math.sin(yaw), math.cos(pitch), math.sin(pitch)
+    xw = np.array([cy * cp, sy * cp, -sp])                 # first column of Rz(yaw) Ry(pitch)
+    x_dir = np.empty(3)
+    for i in range(3):
+        x_dir[i] = R_wb[0, i] * xw[0] + R_wb[1, i] * xw[1] + R_wb[2, i] * xw[2]
+    th = np.empty(5)
+    if leg_ik(p_ab, x_dir, kin, lim, leg, _ANKLE, False, th) != _IK_OK:
+        return False
+    for i in range(5):
+        if not math.isfinite(th[i]):
+            return False
+        th[i] = min(max(th[i], lo[i]), hi[i])
+    # velocities relative to the base, base axes
+    for i in range(3):
+        d[i] = v_ref[i] - v_wb[i]
+    v_ab = np.empty(3)
+    for i in range(3):
+        v_ab[i] = R_wb[0, i] * d[0] + R_wb[1, i] * d[1] + R_wb[2, i] * d[2]
+    v_ab[0] -= w_bb[1] * p_ab[2] - w_bb[2] * p_ab[1]
+    v_ab[1] -= w_bb[2] * p_ab[0] - w_bb[0] * p_ab[2]
+    v_ab[2] -= w_bb[0] * p_ab[1] - w_bb[1] * p_ab[0]
+    w_bf = np.empty(3)
+    for i in range(3):
+        w_bf[i] = R_wb[2, i] * yaw_rate - w_bb[i]
+    p = np.empty((4, 3))
+    R = np.empty((3, 3))
+    Jv = np.empty((4, 3, 5))
+    Jw = np.empty((3, 5))
+    leg_fk_jac(th, kin, leg, p, R, Jv, Jw)
+    J = np.empty((5, 5))
+    rhs = np.empty(5)
+    for j in range(5):
+        for i in range(3):
+            J[i, j] = Jv[_ANKLE, i, j]
+        for r in range(2):
+            J[3 + r, j] = R[0, 1 + r] * Jw[0, j] + R[1, 1 + r] * Jw[1, j] + R[2, 1 + r] * Jw[2, j]
+    for i in range(3):
+        rhs[i] = v_ab[i]
+    for r in range(2):
+        rhs[3 + r] = R[0, 1 + r] * w_bf[0] + R[1, 1 + r] * w_bf[1] + R[2, 1 + r] * w_bf[2]
+    M = J @ J.T
+    for i in range(5):
+        M[i, i] += damping
+    dth = J.T @ np.linalg.solve(M, rhs)
+    for i in range(5):
+        if not math.isfinite(dth[i]):
+            return False
+    theta[:] = th
+    dtheta[:] = dth
+    return True
