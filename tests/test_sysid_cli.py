@@ -52,6 +52,9 @@ def test_fit_reduces_heldout_rms_and_is_consistent(workflow):
         assert b["mass"] > 0 and b["pseudo_inertia_min_eig"] > 0
     assert rep["identifiable_rel_err"] < 0.3 * rep["identifiable_rel_err_nominal"]
     assert "mass_rel_err_max" in rep
+    # the hanger load cell makes the total mass identifiable (per-link masses are not: docs/sysid.md)
+    assert rep["wrench_rows"] and "body" in [b["body"] for b in rep["bodies"]]
+    assert rep["fitted_mass_sum_rel_err"] < 0.005 < rep["fitted_mass_sum_rel_err_nominal"]
 
 
 def test_apply_writes_next_to_config_never_overwrites(workflow, cli):

@@ -47,6 +47,22 @@ def test_fit_recovers_identifiable_dynamics(robot, synthetic):
         assert np.array_equal(res.params[i:i + N_PARAMS], res.nominal[i:i + N_PARAMS])
 
 
+def test_hanger_wrench_identifies_total_mass(robot, synthetic):
+    truth, fit_sig, val_sig = synthetic
+    reg = FixedBaseRegressor.from_robot(robot)
+    pi_t = robot_params(truth)
+    rows = reg.stack(fit_sig.q, fit_sig.dq, fit_sig.ddq, wrench=True) @ pi_t
+    wrench = rows.reshape(-1, 16)[:, :6]
+    sig = Signals(fit_sig.q, fit_sig.dq, fit_sig.ddq, fit_sig.tau, wrench)
+    res = identify(robot, sig, FitSettings(reg_weight=1e-8))
+    assert "body" in res.bodies
+    _assert_consistent(res)
+    m_id = sum(res.params[BODY_NAMES.index(b) * N_PARAMS] for b in res.bodies)
+    assert m_id == pytest.approx(truth.mass_total, rel=1e-4)
+    assert abs(robot.mass_total - truth.mass_total) / truth.mass_total > 0.01  # the nominal total was off
+    assert torque_rms(robot, res.params, val_sig) < torque_rms(robot, res.nominal, val_sig) / 20
+
+
 def test_strong_regularization_stays_nominal(robot, synthetic):
     _, fit_sig, _ = synthetic
     res = identify(robot, fit_sig, FitSettings(reg_weight=1e3))
@@ -94,6 +110,13 @@ def test_hung_mujoco_model_matches_regressor(robot):
         d.qpos[qa], d.qvel[va], d.qacc[va] = q, dq, ddq
         mujoco.mj_inverse(m, d)
         out.append(d.qfrc_inverse[va].copy())
+        # the hanger load cell reads the free-flyer rows of the regressor (forward dynamics under these torques)
+        d.ctrl[[m.actuator(n).id for n in names]] = out[-1]
+        mujoco.mj_forward(m, d)
+        assert np.allclose(d.qacc[va], ddq, atol=1e-8)
+        w = np.r_[d.sensor("hang_force").data, d.sensor("hang_torque").data]
+        Yw = reg.rows(q, dq, ddq, wrench=True)[:6]
+        assert np.allclose(w, Yw @ robot_params(r), atol=1e-8)
     pred = reg.torques(robot_params(truth), q[None], dq[None], ddq[None])[0]
     assert np.allclose(out[0], pred, atol=1e-10)
     assert np.allclose(out[1], out[0], atol=1e-12)

@@ -105,6 +105,8 @@ def test_identifiable_rank(robot):
     names = identified_bodies(robot)
     assert "body" not in names and all(not n.startswith("hip_roll") for n in names)
     assert identifiable_basis(reg, robot, names).shape == (80, 48)
+    # with the hanger wrench rows the torso enters: 59 of 90 combinations, among them the total mass
+    assert identifiable_basis(reg, robot, identified_bodies(robot, legs_only=False), wrench=True).shape == (90, 59)
 
 
 def test_fourier_derivatives_and_periodicity(robot):

@@ -46,6 +46,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--robot", action="store_true", help="the real robot (not available yet)")
     c.add_argument("--perturb", help="seed=N: simulate the perturbed robot of seed N (default: nominal)")
     c.add_argument("--noise", type=float, default=0.0, help="torque measurement noise std [N m] (default 0)")
+    c.add_argument("--noise-wrench", type=float, default=0.0,
+                   help="hanger load-cell noise std [N, N m] (default 0)")
     c.add_argument("--record", required=True, help="record file to write (.npz)")
     c.add_argument("--force", action="store_true", help="replace an existing --record")
     add_json_flag(c)
@@ -60,6 +62,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--reg-weight", type=positive_float, help="lambda [N^2 m^2] (default config/sysid.toml)")
     c.add_argument("--accel", choices=("diff", "sim"), help="accelerations: differentiate dq (default) or "
                    "MuJoCo's qacc")
+    c.add_argument("--no-wrench", action="store_true", help="ignore the hanger load-cell wrench even if recorded "
+                   "(joint torques only: the torso is then not fitted)")
     c.add_argument("--out", help="save the identified parameters for 'bruce sysid apply' (JSON)")
     c.add_argument("--force", action="store_true", help="replace an existing --out")
     add_json_flag(c)
@@ -141,8 +145,9 @@ def _run(args) -> int:
 
     if args.robot:
         raise UserError("--robot: executing on the hardware is not implemented yet; use --sim")
-    if not np.isfinite(args.noise) or args.noise < 0:
-        raise UserError("--noise must be >= 0")
+    if not (np.isfinite(args.noise) and args.noise >= 0 and np.isfinite(args.noise_wrench)
+            and args.noise_wrench >= 0):
+        raise UserError("--noise and --noise-wrench must be >= 0")
     exc, val, meta = read_plan(args.plan)
     robot = load_robot()
     seed = _parse_perturb(args.perturb)
@@ -151,7 +156,8 @@ def _run(args) -> int:
     s = RunSettings.from_dict(cfg["run"])
     if "excitation_periods" in meta:
         s = dataclasses.replace(s, excitation_periods=int(meta["excitation_periods"]))
-    rec = simulate(truth, robot, exc, val, s, noise_tau=args.noise, noise_seed=0 if seed is None else seed)
+    rec = simulate(truth, robot, exc, val, s, noise_tau=args.noise,
+                   noise_seed=0 if seed is None else seed, noise_wrench=args.noise_wrench)
     rec["perturb_seed"] = np.array(-1 if seed is None else seed)
     rec["plan"] = np.array(open(args.plan).read())
     save_record(args.record, rec, force=args.force)
@@ -174,7 +180,8 @@ def _fit(args) -> int:
 
     rec = load_record(args.record)
     hold = load_record(args.holdout) if args.holdout else None
-    s = FitSettings.from_dict(_settings().get("fit", {}), reg_weight=args.reg_weight, accel=args.accel)
+    s = FitSettings.from_dict(_settings().get("fit", {}), reg_weight=args.reg_weight, accel=args.accel,
+                                use_wrench=False if args.no_wrench else None)
     robot = load_robot()
     res = fit_record(robot, rec, s, hold)
     rep = res.report

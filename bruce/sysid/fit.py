@@ -39,13 +39,16 @@ class FitSettings:
     sample_hz: float = 200.0
     filter_cutoff_hz: float = 12.0
     filter_order: int = 4
-    reg_weight: float = 1e-7
+    reg_weight: float = 1e-8
     accel: str = "diff"
+    use_wrench: bool = True
+    wrench_weight: float = 0.1
 
     @classmethod
     def from_dict(cls, d: dict, **override) -> "FitSettings":
         base = cls(float(d.get("sample_hz", 200.0)), float(d.get("filter_cutoff_hz", 12.0)),
-                   int(d.get("filter_order", 4)), float(d.get("reg_weight", 1e-7)), str(d.get("accel", "diff")))
+                   int(d.get("filter_order", 4)), float(d.get("reg_weight", 1e-8)), str(d.get("accel", "diff")),
+                   bool(d.get("use_wrench", True)), float(d.get("wrench_weight", 0.1)))
         return cls(**{**base.__dict__, **{k: v for k, v in override.items() if v is not None}})
 
 
@@ -57,6 +60,7 @@ class Signals:
     dq: np.ndarray
     ddq: np.ndarray
     tau: np.ndarray
+    wrench: np.ndarray | None = None        # N x 6 hanger wrench [N, N m], when recorded
 
 
 @dataclass
@@ -80,17 +84,21 @@ def condition(rec: dict, s: FitSettings, segment: int) -> Signals:
     else:
         raise UserError(f"accel must be 'diff' or 'sim', got {s.accel!r}")
     tau = np.asarray(rec["tau"], float)
+    wrench = np.asarray(rec["wrench"], float) if ("wrench" in rec and s.use_wrench) else None
     nyq = 0.5 / dt
     if s.filter_cutoff_hz > 0 and s.filter_cutoff_hz < nyq:
         b, a = butter(s.filter_order, s.filter_cutoff_hz / nyq)
         dq, ddq, tau = (filtfilt(b, a, x, axis=0) for x in (dq, ddq, tau))
+        if wrench is not None:
+            wrench = filtfilt(b, a, wrench, axis=0)
     step = max(1, int(round(1.0 / (s.sample_hz * dt))))
     seg = np.asarray(rec["segment"])
     idx = np.flatnonzero(seg == segment)
     if len(idx) == 0:
         raise UserError(f"record has no samples of segment {segment}")
     idx = idx[::step]
-    return Signals(np.asarray(rec["q"], float)[idx], dq[idx], ddq[idx], tau[idx])
+    return Signals(np.asarray(rec["q"], float)[idx], dq[idx], ddq[idx], tau[idx],
+                   None if wrench is None else wrench[idx])
 
 
 def _affine_params(J) -> list:
@@ -100,16 +108,23 @@ def _affine_params(J) -> list:
 
 
 def identify(robot: RobotConfig, sig: Signals, s: FitSettings, bodies: list[str] | None = None) -> FitResult:
-    """Fit the pseudo-inertias of ``bodies`` (default: every leg link with nominal mass) to ``sig``."""
+    """Fit the pseudo-inertias of ``bodies`` (default: every body with nominal mass; the torso only when the hanger
+    wrench is measured) to ``sig``. Wrench rows are weighted by ``wrench_weight`` [m] (N -> N m scale)."""
     import cvxpy as cp
 
     reg = FixedBaseRegressor.from_robot(robot)
-    bodies = identified_bodies(robot) if bodies is None else bodies
+    wrench = sig.wrench is not None
+    bodies = identified_bodies(robot, legs_only=not wrench) if bodies is None else bodies
     pi0 = robot_params(robot)
     cols = body_columns(bodies)
     fixed = np.setdiff1d(np.arange(len(pi0)), cols)
-    Yall = reg.stack(sig.q, sig.dq, sig.ddq)
-    y = (sig.tau - sig.ddq * reg.armature).ravel() - Yall[:, fixed] @ pi0[fixed]
+    Yall = reg.stack(sig.q, sig.dq, sig.ddq, wrench)
+    meas = sig.tau - sig.ddq * reg.armature
+    if wrench:
+        wts = np.r_[np.full(6, s.wrench_weight), np.ones(10)]
+        meas = np.hstack([sig.wrench, meas]) * wts
+        Yall = Yall * np.tile(wts, len(sig.q))[:, None]
+    y = meas.ravel() - Yall[:, fixed] @ pi0[fixed]
     Y = Yall[:, cols]
     n = len(y)
     G = Y.T @ Y / n
@@ -174,12 +189,13 @@ def body_table(res: FitResult, truth: np.ndarray | None) -> list[dict]:
     return rows
 
 
-def identifiable_error(robot: RobotConfig, res: FitResult, truth: np.ndarray) -> tuple[float, float]:
+def identifiable_error(robot: RobotConfig, res: FitResult, truth: np.ndarray, wrench: bool = False
+                       ) -> tuple[float, float]:
     """Relative error of the identifiable parameter combinations (scaled coordinates), identified and nominal."""
     reg = FixedBaseRegressor.from_robot(robot)
     cols = body_columns(res.bodies)
     scale = param_scale(robot, res.bodies)
-    B = identifiable_basis(reg, robot, res.bodies)
+    B = identifiable_basis(reg, robot, res.bodies, wrench=wrench)
     x_t, x_i, x_0 = (B.T @ (v[cols] / scale) for v in (truth, res.params, res.nominal))
     nt = float(np.linalg.norm(x_t))
     return float(np.linalg.norm(x_i - x_t) / nt), float(np.linalg.norm(x_0 - x_t) / nt)
@@ -193,7 +209,8 @@ def fit_record(robot: RobotConfig, rec: dict, s: FitSettings, holdout: dict | No
     res = identify(robot, sig, s)
     val = condition(holdout if holdout is not None else rec, s, 2)
     rep = res.report
-    rep["n_rows_fit"] = int(sig.tau.size)
+    rep["n_rows_fit"] = int(sig.tau.size + (0 if sig.wrench is None else sig.wrench.size))
+    rep["wrench_rows"] = sig.wrench is not None
     rep["n_rows_validation"] = int(val.tau.size)
     rep["rms_nominal"] = torque_rms(robot, res.nominal, val)
     rep["rms_identified"] = torque_rms(robot, res.params, val)
@@ -202,13 +219,15 @@ def fit_record(robot: RobotConfig, rec: dict, s: FitSettings, holdout: dict | No
     if "true_params" in rec and int(np.asarray(rec.get("perturb_seed", -1))) >= -1:
         truth = np.asarray(rec["true_params"], float)
         rep["rms_true"] = torque_rms(robot, truth, val)
-        rep["identifiable_rel_err"], rep["identifiable_rel_err_nominal"] = identifiable_error(robot, res, truth)
+        rep["identifiable_rel_err"], rep["identifiable_rel_err_nominal"] = identifiable_error(
+            robot, res, truth, wrench=sig.wrench is not None)
     rows = body_table(res, truth)
     rep["bodies"] = rows
     rep["physically_consistent"] = all(r["mass"] > 0 and r["pseudo_inertia_min_eig"] > 0 for r in rows)
     if truth is not None:
         rep["mass_rel_err_max"] = max(r["mass_rel_err"] for r in rows)
         rep["mass_rel_err_max_nominal"] = max(r["mass_rel_err_nominal"] for r in rows)
-        legs_t = sum(r["mass_true"] for r in rows)
-        rep["leg_mass_rel_err"] = abs(sum(r["mass"] for r in rows) - legs_t) / legs_t
+        m_t = sum(r["mass_true"] for r in rows)
+        rep["fitted_mass_sum_rel_err"] = abs(sum(r["mass"] for r in rows) - m_t) / m_t
+        rep["fitted_mass_sum_rel_err_nominal"] = abs(sum(r["mass_nominal"] for r in rows) - m_t) / m_t
     return res

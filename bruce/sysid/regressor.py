@@ -43,21 +43,26 @@ class FixedBaseRegressor:
         q_base = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
         return cls(model, model.createData(), q_base, np.array(model.armature[6:]))
 
-    def rows(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
-        """(10 x 110) regressor of the leg-joint torques at one state (joint angles [rad], rates [rad/s, rad/s^2])."""
+    def rows(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray, wrench: bool = False) -> np.ndarray:
+        """(10 x 110) regressor of the leg-joint torques at one state (joint angles [rad], rates [rad/s, rad/s^2]);
+        with ``wrench`` (16 x 110): first the 6 rows of the wrench [force; torque] the world exerts on the hung
+        torso at its frame origin, torso frame (what a load cell in the hanger measures)."""
         import pinocchio as pin
 
         qf = np.concatenate([self.q_base, q])
         vf = np.concatenate([np.zeros(6), dq])
         af = np.concatenate([np.zeros(6), ddq])
-        return np.array(pin.computeJointTorqueRegressor(self.model, self.data, qf, vf, af)[JOINT_ROWS])
+        Y = pin.computeJointTorqueRegressor(self.model, self.data, qf, vf, af)
+        return np.array(Y if wrench else Y[JOINT_ROWS])
 
-    def stack(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
-        """Stacked regressor ((10 N) x 110) for N samples (arrays N x 10), sample-major rows."""
+    def stack(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray, wrench: bool = False) -> np.ndarray:
+        """Stacked regressor ((r N) x 110, r = 10 or 16 with ``wrench``) for N samples (arrays N x 10),
+        sample-major rows."""
         n = q.shape[0]
-        out = np.empty((n * N_LEG_JOINTS, N_PARAMS * len(BODY_NAMES)))
+        r = N_LEG_JOINTS + (6 if wrench else 0)
+        out = np.empty((n * r, N_PARAMS * len(BODY_NAMES)))
         for k in range(n):
-            out[k * N_LEG_JOINTS:(k + 1) * N_LEG_JOINTS] = self.rows(q[k], dq[k], ddq[k])
+            out[k * r:(k + 1) * r] = self.rows(q[k], dq[k], ddq[k], wrench)
         return out
 
     def torques(self, pi: np.ndarray, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
@@ -97,16 +102,17 @@ def param_scale(robot: RobotConfig, names: list[str], length: float = 0.1) -> np
 
 
 def identifiable_basis(reg: FixedBaseRegressor, robot: RobotConfig, names: list[str], n_samples: int = 200,
-                       seed: int = 0, rtol: float = 1e-5) -> np.ndarray:
+                       seed: int = 0, rtol: float = 1e-5, wrench: bool = False) -> np.ndarray:
     """Orthonormal basis (columns) of the identifiable subspace in SCALED coordinates (``pi = scale * x``) of the
-    named bodies, from the regressor at random states within the joint limits."""
+    named bodies, from the regressor at random states within the joint limits (with the hanger wrench rows when
+    ``wrench``)."""
     rng = np.random.default_rng(seed)
     lo = np.tile(robot.joints.lower, 2)
     hi = np.tile(robot.joints.upper, 2)
     q = rng.uniform(lo, hi, size=(n_samples, N_LEG_JOINTS))
     dq = rng.normal(scale=3.0, size=q.shape)
     ddq = rng.normal(scale=20.0, size=q.shape)
-    Y = reg.stack(q, dq, ddq)[:, body_columns(names)] * param_scale(robot, names)
+    Y = reg.stack(q, dq, ddq, wrench)[:, body_columns(names)] * param_scale(robot, names)
     e, V = np.linalg.eigh(Y.T @ Y)  # Gram eigen-decomposition: singular values squared, ascending
     keep = e > (rtol ** 2) * e[-1]
     return V[:, keep][:, ::-1]

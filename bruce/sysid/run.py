@@ -12,7 +12,8 @@ Record (``.npz``): ``t`` [s], ``q`` [rad], ``dq`` [rad/s], ``ddq_sim`` [rad/s^2]
 reference; the fit differentiates ``dq`` by default), ``tau`` [N m] (applied motor torque plus the optional
 measurement noise), ``tau_cmd`` (applied), ``segment``, ``perturb_seed`` (-1: nominal robot), ``true_params``
 (110, the simulated robot's parameters, for error reports only), ``nominal_params`` (110), ``plan`` (TOML text),
-``dt_record`` [s], ``noise_tau`` [N m]. Joint order: the package's (right leg hip yaw .. ankle, then left).
+``dt_record`` [s], ``noise_tau`` [N m], ``wrench`` (N x 6: force [N], torque [N m] of the world on the torso
+at the hanging point, torso frame; a 6-axis load cell in the hanger, plus optional noise) and ``wrench_true``. Joint order: the package's (right leg hip yaw .. ankle, then left).
 """
 
 from __future__ import annotations
@@ -46,12 +47,16 @@ class RunSettings:
 
 
 def hung_mjcf(robot: RobotConfig, height: float, timestep: float | None = None) -> str:
-    """MJCF of ``robot`` with the torso welded to the world (no free joint, no floor) at ``height`` [m]."""
+    """MJCF of ``robot`` with the torso welded to the world (no free joint, no floor) at ``height`` [m], and a
+    6-axis force/torque sensor at the hanging point (torso frame origin): sensors ``hang_force``, ``hang_torque``
+    give the wrench the world exerts on the torso in the torso frame (= pinocchio's free-flyer rows of rnea)."""
     from bruce.model.mjcf import TIMESTEP, build_mjcf
 
     xml = build_mjcf(robot, timestep=TIMESTEP if timestep is None else timestep, floor=False)
-    for old, new in (('<freejoint name="root"/>', ""),
-                     ('<body name="base" pos="0 0 0.5">', f'<body name="base" pos="0 0 {height:.17g}">')):
+    for old, new in (('<freejoint name="root"/>', '<site name="hang" pos="0 0 0" size="0.005"/>'),
+                     ('<body name="base" pos="0 0 0.5">', f'<body name="base" pos="0 0 {height:.17g}">'),
+                     ("<sensor>", '<sensor>\n    <force name="hang_force" site="hang"/>\n'
+                                  '    <torque name="hang_torque" site="hang"/>')):
         if old not in xml:
             raise RuntimeError(f"unexpected MJCF layout: {old!r} not found")
         xml = xml.replace(old, new, 1)
@@ -100,7 +105,7 @@ def schedule(robot: RobotConfig, excitation: FourierTrajectory, validation: Four
 
 def simulate(true_robot: RobotConfig, nominal: RobotConfig, excitation: FourierTrajectory,
              validation: FourierTrajectory | None, s: RunSettings, noise_tau: float = 0.0, noise_seed: int = 0,
-             timestep: float | None = None) -> dict[str, np.ndarray]:
+             timestep: float | None = None, noise_wrench: float = 0.0) -> dict[str, np.ndarray]:
     """Run the schedule on ``true_robot`` hung by the torso with PD + ``nominal`` feed-forward; the record dict
     (see the module docstring, without the metadata keys)."""
     import mujoco
@@ -127,6 +132,8 @@ def simulate(true_robot: RobotConfig, nominal: RobotConfig, excitation: FourierT
     n = len(seg)
     idx = np.arange(0, n, dec)
     rec = {k: np.empty((len(idx), 10)) for k in ("q", "dq", "ddq_sim", "tau_cmd")}
+    rec["wrench_true"] = np.empty((len(idx), 6))
+    wadr = np.r_[m.sensor("hang_force").adr[0] + np.arange(3), m.sensor("hang_torque").adr[0] + np.arange(3)]
     r = 0
     for k in range(n):
         q = d.qpos[qadr]
@@ -141,9 +148,12 @@ def simulate(true_robot: RobotConfig, nominal: RobotConfig, excitation: FourierT
         mujoco.mj_step(m, d)
         if take:
             rec["ddq_sim"][r] = d.qacc[vadr]
+            rec["wrench_true"][r] = d.sensordata[wadr]
             r += 1
     rng = np.random.default_rng(noise_seed)
     rec["tau"] = rec["tau_cmd"] + (rng.normal(scale=noise_tau, size=rec["tau_cmd"].shape) if noise_tau > 0 else 0)
+    rec["wrench"] = rec["wrench_true"] + (rng.normal(scale=noise_wrench, size=rec["wrench_true"].shape)
+                                          if noise_wrench > 0 else 0)
     rec["t"] = idx * dt
     rec["segment"] = seg[idx]
     rec["q_des"] = qd[idx]
