@@ -1,0 +1,280 @@
+"""The recorder (bruce.shm.record): every write recorded or counted as a gap, schemas embedded, crash safety.
+
+The segments are driven by a small writer subprocess (no robot stack): it writes each listed segment of the stack's
+schemas at a given rate, setting ``tick`` = k on its k-th write (so write k has sequence 2k + 2), and prints how
+many writes it made.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import uuid
+
+import numpy as np
+import pytest
+
+from bruce.shm.admin import reset
+from bruce.shm.names import list_segments
+
+WRITER = r"""
+import sys, time
+from bruce.shm import Segment
+from bruce.shm.schemas import SCHEMAS
+ns, hz, n, names = sys.argv[1], float(sys.argv[2]), int(sys.argv[3]), sys.argv[4].split(",")
+segs = [Segment.create(x, SCHEMAS[x], namespace=ns) for x in names]
+recs = [SCHEMAS[x].zeros() for x in names]  # schema defaults (e.g. identity rotations)
+print("ready", flush=True)
+if sys.stdin.readline().strip() != "go":
+    sys.exit(1)
+period = 1.0 / hz
+nxt = time.monotonic()
+for k in range(n):
+    for s, r in zip(segs, recs):
+        if "tick" in r.dtype.names:
+            r["tick"] = k
+        s.write(r)
+    nxt += period
+    now = time.monotonic()
+    if nxt < now:
+        nxt = now + period  # late: never write a burst to catch up
+    time.sleep(nxt - now)
+print("done", n, flush=True)
+if sys.stdin.readline().strip() == "hold":  # keep the segments until told to go
+    sys.stdin.readline()
+for s in segs:
+    s.close(unlink=True)
+"""
+
+CONTROL = ("sense", "joints", "state", "command_joints")
+
+
+class Writer:
+    """The writer subprocess: ``go()`` starts writing, ``wait()`` returns once all writes are done."""
+
+    def __init__(self, ns: str, hz: float, n: int, names: tuple[str, ...] = CONTROL, hold: bool = False):
+        self.names = names
+        self.n = n
+        self.hold = hold
+        self.p = subprocess.Popen([sys.executable, "-c", WRITER, ns, repr(hz), str(n), ",".join(names)],
+                                  stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        assert self.p.stdout.readline().strip() == "ready"
+
+    def send(self, line: str) -> None:
+        self.p.stdin.write(line + "\n")
+        self.p.stdin.flush()
+
+    def go(self) -> None:
+        self.send("go")
+
+    def wait(self) -> None:
+        assert self.p.stdout.readline().split() == ["done", str(self.n)]
+        self.send("hold" if self.hold else "end")
+
+    def release(self) -> None:
+        if self.hold:
+            self.send("end")
+        self.p.wait(timeout=20)
+
+
+@pytest.fixture
+def ns():
+    name = f"rec{uuid.uuid4().hex[:8]}"
+    yield name
+    reset(name, everything=True, force=True)
+    assert list_segments(name) == []
+
+
+def check_file(path: str, stats: dict, writes: dict[str, int] | None = None) -> dict:
+    """The file agrees with the recorder's stats; every record is the write its sequence number says."""
+    from bruce.log.info import info
+    from bruce.log.reader import read_log
+
+    log = read_log(path)
+    d = info(log)
+    assert d["gaps"] == stats["gaps"]
+    for name, s in stats["segments"].items():
+        ch = log.channels[name]
+        assert len(ch) == s["messages"] == d["segments"][name]["messages"]
+        assert d["segments"][name]["gaps"] == s["gaps"]
+        if "tick" in ch.schema.dtype.names and len(ch):
+            np.testing.assert_array_equal(ch.records["tick"], ch.seq.astype(np.int64) // 2 - 1)
+        dseq = np.diff(ch.seq.astype(np.int64))
+        assert np.all((dseq >= 2) | (dseq < 0)) and np.sum(dseq < 0) == s["restarts"]  # < 0: segment re-created
+        if writes is not None:
+            # every write either recorded or counted as a gap (writes before the first recorded one excepted)
+            assert s["messages"] + s["gaps"] == writes[name] - (s["first_seq"] // 2 - 1)
+    return d
+
+
+def test_full_rate_every_write_accounted(ns, tmp_path):
+    """4 control segments at 500 Hz for 0.6 s: recorded + gaps == writes; the file says the same."""
+    from bruce.shm.record import start_recorder
+
+    w = Writer(ns, 500.0, 300)
+    path = str(tmp_path / "run.mcap")
+    rec = start_recorder(ns, path)
+    assert rec.ready_info["segments"] == sorted(CONTROL)
+    w.go()
+    w.wait()
+    stats = rec.stop()
+    w.release()
+    assert set(stats["segments"]) == set(CONTROL)
+    for name in CONTROL:
+        s = stats["segments"][name]
+        assert s["first_seq"] == 2  # attached before the first write: nothing missed at the start
+        assert s["last_seq"] == 2 * 300
+    d = check_file(path, stats, {n: 300 for n in CONTROL})
+    assert d["truncated"] is False and d["recorder"]["messages"] == stats["messages"]
+    print("gaps at 500 Hz:", stats["gaps"], "of", 4 * 300, "writes; priority", stats["priority"])
+
+
+def test_mcap_reader_and_embedded_schema(ns, tmp_path):
+    """The mcap package reads the file through its index; each schema carries dtype, hash and units."""
+    from mcap.reader import make_reader
+
+    from bruce.log.format import MESSAGE_ENCODING, SCHEMA_ENCODING, parse_schema
+    from bruce.shm import layout as L
+    from bruce.shm.record import start_recorder
+    from bruce.shm.schemas import SCHEMAS
+
+    w = Writer(ns, 200.0, 40, ("sense", "state"))
+    path = str(tmp_path / "s.mcap")
+    rec = start_recorder(ns, path, process=False)  # the in-process variant, same file
+    w.go()
+    w.wait()
+    stats = rec.stop()
+    w.release()
+    with open(path, "rb") as f:
+        r = make_reader(f)
+        summary = r.get_summary()
+        assert summary.statistics.message_count == stats["messages"] > 0
+        seen = set()
+        for schema, channel, msg in r.iter_messages():
+            info = parse_schema(schema.data)
+            assert schema.encoding == SCHEMA_ENCODING and channel.message_encoding == MESSAGE_ENCODING
+            assert channel.topic == f"/{ns}/{info.segment}"
+            assert info.hash == L.dtype_hash(SCHEMAS[info.segment].dtype).hex()
+            rec_ = np.frombuffer(msg.data, dtype=info.dtype)[0]
+            assert rec_["tick"] == msg.sequence // 2 - 1
+            seen.add(info.segment)
+    assert seen == {"sense", "state"}
+    info = parse_schema(summary.schemas[1].data)
+    f = info.field("accel") or parse_schema(summary.schemas[2].data).field("accel")
+    assert f.unit == "m/s^2" and f.shape == (3,)
+
+
+def test_gaps_counted_exactly_when_recorder_is_frozen(ns, tmp_path):
+    """SIGSTOP the recorder, let the writer write 10 records, SIGCONT: exactly 9 writes missed, one gap event."""
+    from bruce.shm import Segment
+    from bruce.shm.record import start_recorder
+    from bruce.shm.schemas import SENSE
+
+    seg = Segment.create("sense", SENSE, namespace=ns)
+    path = str(tmp_path / "g.mcap")
+    rec = start_recorder(ns, path, segments=["sense"])
+    r = SENSE.zeros()
+
+    def write(k: int) -> None:
+        r["tick"] = k
+        seg.write(r)
+
+    try:
+        for k in range(5):
+            write(k)
+            time.sleep(0.05)
+        os.kill(rec.pid, signal.SIGSTOP)
+        time.sleep(0.05)
+        for k in range(5, 15):
+            write(k)
+        os.kill(rec.pid, signal.SIGCONT)
+        time.sleep(0.3)
+        for k in range(15, 20):
+            write(k)
+            time.sleep(0.05)
+        time.sleep(0.2)
+        stats = rec.stop()
+    finally:
+        seg.close(unlink=True)
+    s = stats["segments"]["sense"]
+    assert (s["gaps"], s["gap_events"], s["messages"]) == (9, 1, 11)
+    d = check_file(path, stats, {"sense": 20})
+    assert d["segments"]["sense"]["gap_events"] == 1
+
+
+def test_sigkill_leaves_a_readable_file(ns, tmp_path):
+    """A recorder killed with SIGKILL mid-run: mcap's own stream reader yields every message of the completed
+    chunks (then reports the cut); bruce's reader flags the file as truncated."""
+    from mcap.exceptions import EndOfFile
+    from mcap.reader import NonSeekingReader
+
+    from bruce.log.reader import read_log
+    from bruce.shm.record import start_recorder
+
+    w = Writer(ns, 500.0, 600, ("sense", "joints"))
+    path = str(tmp_path / "k.mcap")
+    rec = start_recorder(ns, path, flush_interval=0.2)
+    w.go()
+    time.sleep(0.8)
+    rec.kill()
+    w.wait()
+    w.release()
+    seqs: dict[str, list[int]] = {}
+    with open(path, "rb") as f:
+        with pytest.raises(EndOfFile):  # no footer: the reader says where the file ends
+            for _schema, channel, msg in NonSeekingReader(f).iter_messages(log_time_order=False):
+                seqs.setdefault(channel.topic.rsplit("/", 1)[1], []).append(msg.sequence)
+    assert set(seqs) == {"sense", "joints"}
+    assert all(len(v) >= 50 for v in seqs.values())  # at least the chunks flushed every 0.2 s
+    assert all(v[0] == 2 for v in seqs.values())
+    log = read_log(path)
+    assert log.truncated
+    assert {k: len(c) for k, c in log.channels.items()} == {k: len(v) for k, v in seqs.items()}
+    assert sum(len(v) for v in seqs.values()) < 2 * 600  # the end of the run is missing indeed
+
+
+def test_late_segments_restarts_and_filter(ns, tmp_path):
+    """Segments created after the recorder started are picked up; a re-created segment counts as a restart
+    (not a gap); --segments keeps only the named ones."""
+    from bruce.shm.record import start_recorder
+
+    path = str(tmp_path / "late.mcap")
+    only = str(tmp_path / "only.mcap")
+    rec = start_recorder(ns, path)  # empty namespace: ready at once, waits for segments
+    rec2 = start_recorder(ns, only, segments=["joints"], wait=False)
+    for _ in range(2):
+        w = Writer(ns, 100.0, 20, ("sense", "joints"))
+        time.sleep(0.3)  # > the recorder's scan period: attached before the first write
+        w.go()
+        w.wait()
+        time.sleep(0.1)
+        w.release()
+    assert rec2.wait_ready(5.0)
+    stats = rec.stop()
+    stats2 = rec2.stop()
+    for name in ("sense", "joints"):
+        s = stats["segments"][name]
+        assert (s["messages"], s["gaps"], s["restarts"]) == (40, 0, 1)
+    assert set(stats2["segments"]) == {"joints"}
+    d = check_file(path, stats)
+    assert d["segments"]["sense"]["restarts"] == 1
+
+
+def test_gap_arithmetic_from_sequence_numbers():
+    """Reader side: +2 per write; a jump of 2k+2 = k missed writes; a decrease = restart; mod 2**32 wrap."""
+    from bruce.log.format import SEQ_MOD
+    from bruce.log.reader import Channel
+
+    def gaps(seq):
+        ch = Channel("t", "s", None, np.zeros(len(seq)), np.array(seq, dtype=np.uint64) % SEQ_MOD, None, None)
+        return ch.gaps()
+
+    assert gaps([2, 4, 6]) == (0, 0, 0)
+    assert gaps([2, 4, 12, 14, 20]) == (3 + 2, 2, 0)
+    assert gaps([10, 12, 2, 4]) == (0, 0, 1)
+    assert gaps([SEQ_MOD - 4, SEQ_MOD - 2, SEQ_MOD, SEQ_MOD + 6]) == (2, 1, 0)  # across the 32-bit wrap
+    assert gaps([8]) == (0, 0, 0)
