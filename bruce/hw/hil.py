@@ -11,6 +11,8 @@
 So the real serial protocol, driver and HardwareDriver code run end to end while the robot stands and walks in
 simulation. Ground truth feeds the same outcome metrics as ``bruce sim`` (:attr:`metrics`). Time: the simulation follows the wall clock; when the host stalls for more than ``max_gap_s`` the
 simulation advances at most ``max_gap_s`` (it runs slow rather than jumping), counted in :attr:`dilated_s`.
+With ``lockstep=True`` the owner advances time explicitly (:meth:`advance`, one control period per tick of the
+lockstep runner) and exchanges only latch the drive and read the state: deterministic physics whatever the load.
 Until the emulated actuators are first enabled (``hold_until_enabled``), the simulation does not advance: the robot
 is "held in its stand" while the driver configures the devices, as an operator holds the real robot.
 """
@@ -28,14 +30,17 @@ from bruce.hw.physics import MotorDrive, MotorState
 
 class MujocoHil:
     def __init__(self, robot: RobotConfig, sim_settings=None, terrain: str = "flat", pushes: tuple = (),
-                 max_gap_s: float = 0.0015, hold_until_enabled: bool = True) -> None:
+                 max_gap_s: float = 0.0015, hold_until_enabled: bool = True, sim=None,
+                 lockstep: bool = False) -> None:
         import mujoco
 
         from bruce.sim.driver import MujocoDriver
         from bruce.sim.settings import load_sim_settings
 
         self._mj = mujoco
-        self.sim = MujocoDriver(robot, sim_settings or load_sim_settings(), terrain=terrain, pushes=pushes)
+        self.sim = sim if sim is not None else MujocoDriver(robot, sim_settings or load_sim_settings(),
+                                                            terrain=terrain, pushes=pushes)
+        self.lockstep = lockstep
         self.map = JointMap()
         self.lock = threading.RLock()
         self.max_gap_s = max_gap_s
@@ -57,7 +62,33 @@ class MujocoHil:
         q, dq, _ = self.sim.read_joints()
         return MotorState(self.map.actuator_pos(q), self.map.actuator_vel(dq), self._kappa.copy())
 
+    def _step_physics(self, n: int) -> None:
+        """``n`` physics steps under the latched drive (the firmware's law at every step)."""
+        m, d = self.sim.model, self.sim.data
+        dr = self._drive
+        for _ in range(n):
+            p = self.map.actuator_pos(d.qpos[7:17])
+            v = self.map.actuator_vel(d.qvel[6:16])
+            self._kappa = dr.torque(p, v)
+            tau = self.map.joint_torque(self._kappa)
+            d.ctrl[:10] = tau
+            self.sim.tau_applied[:] = tau
+            if m.nu > 10:
+                d.ctrl[10] = self.sim.seesaw_target
+            d.xfrc_applied[self.sim._base, :3] = self.sim._push_force(d.time)
+            self._mj.mj_step(m, d)
+        self.steps += n
+
+    def advance(self, dt: float) -> None:
+        """Lockstep: advance the simulation by ``dt`` seconds under the drive latched by the last exchange."""
+        with self.lock:
+            self._step_physics(int(round(dt / self.dt)))
+
     def exchange(self, t_ns: int, drive: MotorDrive) -> MotorState:
+        if self.lockstep:
+            with self.lock:
+                self._drive = drive
+                return self._motor_state()
         with self.lock:
             if self._t_ns is None:
                 self._t_ns = t_ns
@@ -66,22 +97,13 @@ class MujocoHil:
                 self.dilated_s += gap - self.max_gap_s
                 gap = self.max_gap_s
             n = int(gap / self.dt)
-            m, d = self.sim.model, self.sim.data
             dr = self._drive
             if self.hold_until_enabled and not self.released:
                 if not np.any(dr.tau_max > 0):
                     n = 0  # still held in the stand (motors unpowered): the simulation waits
                 else:
                     self.released = True
-            for _ in range(n):
-                p = self.map.actuator_pos(d.qpos[7:17])
-                v = self.map.actuator_vel(d.qvel[6:16])
-                self._kappa = dr.torque(p, v)
-                tau = self.map.joint_torque(self._kappa)
-                d.ctrl[:10] = tau
-                self.sim.tau_applied[:] = tau
-                self._mj.mj_step(m, d)
-            self.steps += n
+            self._step_physics(n)
             if n:
                 self._t_ns += int(n * self.dt * 1e9)
                 p, R = self.sim.base_pose()

@@ -99,6 +99,14 @@ class ImuBoardEmulator(PtyDevice):
         elif self.mode == ip.ImuMode.CALIBRATION:
             self._calibrate_tick(t_ns)
 
+    def emit_now(self) -> None:
+        """Send one data frame of the current source state now, from the caller's thread (lockstep HIL: a fresh
+        sample is in the port before the driver polls). Only in NOMINAL, like the streamed frames."""
+        with self._lock:
+            if self.mode == ip.ImuMode.NOMINAL:
+                acc, gyro, contact = self.source(time.monotonic_ns())
+                self._frame(np.asarray(acc) - self.acc_bias, np.asarray(gyro) - self.gyro_bias, contact)
+
     def _command(self, mode: int, t_ns: int) -> None:
         if self.mode == ip.ImuMode.CALIBRATION:
             if mode != ip.ImuMode.CALIBRATION:

@@ -1,0 +1,101 @@
+"""Lockstep hardware-in-the-loop driver component: the stack's clock, like the MuJoCo driver component, but the
+joint and IMU readings travel through the real hardware path.
+
+Per tick: MuJoCo advances one control period under the emulated BEAR firmware's torque law
+(:meth:`bruce.hw.hil.MujocoHil.advance`), the IMU board emulator puts a fresh frame on its pty, then
+:class:`bruce.hw.driver.HardwareDriver` runs one real bus cycle (BEAR protocol over a pseudo-terminal, pyserial,
+the resynchronising parsers, torque -> iq, stale-command -> damping) and its ``joints``/``sense`` records are
+published. Ground truth (metrics, log) and the scenario operator (``user``) come from
+:class:`bruce.threads.sim_driver.SimDriverComponent`, which this subclasses, so ``bruce launch robot --emulated``
+prints the ``bruce sim`` summary, plus ``hw_faults``. Faults (``--inject``) are injected into both emulators.
+
+Time: command freshness is judged in simulated time (as in the MuJoCo driver); device deadlines stay in wall time.
+"""
+
+from __future__ import annotations
+
+from typing import Mapping
+
+import numpy as np
+
+from bruce.config import RobotConfig
+from bruce.hw.driver import JointCommand
+from bruce.hw.faults import Faults
+from bruce.hw.hil import MujocoHil
+from bruce.hw.rig import EmulatedRig
+from bruce.hw.settings import HardwareSettings, load_hardware
+from bruce.threads.sim_driver import SimDriverComponent
+
+
+def hil_settings(s: HardwareSettings, command_deadline_s: float) -> HardwareSettings:
+    """Lockstep HIL: commands judged in simulated time with the simulator's deadline; device deadlines generous
+    (the emulators share the interpreter, and a lockstep tick may take longer than its simulated period)."""
+    return s.with_(bear={"timeout_margin_s": max(s.bear.timeout_margin_s, 0.005), "watchdog_us": 10_000_000},
+                   driver={"command_deadline_s": command_deadline_s, "joint_deadline_s": 2.0,
+                           "stale_latch_s": 1e9})
+
+
+class HilDriverComponent(SimDriverComponent):
+    def __init__(self, robot: RobotConfig, settings, scenario, hw: HardwareSettings | None = None,
+                 inject: tuple[str, ...] = (), seed: int = 0) -> None:
+        super().__init__(robot, settings, scenario)
+        self.hw_settings = hil_settings(hw or load_hardware(), settings.command_deadline_s)
+        self.hil = MujocoHil(robot, sim=self.drv, lockstep=True)
+        self.faults = Faults.parse(list(inject), seed=seed)
+        self.imu_faults = Faults.parse(list(inject), seed=seed + 1)
+        self.rig = EmulatedRig(robot, self.hw_settings, faults=self.faults, imu_faults=self.imu_faults,
+                               physics=self.hil, imu_source=self.hil.imu_source, imu_rate_hz=200.0).__enter__()
+        self.hwd = self.rig.driver
+        self._out = None
+        self._damping = True
+
+    def start(self) -> dict[str, np.void]:
+        self.hwd.start(skip_ramp=True)  # the simulated robot starts standing: hold the measured pose
+        self.rig.imu_emu.emit_now()
+        self._out = self.hwd.step(None, now_ns=0)
+        return self._publish(0)
+
+    def _publish(self, tick: int) -> dict[str, np.void]:
+        out = super()._publish(tick)  # ground-truth records and the scenario's user record
+        if self._out is not None:
+            j, s = out["joints"], out["sense"]
+            for k, v in self._out.joints.items():
+                if k not in ("t_ns", "t_sample_ns"):
+                    j[k] = v
+            for k, v in self._out.sense.items():
+                if k not in ("t_ns", "t_sample_ns"):
+                    s[k] = v
+        return out
+
+    def step(self, tick: int, t: float, inputs: Mapping[str, np.void]) -> dict[str, np.void]:
+        rec = inputs.get("command_joints")
+        cmd = None
+        if rec is not None and int(rec["tick"]) >= 0:
+            cmd = JointCommand.from_record(rec)
+            cmd.deadline_ns = 0  # freshness in simulated time from t_ns (the low level's deadline is wall-clock)
+        self._log(tick - 1, inputs)
+        self.hil.advance(self.settings.control_dt)
+        self.rig.imu_emu.emit_now()
+        t_ns = int(round(self.drv.t * 1e9))
+        self._out = o = self.hwd.step(cmd, now_ns=t_ns)
+        if o.damping and not self._damping:
+            self.damping_events.append(float(self.drv.t))
+        self._damping = o.damping
+        self.drv.damping_since = self.drv.t if o.damping else None  # for the trajectory log
+        p, R = self.drv.base_pose()
+        v, w = self.drv.base_twist()
+        walking = self.scenario is not None and self.scenario.command_at(self.drv.t).walk
+        self.metrics.update(self.drv.t, self.drv.com(), R, v, w, walking)
+        return self._publish(tick)
+
+    def hw_faults(self) -> dict[str, object]:
+        h = self.hwd.health()
+        h["injected"] = {"bear": dict(self.faults.injected), "imu": dict(self.imu_faults.injected)}
+        h["emulator_errors"] = [repr(e) for e in self.rig.emulator_errors()]
+        return h
+
+    def close(self) -> None:
+        try:
+            self.hwd.stop()
+        finally:
+            self.rig.close()
