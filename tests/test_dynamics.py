@@ -5,6 +5,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 import pinocchio as pin
+import pytest
 
 from bruce.model.dynamics import RobotDynamics, q_from_mujoco, v_from_mujoco
 from bruce.model.mjcf import build_mujoco_model
@@ -20,8 +21,9 @@ def _random_state(robot, rng):
     return qpos, qvel
 
 
-def test_model_terms_match_mujoco(robot):
-    dyn = RobotDynamics(robot)
+@pytest.mark.parametrize("points", ["pinocchio", "closed_form"])
+def test_model_terms_match_mujoco(robot, points):
+    dyn = RobotDynamics(robot, points=points)
     mm = build_mujoco_model(robot)
     md = mujoco.MjData(mm)
     rng = np.random.default_rng(1)
@@ -66,9 +68,10 @@ def test_model_terms_match_mujoco(robot):
             np.testing.assert_allclose(dyn.R_f[i], md.site_xmat[sid].reshape(3, 3) @ R_5F, atol=1e-12)
 
 
-def test_drift_terms_by_finite_differences(robot):
+@pytest.mark.parametrize("points", ["pinocchio", "closed_form"])
+def test_drift_terms_by_finite_differences(robot, points):
     """Jdv = d/dt (J v) along q(t) = integrate(q, v t) (zero generalized acceleration); same for A_G_dot v."""
-    dyn = RobotDynamics(robot)
+    dyn = RobotDynamics(robot, points=points)
     m = dyn.model
     rng = np.random.default_rng(2)
     eps = 1e-6
@@ -94,3 +97,5 @@ def test_outputs_are_preallocated(robot):
     dyn.update(q_from_mujoco(qpos), v_from_mujoco(qpos, qvel))
     assert ids == [id(dyn.H), id(dyn.J_c), id(dyn.A_G), id(dyn.p_com)]
     assert abs(dyn.mass - robot.mass_total) < 1e-12
+    with pytest.raises(ValueError):
+        RobotDynamics(robot, points="nope")

@@ -1,7 +1,8 @@
 """Model terms of the floating-base dynamics for the whole-body controller and the estimator.
 
 :class:`RobotDynamics` wraps the pinocchio model of :mod:`bruce.model.pin_model` with preallocated output arrays.
-One :meth:`RobotDynamics.update` call computes everything the controller needs for one tick:
+One :meth:`RobotDynamics.update` call computes everything the controller needs for one tick (point terms from
+pinocchio frames by default, or from the closed-form whole-body kinematics with ``points="closed_form"``):
 
 - ``H`` (16x16) joint-space inertia matrix, ``Cv_G`` (16) = C(q, v) v + G(q) (pinocchio's ``nle``);
 - ``A_G`` (6x16) centroidal momentum matrix and ``A_G_dot_v`` (6) = A_G_dot v, rows ``[linear (3); angular (3)]``
@@ -31,13 +32,23 @@ from bruce.model.kinematics import POINT_INDEX
 from bruce.model.structure import CONTACT_POINTS
 from bruce.model.wholebody import WholeBodyKinematics, rotation_from_quat_xyzw
 
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
 class RobotDynamics:
     """Preallocated pinocchio wrapper; see the module docstring for the outputs and their frames."""
 
     nq = NQ
     nv = NV
 
-    def __init__(self, robot: RobotConfig):
+    def __init__(self, robot: RobotConfig, points: str = "pinocchio"):
+        """``points`` selects the source of the point/foot terms: ``"pinocchio"`` (frame Jacobians and classical
+        accelerations; the independent reference, ~36 us per update) or ``"closed_form"`` (the numba whole-body
+        kinematics of :mod:`bruce.model.wholebody`, ~24 us; what the whole-body controller uses). H, C v + G,
+        A_G, A_G_dot v and the CoM always come from pinocchio. Both are checked against MuJoCo in
+        ``tests/test_dynamics.py``."""
+        if points not in ("pinocchio", "closed_form"):
+            raise ValueError(f"points must be 'pinocchio' or 'closed_form', got {points!r}")
+        self.points = points
         self.robot = robot
         self.model = build_model(robot)
         self.data = self.model.createData()
@@ -46,6 +57,10 @@ class RobotDynamics:
         self.contact_names = tuple(f"{p}_{leg}" for p, leg in CONTACT_POINTS)
         self._c_rows = [(LEGS.index(leg), POINT_INDEX[p]) for p, leg in CONTACT_POINTS]
         self._wb = WholeBodyKinematics(robot)
+        self._fid_c = [self.model.getFrameId(n) for n in self.contact_names]
+        self._fid_a = [self.model.getFrameId(f"ankle_{leg}") for leg in LEGS]
+        self._fid_m = [self.model.getFrameId(f"mid_{leg}") for leg in LEGS]
+        self._zero_v = np.zeros(NV)
         self.q = np.zeros(NQ)
         self.q[6] = 1.0
         self.v = np.zeros(NV)
@@ -69,11 +84,50 @@ class RobotDynamics:
         self.Jdw_f = np.zeros((2, 3))
 
     def update(self, q: np.ndarray, v: np.ndarray) -> None:
-        """Compute all model terms at configuration ``q`` (17) and velocity ``v`` (16) (pinocchio convention).
+        """Compute all model terms at configuration ``q`` (17) and velocity ``v`` (16) (pinocchio convention)."""
+        if self.points == "closed_form":
+            self._update_closed_form(q, v)
+        else:
+            self._update_pinocchio(q, v)
 
-        pinocchio gives H (crba), C v + G (nonLinearEffects), A_G, A_G_dot and the CoM (dccrba); the point and foot
-        Jacobians and drifts come from the closed-form whole-body kinematics (:mod:`bruce.model.wholebody`, numba),
-        which ``tests/test_dynamics.py`` checks against MuJoCo and finite differences."""
+    def _update_pinocchio(self, q: np.ndarray, v: np.ndarray) -> None:
+        m, d = self.model, self.data
+        self.q[:] = q
+        self.v[:] = v
+        # computeAllTerms: M (symmetric in pinocchio 4), nle, joint Jacobians, com/vcom, Ag (ccrba), and the
+        # kinematics with zero acceleration, so classical frame accelerations are the J_dot v drifts.
+        pin.computeAllTerms(m, d, self.q, self.v)
+        self.H[:] = d.M
+        self.Cv_G[:] = d.nle
+        self.A_G[:] = d.Ag
+        self.p_com[:] = d.com[0]
+        self.v_com[:] = d.vcom[0]
+        self.p_wb[:] = d.oMi[1].translation
+        self.R_wb[:] = d.oMi[1].rotation
+        pin.updateFramePlacements(m, d)
+        for i, fid in enumerate(self._fid_c):
+            self.p_c[i] = d.oMf[fid].translation
+            self.J_c[i] = pin.getFrameJacobian(m, d, fid, _LWA)[:3]
+            self.Jdv_c[i] = pin.getFrameClassicalAcceleration(m, d, fid, _LWA).linear
+        for i, fid in enumerate(self._fid_a):
+            self.p_a[i] = d.oMf[fid].translation
+            self.R_f[i] = d.oMf[fid].rotation
+            J = pin.getFrameJacobian(m, d, fid, _LWA)
+            self.J_a[i] = J[:3]
+            self.J_w_f[i] = J[3:]
+            acc = pin.getFrameClassicalAcceleration(m, d, fid, _LWA)
+            self.Jdv_a[i] = acc.linear
+            self.Jdw_f[i] = acc.angular
+            self.p_m[i] = d.oMf[self._fid_m[i]].translation
+        # A_G_dot v = dh_G/dt at zero acceleration (last: it overwrites the kinematics' accelerations).
+        pin.computeCentroidalMomentumTimeVariation(m, d, self.q, self.v, self._zero_v)
+        self.A_G_dot_v[:3] = d.dhg.linear
+        self.A_G_dot_v[3:] = d.dhg.angular
+
+    def _update_closed_form(self, q: np.ndarray, v: np.ndarray) -> None:
+        """pinocchio for H (crba), C v + G (nonLinearEffects), A_G, A_G_dot and the CoM (dccrba); the closed-form
+        whole-body kinematics (:mod:`bruce.model.wholebody`, numba) for the point and foot terms. pinocchio's frame
+        placements (``data.oMf``) are NOT updated on this path."""
         m, d = self.model, self.data
         self.q[:] = q
         self.v[:] = v

@@ -42,7 +42,7 @@ class WholeBodyController:
     def __init__(self, robot: RobotConfig, params: WbcParams | None = None, ik: SwingLegIK | None = None):
         self.robot = robot
         self.params = p = params or load_wbc_params()
-        self.dyn = RobotDynamics(robot)
+        self.dyn = RobotDynamics(robot, points="closed_form")
         self.qp = WbcQP(p.mu, p.osqp, p.residual_check)
         self.ik: SwingLegIK = ik or ClosedFormSwingIK(robot)
         self.tau_max = torque_limit(robot, p)
