@@ -216,7 +216,7 @@ def fit_record(robot: RobotConfig, rec: dict, s: FitSettings, holdout: dict | No
     rep["rms_identified"] = torque_rms(robot, res.params, val)
     rep["rms_reduction"] = rep["rms_nominal"] / max(rep["rms_identified"], 1e-300)
     truth = None
-    if "true_params" in rec and int(np.asarray(rec.get("perturb_seed", -1))) >= -1:
+    if "true_params" in rec:  # simulated record: the simulated robot's parameters are known
         truth = np.asarray(rec["true_params"], float)
         rep["rms_true"] = torque_rms(robot, truth, val)
         rep["identifiable_rel_err"], rep["identifiable_rel_err_nominal"] = identifiable_error(
