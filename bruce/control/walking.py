@@ -58,7 +58,8 @@ class WalkingParams:
     yaw_rate_max: float = 1.0        # rad/s
     early_touchdown: float = 0.02    # s, a swing-foot contact counts as touchdown from T_s* - this (and >= T_s_min)
     velocity_ki: float = 0.3         # per step: integral gain of the velocity calibration (0 disables it)
-    velocity_corr_max: float = 0.25  # m/s, bound of the calibration term
+    velocity_corr_max: float = 0.3   # m/s, bound of the calibration term
+    velocity_err_gate: float = 0.1   # m/s, per-step velocity error is clipped to this before integration
 
 
 @dataclass
@@ -288,7 +289,10 @@ class WalkingController:
             v_w = (com - self._com_td) / (t - self._t_td)
             c, s = np.cos(self._yaw_ref), np.sin(self._yaw_ref)
             v_h = np.array([c * v_w[0] + s * v_w[1], -s * v_w[0] + c * v_w[1]])
-            self._v_corr += self.params.velocity_ki * (np.array(vel[:2]) - v_h)
+            # bounded per-step error: a push or a recovery step moves the calibration only a little
+            gate = self.params.velocity_err_gate
+            err = np.clip(np.array(vel[:2]) - v_h, -gate, gate)
+            self._v_corr += self.params.velocity_ki * err
             np.clip(self._v_corr, -self.params.velocity_corr_max, self.params.velocity_corr_max, out=self._v_corr)
         self._com_td, self._t_td = com, t
 

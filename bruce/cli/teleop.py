@@ -1,0 +1,149 @@
+"""``bruce teleop``: a keyboard cockpit in the terminal for a running stack.
+
+It writes only the ``user`` segment, through the same validation as ``bruce shm set``
+(:func:`bruce.shm.schemas.validate_user_update`), and shows the robot's state and loop health.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+KEYS = """keys: enter walk/stand   space STOP (zero velocity, stand)   w/s vx +-   a/d vy +-   q/e yaw rate +-
+      r/f CoM height +-   i/k torso pitch +-   j/l torso roll +-   0 damping   1 stand mode   x e-stop   Esc/Ctrl-C quit"""
+
+STEPS = {"w": ("vx", 0.05), "s": ("vx", -0.05), "a": ("vy", 0.05), "d": ("vy", -0.05), "q": ("yaw_rate", 0.1),
+         "e": ("yaw_rate", -0.1), "r": ("dz_com", 0.005), "f": ("dz_com", -0.005), "i": ("pitch", 0.02),
+         "k": ("pitch", -0.02), "j": ("roll", 0.02), "l": ("roll", -0.02)}
+
+
+def apply_key(key: str, cur: dict) -> dict:
+    """The requested user fields after pressing ``key`` (no validation here; the caller validates)."""
+    new = dict(cur)
+    if key in STEPS:
+        f, d = STEPS[key]
+        new[f] = round(cur.get(f, 0.0) + d, 6)
+    elif key in ("\r", "\n"):
+        new["walk"] = 0 if cur.get("walk") else 1
+    elif key == " ":
+        new.update(walk=0, vx=0.0, vy=0.0, yaw_rate=0.0)
+    elif key == "0":
+        new.update(mode="damping", walk=0, vx=0.0, vy=0.0, yaw_rate=0.0)
+    elif key == "1":
+        new.update(mode="stand", estop=0)
+    elif key == "x":
+        new.update(estop=1, walk=0, vx=0.0, vy=0.0, yaw_rate=0.0)
+    return new
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("teleop", help="keyboard cockpit for a running stack (writes the user segment)",
+                       description="Keyboard cockpit: walk/stop, velocity and yaw-rate steps within the user "
+                       "segment's limits, CoM height and torso offsets, an always-available stop (space) and "
+                       "e-stop (x). Shows state and loop health. " + KEYS)
+    p.add_argument("--robot", metavar="NAME", help="namespace of the running stack (default: config robot name)")
+    p.add_argument("--keys", metavar="KEYS", help="non-interactive: apply these keys in order and exit (scripts, "
+                   "tests), e.g. --keys 'ww\\r'")
+    p.set_defaults(func=run)
+
+
+def _status_line(ns: str) -> str:
+    from bruce.shm import Segment
+
+    parts = []
+    try:
+        st = Segment.attach("state", None, namespace=ns)
+        rec, _, _ = st.read()
+        import numpy as np
+
+        R = rec["R_wb"]
+        tilt = float(np.degrees(np.arccos(np.clip(R[2, 2], -1, 1))))
+        parts.append(f"CoM ({rec['p_wcom'][0]:+.2f}, {rec['p_wcom'][1]:+.2f}, {rec['p_wcom'][2]:.3f}) m  "
+                     f"v ({rec['v_wcom'][0]:+.2f}, {rec['v_wcom'][1]:+.2f}) m/s  tilt {tilt:.1f} deg")
+        st.close()
+    except Exception as e:  # noqa: BLE001 - a display, never fatal
+        parts.append(f"state: {e}")
+    try:
+        sup = Segment.attach("supervisor", None, namespace=ns)
+        rec, _, _ = sup.read()
+        names = [n.decode() for n in rec["name"][: int(rec["n_proc"])]]
+        states = rec["state"][: int(rec["n_proc"])]
+        parts.append("procs " + " ".join(f"{n}:{int(s)}" for n, s in zip(names, states)))
+        sup.close()
+    except Exception:  # noqa: BLE001
+        parts.append("supervisor: not running")
+    return " | ".join(parts)
+
+
+def run(args: argparse.Namespace) -> int:
+    from bruce.config import load_robot
+    from bruce.errors import UserError
+    from bruce.shm import Segment
+    from bruce.shm.schemas import USER, Source, validate_user_update
+
+    ns = args.robot or load_robot().name
+    interactive = args.keys is None
+    if interactive and not sys.stdin.isatty():
+        raise UserError("teleop needs a terminal (or use --keys for scripted input)")
+    try:
+        cur_seg = Segment.attach("user", USER, namespace=ns)
+        base, _, _ = cur_seg.read()
+        cur_seg.close()
+    except Exception:  # noqa: BLE001
+        raise UserError(f"no running stack in namespace {ns!r} (start one with `bruce launch sim`)") from None
+    w = Segment.create("user", USER, namespace=ns, unlink_on_exit=False)
+    fields = {f: (float(base[f]) if f not in ("walk", "estop") else int(base[f]))
+              for f in ("walk", "vx", "vy", "yaw_rate", "dz_com", "roll", "pitch", "estop")}
+    rec = base
+
+    def send(new: dict) -> tuple[dict, str]:
+        nonlocal rec
+        try:
+            upd = validate_user_update(new, base=rec)
+        except UserError as e:
+            return fields, f"rejected: {e}"
+        upd["t_ns"] = time.monotonic_ns()
+        upd["source"] = int(Source.TELEOP)
+        w.write(upd)
+        rec = upd
+        return {k: v for k, v in new.items() if k != "mode"}, "ok"
+
+    try:
+        if not interactive:
+            msg = ""
+            for key in args.keys.encode().decode("unicode_escape"):
+                fields, msg = send(apply_key(key, fields))
+                if msg != "ok":
+                    print(msg, file=sys.stderr)
+            return 0 if msg in ("ok", "") else 2
+        import select
+        import termios
+        import tty
+
+        fd = sys.stdin.fileno()
+        old = termios.tcgetattr(fd)
+        tty.setcbreak(fd)
+        print(KEYS)
+        msg = ""
+        try:
+            while True:
+                r, _, _ = select.select([sys.stdin], [], [], 0.1)
+                if r:
+                    key = sys.stdin.read(1)
+                    if key == "\x1b":
+                        break
+                    fields, msg = send(apply_key(key, fields))
+                sys.stdout.write("\r\x1b[2K" + f"walk={fields.get('walk')} vx={fields.get('vx', 0):+.2f} "
+                                 f"vy={fields.get('vy', 0):+.2f} wz={fields.get('yaw_rate', 0):+.2f} {msg} | "
+                                 + _status_line(ns))
+                sys.stdout.flush()
+        except KeyboardInterrupt:
+            pass
+        finally:
+            termios.tcsetattr(fd, termios.TCSADRAIN, old)
+            send(apply_key(" ", fields))     # leave the robot standing still
+            print()
+    finally:
+        w.close(unlink=False)
+    return 0
