@@ -278,3 +278,24 @@ def test_gap_arithmetic_from_sequence_numbers():
     assert gaps([10, 12, 2, 4]) == (0, 0, 1)
     assert gaps([SEQ_MOD - 4, SEQ_MOD - 2, SEQ_MOD, SEQ_MOD + 6]) == (2, 1, 0)  # across the 32-bit wrap
     assert gaps([8]) == (0, 0, 0)
+
+
+def test_recorder_stops_when_its_parent_dies(ns, tmp_path):
+    """A process that started a recorder is SIGKILLed: the recorder notices, finishes the file and exits."""
+    from mcap.reader import make_reader
+
+    from bruce.shm.proc import is_alive
+
+    path = str(tmp_path / "orphan.mcap")
+    code = ("import sys, time\nfrom bruce.shm.record import start_recorder\n"
+            f"h = start_recorder({ns!r}, {path!r})\nprint(h.pid, flush=True)\ntime.sleep(60)\n")
+    parent = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    rec_pid = int(parent.stdout.readline())
+    parent.kill()
+    parent.wait()
+    deadline = time.monotonic() + 10
+    while is_alive(rec_pid, 0) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not is_alive(rec_pid, 0)
+    with open(path, "rb") as f:
+        assert make_reader(f).get_summary() is not None  # closed cleanly, not cut
