@@ -267,9 +267,13 @@ class Segment:
                 time.sleep(0.005)
             except posix_ipc.PermissionsError as e:
                 raise ShmError(f"{pname}: permission denied ({e})") from None
+        t_size = time.monotonic() + 0.2
         try:
             st = os.fstat(shm.fd)
             size = st.st_size
+            while size < L.HEADER_SIZE and time.monotonic() < t_size:
+                time.sleep(0.002)         # a writer has just created it and not yet sized it (shm_open, ftruncate)
+                size = os.fstat(shm.fd).st_size
             if size < L.HEADER_SIZE:
                 raise ShmError(f"{pname} is not a bruce segment ({size} bytes)")
             mm = mmap.mmap(shm.fd, size)
