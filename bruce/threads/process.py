@@ -163,6 +163,15 @@ def run(args: argparse.Namespace) -> int:
             seg.close(unlink=True)
         for seg in ins.values():
             seg.close()
+        if args.name == "driver" and os.getppid() != parent:
+            # the supervisor died (SIGKILL): nobody else will remove its own segments
+            import posix_ipc
+
+            for n in ("supervisor", "user"):
+                try:
+                    posix_ipc.unlink_shared_memory(f"/bruce.{ns}.{n}")
+                except posix_ipc.ExistentialError:
+                    pass
     return 0
 
 
