@@ -326,3 +326,32 @@ def test_damp_tool_damps_while_the_driver_holds_the_port(robot, hw):
         out = d.step(None)
         out = d.step(None)
         assert out.state.name == "DAMPED"  # the driver notices (ERR bit 3) and latches too
+
+
+def test_checksum_cancelling_corruption_is_rejected_by_plausibility(robot, hw):
+    """Two byte errors that cancel in the 8-bit sum pass the checksum: physical plausibility must catch them."""
+    with EmulatedRig(robot, hw, physics=frozen(), with_imu=False) as rig:
+        be = rig.driver.act
+        be.start()
+        run_cycles(be, 3)
+        emu = rig.bear_emu
+        orig = emu._reply
+        hits = {"n": 0}
+
+        def evil(m, data):
+            if m.ident == 3 and len(data) == 12:
+                d = bytearray(data)
+                d[3] = (d[3] + 0x40) & 0xFF  # position exponent: a huge value
+                d[7] = (d[7] - 0x40) & 0xFF  # velocity: compensates in the sum, checksum stays valid
+                data = bytes(d)
+                hits["n"] += 1
+            orig(m, data)
+
+        emu._reply = evil
+        ms = run_cycles(be, 5)
+        assert hits["n"] >= 5
+        assert not any(m.fresh[2] for m in ms)  # never accepted ...
+        assert all(m.p[2] == pytest.approx(0.3, rel=1e-6) for m in ms)  # ... the last good value is kept
+        assert be.health()["bus"]["implausible"] >= 5
+        emu._reply = orig
+        assert run_cycles(be, 1)[0].fresh.all()

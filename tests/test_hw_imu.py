@@ -86,3 +86,13 @@ def test_missing_board_and_legacy_firmware():
         with pytest.raises(HardwareError, match="no valid frame"):
             b.start()
         b.close()
+
+
+def test_out_of_range_frame_with_valid_checksum_rejected():
+    from bruce.hw import imu_protocol as ip
+    from bruce.hw.imu_driver import plausible
+
+    good = ip.decode_frame(ip.encode_frame((0.0, 0.0, 9.8), (0.1, 0.0, 0.0)))
+    bad = ip.decode_frame(ip.encode_frame((0.0, 0.0, 1e6), (0.0, 0.0, 0.0)))
+    assert good is not None and bad is not None  # both pass the protocol checks
+    assert plausible(good) and not plausible(bad)

@@ -29,6 +29,8 @@ _ESTOP = int(bp.ErrBit.ESTOP)
 _FAULTS = int(bp.FAULT_MASK & ~bp.ErrBit.ESTOP)  # faults other than E-STOP
 _DAMPING = int(bp.TorqueEnable.DAMPING)
 _DISABLED = int(bp.TorqueEnable.DISABLED)
+_POS_RANGE = 8 * np.pi + 1.0  # rad: the BEAR's position register range [HP 4.1] plus slack
+_POS_SLACK = 0.05  # rad allowed beyond the velocity-limit bound between two good readings
 
 
 @dataclass
@@ -226,6 +228,7 @@ class BearBackend:
         self.damped = False
         self.enabled = False
         self._mc = [bus.motor(i) for i in self.ids]
+        self._t_good = np.zeros(self.n, dtype=np.int64)  # monotonic time of each motor's last plausible reading
 
     # ------------------------------------------------------------------ configuration
     def config_values(self, k: int) -> list[tuple[bp.Register, float | int]]:
@@ -346,10 +349,16 @@ class BearBackend:
         fresh = np.zeros(self.n, bool)
         values, errd = res.values, res.err
         p, v, tau, err, kt = self._p, self._v, self._tau, self._err, self.kt
+        now = time.monotonic_ns()
         for k, ident in enumerate(self.ids):
             vals = values.get(ident)
             if vals is None:
                 continue
+            if not self._plausible(k, vals, now):
+                self.bus.counters["implausible"] += 1
+                self._mc[k].consecutive_misses += 1
+                continue
+            self._t_good[k] = now
             fresh[k] = True
             p[k], v[k] = vals[0], vals[1]
             tau[k] = kt * vals[2]
@@ -359,6 +368,21 @@ class BearBackend:
                 self.temperature[k] = vals[4]
                 self.voltage[k] = vals[5]
         return self._measurement(fresh)
+
+    def _plausible(self, k: int, vals: list, now: int) -> bool:
+        """Physical plausibility of a checksum-valid reply: the 8-bit additive checksum misses two errors that
+        cancel (e.g. one bit set, the same bit cleared in another byte), so values must also be finite, within the
+        register and current ranges, and (position) reachable from the last good reading at the velocity limit."""
+        pos, vel, iq = vals[0], vals[1], vals[2]
+        vmax = self.s.limit_velocity_max
+        if not (abs(pos) <= _POS_RANGE and abs(vel) <= 2.0 * vmax and abs(iq) <= 1.5 * self.iq_max):
+            return False  # also False for NaN
+        t_last = self._t_good[k]
+        if t_last:
+            dt = (now - t_last) * 1e-9
+            if abs(pos - self._p[k]) > vmax * dt + _POS_SLACK:
+                return False
+        return True
 
     def _measurement(self, fresh: np.ndarray, reason: str = "") -> ActuatorMeasurement:
         errs = self._err

@@ -48,6 +48,7 @@ class HilDriverComponent(SimDriverComponent):
         self.hwd = self.rig.driver
         self._out = None
         self._damping = True
+        self._closed = False
 
     def start(self) -> dict[str, np.void]:
         self.hwd.start(skip_ramp=True)  # the simulated robot starts standing: hold the measured pose
@@ -95,6 +96,10 @@ class HilDriverComponent(SimDriverComponent):
         return h
 
     def close(self) -> None:
+        """End in damping, then stop the emulators (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
         try:
             self.hwd.stop()
         finally:

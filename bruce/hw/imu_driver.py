@@ -32,6 +32,16 @@ class ImuSample:
     stale: bool = True
 
 
+ACC_LIMIT = 4 * 9.80665 * 1.25  # m/s^2: the ISM330DHCX runs at +-4 g [HP 7.5]; 25 % slack
+GYRO_LIMIT = 500 * 3.14159265 / 180 * 1.25  # rad/s: +-500 dps [HP 7.5]; 25 % slack
+
+
+def plausible(fr: ip.ImuFrame) -> bool:
+    """A data frame within the sensor's configured ranges. The 8-bit additive checksum misses cancelling errors
+    (two flips of the same bit in opposite directions); such a frame usually leaves the physical range."""
+    return all(abs(a) <= ACC_LIMIT for a in fr.acc) and all(abs(w) <= GYRO_LIMIT for w in fr.gyro)
+
+
 class ImuBoard:
     def __init__(self, link: SerialLink, settings: ImuSettings) -> None:
         self.link = link
@@ -42,6 +52,7 @@ class ImuBoard:
         self._next_keepalive = 0
         self.link_errors = 0
         self.stale_polls = 0
+        self.implausible = 0
 
     def send_mode(self, mode: int) -> None:
         self.link.write(ip.encode_command(mode, self.s.cooling))
@@ -58,6 +69,9 @@ class ImuBoard:
                 for fr in self.parser.feed(data):
                     if fr.calibration:
                         self.bias_frames.append(fr)
+                        continue
+                    if not plausible(fr):
+                        self.implausible += 1
                         continue
                     s = self.sample
                     s.acc = np.array(fr.acc)
@@ -138,7 +152,7 @@ class ImuBoard:
     def health(self) -> dict[str, object]:
         return {"frames": self.parser.frames, "garbage_bytes": self.parser.garbage_bytes,
                 "bad_frames": self.parser.bad_frames, "stale_polls": self.stale_polls,
-                "link_errors": self.link_errors, "age_s": (time.monotonic_ns() - self.sample.t_ns) / 1e9
+                "link_errors": self.link_errors, "implausible": self.implausible, "age_s": (time.monotonic_ns() - self.sample.t_ns) / 1e9
                 if self.sample.seq else None}
 
     def stop(self) -> None:
