@@ -47,14 +47,18 @@ class Log:
         return {k: np.asarray(v) for k, v in self.__dict__.items()}
 
 
+FOOT_GEOMS = ("toe_r", "heel_r", "toe_l", "heel_l")
+
+
 def contact_forces_world(drv: MujocoDriver) -> np.ndarray:
     """World-frame force (4, 3) the ground applies to each foot contact capsule (toe_r, heel_r, toe_l, heel_l)."""
     m, d = drv.model, drv.data
+    geoms = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in FOOT_GEOMS]
     out = np.zeros((4, 3))
     f6 = np.zeros(6)
     for i in range(d.ncon):
         c = d.contact[i]
-        for k, g in enumerate(drv._foot_geoms):
+        for k, g in enumerate(geoms):
             if c.geom1 == g or c.geom2 == g:
                 mujoco.mj_contactForce(m, d, i, f6)
                 frame = c.frame.reshape(3, 3)          # rows: contact normal, tangents (world)
@@ -80,7 +84,7 @@ class Loop:
         self.use_truth = use_truth
         self.cmd: JointCommand | None = None
         self._site_ids = [mujoco.mj_name2id(self.drv.model, mujoco.mjtObj.mjOBJ_SITE, n)
-                          for n in ("toe_r", "heel_r", "toe_l", "heel_l")]
+                          for n in FOOT_GEOMS]
 
     def tick(self) -> None:
         drv = self.drv
