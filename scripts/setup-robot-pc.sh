@@ -3,18 +3,23 @@
 #   - udev rules: /dev/bruce-bear, /dev/bruce-sense, FTDI latency timer 1 ms (applied by udev, no password ever);
 #   - CPU governor "performance" at every boot (oneshot unit);
 #   - the bruce.service unit (bruce launch robot at boot; not enabled unless --enable is given);
-#   - USER added to the dialout group (serial ports).
+#   - USER added to the dialout group (serial ports);
+#   - with --can: bruce-can.service (SocketCAN can0 up at 1 Mbit/s) for the CAN actuator backend.
 # No password is stored or piped anywhere: the script refuses to run without root instead.
 set -eu
 if [ "$(id -u)" -ne 0 ]; then
-    echo "setup-robot-pc: run as root, e.g. sudo $0 [USER] [--enable]" >&2
+    echo "setup-robot-pc: run as root, e.g. sudo $0 USER [--enable] [--can]" >&2
     exit 2
 fi
 REPO="$(cd "$(dirname "$0")/.." && pwd)"
 USER_NAME="${1:-${SUDO_USER:-}}"
 ENABLE="no"
-for a in "$@"; do [ "$a" = "--enable" ] && ENABLE="yes"; done
-if [ -z "$USER_NAME" ] || [ "$USER_NAME" = "--enable" ]; then
+CAN="no"
+for a in "$@"; do
+    [ "$a" = "--enable" ] && ENABLE="yes"
+    [ "$a" = "--can" ] && CAN="yes"
+done
+if [ -z "$USER_NAME" ] || [ "${USER_NAME#--}" != "$USER_NAME" ]; then
     echo "setup-robot-pc: give the user that runs the robot: sudo $0 USER" >&2
     exit 2
 fi
@@ -35,6 +40,12 @@ chmod 0755 "$REPO/scripts/bruce-stop.sh"
 usermod -a -G dialout "$USER_NAME"
 systemctl daemon-reload
 systemctl enable --now bruce-cpu-performance.service
+if [ "$CAN" = "yes" ]; then
+    install -m 0644 "$REPO/scripts/bruce-can.service" /etc/systemd/system/bruce-can.service
+    systemctl daemon-reload
+    systemctl enable bruce-can.service
+    echo "bruce-can.service enabled (can0 at 1 Mbit/s when the adapter appears)"
+fi
 if [ "$ENABLE" = "yes" ]; then
     systemctl enable bruce.service
     echo "bruce.service enabled: the stack starts at boot"
