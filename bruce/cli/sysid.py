@@ -40,7 +40,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                      description="Joint PD tracking with nominal feed-forward; records q, dq, tau (.npz). "
                      "--perturb seed=N simulates a perturbed 'true' robot (masses +-20%%, COM 1 cm, inertias "
                      "x0.5-2).")
-    c.add_argument("plan")
+    c.add_argument("plan", nargs="?", help="plan file (not used with --stand)")
+    c.add_argument("--stand", action="store_true", help="floating-base variant: standing on both feet, torso "
+                   "swaying through leg IK (config/sysid.toml [standing]); no force sensing")
     g = c.add_mutually_exclusive_group(required=True)
     g.add_argument("--sim", action="store_true", help="MuJoCo, torso welded to the world")
     g.add_argument("--robot", action="store_true", help="the real robot (not available yet)")
@@ -148,18 +150,27 @@ def _run(args) -> int:
     if not (np.isfinite(args.noise) and args.noise >= 0 and np.isfinite(args.noise_wrench)
             and args.noise_wrench >= 0):
         raise UserError("--noise and --noise-wrench must be >= 0")
-    exc, val, meta = read_plan(args.plan)
     robot = load_robot()
     seed = _parse_perturb(args.perturb)
     truth = perturb_robot(robot, seed) if seed is not None else robot
     cfg = _settings()
-    s = RunSettings.from_dict(cfg["run"])
-    if "excitation_periods" in meta:
-        s = dataclasses.replace(s, excitation_periods=int(meta["excitation_periods"]))
-    rec = simulate(truth, robot, exc, val, s, noise_tau=args.noise,
-                   noise_seed=0 if seed is None else seed, noise_wrench=args.noise_wrench)
+    if args.stand:
+        from bruce.sysid.standing import StandSettings, simulate_standing
+
+        rec = simulate_standing(truth, robot, StandSettings.from_dict(cfg.get("standing", {})), noise_tau=args.noise,
+                                noise_seed=0 if seed is None else seed)
+        rec["plan"] = np.array("")
+    else:
+        if args.plan is None:
+            raise UserError("a plan file is required (or --stand)")
+        exc, val, meta = read_plan(args.plan)
+        s = RunSettings.from_dict(cfg["run"])
+        if "excitation_periods" in meta:
+            s = dataclasses.replace(s, excitation_periods=int(meta["excitation_periods"]))
+        rec = simulate(truth, robot, exc, val, s, noise_tau=args.noise,
+                       noise_seed=0 if seed is None else seed, noise_wrench=args.noise_wrench)
+        rec["plan"] = np.array(open(args.plan).read())
     rec["perturb_seed"] = np.array(-1 if seed is None else seed)
-    rec["plan"] = np.array(open(args.plan).read())
     save_record(args.record, rec, force=args.force)
     err = rec["q"] - rec["q_des"]
     rep = {"record": args.record, "samples": int(len(rec["t"])), "duration_s": float(rec["t"][-1]),

@@ -124,7 +124,19 @@ def identify(robot: RobotConfig, sig: Signals, s: FitSettings, bodies: list[str]
         wts = np.r_[np.full(6, s.wrench_weight), np.ones(10)]
         meas = np.hstack([sig.wrench, meas]) * wts
         Yall = Yall * np.tile(wts, len(sig.q))[:, None]
-    y = meas.ravel() - Yall[:, fixed] @ pi0[fixed]
+    return solve_regularized(robot, bodies, Yall, meas.ravel(), s.reg_weight)
+
+
+def solve_regularized(robot: RobotConfig, bodies: list[str], Yall: np.ndarray, meas: np.ndarray,
+                      reg_weight: float) -> FitResult:
+    """The convex problem of the module docstring for any linear model ``meas = Yall pi`` (``Yall``: rows x 110,
+    ``meas`` already free of the armature term); bodies not in ``bodies`` are held at their nominal values."""
+    import cvxpy as cp
+
+    pi0 = robot_params(robot)
+    cols = body_columns(bodies)
+    fixed = np.setdiff1d(np.arange(len(pi0)), cols)
+    y = meas - Yall[:, fixed] @ pi0[fixed]
     Y = Yall[:, cols]
     n = len(y)
     G = Y.T @ Y / n
@@ -140,7 +152,7 @@ def identify(robot: RobotConfig, sig: Signals, s: FitSettings, bodies: list[str]
     pis = [cp.hstack(_affine_params(L @ X @ L.T)) for L, X in zip(Ls, Jh)]
     pi = cp.hstack(pis)
     div = sum(-cp.log_det(X) + cp.trace(X) - 4 for X in Jh)
-    obj = cp.sum_squares(R @ pi - z) + s.reg_weight * div
+    obj = cp.sum_squares(R @ pi - z) + reg_weight * div
     prob = cp.Problem(cp.Minimize(obj))
     status = None
     for solver in ("CLARABEL", "SCS"):
@@ -205,6 +217,8 @@ def fit_record(robot: RobotConfig, rec: dict, s: FitSettings, holdout: dict | No
     """Identify from segment 1 of ``rec`` and evaluate on the held-out segment 2 (of ``holdout``, default ``rec``);
     the report holds ``rms_nominal``, ``rms_identified``, ``rms_reduction`` and, when the record carries the
     simulated truth, ``rms_true``, per-body mass errors and ``mass_rel_err_max``."""
+    if str(np.asarray(rec.get("mode", "hung"))) == "standing":
+        return _fit_standing(robot, rec, s, holdout)
     sig = condition(rec, s, 1)
     res = identify(robot, sig, s)
     val = condition(holdout if holdout is not None else rec, s, 2)
@@ -221,6 +235,36 @@ def fit_record(robot: RobotConfig, rec: dict, s: FitSettings, holdout: dict | No
         rep["rms_true"] = torque_rms(robot, truth, val)
         rep["identifiable_rel_err"], rep["identifiable_rel_err_nominal"] = identifiable_error(
             robot, res, truth, wrench=sig.wrench is not None)
+    rows = body_table(res, truth)
+    rep["bodies"] = rows
+    rep["physically_consistent"] = all(r["mass"] > 0 and r["pseudo_inertia_min_eig"] > 0 for r in rows)
+    if truth is not None:
+        rep["mass_rel_err_max"] = max(r["mass_rel_err"] for r in rows)
+        rep["mass_rel_err_max_nominal"] = max(r["mass_rel_err_nominal"] for r in rows)
+        m_t = sum(r["mass_true"] for r in rows)
+        rep["fitted_mass_sum_rel_err"] = abs(sum(r["mass"] for r in rows) - m_t) / m_t
+        rep["fitted_mass_sum_rel_err_nominal"] = abs(sum(r["mass_nominal"] for r in rows) - m_t) / m_t
+    return res
+
+
+def _fit_standing(robot: RobotConfig, rec: dict, s: FitSettings, holdout: dict | None) -> FitResult:
+    """Standing record (:mod:`bruce.sysid.standing`): contact-projected rows; the RMS figures are of the projected
+    residual ``N^T (Y pi - S^T tau + armature a)`` [N m] (the contact forces, hence the joint torques, are not
+    predictable without a contact model)."""
+    from bruce.sysid.standing import condition_standing, projected_rows
+
+    args = (s.sample_hz, s.filter_cutoff_hz, s.filter_order)
+    Yf, yf = projected_rows(robot, condition_standing(rec, *args, 1))
+    res = solve_regularized(robot, identified_bodies(robot, legs_only=False), Yf, yf, s.reg_weight)
+    Yv, yv = projected_rows(robot, condition_standing(holdout if holdout is not None else rec, *args, 2))
+    rms = lambda pi: float(np.sqrt(np.mean((Yv @ pi - yv) ** 2)))  # noqa: E731
+    rep = res.report
+    rep.update(mode="standing", wrench_rows=False, n_rows_fit=int(len(yf)), n_rows_validation=int(len(yv)),
+               rms_nominal=rms(res.nominal), rms_identified=rms(res.params))
+    rep["rms_reduction"] = rep["rms_nominal"] / max(rep["rms_identified"], 1e-300)
+    truth = np.asarray(rec["true_params"], float) if "true_params" in rec else None
+    if truth is not None:
+        rep["rms_true"] = rms(truth)
     rows = body_table(res, truth)
     rep["bodies"] = rows
     rep["physically_consistent"] = all(r["mass"] > 0 and r["pseudo_inertia_min_eig"] > 0 for r in rows)
