@@ -429,6 +429,9 @@ def start_recorder(namespace: str | None, path: str, segments: Sequence[str] | N
     from bruce.shm.names import resolve_namespace
 
     ns = resolve_namespace(namespace)
+    d = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(d):
+        raise UserError(f"{path}: directory {d} does not exist")
     if not process:
         rec = Recorder(ns, path, segments, compression=compression, flush_interval=flush_interval,
                        metadata=metadata).start()
@@ -444,12 +447,13 @@ def start_recorder(namespace: str | None, path: str, segments: Sequence[str] | N
                                 text=True)
         h = RecorderProcess(proc, path)
     if wait and not h.wait_ready(timeout):
+        why = f"not ready within {timeout:g} s (segments {','.join(segments) if segments else 'present now'} " \
+              "not attached)"
         try:
             h.stop(timeout=2.0)
-        except UserError:
-            pass
-        raise UserError(f"recorder for namespace {ns!r} not ready within {timeout:g} s (segments "
-                        f"{','.join(segments) if segments else 'present now'} not attached)")
+        except UserError as e:  # it died: its own error says why
+            why = str(e)
+        raise UserError(f"recorder for namespace {ns!r}: {why}")
     return h
 
 
@@ -530,7 +534,10 @@ def _install_signals(child: bool) -> None:
 def _run(rec: Recorder, duration: float | None, status: bool, parent: int = 0, on_ready: Any = None,
          priority: str = "rt") -> dict[str, Any]:
     """Record until ``duration``, Ctrl-C/SIGTERM, or the death of ``parent``; returns the stats."""
+    import gc
+
     sys.setswitchinterval(SWITCH_INTERVAL_S)
+    gc.freeze()  # import-time objects out of the collector's way: collections only scan what recording allocates
     rec.priority = set_priority(priority)  # before start(): the recorder's threads inherit it
     _install_signals(child=bool(parent))
     tty = status and sys.stderr.isatty()
