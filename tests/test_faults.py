@@ -75,3 +75,63 @@ def test_launch_bad_fault_spec_is_one_line_exit_2(cli):
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
     r = cli("launch", "sim", "--kill", "low_level@-1")
     assert r.returncode == 2
+
+
+def test_nan_state_takes_the_fallback_and_the_robot_stays_up(robot):
+    """A numerically broken estimator (NaN state for 20 ms while walking): the planner keeps its last valid plan and
+    the WBC takes its fallback, both counted; no NaN reaches the actuators and BRUCE stays up."""
+    from bruce.threads.simrun import run_inline_scenario
+
+    drv, s = run_inline_scenario(robot, with_overrides(scenario("walk"), duration=3.0),
+                                 corrupt={"estimation": [(1.5, 0.02)]})
+    assert not s["fell"]
+    assert s["controller"]["fallback_ticks"] >= 10 and s["controller"]["planner_failures"] >= 10
+    assert s["controller"]["safety_stop"] == 0
+
+
+def test_stuck_foot_switch_is_detected_and_walking_stops(robot):
+    from bruce.sim.scenario import parse_sensor_fault
+    from bruce.threads.simrun import run_inline_scenario
+
+    sc = with_overrides(scenario("walk"), duration=4.0, sensor_faults=[parse_sensor_fault("switch_stuck@2:toe_l")])
+    drv, s = run_inline_scenario(robot, sc)
+    assert "toe_l stuck closed" in s["sensor_faults"]
+    assert not s["fell"]
+    log = drv.log.arrays()
+    late = log["t"] > 3.0
+    assert (log["stance_plan"][late] == -1).all()       # back in double support: walking stopped
+
+
+def test_imu_stop_is_detected_then_damped(robot):
+    from bruce.sim.scenario import parse_sensor_fault
+    from bruce.threads.simrun import run_inline_scenario
+
+    sc = with_overrides(scenario("walk"), duration=3.0, sensor_faults=[parse_sensor_fault("imu_stop@1.5")])
+    drv, s = run_inline_scenario(robot, sc)
+    assert s["sensor_faults"] == "IMU frames stopped"
+    log = drv.log.arrays()
+    damped = log["t"][log["damping"]]
+    assert damped.size and damped[damped > 1.5].min() <= 1.5 + 0.5 + 0.05   # damping within imu_damp_s (+ margin)
+
+
+def test_bad_user_commands_are_rejected_and_nothing_is_written(cli):
+    ns = f"badcmd{os.getpid()}"
+    from bruce.shm import Segment
+    from bruce.shm.schemas import USER
+
+    seg = Segment.create("user", USER, namespace=ns)
+    rec = USER.zeros()
+    rec["vx"] = 0.1
+    seg.write(rec)
+    seg.close(unlink=False)
+    try:
+        for bad in ("vx=nan", "vx=inf", "vx=9", "nosuch=1", "vy=abc"):
+            r = cli("shm", "set", "user", bad, "--robot", ns)
+            assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1, (bad, r.stderr)
+        r2 = Segment.attach("user", USER, namespace=ns)
+        assert float(r2.read()[0]["vx"]) == 0.1          # the last valid command is kept
+        r2.close()
+    finally:
+        import posix_ipc
+
+        posix_ipc.unlink_shared_memory(f"/bruce.{ns}.user")

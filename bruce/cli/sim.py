@@ -9,6 +9,21 @@ from bruce.cli.common import Parser, finite_float, positive_float
 RUNNERS = ("inline", "lockstep", "realtime")
 
 
+def corrupt_spec(text: str) -> tuple[str, float, float]:
+    """``PROC@T[:DUR]`` for ``--corrupt``."""
+    proc, sep, rest = text.partition("@")
+    parts = rest.split(":")
+    try:
+        vals = [float(x) for x in parts]
+    except ValueError:
+        vals = []
+    if not sep or proc not in ("estimation", "high_level", "low_level") or len(vals) not in (1, 2) \
+            or not all(v >= 0 and v < float("inf") for v in vals):
+        raise argparse.ArgumentTypeError(f"expected PROC@T[:DUR] with PROC one of estimation, high_level, "
+                                         f"low_level and T, DUR >= 0, got {text!r}")
+    return proc, vals[0], vals[1] if len(vals) == 2 else 0.05
+
+
 def add_scenario_arguments(p: argparse.ArgumentParser, default_runner: str) -> None:
     """Options shared by ``bruce sim`` and ``bruce launch sim``."""
     from bruce.sim.scenario import SCENARIOS
@@ -36,6 +51,12 @@ def add_scenario_arguments(p: argparse.ArgumentParser, default_runner: str) -> N
     p.add_argument("--video", metavar="FILE", help="render an offscreen MP4 (needs an OpenGL backend: EGL or OSMesa)")
     p.add_argument("--viewer", action="store_true", help="open the interactive MuJoCo viewer (needs a display)")
     p.add_argument("--record", metavar="FILE", help="record every blackboard segment to MCAP")
+    p.add_argument("--sensor-fault", action="append", default=[], metavar="SPEC",
+                   help="simulated sensor failure: imu_stop@T[:DUR] or switch_stuck@T:POINT[:DUR] (POINT toe_r, "
+                        "heel_r, toe_l, heel_l); repeatable")
+    p.add_argument("--corrupt", action="append", default=[], type=corrupt_spec, metavar="PROC@T[:DUR]",
+                   help="fault injection: the outputs of PROC (estimation, high_level, low_level) are NaN from T "
+                        "for DUR s (default 0.05); repeatable")
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -183,7 +183,7 @@ JOINTS = Schema("joints", 1, "driver", "Measured joints, joint (DH) space and ac
     F("fault", "u2", N_JOINTS, doc="actuator error flags (0 = ok)"),
 ), defaults={"tick": -1})
 
-COMMAND_JOINTS = Schema("command_joints", 1, "low_level", "Joint command for the driver (joint space).", (
+COMMAND_JOINTS = Schema("command_joints", 2, "low_level", "Joint command for the driver (joint space).", (
     *_hdr(),
     F("deadline_ns", "i8", unit="ns", doc="the driver damps if this command is not replaced by then"),
     F("mode", "u1", doc="command mode", enum=CommandMode),
@@ -192,9 +192,13 @@ COMMAND_JOINTS = Schema("command_joints", 1, "low_level", "Joint command for the
     F("dq_ref", "f8", N_JOINTS, "rad/s", "joint velocity references"),
     F("kp", "f8", N_JOINTS, "N m/rad", "joint stiffness"),
     F("kd", "f8", N_JOINTS, "N m s/rad", "joint damping"),
+    F("solver_failures", "i8", doc="whole-body QP solves that failed since start"),
+    F("fallback_ticks", "i8", doc="ticks whose command is the safe fallback (solver failure, bad state, safety)"),
+    F("saturation_ticks", "i8", doc="ticks with at least one joint torque clamped to its limit"),
+    F("safety_stop", "u1", doc="1 once the controller latched damping (tilt or lost contact)"),
 ), defaults={"tick": -1})
 
-STATE = Schema("state", 2, "estimation", "Estimated floating-base state, CoM, DCM and feet (world frame w).", (
+STATE = Schema("state", 3, "estimation", "Estimated floating-base state, CoM, DCM and feet (world frame w).", (
     *_hdr(),
     F("p_wb", "f8", 3, "m", "base position, world"),
     F("R_wb", "f8", (3, 3), "1", "base orientation (columns: base axes in world)"),
@@ -213,6 +217,9 @@ STATE = Schema("state", 2, "estimation", "Estimated floating-base state, CoM, DC
     F("v_model", "f8", 16, "m/s, rad/s", "model velocity [v_b (base frame), w_bb, thetadot (10, filtered)]"),
     F("omega", "f8", unit="1/s", doc="LIP natural frequency used for the DCM"),
     F("bad_input", "i8", doc="ticks with non-finite sensor input (estimate held)"),
+    F("sensor_faults", "u4", doc="bitmask: 1 IMU stale, 2/4/8/16 switch toe_r/heel_r/toe_l/heel_l stuck closed "
+      "(bruce.control.sensor_health)"),
+    F("imu_lost", "u1", doc="1 when the IMU has been silent so long that the orientation is unknown"),
 ), defaults={"tick": -1, "R_wb": np.eye(3), "R_wf": np.stack([np.eye(3)] * 2),
              "q_model": np.r_[np.zeros(6), 1.0, np.zeros(10)]})
 

@@ -26,6 +26,18 @@ class CommandStep:
 
 
 @dataclass(frozen=True)
+class SensorFault:
+    """A simulated sensor failure from time ``t`` [s] for ``duration`` [s]: ``kind`` ``"imu_stop"`` (the IMU stops
+    sending frames: the last sample is repeated, marked not fresh) or ``"switch_stuck"`` (foot switch ``target``,
+    one of toe_r, heel_r, toe_l, heel_l, reads closed)."""
+
+    kind: str
+    t: float
+    target: str = ""
+    duration: float = 1e9
+
+
+@dataclass(frozen=True)
 class Scenario:
     name: str
     duration: float
@@ -34,6 +46,7 @@ class Scenario:
     terrain: str = "flat"
     description: str = ""
     extra: dict = field(default_factory=dict)
+    sensor_faults: tuple[SensorFault, ...] = ()
 
     def command_at(self, t: float) -> CommandStep:
         """The operator command in force at time ``t``."""
@@ -97,9 +110,25 @@ def parse_push(text: str) -> Push:
     return Push(t, f, a, dur)
 
 
+def parse_sensor_fault(text: str) -> SensorFault:
+    """``imu_stop@T[:DUR]`` or ``switch_stuck@T:POINT[:DUR]`` -> :class:`SensorFault`."""
+    kind, sep, rest = text.partition("@")
+    parts = rest.split(":")
+    try:
+        if kind == "imu_stop" and sep and len(parts) in (1, 2):
+            return SensorFault(kind, float(parts[0]), "", float(parts[1]) if len(parts) == 2 else 1e9)
+        if kind == "switch_stuck" and sep and len(parts) in (2, 3) and parts[1] in ("toe_r", "heel_r", "toe_l",
+                                                                                  "heel_l"):
+            return SensorFault(kind, float(parts[0]), parts[1], float(parts[2]) if len(parts) == 3 else 1e9)
+    except ValueError:
+        pass
+    raise UserError(f"--sensor-fault {text!r}: expected imu_stop@T[:DUR] or switch_stuck@T:POINT[:DUR] with POINT "
+                    "one of toe_r, heel_r, toe_l, heel_l")
+
+
 def with_overrides(base: Scenario, duration: float | None = None, vx: float | None = None, vy: float | None = None,
                    yaw_rate: float | None = None, pushes: list[Push] | None = None, terrain: str | None = None,
-                   gait: str | None = None) -> Scenario:
+                   gait: str | None = None, sensor_faults: list[SensorFault] | None = None) -> Scenario:
     """Apply command-line overrides. A velocity override replaces every walking command's velocity."""
     s = base
     if vx is not None or vy is not None or yaw_rate is not None:
@@ -123,6 +152,8 @@ def with_overrides(base: Scenario, duration: float | None = None, vx: float | No
         s = replace(s, pushes=tuple(pushes))
     if terrain is not None:
         s = replace(s, terrain=terrain)
+    if sensor_faults:
+        s = replace(s, sensor_faults=tuple(sensor_faults))
     return s
 
 
@@ -141,4 +172,4 @@ def scenario_from_json(text: str) -> Scenario:
     d = json.loads(text)
     return Scenario(d["name"], float(d["duration"]), tuple(CommandStep(**c) for c in d["commands"]),
                     tuple(Push(**p) for p in d["pushes"]), d["terrain"], d.get("description", ""),
-                    d.get("extra", {}))
+                    d.get("extra", {}), tuple(SensorFault(**f) for f in d.get("sensor_faults", ())))

@@ -8,6 +8,7 @@ import numpy as np
 
 from bruce.config import RobotConfig
 from bruce.control.estimator import Estimator, load_estimator_params
+from bruce.control.sensor_health import SensorHealth
 from bruce.shm.schemas import STATE
 from bruce.threads.component import Component
 from bruce.threads.records import state_to_record
@@ -21,11 +22,17 @@ class EstimationComponent(Component):
 
     def __init__(self, robot: RobotConfig) -> None:
         self.est = Estimator(robot, load_estimator_params())
+        self.health = SensorHealth()
+        self._zero3 = np.zeros(3)
         self.rec = STATE.zeros()
 
     def step(self, tick: int, t: float, inputs: Mapping[str, np.void]) -> dict[str, np.void]:
         s, j, p = inputs["sense"], inputs["joints"], inputs["plan"]
         phase = int(p["phase"])
-        o = self.est.step(t, s["accel"], s["gyro"], j["q"], j["dq"], s["contacts"].astype(bool), phase_hint=phase)
+        contacts = s["contacts"].astype(bool)
+        gyro = s["gyro"] if s["imu_fresh"] else self._zero3    # stale IMU: hold the orientation, do not integrate
+        o = self.est.step(t, s["accel"], gyro, j["q"], j["dq"], contacts, phase_hint=phase)
         state_to_record(o, self.rec, phase)
+        self.rec["sensor_faults"] = self.health.update(t, bool(s["imu_fresh"]), int(s["t_sample_ns"]), contacts, o.p_wc)
+        self.rec["imu_lost"] = self.health.imu_lost
         return {"state": self.rec}

@@ -29,6 +29,11 @@ class HighLevelComponent(Component):
     def step(self, tick: int, t: float, inputs: Mapping[str, np.void]) -> dict[str, np.void]:
         st = self.view.load(inputs["state"])
         user_to_command(inputs["user"], self.cmd)
+        rec = inputs["state"]
+        if int(rec["sensor_faults"]):
+            self.cmd.walk = False          # a sensor fault: stop walking, balance (bruce.control.sensor_health)
+        if int(rec["imu_lost"]):
+            self.cmd.mode = 0              # orientation unknown: damp
         w = self.walk.step(t, st, self.cmd)
         walking_to_plan(w, self.rec)
         return {"plan": self.rec}

@@ -126,7 +126,8 @@ def run(args: argparse.Namespace) -> int:
         sc = scenario_from_json(open(args.scenario).read()) if args.scenario else None
         comp = SimDriverComponent(robot, load_sim_settings(), sc)
     else:
-        comp = make_component(args.name, robot, args.gait)
+        windows = [tuple(float(x) for x in w.split(":")) for w in args.corrupt.split(",")] if args.corrupt else None
+        comp = make_component(args.name, robot, args.gait, corrupt=windows)
     comp.warmup()
     outs = {n: Segment.create(n, SCHEMAS[n], namespace=ns) for n in comp.outputs}
     for n, seg in outs.items():      # a defined initial record (tick -1) before anybody reads
@@ -239,7 +240,11 @@ def _drive(comp, outs, ins, args, stats: LoopStats, parent: int) -> dict[str, An
     wall = time.monotonic() - t_wall0
     sup.close()
     m = comp.metrics.summary()
-    return {"metrics": m, "t": comp.t, "wall_s": wall, "stalls": stalls,
+    flags = 0
+    for f in comp.log.sensor_faults:
+        flags |= int(f)
+    return {"metrics": m, "t": comp.t, "wall_s": wall, "stalls": stalls, "sensor_faults": flags,
+            "controller": comp.controller_counters,
             "damping_events": comp.damping_events, "steps": int(max(comp.log.steps_plan, default=0))}
 
 
@@ -282,6 +287,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--result", help="result JSON file (driver)")
     p.add_argument("--stats", help="loop statistics JSON file")
     p.add_argument("--ready-fd", type=int)
+    p.add_argument("--corrupt", default="", help="T:DUR,... windows in which the outputs are NaN (fault injection)")
     p.add_argument("--pause-at", default="", help="driver: comma-separated simulated times at which to hold the "
                    "clock and ask the supervisor (on --ready-fd, answer on stdin) to inject its faults")
     p.add_argument("--stall-timeout", type=float, default=60.0,

@@ -158,6 +158,11 @@ def command_to_record(c: JointCommand, rec: np.void, deadline_ns: int) -> None:
     rec["kp"] = c.kp
     rec["kd"] = c.kd
     rec["deadline_ns"] = deadline_ns
+    st = c.status
+    rec["solver_failures"] = st.solver_failures
+    rec["fallback_ticks"] = st.fallback_ticks
+    rec["saturation_ticks"] = st.saturation_ticks
+    rec["safety_stop"] = st.safety_stop
 
 
 __all__ = ["StateView", "state_to_record", "user_to_command", "walking_to_plan", "plan_to_references",

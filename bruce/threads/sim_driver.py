@@ -39,6 +39,7 @@ class TrajectoryLog:
     steps_plan: list = field(default_factory=list)
     mode_plan: list = field(default_factory=list)
     damping: list = field(default_factory=list)
+    sensor_faults: list = field(default_factory=list)
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {k: np.asarray(v) for k, v in self.__dict__.items()}
@@ -69,6 +70,9 @@ class SimDriverComponent(Component):
         self._mid_sites = [self.drv.data.site(f"mid_{leg}") for leg in "rl"]
         self.damping_events: list[float] = []
         self._was_damping = True
+        self._imu_last: tuple | None = None
+        self.controller_counters: dict[str, int] = {}
+        self._point_index = {"toe_r": 0, "heel_r": 1, "toe_l": 2, "heel_l": 3}
 
     @property
     def t(self) -> float:
@@ -79,11 +83,22 @@ class SimDriverComponent(Component):
         t_ns = int(round(d.t * 1e9))
         q, dq, tau = d.read_joints()
         acc, gyr, con = d.read_sense()
+        t_imu, fresh = t_ns, 1
+        for f in (self.scenario.sensor_faults if self.scenario else ()):
+            if f.t <= d.t < f.t + f.duration:
+                if f.kind == "imu_stop" and self._imu_last is not None:
+                    acc, gyr, t_imu = self._imu_last
+                    fresh = 0
+                elif f.kind == "switch_stuck":
+                    con = con.copy()
+                    con[self._point_index[f.target]] = True
+        if fresh:
+            self._imu_last = (acc, gyr, t_ns)
         j, s = self.joints, self.sense
         j["tick"], j["t_ns"], j["t_sample_ns"] = tick, t_ns, t_ns
         j["q"], j["dq"], j["tau"] = q, dq, tau
-        s["tick"], s["t_ns"], s["t_sample_ns"] = tick, t_ns, t_ns
-        s["accel"], s["gyro"], s["contacts"], s["imu_fresh"] = acc, gyr, con, 1
+        s["tick"], s["t_ns"], s["t_sample_ns"] = tick, t_ns, t_imu
+        s["accel"], s["gyro"], s["contacts"], s["imu_fresh"] = acc, gyr, con, fresh
         out = {"joints": j, "sense": s}
         if self.scenario is not None:
             c = self.scenario.command_at(d.t)
@@ -104,6 +119,12 @@ class SimDriverComponent(Component):
         if cmd is not None and int(cmd["tick"]) >= 0:
             d.apply(JointTarget(int(cmd["mode"]), cmd["tau_ff"].copy(), cmd["q_ref"].copy(), cmd["dq_ref"].copy(),
                                 cmd["kp"].copy(), cmd["kd"].copy(), int(cmd["t_ns"]) * 1e-9))
+        if cmd is not None:
+            self.controller_counters = {k: int(cmd[k]) for k in ("solver_failures", "fallback_ticks",
+                                                                  "saturation_ticks", "safety_stop")}
+        pl = inputs.get("plan")
+        if pl is not None:
+            self.controller_counters["planner_failures"] = int(pl["qp_failures"])
         self._log(tick - 1, inputs)
         d.step()
         damping = d.damping_since is not None
@@ -132,6 +153,7 @@ class SimDriverComponent(Component):
         L.steps_plan.append(int(pl["step_count"]) if pl is not None else 0)
         L.mode_plan.append(int(pl["mode"]) if pl is not None else 0)
         L.damping.append(d.damping_since is not None)
+        L.sensor_faults.append(int(st["sensor_faults"]) if st is not None else 0)
 
 
 __all__ = ["SimDriverComponent", "TrajectoryLog", "CONTACT_POINTS"]

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from bruce.control.sensor_health import describe
 from bruce.errors import UserError
 
 
@@ -28,9 +29,13 @@ def build_scenario(args: argparse.Namespace):
     """The scenario named by ``--scenario`` with the command-line overrides applied."""
     from bruce.sim.scenario import parse_push, scenario, with_overrides
 
+    from bruce.sim.scenario import parse_sensor_fault
+
     pushes = [parse_push(p) for p in (args.push or [])]
+    faults = [parse_sensor_fault(f) for f in (getattr(args, "sensor_fault", None) or [])]
     return with_overrides(scenario(args.scenario), duration=args.duration, vx=args.vx, vy=args.vy,
-                          yaw_rate=args.yaw_rate, pushes=pushes, terrain=args.terrain, gait=args.gait)
+                          yaw_rate=args.yaw_rate, pushes=pushes, terrain=args.terrain, gait=args.gait,
+                          sensor_faults=faults)
 
 
 def summarize(driver, scenario, wall_s: float, timing_extra: dict | None = None) -> dict[str, Any]:
@@ -39,9 +44,13 @@ def summarize(driver, scenario, wall_s: float, timing_extra: dict | None = None)
     log = driver.log.arrays()
     steps = int(log["steps_plan"].max()) if len(log["steps_plan"]) else 0
     t_sim = driver.t
-    out = {"scenario": scenario.name, "fell": s["fell"], "t_fell": s["t_fell"], "duration_s": round(t_sim, 6),
+    flags = 0
+    for f in log["sensor_faults"]:
+        flags |= int(f)
+    out = {"scenario": scenario.name, "sensor_faults": describe(flags), "fell": s["fell"], "t_fell": s["t_fell"], "duration_s": round(t_sim, 6),
            "distance_m": s["distance_m"], "mean_velocity": s["mean_velocity"], "max_tilt_deg": s["max_tilt_deg"],
            "steps": steps, "pushes": s["pushes"], "terrain": scenario.terrain,
+           "controller": driver.controller_counters,
            "timing": {"wall_s": wall_s, "realtime_factor": t_sim / wall_s if wall_s > 0 else None,
                       **(timing_extra or {})}}
     return out
@@ -51,15 +60,18 @@ def summary_from_result(scenario, result: dict, wall_s: float, stats: dict, tota
     """The JSON summary of a process run from the driver's result file and the processes' loop statistics."""
     m = result["metrics"]
     t_sim = float(result["t"])
-    return {"scenario": scenario.name, "fell": m["fell"], "t_fell": m["t_fell"], "duration_s": round(t_sim, 6),
+    return {"scenario": scenario.name, "sensor_faults": describe(int(result.get("sensor_faults", 0))), "fell": m["fell"], "t_fell": m["t_fell"], "duration_s": round(t_sim, 6),
             "distance_m": m["distance_m"], "mean_velocity": m["mean_velocity"], "max_tilt_deg": m["max_tilt_deg"],
             "steps": int(result["steps"]), "pushes": m["pushes"], "terrain": scenario.terrain,
+            "controller": result.get("controller", {}),
             "timing": {"wall_s": wall_s, "realtime_factor": t_sim / wall_s if wall_s > 0 else None,
                        "total_wall_s": total_wall_s, "driver_stalls": result["stalls"], "processes": stats}}
 
 
-def run_inline_scenario(robot, scenario, settings=None, gait: str = "walk") -> tuple[Any, dict]:
-    """Run a scenario with the inline runner; returns ``(driver_component, summary)``."""
+def run_inline_scenario(robot, scenario, settings=None, gait: str = "walk",
+                        corrupt: dict[str, list[tuple[float, float]]] | None = None) -> tuple[Any, dict]:
+    """Run a scenario with the inline runner; returns ``(driver_component, summary)``. ``corrupt``: per component,
+    windows ``(t, duration)`` in which its outputs are NaN (fault injection)."""
     from bruce.sim.settings import load_sim_settings
     from bruce.threads.inline import run_inline
     from bruce.threads.sim_driver import SimDriverComponent
@@ -67,7 +79,7 @@ def run_inline_scenario(robot, scenario, settings=None, gait: str = "walk") -> t
 
     settings = settings or load_sim_settings()
     drv = SimDriverComponent(robot, settings, scenario)
-    comps = [make_component(n, robot, gait) for n in PIPELINE]
+    comps = [make_component(n, robot, gait, corrupt=(corrupt or {}).get(n)) for n in PIPELINE]
     n = int(round(scenario.duration / settings.control_dt))
     t0 = time.perf_counter()
     run_inline(drv, comps, n)
@@ -126,7 +138,9 @@ def human_summary(s: dict) -> str:
              f"  distance {s['distance_m']:.2f} m, mean velocity vx {s['mean_velocity'][0]:+.3f} m/s, "
              f"vy {s['mean_velocity'][1]:+.3f} m/s, yaw rate {s['mean_velocity'][2]:+.3f} rad/s "
              f"(walking part after its first second)",
-             f"  steps {s['steps']}, max torso tilt {s['max_tilt_deg']:.1f} deg"]
+             f"  steps {s['steps']}, max torso tilt {s['max_tilt_deg']:.1f} deg",
+             f"  sensors: {s.get('sensor_faults', 'ok')}; controller: "
+             + ", ".join(f"{k} {v}" for k, v in s.get("controller", {}).items())]
     for p in s["pushes"]:
         lines.append(f"  push t={p['t']:.2f} s {p['force']:.0f} N at {p['angle']:.0f} deg for {p['duration']:.2f} s: "
                      + ("survived" if p["survived"] else ("not applied" if not p["applied"] else "FELL")))
@@ -149,12 +163,16 @@ def run_sim_command(args: argparse.Namespace) -> int:
         raise UserError("--record: recording is not implemented yet")
     robot = load_robot()
     gait = args.gait or "walk"
+    corrupt: dict[str, list[tuple[float, float]]] = {}
+    for proc, t, d in getattr(args, "corrupt", None) or []:
+        corrupt.setdefault(proc, []).append((t, d))
     if args.runner == "inline":
-        drv, summary = run_inline_scenario(robot, scenario, gait=gait)
+        drv, summary = run_inline_scenario(robot, scenario, gait=gait, corrupt=corrupt)
     else:
         from bruce.threads.supervisor import run_process_scenario
 
-        drv, summary = run_process_scenario(robot, scenario, runner=args.runner, gait=gait, robot_name=args.robot)
+        drv, summary = run_process_scenario(robot, scenario, runner=args.runner, gait=gait, robot_name=args.robot,
+                                            corrupt=corrupt)
     plot = args.plot
     if plot is None and args.scenario == "demo" and not args.json:
         plot = "bruce-sim.png"

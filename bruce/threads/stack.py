@@ -9,8 +9,14 @@ PIPELINE = ("estimation", "high_level", "low_level")
 """Control components after the driver, in the order a tick flows through them."""
 
 
-def make_component(name: str, robot: RobotConfig, gait: str = "walk", deadline_s: float = 0.010) -> Component:
-    """Build one control component by name (imports lazily: each process loads only what it runs)."""
+def make_component(name: str, robot: RobotConfig, gait: str = "walk", deadline_s: float = 0.010,
+                   corrupt: list[tuple[float, float]] | None = None) -> Component:
+    """Build one control component by name (imports lazily: each process loads only what it runs).
+    ``corrupt``: windows ``(t, duration)`` in which its outputs are NaN (fault injection)."""
+    if corrupt:
+        from bruce.threads.faults import OutputCorruptor
+
+        return OutputCorruptor(make_component(name, robot, gait, deadline_s), corrupt)
     if name == "estimation":
         from bruce.threads.estimation import EstimationComponent
 

@@ -185,7 +185,8 @@ def remove_namespace(ns: str) -> int:
 
 def run_process_scenario(robot, scenario, runner: str = "lockstep", gait: str = "walk",
                          robot_name: str | None = None, faults: list[tuple[str, str, float]] = (),
-                         duration: float | None = None, on_running=None):
+                         duration: float | None = None, on_running=None,
+                         corrupt: dict[str, list[tuple[float, float]]] | None = None):
     """Run a scenario as a supervised stack of processes. ``faults``: ``(process, "kill"|"stop", t_sim)``, applied
     deterministically: the driver holds the clock at ``t_sim`` until the fault is in place. ``scenario`` None: no
     scenario operator (the ``user`` segment is left to ``bruce teleop`` / ``bruce shm set``) and the stack runs for
@@ -216,6 +217,8 @@ def run_process_scenario(robot, scenario, runner: str = "lockstep", gait: str = 
     try:
         for name in START_ORDER:
             extra = ["--gait", gait]
+            if corrupt and corrupt.get(name):
+                extra += ["--corrupt", ",".join(f"{t!r}:{d!r}" for t, d in corrupt[name])]
             if name == "driver":
                 extra += ["--duration", repr(duration), "--result", result_path]
                 if scenario is not None:
