@@ -150,3 +150,18 @@ def test_truncated_file_info(tmp_path, recording, cli):
     d = json.loads(r.stdout)
     assert d["truncated"] is True
     assert 0 < d["messages"] <= stats["messages"]
+
+
+def test_mcap_without_bruce_channels_is_refused(cli, tmp_path):
+    from mcap.writer import Writer as McapWriter
+
+    path = tmp_path / "other.mcap"
+    with open(path, "wb") as f:
+        w = McapWriter(f)
+        w.start()
+        sid = w.register_schema("x", "jsonschema", b"{}")
+        cid = w.register_channel("/x", "json", sid)
+        w.add_message(cid, 1, b"{}", 1)
+        w.finish()
+    r = cli("log", "info", str(path))
+    assert r.returncode == 2 and "not a bruce recording" in r.stderr

@@ -299,3 +299,30 @@ def test_recorder_stops_when_its_parent_dies(ns, tmp_path):
     assert not is_alive(rec_pid, 0)
     with open(path, "rb") as f:
         assert make_reader(f).get_summary() is not None  # closed cleanly, not cut
+
+
+def test_ad_hoc_dtype_segment_is_recorded_without_units(ns, tmp_path):
+    """A segment of a dtype that is no registered schema is still recorded and decodable (no units)."""
+    from bruce.log.reader import read_log
+    from bruce.shm import Segment
+    from bruce.shm.record import start_recorder
+
+    dt = np.dtype([("k", "<i8"), ("v", "<f4", (2, 3))], align=True)
+    seg = Segment.create("custom", dt, namespace=ns)
+    try:
+        rec = start_recorder(ns, str(tmp_path / "c.mcap"), process=False)
+        r = np.zeros((), dt)
+        for k in range(1, 6):
+            r["k"] = k
+            r["v"] = k / 2
+            seg.write(r)
+            time.sleep(0.02)
+        time.sleep(0.1)
+        stats = rec.stop()
+    finally:
+        seg.close(unlink=True)
+    ch = read_log(str(tmp_path / "c.mcap")).channel("custom")
+    assert stats["segments"]["custom"]["messages"] == len(ch) == 5
+    np.testing.assert_array_equal(ch.records["k"], np.arange(1, 6))
+    assert ch.records["v"].shape == (5, 2, 3) and ch.records["v"][4, 1, 2] == 2.5
+    assert ch.schema.dtype == dt and ch.schema.field("v").unit == ""
