@@ -77,8 +77,11 @@ def run_sim(args: argparse.Namespace) -> int:
         if args.scenario is None:
             args.scenario = "walk" if any(v is not None for v in (args.vx, args.vy, args.yaw_rate)) else "stand"
         sc = build_scenario(args)
+        corrupt: dict[str, list[tuple[float, float]]] = {}
+        for proc, t, d in args.corrupt:
+            corrupt.setdefault(proc, []).append((t, d))
         drv, summary = run_process_scenario(robot, sc, runner=args.runner, gait=args.gait or "walk",
-                                            robot_name=args.robot, faults=faults)
+                                            robot_name=args.robot, faults=faults, corrupt=corrupt)
         if args.plot:
             plot_run(drv.log.arrays(), summary, args.plot)
         if args.json:
