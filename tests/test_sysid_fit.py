@@ -63,6 +63,30 @@ def test_hanger_wrench_identifies_total_mass(robot, synthetic):
     assert torque_rms(robot, res.params, val_sig) < torque_rms(robot, res.nominal, val_sig) / 20
 
 
+def test_joint_friction_and_armature(robot, synthetic):
+    from bruce.sysid.fit import joint_columns
+
+    truth, fit_sig, val_sig = synthetic
+    rng = np.random.default_rng(0)
+    theta = np.r_[np.tile(robot.actuators.joint_armature, 2) * rng.uniform(0.8, 1.2, 10),
+                  rng.uniform(0.005, 0.03, 10), rng.uniform(0.005, 0.03, 10)]
+    reg = FixedBaseRegressor.from_robot(robot)
+
+    def with_friction(sig):
+        tau = sig.tau - sig.ddq * reg.armature + (joint_columns(sig.dq, sig.ddq) @ theta).reshape(-1, 10)
+        return Signals(sig.q, sig.dq, sig.ddq, tau)
+
+    fit_f, val_f = with_friction(fit_sig), with_friction(val_sig)
+    res = identify(robot, fit_f, FitSettings(reg_weight=1e-8, joint_params=True))
+    _assert_consistent(res)
+    assert res.joint is not None and np.all(res.joint >= 0)
+    assert np.allclose(res.joint[10:], theta[10:], rtol=0.05, atol=5e-4)  # viscous and Coulomb
+    assert torque_rms(robot, res.params, val_f, res.joint) < torque_rms(robot, res.nominal, val_f) / 20
+    # without the joint model the same data are explained much worse
+    plain = identify(robot, fit_f, FitSettings(reg_weight=1e-8))
+    assert torque_rms(robot, plain.params, val_f) > 5 * torque_rms(robot, res.params, val_f, res.joint)
+
+
 def test_strong_regularization_stays_nominal(robot, synthetic):
     _, fit_sig, _ = synthetic
     res = identify(robot, fit_sig, FitSettings(reg_weight=1e3))

@@ -48,6 +48,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--robot", action="store_true", help="the real robot (not available yet)")
     c.add_argument("--perturb", help="seed=N: simulate the perturbed robot of seed N (default: nominal)")
     c.add_argument("--noise", type=float, default=0.0, help="torque measurement noise std [N m] (default 0)")
+    c.add_argument("--friction", action="store_true", help="simulate joint friction (viscous + dry) and perturbed "
+                   "armature from the --perturb seed (hung runs)")
     c.add_argument("--noise-wrench", type=float, default=0.0,
                    help="hanger load-cell noise std [N, N m] (default 0)")
     c.add_argument("--record", required=True, help="record file to write (.npz)")
@@ -64,6 +66,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--reg-weight", type=positive_float, help="lambda [N^2 m^2] (default config/sysid.toml)")
     c.add_argument("--accel", choices=("diff", "sim"), help="accelerations: differentiate dq (default) or "
                    "MuJoCo's qacc")
+    c.add_argument("--joint-params", action="store_true", help="also fit per-joint armature, viscous and Coulomb "
+                   "friction (non-negative; hung records)")
     c.add_argument("--no-wrench", action="store_true", help="ignore the hanger load-cell wrench even if recorded "
                    "(joint torques only: the torso is then not fitted)")
     c.add_argument("--out", help="save the identified parameters for 'bruce sysid apply' (JSON)")
@@ -167,8 +171,11 @@ def _run(args) -> int:
         s = RunSettings.from_dict(cfg["run"])
         if "excitation_periods" in meta:
             s = dataclasses.replace(s, excitation_periods=int(meta["excitation_periods"]))
+        from bruce.sysid.perturb import perturb_joints
+
+        tj = perturb_joints(robot, 0 if seed is None else seed) if args.friction else None
         rec = simulate(truth, robot, exc, val, s, noise_tau=args.noise,
-                       noise_seed=0 if seed is None else seed, noise_wrench=args.noise_wrench)
+                       noise_seed=0 if seed is None else seed, noise_wrench=args.noise_wrench, true_joints=tj)
         rec["plan"] = np.array(open(args.plan).read())
     rec["perturb_seed"] = np.array(-1 if seed is None else seed)
     save_record(args.record, rec, force=args.force)
@@ -192,7 +199,8 @@ def _fit(args) -> int:
     rec = load_record(args.record)
     hold = load_record(args.holdout) if args.holdout else None
     s = FitSettings.from_dict(_settings().get("fit", {}), reg_weight=args.reg_weight, accel=args.accel,
-                                use_wrench=False if args.no_wrench else None)
+                                use_wrench=False if args.no_wrench else None,
+                                joint_params=True if args.joint_params else None)
     robot = load_robot()
     res = fit_record(robot, rec, s, hold)
     rep = res.report

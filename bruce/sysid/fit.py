@@ -43,12 +43,15 @@ class FitSettings:
     accel: str = "diff"
     use_wrench: bool = True
     wrench_weight: float = 0.1
+    joint_params: bool = False
+    joint_reg_weight: float = 1e-8
 
     @classmethod
     def from_dict(cls, d: dict, **override) -> "FitSettings":
         base = cls(float(d.get("sample_hz", 200.0)), float(d.get("filter_cutoff_hz", 12.0)),
                    int(d.get("filter_order", 4)), float(d.get("reg_weight", 1e-8)), str(d.get("accel", "diff")),
-                   bool(d.get("use_wrench", True)), float(d.get("wrench_weight", 0.1)))
+                   bool(d.get("use_wrench", True)), float(d.get("wrench_weight", 0.1)),
+                   bool(d.get("joint_params", False)), float(d.get("joint_reg_weight", 1e-8)))
         return cls(**{**base.__dict__, **{k: v for k, v in override.items() if v is not None}})
 
 
@@ -69,6 +72,7 @@ class FitResult:
     params: np.ndarray                      # 110: identified (fitted bodies) or nominal (the others)
     nominal: np.ndarray                     # 110
     report: dict = field(default_factory=dict)
+    joint: np.ndarray | None = None         # 30 when fitted: armature [kg m^2], viscous [N m s/rad], Coulomb [N m]
 
 
 def condition(rec: dict, s: FitSettings, segment: int) -> Signals:
@@ -119,25 +123,55 @@ def identify(robot: RobotConfig, sig: Signals, s: FitSettings, bodies: list[str]
     cols = body_columns(bodies)
     fixed = np.setdiff1d(np.arange(len(pi0)), cols)
     Yall = reg.stack(sig.q, sig.dq, sig.ddq, wrench)
-    meas = sig.tau - sig.ddq * reg.armature
+    meas = sig.tau - (0.0 if s.joint_params else sig.ddq * reg.armature)
+    Z = joint_columns(sig.dq, sig.ddq) if s.joint_params else None
     if wrench:
         wts = np.r_[np.full(6, s.wrench_weight), np.ones(10)]
         meas = np.hstack([sig.wrench, meas]) * wts
         Yall = Yall * np.tile(wts, len(sig.q))[:, None]
-    return solve_regularized(robot, bodies, Yall, meas.ravel(), s.reg_weight)
+        if Z is not None:
+            Z = np.concatenate([np.zeros((len(sig.q), 6, Z.shape[1])), Z.reshape(len(sig.q), 10, -1)],
+                               axis=1).reshape(-1, Z.shape[1])
+    extra = None if Z is None else (Z, joint_nominal(reg.armature), s.joint_reg_weight)
+    return solve_regularized(robot, bodies, Yall, meas.ravel(), s.reg_weight, extra)
+
+
+COULOMB_VELOCITY = 0.01
+"""[rad/s] smoothing of the Coulomb friction model ``f_c tanh(dq / COULOMB_VELOCITY)``."""
+
+
+def joint_columns(dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
+    """((10 N) x 30) columns of the joint-side model: armature ``ddq_j``, viscous ``dq_j``, Coulomb
+    ``tanh(dq_j / COULOMB_VELOCITY)`` for each joint j (row j of each sample)."""
+    n = dq.shape[0]
+    Z = np.zeros((n, 10, 30))
+    j = np.arange(10)
+    Z[:, j, j] = ddq
+    Z[:, j, 10 + j] = dq
+    Z[:, j, 20 + j] = np.tanh(dq / COULOMB_VELOCITY)
+    return Z.reshape(n * 10, 30)
+
+
+def joint_nominal(armature: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Nominal joint-side parameters (config armature, no friction) and their prior scales."""
+    nom = np.r_[armature, np.zeros(20)]
+    scale = np.r_[armature, np.full(20, 0.05)]
+    return nom, scale
 
 
 def solve_regularized(robot: RobotConfig, bodies: list[str], Yall: np.ndarray, meas: np.ndarray,
-                      reg_weight: float) -> FitResult:
+                      reg_weight: float, extra: tuple | None = None) -> FitResult:
     """The convex problem of the module docstring for any linear model ``meas = Yall pi`` (``Yall``: rows x 110,
-    ``meas`` already free of the armature term); bodies not in ``bodies`` are held at their nominal values."""
+    ``meas`` already free of the armature term); bodies not in ``bodies`` are held at their nominal values.
+    ``extra = (Z, (nominal, scale), weight)`` adds non-negative joint-side parameters ``theta`` (``meas = Yall pi +
+    Z theta``) with the prior ``weight * ||(theta - nominal) / scale||^2``."""
     import cvxpy as cp
 
     pi0 = robot_params(robot)
     cols = body_columns(bodies)
     fixed = np.setdiff1d(np.arange(len(pi0)), cols)
     y = meas - Yall[:, fixed] @ pi0[fixed]
-    Y = Yall[:, cols]
+    Y = Yall[:, cols] if extra is None else np.hstack([Yall[:, cols], extra[0]])
     n = len(y)
     G = Y.T @ Y / n
     g = Y.T @ y / n
@@ -152,8 +186,16 @@ def solve_regularized(robot: RobotConfig, bodies: list[str], Yall: np.ndarray, m
     pis = [cp.hstack(_affine_params(L @ X @ L.T)) for L, X in zip(Ls, Jh)]
     pi = cp.hstack(pis)
     div = sum(-cp.log_det(X) + cp.trace(X) - 4 for X in Jh)
-    obj = cp.sum_squares(R @ pi - z) + reg_weight * div
-    prob = cp.Problem(cp.Minimize(obj))
+    cons = []
+    if extra is None:
+        obj = cp.sum_squares(R @ pi - z) + reg_weight * div
+    else:
+        (nom, scale), w = extra[1], extra[2]
+        theta = cp.Variable(len(nom))
+        cons.append(theta >= 0)
+        obj = (cp.sum_squares(R @ cp.hstack([pi, theta]) - z) + reg_weight * div
+               + w * cp.sum_squares(cp.multiply(theta - nom, 1.0 / scale)))
+    prob = cp.Problem(cp.Minimize(obj), cons)
     status = None
     for solver in ("CLARABEL", "SCS"):
         try:
@@ -168,17 +210,25 @@ def solve_regularized(robot: RobotConfig, bodies: list[str], Yall: np.ndarray, m
     out = pi0.copy()
     out[cols] = np.asarray(pi.value, float)
     res = FitResult(bodies, out, pi0)
+    x = out[cols]
+    if extra is not None:
+        res.joint = np.maximum(np.asarray(theta.value, float), 0.0)
+        x = np.r_[x, res.joint]
     res.report["solver"] = prob.solver_stats.solver_name
     res.report["status"] = status
-    res.report["data_rms_fit"] = float(np.sqrt(np.mean((Y @ out[cols] - y) ** 2)))
+    res.report["data_rms_fit"] = float(np.sqrt(np.mean((Y @ x - y) ** 2)))
     res.report["divergence"] = float(div.value)
     return res
 
 
-def torque_rms(robot: RobotConfig, pi: np.ndarray, sig: Signals) -> float:
-    """RMS [N m] over all joints and samples of ``tau - prediction(pi)``."""
+def torque_rms(robot: RobotConfig, pi: np.ndarray, sig: Signals, joint: np.ndarray | None = None) -> float:
+    """RMS [N m] over all joints and samples of ``tau - prediction(pi)``; with ``joint`` (30, see
+    :func:`joint_columns`) its armature and friction replace the config armature."""
     reg = FixedBaseRegressor.from_robot(robot)
-    return float(np.sqrt(np.mean((sig.tau - reg.torques(pi, sig.q, sig.dq, sig.ddq)) ** 2)))
+    pred = reg.torques(pi, sig.q, sig.dq, sig.ddq)
+    if joint is not None:
+        pred = pred - sig.ddq * reg.armature + (joint_columns(sig.dq, sig.ddq) @ joint).reshape(-1, 10)
+    return float(np.sqrt(np.mean((sig.tau - pred) ** 2)))
 
 
 def body_table(res: FitResult, truth: np.ndarray | None) -> list[dict]:
@@ -225,14 +275,19 @@ def fit_record(robot: RobotConfig, rec: dict, s: FitSettings, holdout: dict | No
     rep = res.report
     rep["n_rows_fit"] = int(sig.tau.size + (0 if sig.wrench is None else sig.wrench.size))
     rep["wrench_rows"] = sig.wrench is not None
+    if res.joint is not None:
+        rep["joint"] = {"armature": res.joint[:10], "viscous": res.joint[10:20], "coulomb": res.joint[20:]}
     rep["n_rows_validation"] = int(val.tau.size)
     rep["rms_nominal"] = torque_rms(robot, res.nominal, val)
-    rep["rms_identified"] = torque_rms(robot, res.params, val)
+    rep["rms_identified"] = torque_rms(robot, res.params, val, res.joint)
     rep["rms_reduction"] = rep["rms_nominal"] / max(rep["rms_identified"], 1e-300)
     truth = None
     if "true_params" in rec:  # simulated record: the simulated robot's parameters are known
         truth = np.asarray(rec["true_params"], float)
-        rep["rms_true"] = torque_rms(robot, truth, val)
+        tj = np.asarray(rec["true_joint"], float) if "true_joint" in rec else None
+        rep["rms_true"] = torque_rms(robot, truth, val, tj)
+        if tj is not None and res.joint is not None:
+            rep["joint_true"] = {"armature": tj[:10], "viscous": tj[10:20], "coulomb": tj[20:]}
         rep["identifiable_rel_err"], rep["identifiable_rel_err_nominal"] = identifiable_error(
             robot, res, truth, wrench=sig.wrench is not None)
     rows = body_table(res, truth)

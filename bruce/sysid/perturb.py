@@ -42,3 +42,14 @@ def perturb_robot(robot: RobotConfig, seed: int, mass_frac: float = 0.2, com_shi
     body = perturb_link(robot.body, rng, mass_frac, com_shift, inertia_range)
     links = {k: perturb_link(v, rng, mass_frac, com_shift, inertia_range) for k, v in robot.links.items()}
     return dataclasses.replace(robot, body=body, links=links, source=f"{robot.source} perturbed seed={seed}")
+
+
+def perturb_joints(robot: RobotConfig, seed: int, armature_frac: float = 0.3,
+                   damping_range: tuple[float, float] = (0.005, 0.03),
+                   friction_range: tuple[float, float] = (0.005, 0.03)) -> dict[str, np.ndarray]:
+    """Joint-side truth of ``seed`` for the 10 leg joints (package order): ``armature`` [kg m^2] (config value x
+    U(1 +- armature_frac)), viscous ``damping`` [N m s/rad] and dry ``frictionloss`` [N m] (uniform in the ranges).
+    Drawn from a stream separate from :func:`perturb_robot`'s, so the body perturbation of a seed is unchanged."""
+    rng = np.random.default_rng([seed, 7919])
+    arm = np.tile(robot.actuators.joint_armature, 2) * (1 + rng.uniform(-armature_frac, armature_frac, 10))
+    return {"armature": arm, "damping": rng.uniform(*damping_range, 10), "frictionloss": rng.uniform(*friction_range, 10)}

@@ -46,7 +46,22 @@ class RunSettings:
                    float(d.get("hang_height", 0.6)))
 
 
-def hung_mjcf(robot: RobotConfig, height: float, timestep: float | None = None) -> str:
+def _set_joint_attrs(xml: str, names: list[str], joints: dict[str, np.ndarray]) -> str:
+    """Set ``armature`` and add ``damping`` / ``frictionloss`` on the named hinge joints of generated MJCF."""
+    import re
+
+    for i, n in enumerate(names):
+        pat = re.compile(rf'(<joint name="{re.escape(n)}" [^>]*?)armature="[^"]*"/>')
+        if not pat.search(xml):
+            raise RuntimeError(f"unexpected MJCF layout: joint {n!r} not found")
+        xml = pat.sub(lambda m: f'{m.group(1)}armature="{joints["armature"][i]:.17g}" '
+                      f'damping="{joints["damping"][i]:.17g}" frictionloss="{joints["frictionloss"][i]:.17g}"/>',
+                      xml, count=1)
+    return xml
+
+
+def hung_mjcf(robot: RobotConfig, height: float, timestep: float | None = None,
+              joints: dict[str, np.ndarray] | None = None) -> str:
     """MJCF of ``robot`` with the torso welded to the world (no free joint, no floor) at ``height`` [m], and a
     6-axis force/torque sensor at the hanging point (torso frame origin): sensors ``hang_force``, ``hang_torque``
     give the wrench the world exerts on the torso in the torso frame (= pinocchio's free-flyer rows of rnea)."""
@@ -60,6 +75,10 @@ def hung_mjcf(robot: RobotConfig, height: float, timestep: float | None = None) 
         if old not in xml:
             raise RuntimeError(f"unexpected MJCF layout: {old!r} not found")
         xml = xml.replace(old, new, 1)
+    if joints is not None:
+        from bruce.model.structure import all_joints
+
+        xml = _set_joint_attrs(xml, [j.name for j in all_joints(robot)], joints)
     return xml
 
 
@@ -105,16 +124,18 @@ def schedule(robot: RobotConfig, excitation: FourierTrajectory, validation: Four
 
 def simulate(true_robot: RobotConfig, nominal: RobotConfig, excitation: FourierTrajectory,
              validation: FourierTrajectory | None, s: RunSettings, noise_tau: float = 0.0, noise_seed: int = 0,
-             timestep: float | None = None, noise_wrench: float = 0.0) -> dict[str, np.ndarray]:
+             timestep: float | None = None, noise_wrench: float = 0.0,
+             true_joints: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
     """Run the schedule on ``true_robot`` hung by the torso with PD + ``nominal`` feed-forward; the record dict
-    (see the module docstring, without the metadata keys)."""
+    (see the module docstring, without the metadata keys). ``true_joints`` (:func:`bruce.sysid.perturb.perturb_joints`)
+    gives the simulated joints armature, viscous damping and dry friction (recorded as ``true_joint``, 30)."""
     import mujoco
 
     from bruce.model.structure import all_joints
     from bruce.sysid.regressor import FixedBaseRegressor
     from bruce.sysid.params import robot_params
 
-    m = mujoco.MjModel.from_xml_string(hung_mjcf(true_robot, s.hang_height, timestep))
+    m = mujoco.MjModel.from_xml_string(hung_mjcf(true_robot, s.hang_height, timestep, true_joints))
     d = mujoco.MjData(m)
     dt = float(m.opt.timestep)
     names = [j.name for j in all_joints(true_robot)]
@@ -161,4 +182,6 @@ def simulate(true_robot: RobotConfig, nominal: RobotConfig, excitation: FourierT
     rec["noise_tau"] = np.array(noise_tau)
     rec["true_params"] = robot_params(true_robot)
     rec["nominal_params"] = robot_params(nominal)
+    if true_joints is not None:
+        rec["true_joint"] = np.concatenate([true_joints[k] for k in ("armature", "damping", "frictionloss")])
     return rec
