@@ -180,10 +180,10 @@ class Recorder:
         if self._result is not None:
             return self._result
         self._stop.set()
+        if self._wthread is not None:
+            self._wthread.join()  # first: it starts the segment threads (scan)
         for t in list(self._threads.values()):
             t.join(timeout=2 * WAIT_S + 1.0)
-        if self._wthread is not None:
-            self._wthread.join()
         self.stopped_ns = time.time_ns()
         from bruce.log import format as fmt
 
