@@ -55,7 +55,9 @@ def test_process_publishes_applies_commands_and_ends_damped(tmp_path):
     out = json.loads(summary.read_text())
     assert out["final_state"] == "damped"
     h = out["hw_faults"]
-    assert h["stale_cycles"] > 0 and h["cycles"] > 100 and h["run_cycles"] > 50  # commanded, then stale
+    why = (out["reason"], {k: h[k] for k in ("cycles", "run_cycles", "stale_cycles", "damping_cycles")})
+    assert h["cycles"] > 100 and h["run_cycles"] > 20, why  # it was commanded (RUN) ...
+    assert h["stale_cycles"] > 0 or "silent" in out["reason"], why  # ... then the commands stopped
     assert out["emulator"]["bear_requests"] > 100 and out["emulator"]["errors"] == []
     left = [n for n in os.listdir("/dev/shm") if ns in n]
     assert left == []

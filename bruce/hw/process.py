@@ -59,7 +59,7 @@ def emulated_settings(s: HardwareSettings) -> HardwareSettings:
     scheduler stalls that no real BEAR sees). The fault reactions themselves are tested with the real settings."""
     return s.with_(bear={"timeout_margin_s": max(s.bear.timeout_margin_s, 0.005),
                          "watchdog_us": max(s.bear.watchdog_us, 1_000_000)},
-                   driver={"joint_deadline_s": max(s.driver.joint_deadline_s, 0.5)})
+                   driver={"joint_deadline_s": max(s.driver.joint_deadline_s, 1.0)})
 
 
 def start_emulator(hil: bool, inject: list[str], workdir: str, ns: str | None = None
