@@ -221,6 +221,7 @@ def _fit(args) -> int:
           f"(reduction {rep['rms_reduction']:.3g}x)" +
           (f", true model {rep['rms_true']:.4g} N m" if "rms_true" in rep else ""))
     print(f"physically consistent: {rep['physically_consistent']}; solver {rep['solver']} ({rep['status']})")
+    print("note: per-link masses are not identifiable from joint torques (only combinations are; docs/sysid.md)")
     if args.out:
         print(f"wrote {args.out}")
     return 0
