@@ -16,6 +16,7 @@ import numpy as np
 
 from bruce.config import RobotConfig
 from bruce.control.dcm.params import load_gait
+from bruce.control.gaits import gait_id
 from bruce.model.structure import CONTACT_POINTS
 from bruce.shm.schemas import JOINTS, SENSE, USER, Source, UserMode
 from bruce.sim.driver import JointTarget, MujocoDriver
@@ -40,6 +41,7 @@ class TrajectoryLog:
     mode_plan: list = field(default_factory=list)
     damping: list = field(default_factory=list)
     sensor_faults: list = field(default_factory=list)
+    qpos: list = field(default_factory=list)          # MuJoCo configuration, for offscreen video after the run
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {k: np.asarray(v) for k, v in self.__dict__.items()}
@@ -70,6 +72,8 @@ class SimDriverComponent(Component):
         self._mid_sites = [self.drv.data.site(f"mid_{leg}") for leg in "rl"]
         self.damping_events: list[float] = []
         self._was_damping = True
+        # a scenario that switches gaits names them in the user segment; otherwise 0 = the stack's launch gait
+        self._gait_switching = scenario is not None and len({c.gait for c in scenario.commands}) > 1
         self._imu_last: tuple | None = None
         self.controller_counters: dict[str, int] = {}
         self._point_index = {"toe_r": 0, "heel_r": 1, "toe_l": 2, "heel_l": 3}
@@ -105,6 +109,7 @@ class SimDriverComponent(Component):
             u = self.user
             u["t_ns"], u["source"], u["mode"] = t_ns, int(Source.SCRIPT), int(UserMode.STAND)
             u["walk"], u["vx"], u["vy"], u["yaw_rate"] = int(c.walk), c.vx, c.vy, c.yaw_rate
+            u["gait"] = gait_id(c.gait) if self._gait_switching else 0
             out["user"] = u
         return out
 
@@ -134,7 +139,7 @@ class SimDriverComponent(Component):
         p, R = d.base_pose()
         v, w = d.base_twist()
         walking = self.scenario is not None and self.scenario.command_at(d.t).walk
-        self.metrics.update(d.t, d.com(), R, v, w, walking)
+        self.metrics.update(d.t, d.com(), R, v, w, walking, contacts=d.contact_forces() > 0.0)
         return self._publish(tick)
 
     def _log(self, tick: int, inputs: Mapping[str, np.void]) -> None:
@@ -154,6 +159,7 @@ class SimDriverComponent(Component):
         L.mode_plan.append(int(pl["mode"]) if pl is not None else 0)
         L.damping.append(d.damping_since is not None)
         L.sensor_faults.append(int(st["sensor_faults"]) if st is not None else 0)
+        L.qpos.append(d.data.qpos.copy())
 
 
 __all__ = ["SimDriverComponent", "TrajectoryLog", "CONTACT_POINTS"]

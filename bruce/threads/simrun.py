@@ -50,6 +50,7 @@ def summarize(driver, scenario, wall_s: float, timing_extra: dict | None = None)
     out = {"scenario": scenario.name, "sensor_faults": describe(flags), "fell": s["fell"], "t_fell": s["t_fell"], "duration_s": round(t_sim, 6),
            "distance_m": s["distance_m"], "mean_velocity": s["mean_velocity"], "max_tilt_deg": s["max_tilt_deg"],
            "steps": steps, "pushes": s["pushes"], "terrain": scenario.terrain,
+           "flight_fraction": s.get("flight_fraction", 0.0),
            "controller": driver.controller_counters,
            "timing": {"wall_s": wall_s, "realtime_factor": t_sim / wall_s if wall_s > 0 else None,
                       **(timing_extra or {})}}
@@ -63,6 +64,7 @@ def summary_from_result(scenario, result: dict, wall_s: float, stats: dict, tota
     return {"scenario": scenario.name, "sensor_faults": describe(int(result.get("sensor_faults", 0))), "fell": m["fell"], "t_fell": m["t_fell"], "duration_s": round(t_sim, 6),
             "distance_m": m["distance_m"], "mean_velocity": m["mean_velocity"], "max_tilt_deg": m["max_tilt_deg"],
             "steps": int(result["steps"]), "pushes": m["pushes"], "terrain": scenario.terrain,
+            "flight_fraction": m.get("flight_fraction", 0.0),
             "controller": result.get("controller", {}),
             "timing": {"wall_s": wall_s, "realtime_factor": t_sim / wall_s if wall_s > 0 else None,
                        "total_wall_s": total_wall_s, "driver_stalls": result["stalls"], "processes": stats}}
@@ -157,8 +159,8 @@ def run_sim_command(args: argparse.Namespace) -> int:
     from bruce.config import load_robot
 
     scenario = build_scenario(args)
-    if args.video or args.viewer:
-        raise UserError("--video/--viewer: not available in this build (headless runs only); see README")
+    if args.viewer:
+        raise UserError("--viewer: the interactive viewer is not available in this build (use --video FILE.mp4)")
     if args.record:
         raise UserError("--record: recording is not implemented yet")
     robot = load_robot()
@@ -179,10 +181,24 @@ def run_sim_command(args: argparse.Namespace) -> int:
     if plot:
         plot_run(drv.log.arrays() if hasattr(drv, "log") else drv["log"], summary, plot)
         summary["plot"] = os.path.abspath(plot)
+    if args.video:
+        from bruce.sim.render import render_video
+
+        from bruce.model.mjcf import build_mjcf
+        from bruce.sim.settings import load_sim_settings
+        from bruce.sim.terrain import terrain_xml
+
+        settings = load_sim_settings()
+        world, act, _ = terrain_xml(scenario.terrain, settings.terrain)
+        xml = build_mjcf(robot, timestep=settings.timestep, extra_world=world, extra_actuator=act)
+        frames = render_video(xml, drv.log.arrays(), args.video)
+        summary["video"] = {"path": os.path.abspath(args.video), "frames": frames}
     if args.json:
         print(json.dumps(to_jsonable(summary)))
     else:
         print(human_summary(summary))
         if plot:
             print(f"  plot written to {plot}")
+        if args.video:
+            print(f"  video written to {args.video}")
     return 1 if summary["fell"] else 0
