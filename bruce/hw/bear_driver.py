@@ -53,6 +53,7 @@ class BearBus:
         self.counters: Counter = Counter()
         self.motors: dict[int, MotorCounters] = {}
         self.last_latency_ns = 0
+        self._encoders: dict[tuple, bp.BulkEncoder] = {}
 
     def motor(self, ident: int) -> MotorCounters:
         m = self.motors.get(ident)
@@ -82,13 +83,16 @@ class BearBus:
                 data = self.link.read_until(deadline)
                 if data:
                     for fr in parser.feed(data):
-                        n = len(fr.payload) // 4 if n_regs is None else n_regs
-                        verdict = bp.classify_status(fr, n, expected, got) if (
-                            n_regs is not None or len(fr.payload) % 4 == 0) else "bad_length"
-                        if verdict == bp.REPLY_OK:
-                            got[fr.ident] = fr
+                        ident, code, payload = fr
+                        if n_regs is None:
+                            ok_len = len(payload) % 4 == 0
                         else:
-                            self.counters[verdict] += 1
+                            ok_len = len(payload) == 4 * n_regs
+                        if ok_len and ident in expected and ident not in got and code & 0x80:
+                            got[ident] = fr
+                        else:  # the reason, for the counters
+                            n = len(payload) // 4 if n_regs is None else n_regs
+                            self.counters[bp.classify_status(fr, n, expected, got) if ok_len else "bad_length"] += 1
                 if time.monotonic_ns() >= deadline:
                     break
         finally:
@@ -148,15 +152,23 @@ class BearBus:
 
     def bulk(self, ids: list[int] | tuple[int, ...], read: tuple[bp.Register, ...] | list[bp.Register],
              write: tuple[bp.Register, ...] | list[bp.Register] = (),
-             values: list[list[float | int]] | None = None) -> BulkResult:
-        """One BULK_COMM cycle with bounded retries of the motors that did not answer."""
+             values: list[list[float | int]] | None = None, flat: list[float | int] | None = None) -> BulkResult:
+        """One BULK_COMM cycle with bounded retries of the motors that did not answer. Write values either as
+        ``values`` (one row per motor) or ``flat`` (row-major; the precompiled fast path)."""
         res = BulkResult()
-        rows = dict(zip(ids, values)) if write else {}
+        w = len(write)
+        if write and flat is None:
+            flat = [x for row in values for x in row]
         pending = list(ids)
         t0 = time.monotonic_ns()
         unpack = bp.regs_struct(read).unpack if read else None
         for attempt in range(1 + self.retries):
-            pkt = bp.encode_bulk(pending, read, write, [rows[i] for i in pending] if write else ())
+            if attempt == 0:
+                pkt = self._encoder(tuple(ids), tuple(read), tuple(write)).encode(flat if write else ())
+            else:
+                idx = {i: k for k, i in enumerate(ids)}
+                rows = [flat[idx[i] * w: idx[i] * w + w] for i in pending] if write else ()
+                pkt = bp.encode_bulk(pending, read, write, rows)
             self._send(pkt)
             if not read:
                 return res
@@ -187,6 +199,13 @@ class BearBus:
         self.last_latency_ns = time.monotonic_ns() - t0
         res.missing = pending
         return res
+
+    def _encoder(self, ids: tuple[int, ...], read: tuple, write: tuple) -> bp.BulkEncoder:
+        key = (ids, read, write)
+        enc = self._encoders.get(key)
+        if enc is None:
+            enc = self._encoders[key] = bp.BulkEncoder(ids, read, write)
+        return enc
 
     def health(self) -> dict[str, object]:
         return {"bus": dict(self.counters), "motors": {str(i): m.as_dict() for i, m in sorted(self.motors.items())}}
@@ -228,7 +247,8 @@ class BearBackend:
         self.damped = False
         self.enabled = False
         self._mc = [bus.motor(i) for i in self.ids]
-        self._t_good = np.zeros(self.n, dtype=np.int64)  # monotonic time of each motor's last plausible reading
+        self._last_p = [0.0] * self.n  # last plausible position per motor (Python floats: fast in the loop)
+        self._last_t = [0] * self.n  # its monotonic time [ns] (0: none yet)
 
     # ------------------------------------------------------------------ configuration
     def config_values(self, k: int) -> list[tuple[bp.Register, float | int]]:
@@ -337,10 +357,10 @@ class BearBackend:
                 res = self.bus.bulk(self.ids, read)
             else:
                 if self.force:
-                    rows = np.column_stack([iq, cmd.p, cmd.v]).tolist()
+                    flat = np.column_stack([iq, cmd.p, cmd.v]).ravel().tolist()
                 else:
-                    rows = iq.reshape(-1, 1).tolist()
-                res = self.bus.bulk(self.ids, read, self._write_regs, rows)
+                    flat = iq.tolist()
+                res = self.bus.bulk(self.ids, read, self._write_regs, flat=flat)
         except LinkError as e:
             self.bus.counters["link_errors"] += 1
             for ident in self.ids:
@@ -350,39 +370,33 @@ class BearBackend:
         values, errd = res.values, res.err
         p, v, tau, err, kt = self._p, self._v, self._tau, self._err, self.kt
         now = time.monotonic_ns()
+        last_p, last_t = self._last_p, self._last_t
+        vmax = self.s.limit_velocity_max
+        vlim, ilim = 2.0 * vmax, 1.5 * self.iq_max
         for k, ident in enumerate(self.ids):
             vals = values.get(ident)
             if vals is None:
                 continue
-            if not self._plausible(k, vals, now):
+            pos, vel, iq = vals[0], vals[1], vals[2]
+            # Plausibility behind the checksum: the 8-bit additive checksum misses two errors that cancel (one bit
+            # set, the same bit cleared in another byte); values must be finite, in range, and the position
+            # reachable from the last good reading at the velocity limit. (NaN fails every comparison.)
+            t0 = last_t[k]
+            if not (abs(pos) <= _POS_RANGE and abs(vel) <= vlim and abs(iq) <= ilim) or (
+                    t0 and abs(pos - last_p[k]) > vmax * (now - t0) * 1e-9 + _POS_SLACK):
                 self.bus.counters["implausible"] += 1
                 self._mc[k].consecutive_misses += 1
                 continue
-            self._t_good[k] = now
+            last_p[k], last_t[k] = pos, now
             fresh[k] = True
-            p[k], v[k] = vals[0], vals[1]
-            tau[k] = kt * vals[2]
+            p[k], v[k] = pos, vel
+            tau[k] = kt * iq
             err[k] = errd[ident]
             if status:
                 self.torque_enable[k] = int(vals[3])
                 self.temperature[k] = vals[4]
                 self.voltage[k] = vals[5]
         return self._measurement(fresh)
-
-    def _plausible(self, k: int, vals: list, now: int) -> bool:
-        """Physical plausibility of a checksum-valid reply: the 8-bit additive checksum misses two errors that
-        cancel (e.g. one bit set, the same bit cleared in another byte), so values must also be finite, within the
-        register and current ranges, and (position) reachable from the last good reading at the velocity limit."""
-        pos, vel, iq = vals[0], vals[1], vals[2]
-        vmax = self.s.limit_velocity_max
-        if not (abs(pos) <= _POS_RANGE and abs(vel) <= 2.0 * vmax and abs(iq) <= 1.5 * self.iq_max):
-            return False  # also False for NaN
-        t_last = self._t_good[k]
-        if t_last:
-            dt = (now - t_last) * 1e-9
-            if abs(pos - self._p[k]) > vmax * dt + _POS_SLACK:
-                return False
-        return True
 
     def _measurement(self, fresh: np.ndarray, reason: str = "") -> ActuatorMeasurement:
         errs = self._err

@@ -210,6 +210,38 @@ def encode_bulk(ids: Sequence[int], read: Sequence[Register], write: Sequence[Re
     return frame(BROADCAST_ID, Inst.BULK_COMM, bytes(out))
 
 
+class BulkEncoder:
+    """A precompiled BULK_COMM for a fixed ID list and register sets: :meth:`encode` packs only the values
+    (row-major, ``len(ids) * len(write)`` numbers). Same bytes as :func:`encode_bulk`, a few times faster."""
+
+    def __init__(self, ids: Sequence[int], read: Sequence[Register], write: Sequence[Register]) -> None:
+        self.ids = tuple(ids)
+        self.m, self.w = len(self.ids), len(write)
+        head = encode_bulk(self.ids, read, write, [[0] * self.w] * self.m if self.w else ())
+        self._prefix = head[: 7 + len(read) + len(write)]  # FF FF FE LEN 12 M RW regs
+        self._body = struct.Struct("<" + ("B" + "".join(x.kind for x in write).replace("u", "I")) * self.m)
+        self._ints = [x.kind == "u" for x in write]
+
+    def encode(self, values: Sequence[float | int]) -> bytes:
+        w = self.w
+        if len(values) != self.m * w:
+            raise ValueError("bulk: wrong number of write values")
+        args: list[float | int] = []
+        ints = self._ints
+        for k, ident in enumerate(self.ids):
+            args.append(ident)
+            row = values[k * w: (k + 1) * w]
+            if True in ints:
+                row = [int(round(v)) if ints[j] else v for j, v in enumerate(row)]
+            args.extend(row)
+        try:
+            body = self._body.pack(*args)
+        except struct.error as e:
+            raise ValueError(f"bulk: value out of range: {e}") from None
+        pkt = self._prefix + body
+        return pkt + bytes(((~sum(memoryview(pkt)[2:])) & 0xFF,))
+
+
 def reply_size(n_regs: int) -> int:
     """Total bytes of a status packet carrying ``n_regs`` registers (``4R + 6``)."""
     return 4 * n_regs + 6
