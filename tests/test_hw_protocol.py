@@ -172,3 +172,17 @@ def test_mit_reply_roundtrip():
     assert i == pytest.approx(-10.0, abs=0.02)
     assert mc.unpack_reply(lim, r[:5]) is None
     assert mc.unpack_reply(lim, r + b"\x20\x00") is not None  # 8-byte variants (temperature, error) accepted
+
+
+def test_bulk_encoder_matches_encode_bulk():
+    ids = list(range(1, 11))
+    read = [S["present_position"], S["present_velocity"], S["present_iq"]]
+    for write in ([S["goal_iq"]], [S["goal_iq"], S["goal_position"], S["goal_velocity"]], [S["torque_enable"]], []):
+        rows = [[(k + 1) * 0.25 if r.kind == "f" else k % 4 for r in write] for k in range(10)]
+        enc = bp.BulkEncoder(ids, read, write)
+        assert enc.encode([x for row in rows for x in row]) == bp.encode_bulk(ids, read, write, rows if write else ())
+    # the reference vector through the fast path
+    enc = bp.BulkEncoder([1, 2], [S["present_position"], S["present_velocity"]], [S["goal_iq"]])
+    assert enc.encode([0.5, -0.5]) == h("FF FF FE 11 12 02 21 09 08 03 01 00 00 00 3F 02 00 00 00 BF A6")
+    with pytest.raises(ValueError):
+        enc.encode([0.5])
