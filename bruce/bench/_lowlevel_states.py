@@ -1,8 +1,9 @@
 """Recorded closed-loop states for the estimator and WBC benchmarks (private helper of ``bench wbc|estimator``).
 
-:func:`record_walking` (the default): the full stack's inline runner (``bruce sim --scenario push``: walk at 0.3 m/s
-with the dissertation's four 12 N pushes, then walking on), recording what the estimation and low-level components
-pass to :meth:`Estimator.step` and :meth:`WholeBodyController.step` every tick.
+:func:`record_walking` (the default): the full stack's inline runner (``bruce sim --scenario walk``: stand, then walk
+at 0.3 m/s), recording what the estimation and low-level components pass to :meth:`Estimator.step` and
+:meth:`WholeBodyController.step` every tick. (Not the push scenario: a run that falls would fill the record with
+cheap damping ticks; the benchmark reports the recorded phases and any safety stop.)
 
 :func:`record` (``--states step``, also the fallback if the stack is unavailable): a MuJoCo run of the inline loop (driver -> Estimator -> WholeBodyController): CoM shifts in double stance, steps in
 place alternating right and left (0.25 s of single stance each, the swing ankle lifted 2 cm), and 5 N torso pushes.
@@ -102,7 +103,7 @@ def record_walking(robot, seconds: float = 25.0) -> list[Tick]:
     from bruce.threads.stack import PIPELINE, make_component
 
     settings = load_sim_settings()
-    sc = with_overrides(scenario("push"), duration=seconds)
+    sc = with_overrides(scenario("walk"), duration=seconds)
     drv = SimDriverComponent(robot, settings, sc)
     comps = {n: make_component(n, robot) for n in PIPELINE}
     est, wbc = comps["estimation"].est, comps["low_level"].wbc
@@ -131,7 +132,7 @@ def record_states(robot, seconds: float, source: str) -> tuple[list[Tick], str]:
     """``(ticks, source_used)`` for ``source`` "walk" (falls back to "step" if the stack cannot run) or "step"."""
     if source == "walk":
         try:
-            return record_walking(robot, seconds), "walk (bruce sim --scenario push, inline runner)"
+            return record_walking(robot, seconds), "walk (bruce sim --scenario walk, inline runner)"
         except (ImportError, AttributeError, KeyError) as e:     # stack not available: say so in the output
             return record(robot, seconds), f"step (walking stack unavailable: {e})"
     return record(robot, seconds), "step (steps in place, CoM shifts, 5 N pushes)"
@@ -150,3 +151,11 @@ def time_cpu(fn, n: int, setup) -> dict[str, float]:
         fn()
         out[i] = tt() - t0
     return {"cpu_p50_us": float(np.percentile(out, 50) / 1e3), "cpu_p99_us": float(np.percentile(out, 99) / 1e3)}
+
+
+def describe(ticks: list[Tick]) -> dict[str, object]:
+    """Phase counts of the recorded references and the recorded estimator tilt (to show what was timed)."""
+    phases = np.bincount([int(k.ref.phase) for k in ticks], minlength=4)
+    tilt = [float(np.degrees(np.arccos(np.clip(k.est.R_wb[2, 2], -1.0, 1.0)))) for k in ticks]
+    return {"phase_ticks": {"double": int(phases[0]), "right_stance": int(phases[1]), "left_stance": int(phases[2]),
+                            "flight": int(phases[3])}, "max_tilt_deg": max(tilt) if tilt else 0.0}

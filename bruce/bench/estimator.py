@@ -1,8 +1,8 @@
 """State-estimator tick (:class:`bruce.control.estimator.Estimator.step`): filters, orientation, leg odometry, CoM.
 
 Inputs: >= 10^4 recorded raw sensor readings (IMU, joint encoders in joint space, foot switches, planner phase) of a
-MuJoCo closed-loop run (:mod:`bruce.bench._lowlevel_states`; default: the full stack walking at 0.3 m/s with four
-12 N pushes), replayed in order into a fresh estimator. The garbage collector is disabled while timing. Extra figures
+MuJoCo closed-loop run (:mod:`bruce.bench._lowlevel_states`; default: the full stack walking at 0.3 m/s),
+replayed in order into a fresh estimator. The garbage collector is disabled while timing. Extra figures
 ``cpu_p50_us``/``cpu_p99_us``: the same calls on the thread CPU clock (robust to preemption).
 """
 
@@ -17,12 +17,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seconds", type=float, default=25.0, help="simulated seconds to record (default 25 = 12500 "
                    "ticks)")
     p.add_argument("--states", choices=("walk", "step"), default="walk",
-                   help="recorded states: walk = the full stack walking with 12 N pushes (default); step = steps in "
+                   help="recorded states: walk = the full stack walking at 0.3 m/s (default); step = steps in "
                    "place, CoM shifts and 5 N pushes with the estimator + WBC alone")
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    from bruce.bench._lowlevel_states import record_states, time_cpu
+    from bruce.bench._lowlevel_states import describe, record_states, time_cpu
     from bruce.bench.harness import time_case
     from bruce.config import load_robot
     from bruce.control.estimator import Estimator
@@ -48,4 +48,4 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     finally:
         gc.enable()
     res["target_p99_us"] = 200.0
-    return {"states": n, "states_source": source, "estimator_tick": res}
+    return {"states": n, "states_source": source, "recorded": describe(ticks), "estimator_tick": res}

@@ -1,7 +1,7 @@
 """Whole-body controller tick: model terms + task Jacobians + QP update + OSQP solve + torques + joint references.
 
 Inputs: >= 10^4 recorded closed-loop states (:mod:`bruce.bench._lowlevel_states`; default: the full stack walking
-at 0.3 m/s with four 12 N pushes in MuJoCo), replayed in order into a fresh WholeBodyController so warm starts
+at 0.3 m/s in MuJoCo), replayed in order into a fresh WholeBodyController so warm starts
 see realistic successive problems. The garbage collector is disabled while timing (as in the real-time loops).
 Cases: ``wbc_tick`` (the whole ``step``), ``wbc_model_terms`` (RobotDynamics.update alone), ``wbc_qp_solve``
 (QP value update + solve + residual check alone). Extra figures: mean OSQP iterations, solver failures, and
@@ -21,12 +21,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seconds", type=float, default=25.0, help="simulated seconds to record (default 25 = 12500 "
                    "ticks)")
     p.add_argument("--states", choices=("walk", "step"), default="walk",
-                   help="recorded states: walk = the full stack walking with 12 N pushes (default); step = steps in "
+                   help="recorded states: walk = the full stack walking at 0.3 m/s (default); step = steps in "
                    "place, CoM shifts and 5 N pushes with the estimator + WBC alone")
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    from bruce.bench._lowlevel_states import record_states, time_cpu
+    from bruce.bench._lowlevel_states import describe, record_states, time_cpu
     from bruce.bench.harness import time_case
     from bruce.config import load_robot
     from bruce.control.wbc import WholeBodyController
@@ -46,7 +46,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         c = wbc.step(k.t, k.est, k.ref)
         iters.append(c.status.solver_iterations)
 
-    out: dict[str, Any] = {"states": n, "states_source": source}
+    out: dict[str, Any] = {"states": n, "states_source": source, "recorded": describe(ticks)}
     gc.collect()
     gc.disable()
     try:
@@ -74,5 +74,6 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     out["wbc_tick"]["mean_osqp_iterations"] = float(np.mean(iters_tick))
     out["wbc_tick"]["p99_osqp_iterations"] = float(np.percentile(iters_tick, 99))
     out["wbc_tick"]["solver_failures"] = int(fails)
+    out["wbc_tick"]["fallback_or_safety_ticks"] = int(wbc.cmd.status.fallback_ticks)
     out["wbc_tick"]["target_p99_us"] = 1000.0
     return out
