@@ -18,6 +18,19 @@ from bruce.shm.names import list_segments
 from test_record import Writer
 
 
+def wait_attached(ns: str, names: tuple[str, ...], timeout: float = 30.0) -> None:
+    """Until a reader (the recorder) is blocked in wait_newer on each segment."""
+    from bruce.shm.admin import scan
+
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        st = {e.name: e.status for e in scan(ns)}
+        if all(st.get(n) is not None and st[n].waiters > 0 for n in names):
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"recorder not attached to {names}")
+
+
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory):
     """A recording made with ``bruce shm record --duration`` of sense + state written at 200 Hz."""
@@ -26,9 +39,9 @@ def recording(tmp_path_factory):
     try:
         w = Writer(ns, 200.0, 100, ("sense", "state"), hold=True)
         p = subprocess.Popen([sys.executable, "-m", "bruce.cli.main", "shm", "record", "--robot", ns, path,
-                              "--duration", "3", "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              "--duration", "4", "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                              text=True)
-        time.sleep(1.0)  # the recorder attaches (CLI start-up)
+        wait_attached(ns, ("sense", "state"))
         w.go()
         w.wait()
         out, err = p.communicate(timeout=30)
@@ -96,7 +109,7 @@ def test_ctrl_c_finishes_the_file(tmp_path):
     try:
         p = subprocess.Popen([sys.executable, "-m", "bruce.cli.main", "shm", "record", "--robot", ns, path],
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        time.sleep(1.0)
+        wait_attached(ns, ("sense",))
         w.go()
         w.wait()
         p.send_signal(signal.SIGINT)
@@ -165,3 +178,39 @@ def test_mcap_without_bruce_channels_is_refused(cli, tmp_path):
         w.finish()
     r = cli("log", "info", str(path))
     assert r.returncode == 2 and "not a bruce recording" in r.stderr
+
+
+def test_corrupt_chunk_is_skipped_and_shows_as_gaps(tmp_path):
+    """A damaged chunk fails its CRC: skipped and reported; its writes appear as gaps, the rest reads."""
+    from mcap.reader import make_reader
+
+    from bruce.log.info import info
+    from bruce.log.reader import read_log
+    from bruce.shm.record import Recorder
+
+    ns = f"log{uuid.uuid4().hex[:8]}"
+    path = str(tmp_path / "small.mcap")
+    try:
+        w = Writer(ns, 200.0, 80, ("sense",))
+        rec = Recorder(ns, path, chunk_size=2000).start()  # ~25 records per chunk
+        assert rec.wait_ready(5.0)
+        w.go()
+        w.wait()
+        w.release()
+        time.sleep(0.05)
+        stats = rec.stop()
+    finally:
+        reset(ns, everything=True, force=True)
+    with open(path, "rb") as f:
+        chunks = sorted(make_reader(f).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
+    assert len(chunks) >= 3 and read_log(path).corrupt_chunks == 0
+    data = bytearray(open(path, "rb").read())
+    c = chunks[1]
+    mid = c.chunk_start_offset + c.chunk_length - 40  # inside the compressed records of the second chunk
+    data[mid:mid + 8] = bytes(x ^ 0xFF for x in data[mid:mid + 8])
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    d = info(read_log(str(bad)))
+    assert d["corrupt_chunks"] == 1 and not d["truncated"]
+    lost = stats["messages"] - d["messages"]
+    assert lost > 0 and d["gaps"] == stats["gaps"] + lost  # the skipped writes show up as gaps

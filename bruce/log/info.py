@@ -28,7 +28,8 @@ def info(log: Log) -> dict[str, Any]:
     Per segment: ``messages``; ``rate_hz`` (1 / median interval) over the writer's stamps (``t_ns``: simulated time in a lockstep run,
     monotonic time otherwise) and ``rate_hz_wall`` over the recorder's clock; ``gaps`` (writes missed: sequence
     jumps), ``gap_events``, ``restarts`` (segment re-created). Top level: ``gaps`` is the total of missed writes,
-    ``duration_s`` the span of the recorder's clock, ``truncated`` whether the file was cut short (recorder killed).
+    ``duration_s`` the span of the recorder's clock, ``truncated`` whether the file was cut short (recorder killed),
+    ``corrupt_chunks`` chunks skipped because they failed their CRC.
     """
     segs: dict[str, Any] = {}
     t_lo: list[int] = []
@@ -55,6 +56,7 @@ def info(log: Log) -> dict[str, Any]:
         "namespace": meta.get("namespace"),
         "truncated": log.truncated,
         "chunks": log.chunks,
+        "corrupt_chunks": log.corrupt_chunks,
         "duration_s": (max(t_hi) - min(t_lo)) / 1e9 if t_lo else 0.0,
         "messages": sum(s["messages"] for s in segs.values()),
         "gaps": sum(s["gaps"] for s in segs.values()),
@@ -67,7 +69,8 @@ def format_info(d: dict[str, Any]) -> str:
     """The human-readable form of :func:`info`."""
     lines = [f"{d['file']}: namespace {d['namespace'] or '?'}, {d['duration_s']:.2f} s, {d['messages']} messages, "
              f"{d['gaps']} gaps, {d['chunks']} chunks" + ("  (TRUNCATED: recorder did not finish the file)"
-                                                          if d["truncated"] else "")]
+                                                          if d["truncated"] else "")
+             + (f"  ({d['corrupt_chunks']} CORRUPT chunks skipped)" if d["corrupt_chunks"] else "")]
     rows = [("SEGMENT", "SCHEMA", "MSGS", "RATE_HZ", "WALL_HZ", "GAPS", "RESTARTS")]
     for name, s in d["segments"].items():
         rows.append((name, f"{s['schema'] or 'ad-hoc'} v{s['version']}", str(s["messages"]),

@@ -1,7 +1,7 @@
 """Read a bruce recording (MCAP, :mod:`bruce.log.format`) into numpy arrays, one per segment.
 
-A complete file is read through its index; a file without summary (the recorder was killed) is read record by record
-up to the last complete chunk and flagged ``truncated``. Both use the ``mcap`` package's own readers.
+The file is read front to back with the ``mcap`` package's stream reader (chunk CRCs checked); a file without footer
+(the recorder was killed) gives everything up to its last complete chunk and is flagged ``truncated``.
 """
 
 from __future__ import annotations
@@ -56,6 +56,7 @@ class Log:
     metadata: dict[str, dict[str, str]] = field(default_factory=dict)
     truncated: bool = False
     chunks: int = 0
+    corrupt_chunks: int = 0
 
     def channel(self, segment: str) -> Channel:
         try:
@@ -81,70 +82,40 @@ def _open(path: str) -> Any:
     return f
 
 
-def _has_summary(f: Any) -> bool:
-    """Whether the file ends with a footer and magic (a cleanly closed MCAP)."""
-    f.seek(0, os.SEEK_END)
-    size = f.tell()
-    ok = False
-    if size >= 8 + 9 + 20 + 8:
-        f.seek(size - 8)
-        ok = f.read(8) == b"\x89MCAP0\r\n"
-    f.seek(0)
-    return ok
-
-
 def read_log(path: str, segments: list[str] | None = None) -> Log:
     """Every message of the recording at ``path`` (``segments``: only these), decoded to numpy arrays.
 
-    Raises UserError (one line) for a missing file, a file that is not MCAP, or an MCAP without bruce channels.
+    The file is read front to back with mcap's stream reader; every chunk's CRC is checked and a corrupt chunk is
+    skipped (``Log.corrupt_chunks``). A file that ends before its footer (recorder killed) gives everything up to
+    the last complete record, with ``truncated=True``. Raises UserError (one line) for a missing file, a file that
+    is not MCAP, or an MCAP without bruce channels.
     """
-    from mcap.exceptions import McapError
-    from mcap.reader import SeekingReader
-    from mcap.records import Chunk, Metadata
+    from mcap.records import Chunk, Footer, Metadata
+    from mcap.stream_reader import StreamReader
 
     f = _open(path)
     raw: dict[int, list[tuple[bytes, int, int, int]]] = {}
     chans: dict[int, Any] = {}
     schemas: dict[int, Any] = {}
     meta: dict[str, dict[str, str]] = {}
-    truncated = False
-    chunks = 0
+    truncated = True
+    chunks = corrupt = 0
     try:
-        complete = _has_summary(f)
-        if complete:
-            try:
-                reader = SeekingReader(f)
-                summary = reader.get_summary()
-                if summary is None:
-                    complete = False
-            except (McapError, ValueError, EOFError):
-                complete = False
-                f.seek(0)
-        if complete:
-            assert summary is not None
-            chans.update(summary.channels)
-            schemas.update(summary.schemas)
-            chunks = len(summary.chunk_indexes)
-            for m in reader.iter_metadata():
-                meta[m.name] = dict(m.metadata)
-            for _s, ch, msg in reader.iter_messages(log_time_order=False):
-                raw.setdefault(ch.id, []).append((msg.data, msg.sequence, msg.publish_time, msg.log_time))
-        else:
-            from mcap.stream_reader import StreamReader
-
-            f.seek(0)
-            sr = StreamReader(f, emit_chunks=True)
-            try:
-                for rec in sr.records:
-                    if isinstance(rec, Chunk):
-                        chunks += 1
-                        _read_chunk(rec, schemas, chans, raw)
-                    elif isinstance(rec, Metadata):
-                        meta[rec.name] = dict(rec.metadata)
-                    else:
-                        _take(rec, schemas, chans, raw)
-            except (McapError, EOFError, ValueError, OSError):
-                truncated = True  # cut short by a crash: everything up to the last complete record is kept
+        sr = StreamReader(f, emit_chunks=True)
+        try:
+            for rec in sr.records:
+                if isinstance(rec, Chunk):
+                    chunks += 1
+                    if not _read_chunk(rec, schemas, chans, raw):
+                        corrupt += 1
+                elif isinstance(rec, Metadata):
+                    meta[rec.name] = dict(rec.metadata)
+                elif isinstance(rec, Footer):
+                    truncated = False
+                else:
+                    _take(rec, schemas, chans, raw)
+        except Exception:  # noqa: BLE001 - cut short (crash) or garbage: keep what was read before
+            truncated = True
     finally:
         f.close()
     out: dict[str, Channel] = {}
@@ -171,7 +142,7 @@ def read_log(path: str, segments: list[str] | None = None) -> Log:
                                                                       if truncated else ""))
     if not out and segments is None:
         raise UserError(f"{path}: not a bruce recording (no {fmt.MESSAGE_ENCODING} channel)")
-    return Log(path, dict(sorted(out.items())), meta, truncated, chunks)
+    return Log(path, dict(sorted(out.items())), meta, truncated, chunks, corrupt)
 
 
 def _take(rec: Any, schemas: dict, chans: dict, raw: dict) -> None:
@@ -182,15 +153,21 @@ def _take(rec: Any, schemas: dict, chans: dict, raw: dict) -> None:
         schemas[rec.id] = rec
     elif isinstance(rec, McapChannel):
         chans[rec.id] = rec
-    elif isinstance(rec, Message):
+    elif isinstance(rec, Message) and rec.channel_id in chans:  # (a message of an unknown channel is dropped)
         raw.setdefault(rec.channel_id, []).append((rec.data, rec.sequence, rec.publish_time, rec.log_time))
 
 
-def _read_chunk(chunk: Any, schemas: dict, chans: dict, raw: dict) -> None:
+def _read_chunk(chunk: Any, schemas: dict, chans: dict, raw: dict) -> bool:
+    """Take the records of one chunk; False (nothing taken) if it fails its CRC or does not decode."""
     from mcap.stream_reader import breakup_chunk
 
-    for r in breakup_chunk(chunk):
+    try:
+        records = breakup_chunk(chunk, validate_crc=True)
+    except Exception:  # noqa: BLE001 - corrupt chunk (CRC, decompression, record framing)
+        return False
+    for r in records:
         _take(r, schemas, chans, raw)
+    return True
 
 
 def _decode(topic: str, info: fmt.SchemaInfo, msgs: list[tuple[bytes, int, int, int]]) -> Channel:
