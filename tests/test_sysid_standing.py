@@ -5,9 +5,12 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pytest
 
 from bruce.config import load_toml
-from bruce.sysid.fit import FitSettings, fit_record
+from bruce.errors import UserError
+from bruce.sysid.excitation import ExcitationSettings, random_trajectory
+from bruce.sysid.fit import FitSettings, fit_record, fit_records
 from bruce.sysid.perturb import perturb_robot
 from bruce.sysid.standing import StandSettings, simulate_standing, torso_offsets
 
@@ -20,11 +23,15 @@ def test_torso_motion_starts_and_ends_at_rest():
     assert np.abs(off).max() > 0.5 * s.amplitude.min()
 
 
-def test_standing_identification_recovers_total_mass(robot):
+@pytest.fixture(scope="module")
+def standing_record(robot):
     s = dataclasses.replace(StandSettings.from_dict(load_toml("sysid")["standing"]), excitation_s=4.0,
                             validation_s=3.0, settle_s=0.5, ramp_s=0.5)
-    truth = perturb_robot(robot, 2)
-    rec = simulate_standing(truth, robot, s)
+    return simulate_standing(perturb_robot(robot, 2), robot, s)
+
+
+def test_standing_identification_recovers_total_mass(robot, standing_record):
+    rec = standing_record
     assert np.abs(rec["q"] - rec["q_des"]).max() < 0.1  # stood and tracked
     res = fit_record(robot, rec, FitSettings(reg_weight=1e-8))
     rep = res.report
@@ -32,3 +39,24 @@ def test_standing_identification_recovers_total_mass(robot):
     assert rep["physically_consistent"]
     assert rep["rms_reduction"] >= 5
     assert rep["fitted_mass_sum_rel_err"] < 0.01 < rep["fitted_mass_sum_rel_err_nominal"]
+
+
+def test_hung_plus_standing_combined(robot, standing_record):
+    """Hung without a load cell (legs) + standing (torso, total mass) in one fit."""
+    from bruce.sysid.run import RunSettings, simulate
+
+    es = ExcitationSettings(f0=0.5)
+    exc, val = random_trajectory(robot, es, seed=5, f0=0.5), random_trajectory(robot, es, seed=6, f0=0.4)
+    rs = RunSettings(np.array([30.0, 30, 30, 30, 10]), np.array([0.6, 0.6, 0.6, 0.4, 0.15]), ramp_s=0.5,
+                     excitation_periods=1)
+    hung = simulate(perturb_robot(robot, 2), robot, exc, val, rs)
+    del hung["wrench"]
+    s = FitSettings(reg_weight=1e-8)
+    res = fit_records(robot, [hung, standing_record], s)
+    rep = res.report
+    assert "body" in res.bodies and rep["physically_consistent"]
+    assert rep["rms_reduction"] >= 5
+    assert rep["fitted_mass_sum_rel_err"] < 0.01 < rep["fitted_mass_sum_rel_err_nominal"]
+    other = simulate(perturb_robot(robot, 3), robot, exc, None, rs)
+    with pytest.raises(UserError):
+        fit_records(robot, [other, standing_record], s)

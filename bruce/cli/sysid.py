@@ -61,8 +61,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                      description="Regularized least squares (eq. 2.192) with the log-det divergence toward the "
                      "nominal pseudo-inertias; reports per-body masses and the held-out torque RMS of the nominal "
                      "and identified models (rms_reduction = nominal / identified).")
-    c.add_argument("record")
-    c.add_argument("--holdout", help="record whose validation segment is the held-out data (default: the same)")
+    c.add_argument("record", nargs="+", help="one record, or several (e.g. hung + standing) fitted together")
+    c.add_argument("--holdout", help="record whose validation segment is the held-out data (default: the same; "
+                   "one record only)")
     c.add_argument("--reg-weight", type=positive_float, help="lambda [N^2 m^2] (default config/sysid.toml)")
     c.add_argument("--accel", choices=("diff", "sim"), help="accelerations: differentiate dq (default) or "
                    "MuJoCo's qacc")
@@ -194,15 +195,17 @@ def _run(args) -> int:
 def _fit(args) -> int:
     from bruce.config import load_robot
     from bruce.sysid.files import load_record, save_fit
-    from bruce.sysid.fit import FitSettings, fit_record
+    from bruce.sysid.fit import FitSettings, fit_record, fit_records
 
-    rec = load_record(args.record)
+    recs = [load_record(f) for f in args.record]
+    if args.holdout and len(recs) > 1:
+        raise UserError("--holdout works with one record only")
     hold = load_record(args.holdout) if args.holdout else None
     s = FitSettings.from_dict(_settings().get("fit", {}), reg_weight=args.reg_weight, accel=args.accel,
                                 use_wrench=False if args.no_wrench else None,
                                 joint_params=True if args.joint_params else None)
     robot = load_robot()
-    res = fit_record(robot, rec, s, hold)
+    res = fit_record(robot, recs[0], s, hold) if len(recs) == 1 else fit_records(robot, recs, s)
     rep = res.report
     if args.out:
         save_fit(args.out, res.params, res.bodies, rep, force=args.force)

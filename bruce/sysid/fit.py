@@ -114,14 +114,17 @@ def _affine_params(J) -> list:
 def identify(robot: RobotConfig, sig: Signals, s: FitSettings, bodies: list[str] | None = None) -> FitResult:
     """Fit the pseudo-inertias of ``bodies`` (default: every body with nominal mass; the torso only when the hanger
     wrench is measured) to ``sig``. Wrench rows are weighted by ``wrench_weight`` [m] (N -> N m scale)."""
-    import cvxpy as cp
+    bodies = identified_bodies(robot, legs_only=sig.wrench is None) if bodies is None else bodies
+    Yall, meas, Z = hung_rows(robot, sig, s)
+    extra = None if Z is None else (Z, joint_nominal(np.tile(robot.actuators.joint_armature, 2)), s.joint_reg_weight)
+    return solve_regularized(robot, bodies, Yall, meas, s.reg_weight, extra)
 
+
+def hung_rows(robot: RobotConfig, sig: Signals, s: FitSettings) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """``(Yall (rows x 110), meas (rows), Z (rows x 30) or None)`` of hung samples: joint rows (armature removed
+    unless ``joint_params``), preceded per sample by the weighted wrench rows when measured."""
     reg = FixedBaseRegressor.from_robot(robot)
     wrench = sig.wrench is not None
-    bodies = identified_bodies(robot, legs_only=not wrench) if bodies is None else bodies
-    pi0 = robot_params(robot)
-    cols = body_columns(bodies)
-    fixed = np.setdiff1d(np.arange(len(pi0)), cols)
     Yall = reg.stack(sig.q, sig.dq, sig.ddq, wrench)
     meas = sig.tau - (0.0 if s.joint_params else sig.ddq * reg.armature)
     Z = joint_columns(sig.dq, sig.ddq) if s.joint_params else None
@@ -132,8 +135,7 @@ def identify(robot: RobotConfig, sig: Signals, s: FitSettings, bodies: list[str]
         if Z is not None:
             Z = np.concatenate([np.zeros((len(sig.q), 6, Z.shape[1])), Z.reshape(len(sig.q), 10, -1)],
                                axis=1).reshape(-1, Z.shape[1])
-    extra = None if Z is None else (Z, joint_nominal(reg.armature), s.joint_reg_weight)
-    return solve_regularized(robot, bodies, Yall, meas.ravel(), s.reg_weight, extra)
+    return Yall, np.asarray(meas).ravel(), Z
 
 
 COULOMB_VELOCITY = 0.01
@@ -267,7 +269,7 @@ def fit_record(robot: RobotConfig, rec: dict, s: FitSettings, holdout: dict | No
     """Identify from segment 1 of ``rec`` and evaluate on the held-out segment 2 (of ``holdout``, default ``rec``);
     the report holds ``rms_nominal``, ``rms_identified``, ``rms_reduction`` and, when the record carries the
     simulated truth, ``rms_true``, per-body mass errors and ``mass_rel_err_max``."""
-    if str(np.asarray(rec.get("mode", "hung"))) == "standing":
+    if _is_standing(rec):
         return _fit_standing(robot, rec, s, holdout)
     sig = condition(rec, s, 1)
     res = identify(robot, sig, s)
@@ -320,6 +322,83 @@ def _fit_standing(robot: RobotConfig, rec: dict, s: FitSettings, holdout: dict |
     truth = np.asarray(rec["true_params"], float) if "true_params" in rec else None
     if truth is not None:
         rep["rms_true"] = rms(truth)
+    rows = body_table(res, truth)
+    rep["bodies"] = rows
+    rep["physically_consistent"] = all(r["mass"] > 0 and r["pseudo_inertia_min_eig"] > 0 for r in rows)
+    if truth is not None:
+        rep["mass_rel_err_max"] = max(r["mass_rel_err"] for r in rows)
+        rep["mass_rel_err_max_nominal"] = max(r["mass_rel_err_nominal"] for r in rows)
+        m_t = sum(r["mass_true"] for r in rows)
+        rep["fitted_mass_sum_rel_err"] = abs(sum(r["mass"] for r in rows) - m_t) / m_t
+        rep["fitted_mass_sum_rel_err_nominal"] = abs(sum(r["mass_nominal"] for r in rows) - m_t) / m_t
+    return res
+
+
+def _is_standing(rec: dict) -> bool:
+    return str(np.asarray(rec.get("mode", "hung"))) == "standing"
+
+
+def fit_records(robot: RobotConfig, recs: list[dict], s: FitSettings,
+                holdouts: list[dict] | None = None) -> FitResult:
+    """One fit from several records (e.g. hung for the legs + standing for the torso and total mass): their fit
+    rows are stacked; the RMS figures are over all validation rows (joint torques of hung records, projected
+    residuals of standing ones). Simulated records must simulate the same robot."""
+    from bruce.sysid.standing import condition_standing, projected_rows
+
+    truths = [np.asarray(r["true_params"], float) for r in recs if "true_params" in r]
+    if any(not np.array_equal(t, truths[0]) for t in truths):
+        raise UserError("the records simulate different robots (different --perturb seeds)")
+    if s.joint_params and any(_is_standing(r) for r in recs):
+        raise UserError("--joint-params is supported for hung records only")
+    args = (s.sample_hz, s.filter_cutoff_hz, s.filter_order)
+    Ys, ys, Zs, torso = [], [], [], False
+    for rec in recs:
+        if _is_standing(rec):
+            Y, y = projected_rows(robot, condition_standing(rec, *args, 1))
+            Z, torso = None, True
+        else:
+            sig = condition(rec, s, 1)
+            Y, y, Z = hung_rows(robot, sig, s)
+            torso = torso or sig.wrench is not None
+        Ys.append(Y)
+        ys.append(y)
+        Zs.append(Z)
+    extra = None
+    if s.joint_params:
+        extra = (np.vstack(Zs), joint_nominal(np.tile(robot.actuators.joint_armature, 2)), s.joint_reg_weight)
+    res = solve_regularized(robot, identified_bodies(robot, legs_only=not torso), np.vstack(Ys), np.concatenate(ys),
+                            s.reg_weight, extra)
+    truth = truths[0] if truths else None
+    tj = next((np.asarray(r["true_joint"], float) for r in recs if "true_joint" in r), None)
+    resid: dict[str, list] = {"nominal": [], "identified": [], "true": []}
+    reg = FixedBaseRegressor.from_robot(robot)
+    for rec in (holdouts if holdouts is not None else recs):
+        if _is_standing(rec):
+            Yv, yv = projected_rows(robot, condition_standing(rec, *args, 2))
+
+            def f(pi, joint=None, Yv=Yv, yv=yv):
+                return Yv @ pi - yv
+        else:
+            val = condition(rec, s, 2)
+
+            def f(pi, joint=None, val=val):
+                pred = reg.torques(pi, val.q, val.dq, val.ddq)
+                if joint is not None:
+                    pred = pred - val.ddq * reg.armature + (joint_columns(val.dq, val.ddq) @ joint).reshape(-1, 10)
+                return (val.tau - pred).ravel()
+        resid["nominal"].append(f(res.nominal))
+        resid["identified"].append(f(res.params, res.joint))
+        if truth is not None:
+            resid["true"].append(f(truth, tj))
+    rms = {k: float(np.sqrt(np.mean(np.concatenate(v) ** 2))) for k, v in resid.items() if v}
+    rep = res.report
+    rep.update(mode="combined", records=len(recs), wrench_rows=torso, n_rows_fit=int(sum(len(y) for y in ys)),
+               rms_nominal=rms["nominal"], rms_identified=rms["identified"])
+    rep["rms_reduction"] = rep["rms_nominal"] / max(rep["rms_identified"], 1e-300)
+    if "true" in rms:
+        rep["rms_true"] = rms["true"]
+    if res.joint is not None:
+        rep["joint"] = {"armature": res.joint[:10], "viscous": res.joint[10:20], "coulomb": res.joint[20:]}
     rows = body_table(res, truth)
     rep["bodies"] = rows
     rep["physically_consistent"] = all(r["mass"] > 0 and r["pseudo_inertia_min_eig"] > 0 for r in rows)
