@@ -51,7 +51,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
     from bruce.log.info import format_info, info
     from bruce.log.reader import read_log
 
-    d = info(read_log(args.file))
+    d = info(read_log(args.file, payload=False))
     if args.json:
         print_json(d)
     else:
@@ -64,7 +64,7 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     from bruce.log.plot import plot_fields
     from bruce.log.reader import read_log
 
-    log = read_log(args.file)
+    log = read_log(args.file, sorted({f.split(".", 1)[0] for f in args.field}))
     for spec in args.field:  # check every field before drawing anything
         select(log, spec)
     labels = plot_fields(log, args.field, args.out, clock=args.time, title=args.title)

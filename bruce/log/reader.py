@@ -57,13 +57,14 @@ class Log:
     truncated: bool = False
     chunks: int = 0
     corrupt_chunks: int = 0
+    recorded: list[str] = field(default_factory=list)  # every segment in the file (also those not loaded)
 
     def channel(self, segment: str) -> Channel:
         try:
             return self.channels[segment]
         except KeyError:
             raise UserError(f"{self.path}: no segment {segment!r} recorded (segments: "
-                            f"{', '.join(self.channels) or 'none'})") from None
+                            f"{', '.join(self.recorded or self.channels) or 'none'})") from None
 
 
 def _open(path: str) -> Any:
@@ -82,8 +83,11 @@ def _open(path: str) -> Any:
     return f
 
 
-def read_log(path: str, segments: list[str] | None = None) -> Log:
+def read_log(path: str, segments: list[str] | None = None, payload: bool = True) -> Log:
     """Every message of the recording at ``path`` (``segments``: only these), decoded to numpy arrays.
+
+    ``payload=False``: keep only sequence numbers and times (``records`` left empty): what ``info`` needs, without
+    holding the data of a long recording in memory.
 
     The file is read front to back with mcap's stream reader; every chunk's CRC is checked and a corrupt chunk is
     skipped (``Log.corrupt_chunks``). A file that ends before its footer (recorder killed) gives everything up to
@@ -100,25 +104,27 @@ def read_log(path: str, segments: list[str] | None = None) -> Log:
     meta: dict[str, dict[str, str]] = {}
     truncated = True
     chunks = corrupt = 0
+    want = None if segments is None else set(segments)
     try:
         sr = StreamReader(f, emit_chunks=True)
         try:
             for rec in sr.records:
                 if isinstance(rec, Chunk):
                     chunks += 1
-                    if not _read_chunk(rec, schemas, chans, raw):
+                    if not _read_chunk(rec, schemas, chans, raw, payload, want):
                         corrupt += 1
                 elif isinstance(rec, Metadata):
                     meta[rec.name] = dict(rec.metadata)
                 elif isinstance(rec, Footer):
                     truncated = False
                 else:
-                    _take(rec, schemas, chans, raw)
+                    _take(rec, schemas, chans, raw, payload, want)
         except Exception:  # noqa: BLE001 - cut short (crash) or garbage: keep what was read before
             truncated = True
     finally:
         f.close()
     out: dict[str, Channel] = {}
+    recorded: set[str] = set()
     for cid, ch in chans.items():
         if ch.message_encoding != fmt.MESSAGE_ENCODING:
             continue
@@ -129,6 +135,7 @@ def read_log(path: str, segments: list[str] | None = None) -> Log:
             info = fmt.parse_schema(sc.data)
         except ValueError as e:
             raise UserError(f"{path}: channel {ch.topic}: {e}") from None
+        recorded.add(info.segment)
         if segments is not None and info.segment not in segments:
             continue
         msgs = raw.get(cid, [])
@@ -142,10 +149,10 @@ def read_log(path: str, segments: list[str] | None = None) -> Log:
                                                                       if truncated else ""))
     if not out and segments is None:
         raise UserError(f"{path}: not a bruce recording (no {fmt.MESSAGE_ENCODING} channel)")
-    return Log(path, dict(sorted(out.items())), meta, truncated, chunks, corrupt)
+    return Log(path, dict(sorted(out.items())), meta, truncated, chunks, corrupt, sorted(recorded))
 
 
-def _take(rec: Any, schemas: dict, chans: dict, raw: dict) -> None:
+def _take(rec: Any, schemas: dict, chans: dict, raw: dict, payload: bool, want: set[str] | None) -> None:
     from mcap.records import Channel as McapChannel
     from mcap.records import Message, Schema
 
@@ -154,10 +161,14 @@ def _take(rec: Any, schemas: dict, chans: dict, raw: dict) -> None:
     elif isinstance(rec, McapChannel):
         chans[rec.id] = rec
     elif isinstance(rec, Message) and rec.channel_id in chans:  # (a message of an unknown channel is dropped)
-        raw.setdefault(rec.channel_id, []).append((rec.data, rec.sequence, rec.publish_time, rec.log_time))
+        if want is not None and chans[rec.channel_id].topic.rsplit("/", 1)[-1] not in want:
+            return
+        data = rec.data if payload else None
+        raw.setdefault(rec.channel_id, []).append((data, rec.sequence, rec.publish_time, rec.log_time))
 
 
-def _read_chunk(chunk: Any, schemas: dict, chans: dict, raw: dict) -> bool:
+def _read_chunk(chunk: Any, schemas: dict, chans: dict, raw: dict, payload: bool,
+                want: set[str] | None) -> bool:
     """Take the records of one chunk; False (nothing taken) if it fails its CRC or does not decode."""
     from mcap.stream_reader import breakup_chunk
 
@@ -166,14 +177,18 @@ def _read_chunk(chunk: Any, schemas: dict, chans: dict, raw: dict) -> bool:
     except Exception:  # noqa: BLE001 - corrupt chunk (CRC, decompression, record framing)
         return False
     for r in records:
-        _take(r, schemas, chans, raw)
+        _take(r, schemas, chans, raw, payload, want)
     return True
 
 
-def _decode(topic: str, info: fmt.SchemaInfo, msgs: list[tuple[bytes, int, int, int]]) -> Channel:
+def _decode(topic: str, info: fmt.SchemaInfo, msgs: list[tuple[bytes | None, int, int, int]]) -> Channel:
     dt = info.dtype
-    good = [m for m in msgs if len(m[0]) == dt.itemsize]
-    records = np.frombuffer(b"".join(m[0] for m in good), dtype=dt) if good else np.zeros(0, dt)
+    if msgs and msgs[0][0] is None:  # payload not kept
+        good = msgs
+        records = np.zeros(0, dt)
+    else:
+        good = [m for m in msgs if m[0] is not None and len(m[0]) == dt.itemsize]
+        records = np.frombuffer(b"".join(m[0] for m in good), dtype=dt) if good else np.zeros(0, dt)
     return Channel(topic, info.segment, info, records,
                    np.array([m[1] for m in good], dtype=np.uint32),
                    np.array([m[2] for m in good], dtype=np.int64),
