@@ -1,4 +1,5 @@
-"""The walking state machine of the high level: balance <-> walking, step switching, and the WBC references.
+"""The walking state machine of the high level: balance <-> locomotion, step switching, flight phases, gait switching,
+and the WBC references.
 
 Pure component (no I/O, no clock): :meth:`WalkingController.step` takes the time, the estimated state and the
 operator's command, and returns a :class:`WalkingOutput` holding the :class:`~bruce.control.wbc.WbcReferences` for the
@@ -9,11 +10,24 @@ Modes
     ``BALANCE``: double support, the CoM over the midpoint of the feet at ``com_height + dz`` above them.
     ``SHIFT``: the operator asked to walk; over ``shift_time`` the CoM moves ``shift_fraction`` of the way toward the
     first stance foot (as the vendor's stack does) before the first lift-off.
-    ``WALK``: single stance; the DCM footstep planner (:class:`~bruce.control.dcm.footstep_qp.FootstepPlanner`, N
-    preview steps, timing optimized) re-plans every tick from the measured DCM; the swing ankle follows a quintic
-    re-generated every tick (:class:`~bruce.control.swing.SwingTrajectory`). Touchdown = a foot switch of the swing
-    foot closes after ``T_s_min`` (dissertation 4.5 / vendor rule); the swing keeps descending until it does.
-    Walking stops (back to ``BALANCE``) at the first touchdown after the operator clears ``walk``.
+    ``WALK``: locomotion; the DCM footstep planner (:class:`~bruce.control.dcm.footstep_qp.FootstepPlanner`, N
+    preview steps, timing optimized) re-plans every tick from the measured DCM; swing ankles follow quintics
+    re-generated every tick (:class:`~bruce.control.swing.SwingTrajectory`). Touchdown = a foot switch of the landing
+    foot closes (in stance: after ``T_s_min``, dissertation 4.5 / vendor rule); the swing keeps descending until it
+    does. Walking stops (back to ``BALANCE``) at the first touchdown after the operator clears ``walk``.
+
+Gaits (:mod:`bruce.control.gaits`; dissertation 4.5.1: one planner, one WBC, only the nominal gait changes)
+    ``biped`` (walk, run, dance): alternating stance legs. With ``T_f_max > 0`` the stance ends at the planned
+    ``T_s`` and a FLIGHT phase follows (WBC flight column of Table 4.1: torso and both ankles only); the lift-off leg
+    starts its next swing at lift-off, the other one lands on the planned foothold. A swing foot that touches down
+    before the planned lift-off (after ``T_s_min``) skips the flight (walking-compatible running).
+    ``hop1``: single-legged hopping, the planner's stance legs are virtual (``d_y = 0``), the hop leg is always the
+    physical stance leg; the other foot is held ``hold_height`` above the stance ankle beside it.
+    ``hop2``: double-legged hopping: stance = double support, the midpoint of the feet is the CoP / planner foothold,
+    both feet land ``feet_width`` apart about it.
+    The CoM height reference in stance is constant (dissertation 4.5.1: enough, thanks to the WBC's compliance).
+    Gait switches (operator ``gait`` id) take effect at a touchdown between biped gaits; to or from a hopping gait
+    the robot first stops (back to ``BALANCE``; hop1 puts its held foot down) and then starts the new gait.
 
 Frames: world ``w``; the heading frame is the world rotated by the yaw reference. Legs: ``"r"``/``"l"``, indices 0/1.
 The CoM reference in single stance tracks the commanded velocity; its horizontal position gain is zero in the WBC's
@@ -24,18 +38,21 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import IntEnum
+from typing import Mapping
 
 import numpy as np
 
 from bruce.control.contact import Phase
 from bruce.control.dcm.footstep_qp import FootstepPlanner, StepPlan
 from bruce.control.dcm.params import GaitParams
+from bruce.control.gaits import GAIT_NAMES, GaitStyle, gait_id, gait_name
 from bruce.control.rotations import rot_x, rot_y, rot_z, yaw_of
-from bruce.control.swing import SwingTrajectory
+from bruce.control.swing import SwingTrajectory, quintic_coeffs, quintic_eval
 from bruce.control.wbc.references import WbcReferences
 
 LEG_INDEX = {"r": 0, "l": 1}
 OTHER = {"r": "l", "l": "r"}
+LEGS = ("r", "l")
 
 
 class WalkMode(IntEnum):
@@ -60,11 +77,13 @@ class WalkingParams:
     velocity_ki: float = 0.3         # per step: integral gain of the velocity calibration (0 disables it)
     velocity_corr_max: float = 0.3   # m/s, bound of the calibration term
     velocity_err_gate: float = 0.1   # m/s, per-step velocity error is clipped to this before integration
+    flight_timeout: float = 0.05     # s past the planned flight: a landing-foot contact counts even if never seen open
 
 
 @dataclass
 class OperatorCommand:
-    """What the operator asks (the ``user`` segment, validated upstream)."""
+    """What the operator asks (the ``user`` segment, validated upstream). ``gait``: gait id
+    (:func:`bruce.control.gaits.gait_id`, 0 = the gait the controller was built with)."""
 
     mode: int = 1          # 0 damping, 1 stand/walk
     walk: bool = False
@@ -76,6 +95,7 @@ class OperatorCommand:
     pitch: float = 0.0
     yaw: float = 0.0
     estop: bool = False
+    gait: int = 0
 
 
 @dataclass
@@ -84,7 +104,7 @@ class WalkingOutput:
 
     mode: int = int(WalkMode.BALANCE)
     refs: WbcReferences = field(default_factory=WbcReferences)
-    stance_leg: int = -1              # 0 right, 1 left, -1 double support
+    stance_leg: int = -1              # 0 right, 1 left, -1 double support (or hop2 flight)
     step_count: int = 0
     t_in_step: float = 0.0
     T_step: float = 0.0
@@ -97,6 +117,8 @@ class WalkingOutput:
     qp_failures: int = 0
     T_flight: float = 0.0
     plan: StepPlan | None = None
+    gait: int = 0                     # active gait id (bruce.control.gaits)
+    flight: bool = False              # in a flight phase
 
 
 def _smooth(s: float) -> float:
@@ -105,20 +127,37 @@ def _smooth(s: float) -> float:
     return s * s * (3.0 - 2.0 * s)
 
 
-class WalkingController:
-    """Balance/walking state machine driving the footstep planner and the swing trajectories."""
+@dataclass
+class _Gait:
+    name: str
+    params: GaitParams
+    style: GaitStyle
+    planner: FootstepPlanner
 
-    def __init__(self, gait: GaitParams, params: WalkingParams | None = None, a5: float = 0.024) -> None:
-        self.gait = gait
+
+class WalkingController:
+    """Balance/locomotion state machine driving the footstep planner and the swing trajectories.
+
+    ``gait`` (with ``style``, default biped) is the launch gait named ``name``; ``gaits`` optionally maps further gait
+    names to ``(GaitParams, GaitStyle)`` the operator may switch to (:meth:`from_config` loads every known set)."""
+
+    def __init__(self, gait: GaitParams, params: WalkingParams | None = None, a5: float = 0.024,
+                 style: GaitStyle | None = None, name: str = "walk",
+                 gaits: Mapping[str, tuple[GaitParams, GaitStyle]] | None = None) -> None:
         self.params = params or WalkingParams()
         self.a5 = float(a5)           # ankle axis above the sole [m] (config/robot.toml kinematics.a5)
-        self.planner = FootstepPlanner(gait)
-        self.swing = SwingTrajectory(gait.swing_t_apex, gait.swing_descent_speed)
+        self._gaits: dict[str, _Gait] = {name: _Gait(name, gait, style or GaitStyle(), FootstepPlanner(gait))}
+        for n, (gp, gs) in (gaits or {}).items():
+            if n not in self._gaits:
+                self._gaits[n] = _Gait(n, gp, gs, FootstepPlanner(gp))
+        self.default_gait = name
+        self._use(name)
         self.out = WalkingOutput()
         self.mode = WalkMode.BALANCE
         self._t_prev: float | None = None
         self._t_mode = 0.0            # time the current mode started
-        self._leg = "l"
+        self._leg = "l"               # physical stance leg (biped, hop1)
+        self._vleg = "l"              # the planner's stance leg (virtual for hopping)
         self._t_step0 = 0.0
         self._yaw_ref: float | None = None
         self._com_from = np.zeros(3)
@@ -127,8 +166,52 @@ class WalkingController:
         self._v_corr = np.zeros(2)    # velocity calibration (heading frame) added to the planner's command
         self._com_td: np.ndarray | None = None
         self._t_td = 0.0
+        self.swings = [SwingTrajectory(self.gait.swing_t_apex, self.gait.swing_descent_speed) for _ in LEGS]
+        self._t_sw0 = np.zeros(2)     # lift-off time of each leg's current swing
+        self._flight = False
+        self._t_lift = 0.0
+        self._seen_open = np.zeros(2, bool)
+        self._p_st = np.zeros(3)      # stance foot (CoP) at the start of the cycle, world
+        self._stance_z = 0.0
+        self._landing = False         # hop1 stopping: putting the held foot down
+        self._hold_from = np.zeros(3)
+        self._t_hold0 = 0.0
+        self._want = name
+        self.flight_ticks = 0
+        self._zc: np.ndarray | None = None  # stance CoM height quintic (gaits with flight)
+        self._zc_t0 = 0.0
+        self._z_td = (0.0, 0.0)              # CoM height and vertical velocity at the last touchdown
+
+    @classmethod
+    def from_config(cls, gait: str = "walk", params: WalkingParams | None = None,
+                    a5: float = 0.024) -> "WalkingController":
+        """The controller with launch gait ``gait`` and every gait of :data:`GAIT_NAMES` found in config/gait.toml."""
+        from bruce.control.dcm.params import load_gait
+        from bruce.control.gaits import load_style
+
+        name = gait.removeprefix("bruce.")
+        others = {}
+        for n in GAIT_NAMES:
+            if n != name:
+                try:
+                    others[n] = (load_gait(f"bruce.{n}"), load_style(f"bruce.{n}"))
+                except Exception:      # a set missing from a custom gait file: not switchable
+                    continue
+        return cls(load_gait(f"bruce.{name}"), params, a5, load_style(f"bruce.{name}"), name, others)
 
     # ------------------------------------------------------------------ helpers
+    def _use(self, name: str) -> None:
+        g = self._gaits[name]
+        self.gait, self.style, self.planner, self.gait_name = g.params, g.style, g.planner, name
+        for sw in getattr(self, "swings", ()):
+            sw.t_apex = float(g.params.swing_t_apex)
+            sw.descent_speed = float(g.params.swing_descent_speed)
+
+    @property
+    def swing(self) -> SwingTrajectory:
+        """The swing trajectory of the current swing leg (biped gaits)."""
+        return self.swings[1 - LEG_INDEX[self._leg]]
+
     def _set_mode(self, mode: WalkMode, t: float, est) -> None:
         self.mode = mode
         self._t_mode = t
@@ -151,31 +234,50 @@ class WalkingController:
         return (float(np.clip(cmd.vx, -p.vx_max, p.vx_max)), float(np.clip(cmd.vy, -p.vy_max, p.vy_max)),
                 float(np.clip(cmd.yaw_rate, -p.yaw_rate_max, p.yaw_rate_max)))
 
+    def _requested(self, cmd: OperatorCommand) -> str:
+        n = gait_name(int(cmd.gait)) or self.default_gait
+        return n if n in self._gaits else self.gait_name
+
+    def _shift_params(self) -> tuple[float, float]:
+        s = self.style
+        return (self.params.shift_fraction if s.shift_fraction is None else s.shift_fraction,
+                self.params.shift_time if s.shift_time is None else s.shift_time)
+
+    def _first_leg(self, vy: float) -> str:
+        if self.style.kind == "hop1":
+            return self.style.hop_leg
+        return ("r" if vy > 0 else "l") if vy != 0 else self.params.first_stance
+
     # ------------------------------------------------------------------ the tick
     def step(self, t: float, est, cmd: OperatorCommand) -> WalkingOutput:
         """One tick. ``est`` provides (world frame) ``p_wm`` (2, 3) mid-feet, ``p_wa`` (2, 3) ankles, ``R_wf``
         (2, 3, 3), ``p_com``, ``v_com``, ``dcm``, ``R_wb`` and ``contacts`` (4 bools toe_r, heel_r, toe_l, heel_l)."""
-        o, g = self.out, self.gait
+        o = self.out
         dt = 0.0 if self._t_prev is None else max(float(t) - self._t_prev, 0.0)
         self._t_prev = float(t)
         if self._yaw_ref is None:
             self._yaw_ref = yaw_of(np.asarray(est.R_wb))
             self._set_mode(self.mode, t, est)
         vx, vy, wz = self._clamped(cmd)
+        self._want = self._requested(cmd)
+        if self.mode in (WalkMode.BALANCE, WalkMode.DAMPING) and self._want != self.gait_name:
+            self._use(self._want)
         damp = cmd.estop or cmd.mode == 0
         if damp and self.mode != WalkMode.DAMPING:
             self._set_mode(WalkMode.DAMPING, t, est)
         elif not damp and self.mode == WalkMode.DAMPING:
             self._set_mode(WalkMode.BALANCE, t, est)
-        if self.mode == WalkMode.BALANCE and cmd.walk:
-            self._leg = ("r" if vy > 0 else "l") if vy != 0 else self.params.first_stance
+        if self.mode == WalkMode.BALANCE and cmd.walk and t - self._t_mode >= self._min_balance():
+            self._leg = self._first_leg(vy)
             self._set_mode(WalkMode.SHIFT, t, est)
         if self.mode == WalkMode.SHIFT and not cmd.walk:
             self._set_mode(WalkMode.BALANCE, t, est)
-        if self.mode == WalkMode.SHIFT and t - self._t_mode >= self.params.shift_time:
+        if self.mode == WalkMode.SHIFT and t - self._t_mode >= self._shift_params()[1]:
             self._begin_walk(t, est)
         if self.mode == WalkMode.WALK:
-            self._stop_requested = not cmd.walk
+            switch_kind = (self._want != self.gait_name and
+                           (self.style.kind != "biped" or self._gaits[self._want].style.kind != "biped"))
+            self._stop_requested = (not cmd.walk) or switch_kind
             self._yaw_ref += wz * dt
             self._walk_tick(t, est, (vx, vy, wz))
         else:
@@ -183,8 +285,16 @@ class WalkingController:
         self._torso(cmd)
         o.mode = int(self.mode)
         o.yaw_ref = float(self._yaw_ref)
-        o.qp_failures = self.planner.fail_count
+        o.qp_failures = sum(g.planner.fail_count for g in self._gaits.values())
+        o.gait = gait_id(self.gait_name)
+        o.flight = self._flight and self.mode == WalkMode.WALK
+        if o.flight:
+            self.flight_ticks += 1
         return o
+
+    def _min_balance(self) -> float:
+        """After a stop, settle in double support this long before starting again (only matters for restarts)."""
+        return self.params.settle_time if self.touchdowns else 0.0
 
     # ------------------------------------------------------------------ double support (balance / shift / damping)
     def _double_support(self, t: float, est, cmd: OperatorCommand) -> None:
@@ -192,9 +302,10 @@ class WalkingController:
         mid = self._feet_mid(est)
         target = mid.copy()
         if self.mode == WalkMode.SHIFT:
+            frac, T = self._shift_params()
             stance = np.asarray(est.p_wm, float)[LEG_INDEX[self._leg]]
-            target[:2] = mid[:2] + self.params.shift_fraction * (stance[:2] - mid[:2])
-            s = _smooth((t - self._t_mode) / self.params.shift_time)
+            target[:2] = mid[:2] + frac * (stance[:2] - mid[:2])
+            s = _smooth((t - self._t_mode) / T)
         else:
             s = _smooth((t - self._t_mode) / self.params.settle_time)
         r.phase = int(Phase.DOUBLE)
@@ -217,75 +328,266 @@ class WalkingController:
         o.dcm_ref[:2] = r.p_com[:2]
         o.dcm_ref[2] = r.p_com[2]
 
-    # ------------------------------------------------------------------ walking
+    # ------------------------------------------------------------------ locomotion
+    def _stance_point(self, est) -> np.ndarray:
+        """The CoP of the current stance (world): the stance mid-foot, or the feet midpoint for hop2."""
+        if self.style.kind == "hop2":
+            return self._feet_mid(est)
+        return np.asarray(est.p_wm, float)[LEG_INDEX[self._leg]].copy()
+
     def _begin_walk(self, t: float, est) -> None:
-        i = LEG_INDEX[self._leg]
-        p_st = np.asarray(est.p_wm, float)[i]
-        self.planner.start_step(self._leg, p_st[:2])
-        self.swing.start(np.asarray(est.p_wa, float)[1 - i])
+        kind = self.style.kind
+        self._vleg = self._leg
+        p_st = self._stance_point(est)
+        self.planner.start_step(self._vleg, p_st[:2])
+        if kind == "biped":
+            sw = 1 - LEG_INDEX[self._leg]
+            self.swings[sw].start(np.asarray(est.p_wa, float)[sw])
+            self._t_sw0[sw] = t
+        elif kind == "hop1":
+            o = 1 - LEG_INDEX[self._leg]
+            self._hold_from = np.asarray(est.p_wa, float)[o].copy()
+            self._t_hold0 = t
         self._t_step0 = t
+        self._p_st = p_st
         self._stance_z = float(p_st[2])
         self._com_td = None
+        self._flight = False
+        self._landing = False
+        self._start_vertical(est)
         self._set_mode(WalkMode.WALK, t, est)
         self.out.step_count = 0
 
+    def _landing_legs(self) -> tuple[int, ...]:
+        k = self.style.kind
+        if k == "hop2":
+            return (0, 1)
+        if k == "hop1":
+            return (LEG_INDEX[self._leg],)
+        return (1 - LEG_INDEX[self._leg],)
+
     def _walk_tick(self, t: float, est, vel: tuple[float, float, float]) -> None:
-        o, r, g = self.out, self.out.refs, self.gait
-        leg = self._leg
-        i = LEG_INDEX[leg]
-        sw = 1 - i
-        tau = t - self._t_step0
         contacts = np.asarray(est.contacts, bool)
-        swing_contact = bool(contacts[2 * sw] or contacts[2 * sw + 1])
-        plan_prev = self.planner.plan
-        t_min = g.T_s_min if plan_prev is None else max(g.T_s_min, plan_prev.T_s - self.params.early_touchdown)
-        if tau >= t_min and swing_contact:
-            self._calibrate(t, est, vel)
-            self._touchdown(t, est)
-            if self.mode != WalkMode.WALK:
-                self._double_support(t, est, OperatorCommand())
+        foot_c = np.array([contacts[0] or contacts[1], contacts[2] or contacts[3]])
+        if self._flight:
+            tf = t - self._t_lift
+            legs = self._landing_legs()
+            for j in legs:
+                if not foot_c[j]:
+                    self._seen_open[j] = True
+            plan_prev = self.planner.plan
+            T_f = plan_prev.T_f if plan_prev is not None else self.gait.T_f
+            late = tf >= T_f + self.params.flight_timeout
+            if any(foot_c[j] and (self._seen_open[j] or late) for j in legs):
+                self._calibrate(t, est, vel)
+                self._touchdown(t, est)
+                if self.mode != WalkMode.WALK:
+                    self._double_support(t, est, OperatorCommand())
+                    return
+            else:
+                self._flight_tick(t, est, vel, tf)
                 return
-            leg, i, sw, tau = self._leg, LEG_INDEX[self._leg], 1 - LEG_INDEX[self._leg], 0.0
-        p_wm = np.asarray(est.p_wm, float)
-        p_st = p_wm[i]
-        vel_plan = (vel[0] + self._v_corr[0], vel[1] + self._v_corr[1], vel[2])
-        plan = self.planner.update(tau, leg, p_st[:2], np.asarray(est.dcm, float)[:2], float(self._yaw_ref), vel_plan,
-                                   np.asarray(est.p_com, float)[:2], np.asarray(est.v_com, float)[:2])
+        tau = t - self._t_step0
+        kind = self.style.kind
+        plan_prev = self.planner.plan
+        if self._landing or kind == "biped":
+            sw = 1 - LEG_INDEX[self._leg]
+            t_min = (self.gait.T_s_min if plan_prev is None or self._landing
+                     else max(self.gait.T_s_min, plan_prev.T_s - self.params.early_touchdown))
+            if self._landing:
+                t_min = 0.5 * self.style.hold_time
+            if tau >= t_min and foot_c[sw]:
+                self._calibrate(t, est, vel)
+                self._touchdown(t, est)
+                if self.mode != WalkMode.WALK:
+                    self._double_support(t, est, OperatorCommand())
+                    return
+                tau = 0.0
+        has_flight = self.gait.T_f_max > 0.0 and not self._landing
+        plan_prev = self.planner.plan
+        if has_flight and plan_prev is not None and plan_prev.stance_leg == self._vleg and tau > 0.0 \
+                and tau >= plan_prev.T_s:
+            self._lift_off(t, est)
+            self._flight_tick(t, est, vel, 0.0)
+            return
+        self._stance_tick(t, est, vel, tau)
+
+    def _vel_plan(self, vel: tuple[float, float, float]) -> tuple[float, float, float]:
+        return (vel[0] + self._v_corr[0], vel[1] + self._v_corr[1], vel[2])
+
+    def _replan(self, tau: float, est, vel, flight: bool) -> StepPlan:
+        return self.planner.update(tau, self._vleg, self._p_st[:2], np.asarray(est.dcm, float)[:2],
+                                   float(self._yaw_ref), self._vel_plan(vel), np.asarray(est.p_com, float)[:2],
+                                   np.asarray(est.v_com, float)[:2], flight=flight)
+
+    def _hold_offset(self, i_st: int) -> np.ndarray:
+        """hop1: the held ankle relative to the stance ankle (world): beside it at the nominal width, raised."""
+        side = 1.0 if i_st == 0 else -1.0            # right stance: held (left) foot to the left
+        off = rot_z(float(self._yaw_ref)) @ np.array([0.0, side * self.style.feet_width, 0.0])
+        off[2] = self.style.hold_height
+        return off
+
+    def _foot_offset(self, i: int) -> np.ndarray:
+        """hop2: mid-foot of leg ``i`` relative to the feet midpoint (world xy)."""
+        side = -0.5 if i == 0 else 0.5
+        return (rot_z(float(self._yaw_ref)) @ np.array([0.0, side * self.style.feet_width, 0.0]))[:2]
+
+    def _z_ankle(self) -> float:
+        return self._stance_z + self.a5
+
+    def _stance_tick(self, t: float, est, vel: tuple[float, float, float], tau: float) -> None:
+        o, r, g, kind = self.out, self.out.refs, self.gait, self.style.kind
+        if self._landing:
+            plan = self.planner.plan
+            assert plan is not None
+        else:
+            self._p_st = self._stance_point(est)     # the measured stance foot (CoP) every stance tick
+            plan = self._replan(tau, est, vel, False)
         o.plan = plan
-        z_ankle = self._stance_z + self.a5
-        p, v, a = self.swing.update(tau, plan.p_next, plan.T_s, z_ankle + g.swing_apex, z_ankle + g.swing_z_land)
-        r.phase = int(Phase.RIGHT_STANCE if leg == "r" else Phase.LEFT_STANCE)
-        r.p_ankle[sw], r.v_ankle[sw], r.a_ankle[sw] = p, v, a
-        r.p_ankle[i] = est.p_wa[i]
-        r.v_ankle[i] = 0.0
-        r.a_ankle[i] = 0.0
-        yaw_next = float(plan.yaw[0]) if len(plan.yaw) else float(self._yaw_ref)
-        r.foot_yaw[sw] = yaw_next
-        r.foot_yaw[i] = yaw_of(np.asarray(est.R_wf[i]))
+        z_ankle = self._z_ankle()
+        p_wa = np.asarray(est.p_wa, float)
+        r.p_ankle[:] = p_wa
+        r.v_ankle[:] = 0.0
+        r.a_ankle[:] = 0.0
         r.foot_yaw_rate[:] = 0.0
         r.foot_pitch[:] = 0.0
+        for k in range(2):
+            r.foot_yaw[k] = yaw_of(np.asarray(est.R_wf[k]))
+        yaw_next = float(plan.yaw[0]) if len(plan.yaw) else float(self._yaw_ref)
+        if kind == "hop2" and not self._landing:
+            r.phase = int(Phase.DOUBLE)
+            o.stance_leg = -1
+        else:
+            i = LEG_INDEX[self._leg]
+            sw = 1 - i
+            r.phase = int(Phase.RIGHT_STANCE if i == 0 else Phase.LEFT_STANCE)
+            o.stance_leg = i
+            if kind == "biped" or self._landing:
+                if self._landing:
+                    target = p_wa[i][:2] + self._hold_offset(i)[:2]
+                    T = self.style.hold_time
+                    p, v, a = self.swings[sw].update(tau, target, T, z_ankle + g.swing_apex, z_ankle + g.swing_z_land)
+                else:
+                    T = (self._t_step0 - self._t_sw0[sw]) + plan.T_s + plan.T_f
+                    p, v, a = self.swings[sw].update(t - self._t_sw0[sw], plan.p_next, T, z_ankle + g.swing_apex,
+                                                     z_ankle + g.swing_z_land)
+                    r.foot_yaw[sw] = yaw_next
+                r.p_ankle[sw], r.v_ankle[sw], r.a_ankle[sw] = p, v, a
+            else:                                    # hop1: hold the other foot up beside the stance foot
+                target = p_wa[i] + self._hold_offset(i)
+                s = _smooth((t - self._t_hold0) / self.style.hold_time)
+                r.p_ankle[sw] = self._hold_from + s * (target - self._hold_from)
+                r.foot_yaw[sw] = float(self._yaw_ref)
         c = rot_z(float(self._yaw_ref))
         r.p_com[:2] = np.asarray(est.p_com, float)[:2]
         r.p_com[2] = self._stance_z + g.com_height
         r.v_com[:2] = (c @ np.array([vel[0], vel[1], 0.0]))[:2]
         r.v_com[2] = 0.0
         r.a_com[:] = 0.0
-        o.stance_leg = i
+        if g.T_f_max > 0.0 and self.style.liftoff_speed > 0.0 and not self._landing:
+            self._vertical(tau, plan, r)
+        self._outputs(plan, tau, yaw_next)
+
+    def _vertical(self, tau: float, plan: StepPlan, r: WbcReferences) -> None:
+        """Stance CoM height of the gaits with flight: a quintic re-generated every tick from the current reference
+        (starting at the touchdown height and velocity) to the nominal height with the lift-off velocity
+        ``min(liftoff_speed, g T_f / 2)`` at the planned end of stance (a ballistic flight of the planned ``T_f``)."""
+        z_nom = self._stance_z + self.gait.com_height
+        v_lo = min(self.style.liftoff_speed, 0.5 * 9.81 * plan.T_f)
+        c = self._zc
+        if c is None:                                # first stance tick of the cycle
+            c = self._zc = quintic_coeffs(self._z_td[0], self._z_td[1], 0.0, z_nom, v_lo, 0.0,
+                                          max(plan.T_s, 0.05))
+            self._zc_t0 = 0.0
+        p, v, a = quintic_eval(c, tau - self._zc_t0)
+        h = plan.T_s - tau
+        if h > 0.01:
+            self._zc = quintic_coeffs(p, v, a, z_nom, v_lo, 0.0, h)
+            self._zc_t0 = tau
+        elif h <= 0.0:
+            p, v, a = z_nom + v_lo * (-h), v_lo, 0.0
+        r.p_com[2], r.v_com[2], r.a_com[2] = p, v, a
+
+    def _outputs(self, plan: StepPlan, tau: float, yaw_next: float) -> None:
+        o, r = self.out, self.out.refs
         o.t_in_step = tau
         o.T_step = plan.T_s
         o.T_flight = plan.T_f
-        o.p_w_stance[:] = p_st
+        o.p_w_stance[:] = self._p_st
         o.p_w_target[:2] = plan.p_next
         o.p_w_target[2] = self._stance_z
         o.yaw_target = yaw_next
         o.dcm_ref[:2] = plan.xi_touchdown
         o.dcm_ref[2] = r.p_com[2]
 
+    def _lift_off(self, t: float, est) -> None:
+        """End of the planned stance: flight begins; the lift-off leg(s) start their swing."""
+        self._flight = True
+        self._t_lift = t
+        self._seen_open[:] = False
+        p_wa = np.asarray(est.p_wa, float)
+        kind = self.style.kind
+        if kind == "biped":
+            i = LEG_INDEX[self._leg]
+            self.swings[i].start(p_wa[i])
+            self._t_sw0[i] = t
+        elif kind == "hop1":
+            i = LEG_INDEX[self._leg]
+            self.swings[i].start(p_wa[i])
+            self._t_sw0[i] = t
+        else:
+            for i in range(2):
+                self.swings[i].start(p_wa[i])
+                self._t_sw0[i] = t
+
+    def _flight_tick(self, t: float, est, vel: tuple[float, float, float], tf: float) -> None:
+        o, r, g, kind = self.out, self.out.refs, self.gait, self.style.kind
+        plan = self._replan(tf, est, vel, True)
+        o.plan = plan
+        z_ankle = self._z_ankle()
+        z_apex, z_land = z_ankle + g.swing_apex, z_ankle + g.swing_z_land
+        r.phase = int(Phase.FLIGHT)
+        r.foot_yaw_rate[:] = 0.0
+        r.foot_pitch[:] = 0.0
+        yaw_next = float(plan.yaw[0]) if len(plan.yaw) else float(self._yaw_ref)
+        if kind == "biped":
+            i = LEG_INDEX[self._leg]
+            j = 1 - i
+            T_j = (self._t_lift - self._t_sw0[j]) + plan.T_f
+            r.p_ankle[j], r.v_ankle[j], r.a_ankle[j] = self.swings[j].update(t - self._t_sw0[j], plan.p_next, T_j,
+                                                                             z_apex, z_land)
+            nxt = plan.footholds[1] if len(plan.footholds) > 1 else plan.p_next
+            T_i = plan.T_f + g.T_s + g.T_f
+            r.p_ankle[i], r.v_ankle[i], r.a_ankle[i] = self.swings[i].update(t - self._t_sw0[i], nxt, T_i, z_apex,
+                                                                             z_land)
+            r.foot_yaw[j] = yaw_next
+            r.foot_yaw[i] = float(self._yaw_ref)
+            o.stance_leg = i
+        elif kind == "hop1":
+            i = LEG_INDEX[self._leg]
+            p, v, a = self.swings[i].update(tf, plan.p_next, plan.T_f, z_apex, z_land)
+            r.p_ankle[i], r.v_ankle[i], r.a_ankle[i] = p, v, a
+            r.p_ankle[1 - i] = p + self._hold_offset(i)
+            r.v_ankle[1 - i], r.a_ankle[1 - i] = v, a
+            r.foot_yaw[:] = yaw_next
+            o.stance_leg = i
+        else:
+            for i in range(2):
+                tgt = plan.p_next + self._foot_offset(i)
+                r.p_ankle[i], r.v_ankle[i], r.a_ankle[i] = self.swings[i].update(tf, tgt, plan.T_f, z_apex, z_land)
+            r.foot_yaw[:] = yaw_next
+            o.stance_leg = -1
+        r.p_com[:] = np.asarray(est.p_com, float)
+        r.v_com[:] = np.asarray(est.v_com, float)
+        r.a_com[:] = 0.0
+        r.a_com[2] = -9.81
+        self._outputs(plan, tf, yaw_next)
+
     def _calibrate(self, t: float, est, vel: tuple[float, float, float]) -> None:
         """Velocity calibration (dissertation 4.5.1 notes one is needed): integrate, per step, the difference between
         the commanded and the achieved mean CoM velocity (heading frame) into the planner's command."""
         com = np.asarray(est.p_com, float)[:2].copy()
-        if self._com_td is not None and t > self._t_td:
+        if self._com_td is not None and t > self._t_td and not self._landing:
             v_w = (com - self._com_td) / (t - self._t_td)
             c, s = np.cos(self._yaw_ref), np.sin(self._yaw_ref)
             v_h = np.array([c * v_w[0] + s * v_w[1], -s * v_w[0] + c * v_w[1]])
@@ -299,14 +601,43 @@ class WalkingController:
     def _touchdown(self, t: float, est) -> None:
         self.touchdowns += 1
         self.out.step_count += 1
-        new_leg = OTHER[self._leg]
-        j = LEG_INDEX[new_leg]
-        p_new = np.asarray(est.p_wm, float)[j]
-        if self._stop_requested:
+        kind = self.style.kind
+        from_flight = self._flight
+        self._flight = False
+        if self._landing:                            # hop1 stop: the held foot is down
+            self._landing = False
             self._set_mode(WalkMode.BALANCE, t, est)
             return
-        self.planner.touchdown(p_new[:2])
-        self.swing.start(np.asarray(est.p_wa, float)[1 - j])
+        new_leg = OTHER[self._leg] if kind == "biped" else self._leg
+        if self._stop_requested:
+            if kind == "hop1":                       # put the held foot down first
+                self._landing = True
+                sw = 1 - LEG_INDEX[self._leg]
+                self.swings[sw].start(np.asarray(est.p_wa, float)[sw])
+                self._t_step0 = t
+                self._stance_z = float(np.asarray(est.p_wm, float)[LEG_INDEX[self._leg], 2])
+                return
+            self._set_mode(WalkMode.BALANCE, t, est)
+            return
+        if self._want != self.gait_name:             # biped -> biped gait switch at a touchdown
+            self._use(self._want)
         self._leg = new_leg
+        self._vleg = OTHER[self._vleg]
+        p_new = self._stance_point(est)
+        self.planner.start_step(self._vleg, p_new[:2])
+        if kind == "biped" and not from_flight:
+            i_old = 1 - LEG_INDEX[new_leg]
+            self.swings[i_old].start(np.asarray(est.p_wa, float)[i_old])
+            self._t_sw0[i_old] = t
+        if kind == "hop1":
+            self._hold_from = np.asarray(est.p_wa, float)[1 - LEG_INDEX[new_leg]].copy()
+            self._t_hold0 = t - self.style.hold_time   # already held: no blend
         self._t_step0 = t
+        self._p_st = p_new
         self._stance_z = float(p_new[2])
+        self._start_vertical(est)
+
+    def _start_vertical(self, est) -> None:
+        vz = float(np.clip(np.asarray(est.v_com, float)[2], -1.5, 1.0))
+        self._z_td = (float(np.asarray(est.p_com, float)[2]), vz)
+        self._zc = None

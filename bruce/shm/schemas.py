@@ -223,7 +223,7 @@ STATE = Schema("state", 3, "estimation", "Estimated floating-base state, CoM, DC
 ), defaults={"tick": -1, "R_wb": np.eye(3), "R_wf": np.stack([np.eye(3)] * 2),
              "q_model": np.r_[np.zeros(6), 1.0, np.zeros(10)]})
 
-PLAN = Schema("plan", 2, "high_level", "Gait plan: phase and timing, footholds, swing and CoM references.", (
+PLAN = Schema("plan", 3, "high_level", "Gait plan: phase and timing, footholds, swing and CoM references.", (
     *_hdr(),
     F("phase", "u1", doc="planned gait phase", enum=Phase),
     F("stance_leg", "i1", doc="0 right, 1 left, -1 both (double support)"),
@@ -248,6 +248,11 @@ PLAN = Schema("plan", 2, "high_level", "Gait plan: phase and timing, footholds, 
     F("T_flight", "f8", unit="s", doc="planned flight duration after the current stance"),
     F("qp_failures", "i8", doc="footstep QP solves that failed (last valid plan kept)"),
     F("gait", "u1", doc="active gait id"),
+    F("p_w_ankle_ref", "f8", (2, 3), "m", "ankle position reference per leg (right, left), world; used for every "
+      "leg the phase does not call stance (both in flight)"),
+    F("v_w_ankle_ref", "f8", (2, 3), "m/s", "ankle velocity reference per leg, world"),
+    F("a_w_ankle_ref", "f8", (2, 3), "m/s^2", "ankle acceleration reference per leg, world"),
+    F("foot_yaw_ref", "f8", 2, "rad", "foot yaw reference per leg, world"),
 ), defaults={"tick": -1, "stance_leg": -1})
 
 # Operator command. The ranges are interface sanity bounds (what an operator may ask for); the planner clamps the

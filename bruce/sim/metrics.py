@@ -9,6 +9,8 @@ Definitions (documented once, used by ``bruce sim`` and the tests):
   run (the operator commands walking) after its first second.
 - **pushes**: each push is survived when the robot has not fallen by the earlier of the next push or 2 s after
   the push ends (and not later than the end of the run).
+- **flight_fraction**: share of the ticks (whole run) in which no foot touches the ground (ground-truth contact
+  forces of the four foot capsules; 0 when the driver does not report contacts).
 """
 
 from __future__ import annotations
@@ -37,10 +39,16 @@ class Metrics:
     _v_sum: np.ndarray = field(default_factory=lambda: np.zeros(3))
     _v_n: int = 0
     _t_last: float = 0.0
+    _n_ticks: int = 0
+    _n_flight: int = 0
 
     def update(self, t: float, p_wcom: np.ndarray, R_wb: np.ndarray, v_wb: np.ndarray, w_bb: np.ndarray,
-               walking: bool) -> None:
-        """One tick of ground truth: CoM position, base orientation, base velocity (world), base rate (base)."""
+               walking: bool, contacts: np.ndarray | None = None) -> None:
+        """One tick of ground truth: CoM position, base orientation, base velocity (world), base rate (base), and
+        optionally the contact state of the foot points (any truthy = touching)."""
+        if contacts is not None:
+            self._n_ticks += 1
+            self._n_flight += int(not np.any(contacts))
         if self._p0 is None:
             self._p0 = p_wcom.copy()
         self._p_last = p_wcom.copy()
@@ -75,4 +83,5 @@ class Metrics:
             pushes.append({"t": p.t, "force": p.force, "angle": p.angle_deg, "duration": p.duration,
                            "applied": applied, "survived": bool(survived)})
         return {"fell": self.fell, "t_fell": self.t_fell, "distance_m": dist, "mean_velocity": mean_v,
-                "max_tilt_deg": self.max_tilt_deg, "pushes": pushes}
+                "max_tilt_deg": self.max_tilt_deg, "pushes": pushes,
+                "flight_fraction": self._n_flight / self._n_ticks if self._n_ticks else 0.0}

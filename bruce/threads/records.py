@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from bruce.control.contact import Phase
 from bruce.control.estimator import EstimatorOutput
 from bruce.control.walking import OperatorCommand, WalkingOutput
 from bruce.control.wbc import JointCommand, WbcReferences
@@ -87,6 +88,7 @@ def user_to_command(rec: np.void, out: OperatorCommand) -> OperatorCommand:
     out.dz_com = float(rec["dz_com"])
     out.roll, out.pitch, out.yaw = float(rec["roll"]), float(rec["pitch"]), float(rec["yaw"])
     out.estop = bool(rec["estop"])
+    out.gait = int(rec["gait"])
     return out
 
 
@@ -116,6 +118,11 @@ def walking_to_plan(w: WalkingOutput, rec: np.void) -> None:
     rec["mode"] = w.mode
     rec["T_flight"] = w.T_flight
     rec["qp_failures"] = w.qp_failures
+    rec["gait"] = w.gait
+    rec["p_w_ankle_ref"] = r.p_ankle
+    rec["v_w_ankle_ref"] = r.v_ankle
+    rec["a_w_ankle_ref"] = r.a_ankle
+    rec["foot_yaw_ref"] = r.foot_yaw
 
 
 def plan_to_references(rec: np.void, st: StateView, ref: WbcReferences) -> WbcReferences:
@@ -138,7 +145,15 @@ def plan_to_references(rec: np.void, st: StateView, ref: WbcReferences) -> WbcRe
     ref.foot_yaw_rate[:] = 0.0
     ref.foot_pitch[:] = 0.0
     leg = int(rec["stance_leg"])
-    if leg >= 0:
+    if ref.phase == int(Phase.FLIGHT):          # both legs swing: per-leg references
+        for sw in range(2):
+            ref.p_ankle[sw] = rec["p_w_ankle_ref"][sw]
+            ref.v_ankle[sw] = rec["v_w_ankle_ref"][sw]
+            ref.a_ankle[sw] = rec["a_w_ankle_ref"][sw]
+            ref.foot_yaw[sw] = rec["foot_yaw_ref"][sw]
+            ref.foot_yaw_rate[sw] = rec["yaw_rate_target"]
+            ref.foot_pitch[sw] = rec["foot_pitch_ref"]
+    elif leg >= 0:
         sw = 1 - leg
         ref.p_ankle[sw] = rec["p_w_swing_ref"]
         ref.v_ankle[sw] = rec["v_w_swing_ref"]

@@ -1,0 +1,90 @@
+"""Gait kinds and ids: how the walking state machine uses a gait parameter set of ``config/gait.toml``.
+
+Every gait set is a :class:`~bruce.control.dcm.params.GaitParams` table (timing, clearances, limits) plus an optional
+``style`` sub-table read here into a :class:`GaitStyle` (sub-tables are ignored by the planner's parser):
+
+``kind``
+    ``"biped"``: alternating stance legs (walking, running, dancing); a flight phase follows each stance when
+    ``T_f_max > 0``. ``"hop1"``: single-legged hopping, the leg ``hop_leg`` is always the stance leg and the other foot
+    is held up beside it. ``"hop2"``: double-legged hopping, both feet in contact together, the midpoint of the feet is
+    the CoP (dissertation 4.5.1); the feet keep ``feet_width`` apart.
+``hold_height`` [m]
+    hop1: the held foot's ankle above the stance ankle; ``hold_time`` [s] the time it takes to lift it there.
+``liftoff_speed`` [m/s]
+    Vertical CoM velocity asked for at the end of stance (the last ``push_time`` [s] of it) in gaits with a flight
+    phase; 0 = the dissertation's constant CoM height reference in stance.
+``shift_fraction``, ``shift_time``
+    CoM shift toward the first stance foot before the first lift-off (overrides ``[walking]``).
+
+Gait ids (the ``gait`` byte of the ``user`` and ``plan`` segments): 0 = "the gait the stack was started with",
+then :data:`GAIT_NAMES` in order.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+from bruce.errors import ConfigError
+
+GAIT_NAMES = ("walk", "run", "hop1", "hop2", "dance")
+"""Gait set names under ``[bruce.*]``; the id of ``GAIT_NAMES[k]`` is ``k + 1`` (0 = the launch default)."""
+
+KINDS = ("biped", "hop1", "hop2")
+
+
+def gait_id(name: str) -> int:
+    """The id of a gait name (``"bruce."`` prefix allowed); 0 for an empty name."""
+    n = name.removeprefix("bruce.")
+    if not n:
+        return 0
+    if n not in GAIT_NAMES:
+        raise ConfigError(f"unknown gait {name!r} (known: {', '.join(GAIT_NAMES)})")
+    return GAIT_NAMES.index(n) + 1
+
+
+def gait_name(gid: int) -> str:
+    """Inverse of :func:`gait_id` (``""`` for 0 or an unknown id)."""
+    return GAIT_NAMES[gid - 1] if 1 <= gid <= len(GAIT_NAMES) else ""
+
+
+@dataclass(frozen=True)
+class GaitStyle:
+    kind: str = "biped"
+    hop_leg: str = "r"
+    feet_width: float = 0.10
+    hold_height: float = 0.06
+    hold_time: float = 0.3
+    liftoff_speed: float = 0.0
+    push_time: float = 0.06
+    shift_fraction: float | None = None
+    shift_time: float | None = None
+
+    @property
+    def has_flight_default(self) -> bool:
+        return self.kind != "biped"
+
+
+def parse_style(d: Mapping[str, Any] | None, where: str = "") -> GaitStyle:
+    """A :class:`GaitStyle` from a ``style`` sub-table (missing keys: defaults); :class:`ConfigError` on bad keys."""
+    d = dict(d or {})
+    known = set(GaitStyle.__dataclass_fields__)
+    bad = sorted(set(d) - known)
+    if bad:
+        raise ConfigError(f"{where}.style: unknown keys {', '.join(bad)}")
+    s = GaitStyle(**d)
+    if s.kind not in KINDS:
+        raise ConfigError(f"{where}.style.kind must be one of {', '.join(KINDS)}, got {s.kind!r}")
+    if s.hop_leg not in ("l", "r"):
+        raise ConfigError(f"{where}.style.hop_leg must be 'l' or 'r', got {s.hop_leg!r}")
+    if not (s.feet_width > 0 and s.hold_time > 0 and s.push_time > 0 and s.liftoff_speed >= 0):
+        raise ConfigError(f"{where}.style: feet_width, hold_time, push_time must be > 0, liftoff_speed >= 0")
+    return s
+
+
+def load_style(set_name: str) -> GaitStyle:
+    """The style of gait set ``set_name`` (e.g. ``"bruce.hop1"``), following ``base`` like the gait parameters."""
+    from bruce.control.dcm.params import load_gait_table, resolve_set
+
+    d = resolve_set(load_gait_table(), set_name, depth=0)
+    return parse_style(d.get("style"), set_name)
