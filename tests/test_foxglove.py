@@ -1,0 +1,175 @@
+"""bruce foxglove: a Foxglove-protocol WebSocket client sees the channels with schemas and every state record.
+
+The stack is replaced by a test writer of the ``state``/``plan``/``joints`` segments at a known rate (200 Hz), so the
+rate check does not depend on how fast a simulated stack runs on a loaded machine.
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import os
+import threading
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("foxglove", reason="foxglove-sdk not installed (pip install -e '.[viz]')")
+
+from bruce.shm import Segment, schemas  # noqa: E402
+from bruce.viz.foxglove_client import FoxgloveClient  # noqa: E402
+from bruce.viz.foxglove_stream import FoxgloveStreamer, json_schema, record_to_json  # noqa: E402
+
+RATE_HZ = 200.0
+
+
+class Writer:
+    """Writes state (and plan, joints) at RATE_HZ with tick = k until stopped."""
+
+    def __init__(self, ns: str):
+        self.segs = {s.name: Segment.create(s.name, s, namespace=ns) for s in (schemas.STATE, schemas.PLAN,
+                                                                               schemas.JOINTS)}
+        self.k = 0
+        self.stop = threading.Event()
+        self.th = threading.Thread(target=self._run, daemon=True)
+        self.th.start()
+
+    def _run(self) -> None:
+        t0 = time.monotonic()
+        while not self.stop.is_set():
+            k = self.k
+            st = schemas.STATE.record(tick=k, t_ns=int(k * 5e6), p_wb=[0.01 * k, 0, 0.4],
+                                      p_wcom=[0.01 * k, 0.0, 0.35 + 0.01 * np.sin(k / 20)],
+                                      contact=[1, 1, k % 2, 0])
+            st["q_model"][7:] = 0.1 * np.sin(k / 10 + np.arange(10))
+            self.segs["state"].write(st)
+            self.segs["plan"].write(schemas.PLAN.record(tick=k, p_w_target=[0.01 * k + 0.1, 0.05, 0]))
+            self.segs["joints"].write(schemas.JOINTS.record(tick=k, q=st["q_model"][7:]))
+            self.k = k + 1
+            delay = t0 + self.k / RATE_HZ - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+
+    def close(self) -> None:
+        self.stop.set()
+        self.th.join(5)
+        for s in self.segs.values():
+            s.close(unlink=True)
+
+
+@pytest.fixture
+def stream(robot):
+    ns = f"tfox{os.getpid()}"
+    w = Writer(ns)
+    fs = FoxgloveStreamer(robot, ns, "127.0.0.1", 0, tf_rate_hz=30.0)
+    try:
+        yield w, fs
+    finally:
+        fs.stop()
+        w.close()
+
+
+def _waiters(seg: Segment) -> int:
+    return seg.status().waiters
+
+
+def test_channels_schemas_and_state_rate(stream):
+    w, fs = stream
+    with FoxgloveClient(f"ws://127.0.0.1:{fs.port}") as c:
+        assert c.server_info is None or c.server_info["op"] == "serverInfo"
+        ch = c.wait_channels(["/state", "/plan", "/joints", "/tf", "/joint_states", "/markers",
+                              "/robot_description"])
+        # every channel comes with its schema: JSON Schema for records, protobuf descriptors for foxglove types
+        st = ch["/state"]
+        assert st["encoding"] == "json" and st["schemaEncoding"] == "jsonschema"
+        sch = json.loads(st["schema"])
+        assert set(sch["properties"]) == {f.name for f in schemas.STATE.fields}
+        assert sch["properties"]["p_w_foot"]["items"]["items"]["maxItems"] == 3
+        for topic, name in (("/tf", "foxglove.FrameTransforms"), ("/joint_states", "foxglove.JointStates"),
+                            ("/markers", "foxglove.SceneUpdate")):
+            assert ch[topic]["encoding"] == "protobuf" and ch[topic]["schemaName"] == name
+            assert len(base64.b64decode(ch[topic]["schema"])) > 100  # a FileDescriptorSet
+
+        # nobody subscribed yet: the streamer does not even wait on the segment (writers pay nothing)
+        assert _waiters(w.segs["state"]) == 0
+        c.subscribe(["/state", "/tf", "/markers", "/robot_description"])
+        ticks, topics, urdf = [], set(), None
+        k0 = None
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            m = c.recv(1.0)
+            if m is None:
+                continue
+            topic, _, payload = m
+            topics.add(topic)
+            if topic == "/state":
+                d = json.loads(payload)
+                assert set(d) == set(sch["properties"])
+                ticks.append(d["tick"])
+                if k0 is None:
+                    k0 = w.k
+                elif w.k - k0 >= 3 * RATE_HZ:   # 3 s of writes
+                    break
+            elif topic == "/robot_description":
+                urdf = json.loads(payload)["data"]
+        assert k0 is not None, "no /state message within 60 s"
+        written = w.k - k0
+        got = len(set(ticks))
+        # the state topic carries the segment's own rate: (nearly) every record, in order, none twice
+        assert ticks == sorted(ticks) and got == len(ticks)
+        assert got >= 0.9 * written, f"{got} of {written} state records streamed"
+        assert {"/tf", "/markers", "/robot_description"} <= topics
+        assert urdf is not None and "<robot" in urdf and 'name="knee_r_joint"' in urdf
+        assert _waiters(w.segs["state"]) >= 1
+    # client gone: the reader thread stops waiting on the segment again
+    deadline = time.monotonic() + 10
+    while _waiters(w.segs["state"]) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert _waiters(w.segs["state"]) == 0
+
+
+def test_frame_transforms_are_the_kinematics(robot):
+    """/tf composes to the same link poses as the view's forward kinematics (which equals MuJoCo's)."""
+    from bruce.viz.foxglove_stream import FoxgloveStreamer as FS
+    from bruce.viz.geometry import RobotPoser
+
+    st = schemas.STATE.zeros()
+    st["p_wb"] = [0.3, -0.1, 0.42]
+    c, s = np.cos(0.4), np.sin(0.4)
+    st["R_wb"] = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
+    st["q_model"][7:] = np.linspace(-0.5, 0.6, 10)
+    fs = FS.__new__(FS)            # only the pure message builders, no server
+    fs.poser = RobotPoser(robot)
+    assert len(fs.frame_transforms(st, 0).encode()) > 500  # the protobuf message builds
+    frames = {"world": (np.zeros(3), np.eye(3))}
+    for parent, child, p, R in fs.link_transforms(st):
+        p0, R0 = frames[parent]
+        frames[child] = (p0 + R0 @ p, R0 @ R)
+    want = fs.poser.link_poses(st["p_wb"], st["R_wb"], st["q_model"][7:])
+    assert set(want) <= set(frames)
+    for name, (p, R) in want.items():
+        np.testing.assert_allclose(frames[name][0], p, atol=1e-12)
+        np.testing.assert_allclose(frames[name][1], R, atol=1e-12)
+
+
+def test_json_records_follow_the_schema():
+    rec = schemas.STATE.zeros()
+    rec["p_wb"][1] = np.nan
+    d = record_to_json(rec, schemas.STATE)
+    assert d["p_wb"][1] is None and len(d["p_w_foot"]) == 2 and len(d["p_w_foot"][0]) == 4
+    sup = record_to_json(schemas.SUPERVISOR.record(name=[b"estimation"] + [b""] * 7), schemas.SUPERVISOR)
+    assert sup["name"][0] == "estimation"
+    js = json_schema(schemas.SUPERVISOR)
+    assert js["properties"]["name"]["items"]["type"] == "string"
+
+
+def test_cli_serves_and_writes_urdf(cli, tmp_path):
+    out = tmp_path / "bruce.urdf"
+    r = cli("foxglove", "--robot", f"tfoxcli{os.getpid()}", "--port", "0", "--duration", "0.5",
+            "--urdf-out", str(out), timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert "ws://127.0.0.1:" in r.stdout
+    assert out.read_text().count("<link ") == 11
+    bad = cli("foxglove", "--port", "70000", timeout=120)
+    assert bad.returncode == 2 and "--port" in bad.stderr
