@@ -214,3 +214,22 @@ def test_corrupt_chunk_is_skipped_and_shows_as_gaps(tmp_path):
     assert d["corrupt_chunks"] == 1 and not d["truncated"]
     lost = stats["messages"] - d["messages"]
     assert lost > 0 and d["gaps"] == stats["gaps"] + lost  # the skipped writes show up as gaps
+
+
+def test_stamp_axis_leaves_out_real_time_records_of_a_lockstep_run():
+    """tick >= 0: simulated stamps; a tick == -1 record stamped with monotonic time (far outside) is left out of
+    the stamp axis, one inside the simulated span (the initial record at t = 0) is kept."""
+    from bruce.log.fields import Selection
+    from bruce.log.format import parse_schema, schema_json
+    from bruce.log.plot import stamp_mask
+    from bruce.log.reader import Channel
+    from bruce.shm.schemas import COMMAND_JOINTS
+
+    info = parse_schema(schema_json("command_joints", COMMAND_JOINTS.dtype, "command_joints", 1))
+    rec = np.zeros(5, COMMAND_JOINTS.dtype)
+    rec["tick"] = [-1, 0, 1, 2, -1]
+    t = np.array([0, 0, 2_000_000, 4_000_000, 3_834_589_586_437])
+    ch = Channel("/x/command_joints", "command_joints", info, rec, np.arange(2, 12, 2, dtype=np.uint32), t, t)
+    np.testing.assert_array_equal(stamp_mask(Selection("c", ch, "mode", ())), [True, True, True, True, False])
+    rec["tick"] = -1  # a real-time run: every stamp on one clock, nothing left out
+    assert stamp_mask(Selection("c", ch, "mode", ())).all()

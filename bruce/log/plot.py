@@ -13,6 +13,22 @@ from bruce.log.reader import Log
 MAX_LEGEND = 12  # components listed in a panel's legend
 
 
+def stamp_mask(sel: Selection) -> np.ndarray:
+    """Samples that are on the run's stamp clock. In a lockstep run (records with ``tick`` >= 0, stamped with
+    simulated time) a record with ``tick`` == -1 is stamped with real (monotonic) time (schema convention), e.g. the
+    safe stop's last command: it is left out when its stamp lies outside the simulated span."""
+    ch = sel.channel
+    keep = np.ones(len(ch), dtype=bool)
+    if "tick" not in (ch.schema.dtype.names or ()) or len(ch) == 0:
+        return keep
+    tick = ch.records["tick"]
+    sim = tick >= 0
+    if not sim.any():
+        return keep
+    lo, hi = ch.t_ns[sim].min(), ch.t_ns[sim].max()
+    return sim | ((ch.t_ns >= lo) & (ch.t_ns <= hi))
+
+
 def time_axis(sel: Selection, clock: str, t0: int) -> np.ndarray:
     """Seconds since ``t0`` (ns) of each message: ``clock`` "stamp" (writer's t_ns) or "log" (recorder clock)."""
     t = sel.channel.t_ns if clock == "stamp" else sel.channel.log_ns
@@ -30,7 +46,8 @@ def plot_fields(log: Log, specs: list[str], out: str, clock: str = "stamp", titl
     empty = [s.spec for s in sels if len(s.channel) == 0]
     if empty:
         raise UserError(f"no message recorded for {', '.join(empty)}")
-    t0 = min(int((s.channel.t_ns if clock == "stamp" else s.channel.log_ns).min()) for s in sels)
+    masks = [stamp_mask(s) if clock == "stamp" else np.ones(len(s.channel), dtype=bool) for s in sels]
+    t0 = min(int((s.channel.t_ns[m] if clock == "stamp" else s.channel.log_ns).min()) for s, m in zip(sels, masks))
 
     import matplotlib
 
@@ -39,9 +56,9 @@ def plot_fields(log: Log, specs: list[str], out: str, clock: str = "stamp", titl
 
     fig, axes = plt.subplots(len(sels), 1, figsize=(9, 2.4 * len(sels) + 0.6), sharex=True, squeeze=False)
     labels: list[str] = []
-    for ax, sel in zip(axes[:, 0], sels):
-        t = time_axis(sel, clock, t0)
-        y = sel.values()
+    for ax, sel, m in zip(axes[:, 0], sels, masks):
+        t = time_axis(sel, clock, t0)[m]
+        y = sel.values()[m]
         names = sel.labels()
         for k in range(y.shape[1]):
             ax.plot(t, y[:, k], lw=1.0, label=names[k] if y.shape[1] <= MAX_LEGEND else None)
