@@ -117,5 +117,7 @@ def test_hammer_no_torn_reads(ns, backend, reads):
         assert r["torn"] == 0
         assert r["backwards"] == 0  # a reader never sees an older record after a newer one
         assert r["changes"] > 50  # the records really changed under the reader (low when sharing a core)
-        assert r["raw_torn"] > 0  # control: without the seqlock the same reads tear
+    # control: without the seqlock the same reads tear, in at least one reader (under load one reader can be scheduled
+    # so that its unprotected copies never overlap a write)
+    assert sum(r["raw_torn"] for r in results) > 0
     assert leftovers(ns) == []
