@@ -66,6 +66,22 @@ class LoopStats:
                 self.overruns += 1
         self._last = t0_ns
 
+    def maybe_dump(self, path: str | None, every_s: float = 1.0) -> None:
+        """Publish the statistics of the last window to ``path`` about once per ``every_s`` (the supervisor copies
+        them into the ``supervisor`` segment)."""
+        now = time.monotonic()
+        if path is None or now < getattr(self, "_next_dump", 0.0):
+            return
+        self._next_dump = now + every_s
+        w = self.periods[-1000:]
+        d = {"period_p50_us": float(np.percentile(w, 50)) / 1e3 if w else None,
+             "period_p99_us": float(np.percentile(w, 99)) / 1e3 if w else None,
+             "overruns": self.overruns, "ticks": len(self.work), "live": True}
+        tmp = path + ".tmp"
+        with open(tmp, "w") as fh:
+            json.dump(d, fh)
+        os.replace(tmp, path)
+
     def summary(self) -> dict[str, Any]:
         def pct(a: list[int], q: float) -> float | None:
             return float(np.percentile(np.asarray(a) / 1e3, q)) if a else None
@@ -230,6 +246,7 @@ def _drive(comp, outs, ins, args, stats: LoopStats, parent: int) -> dict[str, An
                 break
         _publish(outs, recs, k + 1, int(round(comp.t * 1e9)))
         stats.tick(t0, time.perf_counter_ns())
+        stats.maybe_dump(args.stats)
         if args.runner == "realtime":
             target = t_wall0 + (k + 1) * dt
             now = time.monotonic()
@@ -273,6 +290,7 @@ def _control_loop(comp, outs, ins, args, stats: LoopStats, parent: int) -> None:
         out = comp.step(k, t, inputs)
         _publish({n: outs[n] for n in out}, out, k, int(rec["t_ns"]))
         stats.tick(t0, time.perf_counter_ns())
+        stats.maybe_dump(args.stats)
         last = k
 
 

@@ -69,7 +69,18 @@ class Supervisor:
                                 ProcState.STOPPED if rc == 0 else ProcState.FAULT)
             r["fault_text"][i] = c.fault.encode()[:48]
             r["heartbeat_ns"][i] = r["t_ns"] if rc is None else r["heartbeat_ns"][i]
+            st = self._live_stats(c)
+            if st:
+                r["period_p50_us"][i] = st.get("period_p50_us") or 0.0
+                r["period_p99_us"][i] = st.get("period_p99_us") or 0.0
+                r["overruns"][i] = st.get("overruns") or 0
         self.seg.write(r)
+
+    def _live_stats(self, c: Child) -> dict | None:
+        try:
+            return json.loads(Path(c.stats_path).read_text())
+        except (OSError, ValueError):
+            return None
 
     def spawn(self, name: str, extra: list[str], keep_channel: bool = False) -> Child:
         """Start a component process. ``keep_channel``: keep its ready pipe open afterwards and give it a stdin pipe
