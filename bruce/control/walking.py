@@ -78,6 +78,9 @@ class WalkingParams:
     velocity_corr_max: float = 0.3   # m/s, bound of the calibration term
     velocity_err_gate: float = 0.1   # m/s, per-step velocity error is clipped to this before integration
     flight_timeout: float = 0.05     # s past the planned flight: a landing-foot contact counts even if never seen open
+    dcm_filter_tc: float = 0.02      # s, gaits with flight: low-pass time constant of the CoM velocity in the DCM
+    landing_blank: float = 0.04      # s after a touchdown in gaits with flight: no re-planning (impact transient in
+                                     # the estimated CoM velocity, ~0.15 m/s for ~30 ms in MuJoCo)
 
 
 @dataclass
@@ -181,6 +184,8 @@ class WalkingController:
         self._zc: np.ndarray | None = None  # stance CoM height quintic (gaits with flight)
         self._zc_t0 = 0.0
         self._z_td = (0.0, 0.0)              # CoM height and vertical velocity at the last touchdown
+        self._vf: np.ndarray | None = None   # filtered CoM velocity (gaits with flight)
+        self._t_vf = 0.0
 
     @classmethod
     def from_config(cls, gait: str = "walk", params: WalkingParams | None = None,
@@ -377,7 +382,9 @@ class WalkingController:
                     self._seen_open[j] = True
             plan_prev = self.planner.plan
             T_f = plan_prev.T_f if plan_prev is not None else self.gait.T_f
-            late = tf >= T_f + self.params.flight_timeout
+            # biped: the landing foot is not the lift-off foot, any contact is a touchdown; hopping: the lift-off
+            # foot lands again, its switch must have opened first (or the flight is overdue)
+            late = self.style.kind == "biped" or tf >= T_f + self.params.flight_timeout
             if any(foot_c[j] and (self._seen_open[j] or late) for j in legs):
                 self._calibrate(t, est, vel)
                 self._touchdown(t, est)
@@ -416,9 +423,25 @@ class WalkingController:
         return (vel[0] + self._v_corr[0], vel[1] + self._v_corr[1], vel[2])
 
     def _replan(self, tau: float, est, vel, flight: bool) -> StepPlan:
-        return self.planner.update(tau, self._vleg, self._p_st[:2], np.asarray(est.dcm, float)[:2],
-                                   float(self._yaw_ref), self._vel_plan(vel), np.asarray(est.p_com, float)[:2],
-                                   np.asarray(est.v_com, float)[:2], flight=flight)
+        xi, cd = np.asarray(est.dcm, float)[:2], np.asarray(est.v_com, float)[:2]
+        if self.gait.T_f_max > 0.0 and self.params.dcm_filter_tc > 0.0:
+            xi, cd = self._filtered_dcm(est)
+        return self.planner.update(tau, self._vleg, self._p_st[:2], xi, float(self._yaw_ref), self._vel_plan(vel),
+                                   np.asarray(est.p_com, float)[:2], cd, flight=flight)
+
+    def _filtered_dcm(self, est) -> tuple[np.ndarray, np.ndarray]:
+        """Gaits with flight: DCM from a first-order low-pass (``dcm_filter_tc``) of the estimated CoM velocity; the
+        landing impacts put ~0.1 m/s spikes into the estimate, which the planner would turn into misplaced steps."""
+        v = np.asarray(est.v_com, float)[:2]
+        t = float(self._t_prev or 0.0)
+        if self._vf is None:
+            self._vf = v.copy()
+        else:
+            dt = max(t - self._t_vf, 0.0)
+            a = dt / (self.params.dcm_filter_tc + dt)
+            self._vf += a * (v - self._vf)
+        self._t_vf = t
+        return np.asarray(est.p_com, float)[:2] + self._vf / self.gait.omega, self._vf.copy()
 
     def _hold_offset(self, i_st: int) -> np.ndarray:
         """hop1: the held ankle relative to the stance ankle (world): beside it at the nominal width, raised."""
@@ -442,7 +465,10 @@ class WalkingController:
             assert plan is not None
         else:
             self._p_st = self._stance_point(est)     # the measured stance foot (CoP) every stance tick
-            plan = self._replan(tau, est, vel, False)
+            if self.gait.T_f_max > 0.0 and tau < self.params.landing_blank and self.planner.plan is not None:
+                plan = self.planner.plan             # landing transient: the estimated DCM is not trusted yet
+            else:
+                plan = self._replan(tau, est, vel, False)
         o.plan = plan
         z_ankle = self._z_ankle()
         p_wa = np.asarray(est.p_wa, float)
