@@ -7,7 +7,6 @@ many writes it made.
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess
