@@ -158,6 +158,8 @@ def test_error_bits_estop_and_line(robot, hw):
         d.step(None)
         rig.faults.error_bits[4] = int(bp.ErrBit.JOINT_LIMIT)
         out = d.step(None)
+        assert out.state.name == "HOLD"  # one reply is not a confirmation (see the one-off test below)
+        out = d.step(None)
         assert out.state.name == "DAMPED" and "joint_limit" in out.reason
         assert eventually(lambda: all(rig.bear_emu.motor(i).torque_enable == 3 for i in actuator_ids(robot)))
         assert d.health()["actuators"]["motors"]["4"]["err_bits"]["joint_limit"] >= 1
@@ -165,8 +167,36 @@ def test_error_bits_estop_and_line(robot, hw):
         d = rig.driver
         d.start(skip_ramp=True)
         rig.bear_emu.set_estop(True)
+        d.step(None)
         out = d.step(None)
         assert out.state.name == "DAMPED" and "E-STOP" in out.reason
+
+
+def test_one_off_error_byte_is_not_a_fault(robot, hw):
+    """A single reply whose ERR byte says E-STOP (e.g. a checksum-cancelling corruption) must not damp the robot;
+    it is counted. A persisting one does (test above)."""
+    with EmulatedRig(robot, hw, with_imu=False) as rig:
+        d = rig.driver
+        d.start(skip_ramp=True)
+        d.step(None)
+        orig = rig.bear_emu._status
+        left = {"n": 1}
+
+        def once(m, data):
+            pkt = orig(m, data)
+            if m.ident == 6 and left["n"]:
+                left["n"] -= 1
+                bad = bytearray(pkt)
+                bad[4] |= int(bp.ErrBit.ESTOP)
+                bad[-1] = bp.checksum(bad[2:-1])
+                pkt = bytes(bad)
+            return pkt
+
+        rig.bear_emu._status = once
+        for _ in range(5):
+            out = d.step(None)
+        assert left["n"] == 0 and out.state.name == "HOLD"
+        assert d.health()["actuators"]["bus"]["unconfirmed_err"] >= 1
 
 
 def step_until(d, pred, timeout_s, cmd_fn=lambda: None):

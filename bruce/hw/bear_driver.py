@@ -247,6 +247,10 @@ class BearBackend:
         self.damped = False
         self.enabled = False
         self._mc = [bus.motor(i) for i in self.ids]
+        self._err_last = np.full(self.n, bp.ERR_OK, dtype=np.int64)  # previous ERR byte per motor
+        self._err_confirmed = np.full(self.n, bp.ERR_OK, dtype=np.int64)  # bits seen in two consecutive replies
+        self._te_last = np.full(self.n, -1, dtype=np.int64)
+        self._te_confirmed = np.full(self.n, -1, dtype=np.int64)  # torque_enable read the same twice in a row
         self._last_p = [0.0] * self.n  # last plausible position per motor (Python floats: fast in the loop)
         self._last_t = [0] * self.n  # its monotonic time [ns] (0: none yet)
 
@@ -338,6 +342,7 @@ class BearBackend:
         self.enabled = True
         self.damped = False
         self.torque_enable[:] = int(bp.TorqueEnable.ENABLED)
+        self._te_last[:] = self._te_confirmed[:] = int(bp.TorqueEnable.ENABLED)
 
     # ------------------------------------------------------------------ real-time cycle
     def cycle(self, cmd: ActuatorCommand) -> ActuatorMeasurement:
@@ -367,6 +372,7 @@ class BearBackend:
                 self.bus.motor(ident).consecutive_misses += 1
             return self._measurement(np.zeros(self.n, bool), reason=str(e))
         fresh = np.zeros(self.n, bool)
+        confirmed = self._err_confirmed
         values, errd = res.values, res.err
         p, v, tau, err, kt = self._p, self._v, self._tau, self._err, self.kt
         now = time.monotonic_ns()
@@ -391,17 +397,27 @@ class BearBackend:
             fresh[k] = True
             p[k], v[k] = pos, vel
             tau[k] = kt * iq
-            err[k] = errd[ident]
+            e = errd[ident]
+            # an error/E-STOP bit counts once two consecutive replies of the motor carry it: a real condition
+            # persists, while a checksum-cancelling corruption of the ERR byte is a one-off (counted)
+            confirmed[k] = e & self._err_last[k] | 0x80
+            if e != confirmed[k]:
+                self.bus.counters["unconfirmed_err"] += 1
+            self._err_last[k] = e
+            err[k] = e
             if status:
-                self.torque_enable[k] = int(vals[3])
+                te = int(vals[3])
+                self._te_confirmed[k] = te if te == self._te_last[k] else self._te_confirmed[k]
+                self._te_last[k] = te
+                self.torque_enable[k] = te
                 self.temperature[k] = vals[4]
                 self.voltage[k] = vals[5]
         return self._measurement(fresh)
 
     def _measurement(self, fresh: np.ndarray, reason: str = "") -> ActuatorMeasurement:
-        errs = self._err
+        errs = self._err_confirmed
         merged = int(np.bitwise_or.reduce(errs))
-        estop = bool(merged & _ESTOP) or _DAMPING in self.torque_enable
+        estop = bool(merged & _ESTOP) or _DAMPING in self._te_confirmed
         faults = []
         if merged & _FAULTS:
             faults = [f"{self.names[k]}: {','.join(bp.decode_err(int(e)).names())}" for k, e in enumerate(errs)
@@ -412,8 +428,8 @@ class BearBackend:
             faults.append(f"silent for {limit} cycles: {silent}")
         if reason:
             faults.append(reason)
-        if self.enabled and not self.damped and _DISABLED in self.torque_enable:
-            off = [self.names[k] for k in np.flatnonzero(self.torque_enable == _DISABLED)]
+        if self.enabled and not self.damped and _DISABLED in self._te_confirmed:
+            off = [self.names[k] for k in np.flatnonzero(self._te_confirmed == _DISABLED)]
             faults.append(f"disabled unexpectedly: {off}")
         return ActuatorMeasurement(self._p.copy(), self._v.copy(), self._tau.copy(), fresh, errs.copy(),
                                    time.monotonic_ns(), estop=estop, faulted=bool(faults),

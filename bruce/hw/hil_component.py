@@ -1,7 +1,8 @@
 """Lockstep hardware-in-the-loop driver component: the stack's clock, like the MuJoCo driver component, but the
 joint and IMU readings travel through the real hardware path.
 
-Per tick: MuJoCo advances one control period under the emulated BEAR firmware's torque law
+Per tick, ``control_dt * driver.rate_hz`` times (2 at 500 Hz control and a 1 kHz driver): MuJoCo advances that
+fraction of the control period under the emulated BEAR firmware's torque law
 (:meth:`bruce.hw.hil.MujocoHil.advance`), the IMU board emulator puts a fresh frame on its pty, then
 :class:`bruce.hw.driver.HardwareDriver` runs one real bus cycle (BEAR protocol over a pseudo-terminal, pyserial,
 the resynchronising parsers, torque -> iq, stale-command -> damping) and its ``joints``/``sense`` records are
@@ -49,6 +50,7 @@ class HilDriverComponent(SimDriverComponent):
         self._out = None
         self._damping = True
         self._closed = False
+        self.bus_cycles_per_tick = max(1, int(round(settings.control_dt * self.hw_settings.driver.rate_hz)))
 
     def start(self) -> dict[str, np.void]:
         self.hwd.start(skip_ramp=True)  # the simulated robot starts standing: hold the measured pose
@@ -75,10 +77,14 @@ class HilDriverComponent(SimDriverComponent):
             cmd = JointCommand.from_record(rec)
             cmd.deadline_ns = 0  # freshness in simulated time from t_ns (the low level's deadline is wall-clock)
         self._log(tick - 1, inputs)
-        self.hil.advance(self.settings.control_dt)
-        self.rig.imu_emu.emit_now()
-        t_ns = int(round(self.drv.t * 1e9))
-        self._out = o = self.hwd.step(cmd, now_ns=t_ns)
+        n = self.bus_cycles_per_tick
+        damping = False
+        for _ in range(n):  # the driver's own rate (1 kHz) under the control rate (500 Hz), as on the robot
+            self.hil.advance(self.settings.control_dt / n)
+            self.rig.imu_emu.emit_now()
+            self._out = o = self.hwd.step(cmd, now_ns=int(round(self.drv.t * 1e9)))
+            damping = damping or o.damping
+        o.damping = damping
         if o.damping and not self._damping:
             self.damping_events.append(float(self.drv.t))
         self._damping = o.damping
