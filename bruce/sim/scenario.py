@@ -81,6 +81,11 @@ SCENARIOS: dict[str, Scenario] = {
     "turn": _walk("turn", 0.0, 0.0, 0.3, desc="turn in place at 0.3 rad/s"),
     "march": _walk("march", 0.0, desc="step in place"),
     "slats": _walk("slats", 0.3, terrain="slats", desc="walk at 0.3 m/s over random 1 cm slats (fig. 4.7a)"),
+    "transition": Scenario(
+        "transition", 10.0,
+        (CommandStep(0.0, True, 0.3, gait="walk"), CommandStep(3.0, True, 0.3, gait="run"),
+         CommandStep(7.0, True, 0.3, gait="walk")),
+        description="walk at 0.3 m/s, switch to running at 3 s and back to walking at 7 s while moving"),
 }
 
 
