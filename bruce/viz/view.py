@@ -1,8 +1,8 @@
 """``bruce view``: a viser web page showing the robot from the blackboard (live) or from a recording (replay).
 
 Scene (world frame, z up, metres): BRUCE's primitives at the estimated pose (``state.p_wb``, ``state.R_wb`` and the
-DH angles in ``state.q_model``), the CoM (orange) and its ground projection, the DCM (blue), the eight foot points
-(green in contact, grey not), the planned foothold ``plan.p_w_target`` (red), the swing reference
+DH angles in ``state.q_model``), the CoM (orange) and its ground projection, the DCM (blue), the toe and heel contact
+points (green in contact, grey not), the planned foothold ``plan.p_w_target`` (red), the swing reference
 ``plan.p_w_swing_ref`` (magenta) and the support polygon of the contacts in contact (green lines). With *follow*
 the world is shifted so the base stays above the origin of the view. The side panel shows a status text
 (``CoM height: 0.xxxx m`` and friends) and uPlot plots of chosen scalar fields over a sliding window; in replay,
@@ -68,8 +68,8 @@ class ViewApp:
         sc.set_up_direction("+z")
         sc.add_light_ambient("/light/ambient", intensity=0.6)
         sc.add_light_directional("/light/sun", intensity=2.0, position=(1.0, -1.0, 3.0))
-        server.initial_camera.position = (0.9, -0.9, 0.6)
-        server.initial_camera.look_at = (0.0, 0.0, 0.3)
+        server.initial_camera.position = (0.55, -0.75, 0.45)
+        server.initial_camera.look_at = (0.0, 0.0, 0.22)
         self.world = sc.add_frame("/world", show_axes=False)
         sc.add_grid("/world/grid", width=20.0, height=20.0, cell_size=0.1, section_size=1.0)
         self.links = {ln.name: sc.add_frame(f"/world/robot/{ln.name}", show_axes=False) for ln in self.poser.links}
@@ -87,9 +87,18 @@ class ViewApp:
         self.dcm = sc.add_icosphere("/world/dcm", radius=0.010, color=(30, 90, 255))
         self.target = sc.add_icosphere("/world/target", radius=0.010, color=(230, 20, 20))
         self.swing = sc.add_icosphere("/world/swing_ref", radius=0.007, color=(220, 0, 220))
-        self.feet = sc.add_point_cloud("/world/feet", np.zeros((8, 3), np.float32), (128, 128, 128),
-                                       point_size=0.008, point_shape="circle")
-        self.support = None
+        # the four contact points (toe, heel per leg): a green sphere shown in contact, a grey one otherwise
+        self.feet = [(sc.add_icosphere(f"/world/contact/{n}_on", radius=0.006, color=(20, 200, 60)),
+                      sc.add_icosphere(f"/world/contact/{n}_off", radius=0.006, color=(140, 140, 140)))
+                     for n in CONTACT_NAMES]
+        # support polygon: 8 segments (the hull of 4 contact segments has <= 8 corners; unused ones collapse onto a
+        # corner) relative to a frame at the polygon's centroid. The frame moves by pose updates (applied by the
+        # client at once); the points change only when the polygon's shape does (contact changes), because array
+        # updates reach a slow browser later than pose updates and would trail the robot.
+        self.support_frame = sc.add_frame("/world/support", show_axes=False)
+        self.support = sc.add_line_segments("/world/support/polygon", np.zeros((8, 2, 3), np.float32),
+                                            (20, 180, 60), thickness=3.0, thickness_units="screen")
+        self._support_shape = np.zeros((0, 2))
 
         self.follow = gui.add_checkbox("follow robot", initial_value=True)
         self.status = gui.add_markdown(status_text({}, None))
@@ -98,7 +107,7 @@ class ViewApp:
         for ref in plots:
             handle = gui.add_uplot(data=(np.zeros(1), np.zeros(1)),
                                    series=(self._series("t [s]"), self._series(ref.label, "#d9480f")),
-                                   title=ref.label, aspect=2.0)
+                                   title=ref.label, aspect=2.0, scales=self._x_scale())
             self.plots.append((ref, handle, deque(), deque()))
         self.replay = None
         if replay_duration is not None:
@@ -110,6 +119,12 @@ class ViewApp:
                     "speed": gui.add_number("speed", initial_value=1.0, min=0.05, max=20.0, step=0.05),
                 }
         self._last_plot = 0.0
+
+    @staticmethod
+    def _x_scale() -> Any:
+        import viser.uplot as uplot
+
+        return {"x": uplot.Scale(time=False, auto=True)}
 
     @staticmethod
     def _series(label: str, stroke: str | None = None) -> Any:
@@ -128,10 +143,6 @@ class ViewApp:
         shift = np.array([-p_wb[0], -p_wb[1], 0.0]) if self.follow.value else np.zeros(3)
         contact = np.asarray(st["contact"], bool)
         feet = np.asarray(st["p_w_foot"], float)
-        in_contact = np.zeros(8, bool)
-        for leg in range(2):
-            in_contact[4 * leg:4 * leg + 2] = contact[2 * leg:2 * leg + 2]  # toe, heel switches; mid/ankle not
-        colors = np.where(in_contact[:, None], np.array([20, 200, 60]), np.array([140, 140, 140])).astype(np.uint8)
         poly = support_polygon(feet, contact, self.half_width)
         with self.server.atomic():
             self.world.position = tuple(shift)
@@ -142,8 +153,10 @@ class ViewApp:
             self.com.position = tuple(st["p_wcom"])
             self.com_ground.position = (float(st["p_wcom"][0]), float(st["p_wcom"][1]), 0.001)
             self.dcm.position = (float(st["dcm"][0]), float(st["dcm"][1]), 0.002)
-            self.feet.points = feet.reshape(8, 3).astype(np.float32)
-            self.feet.colors = colors
+            for i, (on, off) in enumerate(self.feet):
+                p = tuple(feet[i // 2, i % 2])          # contacts toe_r, heel_r, toe_l, heel_l
+                on.position, off.position = p, p
+                on.visible, off.visible = bool(contact[i]), not contact[i]
             if pl is not None:
                 self.target.position = tuple(pl["p_w_target"])
                 self.swing.position = tuple(pl["p_w_swing_ref"])
@@ -152,15 +165,22 @@ class ViewApp:
         self._update_plots(snap, float(st["t_ns"]) / 1e9)
 
     def _draw_support(self, poly: np.ndarray) -> None:
-        if self.support is not None:
-            self.support.remove()
-            self.support = None
         if len(poly) < 2:
+            self.support.visible = False
             return
-        P = np.c_[poly, np.full(len(poly), 0.002)]
-        segs = np.stack([P, np.roll(P, -1, axis=0)], axis=1).astype(np.float32)
-        self.support = self.server.scene.add_line_segments("/world/support", segs, (20, 180, 60), thickness=3.0,
-                                                           thickness_units="screen")
+        c = poly.mean(axis=0)
+        rel = poly[:8] - c
+        self.support_frame.position = (float(c[0]), float(c[1]), 0.002)
+        same = rel.shape == self._support_shape.shape and np.max(np.abs(rel - self._support_shape)) < 1e-3
+        if not same:
+            P = np.c_[rel, np.zeros(len(rel))]
+            segs = np.empty((8, 2, 3), np.float32)
+            segs[:] = P[0]
+            segs[: len(P), 0] = P
+            segs[: len(P), 1] = np.roll(P, -1, axis=0)
+            self.support.points = segs
+            self._support_shape = rel
+        self.support.visible = True
 
     def _update_plots(self, snap: dict[str, Any], t: float) -> None:
         now = time.monotonic()
