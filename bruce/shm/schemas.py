@@ -307,8 +307,35 @@ MODEL = Schema("model", 1, "estimation", "Rigid-body model terms at the current 
     F("dJdq_foot", "f8", (2, 4, 3), "m/s^2", "foot point J_dot qdot, world"),
 ), defaults={"tick": -1})
 
+# Hardware driver health (bruce/hw/process.py writes it; actuator arrays in actuator order, right leg first).
+HW_HEALTH = Schema("hw_health", 1, "driver", "Hardware driver state and per-device error counters.", (
+    F("t_ns", "i8", unit="ns", doc="time of this report (monotonic)"),
+    F("state", "u1", doc="driver state: 0 idle, 1 ramp, 2 hold, 3 run, 4 damped"),
+    F("reason", "S64", doc="why the driver is damping (empty while running)"),
+    F("cycles", "i8", doc="bus cycles since start"),
+    F("overruns", "i8", doc="cycles that missed their period"),
+    F("cycle_p50_us", "f4", unit="us", doc="bus cycle duration, median over the last window"),
+    F("cycle_p99_us", "f4", unit="us", doc="bus cycle duration, 99th percentile over the last window"),
+    F("stale_cycles", "i8", doc="cycles with a stale command (damped)"),
+    F("damping_cycles", "i8", doc="cycles spent damping"),
+    F("bus_timeouts", "i8", doc="bus cycles with at least one motor silent after the retries"),
+    F("bus_retries", "i8", doc="bulk retries"),
+    F("checksum_errors", "i8", doc="replies with a bad checksum"),
+    F("garbage_bytes", "i8", doc="bytes skipped while resynchronising"),
+    F("rejected_replies", "i8", doc="checksum-valid replies rejected: wrong length/ID, duplicate, ERR bit 7 clear"),
+    F("motor_timeouts", "i8", N_JOINTS, doc="per actuator: cycles without a reply"),
+    F("motor_retries", "i8", N_JOINTS, doc="per actuator: re-asks"),
+    F("motor_errors", "i8", N_JOINTS, doc="per actuator: replies carrying any error/warning bit"),
+    F("motor_last_err", "u1", N_JOINTS, doc="per actuator: last ERR byte (0x80 = ok, 0 = never heard)"),
+    F("imu_frames", "i8", doc="valid IMU frames"),
+    F("imu_bad_frames", "i8", doc="IMU frame candidates rejected"),
+    F("imu_garbage_bytes", "i8", doc="IMU bytes skipped"),
+    F("imu_stale_cycles", "i8", doc="cycles whose IMU sample was stale"),
+    F("imu_age_ms", "f4", unit="ms", doc="age of the newest IMU sample"),
+))
+
 SCHEMAS: dict[str, Schema] = {s.name: s for s in (SENSE, JOINTS, COMMAND_JOINTS, STATE, PLAN, USER, SUPERVISOR,
-                                                  GAINS, MODEL)}
+                                                  GAINS, MODEL, HW_HEALTH)}
 
 
 def get_schema(name: str) -> Schema:
