@@ -6,12 +6,21 @@ from typing import Mapping
 
 import numpy as np
 
-from bruce.config import RobotConfig
-from bruce.control.dcm.params import load_gait
-from bruce.control.walking import OperatorCommand, WalkingController
+from bruce.config import RobotConfig, load_toml
+from bruce.control.walking import OperatorCommand, WalkingController, WalkingParams
+from bruce.errors import ConfigError
 from bruce.shm.schemas import PLAN
 from bruce.threads.component import Component
 from bruce.threads.records import StateView, user_to_command, walking_to_plan
+
+
+def load_walking_params(path: str | None = None) -> WalkingParams:
+    """``config/walking.toml`` -> :class:`WalkingParams` (unknown or missing keys: ConfigError)."""
+    d = load_toml(path or "walking")
+    try:
+        return WalkingParams(**d)
+    except TypeError as e:
+        raise ConfigError(f"walking.toml: {e}") from None
 
 
 class HighLevelComponent(Component):
@@ -21,7 +30,7 @@ class HighLevelComponent(Component):
     trigger = "state"
 
     def __init__(self, robot: RobotConfig, gait: str = "walk") -> None:
-        self.walk = WalkingController(load_gait(f"bruce.{gait}"), a5=robot.kin.a5)
+        self.walk = WalkingController.from_config(gait, load_walking_params(), a5=robot.kin.a5)
         self.view = StateView()
         self.cmd = OperatorCommand()
         self.rec = PLAN.zeros()
