@@ -67,8 +67,6 @@ def run_sim(args: argparse.Namespace) -> int:
         raise UserError("bruce launch runs processes: --runner must be lockstep or realtime (use bruce sim for inline)")
     if args.video or args.viewer:
         raise UserError("--video/--viewer: not available in this build (headless runs only)")
-    if args.record:
-        raise UserError("--record: recording is not implemented yet")
     scripted = any(v is not None for v in (args.scenario, args.duration, args.vx, args.vy, args.yaw_rate)) \
         or args.push or args.terrain
     faults = [*args.kill, *args.stop]
@@ -81,7 +79,8 @@ def run_sim(args: argparse.Namespace) -> int:
         for proc, t, d in args.corrupt:
             corrupt.setdefault(proc, []).append((t, d))
         drv, summary = run_process_scenario(robot, sc, runner=args.runner, gait=args.gait or "walk",
-                                            robot_name=args.robot, faults=faults, corrupt=corrupt)
+                                            robot_name=args.robot, faults=faults, corrupt=corrupt,
+                                            record=args.record)
         if args.plot:
             plot_run(drv.log.arrays(), summary, args.plot)
         if args.json:
@@ -101,7 +100,7 @@ def run_sim(args: argparse.Namespace) -> int:
 
     try:
         run_process_scenario(robot, None, runner=args.runner, gait=args.gait or "walk", robot_name=name,
-                             on_running=announce)
+                             on_running=announce, record=args.record)
     except KeyboardInterrupt:
         print("stopped: every process ended and every segment was removed", file=sys.stderr)
         return 0

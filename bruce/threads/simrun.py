@@ -82,6 +82,10 @@ def run_inline_scenario(robot, scenario, settings=None, gait: str = "walk",
     settings = settings or load_sim_settings()
     drv = SimDriverComponent(robot, settings, scenario)
     comps = [make_component(n, robot, gait, corrupt=(corrupt or {}).get(n)) for n in PIPELINE]
+    if scenario.extra.get("pipeline"):          # chapter 2 demos (bruce.threads.demos): estimation + one component
+        from bruce.threads.demos import make_demo_components
+
+        comps = make_demo_components(scenario.extra["pipeline"], robot)
     n = int(round(scenario.duration / settings.control_dt))
     t0 = time.perf_counter()
     run_inline(drv, comps, n)
@@ -161,20 +165,20 @@ def run_sim_command(args: argparse.Namespace) -> int:
     scenario = build_scenario(args)
     if args.viewer:
         raise UserError("--viewer: the interactive viewer is not available in this build (use --video FILE.mp4)")
-    if args.record:
-        raise UserError("--record: recording is not implemented yet")
+    if args.record and args.runner == "inline":
+        raise UserError("--record records the blackboard: use --runner lockstep or realtime (inline has none)")
     robot = load_robot()
     gait = args.gait or "walk"
     corrupt: dict[str, list[tuple[float, float]]] = {}
     for proc, t, d in getattr(args, "corrupt", None) or []:
         corrupt.setdefault(proc, []).append((t, d))
-    if args.runner == "inline":
+    if args.runner == "inline" or scenario.extra.get("pipeline"):   # the demos run inline only
         drv, summary = run_inline_scenario(robot, scenario, gait=gait, corrupt=corrupt)
     else:
         from bruce.threads.supervisor import run_process_scenario
 
         drv, summary = run_process_scenario(robot, scenario, runner=args.runner, gait=gait, robot_name=args.robot,
-                                            corrupt=corrupt)
+                                            corrupt=corrupt, record=args.record)
     plot = args.plot
     if plot is None and args.scenario == "demo" and not args.json:
         plot = "bruce-sim.png"
@@ -201,4 +205,7 @@ def run_sim_command(args: argparse.Namespace) -> int:
             print(f"  plot written to {plot}")
         if args.video:
             print(f"  video written to {args.video}")
+        if "record" in summary:
+            r = summary["record"]
+            print(f"  recorded {r['messages']} records to {args.record} ({r['gaps']} sequence gaps)")
     return 1 if summary["fell"] else 0

@@ -197,7 +197,8 @@ def remove_namespace(ns: str) -> int:
 def run_process_scenario(robot, scenario, runner: str = "lockstep", gait: str = "walk",
                          robot_name: str | None = None, faults: list[tuple[str, str, float]] = (),
                          duration: float | None = None, on_running=None,
-                         corrupt: dict[str, list[tuple[float, float]]] | None = None):
+                         corrupt: dict[str, list[tuple[float, float]]] | None = None,
+                         record: str | None = None):
     """Run a scenario as a supervised stack of processes. ``faults``: ``(process, "kill"|"stop", t_sim)``, applied
     deterministically: the driver holds the clock at ``t_sim`` until the fault is in place. ``scenario`` None: no
     scenario operator (the ``user`` segment is left to ``bruce teleop`` / ``bruce shm set``) and the stack runs for
@@ -210,6 +211,11 @@ def run_process_scenario(robot, scenario, runner: str = "lockstep", gait: str = 
 
     ns = robot_name or f"sim{os.getpid()}"
     _refuse_live_writer(ns)
+    recorder = None
+    if record:
+        from bruce.shm.record import start_recorder
+
+        recorder = start_recorder(ns, record)   # before any segment exists: it records them from their creation
     sup = Supervisor(ns, runner)
     result_path = os.path.join(sup.workdir, "result.json")
     scen_path = os.path.join(sup.workdir, "scenario.json")
@@ -272,9 +278,13 @@ def run_process_scenario(robot, scenario, runner: str = "lockstep", gait: str = 
             raise RuntimeError(f"the driver process failed (exit code {driver.proc.returncode})")
     finally:
         sup.stop()
+        rec_stats = recorder.stop() if recorder is not None else None
     result = json.loads(Path(result_path).read_text())
     log = dict(np.load(result_path + ".npz"))
     summary = summary_from_result(scenario, result, wall, sup.stats(), time.perf_counter() - t0)
+    if rec_stats is not None:
+        summary["record"] = {"file": os.path.abspath(record), "messages": rec_stats["messages"],
+                             "gaps": rec_stats["gaps"], "bytes": rec_stats["bytes"]}
     if faults:
         t_fault = min(f["t"] for f in fault_log) if fault_log else None
         damp = [t for t in result["damping_events"] if t_fault is not None and t >= t_fault - 1e-9]
