@@ -79,7 +79,8 @@ class LiveSource:
 
 class ReplaySource:
     """A recording as a function of time: :meth:`at` gives the latest record of each segment at or before ``t``
-    (seconds from the first ``state`` record, on the writers' clock: simulated time for lockstep logs)."""
+    (seconds from the first ``state`` record, on the records' own ``t_ns`` clock: simulated time for lockstep
+    logs). A log spanning a restart (time going back) is not supported: play its parts separately."""
 
     def __init__(self, path: str, segments: tuple[str, ...] = VIEW_SEGMENTS):
         from bruce.errors import UserError
@@ -91,15 +92,18 @@ class ReplaySource:
         if "state" not in self.channels:
             raise UserError(f"{path}: no 'state' records to replay (segments: {', '.join(log.channels) or 'none'})")
         self.truncated = log.truncated
-        self.t0_ns = int(self.channels["state"].t_ns[0])
-        self.duration = float(self.channels["state"].t_ns[-1] - self.t0_ns) / 1e9
+        # the records' own time (simulated time in a lockstep log), else the writer's stamp
+        self.t_ns = {k: (np.asarray(ch.records["t_ns"], np.int64) if "t_ns" in (ch.records.dtype.names or ())
+                         else np.asarray(ch.t_ns, np.int64)) for k, ch in self.channels.items()}
+        self.t0_ns = int(self.t_ns["state"][0])
+        self.duration = float(self.t_ns["state"][-1] - self.t0_ns) / 1e9
 
     def at(self, t: float) -> Snapshot:
         """Snapshot at ``t`` seconds into the recording (clamped to [0, duration])."""
         t_ns = self.t0_ns + int(round(min(max(t, 0.0), self.duration) * 1e9))
         snap: Snapshot = {}
         for name, ch in self.channels.items():
-            i = int(np.searchsorted(ch.t_ns, t_ns, side="right")) - 1
+            i = int(np.searchsorted(self.t_ns[name], t_ns, side="right")) - 1
             if i >= 0:
                 snap[name] = ch.records[i]
         return snap

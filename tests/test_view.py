@@ -1,0 +1,228 @@
+"""bruce view / bruce.viz without a browser: geometry = simulator, URDF = kinematics, fields, the scene's update,
+replay of a recording, CLI errors."""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+
+from bruce.shm import Segment, schemas
+from bruce.viz.geometry import RobotPoser, quat_wxyz, rot_z, support_polygon
+
+
+def _random_state(rng) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    from scipy.spatial.transform import Rotation
+
+    return (rng.uniform(-1, 1, 3), Rotation.from_euler("xyz", rng.uniform(-0.5, 0.5, 3)).as_matrix(),
+            rng.uniform(-0.6, 0.6, 10))
+
+
+def test_primitives_posed_like_mujoco(robot):
+    """Every link and primitive of the view sits where MuJoCo (the simulator) puts it, at random poses."""
+    import mujoco
+
+    from bruce.model.mjcf import build_mujoco_model
+
+    poser = RobotPoser(robot)
+    m = build_mujoco_model(robot, floor=False)
+    d = mujoco.MjData(m)
+    assert {p.name for p in poser.primitives} == {m.geom(i).name for i in range(m.ngeom)}
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        p, R, q = _random_state(rng)
+        d.qpos[:3], d.qpos[3:7], d.qpos[7:] = p, quat_wxyz(R), q
+        mujoco.mj_kinematics(m, d)
+        poses = poser.link_poses(p, R, q)
+        for pr in poser.primitives:
+            g = m.geom(pr.name).id
+            pl, Rl = poses[pr.link]
+            np.testing.assert_allclose(pl + Rl @ pr.p, d.geom_xpos[g], atol=1e-12)
+            np.testing.assert_allclose(Rl @ pr.R, d.geom_xmat[g].reshape(3, 3), atol=1e-12)
+
+
+def test_foot_points_match_pinocchio_frames(robot):
+    import pinocchio as pin
+
+    from bruce.model.pin_model import build_model
+
+    poser = RobotPoser(robot)
+    model = build_model(robot)
+    data = model.createData()
+    p, R, q = _random_state(np.random.default_rng(2))
+    qm = np.r_[p, pin.Quaternion(R).coeffs(), q]
+    pin.framesForwardKinematics(model, data, qm)
+    poses = poser.link_poses(p, R, q)
+    for leg in ("r", "l"):
+        f = model.getFrameId(f"ankle_{leg}")
+        np.testing.assert_allclose(poses[f"ankle_{leg}"][0] + poses[f"ankle_{leg}"][1] @ model.frames[f].placement.translation,
+                                   data.oMf[f].translation, atol=1e-12)
+
+
+def test_urdf_composes_to_the_kinematics(robot):
+    """The generated URDF (origins, revolute z axes) gives the same link poses as the model."""
+    from bruce.viz.urdf import build_urdf
+
+    poser = RobotPoser(robot)
+    root = ET.fromstring(build_urdf(robot).split("\n", 1)[1])
+    assert len(root.findall("link")) == 1 + 10 and len(root.findall("joint")) == 10
+
+    def rpy_R(r, pch, y):
+        cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(pch), np.sin(pch), np.cos(y), np.sin(y)
+        Rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+        Ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+        Rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+        return Rz @ Ry @ Rx
+
+    p, R, q = _random_state(np.random.default_rng(3))
+    index = {ln.name: ln.q_index for ln in poser.links}
+    frames = {"base": (p, R)}
+    for j in root.findall("joint"):
+        o = j.find("origin")
+        xyz = np.array([float(v) for v in o.get("xyz").split()])
+        Ro = rpy_R(*[float(v) for v in o.get("rpy").split()])
+        assert j.find("axis").get("xyz") == "0 0 1" and j.get("type") == "revolute"
+        parent, child = j.find("parent").get("link"), j.find("child").get("link")
+        pp, Rp = frames[parent]
+        frames[child] = (pp + Rp @ xyz, Rp @ Ro @ rot_z(q[index[child]]))
+    for name, (pw, Rw) in poser.link_poses(p, R, q).items():
+        np.testing.assert_allclose(frames[name][0], pw, atol=1e-7)
+        np.testing.assert_allclose(frames[name][1], Rw, atol=1e-7)
+    torso = [v for v in root.iter("visual") if v.get("name") == "torso"][0]
+    np.testing.assert_allclose([float(x) for x in torso.find("geometry/box").get("size").split()],
+                               2 * np.asarray(robot.geometry.get("torso_box_half", [0.05, 0.07, 0.09])))
+
+
+def test_support_polygon():
+    feet = np.zeros((2, 4, 3))
+    feet[0, 0, :2], feet[0, 1, :2] = [0.05, -0.1], [-0.03, -0.1]   # right toe, heel
+    feet[1, 0, :2], feet[1, 1, :2] = [0.05, 0.1], [-0.03, 0.1]
+    both = support_polygon(feet, np.array([1, 1, 1, 1]), 0.01)
+    assert len(both) == 4
+    xs, ys = both[:, 0], both[:, 1]
+    assert np.isclose(xs.min(), -0.03) and np.isclose(xs.max(), 0.05)
+    assert np.isclose(ys.min(), -0.11) and np.isclose(ys.max(), 0.11)
+    area = 0.5 * np.sum(xs * np.roll(ys, -1) - np.roll(xs, -1) * ys)
+    assert area > 0 and np.isclose(area, 0.08 * 0.22)               # counter-clockwise
+    right = support_polygon(feet, np.array([1, 1, 0, 0]), 0.01)
+    assert np.all(right[:, 1] < 0) and len(right) == 4
+    assert len(support_polygon(feet, np.array([1, 0, 0, 0]), 0.01)) == 2   # a line contact
+    assert len(support_polygon(feet, np.zeros(4), 0.01)) == 0
+
+
+def test_fields():
+    from bruce.errors import UserError
+    from bruce.viz.fields import parse_field
+
+    f = parse_field("state.p_wcom[2]")
+    assert f.value({"state": schemas.STATE.record(p_wcom=[0, 0, 0.37])}) == pytest.approx(0.37)
+    assert f.value({}) is None and f.unit == "m"
+    assert parse_field("plan.phase").value({"plan": schemas.PLAN.record(phase=2)}) == 2.0
+    assert parse_field("state.p_w_foot[1,0,2]").index == (1, 0, 2)
+    for bad in ("state.p_wcom", "state.p_wcom[3]", "state.nope", "nope.x", "state p_wcom", "supervisor.name[0]"):
+        with pytest.raises(UserError):
+            parse_field(bad)
+
+
+@pytest.fixture
+def server():
+    viser = pytest.importorskip("viser")
+    s = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    yield s
+    s.stop()
+
+
+def _walking_state(k: int) -> np.void:
+    st = schemas.STATE.record(tick=k, t_ns=k * 2_000_000, p_wb=[0.001 * k, 0, 0.42], valid=1,
+                              p_wcom=[0.001 * k, 0, 0.35 + 0.01 * np.sin(k / 50)], contact=[1, 1, 0, 0])
+    st["q_model"][:3] = st["p_wb"]
+    st["q_model"][7:] = 0.2 * np.sin(k / 30 + np.arange(10))
+    return st
+
+
+def test_view_update_moves_scene_and_status(robot, server):
+    from bruce.viz.fields import parse_field
+    from bruce.viz.view import ViewApp
+
+    app = ViewApp(robot, server, [parse_field("state.p_wcom[2]")])
+    assert "waiting for" in app.status.content
+    st = _walking_state(100)
+    pl = schemas.PLAN.record(phase=1, step_count=7, p_w_target=[0.2, 0.05, 0.0], p_w_swing_ref=[0.1, 0.05, 0.03])
+    app.update({"state": st, "plan": pl})
+    assert "CoM height: 0.3591 m" in app.status.content and "steps: 7" in app.status.content
+    assert "contacts: toe_r heel_r" in app.status.content
+    poses = app.poser.link_poses(st["p_wb"], st["R_wb"], st["q_model"][7:])
+    for name, (p, R) in poses.items():
+        np.testing.assert_allclose(app.links[name].position, p, atol=1e-6)
+    np.testing.assert_allclose(app.world.position, [-0.1, 0, 0], atol=1e-12)     # follow: base over the origin
+    np.testing.assert_allclose(app.target.position, [0.2, 0.05, 0.0])
+    on, off = app.feet[2]            # toe_l: not in contact
+    assert not on.visible and off.visible
+    assert app.support.visible
+    app.follow.value = False
+    app.update({"state": _walking_state(101)})
+    np.testing.assert_allclose(app.world.position, [0, 0, 0])
+
+
+def test_replay_of_a_recording(robot, server, tmp_path):
+    """A recording made by bruce's recorder plays back in the view: seek, play to the end, pause."""
+    from bruce.shm.record import start_recorder
+    from bruce.viz.fields import parse_field
+    from bruce.viz.source import ReplaySource
+    from bruce.viz.view import ViewApp, run_replay
+
+    ns = f"tviewrep{os.getpid()}"
+    path = str(tmp_path / "walk.mcap")
+    seg = Segment.create("state", schemas.STATE, namespace=ns)
+    try:
+        seg.write(_walking_state(0), t_ns=0)
+        rec = start_recorder(ns, path, ["state"], process=False)
+        for k in range(1, 301):           # 0.6 s of simulated time at 500 Hz
+            seg.write(_walking_state(k), t_ns=k * 2_000_000)
+            time.sleep(0.0005)
+        time.sleep(0.2)
+        rec.stop()
+    finally:
+        seg.close(unlink=True)
+    src = ReplaySource(path)
+    assert src.duration == pytest.approx(0.6, abs=0.01)
+    assert int(src.at(0.3)["state"]["tick"]) == pytest.approx(150, abs=2)
+    assert int(src.at(99.0)["state"]["tick"]) == 300
+    app = ViewApp(robot, server, [parse_field("state.p_wcom[2]")], replay_duration=src.duration)
+    ctl = app.replay
+    ctl["speed"].value = 4.0
+    stop = threading.Event()
+    th = threading.Thread(target=run_replay, args=(app, src, 50.0, stop), daemon=True)
+    th.start()
+    try:
+        deadline = time.monotonic() + 30
+        while ctl["play"].value and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not ctl["play"].value, "replay did not reach the end"
+        assert float(ctl["time"].value) == pytest.approx(src.duration, abs=0.01)
+        assert "t: 0.6" in app.status.content
+        ctl["time"].value = 0.1           # seek while paused
+        deadline = time.monotonic() + 10
+        while "t: 0.100" not in app.status.content and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert "t: 0.100" in app.status.content
+    finally:
+        stop.set()
+        th.join(5)
+    from tests.conftest import run_cli
+
+    r = run_cli("view", "--replay", path, "--port", "0", "--duration", "0.5", timeout=120)
+    assert r.returncode == 0 and path in r.stdout, r.stderr
+
+
+def test_cli_errors(cli, tmp_path):
+    r = cli("view", "--plot", "state.p_wcom[7]", timeout=120)
+    assert r.returncode == 2 and "shape" in r.stderr
+    r = cli("view", "--replay", str(tmp_path / "missing.mcap"), timeout=120)
+    assert r.returncode == 2 and "no such file" in r.stderr
+    r = cli("view", "--robot", f"tviewcli{os.getpid()}", "--port", "0", "--duration", "0.5", timeout=120)
+    assert r.returncode == 0 and "http://127.0.0.1:" in r.stdout, r.stderr
