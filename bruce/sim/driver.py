@@ -23,23 +23,13 @@ import numpy as np
 from bruce.config import RobotConfig
 from bruce.model.mjcf import build_mjcf
 from bruce.model.structure import CONTACT_POINTS
+from bruce.sim.push import Push  # noqa: F401  (re-exported: bruce.sim.driver.Push)
 from bruce.sim.settings import SimSettings
 from bruce.sim.terrain import terrain_xml
 
 MODE_DAMPING = 0
 MODE_TORQUE = 1
 MODE_PD = 2
-
-
-@dataclass(frozen=True)
-class Push:
-    """An external force on the torso: at ``t`` [s] for ``duration`` [s], ``force`` [N] toward ``angle_deg`` in the
-    heading frame (0 forward, 90 left, 180 backward, -90 right)."""
-
-    t: float
-    force: float
-    angle_deg: float
-    duration: float = 0.1
 
 
 @dataclass

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bruce.sim.driver import Push
+from bruce.sim.push import Push
 
 FALL_HEIGHT_FRACTION = 0.6
 FALL_TILT_DEG = 45.0

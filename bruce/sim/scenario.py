@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 
 from bruce.errors import UserError
-from bruce.sim.driver import Push
+from bruce.sim.push import Push
 
 
 @dataclass(frozen=True)
@@ -86,6 +86,11 @@ SCENARIOS: dict[str, Scenario] = {
         (CommandStep(0.0, True, 0.3, gait="walk"), CommandStep(3.0, True, 0.3, gait="run"),
          CommandStep(7.0, True, 0.3, gait="walk")),
         description="walk at 0.3 m/s, switch to running at 3 s and back to walking at 7 s while moving"),
+    "seesaw": Scenario(
+        "seesaw", 10.0, (CommandStep(0.0, False),), terrain="seesaw",
+        description="chapter 2 kinematic seesaw balancing: the board tilts +-10 deg at 0.5 Hz from t = 1 s, the torso "
+                    "stays upright (IMU-estimated board orientation, leg IK)",
+        extra={"pipeline": "seesaw", "seesaw": {"amp_deg": 10.0, "freq_hz": 0.5, "t0": 1.0, "ramp": 1.0}}),
 }
 
 
