@@ -15,20 +15,7 @@ import pytest
 
 from bruce.shm.admin import reset
 from bruce.shm.names import list_segments
-from test_record import Writer
-
-
-def wait_attached(ns: str, names: tuple[str, ...], timeout: float = 30.0) -> None:
-    """Until a reader (the recorder) is blocked in wait_newer on each segment."""
-    from bruce.shm.admin import scan
-
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        st = {e.name: e.status for e in scan(ns)}
-        if all(st.get(n) is not None and st[n].waiters > 0 for n in names):
-            return
-        time.sleep(0.05)
-    raise AssertionError(f"recorder not attached to {names}")
+from test_record import Writer, wait_attached
 
 
 @pytest.fixture(scope="module")
@@ -39,11 +26,11 @@ def recording(tmp_path_factory):
     try:
         w = Writer(ns, 200.0, 100, ("sense", "state"), hold=True)
         p = subprocess.Popen([sys.executable, "-m", "bruce.cli.main", "shm", "record", "--robot", ns, path,
-                              "--duration", "4", "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                             text=True)
-        wait_attached(ns, ("sense", "state"))
+                              "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        wait_attached(ns, {"sense": 1, "state": 1})
         w.go()
         w.wait()
+        p.send_signal(signal.SIGTERM)  # (SIGINT: test_ctrl_c_finishes_the_file)
         out, err = p.communicate(timeout=30)
         w.release()
     finally:
@@ -109,7 +96,7 @@ def test_ctrl_c_finishes_the_file(tmp_path):
     try:
         p = subprocess.Popen([sys.executable, "-m", "bruce.cli.main", "shm", "record", "--robot", ns, path],
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        wait_attached(ns, ("sense",))
+        wait_attached(ns, {"sense": 1})
         w.go()
         w.wait()
         p.send_signal(signal.SIGINT)
@@ -134,6 +121,8 @@ def test_ctrl_c_finishes_the_file(tmp_path):
     (("log", "plot", "{rec}", "--field", "state.p_wb", "--out", "/nonexistent/x.png"), "does not exist"),
     (("log", "export", "{rec}", "--csv", "{notmcap}"), "not a directory"),
     (("log", "export", "{rec}", "--csv", "{dir}/o", "--segments", "nope"), "no segment nope"),
+    (("log", "repair", "{rec}", "--out", "{rec}"), "another path"),
+    (("log", "repair", "{notmcap}", "--out", "{dir}/f.mcap"), "not an MCAP file"),
     (("shm", "record", "--robot", "x", "/nonexistent/x.mcap", "--duration", "0.1"), "does not exist"),
     (("shm", "record", "--robot", "x", "{dir}/x.mcap", "--segments", "a.b"), "bad segment name"),
 ])
@@ -233,3 +222,12 @@ def test_stamp_axis_leaves_out_real_time_records_of_a_lockstep_run():
     np.testing.assert_array_equal(stamp_mask(Selection("c", ch, "mode", ())), [True, True, True, True, False])
     rec["tick"] = -1  # a real-time run: every stamp on one clock, nothing left out
     assert stamp_mask(Selection("c", ch, "mode", ())).all()
+
+
+def test_duration_stops_by_itself(cli, tmp_path):
+    """--duration on an empty namespace: exits 0 on its own, a valid file with no message."""
+    ns = f"log{uuid.uuid4().hex[:8]}"
+    r = cli("shm", "record", "--robot", ns, str(tmp_path / "d.mcap"), "--duration", "0.3", "--json")
+    assert r.returncode == 0, r.stderr
+    d = json.loads(r.stdout)
+    assert d["messages"] == 0 and d["segments"] == {} and d["duration_s"] >= 0.3

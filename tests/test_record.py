@@ -80,6 +80,35 @@ class Writer:
         self.p.wait(timeout=20)
 
 
+def wait_attached(ns: str, readers: dict[str, int], timeout: float = 30.0) -> None:
+    """Until at least ``readers[seg]`` readers (recorders) are blocked in wait_newer on each segment ``seg``."""
+    from bruce.shm.admin import scan
+
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        st = {e.name: e.status for e in scan(ns)}
+        if all(st.get(n) is not None and not st[n].orphaned and st[n].waiters >= k for n, k in readers.items()):
+            return
+        time.sleep(0.02)
+    raise AssertionError(f"recorder not attached to {readers}")
+
+
+def wait_stopped(pid: int, timeout: float = 10.0) -> None:
+    """Until every thread of ``pid`` is stopped (SIGSTOP delivered)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        states = []
+        for tid in os.listdir(f"/proc/{pid}/task"):
+            try:
+                states.append(open(f"/proc/{pid}/task/{tid}/stat").read().rsplit(")", 1)[1].split()[0])
+            except OSError:
+                pass
+        if states and all(s in "tT" for s in states):
+            return
+        time.sleep(0.005)
+    raise AssertionError(f"pid {pid} did not stop")
+
+
 @pytest.fixture
 def ns():
     name = f"rec{uuid.uuid4().hex[:8]}"
@@ -186,8 +215,10 @@ def test_gaps_counted_exactly_when_recorder_is_frozen(ns, tmp_path):
         for k in range(5):
             write(k)
             time.sleep(0.05)
+        time.sleep(0.2)  # the recorder has copied write 4 and waits again
+        wait_attached(ns, {"sense": 1})
         os.kill(rec.pid, signal.SIGSTOP)
-        time.sleep(0.05)
+        wait_stopped(rec.pid)
         for k in range(5, 15):
             write(k)
         os.kill(rec.pid, signal.SIGCONT)
@@ -234,6 +265,21 @@ def test_sigkill_leaves_a_readable_file(ns, tmp_path):
     assert log.truncated
     assert {k: len(c) for k, c in log.channels.items()} == {k: len(v) for k, v in seqs.items()}
     assert sum(len(v) for v in seqs.values()) < 2 * 600  # the end of the run is missing indeed
+    # bruce log repair: a complete file with the same messages, which mcap's seeking reader opens
+    from mcap.reader import make_reader
+
+    from bruce.log.repair import repair
+
+    fixed = str(tmp_path / "fixed.mcap")
+    d = repair(path, fixed)
+    assert d["messages"] == sum(len(v) for v in seqs.values()) and not d["complete_input"]
+    with open(fixed, "rb") as f:
+        assert make_reader(f).get_summary().statistics.message_count == d["messages"]
+    log2 = read_log(fixed)
+    assert not log2.truncated
+    for k, c in log.channels.items():
+        np.testing.assert_array_equal(log2.channels[k].seq, c.seq)
+        assert log2.channels[k].records.tobytes() == c.records.tobytes()
 
 
 def test_late_segments_restarts_and_filter(ns, tmp_path):
@@ -247,7 +293,7 @@ def test_late_segments_restarts_and_filter(ns, tmp_path):
     rec2 = start_recorder(ns, only, segments=["joints"], wait=False)
     for _ in range(2):
         w = Writer(ns, 100.0, 20, ("sense", "joints"))
-        time.sleep(0.3)  # > the recorder's scan period: attached before the first write
+        wait_attached(ns, {"sense": 1, "joints": 2})  # both recorders wait on the new segments
         w.go()
         w.wait()
         time.sleep(0.1)

@@ -8,7 +8,7 @@ from bruce.cli.common import Parser, add_json_flag, print_json
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("log", help="recordings (MCAP): info, plot, export",
+    p = sub.add_parser("log", help="recordings (MCAP): info, plot, export, repair",
                        description="Read an MCAP recording of the blackboard (bruce shm record, bruce sim --record): "
                        "summary, plots of fields over time, CSV export. Files cut short by a killed recorder are "
                        "read up to their last complete chunk. See docs/recording.md.")
@@ -45,6 +45,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     e.add_argument("--segments", metavar="A,B", help="only these segments")
     add_json_flag(e)
     e.set_defaults(func=_cmd_export)
+
+    r = s.add_parser("repair", help="rewrite a file cut short by a crash into a complete MCAP",
+                     description="Copy every readable record of FILE (all completed, CRC-valid chunks) into a new "
+                     "complete MCAP with summary and index, so that seeking readers and MCAP tools open it.")
+    r.add_argument("file", metavar="FILE")
+    r.add_argument("--out", "-o", required=True, metavar="FIXED", help="output MCAP (not FILE itself)")
+    add_json_flag(r)
+    r.set_defaults(func=_cmd_repair)
 
 
 def _cmd_info(args: argparse.Namespace) -> int:
@@ -94,4 +102,17 @@ def _cmd_export(args: argparse.Namespace) -> int:
     else:
         for name, f in d["files"].items():
             print(f"{f['path']}: {f['rows']} rows, {f['columns']} columns")
+    return 0
+
+
+def _cmd_repair(args: argparse.Namespace) -> int:
+    from bruce.log.repair import repair
+
+    d = repair(args.file, args.out)
+    if args.json:
+        print_json(d)
+    else:
+        print(f"{d['output']}: {d['messages']} messages from {d['chunks'] - d['corrupt_chunks']} chunks"
+              + (" (the input was complete)" if d["complete_input"] else "")
+              + (f", {d['corrupt_chunks']} corrupt chunks dropped" if d["corrupt_chunks"] else ""))
     return 0

@@ -67,7 +67,8 @@ class Log:
                             f"{', '.join(self.recorded or self.channels) or 'none'})") from None
 
 
-def _open(path: str) -> Any:
+def open_mcap(path: str) -> Any:
+    """Open ``path`` for reading after checking it exists and starts with the MCAP magic (UserError otherwise)."""
     if not os.path.exists(path):
         raise UserError(f"{path}: no such file")
     if os.path.isdir(path):
@@ -97,7 +98,7 @@ def read_log(path: str, segments: list[str] | None = None, payload: bool = True)
     from mcap.records import Chunk, Footer, Metadata
     from mcap.stream_reader import StreamReader
 
-    f = _open(path)
+    f = open_mcap(path)
     raw: dict[int, list[tuple[bytes, int, int, int]]] = {}
     chans: dict[int, Any] = {}
     schemas: dict[int, Any] = {}

@@ -257,11 +257,29 @@ class Recorder:
                 self._stop.wait(WAIT_S)
         return None
 
+    def _emit(self, st: SegmentStats, cid: int, rec: Any, seq: int, t_ns: int, prev: int) -> int:
+        """Queue one record (sequence ``seq``) and count the writes missed since ``prev`` (-1: first of this
+        attachment). Returns ``seq``."""
+        if prev >= 0:
+            d = seq - prev
+            if d > 2:
+                st.gaps += d // 2 - 1
+                st.gap_events += 1
+        elif st.first_seq >= 0:
+            st.restarts += 1
+        if st.first_seq < 0:
+            st.first_seq = seq
+        data = rec.tobytes()
+        self._q.put((cid, data, seq, t_ns, time.time_ns()))
+        st.messages += 1
+        st.bytes += len(data)
+        st.last_seq = seq
+        return seq
+
     def _segment_loop(self, name: str) -> None:
         from bruce.shm.errors import StaleWriter
 
         st = self.stats[name]
-        put = self._q.put
         try:
             while not self._stop.is_set():
                 seg = self._attach(name)
@@ -275,21 +293,14 @@ class Recorder:
                     fresh = seq > 0  # seq 0: nothing written yet
                     while True:
                         if fresh:
-                            if prev >= 0:
-                                d = seq - prev
-                                if d > 2:
-                                    st.gaps += d // 2 - 1
-                                    st.gap_events += 1
-                            elif st.first_seq >= 0:
-                                st.restarts += 1
-                            if st.first_seq < 0:
-                                st.first_seq = seq
-                            data = rec.tobytes()
-                            put((cid, data, seq, t_ns, time.time_ns()))
-                            st.messages += 1
-                            st.bytes += len(data)
-                            st.last_seq = prev = seq
+                            prev = self._emit(st, cid, rec, seq, t_ns, prev)
                         if self._stop.is_set():
+                            try:  # a write that came while this thread was busy
+                                rec, seq, t_ns = seg.read()
+                            except StaleWriter:
+                                return
+                            if seq > max(prev, 0):
+                                self._emit(st, cid, rec, seq, t_ns, prev)
                             return
                         try:
                             rec, seq, t_ns = seg.wait_newer(max(prev, 0), WAIT_S)
