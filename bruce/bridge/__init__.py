@@ -18,7 +18,9 @@ __all__ = ["remote_record"]
 
 
 def remote_record(endpoint: str, path: str, **kwargs: Any) -> dict[str, Any]:
-    """Record a remote robot's published segments to MCAP file ``path`` (see :func:`bruce.bridge.record.remote_record`)."""
+    """Record a remote robot's published segments to MCAP file ``path``.
+
+    Keywords and summary: :func:`bruce.bridge.record.remote_record`."""
     from bruce.bridge.record import remote_record as _rr
 
     return _rr(endpoint, path, **kwargs)

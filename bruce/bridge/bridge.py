@@ -13,6 +13,7 @@ Without it, commands are answered "disabled" and nothing is written.
 
 from __future__ import annotations
 
+import atexit
 import json
 import os
 import queue
@@ -24,7 +25,7 @@ from typing import Any
 
 from bruce.bridge import wire
 from bruce.bridge.commands import CommandGate
-from bruce.bridge.session import SessionSpec, bridge_spec, open_session
+from bruce.bridge.session import SessionSpec, bridge_spec, callback, open_session
 from bruce.errors import UserError
 
 ATTACH_RETRY_S = 0.5  # a segment that does not exist yet is looked for again this often
@@ -53,6 +54,7 @@ class BridgeOptions:
     allow_commands: bool = False
     deadline_s: float = 0.5
     session: SessionSpec = field(default_factory=bridge_spec)
+    rt_priority: int = 0  # > 0: the segment threads (only them) run SCHED_FIFO at this priority (see docs/bridge.md)
 
 
 class ZenohBridge:
@@ -86,6 +88,10 @@ class ZenohBridge:
     def start(self) -> "ZenohBridge":
         import zenoh
 
+        if self._session is not None or self._stop.is_set():
+            raise RuntimeError("a ZenohBridge starts once")
+        if self.opts.rt_priority > 0:
+            _probe_fifo(self.opts.rt_priority)
         if self.opts.allow_commands:
             from bruce.shm import Segment, WriterExists
             from bruce.shm.schemas import USER
@@ -99,15 +105,28 @@ class ZenohBridge:
         except BaseException:
             self._close_user()
             raise
+        atexit.register(self.stop)  # threads blocked in wait_newer and the session must not outlive the interpreter
+        try:
+            self._declare()
+        except BaseException:
+            self.stop()
+            raise
+        return self
+
+    def _declare(self) -> None:
+        import zenoh
+
         s = self._session
         r = self.opts.robot
-        self._decls.append(s.declare_queryable(wire.ls_key(r), self._on_ls_query))
+        self._decls.append(s.declare_queryable(wire.ls_key(r), callback(self._on_ls_query)))
         for seg in self.segments:
-            self._decls.append(s.declare_queryable(wire.data_key(r, seg), partial(self._on_record_query, seg)))
-            self._decls.append(s.declare_queryable(wire.schema_key(r, seg), partial(self._on_schema_query, seg)))
+            self._decls.append(s.declare_queryable(wire.data_key(r, seg),
+                                                   callback(partial(self._on_record_query, seg))))
+            self._decls.append(s.declare_queryable(wire.schema_key(r, seg),
+                                                   callback(partial(self._on_schema_query, seg))))
         self._ack_pub = s.declare_publisher(wire.ack_key(r), encoding=zenoh.Encoding(wire.ENCODING_JSON),
                                             priority=zenoh.Priority.INTERACTIVE_HIGH, express=True)
-        self._decls.append(s.declare_subscriber(wire.data_key(r, "user"), self._on_command,
+        self._decls.append(s.declare_subscriber(wire.data_key(r, "user"), callback(self._on_command),
                                                 allowed_origin=zenoh.Locality.REMOTE))
         for seg in self.segments:
             t = threading.Thread(target=self._pump, args=(seg,), name=f"bridge-{seg}", daemon=True)
@@ -116,11 +135,15 @@ class ZenohBridge:
         t = threading.Thread(target=self._command_loop, name="bridge-commands", daemon=True)
         t.start()
         self._threads.append(t)
-        return self
 
     def stop(self) -> None:
         """Stop the threads; with commands allowed and a remote command in force, leave ``user`` at zero velocity."""
+        atexit.unregister(self.stop)
         self._stop.set()
+        try:
+            self._cmd_q.put_nowait(b"")  # wakes the command thread
+        except queue.Full:
+            pass
         for t in self._threads:
             t.join(timeout=2.0)
         self._threads.clear()
@@ -206,9 +229,13 @@ class ZenohBridge:
         from bruce.shm import ShmError
         from bruce.shm import layout as L
 
+        if self.opts.rt_priority > 0:
+            _set_fifo(self.opts.rt_priority)
+        # not express: Zenoh batches samples when its sender thread lags (a stall of that thread then costs no
+        # sample until its queue of 64 KiB batches fills); DROP: a dead link never blocks this thread for long
         pub = self._session.declare_publisher(wire.data_key(self.opts.robot, seg),
                                               encoding=zenoh.Encoding(wire.ENCODING_RECORD),
-                                              congestion_control=zenoh.CongestionControl.DROP, express=True)
+                                              congestion_control=zenoh.CongestionControl.DROP)
         period_ns = None if self.opts.rate_hz is None else int(1e9 / self.opts.rate_hz)
         st = self._stats[seg]
         try:
@@ -312,13 +339,16 @@ class ZenohBridge:
             pass
 
     def _command_loop(self) -> None:
-        poll = min(0.05, self.gate.deadline_ns / 1e9 / 5)
+        if self.opts.rt_priority > 0:  # a normally scheduled thread holding the GIL would delay the segment threads
+            _set_fifo(self.opts.rt_priority)
+        # wake-ups only as often as the time-out check needs (each one takes the GIL)
+        poll = self.gate.deadline_ns / 1e9 / 5 if self._user is not None else 1.0
         while not self._stop.is_set():
             try:
                 raw = self._cmd_q.get(timeout=poll)
             except queue.Empty:
                 raw = None
-            if raw is not None:
+            if raw:
                 v = self.gate.decide(raw, self._user_base(), time.time_ns(), time.monotonic_ns())
                 user_seq = self._write_user(v.record) if v.accepted else None
                 if not v.accepted:
@@ -333,3 +363,28 @@ class ZenohBridge:
                                "error": f"no command for {self.gate.deadline_ns / 1e6:.0f} ms: zero velocity",
                                "user_seq": user_seq})
 
+
+
+def _probe_fifo(priority: int) -> None:
+    """UserError now (not later in a segment thread) if SCHED_FIFO at ``priority`` is not permitted."""
+    err: list[BaseException] = []
+
+    def probe() -> None:
+        try:
+            _set_fifo(priority)
+        except UserError as e:
+            err.append(e)
+
+    t = threading.Thread(target=probe, name="bridge-rt-probe")
+    t.start()
+    t.join()
+    if err:
+        raise err[0]
+
+
+def _set_fifo(priority: int) -> None:
+    """SCHED_FIFO for the calling thread only (Linux applies sched_setscheduler(0) to the thread)."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (PermissionError, OSError) as e:
+        raise UserError(f"--rt-priority {priority}: cannot set SCHED_FIFO ({e}); needs root or CAP_SYS_NICE") from None

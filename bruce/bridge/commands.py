@@ -23,6 +23,7 @@ from typing import Any, Callable
 import numpy as np
 
 from bruce.bridge import wire
+from bruce.bridge.session import callback
 from bruce.errors import UserError
 
 ZERO_VELOCITY = {"vx": 0.0, "vy": 0.0, "yaw_rate": 0.0, "walk": 0}
@@ -136,7 +137,7 @@ class CommandSender:
         self._acks: "queue.Queue[dict[str, Any]]" = queue.Queue()
         self._pub = session.declare_publisher(wire.data_key(robot, "user"), encoding=zenoh.Encoding(wire.ENCODING_JSON),
                                               priority=zenoh.Priority.INTERACTIVE_HIGH, express=True)
-        self._sub = session.declare_subscriber(wire.ack_key(robot), self._on_ack)
+        self._sub = session.declare_subscriber(wire.ack_key(robot), callback(self._on_ack))
 
     def _on_ack(self, sample: Any) -> None:
         import json

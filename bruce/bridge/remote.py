@@ -24,6 +24,7 @@ from typing import Any, Callable
 import numpy as np
 
 from bruce.bridge import wire
+from bruce.bridge.session import callback as zcallback
 from bruce.bridge.session import open_session, remote_spec
 from bruce.errors import UserError
 from bruce.shm.errors import SchemaMismatch
@@ -82,7 +83,8 @@ class Subscription:
         self._q: "queue.Queue[Received]" = queue.Queue(maxsize=maxlen)
         self._lock = threading.Lock()
         self._latest: Received | None = None
-        self._sub = robot.session.declare_subscriber(wire.data_key(schema.robot, segment), self._on_sample)
+        self._sub = robot.session.declare_subscriber(wire.data_key(schema.robot, segment),
+                                                     zcallback(self._on_sample))
 
     def _error(self, msg: str) -> None:
         if not self.errors or self.errors[-1] != msg:
@@ -231,7 +233,8 @@ class RemoteRobot:
 
     def subscribe(self, segment: str, expected: Any = None, maxlen: int = 100000,
                   callback: Callable[[Received], None] | None = None) -> Subscription:
-        """Every future sample of ``segment`` (schema fetched and checked first: SchemaMismatch, UserError)."""
+        """Every future sample of ``segment`` (schema fetched and checked first: SchemaMismatch, UserError).
+        ``callback``: called with each :class:`Received` in Zenoh's thread (short, non-blocking) instead of queueing."""
         sch = self.schema(segment, expected)
         sub = Subscription(self, segment, sch, maxlen, callback)
         self._subs.append(sub)

@@ -88,3 +88,18 @@ def open_session(spec: SessionSpec) -> Any:
         where = ", ".join([*(f"listen {x}" for x in spec.listen), *(f"connect {x}" for x in spec.connect)])
         msg = re.sub(r" at /\S+:\d+\.?", "", str(e).splitlines()[0] if str(e) else repr(e))
         raise UserError(f"cannot open the Zenoh session ({where}): {msg}") from None
+
+
+def callback(fn: Any) -> Any:
+    """A Zenoh callback handler running ``fn`` directly in Zenoh's receiving thread.
+
+    zenoh-python's default for a plain callable runs it in an extra, non-daemon Python thread, which keeps the
+    interpreter from exiting while the declaration lives (a forgotten ``close()`` hangs the process) and adds a
+    thread hop per sample. ``fn`` must therefore be short and must not block.
+    """
+    import zenoh
+
+    try:
+        return zenoh.handlers.Callback(fn, indirect=False)
+    except TypeError:  # a 1.x without the (unstable) keyword: the default handler
+        return fn

@@ -63,6 +63,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     z.add_argument("--deadline", type=positive_float, default=0.5, metavar="S",
                    help="commands older than S seconds are dropped; S seconds without a command -> zero velocity "
                    "(default 0.5)")
+    z.add_argument("--rt-priority", type=int, default=0, metavar="N",
+                   help="run the segment threads SCHED_FIFO at priority N (keep it below the control loops'; "
+                   "needs root/CAP_SYS_NICE). Default 0: normal scheduling. Under CPU load a normally scheduled "
+                   "bridge can miss records of a 500 Hz segment; see docs/bridge.md")
     z.add_argument("--duration", type=positive_float, default=None, metavar="S",
                    help="stop after S seconds (default: run until Ctrl-C / SIGTERM)")
     add_json_flag(z)
@@ -105,30 +109,31 @@ def _cmd_zenoh(args: argparse.Namespace) -> int:
 
     robot = resolve_namespace(args.robot)
     spec = bridge_spec(args.mode, args.listen, args.connect)
-    bridge = ZenohBridge(BridgeOptions(robot, args.segments, args.rate, args.allow_commands, args.deadline, spec))
-    stop = {"flag": False}
-
-    def on_term(_sig: int, _frm: Any) -> None:
-        stop["flag"] = True
-
-    old = signal.signal(signal.SIGTERM, on_term)
-    bridge.start()
+    bridge = ZenohBridge(BridgeOptions(robot, args.segments, args.rate, args.allow_commands, args.deadline, spec,
+                                         args.rt_priority))
+    # the main thread sleeps in sigtimedwait (no GIL wake-ups); SIGINT/SIGTERM are blocked for every thread
+    # started from here on, so they reach only this wait
+    sigs = {signal.SIGINT, signal.SIGTERM}
+    old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
     try:
-        where = ", ".join([*(f"listening {e}" for e in spec.listen), *(f"connecting {e}" for e in spec.connect)])
-        rate = "full rate" if args.rate is None else f"<= {args.rate:g} Hz"
-        cmds = f"commands allowed (deadline {args.deadline:g} s)" if args.allow_commands else "commands off"
-        sys.stderr.write(f"bruce bridge: robot {robot}, {spec.mode} {where}; {len(bridge.segments)} segments at "
-                         f"{rate}; {cmds}\n")
-        print("ready", flush=True)  # tests and launchers wait for this line
-        t_end = None if args.duration is None else time.monotonic() + args.duration
-        while not stop["flag"] and (t_end is None or time.monotonic() < t_end):
-            time.sleep(0.1)
-    except KeyboardInterrupt:
-        pass
+        bridge.start()
+        try:
+            where = ", ".join([*(f"listening {e}" for e in spec.listen), *(f"connecting {e}" for e in spec.connect)])
+            rate = "full rate" if args.rate is None else f"<= {args.rate:g} Hz"
+            cmds = f"commands allowed (deadline {args.deadline:g} s)" if args.allow_commands else "commands off"
+            sys.stderr.write(f"bruce bridge: robot {robot}, {spec.mode} {where}; {len(bridge.segments)} segments "
+                             f"at {rate}; {cmds}\n")
+            print("ready", flush=True)  # tests and launchers wait for this line
+            t_end = None if args.duration is None else time.monotonic() + args.duration
+            while True:
+                left = 3600.0 if t_end is None else t_end - time.monotonic()
+                if left <= 0 or signal.sigtimedwait(sigs, left) is not None:
+                    break
+        finally:
+            stats = bridge.stats()
+            bridge.stop()
     finally:
-        signal.signal(signal.SIGTERM, old)
-        stats = bridge.stats()
-        bridge.stop()
+        signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
     if args.json:
         print_json(stats)
     return 0
