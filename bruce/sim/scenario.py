@@ -91,6 +91,11 @@ SCENARIOS: dict[str, Scenario] = {
         description="chapter 2 kinematic seesaw balancing: the board tilts +-10 deg at 0.5 Hz from t = 1 s, the torso "
                     "stays upright (IMU-estimated board orientation, leg IK)",
         extra={"pipeline": "seesaw", "seesaw": {"amp_deg": 10.0, "freq_hz": 0.5, "t0": 1.0, "ramp": 1.0}}),
+    "openloop": Scenario(
+        "openloop", 10.0, (CommandStep(0.0, False),),
+        description="chapter 2 open-loop LIP walking: 0.1 m/s forward with 0.1 rad/s yaw (fig. 2.8) tracked by IK "
+                    "alone, no feedback",
+        extra={"pipeline": "openloop"}),
 }
 
 

@@ -1,7 +1,7 @@
 """Terrain for the simulator, as MJCF fragments inserted in the world body.
 
-Each function returns ``(worldbody_xml, actuator_xml)``; only the seesaw has an actuator (a position servo on its
-hinge, driven by the scenario to tilt it).
+Each function returns ``(worldbody_xml, actuator_xml)``; no terrain has an actuator (the seesaw board is a mocap
+body whose pitch the scenario prescribes).
 """
 
 from __future__ import annotations
@@ -30,15 +30,17 @@ def slats_xml(p: dict[str, Any]) -> str:
 
 
 def seesaw_xml(p: dict[str, Any]) -> tuple[str, str]:
-    """A board on a hinge about the world y axis under the robot, position-servoed by actuator ``seesaw``."""
+    """A board tilting about the world y axis under the robot, its pivot ``pivot_height`` above the floor.
+
+    The board is a MuJoCo mocap body (prescribed motion, no joint, no actuator): the scenario sets its pitch every
+    control tick (:func:`bruce.threads.sim_driver.seesaw_profile`, ``data.mocap_quat[0]``). A hinged, servoed board
+    declared before the robot would shift every robot index of ``qpos``/``qvel`` (the driver assumes the robot's free
+    joint first), which is what made the first version blow up within 0.3 s."""
     L, W, T, H = (float(p[k]) for k in ("length", "width", "thickness", "pivot_height"))
-    body = (f'<body name="seesaw" pos="0 0 {H:.5f}"><joint name="seesaw" type="hinge" axis="0 1 0" '
-            f'damping="5" armature="0.05"/>'
-            f'<inertial pos="0 0 {T / 2:.5f}" mass="2" diaginertia="0.05 0.06 0.1"/>'
+    body = (f'<body name="seesaw" mocap="true" pos="0 0 {H:.5f}">'
             f'<geom name="seesaw_board" type="box" size="{L / 2:.5f} {W / 2:.5f} {T / 2:.5f}" pos="0 0 {T / 2:.5f}" '
             f'rgba="0.5 0.4 0.3 1" contype="0" conaffinity="1" friction="1.0 0.02 0.001"/></body>')
-    act = '<position name="seesaw" joint="seesaw" kp="400" kv="20"/>'
-    return body, act
+    return body, ""
 
 
 def terrain_xml(name: str, params: dict[str, Any]) -> tuple[str, str, float]:

@@ -47,6 +47,16 @@ class TrajectoryLog:
         return {k: np.asarray(v) for k, v in self.__dict__.items()}
 
 
+def seesaw_profile(p: dict, t: float) -> float:
+    """Seesaw tilt target [rad] at time ``t``: ``amp_deg`` sin(2 pi ``freq_hz`` (t - ``t0``)) from ``t0`` [s], the
+    amplitude ramped in over ``ramp`` [s] (scenario ``extra["seesaw"]``)."""
+    t0, ramp = float(p.get("t0", 1.0)), float(p.get("ramp", 1.0))
+    if t < t0:
+        return 0.0
+    s = min((t - t0) / ramp, 1.0) if ramp > 0 else 1.0
+    return float(np.deg2rad(p["amp_deg"]) * s * np.sin(2.0 * np.pi * float(p["freq_hz"]) * (t - t0)))
+
+
 class SimDriverComponent(Component):
     name = "driver"
     inputs = ("command_joints", "state", "plan")
@@ -131,6 +141,11 @@ class SimDriverComponent(Component):
         if pl is not None:
             self.controller_counters["planner_failures"] = int(pl["qp_failures"])
         self._log(tick - 1, inputs)
+        tilt = self.scenario.extra.get("seesaw") if self.scenario is not None else None
+        if tilt and self.drv.model.nmocap:
+            a = seesaw_profile(tilt, d.t)
+            d.seesaw_target = a
+            d.data.mocap_quat[0] = (np.cos(0.5 * a), 0.0, np.sin(0.5 * a), 0.0)   # pitch about world y
         d.step()
         damping = d.damping_since is not None
         if damping and not self._was_damping:
