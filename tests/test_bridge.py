@@ -36,10 +36,15 @@ import sys, time
 from bruce.shm import Segment
 from bruce.shm.schemas import STATE
 ns, dur = sys.argv[1], float(sys.argv[2])
+import select
 w = Segment.create("state", STATE, namespace=ns)
 print("ready", flush=True)
+rec = STATE.zeros()
+rec["tick"] = -1
+while not select.select([sys.stdin], [], [], 0.05)[0]:  # warm-up records (tick -1) at 20 Hz until "go"
+    w.write(rec)
 sys.stdin.readline()
-rec = STATE.zeros(); nxt = time.monotonic(); t_end = nxt + dur; n = 0
+nxt = time.monotonic(); t_end = nxt + dur; n = 0
 while time.monotonic() < t_end:
     rec["tick"] = n; w.write(rec); n += 1; nxt += 0.002
     now = time.monotonic()
@@ -123,13 +128,12 @@ def test_state_500hz_arrives_without_sequence_gaps(ns):
         assert bp.stdout.readline().strip() == "ready", bp.stderr.read()
         with RemoteRobot(f"tcp/127.0.0.1:{port}", ns) as rr:
             sub = rr.subscribe("state", STATE)
-            time.sleep(0.3)
+            wait_for(lambda: sub.stats()["received"] >= 2, 20, "warm-up samples (subscription in place)")
             wp.stdin.write("go\n")
             wp.stdin.flush()
             written = int(wp.stdout.readline())
             assert wp.wait(timeout=20) == 0
-            last_seq = 2 * written  # the fresh segment starts at seq 0; write k has seq 2k
-            wait_for(lambda: sub.stats()["last_seq"] >= last_seq, 10, "the last record")
+            wait_for(lambda: int(sub.latest().record["tick"]) == written - 1, 10, "the last record")
             st = sub.stats()
             recs = []
             while True:
@@ -148,12 +152,14 @@ def test_state_500hz_arrives_without_sequence_gaps(ns):
                 p.wait()
     assert written > 1000
     assert st["out_of_order"] == 0 and st["mismatched"] == 0 and st["malformed"] == 0 and st["overflow"] == 0
-    assert st["gaps"] == bst["missed"], (st, bst)  # nothing lost between the two sessions
-    assert st["received"] == bst["published"] and st["received"] == len(recs)
+    assert st["gaps"] <= bst["missed"], (st, bst)  # every gap is a record the bridge missed: none lost in Zenoh
+    assert st["received"] == len(recs) and st["received"] <= bst["published"]
     seqs = np.array([r.seq for r in recs])
     ticks = np.array([int(r.record["tick"]) for r in recs])
-    assert np.all(np.diff(seqs) > 0) and np.array_equal(ticks, seqs // 2 - 1)  # each sample is its record
-    assert seqs[-1] == last_seq
+    assert np.all(np.diff(seqs) > 0)
+    run = ticks >= 0
+    assert np.array_equal(ticks[run], np.sort(ticks[run])) and ticks[run][-1] == written - 1
+    assert written - run.sum() <= bst["missed"], (written, run.sum(), bst)  # the 500 Hz run: all but missed
     # the bridge reads a latest-value blackboard: a record it misses (not scheduled for a whole 2 ms period, e.g.
     # host steal on this VM, even at SCHED_FIFO) cannot be recovered, only reported; that stays rare
     assert st["gaps"] <= written // 20, st
@@ -210,8 +216,12 @@ def test_schema_change_while_subscribed_is_reported_per_sample(ns):
         with bridge(ns, port, segments=("state",)):
             with RemoteRobot(f"tcp/127.0.0.1:{port}", ns) as rr:
                 sub = rr.subscribe("state", expected=STATE)
-                w.write(STATE.record(tick=1))
-                wait_for(lambda: sub.stats()["received"] >= 1, 10, "a state sample")
+
+                def received() -> int:
+                    w.write(STATE.record(tick=1))  # until the subscription has reached the bridge
+                    return sub.stats()["received"]
+
+                wait_for(received, 10, "a state sample")
                 w.close(unlink=True)  # the robot's `state` is replaced by one of another schema
                 other = np.dtype([("tick", "<i8"), ("x", "<f4")])
                 w = Segment.create("state", other, namespace=ns)
@@ -246,7 +256,7 @@ def user_record(ns: str):
 
 def sender_for(rr: RemoteRobot, ns: str) -> CommandSender:
     s = CommandSender(rr.session, ns)
-    time.sleep(0.3)  # declarations propagate to the bridge
+    assert s.wait_ready(20)  # the bridge's command subscriber is known here
     return s
 
 

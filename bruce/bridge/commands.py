@@ -139,6 +139,17 @@ class CommandSender:
                                               priority=zenoh.Priority.INTERACTIVE_HIGH, express=True)
         self._sub = session.declare_subscriber(wire.ack_key(robot), callback(self._on_ack))
 
+    def wait_ready(self, timeout: float = 3.0) -> bool:
+        """Wait until a bridge's command subscriber is known to this session (a command put before that reaches
+        nobody); True if one is."""
+        t_end = time.monotonic() + timeout
+        while time.monotonic() < t_end:
+            if self._pub.matching_status:
+                time.sleep(0.05)  # our ack subscription travels the same way
+                return True
+            time.sleep(0.02)
+        return False
+
     def _on_ack(self, sample: Any) -> None:
         import json
 

@@ -163,7 +163,7 @@ def _cmd_send(args: argparse.Namespace) -> int:
         info = robot.ls(timeout=args.timeout)[0]
         sender = CommandSender(robot.session, info["robot"])
         try:
-            time.sleep(0.2)  # let the bridge learn our publisher and the ack subscription reach it
+            sender.wait_ready(args.timeout)
             ack = sender.send(fields, wait=args.timeout)
             n = 1
             if args.repeat is not None:
