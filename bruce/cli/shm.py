@@ -106,6 +106,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     for mod in _extensions():
         mod.register_shm(s, parent)
+    rec = s.choices.get("record")
+    if rec is not None:  # `bruce shm record FILE --remote ENDPOINT`: through a Zenoh bridge (bruce.bridge.tools)
+        _add_remote(rec)
+        local = rec.get_default("func")
+        rec.set_defaults(func=lambda a: _remote_record(a) if getattr(a, "remote", None) else local(a))
 
 
 # ---------------------------------------------------------------------------------------------------- commands
@@ -120,6 +125,12 @@ def _add_remote(p: argparse.ArgumentParser) -> None:
     (implemented in :mod:`bruce.bridge.tools`)."""
     p.add_argument("--remote", default=None, metavar="ENDPOINT",
                    help="view a remote robot through its Zenoh bridge (tcp/HOST:PORT, see docs/bridge.md)")
+
+
+def _remote_record(args: argparse.Namespace) -> int:
+    from bruce.bridge.tools import remote_record_cmd
+
+    return remote_record_cmd(args)
 
 
 def _cmd_ls(args: argparse.Namespace) -> int:
