@@ -377,3 +377,44 @@ def test_cli_bridge_rejects_bad_options(cli):
     assert r.returncode == 2 and "--connect" in r.stderr
     r = cli("bridge", "zenoh", "--listen", "nohost", "--robot", "x", timeout=60)
     assert r.returncode == 2 and "endpoint" in r.stderr
+
+
+def test_remote_record_writes_a_bruce_log(ns, cli, tmp_path):
+    from bruce.log.reader import read_log
+
+    port = free_port()
+    ep = f"127.0.0.1:{port}"
+    path = tmp_path / "remote.mcap"
+    w = Segment.create("state", STATE, namespace=ns)
+    rp = None
+    try:
+        w.write(STATE.record(tick=0))
+        with bridge(ns, port, segments=("state", "user")) as b:
+            rp = subprocess.Popen([sys.executable, "-m", "bruce.cli.main", "shm", "record", str(path), "--remote",
+                                   ep, "--duration", "3", "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                  text=True)
+            # write until the recorder's subscription shows up at the bridge (samples then reach it), then 200 more
+            wait_for(lambda: b.stats()["segments"]["state"]["published"] > 0 and rp.poll() is None, 20, "bridge")
+            t_end = time.monotonic() + 20
+            n = 0
+            while time.monotonic() < t_end and rp.poll() is None:
+                n += 1
+                w.write(STATE.record(tick=n, p_wb=[n, 0, 0]))
+                time.sleep(0.005)
+            out, err = rp.communicate(timeout=30)
+            rp = None
+    finally:
+        if rp is not None:
+            rp.kill()
+            rp.wait()
+        w.close(unlink=True)
+    summary = json.loads(out.splitlines()[-1])
+    assert list(summary["segments"]) == ["state"], summary  # user is not on the blackboard: not recorded
+    log = read_log(str(path))
+    ch = log.channel("state")
+    assert len(ch) == summary["segments"]["state"]["messages"] > 50, (len(ch), err)
+    assert ch.schema.schema == "state" and ch.schema.dtype == STATE.dtype
+    ticks = ch.records["tick"]
+    assert np.all(np.diff(ticks) >= 1) and np.array_equal(ch.records["p_wb"][:, 0], ticks)
+    assert ch.gaps()[0] == summary["segments"]["state"]["gaps"]
+    assert log.metadata["bruce.recorder"]["source"] == f"zenoh {ep}"

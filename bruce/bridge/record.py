@@ -1,12 +1,10 @@
-"""Recording a remote robot to MCAP through its Zenoh bridge (``bruce bridge record``, ``bruce.bridge.remote_record``).
+"""Recording a remote robot to MCAP through its Zenoh bridge (``bruce shm record --remote``, ``bruce bridge record``).
 
-File layout (MCAP, chunked): one channel per segment, topic ``bruce/<robot>/<segment>`` (the Zenoh key),
-message encoding ``bruce-record/1``: the message data is the record's raw bytes as published; the channel's schema
-(encoding ``bruce-record/1``) is the schema JSON of :func:`bruce.bridge.wire.schema_json` (dtype description,
-hash, fields and units), so the file decodes without this package: ``numpy.frombuffer(data, dtype)``. Per message:
-``log_time`` = our wall clock at arrival (ns since the Unix epoch), ``publish_time`` = the robot writer's ``t_ns``
-(its monotonic or simulated clock), ``sequence`` = blackboard seq / 2 (mod 2^32). Channel metadata carries the
-robot and the schema hash. The summary counts messages and sequence gaps per segment.
+The file has the layout of a local recording (:mod:`bruce.log.format`, so ``bruce log info|plot|export`` read it):
+one channel per segment, topic ``/<robot>/<segment>``, encodings ``bruce.numpy``, message data = the record's raw
+bytes, ``sequence`` = blackboard seq mod 2^32, ``publish_time`` = the robot writer's ``t_ns``, ``log_time`` = our
+wall clock at arrival. Differences from a local recording: only the segments the bridge publishes, at the bridge's
+rate (``--rate`` decimates), and the recorder metadata says ``"source": "zenoh <endpoint>"``.
 """
 
 from __future__ import annotations
@@ -17,9 +15,6 @@ from typing import Any
 
 from bruce.errors import UserError
 
-ENCODING = "bruce-record/1"
-
-
 def remote_record(endpoint: str, path: str, *, robot: str | None = None, segments: tuple[str, ...] | None = None,
                   duration: float | None = None, stop: threading.Event | None = None, session: Any = None,
                   timeout: float = 3.0) -> dict[str, Any]:
@@ -28,10 +23,13 @@ def remote_record(endpoint: str, path: str, *, robot: str | None = None, segment
     ``segments``: None = every segment the bridge publishes (from its ``_bridge/ls`` answer).
     ``session``: an open Zenoh session to use instead of connecting to ``endpoint``.
     """
+    import json
+    import socket
+
     from mcap.writer import CompressionType, Writer
 
-    from bruce.bridge import wire
     from bruce.bridge.remote import Received, RemoteRobot
+    from bruce.log import format as fmt
 
     with RemoteRobot(endpoint, robot, session=session, timeout=timeout) as rr:
         info = rr.ls(timeout=timeout)[0]
@@ -43,16 +41,23 @@ def remote_record(endpoint: str, path: str, *, robot: str | None = None, segment
         lock = threading.Lock()
         counts: dict[str, int] = {}
         with open(path, "wb") as f:
-            w = Writer(f, compression=CompressionType.NONE)
-            w.start(profile="", library="bruce.bridge.record")
+            w = Writer(f, compression=CompressionType.ZSTD)
+            w.start(profile=fmt.PROFILE, library="bruce.bridge.record")
+            w.add_metadata(fmt.META_RECORDER, {
+                "namespace": rr.robot, "host": socket.gethostname(), "start_unix_ns": str(time.time_ns()),
+                "format": f"{fmt.SCHEMA_ENCODING}/{fmt.FORMAT_VERSION}", "segments": ",".join(todo),
+                "source": f"zenoh {endpoint or 'session'}"})
             channels: dict[str, int] = {}
             schemas = {}
             for seg in todo:
                 sch = rr.schema(seg, None, timeout)
-                raw = wire.schema_json(sch.robot, seg, sch.dtype, sch.name, sch.version, sch.rate_hz)
-                sid = w.register_schema(f"bruce.{sch.name or seg}.v{sch.version}", ENCODING, raw)
-                channels[seg] = w.register_channel(wire.data_key(sch.robot, seg), ENCODING, sid,
-                                                   {"robot": sch.robot, "schema_hash": sch.hash.hex()})
+                sid = w.register_schema(sch.name or seg, fmt.SCHEMA_ENCODING,
+                                        fmt.schema_json(seg, sch.dtype, sch.name, sch.version))
+                channels[seg] = w.register_channel(
+                    fmt.topic(sch.robot, seg), fmt.MESSAGE_ENCODING, sid,
+                    {"namespace": sch.robot, "segment": seg, "schema_hash": sch.hash.hex(),
+                     "sequence": "segment seq (+2 per write) mod 2^32", "publish_time": "writer stamp t_ns",
+                     "log_time": "receiver wall clock, unix ns", "source": "zenoh bridge"})
                 schemas[seg] = sch
                 counts[seg] = 0
 
@@ -60,8 +65,8 @@ def remote_record(endpoint: str, path: str, *, robot: str | None = None, segment
                 with lock:
                     if w is None:
                         return
-                    w.add_message(channels[r.segment], time.time_ns(), r.record.tobytes(), int(r.t_ns),
-                                  (r.seq // 2) & 0xFFFFFFFF)
+                    w.add_message(channels[r.segment], time.time_ns(), r.record.tobytes(), max(int(r.t_ns), 0),
+                                  r.seq % fmt.SEQ_MOD)
                     counts[r.segment] += 1
 
             subs = [rr.subscribe(seg, schemas[seg], callback=on) for seg in todo]
@@ -74,10 +79,12 @@ def remote_record(endpoint: str, path: str, *, robot: str | None = None, segment
             finally:
                 for s in subs:
                     s.close()
+                stats = {s.segment: s.stats() for s in subs}
                 with lock:
+                    w.add_metadata(fmt.META_STATS, {"json": json.dumps(
+                        {k: {"messages": counts[k], "gaps": stats[k]["gaps"]} for k in todo})})
                     w.finish()
                     w = None  # type: ignore[assignment]
-        stats = {s.segment: s.stats() for s in subs}
     return {"robot": info["robot"], "file": path, "messages": sum(counts.values()),
             "segments": {k: {"messages": counts[k], "gaps": stats[k]["gaps"], "mismatched": stats[k]["mismatched"]}
                          for k in todo}}
