@@ -418,3 +418,30 @@ def test_remote_record_writes_a_bruce_log(ns, cli, tmp_path):
     assert np.all(np.diff(ticks) >= 1) and np.array_equal(ch.records["p_wb"][:, 0], ticks)
     assert ch.gaps()[0] == summary["segments"]["state"]["gaps"]
     assert log.metadata["bruce.recorder"]["source"] == f"zenoh {ep}"
+
+
+def test_launch_argv_ready_fd_and_clean_sigterm(ns):
+    from bruce.bridge.launch import bridge_argv
+
+    port = free_port()
+    argv = bridge_argv(ns, segments=["state"], rate_hz=50, listen=[f"tcp/127.0.0.1:{port}"], deadline_s=0.3)
+    assert "--allow-commands" not in argv  # commands stay off unless asked for
+    rfd, wfd = os.pipe()
+    p = subprocess.Popen([*argv, "--ready-fd", str(wfd), "--json"], pass_fds=(wfd,), stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    os.close(wfd)
+    try:
+        with os.fdopen(rfd, "rb") as r:
+            assert r.readline().strip() == b"ready"
+        with RemoteRobot(f"tcp/127.0.0.1:{port}", ns) as rr:
+            info = rr.ls()[0]
+        assert info["robot"] == ns and info["bridge"]["rate_hz"] == 50.0
+        assert info["bridge"]["commands"]["deadline_s"] == 0.3
+        p.terminate()
+        out, err = p.communicate(timeout=20)
+        assert p.returncode == 0, err
+        assert json.loads(out.splitlines()[-1])["robot"] == ns
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()

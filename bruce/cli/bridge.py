@@ -69,6 +69,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "bridge can miss records of a 500 Hz segment; see docs/bridge.md")
     z.add_argument("--duration", type=positive_float, default=None, metavar="S",
                    help="stop after S seconds (default: run until Ctrl-C / SIGTERM)")
+    z.add_argument("--ready-fd", type=int, default=None, metavar="FD",
+                   help="write 'ready' to file descriptor FD once running, then close it (supervisor protocol)")
     add_json_flag(z)
     z.set_defaults(func=_cmd_zenoh)
 
@@ -124,6 +126,11 @@ def _cmd_zenoh(args: argparse.Namespace) -> int:
             sys.stderr.write(f"bruce bridge: robot {robot}, {spec.mode} {where}; {len(bridge.segments)} segments "
                              f"at {rate}; {cmds}\n")
             print("ready", flush=True)  # tests and launchers wait for this line
+            if args.ready_fd is not None:
+                import os
+
+                os.write(args.ready_fd, b"ready\n")
+                os.close(args.ready_fd)
             t_end = None if args.duration is None else time.monotonic() + args.duration
             while True:
                 left = 3600.0 if t_end is None else t_end - time.monotonic()
