@@ -97,13 +97,18 @@ class OpenLoopWalker:
             t0 += T
         segs.append((t0, t0 + p.T_d, "uN", -1))
         self._segs = segs
-        self._x_start = [pat.x[0]]
-        x = pat.x[0].copy()
-        for (a, b, kind, k) in segs:                                 # state at each segment start
-            dur = b - a
-            u = pat.u0 if kind == "u0" else pat.uN if kind == "uN" else pat.u_ref[k] if kind == "ss" else None
-            x = _lip(x, u, self._omega, dur) if u is not None else _ds(x, dur)
-            self._x_start.append(x.copy())
+        # state at each segment start, from the solved boundary states x_k (forward integration of the unstable LIP
+        # over the whole pattern would amplify round-off by exp(omega T_s) per step)
+        self._x_start = []
+        for (a, b, kind, k) in segs:
+            if kind == "u0":
+                self._x_start.append(pat.x[0].copy())
+            elif kind == "ss":
+                self._x_start.append(pat.x[k + 1].copy())
+            elif kind == "ds":
+                self._x_start.append(_lip(pat.x[k + 1], pat.u_ref[k], self._omega, p.T_s))
+            else:
+                self._x_start.append(pat.x[pat.u_ref.shape[0]].copy())
         self._feet_xy = [pat.foot_r[0].copy(), pat.foot_l[0].copy()]
         self._t0 = float(t) + p.start_delay
         self._t_prev: float | None = None
