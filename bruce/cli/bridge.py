@@ -111,6 +111,7 @@ def _cmd_zenoh(args: argparse.Namespace) -> int:
 
     robot = resolve_namespace(args.robot)
     spec = bridge_spec(args.mode, args.listen, args.connect)
+    sys.setswitchinterval(0.0005)  # a segment thread woken by a write gets the GIL within ~0.5 ms, not 5 ms
     bridge = ZenohBridge(BridgeOptions(robot, args.segments, args.rate, args.allow_commands, args.deadline, spec,
                                          args.rt_priority))
     # the main thread sleeps in sigtimedwait (no GIL wake-ups); SIGINT/SIGTERM are blocked for every thread
