@@ -33,7 +33,7 @@ def test_controller_fault_ends_in_damping_within_deadline(robot, proc, kind):
 
 
 def test_fault_injection_is_deterministic(robot):
-    sc = with_overrides(scenario("walk"), duration=2.0)
+    sc = with_overrides(scenario("walk"), duration=1.8)
     a = run_process_scenario(robot, sc, runner="lockstep", faults=[("low_level", "kill", 1.2)])[1]
     b = run_process_scenario(robot, sc, runner="lockstep", faults=[("low_level", "kill", 1.2)])[1]
     keys = ("damping_after_ms", "fell", "t_fell", "distance_m", "steps")

@@ -236,7 +236,12 @@ def _drive(comp, outs, ins, args, stats: LoopStats, parent: int) -> dict[str, An
                 lost = False
         else:
             rec = cmd_seg.read()[0]
-        inputs = {"command_joints": rec, "state": ins["state"].read()[0], "plan": ins["plan"].read()[0]}
+        if lost:
+            # the control pipeline is broken: what its surviving stages publish now depends on scheduling, so it is
+            # no longer logged (the physics, and so the outcome, stays deterministic)
+            inputs = {"command_joints": rec, "state": None, "plan": None}
+        else:
+            inputs = {"command_joints": rec, "state": ins["state"].read()[0], "plan": ins["plan"].read()[0]}
         recs = comp.step(k + 1, comp.t, inputs)
         while pauses and comp.t >= pauses[0] - 1e-9:
             # deterministic fault injection: hold the clock before publishing this tick until the supervisor has
