@@ -166,6 +166,13 @@ def test_view_update_moves_scene_and_status(robot, server):
     app.follow.value = False
     app.update({"state": _walking_state(101)})
     np.testing.assert_allclose(app.world.position, [0, 0, 0])
+    assert [len(ts) for _, _, ts, _ in app.plots] == [2]
+    app.new_field.value = "state.nope"        # the page's "plot a field" box
+    app._add_from_gui()
+    assert "nope" in app.field_error.content and len(app.plots) == 1
+    app.new_field.value = "state.v_wcom[0]"
+    app._add_from_gui()
+    assert len(app.plots) == 2 and app.field_error.content == ""
 
 
 def test_replay_of_a_recording(robot, server, tmp_path):

@@ -54,8 +54,11 @@ def _drain_ws(url: str, stop: threading.Event, counter: dict[str, int], subproto
                     chans = c.wait_channels(["/state"], timeout=30)
                     c.subscribe(sorted(chans))
                     while not stop.is_set():
-                        if c.recv(0.2) is not None:
+                        m = c.recv(0.2)
+                        if m is not None:
                             counter["messages"] += 1
+                            if m[0] == "/state":
+                                counter["state"] = counter.get("state", 0) + 1
             else:
                 from websockets.sync.client import connect
 
@@ -101,6 +104,18 @@ class _Attached:
         if self.thread is not None:
             self.thread.start()
 
+    def cpu_s(self) -> float:
+        """CPU seconds (user + system) used so far by the viewer process (not its client or a browser)."""
+        total = 0.0
+        for p in self.procs:
+            try:
+                with open(f"/proc/{p.pid}/stat") as f:
+                    fields = f.read().rsplit(")", 1)[1].split()
+                total += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+            except (OSError, IndexError, ValueError):
+                pass
+        return total
+
     def close(self) -> None:
         self.stop.set()
         if self.thread is not None:
@@ -126,13 +141,20 @@ def run(args: argparse.Namespace) -> dict:
     robot = load_robot()
     sc = with_overrides(scenario(args.scenario), duration=args.duration)
     cases = ["baseline", "view", "foxglove"] + (["view+browser"] if args.browser else [])
-    res: dict[str, dict[str, Any]] = {c: {"realtime_factor": [], "messages": [], "fell": []} for c in cases}
+    res: dict[str, dict[str, Any]] = {c: {"realtime_factor": [], "messages": [], "fell": [], "cpu": [],
+                                          "state_fraction": []} for c in cases}
     for r in range(args.repeats):
         for case in cases:
             ns = f"benchview{os.getpid()}r{r}"
             att = None if case == "baseline" else _Attached(case, ns)
             try:
+                c0 = att.cpu_s() if att is not None else 0.0
                 _, s = run_process_scenario(robot, sc, runner="lockstep", robot_name=ns)
+                wall = s["timing"].get("total_wall_s") or s["timing"]["wall_s"]
+                if att is not None:
+                    res[case]["cpu"].append((att.cpu_s() - c0) / wall)
+                    if case == "foxglove":   # /state messages per state record written (500 Hz simulated)
+                        res[case]["state_fraction"].append(att.counter.get("state", 0) / (sc.duration * 500.0))
             finally:
                 if att is not None:
                     att.close()
@@ -147,4 +169,7 @@ def run(args: argparse.Namespace) -> dict:
                      "relative_to_baseline": float(np.median(rtf)) / base, "fell": res[case]["fell"]}
         if case != "baseline":
             out[case]["client_messages"] = res[case]["messages"]
+            out[case]["viewer_cpu_fraction_of_one_core"] = float(np.median(res[case]["cpu"]))
+        if res[case]["state_fraction"]:
+            out[case]["state_records_streamed_fraction"] = res[case]["state_fraction"]
     return out

@@ -13,8 +13,9 @@ from typing import Any
 
 import numpy as np
 
-VIEW_SEGMENTS = ("state", "plan", "joints", "supervisor")
-"""Segments the viewers show (others may be plotted by name)."""
+VIEW_SEGMENTS = ("state", "plan", "joints", "supervisor", "sense", "command_joints", "user", "gains")
+"""Segments the view reads (the scene uses ``state`` and ``plan``; any scalar of these can be plotted). ``model``
+(3 KB of matrices) is left out."""
 
 Snapshot = dict[str, Any]
 

@@ -103,12 +103,14 @@ class ViewApp:
         self.follow = gui.add_checkbox("follow robot", initial_value=True)
         self.status = gui.add_markdown(status_text({}, None))
         self.window_s = window_s
-        self.plots = []
+        self.plots: list[tuple[FieldRef, Any, deque, deque]] = []
+        with gui.add_folder("plot a field"):
+            self.new_field = gui.add_text("SEG.FIELD[i]", initial_value="state.v_wcom[0]")
+            self.add_button = gui.add_button("add plot")
+            self.field_error = gui.add_markdown("")
+        self.add_button.on_click(lambda _: self._add_from_gui())
         for ref in plots:
-            handle = gui.add_uplot(data=(np.zeros(1), np.zeros(1)),
-                                   series=(self._series("t [s]"), self._series(ref.label, "#d9480f")),
-                                   title=ref.label, aspect=2.0, scales=self._x_scale())
-            self.plots.append((ref, handle, deque(), deque()))
+            self.add_plot(ref)
         self.replay = None
         if replay_duration is not None:
             with gui.add_folder("replay"):
@@ -119,6 +121,25 @@ class ViewApp:
                     "speed": gui.add_number("speed", initial_value=1.0, min=0.05, max=20.0, step=0.05),
                 }
         self._last_plot = 0.0
+
+    def add_plot(self, ref: FieldRef) -> None:
+        """Add a live plot of one scalar field (appended to the side panel)."""
+        handle = self.server.gui.add_uplot(data=(np.zeros(1), np.zeros(1)),
+                                           series=(self._series("t [s]"), self._series(ref.label, "#d9480f")),
+                                           title=ref.label, aspect=2.0, scales=self._x_scale())
+        self.plots = self.plots + [(ref, handle, deque(), deque())]   # swapped whole: the update thread iterates
+
+    def _add_from_gui(self) -> None:
+        from bruce.errors import UserError
+        from bruce.viz.fields import parse_field
+
+        try:
+            ref = parse_field(self.new_field.value)
+        except UserError as e:
+            self.field_error.content = f"*{e}*"
+            return
+        self.field_error.content = ""
+        self.add_plot(ref)
 
     @staticmethod
     def _x_scale() -> Any:
