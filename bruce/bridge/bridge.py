@@ -30,6 +30,7 @@ from bruce.errors import UserError
 
 ATTACH_RETRY_S = 0.5  # a segment that does not exist yet is looked for again this often
 WAIT_S = 0.25          # wait_newer timeout: how quickly a pump notices stop / a replaced segment
+MAX_BACKLOG = 2000     # records of one segment waiting for Zenoh (4 s at 500 Hz) before the bridge drops them
 
 
 @dataclass
@@ -37,7 +38,8 @@ class PumpStats:
     """Per published segment: records published, records the bridge missed (blackboard seq skipped), errors."""
 
     published: int = 0
-    missed: int = 0
+    missed: int = 0  # records not published: missed at the blackboard (not scheduled in time) + backlog_dropped
+    backlog_dropped: int = 0
     last_seq: int = 0
     attached: bool = False
     schema: str = ""
@@ -182,7 +184,8 @@ class ZenohBridge:
 
     def stats(self) -> dict[str, Any]:
         with self._lock:
-            segs = {k: {"published": v.published, "missed": v.missed, "last_seq": v.last_seq,
+            segs = {k: {"published": v.published, "missed": v.missed, "backlog_dropped": v.backlog_dropped,
+                        "last_seq": v.last_seq,
                         "attached": v.attached, "schema": v.schema, "errors": list(v.errors[-5:])}
                     for k, v in self._stats.items()}
         return {"robot": self.opts.robot, "pid": os.getpid(), "rate_hz": self.opts.rate_hz,
@@ -224,18 +227,19 @@ class ZenohBridge:
         return None
 
     def _pump(self, seg: str) -> None:
-        import zenoh
+        """Blackboard side of one segment: wait for each record, copy it, hand it to the segment's sender thread.
 
+        Zenoh is called only by the sender thread, so that this thread never waits on Zenoh's internal locks
+        (held by its normally scheduled I/O threads) and is back in wait_newer within microseconds.
+        """
         from bruce.shm import ShmError
         from bruce.shm import layout as L
 
         if self.opts.rt_priority > 0:
             _set_fifo(self.opts.rt_priority)
-        # not express: Zenoh batches samples when its sender thread lags (a stall of that thread then costs no
-        # sample until its queue of 64 KiB batches fills); DROP: a dead link never blocks this thread for long
-        pub = self._session.declare_publisher(wire.data_key(self.opts.robot, seg),
-                                              encoding=zenoh.Encoding(wire.ENCODING_RECORD),
-                                              congestion_control=zenoh.CongestionControl.DROP)
+        out: "queue.SimpleQueue[tuple[bytes, bytes] | None]" = queue.SimpleQueue()
+        sender = threading.Thread(target=self._send, args=(seg, out), name=f"bridge-{seg}-send", daemon=True)
+        sender.start()
         period_ns = None if self.opts.rate_hz is None else int(1e9 / self.opts.rate_hz)
         st = self._stats[seg]
         try:
@@ -247,6 +251,7 @@ class ZenohBridge:
                 last = reader.seq() & ~1
                 if last > 0:  # publish the current record at once (a slow segment is visible immediately)
                     last -= 2
+                first = True
                 next_ns = 0
                 while not self._stop.is_set():
                     try:
@@ -260,17 +265,44 @@ class ZenohBridge:
                         self._note(seg, str(e))
                         self._stop.wait(WAIT_S)
                         continue
-                    pub.put(rec.tobytes(), attachment=wire.pack_attachment(seq, t_ns, h))
-                    with self._lock:
-                        if st.published and seq > last + 2 and period_ns is None:
-                            st.missed += (seq - last) // 2 - 1
-                        st.published += 1
-                        st.last_seq = seq
+                    if out.qsize() < MAX_BACKLOG:
+                        out.put((rec.tobytes(), wire.pack_attachment(seq, t_ns, h)))
+                    else:  # Zenoh has not taken the last MAX_BACKLOG records (link down or far too slow)
+                        st.backlog_dropped += 1
+                        st.missed += 1
+                    if not first and seq > last + 2 and period_ns is None:
+                        st.missed += (seq - last) // 2 - 1  # counters: plain ints (GIL), no lock in this loop
+                    first = False
+                    st.last_seq = seq
                     last = seq
                     if period_ns is not None:
                         now = time.monotonic_ns()
                         next_ns = max(next_ns + period_ns, now)
                         self._stop.wait((next_ns - now) / 1e9)
+        finally:
+            out.put(None)
+            sender.join(timeout=2.0)
+
+    def _send(self, seg: str, q: "queue.SimpleQueue[tuple[bytes, bytes] | None]") -> None:
+        """Zenoh side of one segment: put every record handed over by :meth:`_pump`, in order."""
+        import zenoh
+
+        if self.opts.rt_priority > 0:
+            _set_fifo(self.opts.rt_priority)
+        # not express: Zenoh batches samples when its I/O thread lags. BLOCK: when Zenoh's queue is full this
+        # thread waits instead of Zenoh dropping the sample; the blackboard side keeps reading meanwhile, into a
+        # backlog bounded by MAX_BACKLOG (a dead link is closed by Zenoh after its block timeout)
+        pub = self._session.declare_publisher(wire.data_key(self.opts.robot, seg),
+                                              encoding=zenoh.Encoding(wire.ENCODING_RECORD),
+                                              congestion_control=zenoh.CongestionControl.BLOCK)
+        st = self._stats[seg]
+        try:
+            while True:
+                item = q.get()
+                if item is None:
+                    return
+                pub.put(item[0], attachment=item[1])  # releases the GIL while in Zenoh
+                st.published += 1
         finally:
             pub.undeclare()
 
