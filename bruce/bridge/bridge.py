@@ -1,8 +1,9 @@
 """The Zenoh bridge process: blackboard segments -> Zenoh samples, and (only if allowed) remote commands -> ``user``.
 
-One thread per published segment blocks in ``Segment.wait_newer`` (futex, no polling) and puts each new record on
-``bruce/<robot>/<segment>`` (wire format: :mod:`bruce.bridge.wire`), or at most ``rate_hz`` records a second (the
-latest one). It only reads the blackboard, so it never slows a control loop; a record it misses (the bridge was
+Per published segment, one thread blocks in ``Segment.wait_newer`` (futex, no polling) and copies each new record
+(or at most ``rate_hz`` records a second, the latest one) into a bounded queue; a second thread puts them on
+``bruce/<robot>/<segment>`` (wire format: :mod:`bruce.bridge.wire`), so that the blackboard side never waits on
+Zenoh. It only reads the blackboard, so it never slows a control loop; a record it misses (the bridge was
 not scheduled for a whole writer period) shows up as a sequence gap at the receiver and in :meth:`stats`.
 
 Remote commands (``allow_commands=True``): the bridge becomes the ``user`` segment's writer while it runs (like
