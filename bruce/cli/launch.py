@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import os
 
 from bruce.cli.common import Parser
 from bruce.errors import UserError
@@ -47,11 +48,27 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="SIGKILL process PROC at simulated time T (fault injection; repeatable)")
     s.add_argument("--stop", action="append", default=[], type=_fault("stop"), metavar="PROC@T",
                    help="SIGSTOP process PROC at simulated time T (fault injection; repeatable)")
+    s.add_argument("--bridge", nargs="?", const="", default=None, metavar="ENDPOINT",
+                   help="also run the Zenoh bridge (bruce bridge zenoh), listening on ENDPOINT (default: loopback)")
+    s.add_argument("--bridge-allow-commands", action="store_true",
+                   help="let the bridge write the user segment from remote commands (validated)")
     s.set_defaults(func=run_sim)
     if importlib.util.find_spec("bruce.hw.launch") is not None:
         from bruce.hw import launch as hw_launch
 
         hw_launch.register(targets)
+
+
+def _tools(args: argparse.Namespace, ns: str) -> list[tuple[str, list[str]]]:
+    """Extra processes requested on the command line (the Zenoh bridge)."""
+    if args.bridge is None:
+        if args.bridge_allow_commands:
+            raise UserError("--bridge-allow-commands needs --bridge")
+        return []
+    from bruce.bridge.launch import bridge_argv
+
+    return [("bridge", bridge_argv(ns, allow_commands=args.bridge_allow_commands,
+                                   listen=[args.bridge] if args.bridge else []))]
 
 
 def run_sim(args: argparse.Namespace) -> int:
@@ -71,6 +88,7 @@ def run_sim(args: argparse.Namespace) -> int:
         or args.push or args.terrain
     faults = [*args.kill, *args.stop]
     robot = load_robot()
+    tools: list[tuple[str, list[str]]] = []
     if scripted:
         if args.scenario is None:
             args.scenario = "walk" if any(v is not None for v in (args.vx, args.vy, args.yaw_rate)) else "stand"
@@ -78,9 +96,11 @@ def run_sim(args: argparse.Namespace) -> int:
         corrupt: dict[str, list[tuple[float, float]]] = {}
         for proc, t, d in args.corrupt:
             corrupt.setdefault(proc, []).append((t, d))
+        ns = args.robot or f"sim{os.getpid()}"
+        tools = _tools(args, ns)
         drv, summary = run_process_scenario(robot, sc, runner=args.runner, gait=args.gait or "walk",
-                                            robot_name=args.robot, faults=faults, corrupt=corrupt,
-                                            record=args.record)
+                                            robot_name=ns, faults=faults, corrupt=corrupt,
+                                            record=args.record, tools=tools)
         if args.plot:
             plot_run(drv.log.arrays(), summary, args.plot)
         if args.json:
@@ -100,7 +120,7 @@ def run_sim(args: argparse.Namespace) -> int:
 
     try:
         run_process_scenario(robot, None, runner=args.runner, gait=args.gait or "walk", robot_name=name,
-                             on_running=announce, record=args.record)
+                             on_running=announce, record=args.record, tools=_tools(args, name))
     except KeyboardInterrupt:
         print("stopped: every process ended and every segment was removed", file=sys.stderr)
         return 0

@@ -98,6 +98,18 @@ class Supervisor:
         self.children.append(c)
         return c
 
+    def spawn_cmd(self, name: str, argv: list[str]) -> Child:
+        """Start a tool process of the stack (e.g. the Zenoh bridge) that reports ``ready`` on ``--ready-fd``."""
+        rfd, wfd = os.pipe()
+        proc = subprocess.Popen([*argv, "--ready-fd", str(wfd)], pass_fds=(wfd,), stdin=subprocess.DEVNULL,
+                                stdout=sys.stderr.fileno())   # keep our stdout for the summary (--json)
+        os.close(wfd)
+        c = Child(name, proc, os.path.join(self.workdir, f"{name}.stats.json"))
+        c._ready_fd = rfd  # type: ignore[attr-defined]
+        c._keep = False  # type: ignore[attr-defined]
+        self.children.append(c)
+        return c
+
     def wait_ready(self, timeout: float = 180.0) -> None:
         deadline = time.monotonic() + timeout
         pending = {c._ready_fd: c for c in self.children if not c.ready}  # type: ignore[attr-defined]
@@ -198,11 +210,12 @@ def run_process_scenario(robot, scenario, runner: str = "lockstep", gait: str = 
                          robot_name: str | None = None, faults: list[tuple[str, str, float]] = (),
                          duration: float | None = None, on_running=None,
                          corrupt: dict[str, list[tuple[float, float]]] | None = None,
-                         record: str | None = None):
+                         record: str | None = None, tools: list[tuple[str, list[str]]] = ()):
     """Run a scenario as a supervised stack of processes. ``faults``: ``(process, "kill"|"stop", t_sim)``, applied
     deterministically: the driver holds the clock at ``t_sim`` until the fault is in place. ``scenario`` None: no
     scenario operator (the ``user`` segment is left to ``bruce teleop`` / ``bruce shm set``) and the stack runs for
     ``duration`` (default: until interrupted). ``on_running(namespace)`` is called once every process is ready.
+    ``tools``: ``(name, argv)`` of extra processes (the Zenoh bridge) started once the stack runs.
 
     Returns ``(log_holder, summary)`` like the inline runner (``log_holder.log.arrays()``).
     """
@@ -244,6 +257,10 @@ def run_process_scenario(robot, scenario, runner: str = "lockstep", gait: str = 
                     extra += ["--pause-at", ",".join(repr(t) for t in sorted(by_time))]
             sup.spawn(name, extra, keep_channel=(name == "driver" and bool(by_time)))
         sup.wait_ready()
+        for name, argv in tools:
+            sup.spawn_cmd(name, argv)
+        if tools:
+            sup.wait_ready()
         if on_running is not None:
             on_running(ns)
         t_start = time.perf_counter()
