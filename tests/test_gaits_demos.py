@@ -64,8 +64,8 @@ def test_seesaw_demo_keeps_torso_upright(robot):
     tilt, board = np.array(tilt), np.array(board)
     assert np.abs(board).max() == pytest.approx(10.0, abs=0.05)             # the board really tilts +-10 deg
     assert not drv.metrics.fell
-    assert tilt.max() < 5.0                     # measured 3.8 deg max (the issue asks 2 deg: not reached)
-    assert np.sqrt(np.mean(tilt[1000:] ** 2)) < 2.5
+    assert tilt[500:].max() < 2.0               # issue 10: within 2 deg (measured 1.75 deg max, 10 s)
+    assert np.sqrt(np.mean(tilt[500:] ** 2)) < 1.5
     assert np.corrcoef(board[1000:], np.array(est)[1000:])[0, 1] > 0.9        # the IMU-based estimate follows it
 
 

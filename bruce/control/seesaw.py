@@ -38,10 +38,11 @@ class SeesawGains:
 
     kp: float = 0.5
     ki: float = 15.0
-    kd: float = 0.12           # s
-    joint_kp: float = 60.0         # N m/rad
-    joint_kd: float = 1.5          # N m s/rad
+    kd: float = 0.4            # s (K_i K_d > ~8 oscillates; lower lags the board)
+    joint_kp: float = 300.0        # N m/rad: stiff legs with the weight fed forward behave like the kinematic model
+    joint_kd: float = 5.0          # N m s/rad
     max_correction: float = 0.5    # rad, bound of |Exp argument| (keeps the IK reachable)
+    gravity_ff: bool = True        # feed-forward of the weight on the joints (SeesawBalancer.gravity_torques)
 
 
 class SeesawBalancer:
@@ -105,6 +106,23 @@ class SeesawBalancer:
             else:
                 self.ik_failures += 1
         return self.q_ref
+
+    def gravity_torques(self, q_joints: np.ndarray, R_wb: np.ndarray) -> np.ndarray:
+        """Feed-forward joint torques (10,) holding the robot's weight, shared equally by the two mid-foot points:
+        ``tau_leg = -J_mid^T f`` with the ground force ``f = R_wb^T [0, 0, m g / 2]`` (base frame) on each foot (the
+        legs' own weight and moments at the feet neglected). Makes the PD-tracked legs closer to the kinematic
+        model the balancer assumes (less sag)."""
+        from bruce.model.kinematics import LegKinematics
+
+        if not hasattr(self, "_lk"):
+            self._lk = [LegKinematics(self.robot, leg) for leg in "rl"]
+        f = np.asarray(R_wb, float).T @ np.array([0.0, 0.0, 0.5 * 9.81 * self.robot.mass_total])
+        tau = np.zeros(10)
+        for i in range(2):
+            lk = self._lk[i]
+            lk.update(np.asarray(q_joints, float)[5 * i:5 * i + 5])
+            tau[5 * i:5 * i + 5] = -lk.Jv[1].T @ f
+        return tau
 
     def seesaw_angle(self) -> float:
         """Estimated seesaw pitch [rad] (rotation about the world y axis)."""

@@ -31,10 +31,11 @@ class _IKComponent(Component):
         self.rec = COMMAND_JOINTS.zeros()
         self._t_prev: float | None = None
 
-    def _command(self, t: float, q_ref: np.ndarray, dq_ref: np.ndarray, kp: float, kd: float) -> dict[str, np.void]:
+    def _command(self, t: float, q_ref: np.ndarray, dq_ref: np.ndarray, kp: float, kd: float,
+                 tau_ff: np.ndarray | float = 0.0) -> dict[str, np.void]:
         r = self.rec
         r["mode"] = MODE_PD
-        r["tau_ff"] = 0.0
+        r["tau_ff"] = tau_ff
         r["q_ref"] = q_ref
         r["dq_ref"] = dq_ref
         r["kp"] = kp
@@ -64,7 +65,8 @@ class SeesawComponent(_IKComponent):
             self.bal.reset(j["q"], st["R_wb"])
         q = self.bal.step(dt, st["R_wb"], st["w_bb"])
         g = self.bal.gains
-        return self._command(t, q, np.zeros(10), g.joint_kp, g.joint_kd)
+        tau = self.bal.gravity_torques(j["q"], st["R_wb"]) if g.gravity_ff else 0.0
+        return self._command(t, q, np.zeros(10), g.joint_kp, g.joint_kd, tau)
 
 
 class OpenLoopComponent(_IKComponent):
