@@ -13,6 +13,8 @@ Every gait set is a :class:`~bruce.control.dcm.params.GaitParams` table (timing,
 ``liftoff_speed`` [m/s]
     Vertical CoM velocity asked for at the end of stance (the last ``push_time`` [s] of it) in gaits with a flight
     phase; 0 = the dissertation's constant CoM height reference in stance.
+``liftoff_vfoot``
+    The lifting foot's swing starts with this fraction of the planned lift-off CoM velocity (upward).
 ``shift_fraction``, ``shift_time``
     CoM shift toward the first stance foot before the first lift-off (overrides ``[walking]``).
 
@@ -57,6 +59,7 @@ class GaitStyle:
     hold_time: float = 0.3
     liftoff_speed: float = 0.0
     push_time: float = 0.06
+    liftoff_vfoot: float = 0.0       # lifting foot's initial upward velocity, fraction of the planned lift-off speed
     shift_fraction: float | None = None
     shift_time: float | None = None
 

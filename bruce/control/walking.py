@@ -185,6 +185,7 @@ class WalkingController:
         self._zc_t0 = 0.0
         self._z_td = (0.0, 0.0)              # CoM height and vertical velocity at the last touchdown
         self._vf: np.ndarray | None = None   # filtered CoM velocity (gaits with flight)
+        self._zv_lo = 0.0                    # planned lift-off vertical CoM velocity of the current stance
         self._t_vf = 0.0
 
     @classmethod
@@ -533,6 +534,7 @@ class WalkingController:
         elif h <= 0.0:
             p, v, a = z_nom + v_lo * (-h), v_lo, 0.0
         r.p_com[2], r.v_com[2], r.a_com[2] = p, v, a
+        self._zv_lo = v_lo
 
     def _outputs(self, plan: StepPlan, tau: float, yaw_next: float) -> None:
         o, r = self.out, self.out.refs
@@ -552,19 +554,12 @@ class WalkingController:
         self._t_lift = t
         self._seen_open[:] = False
         p_wa = np.asarray(est.p_wa, float)
-        kind = self.style.kind
-        if kind == "biped":
-            i = LEG_INDEX[self._leg]
-            self.swings[i].start(p_wa[i])
+        # the lifting foot starts with the CoM's upward velocity (else it trails and stays on the ground)
+        v0 = np.array([0.0, 0.0, self.style.liftoff_vfoot * self._zv_lo])
+        legs = range(2) if self.style.kind == "hop2" else (LEG_INDEX[self._leg],)
+        for i in legs:
+            self.swings[i].start(p_wa[i], v0)
             self._t_sw0[i] = t
-        elif kind == "hop1":
-            i = LEG_INDEX[self._leg]
-            self.swings[i].start(p_wa[i])
-            self._t_sw0[i] = t
-        else:
-            for i in range(2):
-                self.swings[i].start(p_wa[i])
-                self._t_sw0[i] = t
 
     def _flight_tick(self, t: float, est, vel: tuple[float, float, float], tf: float) -> None:
         o, r, g, kind = self.out, self.out.refs, self.gait, self.style.kind
