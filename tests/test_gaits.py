@@ -14,7 +14,7 @@ from bruce.errors import ConfigError
 from bruce.shm.schemas import PLAN
 from bruce.sim.metrics import Metrics
 from bruce.sim.scenario import parse_push, scenario, with_overrides
-from bruce.threads.records import StateView, plan_to_references, walking_to_plan
+from bruce.threads.records import plan_to_references, walking_to_plan
 from bruce.threads.simrun import run_inline_scenario
 
 
@@ -86,7 +86,6 @@ def test_plan_record_carries_both_ankles_in_flight():
     walking_to_plan(w, rec)
     ref = plan_to_references(rec, _St(), type(r)())
     assert np.allclose(ref.p_ankle[1], r.p_ankle[1]) and np.allclose(ref.p_ankle[0], 0.0)
-    assert StateView is not None
 
 
 # ---------------------------------------------------------------------------------------------------- MuJoCo

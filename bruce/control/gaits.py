@@ -63,10 +63,6 @@ class GaitStyle:
     shift_fraction: float | None = None
     shift_time: float | None = None
 
-    @property
-    def has_flight_default(self) -> bool:
-        return self.kind != "biped"
-
 
 def parse_style(d: Mapping[str, Any] | None, where: str = "") -> GaitStyle:
     """A :class:`GaitStyle` from a ``style`` sub-table (missing keys: defaults); :class:`ConfigError` on bad keys."""
