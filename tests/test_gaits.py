@@ -96,13 +96,14 @@ def _run(robot, name, gait, duration, vx=None, pushes=()):
     return drv.log.arrays(), s
 
 
-def test_double_legged_hopping_in_place(robot):
-    log, s = _run(robot, "march", "hop2", 10.0)
+def test_double_legged_hopping_in_place_with_pushes(robot):
+    log, s = _run(robot, "march", "hop2", 10.0, pushes=("3.0:8:90", "6.0:8:0"))
     assert not s["fell"]
+    assert all(p["applied"] and p["survived"] for p in s["pushes"])
     assert s["flight_fraction"] > 0.1                          # truly airborne (ground-truth contact forces)
     both = log["contact"].all(axis=1) | ~log["contact"].any(axis=1)
     assert both.mean() > 0.9                                    # the feet touch down and lift off together
-    assert s["distance_m"] < 0.15
+    assert s["distance_m"] < 0.3
 
 
 def test_running_with_pushes_and_flight(robot):
