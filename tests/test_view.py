@@ -227,6 +227,7 @@ def test_replay_of_a_recording(robot, server, tmp_path):
 
 
 def test_cli_errors(cli, tmp_path):
+    pytest.importorskip("viser")
     r = cli("view", "--plot", "state.p_wcom[7]", timeout=120)
     assert r.returncode == 2 and "shape" in r.stderr
     r = cli("view", "--replay", str(tmp_path / "missing.mcap"), timeout=120)

@@ -26,7 +26,8 @@ from bruce.viz.browser import Browser, find_chromium  # noqa: E402
 pytestmark = pytest.mark.skipif(find_chromium() is None,
                                 reason="no chromium on PATH (apt-get install chromium; .ci/run does it)")
 
-COM_JS = "(document.body && (document.body.innerText.match(/CoM height: ([-0-9.]+) m/) || [])[1]) || ''"
+COM_JS = ("(document.body && document.body.innerText.includes('estimator valid: 1') && "
+          "(document.body.innerText.match(/CoM height: ([-0-9.]+) m/) || [])[1]) || ''")
 T_JS = "(document.body && (document.body.innerText.match(/t: ([-0-9.]+) s/) || [])[1]) || ''"
 TORSO_RGB = np.array([217, 128, 51])  # config/robot.toml torso colour (0.85, 0.5, 0.2), lit
 

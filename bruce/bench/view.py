@@ -3,7 +3,9 @@
 protocol client subscribed to every topic). Optionally ``--browser``: a headless Chromium renders the page on the
 same machine (on 2 cores that measures the browser's own CPU use, not the viewer's; a real browser is elsewhere).
 
-The cases are interleaved (A B C A B C ...) so that drift in the machine's load spreads over all of them.
+The cases are interleaved (A B C A B C ...) so that drift in the machine's load spreads over all of them. With
+``--runner realtime`` the stack is paced at 500 Hz instead and the figures that matter are the processes' deadline
+misses (``overruns``) and loop period p99.
 """
 
 from __future__ import annotations
@@ -22,6 +24,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario", default="demo", help="scenario to time (default: demo, the lockstep default)")
     p.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's)")
     p.add_argument("--repeats", type=int, default=3, help="runs per case (default 3)")
+    p.add_argument("--runner", choices=("lockstep", "realtime"), default="lockstep",
+                   help="lockstep (default: realtime factor) or realtime (paced at 500 Hz: deadline misses and "
+                   "loop period p99 of the four processes)")
     p.add_argument("--browser", action="store_true",
                    help="also a case with headless Chromium rendering the view (needs chromium)")
 
@@ -149,7 +154,7 @@ def run(args: argparse.Namespace) -> dict:
             att = None if case == "baseline" else _Attached(case, ns)
             try:
                 c0 = att.cpu_s() if att is not None else 0.0
-                _, s = run_process_scenario(robot, sc, runner="lockstep", robot_name=ns)
+                _, s = run_process_scenario(robot, sc, runner=args.runner, robot_name=ns)
                 wall = s["timing"].get("total_wall_s") or s["timing"]["wall_s"]
                 if att is not None:
                     res[case]["cpu"].append((att.cpu_s() - c0) / wall)
@@ -159,14 +164,21 @@ def run(args: argparse.Namespace) -> dict:
                 if att is not None:
                     att.close()
             res[case]["realtime_factor"].append(s["timing"]["realtime_factor"])
+            procs = s["timing"]["processes"]
+            res[case].setdefault("overruns", []).append(sum(int((v or {}).get("overruns") or 0)
+                                                            for v in procs.values()))
+            res[case].setdefault("period_p99_us", []).append(
+                {k: (v or {}).get("period_p99_us") for k, v in procs.items()})
             res[case]["fell"].append(bool(s["fell"]))
             res[case]["messages"].append(att.counter["messages"] if att is not None else 0)
     base = float(np.median(res["baseline"]["realtime_factor"]))
-    out: dict[str, Any] = {"scenario": sc.name, "simulated_s": sc.duration, "repeats": args.repeats}
+    out: dict[str, Any] = {"scenario": sc.name, "simulated_s": sc.duration, "repeats": args.repeats,
+                           "runner": args.runner}
     for case in cases:
         rtf = res[case]["realtime_factor"]
         out[case] = {"realtime_factor_median": float(np.median(rtf)), "realtime_factor": rtf,
-                     "relative_to_baseline": float(np.median(rtf)) / base, "fell": res[case]["fell"]}
+                     "relative_to_baseline": float(np.median(rtf)) / base, "fell": res[case]["fell"],
+                     "overruns": res[case]["overruns"], "period_p99_us": res[case]["period_p99_us"]}
         if case != "baseline":
             out[case]["client_messages"] = res[case]["messages"]
             out[case]["viewer_cpu_fraction_of_one_core"] = float(np.median(res[case]["cpu"]))

@@ -10,15 +10,16 @@ from bruce.errors import UserError
 DEFAULT_PLOTS = ("state.p_wcom[2]", "state.dcm[1]", "plan.phase")
 
 
-def add_viz_arguments(p: argparse.ArgumentParser, default_port: int) -> None:
+def add_viz_arguments(p: argparse.ArgumentParser, default_port: int, default_nice: int = 10) -> None:
     """``--robot``, ``--host``, ``--port``, ``--nice``: shared by ``bruce view`` and ``bruce foxglove``."""
     p.add_argument("--robot", default=None, metavar="NAME",
                    help="namespace of the stack to show (default: the name in config/robot.toml)")
     p.add_argument("--host", default="127.0.0.1",
                    help="address to listen on (default 127.0.0.1, loopback only; 0.0.0.0 exposes it to the network)")
     p.add_argument("--port", type=int, default=default_port, help=f"TCP port (default {default_port})")
-    p.add_argument("--nice", type=int, default=10,
-                   help="raise this process's nice value by N so it yields the CPU to the control loops (default 10)")
+    p.add_argument("--nice", type=int, default=default_nice,
+                   help="raise this process's nice value by N so it yields the CPU to the control loops "
+                   f"(default {default_nice})")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
