@@ -81,7 +81,7 @@ def _fresh(seg, max_age_ns: int, now_ns: int):
 
 
 def run(namespace: str | None = None, rate_hz: float = 50.0, duration: float | None = None,
-        max_age: float = 0.25, robot: RobotConfig | None = None) -> int:
+        max_age: float = 0.25, robot: RobotConfig | None = None, ready_fd: int | None = None) -> int:
     """The monitor loop (returns 0 on a clean stop: SIGINT/SIGTERM or ``duration`` elapsed)."""
     from bruce.shm import Segment
     from bruce.shm.errors import SegmentNotFound
@@ -97,6 +97,9 @@ def run(namespace: str | None = None, rate_hz: float = 50.0, duration: float | N
     signal.signal(signal.SIGTERM, _stop)
     signal.signal(signal.SIGINT, _stop)
     out = Segment.create("gains", GAINS, namespace=namespace)
+    if ready_fd is not None:      # started by the supervisor (bruce launch --gains)
+        os.write(ready_fd, b"ready gains\n")
+        os.close(ready_fd)
     inputs: dict[str, Segment | None] = {"state": None, "joints": None}
     schemas = {"state": STATE, "joints": JOINTS}
     period_ns = int(1e9 / rate_hz)
@@ -139,6 +142,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds (default: run)")
     p.add_argument("--max-age", type=float, default=0.25, help="inputs older than this [s] give valid = 0")
     p.add_argument("--nice", type=int, default=10, help="niceness increment (default 10: below the control loops)")
+    p.add_argument("--ready-fd", type=int, default=None, help="write 'ready' on this fd once publishing (supervisor)")
     a = p.parse_args(argv)
     if not (0 < a.rate <= 1000) or not (a.max_age > 0):
         p.error("--rate must be in (0, 1000] and --max-age > 0")
@@ -147,7 +151,7 @@ def main(argv: list[str] | None = None) -> int:
             os.nice(a.nice)
         except OSError:
             pass
-    return run(a.robot, a.rate, a.duration, a.max_age)
+    return run(a.robot, a.rate, a.duration, a.max_age, ready_fd=a.ready_fd)
 
 
 if __name__ == "__main__":

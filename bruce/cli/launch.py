@@ -52,6 +52,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="also run the Zenoh bridge (bruce bridge zenoh), listening on ENDPOINT (default: loopback)")
     s.add_argument("--bridge-allow-commands", action="store_true",
                    help="let the bridge write the user segment from remote commands (validated)")
+    s.add_argument("--gains", action="store_true",
+                   help="also run the balance-gain monitor (writes the 'gains' segment at 50 Hz: bruce shm watch gains)")
     s.set_defaults(func=run_sim)
     if importlib.util.find_spec("bruce.hw.launch") is not None:
         from bruce.hw import launch as hw_launch
@@ -60,15 +62,21 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _tools(args: argparse.Namespace, ns: str) -> list[tuple[str, list[str]]]:
-    """Extra processes requested on the command line (the Zenoh bridge)."""
+    """Extra processes requested on the command line (the Zenoh bridge, the gain monitor)."""
+    import sys
+
+    tools: list[tuple[str, list[str]]] = []
+    if getattr(args, "gains", False):
+        tools.append(("gains", [sys.executable, "-m", "bruce.analysis.monitor_process", "--robot", ns]))
     if args.bridge is None:
         if args.bridge_allow_commands:
             raise UserError("--bridge-allow-commands needs --bridge")
-        return []
+        return tools
     from bruce.bridge.launch import bridge_argv
 
-    return [("bridge", bridge_argv(ns, allow_commands=args.bridge_allow_commands,
-                                   listen=[args.bridge] if args.bridge else []))]
+    tools.append(("bridge", bridge_argv(ns, allow_commands=args.bridge_allow_commands,
+                                        listen=[args.bridge] if args.bridge else [])))
+    return tools
 
 
 def run_sim(args: argparse.Namespace) -> int:
