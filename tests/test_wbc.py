@@ -46,7 +46,9 @@ def test_config_table_4_1(robot):
     np.testing.assert_allclose(d.fz_max, [100.0] * 4)
     rs = p.phases[int(Phase.RIGHT_STANCE)]
     np.testing.assert_allclose(rs.fz_max, [100.0, 100.0, 0.0, 0.0])
-    np.testing.assert_allclose(rs.w[ROWS["swing_ori_l"]], [0, 1, 1])
+    # swing-foot orientation rows: yaw weight 1 as [T4.1]; the pitch weight is 3 (documented deviation in wbc.toml,
+    # the foot must land flat after a push: notes/issue-6-push-tuning.md); roll never controlled
+    np.testing.assert_allclose(rs.w[ROWS["swing_ori_l"]], [0, 3, 1])
     assert p.phases[int(Phase.FLIGHT)].fz_max.sum() == 0.0
     assert torque_limit(robot, p) == pytest.approx(min(10.5, 0.35 * 29.5))
     bad = load_toml("wbc")
@@ -137,6 +139,30 @@ def test_both_feet_off_the_ground_gives_damping(robot):
     wbc.reset()
     o = _state(robot, contacts=True, t=0.002 * n, est=est)
     assert wbc.step(0.002 * n, o, ref).mode == MODE_PD
+
+
+def test_single_stance_friction_coefficient(robot):
+    """Single stance uses qp.friction_mu_single, the other phases qp.friction_mu; the controller blends between them
+    over the phase ramp and the QP's friction rows follow (the stance contact forces stay inside the pyramid)."""
+    p = load_wbc_params()
+    assert p.phases[int(Phase.RIGHT_STANCE)].mu == p.phases[int(Phase.LEFT_STANCE)].mu == p.mu_single
+    assert p.phases[int(Phase.DOUBLE)].mu == p.phases[int(Phase.FLIGHT)].mu == p.mu != p.mu_single
+    wbc = WholeBodyController(robot)
+    o = _state(robot)
+    ref = WbcReferences.hold(o)
+    wbc.step(0.0, o, ref)
+    assert wbc.qp.mu == p.mu
+    ref.phase = int(Phase.RIGHT_STANCE)
+    for k in range(1, 20):                      # 38 ms > ramp_s
+        cmd = wbc.step(0.002 * k, _state(robot, t=0.002 * k), ref)
+    assert wbc.qp.mu == pytest.approx(p.mu_single)
+    assert wbc.qp.A[6, 16 + 2] == pytest.approx(-p.mu_single)   # first friction row of toe_r: fx - mu fz <= 0
+    f = cmd.forces[:2]
+    assert np.all(np.abs(f[:, :2]) <= p.mu_single * f[:, 2:3] + 1e-2)
+    bad = load_toml("wbc")
+    bad["qp"]["friction_mu_single"] = 0.0
+    with pytest.raises(ConfigError):
+        parse_wbc_params(bad)
 
 
 def test_flight_phase_is_a_valid_qp(robot):

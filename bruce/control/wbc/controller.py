@@ -58,6 +58,7 @@ class WholeBodyController:
         # blended (ungated) phase values; the working arrays above are these times the contact gate
         self._blend = [a.copy() for a in (self._w, self._kp, self._kd, self._fzmin, self._fzmax)]
         self._from = [a.copy() for a in self._blend]
+        self._mu_from = self._mu = tab.mu     # friction coefficient, blended like the tables
         self._ramp = 1.0
         self._phase = int(Phase.DOUBLE)
         self._t_prev: float | None = None
@@ -94,6 +95,7 @@ class WholeBodyController:
         elif phase != self._phase:
             for src, dst in zip(cur, self._from):
                 dst[:] = src
+            self._mu_from = self._mu
             self._phase = phase
             self._ramp = 0.0
         tab = p.phases[phase]
@@ -103,6 +105,8 @@ class WholeBodyController:
         else:
             self._ramp = 1.0
         s = self._ramp
+        self._mu = tab.mu if first else (1.0 - s) * self._mu_from + s * tab.mu
+        self.qp.set_mu(self._mu)
         for a, b, dst in zip(self._from, tgt, cur):
             np.multiply(a, 1.0 - s, out=dst)
             dst += s * b

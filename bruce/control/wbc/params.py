@@ -35,13 +35,14 @@ PHASE_KEYS = {Phase.DOUBLE: "double", Phase.RIGHT_STANCE: "right_stance", Phase.
 
 @dataclass(frozen=True)
 class PhaseTable:
-    """Row weights/gains (33 each) and contact normal-force bounds (4) of one phase."""
+    """Row weights/gains (33 each), contact normal-force bounds (4) and friction coefficient of one phase."""
 
     w: np.ndarray
     kp: np.ndarray
     kd: np.ndarray
     fz_min: np.ndarray
     fz_max: np.ndarray
+    mu: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -49,6 +50,7 @@ class WbcParams:
     """Everything in ``config/wbc.toml`` (see the comments there), validated."""
 
     mu: float
+    mu_single: float
     fz_min: float
     fz_max: float
     w_qdd: float
@@ -97,19 +99,22 @@ def _phase_table(d: dict[str, Any], phase: Phase, mu: float, fz_min: float, fz_m
         kd[rows] = _vec3(t, "kd", f"{where}.{task}")
     sr, sl = stance_legs(phase)
     active = np.array([sr, sr, sl, sl], dtype=float)
-    return PhaseTable(w, kp, kd, active * fz_min, active * fz_max)
+    return PhaseTable(w, kp, kd, active * fz_min, active * fz_max, mu)
 
 
 def parse_wbc_params(d: dict[str, Any]) -> WbcParams:
     try:
         qp, tr, out, saf, pd = d["qp"], d["transition"], d["output"], d["safety"], d["pd"]
         mu, fz_min, fz_max = float(qp["friction_mu"]), float(qp["fz_min"]), float(qp["fz_max"])
+        mu_single = float(qp.get("friction_mu_single", mu))   # single-stance phases (one foot carries all)
         osqp_settings = dict(eps_abs=float(qp["eps_abs"]), eps_rel=float(qp["eps_rel"]),
                              max_iter=int(qp["max_iter"]), adaptive_rho_interval=int(qp["adaptive_rho_interval"]),
                              scaling=int(qp["scaling"]), check_termination=int(qp["check_termination"]))
         gains = {k: np.asarray(pd[k], float) for k in ("stance_kp", "stance_kd", "swing_kp", "swing_kd")}
-        phases = {int(ph): _phase_table(d["phase"][key], ph, mu, fz_min, fz_max) for ph, key in PHASE_KEYS.items()}
-        p = WbcParams(mu=mu, fz_min=fz_min, fz_max=fz_max, w_qdd=float(qp["w_qdd"]), w_f=float(qp["w_f"]),
+        single = (Phase.RIGHT_STANCE, Phase.LEFT_STANCE)
+        phases = {int(ph): _phase_table(d["phase"][key], ph, mu_single if ph in single else mu, fz_min, fz_max)
+                  for ph, key in PHASE_KEYS.items()}
+        p = WbcParams(mu=mu, mu_single=mu_single, fz_min=fz_min, fz_max=fz_max, w_qdd=float(qp["w_qdd"]), w_f=float(qp["w_f"]),
                       osqp=osqp_settings, residual_check=float(qp["residual_check"]),
                       gate_contacts=bool(qp["gate_contacts"]), ramp_s=float(tr["ramp_s"]),
                       torque_margin=float(out["torque_margin"]),
@@ -121,7 +126,7 @@ def parse_wbc_params(d: dict[str, Any]) -> WbcParams:
         raise ConfigError(f"wbc.toml: missing section or key {e}") from None
     except (TypeError, ValueError) as e:
         raise ConfigError(f"wbc.toml: bad value: {e}") from None
-    if not (0 < p.mu and 0 <= p.fz_min <= p.fz_max and p.w_qdd > 0 and p.w_f > 0 and p.ramp_s >= 0):
+    if not (0 < p.mu and 0 < p.mu_single and 0 <= p.fz_min <= p.fz_max and p.w_qdd > 0 and p.w_f > 0 and p.ramp_s >= 0):
         raise ConfigError("wbc.toml: need mu > 0, 0 <= fz_min <= fz_max, w_qdd > 0, w_f > 0, ramp_s >= 0")
     for k in ("stance_kp", "stance_kd", "swing_kp", "swing_kd"):
         v = getattr(p, k)

@@ -101,6 +101,17 @@ class WbcQP:
         self.failures = 0
         self.rejected_updates = 0
 
+    def set_mu(self, mu: float) -> None:
+        """Friction-pyramid coefficient of the next solves (rewrites the friction rows; same sparsity pattern)."""
+        mu = float(mu)
+        if mu == self.mu:
+            return
+        self.mu = mu
+        for j in range(4):
+            r = N_DYN + 5 * j
+            c = NQDD + 3 * j + 2
+            self.A[r, c], self.A[r + 1, c], self.A[r + 2, c], self.A[r + 3, c] = -mu, mu, -mu, mu
+
     @staticmethod
     def _csc_flat_index(mask: np.ndarray) -> np.ndarray:
         """Flat (row-major) indices of the mask's entries in CSC order (column by column, rows ascending)."""
