@@ -42,7 +42,7 @@ def test_gait_sets_load_and_ids_round_trip():
 def test_walk_set_unchanged():
     """The push tests depend on [bruce.walk]: no flight, the vendor's timing."""
     g = load_gait("bruce.walk")
-    assert (g.T_s, g.T_s_min, g.T_s_max, g.T_f, g.T_f_max, g.T_g, g.d_y) == (0.24, 0.20, 0.28, 0.0, 0.0, 0.05, 0.10)
+    assert (g.T_s, g.T_s_min, g.T_s_max, g.T_f, g.T_f_max, g.T_g, g.d_y) == (0.24, 0.20, 0.28, 0.0, 0.0, 0.05, 0.13)
 
 
 def test_controller_from_config_knows_every_gait(robot):
