@@ -159,3 +159,12 @@ def describe(ticks: list[Tick]) -> dict[str, object]:
     tilt = [float(np.degrees(np.arccos(np.clip(k.est.R_wb[2, 2], -1.0, 1.0)))) for k in ticks]
     return {"phase_ticks": {"double": int(phases[0]), "right_stance": int(phases[1]), "left_stance": int(phases[2]),
                             "flight": int(phases[3])}, "max_tilt_deg": max(tilt) if tilt else 0.0}
+
+
+def add_state_arguments(p) -> None:
+    """The options of the benchmarks that replay recorded low-level states (bench wbc, bench estimator)."""
+    p.add_argument("--seconds", type=float, default=25.0, help="simulated seconds to record (default 25 = 12500 "
+                   "ticks)")
+    p.add_argument("--states", choices=("walk", "step"), default="walk",
+                   help="recorded states: walk = the full stack walking at 0.3 m/s (default); step = steps in "
+                   "place, CoM shifts and 5 N pushes with the estimator + WBC alone")

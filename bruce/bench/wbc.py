@@ -18,11 +18,9 @@ import numpy as np
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--seconds", type=float, default=25.0, help="simulated seconds to record (default 25 = 12500 "
-                   "ticks)")
-    p.add_argument("--states", choices=("walk", "step"), default="walk",
-                   help="recorded states: walk = the full stack walking at 0.3 m/s (default); step = steps in "
-                   "place, CoM shifts and 5 N pushes with the estimator + WBC alone")
+    from bruce.bench._lowlevel_states import add_state_arguments
+
+    add_state_arguments(p)
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:

@@ -27,9 +27,11 @@ from bruce.sim.push import Push  # noqa: F401  (re-exported: bruce.sim.driver.Pu
 from bruce.sim.settings import SimSettings
 from bruce.sim.terrain import terrain_xml
 
-MODE_DAMPING = 0
-MODE_TORQUE = 1
-MODE_PD = 2
+from bruce.shm.schemas import CommandMode  # noqa: E402  (the one numbering of command modes)
+
+MODE_DAMPING = int(CommandMode.DAMPING)
+MODE_TORQUE = int(CommandMode.TORQUE)
+MODE_PD = int(CommandMode.PD_TORQUE)
 
 
 @dataclass

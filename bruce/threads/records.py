@@ -11,6 +11,7 @@ import numpy as np
 
 from bruce.control.contact import Phase
 from bruce.control.estimator import EstimatorOutput
+from bruce.control.rotations import rot_x, rot_y, rot_z, yaw_of
 from bruce.control.walking import OperatorCommand, WalkingOutput
 from bruce.control.wbc import JointCommand, WbcReferences
 from bruce.shm.schemas import COMMAND_JOINTS, PLAN, STATE, USER
@@ -127,8 +128,6 @@ def walking_to_plan(w: WalkingOutput, rec: np.void) -> None:
 
 def plan_to_references(rec: np.void, st: StateView, ref: WbcReferences) -> WbcReferences:
     """Rebuild the WBC references from a ``plan`` record and the current state (stance rows from the state)."""
-    from bruce.control.rotations import rot_x, rot_y, rot_z, yaw_of
-
     ref.phase = int(rec["phase"])
     ref.p_com[:] = rec["p_wcom_ref"]
     ref.v_com[:] = rec["v_wcom_ref"]

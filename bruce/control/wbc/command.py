@@ -6,11 +6,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-MODE_DAMPING = 0
-"""Joint damping only (``tau = -kd dq`` in the actuator); same numbering as :mod:`bruce.sim.driver`."""
-MODE_TORQUE = 1
+from bruce.shm.schemas import CommandMode  # the one numbering, shared with the drivers and command_joints
+
+MODE_DAMPING = int(CommandMode.DAMPING)
+"""Joint damping only (``tau = -kd dq`` in the actuator)."""
+MODE_TORQUE = int(CommandMode.TORQUE)
 """Feed-forward torque only."""
-MODE_PD = 2
+MODE_PD = int(CommandMode.PD_TORQUE)
 """``tau = tau_ff + kp (q_ref - q) + kd (dq_ref - dq)`` evaluated by the actuator at 2 kHz (BEAR "force" mode)."""
 
 
