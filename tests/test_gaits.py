@@ -111,7 +111,7 @@ def test_running_with_pushes_and_flight(robot):
     assert not s["fell"]
     assert all(p["applied"] and p["survived"] for p in s["pushes"])
     assert s["mean_velocity"][0] == pytest.approx(0.3, rel=0.25)
-    assert s["flight_fraction"] > 0.02                          # flight phases happen (not the 0.1 yet)
+    assert s["flight_fraction"] > 0.1                           # truly airborne (ground-truth contact forces)
 
 
 def test_walk_run_walk_transition_while_moving(robot):

@@ -286,3 +286,35 @@ def test_swing_ik_implementations_agree(robot):
             w_bf = R_wb.T @ np.array([0.0, 0.0, 0.4]) - w_bb
             cf.velocity(leg, th, v_ab, w_bf, va)
             np.testing.assert_allclose(dt_k, va, atol=1e-6)
+
+
+def test_per_gait_tables_override_only_their_tasks(robot):
+    """``[gait.run.phase.*]`` replaces the named tasks for running only; every other gait and task keeps the base
+    table, and the controller switches to the gait's table when the references carry its id."""
+    from bruce.control.gaits import gait_id
+    from bruce.control.wbc.params import ROWS
+
+    p = load_wbc_params()
+    run, walk, rs = gait_id("run"), gait_id("walk"), int(Phase.RIGHT_STANCE)
+    base, tr = p.table(walk, rs), p.table(run, rs)
+    assert base is p.phases[rs] and p.table(0, rs) is base
+    torso = ROWS["torso"]
+    assert tr.kd[torso][0] > base.kd[torso][0]                   # running: more torso roll damping
+    other = np.ones(len(base.w), bool)
+    other[torso] = False
+    np.testing.assert_array_equal(tr.w[other], base.w[other])
+    np.testing.assert_array_equal(tr.kd[other], base.kd[other])
+    assert p.table(run, int(Phase.DOUBLE)) is p.phases[int(Phase.DOUBLE)]   # not overridden: the base table
+    wbc = WholeBodyController(robot, p)
+    o = _state(robot)
+    ref = WbcReferences.hold(o)
+    ref.phase, ref.gait = rs, run
+    for k in range(20):                                          # 40 ms > ramp_s
+        wbc.step(0.002 * k, _state(robot, t=0.002 * k), ref)
+    np.testing.assert_allclose(wbc._kd, tr.kd)
+    for name, bad_table in (("skate", {"phase": {}}), ("run", {"phase": {"stance": {}}}),
+                            ("run", {"phase": {"flight": {"torque": {"w": [1, 1, 1]}}}})):
+        bad = load_toml("wbc")
+        bad["gait"] = {name: bad_table}
+        with pytest.raises(ConfigError):
+            parse_wbc_params(bad)

@@ -293,6 +293,7 @@ class WalkingController:
         o.yaw_ref = float(self._yaw_ref)
         o.qp_failures = sum(g.planner.fail_count for g in self._gaits.values())
         o.gait = gait_id(self.gait_name)
+        o.refs.gait = o.gait
         o.flight = self._flight and self.mode == WalkMode.WALK
         if o.flight:
             self.flight_ticks += 1

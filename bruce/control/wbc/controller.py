@@ -49,7 +49,7 @@ class WholeBodyController:
         self.cmd = JointCommand()
         self.J = np.zeros((N_ROWS, NQDD))      # stacked task Jacobian
         self.e = np.zeros(N_ROWS)              # desired task acceleration minus drift
-        tab = p.phases[int(Phase.DOUBLE)]
+        tab = self._table = p.phases[int(Phase.DOUBLE)]
         self._w = tab.w.copy()
         self._kp = tab.kp.copy()
         self._kd = tab.kd.copy()
@@ -86,19 +86,20 @@ class WholeBodyController:
         self._t_prev = None
 
     # ------------------------------------------------------------------ phase blending (4.4.6)
-    def _update_phase(self, phase: int, first: bool) -> None:
+    def _update_phase(self, phase: int, gait: int, first: bool) -> None:
         p = self.params
         cur = self._blend
+        tab = p.table(gait, phase)
         if first:                       # the first tick starts in the requested phase, no blend
             self._phase = phase
             self._ramp = 1.0
-        elif phase != self._phase:
+        elif phase != self._phase or tab is not self._table:   # a new phase, or the same phase of another gait
             for src, dst in zip(cur, self._from):
                 dst[:] = src
             self._mu_from = self._mu
             self._phase = phase
             self._ramp = 0.0
-        tab = p.phases[phase]
+        self._table = tab
         tgt = (tab.w, tab.kp, tab.kd, tab.fz_min, tab.fz_max)
         if p.ramp_s > 0.0 and self._ramp < 1.0:
             self._ramp = min(1.0, self._ramp + self._dt / p.ramp_s)
@@ -271,7 +272,7 @@ class WholeBodyController:
         if s.safety_stop or not finite:
             return self._damping(est, finite)
         self.dyn.update(est.q, est.v)
-        self._update_phase(phase, first)
+        self._update_phase(phase, int(ref.gait), first)
         self._apply_contact_gate(est, first)
         self._assemble_tasks(ref)
         self._fill_qp()

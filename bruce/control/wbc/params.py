@@ -6,7 +6,7 @@ every row, and the normal-force bounds of the four contact points follow from th
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -71,6 +71,13 @@ class WbcParams:
     swing_kp: np.ndarray
     swing_kd: np.ndarray
     phases: dict[int, PhaseTable]
+    gait_phases: dict[int, dict[int, PhaseTable]] = field(default_factory=dict)
+    """Per-gait tables (``[gait.<name>.phase.<phase>]`` in wbc.toml), keyed by gait id then phase; a phase a gait
+    does not override uses :attr:`phases`."""
+
+    def table(self, gait: int, phase: int) -> PhaseTable:
+        """The table of ``phase`` for gait id ``gait`` (:func:`bruce.control.gaits.gait_id`; 0 = the base tables)."""
+        return self.gait_phases.get(gait, {}).get(phase) or self.phases[phase]
 
 
 def _vec3(d: dict[str, Any], key: str, where: str, default: bool = False) -> np.ndarray:
@@ -102,6 +109,32 @@ def _phase_table(d: dict[str, Any], phase: Phase, mu: float, fz_min: float, fz_m
     return PhaseTable(w, kp, kd, active * fz_min, active * fz_max, mu)
 
 
+def _gait_tables(d: dict[str, Any], mu: float, mu_single: float, fz_min: float,
+                 fz_max: float) -> dict[int, dict[int, PhaseTable]]:
+    """``[gait.<name>.phase.<phase>]``: tasks given there replace the base phase's tasks for that gait only."""
+    from bruce.control.gaits import GAIT_NAMES, gait_id
+
+    keys = {v: k for k, v in PHASE_KEYS.items()}
+    out: dict[int, dict[int, PhaseTable]] = {}
+    for name, g in dict(d.get("gait", {})).items():
+        if name not in GAIT_NAMES:
+            raise ConfigError(f"wbc.toml [gait.{name}]: unknown gait (known: {', '.join(GAIT_NAMES)})")
+        bad = sorted(set(g) - {"phase"}) + sorted(set(g.get("phase", {})) - set(keys))
+        if bad:
+            raise ConfigError(f"wbc.toml [gait.{name}]: unknown keys {', '.join(bad)}")
+        tabs = {}
+        for key, over in g.get("phase", {}).items():
+            ph = keys[key]
+            unknown = sorted(set(over) - set(ROWS))
+            if unknown:
+                raise ConfigError(f"wbc.toml [gait.{name}.phase.{key}]: unknown tasks {', '.join(unknown)}")
+            merged = {**d["phase"][key], **over}
+            single = ph in (Phase.RIGHT_STANCE, Phase.LEFT_STANCE)
+            tabs[int(ph)] = _phase_table(merged, ph, mu_single if single else mu, fz_min, fz_max)
+        out[gait_id(name)] = tabs
+    return out
+
+
 def parse_wbc_params(d: dict[str, Any]) -> WbcParams:
     try:
         qp, tr, out, saf, pd = d["qp"], d["transition"], d["output"], d["safety"], d["pd"]
@@ -114,6 +147,7 @@ def parse_wbc_params(d: dict[str, Any]) -> WbcParams:
         single = (Phase.RIGHT_STANCE, Phase.LEFT_STANCE)
         phases = {int(ph): _phase_table(d["phase"][key], ph, mu_single if ph in single else mu, fz_min, fz_max)
                   for ph, key in PHASE_KEYS.items()}
+        gait_phases = _gait_tables(d, mu, mu_single, fz_min, fz_max)
         p = WbcParams(mu=mu, mu_single=mu_single, fz_min=fz_min, fz_max=fz_max, w_qdd=float(qp["w_qdd"]), w_f=float(qp["w_f"]),
                       osqp=osqp_settings, residual_check=float(qp["residual_check"]),
                       gate_contacts=bool(qp["gate_contacts"]), ramp_s=float(tr["ramp_s"]),
@@ -121,7 +155,7 @@ def parse_wbc_params(d: dict[str, Any]) -> WbcParams:
                       max_solver_fail_hold=int(out["max_solver_fail_hold"]), fallback_kd=float(out["fallback_kd"]),
                       swing_ik=bool(out["swing_ik"]), tilt_max_deg=float(saf["tilt_max_deg"]),
                       tilt_time_s=float(saf["tilt_time_s"]), no_contact_time_s=float(saf["no_contact_time_s"]),
-                      phases=phases, **gains)
+                      phases=phases, gait_phases=gait_phases, **gains)
     except KeyError as e:
         raise ConfigError(f"wbc.toml: missing section or key {e}") from None
     except (TypeError, ValueError) as e:
