@@ -7,6 +7,8 @@ import math
 import numpy as np
 import pytest
 
+from bruce.control.gaits import gait_id
+
 from bruce.errors import UserError
 from bruce.shm import NotWritable, ShmError
 from bruce.shm import layout as L
@@ -65,6 +67,7 @@ def test_validate_user_update_builds_the_record():
     assert float(base["vx"]) == 0.0  # the base is not modified
     assert int(S.validate_user_update({"mode": 0})["mode"]) == S.UserMode.DAMPING
     assert float(S.validate_user_update({"vx": 0.5})["vx"]) == 0.5  # bounds inclusive
+    assert int(S.validate_user_update({"gait": "hop2"})["gait"]) == gait_id("hop2")  # gait by name
 
 
 @pytest.mark.parametrize("fields,match", [
@@ -73,7 +76,10 @@ def test_validate_user_update_builds_the_record():
     ({"vx": "-0.51"}, "out of range"),
     ({"dz_com": 1.0}, "out of range"),
     ({"walk": True, "estop": 3}, "out of range"),
-    ({"gait": 1.5}, "integer"),
+    ({"walk": 0.5}, "integer"),
+    ({"gait": 1.5}, "not one of"),
+    ({"gait": 9}, "not one of"),
+    ({"gait": "skate"}, "not one of"),
     ({"mode": "jump"}, "not one of"),
     ({"mode": None}, "expected one of"),
     ({"vx": None}, "expected a number"),

@@ -11,7 +11,8 @@ import sys
 import time
 
 KEYS = """keys: enter walk/stand   space STOP (zero velocity, stand)   w/s vx +-   a/d vy +-   q/e yaw rate +-
-      r/f CoM height +-   i/k torso pitch +-   j/l torso roll +-   0 damping   1 stand mode   x e-stop   Esc/Ctrl-C quit"""
+      r/f CoM height +-   i/k torso pitch +-   j/l torso roll +-   g next gait (walk run hop1 hop2 dance)
+      0 damping   1 stand mode   x e-stop   Esc/Ctrl-C quit"""
 
 STEPS = {"w": ("vx", 0.05), "s": ("vx", -0.05), "a": ("vy", 0.05), "d": ("vy", -0.05), "q": ("yaw_rate", 0.1),
          "e": ("yaw_rate", -0.1), "r": ("dz_com", 0.005), "f": ("dz_com", -0.005), "i": ("pitch", 0.02),
@@ -34,7 +35,17 @@ def apply_key(key: str, cur: dict) -> dict:
         new.update(mode="stand", estop=0)
     elif key == "x":
         new.update(estop=1, walk=0, vx=0.0, vy=0.0, yaw_rate=0.0)
+    elif key == "g":                    # cycle through the named gaits (the stack switches at a touchdown / stop)
+        from bruce.control.gaits import GAIT_NAMES
+
+        new["gait"] = int(cur.get("gait", 0)) % len(GAIT_NAMES) + 1
     return new
+
+
+def gait_label(gid: int) -> str:
+    from bruce.control.gaits import gait_name
+
+    return gait_name(int(gid)) or "default"
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -93,8 +104,8 @@ def run(args: argparse.Namespace) -> int:
     except Exception:  # noqa: BLE001
         raise UserError(f"no running stack in namespace {ns!r} (start one with `bruce launch sim`)") from None
     w = Segment.create("user", USER, namespace=ns, unlink_on_exit=False)
-    fields = {f: (float(base[f]) if f not in ("walk", "estop") else int(base[f]))
-              for f in ("walk", "vx", "vy", "yaw_rate", "dz_com", "roll", "pitch", "estop")}
+    fields = {f: (float(base[f]) if f not in ("walk", "estop", "gait") else int(base[f]))
+              for f in ("walk", "vx", "vy", "yaw_rate", "dz_com", "roll", "pitch", "estop", "gait")}
     rec = base
 
     def send(new: dict) -> tuple[dict, str]:
@@ -135,7 +146,8 @@ def run(args: argparse.Namespace) -> int:
                         break
                     fields, msg = send(apply_key(key, fields))
                 sys.stdout.write("\r\x1b[2K" + f"walk={fields.get('walk')} vx={fields.get('vx', 0):+.2f} "
-                                 f"vy={fields.get('vy', 0):+.2f} wz={fields.get('yaw_rate', 0):+.2f} {msg} | "
+                                 f"vy={fields.get('vy', 0):+.2f} wz={fields.get('yaw_rate', 0):+.2f} "
+                                 f"gait={gait_label(fields.get('gait', 0))} {msg} | "
                                  + _status_line(ns))
                 sys.stdout.flush()
         except KeyboardInterrupt:

@@ -25,6 +25,7 @@ then :data:`GAIT_NAMES` in order.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import IntEnum
 from typing import Any, Mapping
 
 from bruce.errors import ConfigError
@@ -33,6 +34,10 @@ GAIT_NAMES = ("walk", "run", "hop1", "hop2", "dance")
 """Gait set names under ``[bruce.*]``; the id of ``GAIT_NAMES[k]`` is ``k + 1`` (0 = the launch default)."""
 
 KINDS = ("biped", "hop1", "hop2")
+
+Gait = IntEnum("Gait", [("DEFAULT", 0)] + [(n.upper(), k + 1) for k, n in enumerate(GAIT_NAMES)])
+"""Gait ids as an enum (``Gait.RUN == gait_id("run")``; ``DEFAULT`` = the launch gait): the ``gait`` field of the
+``user`` segment takes these names, e.g. ``bruce shm set user gait=run``."""
 
 
 def gait_id(name: str) -> int:

@@ -18,6 +18,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from enum import IntEnum
+
+from bruce.control.gaits import Gait
 from functools import cached_property
 from typing import Any, Mapping
 
@@ -269,7 +271,7 @@ USER = Schema("user", 1, "command", "Operator command: mode, walking velocity, p
     F("roll", "f8", unit="rad", doc="torso roll offset", lo=-0.3, hi=0.3),
     F("pitch", "f8", unit="rad", doc="torso pitch offset", lo=-0.3, hi=0.3),
     F("yaw", "f8", unit="rad", doc="torso yaw offset", lo=-0.3, hi=0.3),
-    F("gait", "u1", doc="gait id (config/gait.toml)", lo=0, hi=15),
+    F("gait", "u1", doc="gait to switch to (config/gait.toml; default = the launch gait)", enum=Gait),
     F("estop", "u1", doc="1 = software e-stop: damp all joints", lo=0, hi=1),
 ), operator_writable=True)
 
