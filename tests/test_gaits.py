@@ -132,3 +132,17 @@ def test_dance_in_place(robot):
     both = log["contact"].all(axis=1)
     dx = (log["feet"][:, 1, 0] - log["feet"][:, 0, 0])[both]    # left minus right foot, double support
     assert np.abs(dx).mean() > 0.03                              # the feet step ahead of / behind each other (d_x)
+
+
+def test_sim_cycle_plot_option(cli, tmp_path):
+    """``bruce sim --cycle-plot``: a PNG of gait cycles from the second half of the run, its window in the JSON."""
+    import json
+
+    png = tmp_path / "cycles.png"
+    r = cli("sim", "--scenario", "march", "--gait", "hop2", "--duration", "3", "--runner", "inline", "--json",
+            "--cycle-plot", str(png))
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout)
+    t0, t1 = s["cycle_plot"]["t"]
+    assert 1.5 <= t0 < t1 <= 3.0 and png.stat().st_size > 10_000
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -48,6 +48,8 @@ def add_scenario_arguments(p: argparse.ArgumentParser, default_runner: str) -> N
                    "with a per-run suffix for sim)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.add_argument("--plot", metavar="FILE", help="write a plot like dissertation fig. 4.4 (PNG)")
+    p.add_argument("--cycle-plot", metavar="FILE", help="write a plot of two gait cycles from the middle of the run "
+                   "(CoM height, foot contacts and flight, planned stance duration; PNG)")
     p.add_argument("--video", metavar="FILE", help="render an offscreen MP4 (needs an OpenGL backend: EGL or OSMesa)")
     p.add_argument("--viewer", action="store_true", help="open the interactive MuJoCo viewer (needs a display)")
     p.add_argument("--record", metavar="FILE", help="record every blackboard segment to MCAP")

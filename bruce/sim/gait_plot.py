@@ -53,7 +53,8 @@ def plot_gait_cycles(logs: dict[str, dict[str, np.ndarray]], path: str, t_from: 
             b.set_yticklabels(["right", "left"])
             c.set_ylabel("T_s [s]")
             b.legend(fontsize=7, loc="upper right")
-    fig.suptitle(f"{n_cycles} gait cycles per gait (MuJoCo, ground truth contacts)")
+    fig.suptitle(f"{n_cycles} gait cycles" + (" per gait" if len(names) > 1 else "") + "\n(MuJoCo, true contacts)",
+                 fontsize=10 if len(names) > 1 else 9)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)

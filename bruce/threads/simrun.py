@@ -185,6 +185,13 @@ def run_sim_command(args: argparse.Namespace) -> int:
     if plot:
         plot_run(drv.log.arrays() if hasattr(drv, "log") else drv["log"], summary, plot)
         summary["plot"] = os.path.abspath(plot)
+    if getattr(args, "cycle_plot", None):
+        from bruce.sim.gait_plot import plot_gait_cycles
+
+        log = drv.log.arrays() if hasattr(drv, "log") else drv["log"]
+        t0, t1 = plot_gait_cycles({gait.removeprefix("bruce."): log}, args.cycle_plot,
+                                  t_from=0.5 * float(log["t"][-1]))[gait.removeprefix("bruce.")]
+        summary["cycle_plot"] = {"path": os.path.abspath(args.cycle_plot), "t": [t0, t1]}
     if args.video:
         from bruce.sim.render import render_video
 
@@ -203,6 +210,8 @@ def run_sim_command(args: argparse.Namespace) -> int:
         print(human_summary(summary))
         if plot:
             print(f"  plot written to {plot}")
+        if "cycle_plot" in summary:
+            print(f"  gait cycles written to {args.cycle_plot}")
         if args.video:
             print(f"  video written to {args.video}")
         if "record" in summary:
