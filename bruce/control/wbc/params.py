@@ -111,7 +111,8 @@ def _phase_table(d: dict[str, Any], phase: Phase, mu: float, fz_min: float, fz_m
 
 def _gait_tables(d: dict[str, Any], mu: float, mu_single: float, fz_min: float,
                  fz_max: float) -> dict[int, dict[int, PhaseTable]]:
-    """``[gait.<name>.phase.<phase>]``: tasks given there replace the base phase's tasks for that gait only."""
+    """``[gait.<name>.phase.<phase>]``: for that gait only, the keys given there (``w``, ``kp``, ``kd`` of a task)
+    replace the base phase table's; everything else is the base table."""
     from bruce.control.gaits import GAIT_NAMES, gait_id
 
     keys = {v: k for k, v in PHASE_KEYS.items()}
@@ -128,7 +129,9 @@ def _gait_tables(d: dict[str, Any], mu: float, mu_single: float, fz_min: float,
             unknown = sorted(set(over) - set(ROWS))
             if unknown:
                 raise ConfigError(f"wbc.toml [gait.{name}.phase.{key}]: unknown tasks {', '.join(unknown)}")
-            merged = {**d["phase"][key], **over}
+            merged = {task: dict(v) for task, v in d["phase"][key].items()}
+            for task, v in over.items():         # only the keys given (w, kp, kd) replace the base task's
+                merged[task].update(v)
             single = ph in (Phase.RIGHT_STANCE, Phase.LEFT_STANCE)
             tabs[int(ph)] = _phase_table(merged, ph, mu_single if single else mu, fz_min, fz_max)
         out[gait_id(name)] = tabs
