@@ -107,7 +107,7 @@ def test_gate_accepts_valid_and_stamps_source():
 @pytest.mark.parametrize("fields, match", [
     ({"vx": math.nan}, "finite"), ({"vx": math.inf}, "finite"), ({"vx": 5.0}, "out of range"),
     ({"walk": 2}, "out of range"), ({"mode": "fly"}, "not one of"), ({"source": 1}, "not operator-settable"),
-    ({"nope": 1}, "no field"), ({"vx": 0.1, "vy": 9.0}, "out of range"), ({"gait": 1.5}, "integer"),
+    ({"nope": 1}, "no field"), ({"vx": 0.1, "vy": 9.0}, "out of range"), ({"walk": 0.5}, "integer"), ({"gait": 1.5}, "not one of"),
 ])
 def test_gate_rejects_invalid_values(fields, match):
     g = CommandGate(True, 0.5)
