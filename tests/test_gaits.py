@@ -146,3 +146,20 @@ def test_sim_cycle_plot_option(cli, tmp_path):
     t0, t1 = s["cycle_plot"]["t"]
     assert 1.5 <= t0 < t1 <= 3.0 and png.stat().st_size > 10_000
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_default_scenario_of_a_gait():
+    """``bruce sim --gait G`` without ``--scenario``: walking runs the demo, every other gait ``march`` (in place or
+    at ``--vx``); ``bruce launch`` walks or stands for walking."""
+    from argparse import Namespace
+
+    from bruce.threads.simrun import default_scenario
+
+    def ns(**kw):
+        return Namespace(**{"scenario": None, "gait": None, "vx": None, "vy": None, "yaw_rate": None, **kw})
+
+    assert default_scenario(ns()) == default_scenario(ns(gait="walk")) == "demo"
+    assert default_scenario(ns(gait="hop2")) == default_scenario(ns(gait="bruce.run", vx=0.3)) == "march"
+    assert default_scenario(ns(scenario="stand", gait="run")) == "stand"
+    assert default_scenario(ns(vx=0.2), moving="walk", still="stand") == "walk"
+    assert default_scenario(ns(), moving="walk", still="stand") == "stand"

@@ -85,7 +85,7 @@ def run_sim(args: argparse.Namespace) -> int:
 
     from bruce.cli.common import to_jsonable
     from bruce.config import load_robot
-    from bruce.threads.simrun import build_scenario, human_summary, plot_run
+    from bruce.threads.simrun import build_scenario, default_scenario, human_summary, plot_run
     from bruce.threads.supervisor import run_process_scenario
 
     if args.runner == "inline":
@@ -98,8 +98,7 @@ def run_sim(args: argparse.Namespace) -> int:
     robot = load_robot()
     tools: list[tuple[str, list[str]]] = []
     if scripted:
-        if args.scenario is None:
-            args.scenario = "walk" if any(v is not None for v in (args.vx, args.vy, args.yaw_rate)) else "stand"
+        args.scenario = default_scenario(args, moving="walk", still="stand")
         sc = build_scenario(args)
         corrupt: dict[str, list[tuple[float, float]]] = {}
         for proc, t, d in args.corrupt:

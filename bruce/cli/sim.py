@@ -29,9 +29,9 @@ def add_scenario_arguments(p: argparse.ArgumentParser, default_runner: str) -> N
     from bruce.sim.scenario import SCENARIOS
     from bruce.sim.terrain import TERRAINS
 
-    p.add_argument("--scenario", default="demo", metavar="NAME",
+    p.add_argument("--scenario", metavar="NAME",
                    help="named scenario: " + "; ".join(f"{k}: {v.description}" for k, v in SCENARIOS.items())
-                   + " (default: demo)")
+                   + " (default: demo; with a --gait other than walk: march)")
     p.add_argument("--duration", type=positive_float, metavar="S", help="simulated seconds (default: the scenario's)")
     p.add_argument("--vx", type=finite_float, metavar="V", help="forward velocity command [m/s] while walking")
     p.add_argument("--vy", type=finite_float, metavar="V", help="lateral velocity command [m/s] (left positive)")

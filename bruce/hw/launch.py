@@ -79,10 +79,9 @@ def run_robot(args: argparse.Namespace) -> int:
         or args.push or args.terrain
     sc = None
     if scripted:
-        from bruce.threads.simrun import build_scenario
+        from bruce.threads.simrun import build_scenario, default_scenario
 
-        if args.scenario is None:
-            args.scenario = "walk" if any(v is not None for v in (args.vx, args.vy, args.yaw_rate)) else "stand"
+        args.scenario = default_scenario(args, moving="walk", still="stand")
         sc = build_scenario(args)
     if not args.emulated and (args.push or args.terrain):
         raise UserError("--push/--terrain exist only in simulation: use --emulated")

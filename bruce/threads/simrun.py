@@ -25,14 +25,27 @@ class SimResult:
     log: dict[str, np.ndarray]
 
 
+def default_scenario(args: argparse.Namespace, moving: str = "demo", still: str = "demo") -> str:
+    """The scenario when ``--scenario`` is not given: a gait other than walking runs ``march`` (the gait in place, or
+    at ``--vx``; the walking demo's 12 N pushes are for walking); walking runs ``moving`` when a velocity is given,
+    else ``still``."""
+    if args.scenario is not None:
+        return args.scenario
+    if (args.gait or "walk").removeprefix("bruce.") != "walk":
+        return "march"
+    return moving if any(getattr(args, k, None) is not None for k in ("vx", "vy", "yaw_rate")) else still
+
+
 def build_scenario(args: argparse.Namespace):
-    """The scenario named by ``--scenario`` with the command-line overrides applied."""
+    """The scenario named by ``--scenario`` (:func:`default_scenario` when not given) with the command-line
+    overrides applied."""
     from bruce.sim.scenario import parse_push, scenario, with_overrides
 
     from bruce.sim.scenario import parse_sensor_fault
 
     pushes = [parse_push(p) for p in (args.push or [])]
     faults = [parse_sensor_fault(f) for f in (getattr(args, "sensor_fault", None) or [])]
+    args.scenario = default_scenario(args)
     return with_overrides(scenario(args.scenario), duration=args.duration, vx=args.vx, vy=args.vy,
                           yaw_rate=args.yaw_rate, pushes=pushes, terrain=args.terrain, gait=args.gait,
                           sensor_faults=faults)
@@ -162,7 +175,7 @@ def run_sim_command(args: argparse.Namespace) -> int:
     from bruce.cli.common import to_jsonable
     from bruce.config import load_robot
 
-    scenario = build_scenario(args)
+    scenario = build_scenario(args)      # resolves args.scenario
     if args.viewer:
         raise UserError("--viewer: the interactive viewer is not available in this build (use --video FILE.mp4)")
     if args.record and args.runner == "inline":
