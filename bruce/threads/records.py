@@ -129,6 +129,7 @@ def walking_to_plan(w: WalkingOutput, rec: np.void) -> None:
 def plan_to_references(rec: np.void, st: StateView, ref: WbcReferences) -> WbcReferences:
     """Rebuild the WBC references from a ``plan`` record and the current state (stance rows from the state)."""
     ref.phase = int(rec["phase"])
+    ref.gait = int(rec["gait"])
     ref.p_com[:] = rec["p_wcom_ref"]
     ref.v_com[:] = rec["v_wcom_ref"]
     ref.a_com[:] = rec["a_wcom_ref"]

@@ -61,6 +61,7 @@ class WholeBodyController:
         self._mu_from = self._mu = tab.mu     # friction coefficient, blended like the tables
         self._ramp = 1.0
         self._phase = int(Phase.DOUBLE)
+        self._tab = tab                       # the phase table in use (common or the gait's override)
         self._t_prev: float | None = None
         self._dt = 0.0
         self._last_good_tau = np.zeros(10)
@@ -86,19 +87,21 @@ class WholeBodyController:
         self._t_prev = None
 
     # ------------------------------------------------------------------ phase blending (4.4.6)
-    def _update_phase(self, phase: int, first: bool) -> None:
+    def _update_phase(self, phase: int, first: bool, gait: int = 0) -> None:
         p = self.params
         cur = self._blend
+        tab = p.table(phase, gait)
         if first:                       # the first tick starts in the requested phase, no blend
             self._phase = phase
+            self._tab = tab
             self._ramp = 1.0
-        elif phase != self._phase:
+        elif phase != self._phase or tab is not self._tab:
             for src, dst in zip(cur, self._from):
                 dst[:] = src
             self._mu_from = self._mu
             self._phase = phase
+            self._tab = tab
             self._ramp = 0.0
-        tab = p.phases[phase]
         tgt = (tab.w, tab.kp, tab.kd, tab.fz_min, tab.fz_max)
         if p.ramp_s > 0.0 and self._ramp < 1.0:
             self._ramp = min(1.0, self._ramp + self._dt / p.ramp_s)
@@ -271,7 +274,7 @@ class WholeBodyController:
         if s.safety_stop or not finite:
             return self._damping(est, finite)
         self.dyn.update(est.q, est.v)
-        self._update_phase(phase, first)
+        self._update_phase(phase, first, int(ref.gait))
         self._apply_contact_gate(est, first)
         self._assemble_tasks(ref)
         self._fill_qp()

@@ -6,7 +6,7 @@ every row, and the normal-force bounds of the four contact points follow from th
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -71,6 +71,12 @@ class WbcParams:
     swing_kp: np.ndarray
     swing_kd: np.ndarray
     phases: dict[int, PhaseTable]
+    gait_phases: dict[int, dict[int, PhaseTable]] = field(default_factory=dict)
+    """Per-gait overrides (gait id -> phase -> table) from ``[gait.<name>.phase.<phase>]``; see :meth:`table`."""
+
+    def table(self, phase: int, gait: int = 0) -> PhaseTable:
+        """The phase table used for ``phase`` in gait ``gait`` (its override if it has one, else the common one)."""
+        return self.gait_phases.get(gait, {}).get(phase) or self.phases[phase]
 
 
 def _vec3(d: dict[str, Any], key: str, where: str, default: bool = False) -> np.ndarray:
@@ -102,6 +108,32 @@ def _phase_table(d: dict[str, Any], phase: Phase, mu: float, fz_min: float, fz_m
     return PhaseTable(w, kp, kd, active * fz_min, active * fz_max, mu)
 
 
+def _gait_phases(d: dict[str, Any], single: tuple[Phase, ...], mu: float, mu_single: float, fz_min: float,
+                 fz_max: float) -> dict[int, dict[int, PhaseTable]]:
+    """Opt-in per-gait phase tables ``[gait.<name>.phase.<phase>]``: each task given there replaces the keys it
+    names in the common ``[phase.<phase>]`` task (the others are kept). Gaits without such a table use the common
+    tables unchanged."""
+    from bruce.control.gaits import gait_id
+
+    keys = {v: k for k, v in PHASE_KEYS.items()}
+    out: dict[int, dict[int, PhaseTable]] = {}
+    for name, g in dict(d.get("gait", {})).items():
+        gid = gait_id(name)
+        for key, over in dict(g.get("phase", {})).items():
+            if key not in keys:
+                raise ConfigError(f"wbc.toml gait.{name}.phase.{key}: unknown phase (known: {', '.join(keys)})")
+            bad = sorted(set(over) - set(ROWS))
+            if bad:
+                raise ConfigError(f"wbc.toml gait.{name}.phase.{key}: unknown tasks {', '.join(bad)}")
+            base = {task: dict(v) for task, v in d["phase"][key].items()}
+            for task, v in over.items():
+                base[task].update(v)
+            ph = keys[key]
+            out.setdefault(gid, {})[int(ph)] = _phase_table(base, ph, mu_single if ph in single else mu, fz_min,
+                                                            fz_max)
+    return out
+
+
 def parse_wbc_params(d: dict[str, Any]) -> WbcParams:
     try:
         qp, tr, out, saf, pd = d["qp"], d["transition"], d["output"], d["safety"], d["pd"]
@@ -114,6 +146,7 @@ def parse_wbc_params(d: dict[str, Any]) -> WbcParams:
         single = (Phase.RIGHT_STANCE, Phase.LEFT_STANCE)
         phases = {int(ph): _phase_table(d["phase"][key], ph, mu_single if ph in single else mu, fz_min, fz_max)
                   for ph, key in PHASE_KEYS.items()}
+        gait_phases = _gait_phases(d, single, mu, mu_single, fz_min, fz_max)
         p = WbcParams(mu=mu, mu_single=mu_single, fz_min=fz_min, fz_max=fz_max, w_qdd=float(qp["w_qdd"]), w_f=float(qp["w_f"]),
                       osqp=osqp_settings, residual_check=float(qp["residual_check"]),
                       gate_contacts=bool(qp["gate_contacts"]), ramp_s=float(tr["ramp_s"]),
@@ -121,7 +154,7 @@ def parse_wbc_params(d: dict[str, Any]) -> WbcParams:
                       max_solver_fail_hold=int(out["max_solver_fail_hold"]), fallback_kd=float(out["fallback_kd"]),
                       swing_ik=bool(out["swing_ik"]), tilt_max_deg=float(saf["tilt_max_deg"]),
                       tilt_time_s=float(saf["tilt_time_s"]), no_contact_time_s=float(saf["no_contact_time_s"]),
-                      phases=phases, **gains)
+                      phases=phases, gait_phases=gait_phases, **gains)
     except KeyError as e:
         raise ConfigError(f"wbc.toml: missing section or key {e}") from None
     except (TypeError, ValueError) as e:

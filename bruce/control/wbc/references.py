@@ -29,6 +29,9 @@ class WbcReferences:
     foot_yaw, foot_yaw_rate, foot_pitch
         (2,): swing foot heading [rad] about world z, its rate [rad/s], and the sole pitch [rad] about the foot's
         lateral axis (0 = level sole). The foot's roll is never controlled (5-DoF legs).
+    gait
+        Gait id (:func:`bruce.control.gaits.gait_id`, 0 = none/launch gait). Selects the gait's own phase tables
+        where ``config/wbc.toml`` has ``[gait.<name>.phase.<phase>]`` overrides (opt-in; none = the common tables).
     """
 
     phase: int = int(Phase.DOUBLE)
@@ -44,6 +47,7 @@ class WbcReferences:
     foot_yaw: np.ndarray = field(default_factory=lambda: np.zeros(2))
     foot_yaw_rate: np.ndarray = field(default_factory=lambda: np.zeros(2))
     foot_pitch: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    gait: int = 0
 
     @staticmethod
     def hold(state, com_height: float | None = None) -> "WbcReferences":
