@@ -15,6 +15,20 @@ Every gait set is a :class:`~bruce.control.dcm.params.GaitParams` table (timing,
     phase; 0 = the dissertation's constant CoM height reference in stance.
 ``liftoff_vfoot``
     The lifting foot's swing starts with this fraction of the planned lift-off CoM velocity (upward).
+``ballistic_landing``
+    hop1: the hop foot's swing in flight ends at the ballistic landing time ``2 v_z / g`` of the CoM's measured
+    vertical velocity at lift-off (clipped to ``[T_f_min, T_f_max]``) instead of the planned ``T_f``: the push-off
+    does not reach its planned lift-off speed exactly, and a foot still moving when it hits the ground lands short.
+``place_fraction``
+    hop1: the hop foot reaches its foothold (horizontally) at this fraction of the flight and then holds it, so an
+    early touchdown still lands on the foothold.
+``flight_replan``
+    hop1: re-plan in flight (the planner's flight mode); false = the foothold planned at lift-off is kept.
+``calib_from_velocity``
+    The velocity calibration measures the achieved velocity as the mean estimated CoM velocity over the cycle
+    instead of the CoM displacement between touchdowns (hop1: the estimated base position jumps in every flight and
+    at every landing, so the displacement read ~0.05 m/s forward while BRUCE hopped in place and the calibration
+    cancelled the command).
 ``shift_fraction``, ``shift_time``
     CoM shift toward the first stance foot before the first lift-off (overrides ``[walking]``).
 
@@ -60,6 +74,10 @@ class GaitStyle:
     liftoff_speed: float = 0.0
     push_time: float = 0.06
     liftoff_vfoot: float = 0.0       # lifting foot's initial upward velocity, fraction of the planned lift-off speed
+    ballistic_landing: bool = False
+    place_fraction: float = 1.0
+    flight_replan: bool = True
+    calib_from_velocity: bool = False
     shift_fraction: float | None = None
     shift_time: float | None = None
 
@@ -76,6 +94,8 @@ def parse_style(d: Mapping[str, Any] | None, where: str = "") -> GaitStyle:
         raise ConfigError(f"{where}.style.kind must be one of {', '.join(KINDS)}, got {s.kind!r}")
     if s.hop_leg not in ("l", "r"):
         raise ConfigError(f"{where}.style.hop_leg must be 'l' or 'r', got {s.hop_leg!r}")
+    if not 0.2 <= s.place_fraction <= 1.0:
+        raise ConfigError(f"{where}.style.place_fraction must be in [0.2, 1], got {s.place_fraction}")
     if not (s.feet_width > 0 and s.hold_time > 0 and s.push_time > 0 and s.liftoff_speed >= 0):
         raise ConfigError(f"{where}.style: feet_width, hold_time, push_time must be > 0, liftoff_speed >= 0")
     return s

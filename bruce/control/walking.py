@@ -187,6 +187,11 @@ class WalkingController:
         self._vf: np.ndarray | None = None   # filtered CoM velocity (gaits with flight)
         self._zv_lo = 0.0                    # planned lift-off vertical CoM velocity of the current stance
         self._t_vf = 0.0
+        self._vz_lo = 0.0                    # measured vertical CoM velocity at the last lift-off
+        self._v_int = np.zeros(2)            # integral of the estimated CoM velocity since the last touchdown
+        self._t_int = 0.0
+        self._dt = 0.0                       # duration of the current tick
+        self._hop_xy = SwingTrajectory(self.gait.swing_t_apex)  # hop1: the hop foot's horizontal path in flight
 
     @classmethod
     def from_config(cls, gait: str = "walk", params: WalkingParams | None = None,
@@ -261,6 +266,7 @@ class WalkingController:
         o = self.out
         dt = 0.0 if self._t_prev is None else max(float(t) - self._t_prev, 0.0)
         self._t_prev = float(t)
+        self._dt = dt
         if self._yaw_ref is None:
             self._yaw_ref = yaw_of(np.asarray(est.R_wb))
             self._set_mode(self.mode, t, est)
@@ -373,6 +379,9 @@ class WalkingController:
         return (1 - LEG_INDEX[self._leg],)
 
     def _walk_tick(self, t: float, est, vel: tuple[float, float, float]) -> None:
+        if self.style.calib_from_velocity:
+            self._v_int += self._dt * np.asarray(est.v_com, float)[:2]
+            self._t_int += self._dt
         contacts = np.asarray(est.contacts, bool)
         foot_c = np.array([contacts[0] or contacts[1], contacts[2] or contacts[3]])
         if self._flight:
@@ -560,10 +569,16 @@ class WalkingController:
         for i in legs:
             self.swings[i].start(p_wa[i], v0)
             self._t_sw0[i] = t
+        self._vz_lo = float(np.asarray(est.v_com, float)[2])
+        if self.style.kind == "hop1":
+            self._hop_xy.start(p_wa[LEG_INDEX[self._leg]])
 
     def _flight_tick(self, t: float, est, vel: tuple[float, float, float], tf: float) -> None:
         o, r, g, kind = self.out, self.out.refs, self.gait, self.style.kind
-        plan = self._replan(tf, est, vel, True)
+        if kind == "hop1" and not self.style.flight_replan and self.planner.plan is not None:
+            plan = self.planner.plan
+        else:
+            plan = self._replan(tf, est, vel, True)
         o.plan = plan
         z_ankle = self._z_ankle()
         z_apex, z_land = z_ankle + g.swing_apex, z_ankle + g.swing_z_land
@@ -586,7 +601,12 @@ class WalkingController:
             o.stance_leg = i
         elif kind == "hop1":
             i = LEG_INDEX[self._leg]
-            p, v, a = self.swings[i].update(tf, plan.p_next, plan.T_f, z_apex, z_land)
+            T_land = self._hop_landing_time(plan)
+            p, v, a = self.swings[i].update(tf, plan.p_next, T_land, z_apex, z_land)
+            if self.style.place_fraction < 1.0:      # horizontal: reach the foothold early, then hold it
+                pxy, vxy, axy = self._hop_xy.update(tf, plan.p_next, self.style.place_fraction * T_land, z_apex,
+                                                    z_land)
+                p[:2], v[:2], a[:2] = pxy[:2], vxy[:2], axy[:2]
             r.p_ankle[i], r.v_ankle[i], r.a_ankle[i] = p, v, a
             r.p_ankle[1 - i] = p + self._hold_offset(i)
             r.v_ankle[1 - i], r.a_ankle[1 - i] = v, a
@@ -604,12 +624,24 @@ class WalkingController:
         r.a_com[2] = -9.81
         self._outputs(plan, tf, yaw_next)
 
+    def _hop_landing_time(self, plan: StepPlan) -> float:
+        """hop1: the time after lift-off at which the hop foot's swing lands: the planned ``T_f``, or with
+        ``style.ballistic_landing`` the ballistic flight ``2 v_z / g`` of the measured lift-off CoM velocity."""
+        if not self.style.ballistic_landing:
+            return plan.T_f
+        return float(np.clip(2.0 * self._vz_lo / 9.81, self.gait.T_f_min, self.gait.T_f_max))
+
     def _calibrate(self, t: float, est, vel: tuple[float, float, float]) -> None:
         """Velocity calibration (dissertation 4.5.1 notes one is needed): integrate, per step, the difference between
         the commanded and the achieved mean CoM velocity (heading frame) into the planner's command."""
         com = np.asarray(est.p_com, float)[:2].copy()
+        v_mean = self._v_int / self._t_int if self._t_int > 0.0 else None
+        self._v_int[:] = 0.0
+        self._t_int = 0.0
         if self._com_td is not None and t > self._t_td and not self._landing:
             v_w = (com - self._com_td) / (t - self._t_td)
+            if self.style.calib_from_velocity and v_mean is not None:
+                v_w = v_mean
             c, s = np.cos(self._yaw_ref), np.sin(self._yaw_ref)
             v_h = np.array([c * v_w[0] + s * v_w[1], -s * v_w[0] + c * v_w[1]])
             # bounded per-step error: a push or a recovery step moves the calibration only a little
