@@ -19,11 +19,14 @@ Every gait set is a :class:`~bruce.control.dcm.params.GaitParams` table (timing,
     hop1: the hop foot's swing in flight ends at the ballistic landing time ``2 v_z / g`` of the CoM's measured
     vertical velocity at lift-off (clipped to ``[T_f_min, T_f_max]``) instead of the planned ``T_f``: the push-off
     does not reach its planned lift-off speed exactly, and a foot still moving when it hits the ground lands short.
-``place_fraction``
-    hop1: the hop foot reaches its foothold (horizontally) at this fraction of the flight and then holds it, so an
-    early touchdown still lands on the foothold.
+``flight_relative``
+    hop1: the hop foot's flight path is planned relative to the estimated CoM instead of in the world frame (the
+    estimated base position drifts in flight; see ``WalkingController._hop_flight_relative``).
 ``flight_replan``
     hop1: re-plan in flight (the planner's flight mode); false = the foothold planned at lift-off is kept.
+``min_open_time`` [s]
+    Hopping: the landing foot's switch must have been open this long in the flight before its closing counts as the
+    touchdown (0: any opening; a scuff at lift-off then ended the flight after a few ms with the foot unmoved).
 ``calib_from_velocity``
     The velocity calibration measures the achieved velocity as the mean estimated CoM velocity over the cycle
     instead of the CoM displacement between touchdowns (hop1: the estimated base position jumps in every flight and
@@ -75,9 +78,10 @@ class GaitStyle:
     push_time: float = 0.06
     liftoff_vfoot: float = 0.0       # lifting foot's initial upward velocity, fraction of the planned lift-off speed
     ballistic_landing: bool = False
-    place_fraction: float = 1.0
+    flight_relative: bool = False
     flight_replan: bool = True
     calib_from_velocity: bool = False
+    min_open_time: float = 0.0
     shift_fraction: float | None = None
     shift_time: float | None = None
 
@@ -94,8 +98,6 @@ def parse_style(d: Mapping[str, Any] | None, where: str = "") -> GaitStyle:
         raise ConfigError(f"{where}.style.kind must be one of {', '.join(KINDS)}, got {s.kind!r}")
     if s.hop_leg not in ("l", "r"):
         raise ConfigError(f"{where}.style.hop_leg must be 'l' or 'r', got {s.hop_leg!r}")
-    if not 0.2 <= s.place_fraction <= 1.0:
-        raise ConfigError(f"{where}.style.place_fraction must be in [0.2, 1], got {s.place_fraction}")
     if not (s.feet_width > 0 and s.hold_time > 0 and s.push_time > 0 and s.liftoff_speed >= 0):
         raise ConfigError(f"{where}.style: feet_width, hold_time, push_time must be > 0, liftoff_speed >= 0")
     return s

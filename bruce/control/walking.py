@@ -174,6 +174,7 @@ class WalkingController:
         self._flight = False
         self._t_lift = 0.0
         self._seen_open = np.zeros(2, bool)
+        self._open_t = np.zeros(2)    # how long each foot switch has been open in this flight [s]
         self._p_st = np.zeros(3)      # stance foot (CoP) at the start of the cycle, world
         self._stance_z = 0.0
         self._landing = False         # hop1 stopping: putting the held foot down
@@ -191,7 +192,7 @@ class WalkingController:
         self._v_int = np.zeros(2)            # integral of the estimated CoM velocity since the last touchdown
         self._t_int = 0.0
         self._dt = 0.0                       # duration of the current tick
-        self._hop_xy = SwingTrajectory(self.gait.swing_t_apex)  # hop1: the hop foot's horizontal path in flight
+        self._hop_rel = SwingTrajectory(self.gait.swing_t_apex)  # hop1: hop ankle relative to the CoM in flight
 
     @classmethod
     def from_config(cls, gait: str = "walk", params: WalkingParams | None = None,
@@ -388,7 +389,8 @@ class WalkingController:
             tf = t - self._t_lift
             legs = self._landing_legs()
             for j in legs:
-                if not foot_c[j]:
+                self._open_t[j] = 0.0 if foot_c[j] else self._open_t[j] + self._dt
+                if not foot_c[j] and self._open_t[j] >= self.style.min_open_time:
                     self._seen_open[j] = True
             plan_prev = self.planner.plan
             T_f = plan_prev.T_f if plan_prev is not None else self.gait.T_f
@@ -562,6 +564,7 @@ class WalkingController:
         self._flight = True
         self._t_lift = t
         self._seen_open[:] = False
+        self._open_t[:] = 0.0
         p_wa = np.asarray(est.p_wa, float)
         # the lifting foot starts with the CoM's upward velocity (else it trails and stays on the ground)
         v0 = np.array([0.0, 0.0, self.style.liftoff_vfoot * self._zv_lo])
@@ -570,8 +573,9 @@ class WalkingController:
             self.swings[i].start(p_wa[i], v0)
             self._t_sw0[i] = t
         self._vz_lo = float(np.asarray(est.v_com, float)[2])
-        if self.style.kind == "hop1":
-            self._hop_xy.start(p_wa[LEG_INDEX[self._leg]])
+        if self.style.kind == "hop1":                # relative to the CoM: the foot rests on the ground at lift-off
+            i = LEG_INDEX[self._leg]
+            self._hop_rel.start(p_wa[i] - np.asarray(est.p_com, float), -np.asarray(est.v_com, float))
 
     def _flight_tick(self, t: float, est, vel: tuple[float, float, float], tf: float) -> None:
         o, r, g, kind = self.out, self.out.refs, self.gait, self.style.kind
@@ -602,11 +606,10 @@ class WalkingController:
         elif kind == "hop1":
             i = LEG_INDEX[self._leg]
             T_land = self._hop_landing_time(plan)
-            p, v, a = self.swings[i].update(tf, plan.p_next, T_land, z_apex, z_land)
-            if self.style.place_fraction < 1.0:      # horizontal: reach the foothold early, then hold it
-                pxy, vxy, axy = self._hop_xy.update(tf, plan.p_next, self.style.place_fraction * T_land, z_apex,
-                                                    z_land)
-                p[:2], v[:2], a[:2] = pxy[:2], vxy[:2], axy[:2]
+            if self.style.flight_relative:
+                p, v, a = self._hop_flight_relative(tf, est, plan, T_land)
+            else:
+                p, v, a = self.swings[i].update(tf, plan.p_next, T_land, z_apex, z_land)
             r.p_ankle[i], r.v_ankle[i], r.a_ankle[i] = p, v, a
             r.p_ankle[1 - i] = p + self._hold_offset(i)
             r.v_ankle[1 - i], r.a_ankle[1 - i] = v, a
@@ -623,6 +626,24 @@ class WalkingController:
         r.a_com[:] = 0.0
         r.a_com[2] = -9.81
         self._outputs(plan, tf, yaw_next)
+
+    def _hop_flight_relative(self, tf: float, est, plan: StepPlan, T_land: float
+                             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """hop1 with ``style.flight_relative``: the hop ankle's flight path relative to the estimated CoM (world axes),
+        returned as the world reference ``c + d`` (velocity ``v_c + d'``, acceleration ``-g e_z + d''``).
+
+        The estimated base position drifts in flight (IMU integration) by centimetres, so a world-frame path lands the
+        foot too early or too late and moving; relative to the CoM it is pure kinematics. The relative target at
+        landing: horizontally the foothold minus the CoM predicted ballistically at the landing time, vertically the
+        nominal stance leg (``swing_z_land + a5 - com_height``), retracted by ``swing_apex`` at ``swing_t_apex``."""
+        g = self.gait
+        c = np.asarray(est.p_com, float)
+        vc = np.asarray(est.v_com, float)
+        rem = max(T_land - tf, 0.0)
+        d_xy = plan.p_next - (c[:2] + vc[:2] * rem)
+        z_land = g.swing_z_land + self.a5 - g.com_height
+        d, dv, da = self._hop_rel.update(tf, d_xy, T_land, z_land + g.swing_apex, z_land)
+        return c + d, vc + dv, da + np.array([0.0, 0.0, -9.81])
 
     def _hop_landing_time(self, plan: StepPlan) -> float:
         """hop1: the time after lift-off at which the hop foot's swing lands: the planned ``T_f``, or with
