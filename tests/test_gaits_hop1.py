@@ -1,0 +1,107 @@
+"""Single-legged hopping (gait ``hop1``, issue 10): the per-gait WBC tables it needs and the gait in MuJoCo (inline
+runner, deterministic). Only what works is asserted; what does not is in notes/issue-10-hop1.md."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+
+from bruce.config import load_toml
+from bruce.control.contact import Phase
+from bruce.control.dcm.params import load_gait
+from bruce.control.gaits import gait_id, load_style, parse_style
+from bruce.control.wbc.params import ROWS, load_wbc_params, parse_wbc_params
+from bruce.errors import ConfigError
+from bruce.sim.scenario import parse_push, scenario, with_overrides
+from bruce.threads.simrun import run_inline_scenario
+
+FLIGHT, RIGHT = int(Phase.FLIGHT), int(Phase.RIGHT_STANCE)
+
+
+# ---------------------------------------------------------------------------------------------------- configuration
+def test_gait_wbc_tables_override_only_hop1_and_only_named_keys():
+    p = load_wbc_params()
+    assert set(p.gait_phases) == {gait_id("hop1")}                 # opt-in: no other gait has its own tables
+    for g in ("walk", "run", "hop2", "dance"):
+        for ph in p.phases:
+            assert p.table(ph, gait_id(g)) is p.phases[ph]          # the common tables, unchanged
+    fl, common = p.table(FLIGHT, gait_id("hop1")), p.phases[FLIGHT]
+    assert fl is not common
+    r = ROWS["swing_pos_r"]
+    assert np.all(fl.w[r] > common.w[r]) and np.all(fl.kp[r] > common.kp[r])   # tight hop-foot tracking
+    t = ROWS["torso"]
+    assert np.array_equal(fl.kp[t], common.kp[t]) and np.array_equal(fl.kd[t], common.kd[t])  # keys not named: kept
+    st = p.table(RIGHT, gait_id("hop1"))
+    a = ROWS["angular_momentum"]
+    assert st.w[a][0] > p.phases[RIGHT].w[a][0]                    # hop1 stance damps roll/pitch momentum
+    assert np.array_equal(st.fz_max, p.phases[RIGHT].fz_max)        # contact bounds follow the phase
+    assert p.table(int(Phase.LEFT_STANCE), gait_id("hop1")) is p.phases[int(Phase.LEFT_STANCE)]
+
+
+def test_gait_wbc_tables_reject_unknown_phases_and_tasks():
+    d = load_toml("wbc")
+    bad = copy.deepcopy(d)
+    bad["gait"] = {"hop1": {"phase": {"hover": {}}}}
+    with pytest.raises(ConfigError):
+        parse_wbc_params(bad)
+    bad["gait"] = {"hop1": {"phase": {"flight": {"tail": {"w": [1.0, 1.0, 1.0]}}}}}
+    with pytest.raises(ConfigError):
+        parse_wbc_params(bad)
+    bad["gait"] = {"moonwalk": {"phase": {"flight": {}}}}
+    with pytest.raises(ConfigError):
+        parse_wbc_params(bad)
+    d.pop("gait", None)
+    assert parse_wbc_params(d).gait_phases == {}
+
+
+def test_hop1_style_and_hop2_keeps_its_values():
+    s = load_style("bruce.hop1")
+    assert s.kind == "hop1" and s.flight_relative and s.calib_from_velocity and s.min_open_time > 0
+    assert parse_style({}, "x").min_open_time == 0.0 and not parse_style({}, "x").flight_relative  # off by default
+    g = load_gait("bruce.hop1")
+    assert g.T_f >= 0.08 and g.T_g == 0.05
+    h2 = load_gait("bruce.hop2")                   # hop2 inherits from hop1: its values must not move with hop1's
+    assert (h2.T_f, h2.T_f_min, h2.T_f_max, h2.T_g, h2.swing_apex, h2.swing_t_apex) == (0.07, 0.04, 0.10, 0.03,
+                                                                                          0.02, 0.03)
+    assert not load_style("bruce.hop2").flight_relative
+
+
+# ---------------------------------------------------------------------------------------------------- MuJoCo
+def _run(robot, duration, vx=None, pushes=()):
+    sc = with_overrides(scenario("march"), duration=duration, vx=vx, gait="hop1",
+                        pushes=[parse_push(p) for p in pushes])
+    drv, s = run_inline_scenario(robot, sc, gait="hop1")
+    return drv.log.arrays(), s
+
+
+def _hops_on_one_leg(log):
+    t, c = log["t"], log["contact"].astype(bool)
+    hop = t > 1.5                                    # after the CoM shift and the first hops
+    assert c[hop, 1].mean() < 0.02                   # the held (left) foot stays up
+    air = ~c[hop].any(axis=1)
+    lifts = np.count_nonzero(air[1:] & ~air[:-1])
+    assert lifts > 0.8 * (t[-1] - 1.5) / 0.35        # a flight every cycle (~0.3 s)
+
+
+def test_single_legged_hopping_in_place_with_pushes(robot):
+    log, s = _run(robot, 10.0, pushes=("3.0:8:90", "6.0:8:0"))
+    assert not s["fell"]
+    assert all(p["applied"] and p["survived"] for p in s["pushes"])
+    assert s["flight_fraction"] > 0.1                # ground-truth contact forces
+    _hops_on_one_leg(log)
+
+
+def test_single_legged_hopping_in_place(robot):
+    log, s = _run(robot, 10.0)
+    assert not s["fell"] and s["flight_fraction"] > 0.1
+    assert np.hypot(*s["mean_velocity"][:2]) < 0.06
+    _hops_on_one_leg(log)
+
+
+def test_single_legged_hopping_forward(robot):
+    log, s = _run(robot, 10.0, vx=0.1)
+    assert not s["fell"] and s["flight_fraction"] > 0.1
+    assert 0.04 < s["mean_velocity"][0] < 0.15 and abs(s["mean_velocity"][1]) < 0.05
+    _hops_on_one_leg(log)
