@@ -59,6 +59,7 @@ def test_gait_wbc_tables_reject_unknown_phases_and_tasks():
 def test_hop1_style_and_hop2_keeps_its_values():
     s = load_style("bruce.hop1")
     assert s.kind == "hop1" and s.flight_relative and s.calib_from_velocity and s.min_open_time > 0
+    assert s.hop_leg == "r"                       # the [gait.hop1.phase.*] WBC tables are written for the right leg
     assert parse_style({}, "x").min_open_time == 0.0 and not parse_style({}, "x").flight_relative  # off by default
     g = load_gait("bruce.hop1")
     assert g.T_f >= 0.08 and g.T_g == 0.05
@@ -104,4 +105,12 @@ def test_single_legged_hopping_forward(robot):
     log, s = _run(robot, 10.0, vx=0.1)
     assert not s["fell"] and s["flight_fraction"] > 0.1
     assert 0.04 < s["mean_velocity"][0] < 0.15 and abs(s["mean_velocity"][1]) < 0.05
+    _hops_on_one_leg(log)
+
+
+def test_single_legged_hopping_forward_with_pushes(robot):
+    log, s = _run(robot, 10.0, vx=0.1, pushes=("3.0:8:90", "6.0:8:0"))
+    assert not s["fell"]
+    assert all(p["applied"] and p["survived"] for p in s["pushes"])
+    assert s["flight_fraction"] > 0.1
     _hops_on_one_leg(log)

@@ -15,15 +15,9 @@ Every gait set is a :class:`~bruce.control.dcm.params.GaitParams` table (timing,
     phase; 0 = the dissertation's constant CoM height reference in stance.
 ``liftoff_vfoot``
     The lifting foot's swing starts with this fraction of the planned lift-off CoM velocity (upward).
-``ballistic_landing``
-    hop1: the hop foot's swing in flight ends at the ballistic landing time ``2 v_z / g`` of the CoM's measured
-    vertical velocity at lift-off (clipped to ``[T_f_min, T_f_max]``) instead of the planned ``T_f``: the push-off
-    does not reach its planned lift-off speed exactly, and a foot still moving when it hits the ground lands short.
 ``flight_relative``
     hop1: the hop foot's flight path is planned relative to the estimated CoM instead of in the world frame (the
     estimated base position drifts in flight; see ``WalkingController._hop_flight_relative``).
-``flight_replan``
-    hop1: re-plan in flight (the planner's flight mode); false = the foothold planned at lift-off is kept.
 ``min_open_time`` [s]
     Hopping: the landing foot's switch must have been open this long in the flight before its closing counts as the
     touchdown (0: any opening; a scuff at lift-off then ended the flight after a few ms with the foot unmoved).
@@ -77,9 +71,7 @@ class GaitStyle:
     liftoff_speed: float = 0.0
     push_time: float = 0.06
     liftoff_vfoot: float = 0.0       # lifting foot's initial upward velocity, fraction of the planned lift-off speed
-    ballistic_landing: bool = False
     flight_relative: bool = False
-    flight_replan: bool = True
     calib_from_velocity: bool = False
     min_open_time: float = 0.0
     shift_fraction: float | None = None

@@ -22,7 +22,11 @@ Gaits (:mod:`bruce.control.gaits`; dissertation 4.5.1: one planner, one WBC, onl
     starts its next swing at lift-off, the other one lands on the planned foothold. A swing foot that touches down
     before the planned lift-off (after ``T_s_min``) skips the flight (walking-compatible running).
     ``hop1``: single-legged hopping, the planner's stance legs are virtual (``d_y = 0``), the hop leg is always the
-    physical stance leg; the other foot is held ``hold_height`` above the stance ankle beside it.
+    physical stance leg; the other foot is held ``hold_height`` above the stance ankle beside it. Options of its
+    style (:mod:`bruce.control.gaits`): the hop foot's flight path relative to the estimated CoM
+    (``flight_relative``), a minimum switch-open time before a touchdown counts (``min_open_time``), the velocity
+    calibration from the mean CoM velocity (``calib_from_velocity``). The WBC uses hop1's own phase tables
+    (``[gait.hop1.phase.*]`` of config/wbc.toml, chosen by the plan's gait id).
     ``hop2``: double-legged hopping: stance = double support, the midpoint of the feet is the CoP / planner foothold,
     both feet land ``feet_width`` apart about it.
     The CoM height reference in stance is constant (dissertation 4.5.1: enough, thanks to the WBC's compliance).
@@ -188,7 +192,6 @@ class WalkingController:
         self._vf: np.ndarray | None = None   # filtered CoM velocity (gaits with flight)
         self._zv_lo = 0.0                    # planned lift-off vertical CoM velocity of the current stance
         self._t_vf = 0.0
-        self._vz_lo = 0.0                    # measured vertical CoM velocity at the last lift-off
         self._v_int = np.zeros(2)            # integral of the estimated CoM velocity since the last touchdown
         self._t_int = 0.0
         self._dt = 0.0                       # duration of the current tick
@@ -572,17 +575,15 @@ class WalkingController:
         for i in legs:
             self.swings[i].start(p_wa[i], v0)
             self._t_sw0[i] = t
-        self._vz_lo = float(np.asarray(est.v_com, float)[2])
         if self.style.kind == "hop1":                # relative to the CoM: the foot rests on the ground at lift-off
             i = LEG_INDEX[self._leg]
+            self._hop_rel.t_apex = float(self.gait.swing_t_apex)
+            self._hop_rel.descent_speed = float(self.gait.swing_descent_speed)
             self._hop_rel.start(p_wa[i] - np.asarray(est.p_com, float), -np.asarray(est.v_com, float))
 
     def _flight_tick(self, t: float, est, vel: tuple[float, float, float], tf: float) -> None:
         o, r, g, kind = self.out, self.out.refs, self.gait, self.style.kind
-        if kind == "hop1" and not self.style.flight_replan and self.planner.plan is not None:
-            plan = self.planner.plan
-        else:
-            plan = self._replan(tf, est, vel, True)
+        plan = self._replan(tf, est, vel, True)
         o.plan = plan
         z_ankle = self._z_ankle()
         z_apex, z_land = z_ankle + g.swing_apex, z_ankle + g.swing_z_land
@@ -605,11 +606,10 @@ class WalkingController:
             o.stance_leg = i
         elif kind == "hop1":
             i = LEG_INDEX[self._leg]
-            T_land = self._hop_landing_time(plan)
             if self.style.flight_relative:
-                p, v, a = self._hop_flight_relative(tf, est, plan, T_land)
+                p, v, a = self._hop_flight_relative(tf, est, plan, plan.T_f)
             else:
-                p, v, a = self.swings[i].update(tf, plan.p_next, T_land, z_apex, z_land)
+                p, v, a = self.swings[i].update(tf, plan.p_next, plan.T_f, z_apex, z_land)
             r.p_ankle[i], r.v_ankle[i], r.a_ankle[i] = p, v, a
             r.p_ankle[1 - i] = p + self._hold_offset(i)
             r.v_ankle[1 - i], r.a_ankle[1 - i] = v, a
@@ -644,13 +644,6 @@ class WalkingController:
         z_land = g.swing_z_land + self.a5 - g.com_height
         d, dv, da = self._hop_rel.update(tf, d_xy, T_land, z_land + g.swing_apex, z_land)
         return c + d, vc + dv, da + np.array([0.0, 0.0, -9.81])
-
-    def _hop_landing_time(self, plan: StepPlan) -> float:
-        """hop1: the time after lift-off at which the hop foot's swing lands: the planned ``T_f``, or with
-        ``style.ballistic_landing`` the ballistic flight ``2 v_z / g`` of the measured lift-off CoM velocity."""
-        if not self.style.ballistic_landing:
-            return plan.T_f
-        return float(np.clip(2.0 * self._vz_lo / 9.81, self.gait.T_f_min, self.gait.T_f_max))
 
     def _calibrate(self, t: float, est, vel: tuple[float, float, float]) -> None:
         """Velocity calibration (dissertation 4.5.1 notes one is needed): integrate, per step, the difference between
