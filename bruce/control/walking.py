@@ -417,7 +417,7 @@ class WalkingController:
             t_min = (self.gait.T_s_min if plan_prev is None or self._landing
                      else max(self.gait.T_s_min, plan_prev.T_s - self.params.early_touchdown))
             if self._landing:
-                t_min = 0.5 * self.style.hold_time
+                t_min = self.style.min_open_time  # hop1 stop: the held foot was up, any contact is its landing
             if tau >= t_min and foot_c[sw]:
                 self._calibrate(t, est, vel)
                 self._touchdown(t, est)
