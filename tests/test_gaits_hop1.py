@@ -14,7 +14,7 @@ from bruce.control.dcm.params import load_gait
 from bruce.control.gaits import gait_id, load_style, parse_style
 from bruce.control.wbc.params import ROWS, load_wbc_params, parse_wbc_params
 from bruce.errors import ConfigError
-from bruce.sim.scenario import parse_push, scenario, with_overrides
+from bruce.sim.scenario import CommandStep, Scenario, parse_push, scenario, with_overrides
 from bruce.threads.simrun import run_inline_scenario
 
 FLIGHT, RIGHT = int(Phase.FLIGHT), int(Phase.RIGHT_STANCE)
@@ -114,3 +114,19 @@ def test_single_legged_hopping_forward_with_pushes(robot):
     assert all(p["applied"] and p["survived"] for p in s["pushes"])
     assert s["flight_fraction"] > 0.1
     _hops_on_one_leg(log)
+
+
+def test_walk_hop1_walk_switch_in_place(robot):
+    """To and from hop1 through a stop: the held foot comes down (the last hop lands on both feet), then walking
+    resumes."""
+    sc = Scenario("walk-hop1-walk", 10.0, (CommandStep(0.0, True, 0.0, gait="walk"),
+                                            CommandStep(2.0, True, 0.0, gait="hop1"),
+                                            CommandStep(6.0, True, 0.0, gait="walk")), description="test")
+    drv, s = run_inline_scenario(robot, sc)
+    log = drv.log.arrays()
+    assert not s["fell"]
+    t, c = log["t"], log["contact"].astype(bool)
+    air = ~c.any(axis=1)
+    walk1, hop, walk2 = (t < 2.0), (t > 3.5) & (t < 6.0), (t > 7.5)
+    assert air[hop].mean() > 0.1 and c[hop, 1].mean() < 0.02     # hopping on the right leg
+    assert air[walk2].mean() < 0.01 and 0.2 < c[walk2, 1].mean() < 0.9   # walking again: the left foot steps

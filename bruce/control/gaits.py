@@ -21,6 +21,10 @@ Every gait set is a :class:`~bruce.control.dcm.params.GaitParams` table (timing,
 ``min_open_time`` [s]
     Hopping: the landing foot's switch must have been open this long in the flight before its closing counts as the
     touchdown (0: any opening; a scuff at lift-off then ended the flight after a few ms with the foot unmoved).
+``stop_both_feet``
+    hop1 stopping: the last flight lands on both feet (the held foot beside the hop foot, their midpoint on the
+    planned foothold) instead of putting the held foot down after a one-legged landing (the CoM is then over the hop
+    foot's edge and BRUCE tipped over it).
 ``calib_from_velocity``
     The velocity calibration measures the achieved velocity as the mean estimated CoM velocity over the cycle
     instead of the CoM displacement between touchdowns (hop1: the estimated base position jumps in every flight and
@@ -74,6 +78,7 @@ class GaitStyle:
     flight_relative: bool = False
     calib_from_velocity: bool = False
     min_open_time: float = 0.0
+    stop_both_feet: bool = False
     shift_fraction: float | None = None
     shift_time: float | None = None
 

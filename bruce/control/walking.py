@@ -179,6 +179,7 @@ class WalkingController:
         self._t_lift = 0.0
         self._seen_open = np.zeros(2, bool)
         self._open_t = np.zeros(2)    # how long each foot switch has been open in this flight [s]
+        self._both_land = False       # hop1 stopping: this flight lands on both feet
         self._p_st = np.zeros(3)      # stance foot (CoP) at the start of the cycle, world
         self._stance_z = 0.0
         self._landing = False         # hop1 stopping: putting the held foot down
@@ -379,7 +380,7 @@ class WalkingController:
         if k == "hop2":
             return (0, 1)
         if k == "hop1":
-            return (LEG_INDEX[self._leg],)
+            return (0, 1) if self._both_land else (LEG_INDEX[self._leg],)
         return (1 - LEG_INDEX[self._leg],)
 
     def _walk_tick(self, t: float, est, vel: tuple[float, float, float]) -> None:
@@ -568,6 +569,7 @@ class WalkingController:
         self._t_lift = t
         self._seen_open[:] = False
         self._open_t[:] = 0.0
+        self._both_land = self.style.kind == "hop1" and self.style.stop_both_feet and self._stop_requested
         p_wa = np.asarray(est.p_wa, float)
         # the lifting foot starts with the CoM's upward velocity (else it trails and stays on the ground)
         v0 = np.array([0.0, 0.0, self.style.liftoff_vfoot * self._zv_lo])
@@ -606,12 +608,16 @@ class WalkingController:
             o.stance_leg = i
         elif kind == "hop1":
             i = LEG_INDEX[self._leg]
+            off = self._hold_offset(i)
+            if self._both_land:                      # stopping: both feet land about the planned foothold
+                off[2] = 0.0
+            target = plan.p_next - 0.5 * off[:2] if self._both_land else plan.p_next
             if self.style.flight_relative:
-                p, v, a = self._hop_flight_relative(tf, est, plan, plan.T_f)
+                p, v, a = self._hop_flight_relative(tf, est, target, plan.T_f)
             else:
-                p, v, a = self.swings[i].update(tf, plan.p_next, plan.T_f, z_apex, z_land)
+                p, v, a = self.swings[i].update(tf, target, plan.T_f, z_apex, z_land)
             r.p_ankle[i], r.v_ankle[i], r.a_ankle[i] = p, v, a
-            r.p_ankle[1 - i] = p + self._hold_offset(i)
+            r.p_ankle[1 - i] = p + off
             r.v_ankle[1 - i], r.a_ankle[1 - i] = v, a
             r.foot_yaw[:] = yaw_next
             o.stance_leg = i
@@ -627,7 +633,7 @@ class WalkingController:
         r.a_com[2] = -9.81
         self._outputs(plan, tf, yaw_next)
 
-    def _hop_flight_relative(self, tf: float, est, plan: StepPlan, T_land: float
+    def _hop_flight_relative(self, tf: float, est, foothold: np.ndarray, T_land: float
                              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """hop1 with ``style.flight_relative``: the hop ankle's flight path relative to the estimated CoM (world axes),
         returned as the world reference ``c + d`` (velocity ``v_c + d'``, acceleration ``-g e_z + d''``).
@@ -640,7 +646,7 @@ class WalkingController:
         c = np.asarray(est.p_com, float)
         vc = np.asarray(est.v_com, float)
         rem = max(T_land - tf, 0.0)
-        d_xy = plan.p_next - (c[:2] + vc[:2] * rem)
+        d_xy = foothold - (c[:2] + vc[:2] * rem)
         z_land = g.swing_z_land + self.a5 - g.com_height
         d, dv, da = self._hop_rel.update(tf, d_xy, T_land, z_land + g.swing_apex, z_land)
         return c + d, vc + dv, da + np.array([0.0, 0.0, -9.81])
@@ -671,12 +677,12 @@ class WalkingController:
         kind = self.style.kind
         from_flight = self._flight
         self._flight = False
-        if self._landing:                            # hop1 stop: the held foot is down
-            self._landing = False
+        if self._landing or (from_flight and self._both_land):   # hop1 stop: the held foot is down
+            self._landing = self._both_land = False
             self._set_mode(WalkMode.BALANCE, t, est)
             return
         new_leg = OTHER[self._leg] if kind == "biped" else self._leg
-        if self._stop_requested:
+        if self._stop_requested and not (kind == "hop1" and self.style.stop_both_feet):
             if kind == "hop1":                       # put the held foot down first
                 self._landing = True
                 sw = 1 - LEG_INDEX[self._leg]
@@ -686,7 +692,7 @@ class WalkingController:
                 return
             self._set_mode(WalkMode.BALANCE, t, est)
             return
-        if self._want != self.gait_name:             # biped -> biped gait switch at a touchdown
+        if self._want != self.gait_name and not self._stop_requested:   # biped -> biped gait switch at a touchdown
             self._use(self._want)
         self._leg = new_leg
         self._vleg = OTHER[self._vleg]
