@@ -15,6 +15,21 @@ Every gait set is a :class:`~bruce.control.dcm.params.GaitParams` table (timing,
     phase; 0 = the dissertation's constant CoM height reference in stance.
 ``liftoff_vfoot``
     The lifting foot's swing starts with this fraction of the planned lift-off CoM velocity (upward).
+``flight_relative``
+    hop1: the hop foot's flight path is planned relative to the estimated CoM instead of in the world frame (the
+    estimated base position drifts in flight; see ``WalkingController._hop_flight_relative``).
+``min_open_time`` [s]
+    Hopping: the landing foot's switch must have been open this long in the flight before its closing counts as the
+    touchdown (0: any opening; a scuff at lift-off then ended the flight after a few ms with the foot unmoved).
+``stop_both_feet``
+    hop1 stopping: the last flight lands on both feet (the held foot beside the hop foot, their midpoint on the
+    planned foothold) instead of putting the held foot down after a one-legged landing (the CoM is then over the hop
+    foot's edge and BRUCE tipped over it).
+``calib_from_velocity``
+    The velocity calibration measures the achieved velocity as the mean estimated CoM velocity over the cycle
+    instead of the CoM displacement between touchdowns (hop1: the estimated base position jumps in every flight and
+    at every landing, so the displacement read ~0.05 m/s forward while BRUCE hopped in place and the calibration
+    cancelled the command).
 ``shift_fraction``, ``shift_time``
     CoM shift toward the first stance foot before the first lift-off (overrides ``[walking]``).
 
@@ -65,6 +80,10 @@ class GaitStyle:
     liftoff_speed: float = 0.0
     push_time: float = 0.06
     liftoff_vfoot: float = 0.0       # lifting foot's initial upward velocity, fraction of the planned lift-off speed
+    flight_relative: bool = False
+    calib_from_velocity: bool = False
+    min_open_time: float = 0.0
+    stop_both_feet: bool = False
     shift_fraction: float | None = None
     shift_time: float | None = None
 

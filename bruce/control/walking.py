@@ -22,7 +22,11 @@ Gaits (:mod:`bruce.control.gaits`; dissertation 4.5.1: one planner, one WBC, onl
     starts its next swing at lift-off, the other one lands on the planned foothold. A swing foot that touches down
     before the planned lift-off (after ``T_s_min``) skips the flight (walking-compatible running).
     ``hop1``: single-legged hopping, the planner's stance legs are virtual (``d_y = 0``), the hop leg is always the
-    physical stance leg; the other foot is held ``hold_height`` above the stance ankle beside it.
+    physical stance leg; the other foot is held ``hold_height`` above the stance ankle beside it. Options of its
+    style (:mod:`bruce.control.gaits`): the hop foot's flight path relative to the estimated CoM
+    (``flight_relative``), a minimum switch-open time before a touchdown counts (``min_open_time``), the velocity
+    calibration from the mean CoM velocity (``calib_from_velocity``). The WBC uses hop1's own phase tables
+    (``[gait.hop1.phase.*]`` of config/wbc.toml, chosen by the plan's gait id).
     ``hop2``: double-legged hopping: stance = double support, the midpoint of the feet is the CoP / planner foothold,
     both feet land ``feet_width`` apart about it.
     The CoM height reference in stance is constant (dissertation 4.5.1: enough, thanks to the WBC's compliance).
@@ -174,6 +178,8 @@ class WalkingController:
         self._flight = False
         self._t_lift = 0.0
         self._seen_open = np.zeros(2, bool)
+        self._open_t = np.zeros(2)    # how long each foot switch has been open in this flight [s]
+        self._both_land = False       # hop1 stopping: this flight lands on both feet
         self._p_st = np.zeros(3)      # stance foot (CoP) at the start of the cycle, world
         self._stance_z = 0.0
         self._landing = False         # hop1 stopping: putting the held foot down
@@ -187,6 +193,10 @@ class WalkingController:
         self._vf: np.ndarray | None = None   # filtered CoM velocity (gaits with flight)
         self._zv_lo = 0.0                    # planned lift-off vertical CoM velocity of the current stance
         self._t_vf = 0.0
+        self._v_int = np.zeros(2)            # integral of the estimated CoM velocity since the last touchdown
+        self._t_int = 0.0
+        self._dt = 0.0                       # duration of the current tick
+        self._hop_rel = SwingTrajectory(self.gait.swing_t_apex)  # hop1: hop ankle relative to the CoM in flight
 
     @classmethod
     def from_config(cls, gait: str = "walk", params: WalkingParams | None = None,
@@ -261,6 +271,7 @@ class WalkingController:
         o = self.out
         dt = 0.0 if self._t_prev is None else max(float(t) - self._t_prev, 0.0)
         self._t_prev = float(t)
+        self._dt = dt
         if self._yaw_ref is None:
             self._yaw_ref = yaw_of(np.asarray(est.R_wb))
             self._set_mode(self.mode, t, est)
@@ -370,17 +381,21 @@ class WalkingController:
         if k == "hop2":
             return (0, 1)
         if k == "hop1":
-            return (LEG_INDEX[self._leg],)
+            return (0, 1) if self._both_land else (LEG_INDEX[self._leg],)
         return (1 - LEG_INDEX[self._leg],)
 
     def _walk_tick(self, t: float, est, vel: tuple[float, float, float]) -> None:
+        if self.style.calib_from_velocity:
+            self._v_int += self._dt * np.asarray(est.v_com, float)[:2]
+            self._t_int += self._dt
         contacts = np.asarray(est.contacts, bool)
         foot_c = np.array([contacts[0] or contacts[1], contacts[2] or contacts[3]])
         if self._flight:
             tf = t - self._t_lift
             legs = self._landing_legs()
             for j in legs:
-                if not foot_c[j]:
+                self._open_t[j] = 0.0 if foot_c[j] else self._open_t[j] + self._dt
+                if not foot_c[j] and self._open_t[j] >= self.style.min_open_time:
                     self._seen_open[j] = True
             plan_prev = self.planner.plan
             T_f = plan_prev.T_f if plan_prev is not None else self.gait.T_f
@@ -404,7 +419,7 @@ class WalkingController:
             t_min = (self.gait.T_s_min if plan_prev is None or self._landing
                      else max(self.gait.T_s_min, plan_prev.T_s - self.params.early_touchdown))
             if self._landing:
-                t_min = 0.5 * self.style.hold_time
+                t_min = self.style.min_open_time  # hop1 stop: the held foot was up, any contact is its landing
             if tau >= t_min and foot_c[sw]:
                 self._calibrate(t, est, vel)
                 self._touchdown(t, est)
@@ -554,6 +569,8 @@ class WalkingController:
         self._flight = True
         self._t_lift = t
         self._seen_open[:] = False
+        self._open_t[:] = 0.0
+        self._both_land = self.style.kind == "hop1" and self.style.stop_both_feet and self._stop_requested
         p_wa = np.asarray(est.p_wa, float)
         # the lifting foot starts with the CoM's upward velocity (else it trails and stays on the ground)
         v0 = np.array([0.0, 0.0, self.style.liftoff_vfoot * self._zv_lo])
@@ -561,6 +578,11 @@ class WalkingController:
         for i in legs:
             self.swings[i].start(p_wa[i], v0)
             self._t_sw0[i] = t
+        if self.style.kind == "hop1":                # relative to the CoM: the foot rests on the ground at lift-off
+            i = LEG_INDEX[self._leg]
+            self._hop_rel.t_apex = float(self.gait.swing_t_apex)
+            self._hop_rel.descent_speed = float(self.gait.swing_descent_speed)
+            self._hop_rel.start(p_wa[i] - np.asarray(est.p_com, float), -np.asarray(est.v_com, float))
 
     def _flight_tick(self, t: float, est, vel: tuple[float, float, float], tf: float) -> None:
         o, r, g, kind = self.out, self.out.refs, self.gait, self.style.kind
@@ -587,9 +609,16 @@ class WalkingController:
             o.stance_leg = i
         elif kind == "hop1":
             i = LEG_INDEX[self._leg]
-            p, v, a = self.swings[i].update(tf, plan.p_next, plan.T_f, z_apex, z_land)
+            off = self._hold_offset(i)
+            if self._both_land:                      # stopping: both feet land about the planned foothold
+                off[2] = 0.0
+            target = plan.p_next - 0.5 * off[:2] if self._both_land else plan.p_next
+            if self.style.flight_relative:
+                p, v, a = self._hop_flight_relative(tf, est, target, plan.T_f)
+            else:
+                p, v, a = self.swings[i].update(tf, target, plan.T_f, z_apex, z_land)
             r.p_ankle[i], r.v_ankle[i], r.a_ankle[i] = p, v, a
-            r.p_ankle[1 - i] = p + self._hold_offset(i)
+            r.p_ankle[1 - i] = p + off
             r.v_ankle[1 - i], r.a_ankle[1 - i] = v, a
             r.foot_yaw[:] = yaw_next
             o.stance_leg = i
@@ -605,12 +634,35 @@ class WalkingController:
         r.a_com[2] = -9.81
         self._outputs(plan, tf, yaw_next)
 
+    def _hop_flight_relative(self, tf: float, est, foothold: np.ndarray, T_land: float
+                             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """hop1 with ``style.flight_relative``: the hop ankle's flight path relative to the estimated CoM (world axes),
+        returned as the world reference ``c + d`` (velocity ``v_c + d'``, acceleration ``-g e_z + d''``).
+
+        The estimated base position drifts in flight (IMU integration) by centimetres, so a world-frame path lands the
+        foot too early or too late and moving; relative to the CoM it is pure kinematics. The relative target at
+        landing: horizontally the foothold minus the CoM predicted ballistically at the landing time, vertically the
+        nominal stance leg (``swing_z_land + a5 - com_height``), retracted by ``swing_apex`` at ``swing_t_apex``."""
+        g = self.gait
+        c = np.asarray(est.p_com, float)
+        vc = np.asarray(est.v_com, float)
+        rem = max(T_land - tf, 0.0)
+        d_xy = foothold - (c[:2] + vc[:2] * rem)
+        z_land = g.swing_z_land + self.a5 - g.com_height
+        d, dv, da = self._hop_rel.update(tf, d_xy, T_land, z_land + g.swing_apex, z_land)
+        return c + d, vc + dv, da + np.array([0.0, 0.0, -9.81])
+
     def _calibrate(self, t: float, est, vel: tuple[float, float, float]) -> None:
         """Velocity calibration (dissertation 4.5.1 notes one is needed): integrate, per step, the difference between
         the commanded and the achieved mean CoM velocity (heading frame) into the planner's command."""
         com = np.asarray(est.p_com, float)[:2].copy()
+        v_mean = self._v_int / self._t_int if self._t_int > 0.0 else None
+        self._v_int[:] = 0.0
+        self._t_int = 0.0
         if self._com_td is not None and t > self._t_td and not self._landing:
             v_w = (com - self._com_td) / (t - self._t_td)
+            if self.style.calib_from_velocity and v_mean is not None:
+                v_w = v_mean
             c, s = np.cos(self._yaw_ref), np.sin(self._yaw_ref)
             v_h = np.array([c * v_w[0] + s * v_w[1], -s * v_w[0] + c * v_w[1]])
             # bounded per-step error: a push or a recovery step moves the calibration only a little
@@ -626,12 +678,12 @@ class WalkingController:
         kind = self.style.kind
         from_flight = self._flight
         self._flight = False
-        if self._landing:                            # hop1 stop: the held foot is down
-            self._landing = False
+        if self._landing or (from_flight and self._both_land):   # hop1 stop: the held foot is down
+            self._landing = self._both_land = False
             self._set_mode(WalkMode.BALANCE, t, est)
             return
         new_leg = OTHER[self._leg] if kind == "biped" else self._leg
-        if self._stop_requested:
+        if self._stop_requested and not (kind == "hop1" and self.style.stop_both_feet):
             if kind == "hop1":                       # put the held foot down first
                 self._landing = True
                 sw = 1 - LEG_INDEX[self._leg]
@@ -641,7 +693,7 @@ class WalkingController:
                 return
             self._set_mode(WalkMode.BALANCE, t, est)
             return
-        if self._want != self.gait_name:             # biped -> biped gait switch at a touchdown
+        if self._want != self.gait_name and not self._stop_requested:   # biped -> biped gait switch at a touchdown
             self._use(self._want)
         self._leg = new_leg
         self._vleg = OTHER[self._vleg]
