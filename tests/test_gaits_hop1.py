@@ -23,7 +23,7 @@ FLIGHT, RIGHT = int(Phase.FLIGHT), int(Phase.RIGHT_STANCE)
 # ---------------------------------------------------------------------------------------------------- configuration
 def test_gait_wbc_tables_override_only_named_keys():
     p = load_wbc_params()
-    assert set(p.gait_phases) == {gait_id("hop1"), gait_id("run")}  # opt-in: the other gaits have none
+    assert set(p.gait_phases) == {gait_id(g) for g in ("run", "hop1", "hop2")}  # opt-in: walk and dance have none
     for g in ("walk", "dance"):
         for ph in p.phases:
             assert p.table(gait_id(g), ph) is p.phases[ph]          # the common tables, unchanged
@@ -63,9 +63,9 @@ def test_hop1_style_and_hop2_keeps_its_values():
     assert parse_style({}, "x").min_open_time == 0.0 and not parse_style({}, "x").flight_relative  # off by default
     g = load_gait("bruce.hop1")
     assert g.T_f >= 0.08 and g.T_g == 0.05
-    h2 = load_gait("bruce.hop2")                   # hop2 inherits from hop1: its values must not move with hop1's
-    assert (h2.T_f, h2.T_f_min, h2.T_f_max, h2.T_g, h2.swing_apex, h2.swing_t_apex) == (0.07, 0.04, 0.10, 0.03,
-                                                                                          0.02, 0.03)
+    h2 = load_gait("bruce.hop2")                   # hop2 inherits hop1's timing, keeps its own limits and swing
+    assert (h2.T_f, h2.T_g, h2.com_height) == (g.T_f, g.T_g, g.com_height)
+    assert (h2.L_x, h2.L_y_left, h2.swing_apex, h2.swing_t_apex) == ((-0.2, 0.2), (-0.08, 0.08), 0.02, 0.03)
     assert not load_style("bruce.hop2").flight_relative
 
 
