@@ -52,3 +52,12 @@ def test_unknown_top_level_command_and_entry_point(cli):
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
     r = cli("--help")
     assert r.returncode == 0 and "model" in r.stdout
+
+
+@pytest.mark.parametrize("path", [("sim",), ("launch", "sim"), ("launch", "robot")], ids=" ".join)
+def test_unknown_gait_is_one_line_before_anything_starts(path, capsys):
+    with pytest.raises(SystemExit) as e:
+        main([*path, "--gait", "skate", "--duration", "1"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "unknown gait 'skate'" in err and "hop1" in err

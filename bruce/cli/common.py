@@ -67,6 +67,16 @@ def finite_float(text: str) -> float:
     return v
 
 
+def gait_name_arg(text: str) -> str:
+    """A gait name of :data:`bruce.control.gaits.GAIT_NAMES` (``bruce.`` prefix allowed), returned without the prefix."""
+    from bruce.control.gaits import GAIT_NAMES
+
+    name = text.strip().removeprefix("bruce.")
+    if name not in GAIT_NAMES:
+        raise argparse.ArgumentTypeError(f"unknown gait {text!r} (known: {', '.join(GAIT_NAMES)})")
+    return name
+
+
 def positive_float(text: str) -> float:
     """argparse ``type=`` for one finite float > 0."""
     v = finite_float(text)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from bruce.cli.common import Parser, finite_float, positive_float
+from bruce.cli.common import Parser, finite_float, gait_name_arg, positive_float
 
 RUNNERS = ("inline", "lockstep", "realtime")
 
@@ -40,7 +40,8 @@ def add_scenario_arguments(p: argparse.ArgumentParser, default_runner: str) -> N
                    help="push on the torso at time T [s], F [N], ANGLE [deg] in the heading frame (0 forward, 90 "
                         "left, 180 back, -90 right), for DUR [s] (default 0.1); repeatable; replaces the scenario's")
     p.add_argument("--terrain", choices=TERRAINS, help="terrain (default: the scenario's)")
-    p.add_argument("--gait", metavar="G", help="gait parameter set from config/gait.toml (default: walk)")
+    p.add_argument("--gait", metavar="G", type=gait_name_arg,
+                   help="gait: walk, run, hop1, hop2 or dance (parameter sets of config/gait.toml; default: walk)")
     p.add_argument("--runner", choices=RUNNERS, default=default_runner,
                    help=f"inline: one process; lockstep: one process per component, the simulator is the clock "
                         f"(deterministic); realtime: processes paced by the wall clock (default: {default_runner})")
