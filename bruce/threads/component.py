@@ -23,7 +23,8 @@ class Component:
     rate_hz: float = 500.0
 
     def warmup(self) -> None:
-        """Compile/prime everything before the first real tick (numba, OSQP)."""
+        """Component-specific priming before the first real tick (default: nothing). Controller processes of the
+        real-time runner are also warmed as a whole by :func:`bruce.threads.warmup.warm_up_controllers`."""
 
     def step(self, tick: int, t: float, inputs: Mapping[str, np.void]) -> dict[str, np.void]:
         raise NotImplementedError

@@ -144,6 +144,10 @@ def run(args: argparse.Namespace) -> int:
     else:
         windows = [tuple(float(x) for x in w.split(":")) for w in args.corrupt.split(",")] if args.corrupt else None
         comp = make_component(args.name, robot, args.gait, corrupt=windows)
+    if args.runner == "realtime" and args.name != "driver":   # the clock will not wait for a slow first tick
+        from bruce.threads.warmup import warm_up_controllers
+
+        warm_up_controllers(robot, args.gait)
     comp.warmup()
     outs = {n: Segment.create(n, SCHEMAS[n], namespace=ns) for n in comp.outputs}
     for n, seg in outs.items():      # a defined initial record (tick -1) before anybody reads
