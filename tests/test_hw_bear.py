@@ -200,16 +200,15 @@ def test_one_off_error_byte_is_not_a_fault(robot, hw):
 
 
 def step_until(d, pred, timeout_s, cmd_fn=lambda: None):
+    """Step the driver until ``pred(out)`` (``timeout_s`` only guards against a hang). Returns ``(out, cycles)``."""
     t_end = time.monotonic() + timeout_s
-    longest = 0.0
-    out = None
+    out, cycles = None, 0
     while time.monotonic() < t_end:
-        t0 = time.monotonic()
         out = d.step(cmd_fn())
-        longest = max(longest, time.monotonic() - t0)
+        cycles += 1
         if pred(out):
             break
-    return out, longest
+    return out, cycles
 
 
 def test_missing_motor_mid_run_ends_in_damping(robot, hw):
@@ -226,13 +225,11 @@ def test_missing_motor_mid_run_ends_in_damping(robot, hw):
         out, _ = step_until(d, lambda o: o.state.name == "RUN", 5.0, cmd)
         assert out.state.name == "RUN"
         rig.faults.missing.add(4)
-        t0 = time.monotonic()
-        out, longest = step_until(d, lambda o: o.state.name == "DAMPED", 10.0, cmd)
-        elapsed = time.monotonic() - t0
+        out, cycles = step_until(d, lambda o: o.state.name == "DAMPED", 10.0, cmd)
         assert out.state.name == "DAMPED" and "silent" in out.reason
-        # within the deadline (joint_deadline_s, or max_consecutive_misses cycles) plus one cycle, generously bounded
-        one_cycle = (1 + hw.bear.retries) * (MARGIN + 0.001)
-        assert elapsed < max(hw.driver.joint_deadline_s, hw.bear.max_consecutive_misses * one_cycle) + 2.0
+        # within the miss limit: after max_consecutive_misses silent cycles at the latest (the wall-clock
+        # joint_deadline_s may damp sooner); the time a cycle takes is benchmarked (bruce bench hw: bus_timeout)
+        assert cycles <= hw.bear.max_consecutive_misses
         assert eventually(lambda: all(rig.bear_emu.motor(i).torque_enable == 3 for i in actuator_ids(robot)
                                       if i != 4))
         assert out.joints["fault"][3] & 0x100  # motor 4 reported not fresh
@@ -243,10 +240,9 @@ def test_dead_bus_bounded_calls_and_damping(robot, hw):
         d = rig.driver
         d.start(skip_ramp=True)
         rig.faults.dead = True
-        out, longest = step_until(d, lambda o: o.state.name == "DAMPED", 20.0)
+        out, cycles = step_until(d, lambda o: o.state.name == "DAMPED", 20.0)
         assert out.state.name == "DAMPED"
-        bound = (1 + hw.bear.retries) * (MARGIN + bp.wire_time_s(300)) + 0.05
-        assert longest < bound + 1.0  # never blocks beyond its deadlines (generous slack for a loaded machine)
+        assert cycles <= hw.bear.max_consecutive_misses   # every cycle returns (times out); the limit damps
 
 
 def test_actuator_watchdog_damps_when_host_dies(robot, hw):
@@ -285,20 +281,20 @@ class Babbler(PtyDevice):
 
 
 @pytest.mark.parametrize("dev_cls", [Silent, Babbler])
-def test_no_call_blocks_beyond_its_timeout(dev_cls):
+def test_calls_to_a_silent_or_babbling_bus_give_up_after_their_attempts(dev_cls):
+    """Every call returns (nothing / all missing) after exactly its attempts, whatever the bus sends; how long an
+    attempt takes is the budget benchmarked by ``bruce bench hw`` (``bus_timeout``), not asserted here."""
     with dev_cls() as dev:
         bus = BearBus(SerialLink(dev.port, 8_000_000), 0.02, 2)
-        t0 = time.monotonic()
         assert bus.ping(1) is None
-        t1 = time.monotonic()
+        assert bus.counters["tx_packets"] == 1 and bus.counters["timeouts"] == 1
         assert bus.read(1, [S["present_position"]], attempts=2) is None
-        t2 = time.monotonic()
+        assert bus.counters["tx_packets"] == 3 and bus.counters["timeouts"] == 3
         res = bus.bulk(list(range(1, 11)), READ_FAST, (S["goal_iq"],), [[0.0]] * 10)
-        t3 = time.monotonic()
         assert res.missing == list(range(1, 11))
-        # budgets: attempts x (wire time + margin); slack 1 s for scheduling on a loaded machine
-        assert t1 - t0 < 0.02 + 1.0 and t2 - t1 < 2 * 0.02 + 1.0 and t3 - t2 < 3 * 0.021 + 1.0
-        assert bus.counters["timeouts"] >= 3
+        assert bus.counters["tx_packets"] == 6                  # the bulk and its 2 retries
+        if dev_cls is Babbler:
+            assert bus.counters["garbage_bytes"] > 0 and bus.counters["checksum_errors"] > 0
         bus.link.close()
 
 

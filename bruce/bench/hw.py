@@ -6,7 +6,9 @@ Cases (torque mode: bulk read of position, velocity, current; bulk write of goal
   resynchronising parser, validation, decoding, counters), i.e. what the host adds on top of the wire;
 - ``bus_cycle_roundtrip``: wall time of the same call, with the emulator in another process on a pty (includes
   the emulator's Python turnaround, which a real BEAR chain does not have);
-- ``encode_decode``: encoding the request and parsing + validating 10 replies, no I/O.
+- ``encode_decode``: encoding the request and parsing + validating 10 replies, no I/O;
+- ``bus_timeout``: wall time of a ping, a 2-attempt read and a bulk cycle (1 + 2 retries) to a bus that never
+  answers, and per attempt next to the timeout margin: the calls give up after their attempts, never block.
 """
 
 from __future__ import annotations
@@ -74,4 +76,39 @@ def run(args) -> dict:
                         "incomplete_cycles": incomplete,
                         "wire_time_us": bp.wire_time_s(bp.bulk_len(10, 3, 1) + 4 + 10 * bp.reply_size(3)) * 1e6}
     out["bus_cycle_roundtrip"] = {**percentiles_us(wall), "what": "wall time incl. emulator process on a pty"}
+    out["bus_timeout"] = _bus_timeout(max(5, n // 500))
     return out
+
+
+def _bus_timeout(n: int) -> dict:
+    """Wall time [us] of calls to a silent bus (p50/p99 over ``n`` rounds) and each call's budget."""
+    from bruce.bench.harness import percentiles_us
+    from bruce.hw import bear_protocol as bp
+    from bruce.hw.bear_driver import READ_FAST, BearBus
+    from bruce.hw.link import SerialLink
+    from bruce.hw.pty_device import PtyDevice
+
+    class Silent(PtyDevice):
+        def on_bytes(self, data, t_ns):
+            pass
+
+    margin, retries = 0.02, 2
+    ids = list(range(1, 11))
+    calls = {"ping": (lambda bus: bus.ping(1), 1),
+             "read_2_attempts": (lambda bus: bus.read(1, [bp.STAT["present_position"]], attempts=2), 2),
+             "bulk_with_retries": (lambda bus: bus.bulk(ids, READ_FAST, (bp.STAT["goal_iq"],), [[0.0]] * 10),
+                                   1 + retries)}
+    res = {}
+    with Silent() as dev:
+        bus = BearBus(SerialLink(dev.port, 8_000_000), margin, retries)
+        for name, (call, attempts) in calls.items():
+            wall = np.empty(n, dtype=np.int64)
+            for k in range(n):
+                t0 = time.perf_counter_ns()
+                call(bus)
+                wall[k] = time.perf_counter_ns() - t0
+            pct = percentiles_us(wall)
+            res[name] = {**pct, "attempts": attempts, "per_attempt_p99_us": pct["p99_us"] / attempts,
+                         "timeout_margin_us": margin * 1e6}
+        bus.link.close()
+    return res
