@@ -397,10 +397,9 @@ def test_closing_while_another_thread_waits(ns, backend):
         deadline = time.monotonic() + 10
         while r.status().waiters == 0 and time.monotonic() < deadline:
             time.sleep(0.005)
-        t0 = time.monotonic()
         r.close()
         t.join(10)
-        assert not t.is_alive() and time.monotonic() - t0 < 10
+        assert not t.is_alive()                    # woken by close, not by its 30 s wait timeout (join gives 10 s)
         assert len(errors) == 1 and isinstance(errors[0], ValueError) and "closed" in str(errors[0])
 
 
