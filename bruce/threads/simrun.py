@@ -31,7 +31,7 @@ def default_scenario(args: argparse.Namespace, moving: str = "demo", still: str 
     else ``still``."""
     if args.scenario is not None:
         return args.scenario
-    if (args.gait or "walk").removeprefix("bruce.") != "walk":
+    if (args.gait or "walk") != "walk":      # --gait is validated and unprefixed (cli.common.gait_name_arg)
         return "march"
     return moving if any(getattr(args, k, None) is not None for k in ("vx", "vy", "yaw_rate")) else still
 
@@ -45,8 +45,7 @@ def build_scenario(args: argparse.Namespace):
 
     pushes = [parse_push(p) for p in (args.push or [])]
     faults = [parse_sensor_fault(f) for f in (getattr(args, "sensor_fault", None) or [])]
-    args.scenario = default_scenario(args)
-    return with_overrides(scenario(args.scenario), duration=args.duration, vx=args.vx, vy=args.vy,
+    return with_overrides(scenario(default_scenario(args)), duration=args.duration, vx=args.vx, vy=args.vy,
                           yaw_rate=args.yaw_rate, pushes=pushes, terrain=args.terrain, gait=args.gait,
                           sensor_faults=faults)
 
@@ -175,7 +174,7 @@ def run_sim_command(args: argparse.Namespace) -> int:
     from bruce.cli.common import to_jsonable
     from bruce.config import load_robot
 
-    scenario = build_scenario(args)      # resolves args.scenario
+    scenario = build_scenario(args)
     if args.viewer:
         raise UserError("--viewer: the interactive viewer is not available in this build (use --video FILE.mp4)")
     if args.record and args.runner == "inline":
@@ -193,7 +192,7 @@ def run_sim_command(args: argparse.Namespace) -> int:
         drv, summary = run_process_scenario(robot, scenario, runner=args.runner, gait=gait, robot_name=args.robot,
                                             corrupt=corrupt, record=args.record)
     plot = args.plot
-    if plot is None and args.scenario == "demo" and not args.json:
+    if plot is None and scenario.name == "demo" and not args.json:
         plot = "bruce-sim.png"
     if plot:
         plot_run(drv.log.arrays() if hasattr(drv, "log") else drv["log"], summary, plot)
@@ -202,8 +201,7 @@ def run_sim_command(args: argparse.Namespace) -> int:
         from bruce.sim.gait_plot import plot_gait_cycles
 
         log = drv.log.arrays() if hasattr(drv, "log") else drv["log"]
-        t0, t1 = plot_gait_cycles({gait.removeprefix("bruce."): log}, args.cycle_plot,
-                                  t_from=0.5 * float(log["t"][-1]))[gait.removeprefix("bruce.")]
+        t0, t1 = plot_gait_cycles({gait: log}, args.cycle_plot, t_from=0.5 * float(log["t"][-1]))[gait]
         summary["cycle_plot"] = {"path": os.path.abspath(args.cycle_plot), "t": [t0, t1]}
     if args.video:
         from bruce.sim.render import render_video

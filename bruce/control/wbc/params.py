@@ -77,7 +77,8 @@ class WbcParams:
 
     def table(self, gait: int, phase: int) -> PhaseTable:
         """The table of ``phase`` for gait id ``gait`` (:func:`bruce.control.gaits.gait_id`; 0 = the base tables)."""
-        return self.gait_phases.get(gait, {}).get(phase) or self.phases[phase]
+        tab = self.gait_phases.get(gait, {}).get(phase)
+        return self.phases[phase] if tab is None else tab
 
 
 def _vec3(d: dict[str, Any], key: str, where: str, default: bool = False) -> np.ndarray:
@@ -109,6 +110,11 @@ def _phase_table(d: dict[str, Any], phase: Phase, mu: float, fz_min: float, fz_m
     return PhaseTable(w, kp, kd, active * fz_min, active * fz_max, mu)
 
 
+def _phase_mu(phase: Phase, mu: float, mu_single: float) -> float:
+    """The friction coefficient of a phase: ``friction_mu_single`` in single stance, ``friction_mu`` otherwise."""
+    return mu_single if phase in (Phase.RIGHT_STANCE, Phase.LEFT_STANCE) else mu
+
+
 def _gait_tables(d: dict[str, Any], mu: float, mu_single: float, fz_min: float,
                  fz_max: float) -> dict[int, dict[int, PhaseTable]]:
     """``[gait.<name>.phase.<phase>]``: for that gait only, the keys given there (``w``, ``kp``, ``kd`` of a task)
@@ -132,8 +138,7 @@ def _gait_tables(d: dict[str, Any], mu: float, mu_single: float, fz_min: float,
             merged = {task: dict(v) for task, v in d["phase"][key].items()}
             for task, v in over.items():         # only the keys given (w, kp, kd) replace the base task's
                 merged[task].update(v)
-            single = ph in (Phase.RIGHT_STANCE, Phase.LEFT_STANCE)
-            tabs[int(ph)] = _phase_table(merged, ph, mu_single if single else mu, fz_min, fz_max)
+            tabs[int(ph)] = _phase_table(merged, ph, _phase_mu(ph, mu, mu_single), fz_min, fz_max)
         out[gait_id(name)] = tabs
     return out
 
@@ -147,8 +152,7 @@ def parse_wbc_params(d: dict[str, Any]) -> WbcParams:
                              max_iter=int(qp["max_iter"]), adaptive_rho_interval=int(qp["adaptive_rho_interval"]),
                              scaling=int(qp["scaling"]), check_termination=int(qp["check_termination"]))
         gains = {k: np.asarray(pd[k], float) for k in ("stance_kp", "stance_kd", "swing_kp", "swing_kd")}
-        single = (Phase.RIGHT_STANCE, Phase.LEFT_STANCE)
-        phases = {int(ph): _phase_table(d["phase"][key], ph, mu_single if ph in single else mu, fz_min, fz_max)
+        phases = {int(ph): _phase_table(d["phase"][key], ph, _phase_mu(ph, mu, mu_single), fz_min, fz_max)
                   for ph, key in PHASE_KEYS.items()}
         gait_phases = _gait_tables(d, mu, mu_single, fz_min, fz_max)
         p = WbcParams(mu=mu, mu_single=mu_single, fz_min=fz_min, fz_max=fz_max, w_qdd=float(qp["w_qdd"]), w_f=float(qp["w_f"]),
