@@ -12,14 +12,13 @@ import os
 import socket
 import subprocess
 import sys
-import threading
 import time
 from itertools import count
 
 import numpy as np
 import pytest
 
-from bruce.bridge.bridge import BridgeOptions, ZenohBridge
+from bruce.bridge.bridge import BridgeOptions, ZenohBridge, fifo_permitted
 from bruce.bridge.commands import CommandSender
 from bruce.bridge.remote import RemoteRobot
 from bruce.bridge.session import SessionSpec
@@ -80,22 +79,6 @@ def bridge(ns: str, port: int, **kw) -> ZenohBridge:
     return ZenohBridge(BridgeOptions(ns, session=SessionSpec("peer", (f"tcp/127.0.0.1:{port}",), ()), **kw))
 
 
-def rt_permitted() -> bool:
-    ok: list[bool] = []
-
-    def probe() -> None:
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
-            ok.append(True)
-        except OSError:
-            ok.append(False)
-
-    t = threading.Thread(target=probe)
-    t.start()
-    t.join()
-    return ok[0]
-
-
 def wait_for(cond, timeout: float = 10.0, what: str = "condition"):
     t_end = time.monotonic() + timeout
     while time.monotonic() < t_end:
@@ -116,7 +99,7 @@ def test_state_500hz_arrives_without_sequence_gaps(ns):
     `bruce bench bridge` measures the 10 s figure (case state_gaps_rt).
     """
     port = free_port()
-    rt = rt_permitted()
+    rt = fifo_permitted(1)
     wp = subprocess.Popen([sys.executable, "-c", WRITER, ns, "4"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                           text=True)
     cmd = [sys.executable, "-m", "bruce.cli.main", "bridge", "zenoh", "--robot", ns, "--segments", "state",

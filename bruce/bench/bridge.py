@@ -54,22 +54,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--port", type=int, default=17400 + os.getpid() % 500, help="loopback TCP port of the bridge")
 
 
-def _rt_permitted() -> bool:
-    ok: list[bool] = []
-
-    def probe() -> None:
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
-            ok.append(True)
-        except OSError:
-            ok.append(False)
-
-    t = threading.Thread(target=probe)
-    t.start()
-    t.join()
-    return ok[0]
-
-
 def _start_bridge(ns: str, port: int, rt: int) -> subprocess.Popen:
     cmd = [sys.executable, "-m", "bruce.cli.main", "bridge", "zenoh", "--robot", ns, "--segments", "state",
            "--listen", f"tcp/127.0.0.1:{port}", "--json"]
@@ -175,7 +159,9 @@ def _gaps(ns: str, port: int, seconds: float, rt: int) -> dict[str, Any]:
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
     ns = f"benchbr{os.getpid()}"
-    rt_ok = _rt_permitted()
+    from bruce.bridge.bridge import fifo_permitted
+
+    rt_ok = fifo_permitted(1)
     out: dict[str, Any] = {"load_1min": os.getloadavg()[0], "rt_permitted": rt_ok}
     out["state_latency"] = _latency(ns, args.port, args.n, args.period_ms / 1e3, 0)
     if rt_ok:

@@ -415,6 +415,15 @@ def _probe_fifo(priority: int) -> None:
         raise err[0]
 
 
+def fifo_permitted(priority: int = 1) -> bool:
+    """Whether this process may run a thread SCHED_FIFO at ``priority`` (probed in a throwaway thread)."""
+    try:
+        _probe_fifo(priority)
+    except UserError:
+        return False
+    return True
+
+
 def _set_fifo(priority: int) -> None:
     """SCHED_FIFO for the calling thread only (Linux applies sched_setscheduler(0) to the thread)."""
     try:
