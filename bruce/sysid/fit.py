@@ -292,15 +292,7 @@ def fit_record(robot: RobotConfig, rec: dict, s: FitSettings, holdout: dict | No
             rep["joint_true"] = {"armature": tj[:10], "viscous": tj[10:20], "coulomb": tj[20:]}
         rep["identifiable_rel_err"], rep["identifiable_rel_err_nominal"] = identifiable_error(
             robot, res, truth, wrench=sig.wrench is not None)
-    rows = body_table(res, truth)
-    rep["bodies"] = rows
-    rep["physically_consistent"] = all(r["mass"] > 0 and r["pseudo_inertia_min_eig"] > 0 for r in rows)
-    if truth is not None:
-        rep["mass_rel_err_max"] = max(r["mass_rel_err"] for r in rows)
-        rep["mass_rel_err_max_nominal"] = max(r["mass_rel_err_nominal"] for r in rows)
-        m_t = sum(r["mass_true"] for r in rows)
-        rep["fitted_mass_sum_rel_err"] = abs(sum(r["mass"] for r in rows) - m_t) / m_t
-        rep["fitted_mass_sum_rel_err_nominal"] = abs(sum(r["mass_nominal"] for r in rows) - m_t) / m_t
+    _report_bodies(res, truth)
     return res
 
 
@@ -322,6 +314,14 @@ def _fit_standing(robot: RobotConfig, rec: dict, s: FitSettings, holdout: dict |
     truth = np.asarray(rec["true_params"], float) if "true_params" in rec else None
     if truth is not None:
         rep["rms_true"] = rms(truth)
+    _report_bodies(res, truth)
+    return res
+
+
+def _report_bodies(res: FitResult, truth: np.ndarray | None) -> None:
+    """Per-body table, physical consistency and (simulated records, ``truth`` known) the mass errors, into
+    ``res.report``."""
+    rep = res.report
     rows = body_table(res, truth)
     rep["bodies"] = rows
     rep["physically_consistent"] = all(r["mass"] > 0 and r["pseudo_inertia_min_eig"] > 0 for r in rows)
@@ -331,7 +331,6 @@ def _fit_standing(robot: RobotConfig, rec: dict, s: FitSettings, holdout: dict |
         m_t = sum(r["mass_true"] for r in rows)
         rep["fitted_mass_sum_rel_err"] = abs(sum(r["mass"] for r in rows) - m_t) / m_t
         rep["fitted_mass_sum_rel_err_nominal"] = abs(sum(r["mass_nominal"] for r in rows) - m_t) / m_t
-    return res
 
 
 def _is_standing(rec: dict) -> bool:
@@ -399,13 +398,5 @@ def fit_records(robot: RobotConfig, recs: list[dict], s: FitSettings,
         rep["rms_true"] = rms["true"]
     if res.joint is not None:
         rep["joint"] = {"armature": res.joint[:10], "viscous": res.joint[10:20], "coulomb": res.joint[20:]}
-    rows = body_table(res, truth)
-    rep["bodies"] = rows
-    rep["physically_consistent"] = all(r["mass"] > 0 and r["pseudo_inertia_min_eig"] > 0 for r in rows)
-    if truth is not None:
-        rep["mass_rel_err_max"] = max(r["mass_rel_err"] for r in rows)
-        rep["mass_rel_err_max_nominal"] = max(r["mass_rel_err_nominal"] for r in rows)
-        m_t = sum(r["mass_true"] for r in rows)
-        rep["fitted_mass_sum_rel_err"] = abs(sum(r["mass"] for r in rows) - m_t) / m_t
-        rep["fitted_mass_sum_rel_err_nominal"] = abs(sum(r["mass_nominal"] for r in rows) - m_t) / m_t
+    _report_bodies(res, truth)
     return res
