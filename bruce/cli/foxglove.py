@@ -18,7 +18,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                        "/robot_description (URDF from config; add a URDF layer in the 3D panel with source "
                        "'topic' or URL package://bruce/robot.urdf). Read only.")
     # nice 0: forwarding every record needs prompt wake-ups; at nice 10 on a busy 2-core machine the state topic
-    # carried ~22 % of a 500 Hz segment's records, at nice 0 ~87 % (see notes/issue-13.md)
+    # carried ~22 % of a 500 Hz segment's records, at nice 0 ~87 % (see docs/dev/issue-13.md)
     add_viz_arguments(p, 8765, default_nice=0)
     p.add_argument("--tf-rate", type=positive_float, default=60.0,
                    help="rate of /tf, /joint_states and /markers [Hz] (default 60; records are sent at their own rate)")

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from bruce.hw.bear_emulator import BearChainEmulator
 
-SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
+SCRIPTS = Path(__file__).resolve().parents[2] / "scripts"
 
 
 def test_shell_syntax_and_no_passwords():

@@ -12,7 +12,7 @@ import numpy as np
 
 from bruce.control.contact import Phase
 from bruce.control.rotations import log3
-from mj_harness import Loop
+from tests.mj_harness import Loop
 
 T0, TS, H = 1.6, 0.3, 0.02
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from bruce.control.rotations import log3
-from mj_harness import Loop
+from tests.mj_harness import Loop
 
 
 def _errors(log):

@@ -188,11 +188,17 @@ def test_replay_of_a_recording(robot, server, tmp_path):
     try:
         seg.write(_walking_state(0), t_ns=0)
         rec = start_recorder(ns, path, ["state"], process=False)
+        stats = rec.recorder.stats["state"]
         for k in range(1, 301):           # 0.6 s of simulated time at 500 Hz
             seg.write(_walking_state(k), t_ns=k * 2_000_000)
-            time.sleep(0.0005)
-        time.sleep(0.2)
+            # the writer is paced by the recorder (the blackboard keeps the latest record only): each record is
+            # recorded before the next is written, however slowly the recorder thread is scheduled. The deadline
+            # only guards against a hang; it is not a timing assertion.
+            deadline = time.monotonic() + 30
+            while stats.last_seq < seg.seq() and time.monotonic() < deadline:
+                time.sleep(0.0002)
         rec.stop()
+        assert stats.gaps == 0 and stats.messages == 301
     finally:
         seg.close(unlink=True)
     src = ReplaySource(path)

@@ -7,7 +7,7 @@ import pytest
 
 from bruce.control.rotations import log3
 from bruce.sim.driver import Push
-from mj_harness import Loop
+from tests.mj_harness import Loop
 
 
 @pytest.mark.parametrize("angle_deg", [0.0, 90.0, 180.0, -90.0])

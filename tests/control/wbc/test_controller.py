@@ -47,7 +47,7 @@ def test_config_table_4_1(robot):
     rs = p.phases[int(Phase.RIGHT_STANCE)]
     np.testing.assert_allclose(rs.fz_max, [100.0, 100.0, 0.0, 0.0])
     # swing-foot orientation rows: yaw weight 1 as [T4.1]; the pitch weight is 3 (documented deviation in wbc.toml,
-    # the foot must land flat after a push: notes/issue-6-push-tuning.md); roll never controlled
+    # the foot must land flat after a push: docs/dev/issue-6-push-tuning.md); roll never controlled
     np.testing.assert_allclose(rs.w[ROWS["swing_ori_l"]], [0, 3, 1])
     assert p.phases[int(Phase.FLIGHT)].fz_max.sum() == 0.0
     assert torque_limit(robot, p) == pytest.approx(min(10.5, 0.35 * 29.5))

@@ -1,5 +1,5 @@
 """Dynamic gaits (issue 10): gait sets, the flight-phase plumbing, and the gaits in MuJoCo (inline runner,
-deterministic). What the closing note reports as not working is not asserted here (see notes/issue-10.md)."""
+deterministic). What the closing note reports as not working is not asserted here (see docs/dev/issue-10.md)."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """Single-legged hopping (gait ``hop1``, issue 10): the per-gait WBC tables it needs and the gait in MuJoCo (inline
-runner, deterministic). Only what works is asserted; what does not is in notes/issue-10-hop1.md."""
+runner, deterministic). Only what works is asserted; what does not is in docs/dev/issue-10-hop1.md."""
 
 from __future__ import annotations
 
