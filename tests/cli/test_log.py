@@ -15,7 +15,7 @@ import pytest
 
 from bruce.shm.admin import reset
 from bruce.shm.names import list_segments
-from test_record import Writer, wait_attached
+from tests.shm.test_record import Writer, wait_attached
 
 
 @pytest.fixture(scope="module")

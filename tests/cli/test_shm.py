@@ -15,7 +15,7 @@ from bruce.cli.main import main
 from bruce.shm import Segment
 from bruce.shm import schemas
 from bruce.shm.names import shm_path
-from test_shm_helpers import DEMO_DTYPE, dead_writer, leftovers, ns  # noqa: F401 (fixture)
+from tests.shm.test_helpers import DEMO_DTYPE, dead_writer, leftovers, ns  # noqa: F401 (fixture)
 
 
 def run(capsys, *args: str) -> tuple[int, str, str]:

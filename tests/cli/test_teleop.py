@@ -7,7 +7,7 @@ from bruce.cli.teleop import apply_key
 from bruce.control.gaits import GAIT_NAMES, gait_id
 from bruce.shm import Segment
 from bruce.shm import schemas
-from test_shm_helpers import ns  # noqa: F401 (fixture)
+from tests.shm.test_helpers import ns  # noqa: F401 (fixture)
 
 
 def _run(capsys, *args: str) -> tuple[int, str, str]:

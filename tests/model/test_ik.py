@@ -11,7 +11,7 @@ from bruce.errors import UserError
 from bruce.model.ik import IKError, LegIK, ik
 from bruce.model.kinematics import FOOT_POINTS, fk, kin_params, leg_fk, leg_index
 from bruce.model.limits import LegLimits
-from test_kinematics import random_legs
+from tests.model.test_kinematics import random_legs
 
 
 @pytest.mark.parametrize("leg", ["r", "l"])

@@ -9,7 +9,7 @@ from bruce.model.dynamics import RobotDynamics
 from bruce.model.kinematics import FOOT_POINTS
 from bruce.model.structure import CONTACT_POINTS
 from bruce.model.wholebody import WholeBodyKinematics, rotation_from_quat_xyzw
-from test_kinematics import random_legs
+from tests.model.test_kinematics import random_legs
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 

@@ -14,12 +14,12 @@ import sys
 import pytest
 
 from bruce.shm import Segment
-from test_shm_helpers import HAMMER_DTYPE, leftovers, ns  # noqa: F401 (fixture)
+from tests.shm.test_helpers import HAMMER_DTYPE, leftovers, ns  # noqa: F401 (fixture)
 
 WRITER = """
 import sys, numpy as np
 from bruce.shm import Segment
-from test_shm_helpers import HAMMER_DTYPE, fill_hammer
+from tests.shm.test_helpers import HAMMER_DTYPE, fill_hammer
 ns = sys.argv[1]
 stop = Segment.attach("stop", None, namespace=ns, timeout=30)
 w = Segment.create("hammer", HAMMER_DTYPE, namespace=ns)
@@ -39,7 +39,7 @@ print(k)
 READER = """
 import json, sys, numpy as np
 from bruce.shm import Segment
-from test_shm_helpers import HAMMER_DTYPE, hammer_consistent
+from tests.shm.test_helpers import HAMMER_DTYPE, hammer_consistent
 ns, n, mode, n_raw = sys.argv[1], int(sys.argv[2]), sys.argv[3], int(sys.argv[4])
 r = Segment.attach("hammer", HAMMER_DTYPE, namespace=ns, timeout=30)
 r.wait_newer(0, timeout=30)

@@ -18,7 +18,7 @@ from bruce.shm.admin import reset, scan
 from bruce.shm.backend import backend_name
 from bruce.shm.names import list_segments, shm_path
 from bruce.shm.proc import is_alive, self_identity
-from test_shm_helpers import (DEMO_DTYPE, DEMO_DTYPE_CODE, dead_writer, leftovers, ns,  # noqa: F401 (fixture)
+from tests.shm.test_helpers import (DEMO_DTYPE, DEMO_DTYPE_CODE, dead_writer, leftovers, ns,  # noqa: F401 (fixture)
                               run_child)
 
 
@@ -202,7 +202,7 @@ def test_namespaces_do_not_collide(ns):
         a.close(unlink=True)
         b.close(unlink=True)
     finally:
-        from test_shm_helpers import remove_all
+        from tests.shm.test_helpers import remove_all
 
         remove_all(other)
 
