@@ -229,3 +229,76 @@ def load_robot(path: str | os.PathLike[str] | None = None) -> RobotConfig:
     """Load and validate ``config/robot.toml`` (or the given file). Cached per path; the result is immutable."""
     p = Path(path) if path is not None else config_dir() / "robot.toml"
     return _load_robot_cached(str(p.resolve()))
+
+
+@dataclass(frozen=True)
+class RuntimeConfig:
+    """``config/runtime.toml``: scheduling of the stack's processes and the overload / fall rules.
+
+    ``priority``: SCHED_FIFO priority (1..99) per process name; ``cpus``: allowed CPUs per process name;
+    ``late_factor`` [1], ``window``/``late_ticks`` [ticks]: the overrun rule; ``tilt_deg`` [deg],
+    ``com_height_fraction`` [1], ``confirm_ticks`` [ticks]: the fall rule.
+    """
+
+    policy: str
+    mlockall: bool
+    gc_freeze: bool
+    priority: dict[str, int]
+    cpus: dict[str, tuple[int, ...]]
+    late_factor: float
+    window: int
+    late_ticks: int
+    tilt_deg: float
+    com_height_fraction: float
+    confirm_ticks: int
+
+
+def _keys(d: dict[str, Any], allowed: tuple[str, ...], where: str) -> None:
+    extra = sorted(set(d) - set(allowed))
+    if extra:
+        raise ConfigError(f"{where}: unknown key '{extra[0]}' (known: {', '.join(allowed)})")
+
+
+def _int(d: dict[str, Any], key: str, where: str, lo: int, hi: int) -> int:
+    v = d.get(key)
+    if not isinstance(v, int) or isinstance(v, bool) or not lo <= v <= hi:
+        raise ConfigError(f"{where}.{key}: must be an integer in [{lo}, {hi}], got {v!r}")
+    return v
+
+
+def parse_runtime(d: dict[str, Any], source: str = "runtime.toml") -> RuntimeConfig:
+    """Validate a parsed ``runtime.toml`` (every key typed and range-checked, unknown keys refused)."""
+    _keys(d, ("scheduling", "overrun", "fall"), source)
+    s, o, f = d.get("scheduling", {}), d.get("overrun", {}), d.get("fall", {})
+    _keys(s, ("policy", "mlockall", "gc_freeze", "priority", "cpus"), f"{source} scheduling")
+    _keys(o, ("late_factor", "window", "late_ticks"), f"{source} overrun")
+    _keys(f, ("tilt_deg", "com_height_fraction", "confirm_ticks"), f"{source} fall")
+    if s.get("policy") not in ("fifo", "other"):
+        raise ConfigError(f"{source} scheduling.policy: must be \"fifo\" or \"other\", got {s.get('policy')!r}")
+    for k in ("mlockall", "gc_freeze"):
+        if not isinstance(s.get(k), bool):
+            raise ConfigError(f"{source} scheduling.{k}: must be true or false, got {s.get(k)!r}")
+    prio = {n: _int(s["priority"], n, f"{source} scheduling.priority", 1, 99) for n in s.get("priority", {})}
+    cpus: dict[str, tuple[int, ...]] = {}
+    for n, v in s.get("cpus", {}).items():
+        if not isinstance(v, list) or not v or not all(isinstance(c, int) and 0 <= c < 1024 for c in v):
+            raise ConfigError(f"{source} scheduling.cpus.{n}: must be a non-empty list of CPU numbers, got {v!r}")
+        cpus[n] = tuple(v)
+    window = _int(o, "window", f"{source} overrun", 1, 100_000)
+    late_factor = _float(o, "late_factor", f"{source} overrun", positive=True)
+    if late_factor < 1.0:
+        raise ConfigError(f"{source} overrun.late_factor: must be >= 1, got {late_factor}")
+    tilt = _float(f, "tilt_deg", f"{source} fall", positive=True)
+    frac = _float(f, "com_height_fraction", f"{source} fall", positive=True)
+    if tilt >= 180.0 or frac >= 1.0:
+        raise ConfigError(f"{source} fall: tilt_deg must be < 180 and com_height_fraction < 1")
+    return RuntimeConfig(s["policy"], s["mlockall"], s["gc_freeze"], prio, cpus, late_factor, window,
+                         _int(o, "late_ticks", f"{source} overrun", 1, window), tilt, frac,
+                         _int(f, "confirm_ticks", f"{source} fall", 1, 100_000))
+
+
+@lru_cache(maxsize=4)
+def load_runtime(path: str | None = None) -> RuntimeConfig:
+    """Load and validate ``config/runtime.toml`` (or the given file). Cached; the result is immutable."""
+    p = path or str(config_dir() / "runtime.toml")
+    return parse_runtime(load_toml(p), source=p)

@@ -1,0 +1,337 @@
+"""The one process loop of the stack: clock strategies, per-tick loop health, the supervisor's gate, fault injection.
+
+Every process of every stack (the control components, the MuJoCo and HIL drivers, the hardware driver, the gain
+monitor) runs its component through these pieces:
+
+- a **clock** decides when tick k starts: :class:`LockstepClock` waits (futex, no polling) for the trigger input of
+  tick k; :class:`RealtimeClock` sleeps to the absolute deadline ``t0 + k * period`` (never drifting; after an
+  overrun of more than one period it re-anchors instead of bursting to catch up);
+- :class:`LoopHealth` times every tick (period start to start, work from the start of the step to the end of the
+  publication), keeps bounded statistics (histograms: no growth in the loop), applies the overrun rule
+  (:mod:`bruce.threads.overrun`) and publishes the figures every tick in the process's ``loop_<name>`` segment,
+  which the supervisor watches;
+- :class:`Gate` applies the supervisor's verdict to the inputs: after an overrun of the torque path the driver's
+  command becomes damping, after any other overrun ``user.walk`` becomes 0. The fall rule runs in the driver's
+  gate on the estimated state of the same tick, so a fall damps at the same tick in every runner (inline,
+  lockstep, real time stay identical);
+- ``--slow T:MS`` (:class:`SlowInjection`) adds MS milliseconds of busy work to every tick from stack time T.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from typing import Callable
+
+import numpy as np
+
+from bruce.config import RuntimeConfig
+from bruce.shm import Segment
+from bruce.shm.errors import SegmentNotFound, ShmError
+from bruce.shm.schemas import SCHEMAS, CommandMode, Field, ProcState, Schema
+from bruce.threads.overrun import Action, FallRule, FaultKind, OverrunRule, safe_action
+
+LOOP = Schema("loop", 1, "any process", "One process loop's timing, written every tick (bruce.threads.loop).", (
+    Field("tick", "i8", doc="last tick stepped"),
+    Field("t_ns", "i8", unit="ns", doc="stack time of that tick (simulated time in sim, monotonic on the robot)"),
+    Field("period_us", "f4", unit="us", doc="last period, start to start"),
+    Field("work_us", "f4", unit="us", doc="last work time, step and publication"),
+    Field("nominal_period_us", "f4", unit="us", doc="1 / rate"),
+    Field("ticks", "i8", doc="ticks since start"),
+    Field("late", "i8", doc="late ticks since start (overrun rule's definition)"),
+    Field("late_in_window", "i4", doc="late ticks among the last window"),
+    Field("longest_late_run", "i4", doc="longest run of consecutive late ticks"),
+    Field("period_max_us", "f4", unit="us", doc="worst period since start"),
+    Field("fifo", "u1", doc="1 if the loop runs under SCHED_FIFO"),
+    Field("priority", "u1", doc="its SCHED_FIFO priority (0: normal scheduler)"),
+    Field("fault", "u1", doc="FaultKind raised by this loop (0 none, 3 overrun, 4 fell)"),
+    Field("fault_t_ns", "i8", unit="ns", doc="stack time the fault was raised"),
+    Field("fault_text", "S48", doc="the fault, one line"),
+))
+"""Segment ``loop_<process>``: written by that process, read by the supervisor and ``bruce shm ls``."""
+
+_BIN_US = 10.0          # histogram bin [us]
+_N_BINS = 20_000        # up to 200 ms; longer lands in the last bin (the maximum is kept exactly)
+
+
+def loop_segment_name(process: str) -> str:
+    return f"loop_{process}"
+
+
+class Histogram:
+    """Counts of durations in 10 us bins (fixed memory): percentiles over a whole run of any length."""
+
+    def __init__(self) -> None:
+        self.counts = np.zeros(_N_BINS, np.int64)
+        self.n = 0
+        self.max_us = 0.0
+
+    def add(self, us: float) -> None:
+        self.counts[min(int(us / _BIN_US), _N_BINS - 1)] += 1
+        self.n += 1
+        if us > self.max_us:
+            self.max_us = us
+
+    def percentile(self, q: float) -> float | None:
+        """Upper edge of the bin holding the q-th percentile [us] (None when empty)."""
+        if not self.n:
+            return None
+        k = int(np.searchsorted(np.cumsum(self.counts), q / 100.0 * self.n))
+        return min((k + 1) * _BIN_US, self.max_us) if k < _N_BINS - 1 else self.max_us
+
+
+class LoopHealth:
+    """Timing of one loop, the overrun rule, and the ``loop_<name>`` segment (None: statistics only)."""
+
+    def __init__(self, name: str, rate_hz: float, cfg: RuntimeConfig, namespace: str | None,
+                 judge: bool = True, fifo: bool = False, priority: int = 0) -> None:
+        self.name = name
+        self.period_ns = int(round(1e9 / rate_hz))
+        self.rule = OverrunRule(self.period_ns, cfg.late_factor, cfg.window, cfg.late_ticks)
+        self.judge = judge              # lockstep: the simulator is the clock, lateness means nothing
+        self.period = Histogram()
+        self.work = Histogram()
+        self.late_total = 0
+        self._run = 0
+        self.longest_late_run = 0
+        self._last_start: int | None = None
+        self.fault = FaultKind.NONE
+        self.fault_t_ns = 0
+        self.fault_text = ""
+        self.rec = LOOP.zeros()
+        self.rec["nominal_period_us"] = self.period_ns / 1e3
+        self.rec["fifo"], self.rec["priority"] = int(fifo), priority
+        self.seg = Segment.create(loop_segment_name(name), LOOP, namespace=namespace) if namespace else None
+        if self.seg is not None:
+            self.seg.write(self.rec, t_ns=0)
+
+    def account(self, t0_ns: int, t1_ns: int, tick: int, t_stack_ns: int) -> None:
+        """One tick that started at ``t0_ns`` and ended at ``t1_ns`` (monotonic) for stack tick ``tick``."""
+        p = None if self._last_start is None else t0_ns - self._last_start
+        self._last_start = t0_ns
+        w = t1_ns - t0_ns
+        self.work.add(w / 1e3)
+        if p is not None:
+            self.period.add(p / 1e3)
+        late = self.rule.is_late(p, w)
+        if self.judge:
+            if self.rule.tick(p, w) and self.fault == FaultKind.NONE:
+                self.raise_fault(FaultKind.OVERRUN, t_stack_ns,
+                                 f"overrun: {self.rule.n_late} of {self.rule.window} ticks late")
+        if late:
+            self.late_total += 1
+            self._run += 1
+            self.longest_late_run = max(self.longest_late_run, self._run)
+        else:
+            self._run = 0
+        r = self.rec
+        r["tick"], r["t_ns"] = tick, t_stack_ns
+        r["period_us"] = 0.0 if p is None else p / 1e3
+        r["work_us"] = w / 1e3
+        r["ticks"] = self.work.n
+        r["late"], r["late_in_window"] = self.late_total, self.rule.n_late
+        r["longest_late_run"], r["period_max_us"] = self.longest_late_run, self.period.max_us
+        if self.seg is not None:
+            self.seg.write(r, t_ns=t_stack_ns)
+
+    def raise_fault(self, kind: FaultKind, t_stack_ns: int, text: str) -> None:
+        self.fault, self.fault_t_ns, self.fault_text = kind, t_stack_ns, text
+        r = self.rec
+        r["fault"], r["fault_t_ns"], r["fault_text"] = int(kind), t_stack_ns, text.encode()[:48]
+        if self.seg is not None:
+            self.seg.write(r, t_ns=t_stack_ns)
+
+    def summary(self) -> dict:
+        """Figures of the whole run (the driver's and the benchmark's JSON)."""
+        n = max(self.work.n, 1)
+        return {"ticks": self.work.n, "nominal_period_us": self.period_ns / 1e3,
+                "work_p50_us": self.work.percentile(50), "work_p99_us": self.work.percentile(99),
+                "period_p50_us": self.period.percentile(50), "period_p99_us": self.period.percentile(99),
+                "period_max_us": self.period.max_us, "overruns": self.late_total,
+                "overrun_fraction": self.late_total / n, "longest_late_run": self.longest_late_run,
+                "policy": "fifo" if int(self.rec["fifo"]) else "other", "priority": int(self.rec["priority"]),
+                "fault": self.fault.name.lower() if self.fault else None}
+
+    def close(self) -> None:
+        if self.seg is not None:
+            self.seg.close(unlink=True)
+            self.seg = None
+
+
+class Gate:
+    """The supervisor's verdict applied to a loop's inputs, and (for the driver) the fall rule.
+
+    ``namespace`` None: no supervisor (inline runner): only the fall rule acts."""
+
+    def __init__(self, namespace: str | None, fall: FallRule | None = None,
+                 health: LoopHealth | None = None) -> None:
+        self.namespace = namespace
+        self.fall = fall
+        self.health = health
+        self.sup: Segment | None = None
+        self.action = Action.RUN
+        self.fell_t_ns: int | None = None
+        self._damp = SCHEMAS["command_joints"].zeros()
+        self._damp["mode"] = int(CommandMode.DAMPING)
+
+    def _verdict(self) -> Action:
+        """The stack's action from the supervisor segment (overruns only; falls act locally, see the module)."""
+        if self.namespace is None:
+            return Action.RUN
+        if self.sup is None:
+            try:
+                self.sup = Segment.attach("supervisor", SCHEMAS["supervisor"], namespace=self.namespace)
+            except ShmError:
+                return Action.RUN
+        rec = self.sup.read()[0]
+        n = int(rec["n_proc"])
+        return safe_action([(rec["name"][i].decode(), FaultKind(int(rec["fault_code"][i])))
+                            for i in range(min(n, len(rec["name"]))) if int(rec["fault_code"][i]) == FaultKind.OVERRUN])
+
+    def apply(self, inputs: dict, tick: int, t_ns: int) -> dict:
+        """Filter one tick's inputs in place (and return them)."""
+        act = self._verdict()
+        if act > self.action:
+            self.action = act           # latched: the stack stays safe until it is restarted
+        st = inputs.get("state")
+        if self.fall is not None and st is not None and self.fell_t_ns is None:
+            if self.fall.tick(st["R_wb"], float(st["p_wcom"][2]), bool(st["valid"])):
+                self.fell_t_ns = t_ns
+                if self.health is not None:
+                    self.health.raise_fault(FaultKind.FELL, t_ns, f"fell: {self.fall.cause}")
+        if "command_joints" in inputs and (self.action >= Action.DAMP or self.fell_t_ns is not None):
+            d = self._damp
+            d["tick"], d["t_ns"] = tick, t_ns
+            inputs["command_joints"] = d
+        if "user" in inputs and self.action >= Action.STOP_WALKING and inputs["user"] is not None:
+            u = inputs["user"].copy()
+            u["walk"], u["vx"], u["vy"], u["yaw_rate"] = 0, 0.0, 0.0, 0.0
+            inputs["user"] = u
+        return inputs
+
+    def filter_outputs(self, outputs: dict) -> dict:
+        """The driver writes ``user`` as a scenario's operator: the verdict applies to what it publishes too."""
+        if "user" in outputs and self.action >= Action.STOP_WALKING:
+            u = outputs["user"]
+            u["walk"], u["vx"], u["vy"], u["yaw_rate"] = 0, 0.0, 0.0, 0.0
+        return outputs
+
+    def close(self) -> None:
+        if self.sup is not None:
+            self.sup.close()
+            self.sup = None
+
+
+class SlowInjection:
+    """``--slow T:MS``: MS milliseconds of busy work added to every tick from stack time T [s] (fault injection)."""
+
+    def __init__(self, spec: str) -> None:
+        self.t0, self.ms = (float(x) for x in spec.split(":")) if spec else (float("inf"), 0.0)
+
+    def __call__(self, t: float) -> None:
+        if t >= self.t0 - 1e-9:
+            end = time.perf_counter_ns() + int(self.ms * 1e6)
+            while time.perf_counter_ns() < end:
+                pass
+
+
+class RealtimeClock:
+    """Absolute deadlines ``t0 + k * period`` on the monotonic clock: sleep to 200 us before, then spin."""
+
+    def __init__(self, rate_hz: float) -> None:
+        self.period_ns = int(round(1e9 / rate_hz))
+        self.t_next = time.monotonic_ns()
+
+    def start(self) -> None:
+        self.t_next = time.monotonic_ns()
+
+    def wait(self) -> None:
+        """Return at the next deadline (at once, re-anchored, if more than a period late: no burst)."""
+        self.t_next += self.period_ns
+        now = time.monotonic_ns()
+        left = self.t_next - now
+        if left > 300_000:
+            time.sleep((left - 200_000) * 1e-9)
+        elif -left > self.period_ns:
+            self.t_next = now
+            return
+        while time.monotonic_ns() < self.t_next:
+            pass
+
+
+class LockstepClock:
+    """Tick k starts when the trigger segment holds a record of tick >= k (futex wait, 0.2 s slices that check
+    ``stop()`` so a dead parent or a stop request ends the wait)."""
+
+    def __init__(self, trigger: Segment, stop: Callable[[], bool]) -> None:
+        self.trigger = trigger
+        self.stop = stop
+
+    def wait_tick(self, tick_min: int, timeout: float, abort: Callable[[], bool] | None = None):
+        """The trigger record with ``tick >= tick_min``; None after ``timeout`` wall seconds, on stop or abort."""
+        rec, s, _ = self.trigger.read()
+        deadline = time.monotonic() + timeout
+        while int(rec["tick"]) < tick_min:
+            if self.stop() or (abort is not None and abort()):
+                return None
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return None
+            try:
+                rec, s, _ = self.trigger.wait_newer(s, timeout=min(left, 0.2))
+            except TimeoutError:
+                pass
+        return rec
+
+
+def parent_alive(parent: int) -> bool:
+    """Whether the process that started us is still our parent (a dead parent re-parents us)."""
+    return os.getppid() == parent
+
+
+def stack_running(namespace: str, stop: Callable[[], bool], timeout: float = 60.0) -> None:
+    """Block until the supervisor segment says RUNNING; SystemExit(0) on ``stop()`` (a stop request or a dead
+    parent), checked at least every 0.2 s, also while the supervisor segment does not exist yet."""
+    deadline = time.monotonic() + timeout
+    sup = None
+    while sup is None:
+        if stop():
+            raise SystemExit(0)
+        try:
+            sup = Segment.attach("supervisor", SCHEMAS["supervisor"], namespace=namespace, timeout=0.2)
+        except SegmentNotFound:
+            if time.monotonic() > deadline:
+                raise
+    try:
+        rec, seq, _ = sup.read()
+        while int(rec["stack_state"]) != int(ProcState.RUNNING):
+            if stop():
+                raise SystemExit(0)
+            try:
+                rec, seq, _ = sup.wait_newer(seq, timeout=0.2)
+            except TimeoutError:
+                pass
+    finally:
+        sup.close()
+
+
+def attach_inputs(names, namespace: str, stop: Callable[[], bool], timeout: float = 60.0) -> dict[str, Segment]:
+    """Attach every input segment, waiting up to ``timeout`` s for each, checking ``stop()`` every 0.2 s (a child
+    whose parent died during start-up leaves within a second instead of waiting the whole timeout)."""
+    out: dict[str, Segment] = {}
+    try:
+        for n in names:
+            deadline = time.monotonic() + timeout
+            while n not in out:
+                if stop():
+                    raise SystemExit(0)
+                try:
+                    out[n] = Segment.attach(n, SCHEMAS[n], namespace=namespace, timeout=0.2)
+                except SegmentNotFound:
+                    if time.monotonic() > deadline:
+                        raise
+    except BaseException:
+        for s in out.values():
+            s.close()
+        raise
+    return out

@@ -1,0 +1,126 @@
+"""The overload and fall rules (pure, deterministic: a test feeds them numbers) and the faults they name.
+
+Overrun (``config/runtime.toml [overrun]``): a tick of a loop with nominal period P is *late* when its period (start
+to start) exceeds ``late_factor`` x P or its work time (start of the step to the end of the publication) exceeds P.
+The fault ``overrun`` is raised when ``late_ticks`` of the last ``window`` ticks were late (10 of 50 at 500 Hz: a
+loop that is late 20 % of the time over 100 ms, or one that stops for 15 ticks, is overloaded; an isolated late
+tick, e.g. a page fault, is not). The rule latches: once raised it stays raised until the loop restarts.
+
+Fall (``[fall]``): the estimated torso tilts more than ``tilt_deg`` from upright, or the estimated CoM drops below
+``com_height_fraction`` of its nominal height, for ``confirm_ticks`` consecutive ticks of a converged estimate.
+
+What the stack does (:func:`safe_action`): an overrun of the driver or the low level, or a fall, damps the joints
+(the torque path cannot be trusted, or balancing a robot on the floor would only drive it into the ground); an
+overrun of any other loop stops walking and balances in place (the low level keeps running on the last plan).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+
+
+class FaultKind(IntEnum):
+    """``supervisor.fault_code`` per process slot."""
+
+    NONE = 0
+    EXITED = 1      # ended with a non-zero exit code or a signal
+    STOPPED = 2     # SIGSTOP
+    OVERRUN = 3     # sustained overrun (OverrunRule)
+    FELL = 4        # the robot fell (FallRule)
+
+
+class Action(IntEnum):
+    """What the stack must do after the faults it has seen (ordered: a larger one includes the smaller)."""
+
+    RUN = 0
+    STOP_WALKING = 1   # user.walk forced to 0: stand and balance
+    DAMP = 2           # command_joints replaced by damping
+
+
+TORQUE_PATH = ("driver", "low_level")
+"""Loops whose overrun makes the commands themselves untrustworthy (damping)."""
+
+
+def safe_action(faults: list[tuple[str, FaultKind]]) -> Action:
+    """The action the faults ``(process, kind)`` call for (only overruns and falls act here; a dead or stopped
+    process is handled by the receivers' freshness rule: its outputs go stale)."""
+    act = Action.RUN
+    for proc, kind in faults:
+        if kind == FaultKind.FELL or (kind == FaultKind.OVERRUN and proc in TORQUE_PATH):
+            return Action.DAMP
+        if kind == FaultKind.OVERRUN:
+            act = Action.STOP_WALKING
+    return act
+
+
+@dataclass
+class OverrunRule:
+    """N (``late_ticks``) of the last M (``window``) ticks late -> overrun. Feed it every tick with :meth:`tick`."""
+
+    period_ns: int
+    late_factor: float
+    window: int
+    late_ticks: int
+
+    def __post_init__(self) -> None:
+        self._late: deque[bool] = deque(maxlen=self.window)
+        self.n_late = 0                # late ticks in the current window
+        self.fired = False
+
+    def is_late(self, period_ns: int | None, work_ns: int) -> bool:
+        """Whether one tick is late (``period_ns`` None for the first tick: no period yet)."""
+        return work_ns > self.period_ns or (period_ns is not None and period_ns > self.late_factor * self.period_ns)
+
+    def tick(self, period_ns: int | None, work_ns: int) -> bool:
+        """Account one tick; True on the tick that raises the fault (once)."""
+        late = self.is_late(period_ns, work_ns)
+        if len(self._late) == self.window and self._late[0]:
+            self.n_late -= 1
+        self._late.append(late)
+        self.n_late += late
+        if not self.fired and self.n_late >= self.late_ticks:
+            self.fired = True
+            return True
+        return False
+
+
+@dataclass
+class FallRule:
+    """Tilt or CoM height out of bounds for ``confirm_ticks`` consecutive ticks -> fell (latched)."""
+
+    tilt_deg: float
+    com_height_fraction: float
+    com_height: float              # nominal CoM height above the ground [m]
+    confirm_ticks: int
+
+    def __post_init__(self) -> None:
+        self._cos_max = float(np.cos(np.deg2rad(self.tilt_deg)))
+        self.count = 0
+        self.fired = False
+        self.cause = ""
+
+    def tick(self, R_wb: np.ndarray, com_z: float, valid: bool) -> bool:
+        """``R_wb``: estimated base orientation (world), ``com_z``: estimated CoM height [m] above the stance
+        ground (world z; flat ground at 0), ``valid``: the estimate has converged. True on the tick it fires."""
+        if self.fired or not valid:
+            return False
+        up = float(R_wb[2, 2])         # cos of the angle between the torso's z axis and world z
+        if not (np.isfinite(up) and np.isfinite(com_z)):
+            self.count = 0
+            return False
+        low = com_z < self.com_height_fraction * self.com_height
+        if up < self._cos_max or low:
+            self.count += 1
+        else:
+            self.count = 0
+        if self.count >= self.confirm_ticks:
+            self.fired = True
+            tilt = float(np.rad2deg(np.arccos(np.clip(up, -1.0, 1.0))))
+            self.cause = (f"torso tilt {tilt:.0f} deg > {self.tilt_deg:.0f}" if up < self._cos_max else
+                          f"CoM height {com_z:.3f} m < {self.com_height_fraction:.0%} of {self.com_height:.3f} m")
+            return True
+        return False
