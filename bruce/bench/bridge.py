@@ -59,9 +59,13 @@ def _start_bridge(ns: str, port: int, rt: int) -> subprocess.Popen:
            "--listen", f"tcp/127.0.0.1:{port}", "--json"]
     if rt:
         cmd += ["--rt-priority", str(rt)]
-    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    line = p.stdout.readline() if p.stdout else ""
-    if line.strip() != "ready":
+    rfd, wfd = os.pipe()  # "ready" on a pipe of its own: stdout carries only the JSON summary
+    p = subprocess.Popen([*cmd, "--ready-fd", str(wfd)], pass_fds=(wfd,), stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    os.close(wfd)
+    with os.fdopen(rfd, "rb") as r:
+        line = r.readline()
+    if line.strip() != b"ready":
         p.kill()
         raise RuntimeError(f"bridge did not start: {line!r} {p.stderr.read() if p.stderr else ''}")
     return p

@@ -32,6 +32,7 @@ from bruce.errors import UserError
 ATTACH_RETRY_S = 0.5  # a segment that does not exist yet is looked for again this often
 WAIT_S = 0.25          # wait_newer timeout: how quickly a pump notices stop / a replaced segment
 MAX_BACKLOG = 2000     # records of one segment waiting for Zenoh (4 s at 500 Hz) before the bridge drops them
+CMD_QUEUE = 256        # commands waiting for the command thread; more are answered "queue full" (negative ack)
 
 
 @dataclass
@@ -83,7 +84,10 @@ class ZenohBridge:
         self._lock = threading.Lock()
         self._session: Any = None
         self._user: Any = None  # the user Segment we write (allow_commands only)
-        self._cmd_q: "queue.Queue[bytes]" = queue.Queue(maxsize=256)
+        self._cmd_q: "queue.Queue[tuple[bytes, str | None] | None]" = queue.Queue(maxsize=CMD_QUEUE)
+        self._gate_lock = threading.Lock()  # the gate and the user segment: command thread, watchdog, reset
+        self._cmd_thread: threading.Thread | None = None
+        self._link_auth: dict[str, str] = {}  # remote zid -> authenticated id of its link ("" if none)
         self._decls: list[Any] = []
         self.command_errors: list[str] = []
 
@@ -135,24 +139,27 @@ class ZenohBridge:
             t = threading.Thread(target=self._pump, args=(seg,), name=f"bridge-{seg}", daemon=True)
             t.start()
             self._threads.append(t)
-        t = threading.Thread(target=self._command_loop, name="bridge-commands", daemon=True)
-        t.start()
-        self._threads.append(t)
+        self._start_command_thread()
+        if self._user is not None:
+            t = threading.Thread(target=self._watchdog, name="bridge-watchdog", daemon=True)
+            t.start()
+            self._threads.append(t)
 
     def stop(self) -> None:
         """Stop the threads; with commands allowed and a remote command in force, leave ``user`` at zero velocity."""
         atexit.unregister(self.stop)
         self._stop.set()
         try:
-            self._cmd_q.put_nowait(b"")  # wakes the command thread
+            self._cmd_q.put_nowait(None)  # wakes the command thread
         except queue.Full:
             pass
-        for t in self._threads:
+        for t in list(self._threads):
             t.join(timeout=2.0)
         self._threads.clear()
         if self._user is not None and self.gate.active:
-            self._write_user(self.gate.check_timeout(self._user_base(), time.monotonic_ns() + self.gate.deadline_ns
-                                                     + 1))
+            with self._gate_lock:
+                self._write_user(self.gate.check_timeout(self._user_base(),
+                                                         time.monotonic_ns() + self.gate.deadline_ns + 1))
         for d in self._decls:
             try:
                 d.undeclare()
@@ -346,13 +353,48 @@ class ZenohBridge:
                     encoding=wire.ENCODING_JSON)
 
     # ------------------------------------------------------------------ commands
+    def _identity(self, sample: Any) -> str | None:
+        """Who Zenoh says sent ``sample``: the authenticated id of the link to the sample's source node (the
+        client certificate's common name with mutual TLS), else ``zid:<source Zenoh id>``; None without source
+        info. The source id is the publishing session's (set by :class:`CommandSender`); a node it reaches us
+        through (a router) has the link, so a routed command is named by its zid (the router authenticated it)."""
+        si = sample.source_info
+        if si is None:
+            return None
+        zid = str(si.source_id.zid)
+        auth = self._link_auth.get(zid)
+        if auth is None:
+            try:
+                self._link_auth = {str(ln.zid): ln.auth_identifier or "" for ln in self._session.info.links()}
+            except Exception:  # noqa: BLE001 - the session is closing
+                pass
+            auth = self._link_auth.get(zid, "")
+        return auth or f"zid:{zid}"
+
     def _on_command(self, sample: Any) -> None:
         if str(sample.encoding) != wire.ENCODING_JSON:
             return  # a record sample of the user segment (another bridge's telemetry), not a command
         try:
-            self._cmd_q.put_nowait(bytes(sample.payload.to_bytes()))
-        except queue.Full:
+            raw = bytes(sample.payload.to_bytes())
+            ident = self._identity(sample)
+        except Exception as e:  # noqa: BLE001 - Zenoh's thread must survive any sample
+            self._command_error(f"unreadable command sample: {e}")
+            return
+        try:
+            self._cmd_q.put_nowait((raw, ident))
+        except queue.Full:  # answered, not dropped silently: the sender learns its command was not applied
             self.gate.rejected += 1
+            try:
+                cmd = wire.decode_command(raw)
+                who: tuple[str, int] = (cmd.sender, cmd.seq)
+            except wire.WireError:
+                who = ("", -1)
+            self._ack({"sender": who[0], "seq": who[1], "accepted": False, "identity": ident, "user_seq": None,
+                       "error": f"command queue full ({self._cmd_q.maxsize} waiting): dropped"})
+
+    def _command_error(self, msg: str) -> None:
+        self.command_errors.append(msg)
+        del self.command_errors[:-20]
 
     def _user_base(self) -> Any:
         if self._user is None:
@@ -372,30 +414,68 @@ class ZenohBridge:
             pass
 
     def _command_loop(self) -> None:
+        """Decide on each queued command (under the gate lock) and answer it; one bad message is one rejection."""
         if self.opts.rt_priority > 0:  # a normally scheduled thread holding the GIL would delay the segment threads
             _set_fifo(self.opts.rt_priority)
-        # wake-ups only as often as the time-out check needs (each one takes the GIL)
-        poll = self.gate.deadline_ns / 1e9 / 5 if self._user is not None else 1.0
         while not self._stop.is_set():
+            item = self._cmd_q.get()
+            if item is None:
+                continue  # the wake-up of stop()
+            raw, ident = item
             try:
-                raw = self._cmd_q.get(timeout=poll)
-            except queue.Empty:
-                raw = None
-            if raw:
-                v = self.gate.decide(raw, self._user_base(), time.time_ns(), time.monotonic_ns())
-                user_seq = self._write_user(v.record) if v.accepted else None
+                with self._gate_lock:
+                    v = self.gate.decide(raw, self._user_base(), time.time_ns(), time.monotonic_ns(), ident)
+                    user_seq = self._write_user(v.record) if v.accepted else None
                 if not v.accepted:
-                    self.command_errors.append(v.error)
-                    del self.command_errors[:-20]
+                    self._command_error(v.error)
                 self._ack(v.ack(user_seq))
-            if self._user is not None:
-                rec = self.gate.check_timeout(self._user_base(), time.monotonic_ns())
-                if rec is not None:
-                    user_seq = self._write_user(rec)
-                    self._ack({"sender": self.gate.last_sender, "seq": None, "accepted": True, "event": "timeout",
-                               "error": f"no command for {self.gate.deadline_ns / 1e6:.0f} ms: zero velocity",
-                               "user_seq": user_seq})
+            except Exception as e:  # noqa: BLE001 - e.g. the user segment failed: answer and go on
+                self._command_error(f"command failed: {type(e).__name__}: {e}")
+                self._ack({"sender": "", "seq": -1, "accepted": False, "identity": ident, "user_seq": None,
+                           "error": f"command failed on the robot ({type(e).__name__})"})
 
+    def _watchdog(self) -> None:
+        """Loss of the sender, independent of the command thread: zero velocity after ``deadline_s`` without an
+        accepted command, and at once if the command thread has died (it is then started again)."""
+        poll = self.gate.deadline_ns / 1e9 / 5  # wake-ups only as often as the deadline check needs (GIL)
+        while not self._stop.wait(poll):
+            try:
+                now = time.monotonic_ns()
+                dead = self._cmd_thread is not None and not self._cmd_thread.is_alive()
+                if not self._gate_lock.acquire(timeout=self.gate.deadline_ns / 1e9):
+                    self._command_error("command thread holds the gate past the deadline")
+                    continue
+                try:
+                    if dead and self.gate.active:
+                        self.gate.last_accept_mono_ns = now - self.gate.deadline_ns - 1
+                    rec = self.gate.check_timeout(self._user_base(), now)
+                    user_seq = self._write_user(rec)
+                finally:
+                    self._gate_lock.release()
+                if rec is not None:
+                    why = "command thread died" if dead else f"no command for {self.gate.deadline_ns / 1e6:.0f} ms"
+                    self._ack({"sender": self.gate.last_sender, "seq": None, "accepted": True, "event": "timeout",
+                               "identity": self.gate.last_identity, "error": f"{why}: zero velocity",
+                               "user_seq": user_seq})
+                if dead and not self._stop.is_set():
+                    self._command_error("command thread died: restarted")
+                    self._start_command_thread()
+            except Exception as e:  # noqa: BLE001 - the watchdog itself must not die
+                self._command_error(f"watchdog: {type(e).__name__}: {e}")
+
+    def _start_command_thread(self) -> None:
+        t = threading.Thread(target=self._command_loop, name="bridge-commands", daemon=True)
+        t.start()
+        self._cmd_thread = t
+        self._threads.append(t)
+
+    def reset_estop(self) -> int | None:
+        """The local e-stop reset (``kill -USR1`` of ``bruce bridge zenoh``): clears the remote e-stop latch and
+        writes estop = 0 at zero velocity. Returns the user seq written (None without --allow-commands)."""
+        if self._user is None:
+            return None
+        with self._gate_lock:
+            return self._write_user(self.gate.reset_estop(self._user_base(), time.monotonic_ns()))
 
 
 def _probe_fifo(priority: int) -> None:

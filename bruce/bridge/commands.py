@@ -11,6 +11,12 @@ The gate is pure: it is given the clocks, decides, and returns the record to wri
 * Loss of the sender: once a command was accepted, if no further command is accepted within ``deadline_s``
   (our monotonic clock), :meth:`CommandGate.check_timeout` returns the current record with vx = vy = yaw_rate = 0
   and walk = 0 (validated the same way): the robot stops walking and stands. It does so once per loss.
+* Who sent it: the bridge passes the ``identity`` Zenoh authenticated for the sample's source (the client
+  certificate's common name with mutual TLS, else ``zid:<Zenoh id>``; docs/bridge.md), or None when the sample
+  carries no source information. Replay state (the last accepted ``seq``) is kept per ``(identity, sender)``, for
+  as long as a replayed command could still pass the age check.
+* Remote e-stop: once a remote command set ``estop = 1`` the gate is latched: every remote command that would
+  leave ``estop = 0`` is rejected until :meth:`CommandGate.reset_estop` (a local reset, never a remote one).
 """
 
 from __future__ import annotations
@@ -18,6 +24,7 @@ from __future__ import annotations
 import time
 import uuid
 from dataclasses import dataclass
+from functools import partial
 from typing import Any, Callable
 
 import numpy as np
@@ -27,6 +34,8 @@ from bruce.bridge.session import callback
 from bruce.errors import UserError
 
 ZERO_VELOCITY = {"vx": 0.0, "vy": 0.0, "yaw_rate": 0.0, "walk": 0}
+MAX_SENDERS = 1024  # distinct (identity, sender) pairs in the replay memory at once; more: new ones rejected
+REPLAY_WINDOWS = 3  # a replay entry is kept this many deadlines after its last accept (age + clock-skew window)
 
 
 @dataclass(frozen=True)
@@ -38,10 +47,11 @@ class Verdict:
     record: np.void | None = None
     sender: str = ""
     seq: int = -1
+    identity: str | None = None
 
     def ack(self, user_seq: int | None = None) -> dict[str, Any]:
         return {"sender": self.sender, "seq": self.seq, "accepted": self.accepted, "error": self.error,
-                "user_seq": user_seq}
+                "user_seq": user_seq, "identity": self.identity}
 
 
 class CommandGate:
@@ -53,49 +63,90 @@ class CommandGate:
         self.enabled = enabled
         self.deadline_ns = int(deadline_s * 1e9)
         self.last_sender = ""
-        self.last_seq = -1
+        self.last_identity: str | None = None
+        self._replay: dict[tuple[str | None, str], tuple[int, int]] = {}  # -> (last seq, accept time mono ns)
+        self.estop_latched = False
         self.active = False  # a remote command is in force (loss of the sender -> zero velocity)
         self.last_accept_mono_ns = 0
         self.accepted = 0
         self.rejected = 0
         self.timeouts = 0
 
-    def _reject(self, error: str, sender: str = "", seq: int = -1) -> Verdict:
-        self.rejected += 1
-        return Verdict(False, error, None, sender, seq)
+    @property
+    def last_seq(self) -> int:
+        """The last accepted seq of the last accepted sender (-1 before any)."""
+        e = self._replay.get((self.last_identity, self.last_sender))
+        return -1 if e is None else e[0]
 
-    def decide(self, raw: bytes, base: np.void | None, now_wall_ns: int, now_mono_ns: int) -> Verdict:
-        """The verdict on command bytes ``raw``; ``base``: the current ``user`` record (None: schema defaults)."""
+    def _reject(self, error: str, sender: str = "", seq: int = -1, identity: str | None = None) -> Verdict:
+        self.rejected += 1
+        return Verdict(False, error, None, sender, seq, identity)
+
+    def _prune(self, now_mono_ns: int) -> None:
+        keep_ns = REPLAY_WINDOWS * self.deadline_ns
+        for k in [k for k, (_s, t) in self._replay.items() if now_mono_ns - t > keep_ns]:
+            del self._replay[k]
+
+    def decide(self, raw: bytes, base: np.void | None, now_wall_ns: int, now_mono_ns: int,
+               identity: str | None = None) -> Verdict:
+        """The verdict on command bytes ``raw``; ``base``: the current ``user`` record (None: schema defaults);
+        ``identity``: who Zenoh says sent it (None: unknown). Never raises: anything wrong is a rejection."""
+        try:
+            return self._decide(raw, base, now_wall_ns, now_mono_ns, identity)
+        except Exception as e:  # noqa: BLE001 - a message must never take the command path down
+            return self._reject(f"command not understood ({type(e).__name__}: {str(e)[:80]})", identity=identity)
+
+    def _decide(self, raw: bytes, base: np.void | None, now_wall_ns: int, now_mono_ns: int,
+                identity: str | None) -> Verdict:
         from bruce.shm.schemas import Source, validate_user_update
 
         try:
             cmd = wire.decode_command(raw)
         except wire.WireError as e:
-            return self._reject(str(e))
+            return self._reject(str(e), identity=identity)
+        rej = partial(self._reject, sender=cmd.sender, seq=cmd.seq, identity=identity)
         if not self.enabled:
-            return self._reject("remote commands are disabled (bridge started without --allow-commands)",
-                                cmd.sender, cmd.seq)
+            return rej("remote commands are disabled (bridge started without --allow-commands)")
         age = now_wall_ns - cmd.t_wall_ns
         if age > self.deadline_ns:
-            return self._reject(f"command is {age / 1e6:.0f} ms old (deadline {self.deadline_ns / 1e6:.0f} ms)",
-                                cmd.sender, cmd.seq)
+            return rej(f"command is {age / 1e6:.0f} ms old (deadline {self.deadline_ns / 1e6:.0f} ms)")
         if -age > self.deadline_ns:
-            return self._reject(f"command is {-age / 1e6:.0f} ms in the future: clocks of sender and robot "
-                                "disagree (synchronise them, e.g. NTP)", cmd.sender, cmd.seq)
-        if cmd.sender == self.last_sender and cmd.seq <= self.last_seq:
-            return self._reject(f"command {cmd.seq} arrived after {self.last_seq} (out of order, dropped)",
-                                cmd.sender, cmd.seq)
+            return rej(f"command is {-age / 1e6:.0f} ms in the future: clocks of sender and robot disagree "
+                       "(synchronise them, e.g. NTP)")
+        key = (identity, cmd.sender)
+        self._prune(now_mono_ns)
+        last = self._replay.get(key)
+        if last is not None and cmd.seq <= last[0]:
+            return rej(f"command {cmd.seq} arrived after {last[0]} (out of order or replayed, dropped)")
+        if last is None and len(self._replay) >= MAX_SENDERS:
+            return rej(f"more than {MAX_SENDERS} senders within {REPLAY_WINDOWS} deadlines: new sender refused")
         try:
             rec = validate_user_update(cmd.fields, base)
         except UserError as e:
-            return self._reject(str(e), cmd.sender, cmd.seq)
+            return rej(str(e))
+        if self.estop_latched and int(rec["estop"]) == 0:
+            return rej("remote e-stop is latched: only a local reset on the robot clears it")
         rec["t_ns"] = now_mono_ns
         rec["source"] = int(Source.BRIDGE)
-        self.last_sender, self.last_seq = cmd.sender, cmd.seq
+        if int(rec["estop"]) == 1:
+            self.estop_latched = True
+        self._replay[key] = (cmd.seq, now_mono_ns)
+        self.last_sender, self.last_identity = cmd.sender, identity
         self.active = True
         self.last_accept_mono_ns = now_mono_ns
         self.accepted += 1
-        return Verdict(True, "", rec, cmd.sender, cmd.seq)
+        return Verdict(True, "", rec, cmd.sender, cmd.seq, identity)
+
+    def reset_estop(self, base: np.void | None, now_mono_ns: int) -> np.void:
+        """A local reset: clears the latch and returns the record to write (estop = 0, zero velocity, standing)."""
+        from bruce.shm.schemas import Source, validate_user_update
+
+        self.estop_latched = False
+        self.active = False
+        rec = validate_user_update({**ZERO_VELOCITY, "estop": 0}, base)
+        rec["t_ns"] = now_mono_ns
+        rec["source"] = int(Source.BRIDGE)
+        return rec
 
     def check_timeout(self, base: np.void | None, now_mono_ns: int) -> np.void | None:
         """The zero-velocity record to write if the remote sender went silent for the deadline, else None."""
@@ -112,7 +163,8 @@ class CommandGate:
 
     def stats(self) -> dict[str, Any]:
         return {"enabled": self.enabled, "deadline_s": self.deadline_ns / 1e9, "accepted": self.accepted,
-                "rejected": self.rejected, "timeouts": self.timeouts, "active": self.active}
+                "rejected": self.rejected, "timeouts": self.timeouts, "active": self.active,
+                "estop_latched": self.estop_latched, "senders": len(self._replay)}
 
 
 class CommandSender:
@@ -166,7 +218,11 @@ class CommandSender:
 
         self._seq += 1
         seq = self._seq
-        self._pub.put(wire.encode_command(fields, self.sender, seq, self._clock() if t_wall_ns is None else t_wall_ns))
+        import zenoh
+
+        # source info: the bridge names the command by the authenticated link to this session (docs/bridge.md)
+        self._pub.put(wire.encode_command(fields, self.sender, seq, self._clock() if t_wall_ns is None else t_wall_ns),
+                      source_info=zenoh.SourceInfo(self._pub.id, seq))
         if wait <= 0:
             return None
         deadline = time.monotonic() + wait

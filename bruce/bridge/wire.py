@@ -186,21 +186,92 @@ def encode_command(fields: Mapping[str, Any], sender: str, seq: int, t_wall_ns: 
     return json.dumps(doc, allow_nan=True).encode()
 
 
+# Bounds of a command message. A command is ~200 bytes of a flat object ({"fields": {name: number|name}}); the
+# bounds make every parse step O(size) and keep Python's recursion and integer conversion out of reach
+# (a 401-digit integer overflowed float(), a 100,000-deep array exhausted the recursion limit).
+MAX_COMMAND_BYTES = 4096
+MAX_COMMAND_DEPTH = 2      # the message object and its "fields" object; values are scalars
+MAX_COMMAND_FIELDS = 32    # more than the user schema has fields
+MAX_NAME_CHARS = 64        # sender ids, field names and enum names
+MAX_INT_DIGITS = 20        # seq and t_wall_ns are int64; a longer literal is not a number of ours
+INT64_MAX = 2**63 - 1
+
+
+def _json_depth_ok(text: str, limit: int) -> bool:
+    """Whether no array/object in ``text`` (JSON) nests deeper than ``limit``; brackets inside strings ignored."""
+    if text.count("[") + text.count("{") <= limit:  # the usual command: no scan needed
+        return True
+    depth = 0
+    in_str = False
+    esc = False
+    for ch in text:
+        if in_str:
+            if esc:
+                esc = False
+            elif ch == "\\":
+                esc = True
+            elif ch == '"':
+                in_str = False
+        elif ch == '"':
+            in_str = True
+        elif ch in "[{":
+            depth += 1
+            if depth > limit:
+                return False
+        elif ch in "]}":
+            depth -= 1
+    return True
+
+
+def _bounded_int(text: str) -> int:
+    if len(text.lstrip("-")) > MAX_INT_DIGITS:
+        raise WireError(f"integer literal of {len(text)} characters (at most {MAX_INT_DIGITS} digits)")
+    return int(text)
+
+
 def decode_command(raw: bytes) -> Command:
-    """Parse a command (WireError on anything malformed). Values are not checked here: the bridge validates them
-    with :func:`bruce.shm.schemas.validate_user_update`."""
+    """Parse a command (WireError on anything malformed, never another exception).
+
+    Bounded: at most MAX_COMMAND_BYTES bytes, objects nested at most MAX_COMMAND_DEPTH deep, integer literals of
+    at most MAX_INT_DIGITS digits, ``seq`` in [0, 2^63), ``t_wall_ns`` an int64, at most MAX_COMMAND_FIELDS fields,
+    names at most MAX_NAME_CHARS characters. Field values come out as floats (numbers) or str (enum names);
+    their ranges are checked by the bridge with :func:`bruce.shm.schemas.validate_user_update` (NaN, +-inf and
+    out-of-range values are rejected there)."""
     try:
-        doc = json.loads(bytes(raw))
-    except (ValueError, UnicodeDecodeError) as e:
-        raise WireError(f"command is not JSON ({e})") from None
+        if len(raw) > MAX_COMMAND_BYTES:
+            raise WireError(f"command of {len(raw)} bytes (at most {MAX_COMMAND_BYTES})")
+        text = bytes(raw).decode("utf-8")
+        if not _json_depth_ok(text, MAX_COMMAND_DEPTH):
+            raise WireError(f"command nests deeper than {MAX_COMMAND_DEPTH} levels")
+        doc = json.loads(text, parse_int=_bounded_int)
+    except WireError:
+        raise
+    except (ValueError, UnicodeDecodeError, RecursionError, OverflowError, TypeError, MemoryError) as e:
+        raise WireError(f"command is not JSON ({type(e).__name__}: {str(e)[:80]})") from None
     if not isinstance(doc, dict) or doc.get("format") != COMMAND_FORMAT:
         raise WireError(f"not a {COMMAND_FORMAT} message")
     fields, sender, seq, t = doc.get("fields"), doc.get("sender"), doc.get("seq"), doc.get("t_wall_ns")
     if not isinstance(fields, dict) or not fields:
         raise WireError("command without fields")
-    if not isinstance(sender, str) or not isinstance(seq, int) or not isinstance(t, int) or isinstance(t, bool):
+    if len(fields) > MAX_COMMAND_FIELDS:
+        raise WireError(f"command with {len(fields)} fields (at most {MAX_COMMAND_FIELDS})")
+    if (not isinstance(sender, str) or not isinstance(seq, int) or isinstance(seq, bool) or not isinstance(t, int)
+            or isinstance(t, bool)):
         raise WireError("command without sender (str), seq (int) and t_wall_ns (int)")
-    for v in fields.values():
-        if not isinstance(v, (int, float, str)):
-            raise WireError(f"command value {v!r} is not a number or a name")
-    return Command(dict(fields), sender, seq, t)
+    if not 0 < len(sender) <= MAX_NAME_CHARS:
+        raise WireError(f"command sender id must be 1-{MAX_NAME_CHARS} characters")
+    if not 0 <= seq <= INT64_MAX or not -INT64_MAX - 1 <= t <= INT64_MAX:
+        raise WireError("command seq must be in [0, 2^63) and t_wall_ns an int64")
+    out: dict[str, float | str] = {}
+    for k, v in fields.items():
+        if len(k) > MAX_NAME_CHARS:
+            raise WireError(f"command field name of {len(k)} characters (at most {MAX_NAME_CHARS})")
+        if isinstance(v, str):
+            if len(v) > MAX_NAME_CHARS:
+                raise WireError(f"command value of {len(v)} characters (at most {MAX_NAME_CHARS})")
+            out[k] = v
+        elif isinstance(v, (int, float)):  # bool is an int: true/false as 1/0
+            out[k] = float(v)              # |v| < 10^20 here: no OverflowError
+        else:
+            raise WireError(f"command value {str(v)[:40]!r} is not a number or a name")
+    return Command(out, sender, seq, t)

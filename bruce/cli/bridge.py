@@ -126,7 +126,8 @@ def _cmd_zenoh(args: argparse.Namespace) -> int:
             cmds = f"commands allowed (deadline {args.deadline:g} s)" if args.allow_commands else "commands off"
             sys.stderr.write(f"bruce bridge: robot {robot}, {spec.mode} {where}; {len(bridge.segments)} segments "
                              f"at {rate}; {cmds}\n")
-            print("ready", flush=True)  # tests and launchers wait for this line
+            # tests and launchers wait for this line; with --json stdout carries only the JSON summary
+            print("ready", file=sys.stderr if args.json else sys.stdout, flush=True)
             if args.ready_fd is not None:
                 import os
 

@@ -79,6 +79,16 @@ def bridge(ns: str, port: int, **kw) -> ZenohBridge:
     return ZenohBridge(BridgeOptions(ns, session=SessionSpec("peer", (f"tcp/127.0.0.1:{port}",), ()), **kw))
 
 
+def wait_ready_line(stream) -> None:
+    """Read ``stream`` (the bridge's stderr with --json) until its "ready" line."""
+    lines = []
+    for line in stream:
+        if line.strip() == "ready":
+            return
+        lines.append(line)
+    raise AssertionError(f"bridge did not start: {''.join(lines)}")
+
+
 def wait_for(cond, timeout: float = 10.0, what: str = "condition"):
     t_end = time.monotonic() + timeout
     while time.monotonic() < t_end:
@@ -108,7 +118,7 @@ def test_state_500hz_arrives_without_sequence_gaps(ns):
     try:
         assert wp.stdout.readline().strip() == "ready"
         bp = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        assert bp.stdout.readline().strip() == "ready", bp.stderr.read()
+        wait_ready_line(bp.stderr)  # with --json, "ready" goes to stderr: stdout is only the JSON
         with RemoteRobot(f"tcp/127.0.0.1:{port}", ns) as rr:
             sub = rr.subscribe("state", STATE)
             wait_for(lambda: sub.stats()["received"] >= 2, 20, "warm-up samples (subscription in place)")
@@ -127,7 +137,7 @@ def test_state_500hz_arrives_without_sequence_gaps(ns):
         bp.terminate()
         out, err = bp.communicate(timeout=20)
         bp = None
-        bst = json.loads(out.splitlines()[-1])["segments"]["state"]
+        bst = json.loads(out)["segments"]["state"]  # stdout is pure JSON
     finally:
         for p in (wp, bp):
             if p is not None and p.poll() is None:
@@ -423,7 +433,7 @@ def test_launch_argv_ready_fd_and_clean_sigterm(ns):
         p.terminate()
         out, err = p.communicate(timeout=20)
         assert p.returncode == 0, err
-        assert json.loads(out.splitlines()[-1])["robot"] == ns
+        assert json.loads(out)["robot"] == ns  # stdout is pure JSON
     finally:
         if p.poll() is None:
             p.kill()
