@@ -8,18 +8,138 @@ Cases (torque mode: bulk read of position, velocity, current; bulk write of goal
   the emulator's Python turnaround, which a real BEAR chain does not have);
 - ``encode_decode``: encoding the request and parsing + validating 10 replies, no I/O;
 - ``bus_timeout``: wall time of a ping, a 2-attempt read and a bulk cycle (1 + 2 retries) to a bus that never
-  answers, and per attempt next to the timeout margin: the calls give up after their attempts, never block.
+  answers, and per attempt next to the timeout margin: the calls give up after their attempts, never block;
+- ``pybear_style``: the BEAR emulator in its own process against :class:`PyBearStyleClient` (an independent packer
+  with the vendor SDK PyBEAR's transaction rules and default timeouts: ping 2 ms, bulk 1 ms and 2 ms as BRUCE-OP
+  sets it, 3 bulk attempts), quiet and beside two CPU hogs, with the emulator thread at normal priority and
+  SCHED_FIFO: round trip p50/p99 of a ping and of the 10 x 3 bulk read, and the failures PyBEAR would report.
+  PyBEAR itself is not on PyPI (the ``pybear`` there is an unrelated data-analytics package), hence the stand-in.
 """
 
 from __future__ import annotations
 
+import multiprocessing as mp
+import select
 import time
 
 import numpy as np
+import serial
 
 
 def add_arguments(p) -> None:
     p.add_argument("--n", type=int, default=5000, help="timed cycles per case (default 5000)")
+    p.add_argument("--rt-priority", type=int, default=20, metavar="P",
+                   help="SCHED_FIFO priority of the emulator thread in the pybear_style case (default 20)")
+
+
+class PyBearStyleClient:
+    """A BEAR client written independently of :mod:`bruce.hw.bear_protocol` (struct only, from the byte layouts of
+    hardware-protocols.md sections 2-3) that transacts as the vendor SDK PyBEAR does (reference section 8): flush
+    the input before every send; ping gives up after ``ping_timeout_s``; a bulk read waits for the first 4 bytes,
+    takes LEN, waits for ``M * (LEN + 4)`` bytes, cuts the stream into equal slices and checks each checksum, all
+    within ``bulk_timeout_s`` of the send, at most ``bulk_attempts`` times; like PyBEAR it does not check the IDs
+    of the slices (they are counted in ``id_mismatch``, the desync PyBEAR cannot see). Single reads resend after
+    ``read_timeout_s`` (PyBEAR resends forever; here at most ``read_attempts``). ``guard_s`` bounds any wait."""
+
+    def __init__(self, port: str, ping_timeout_s: float = 0.002, bulk_timeout_s: float = 0.001,
+                 read_timeout_s: float = 0.001, bulk_attempts: int = 3, read_attempts: int = 50) -> None:
+        self.ser = serial.Serial(port, 8_000_000, timeout=0)
+        self._poll = select.poll()
+        self._poll.register(self.ser.fd, select.POLLIN)
+        self.sent_ns: list[int] = []  # CLOCK_MONOTONIC just before each write (to pair with the emulator's log)
+        self.ping_timeout_s, self.bulk_timeout_s, self.read_timeout_s = ping_timeout_s, bulk_timeout_s, read_timeout_s
+        self.bulk_attempts, self.read_attempts = bulk_attempts, read_attempts
+        self.failures = {"ping_none": 0, "bulk_retry": 0, "bulk_none": 0, "bulk_corrupt": 0, "id_mismatch": 0,
+                         "read_resend": 0}
+
+    @staticmethod
+    def packet(ident: int, inst: int, params: bytes = b"") -> bytes:
+        body = bytes((ident, len(params) + 2, inst)) + params
+        return b"\xff\xff" + body + bytes((255 - sum(body) % 256,))
+
+    def close(self) -> None:
+        self.ser.close()
+
+    def _send(self, pkt: bytes) -> int:
+        self.ser.reset_input_buffer()
+        self.sent_ns.append(time.monotonic_ns())
+        self.ser.write(pkt)
+        return time.perf_counter_ns()
+
+    def _wait(self, n: int, t0: int, timeout_s: float) -> bool:
+        """Until ``n`` bytes are waiting or ``timeout_s`` after ``t0`` (sleeps in poll: PyBEAR spins on
+        ``in_waiting``, which only burns the CPU the emulator needs on a 2-core machine)."""
+        dl = t0 + int(timeout_s * 1e9)
+        while self.ser.in_waiting < n:
+            left = dl - time.perf_counter_ns()
+            if left <= 0:
+                return False
+            self._poll.poll(max(left / 1e6, 0.001))
+        return True
+
+    def ping(self, ident: int) -> tuple[int, bytes] | None:
+        """``(err, data)`` of the ping reply, or None (PyBEAR: None after 2 ms without a reply)."""
+        t0 = self._send(self.packet(ident, 0x01))
+        if not self._wait(4, t0, self.ping_timeout_s):
+            self.failures["ping_none"] += 1
+            return None
+        head = self.ser.read(4)
+        if not self._wait(head[3], t0, max(self.ping_timeout_s, 0.05)):
+            self.failures["ping_none"] += 1
+            return None
+        rest = self.ser.read(head[3])
+        return rest[0], rest[1:-1]
+
+    def read(self, ident: int, addrs: bytes, cfg: bool = False) -> tuple[int, bytes] | None:
+        """READ_STAT (0x02) or READ_CFG (0x04) of ``addrs``: ``(err, raw data)``, resending on a timeout."""
+        pkt = self.packet(ident, 0x04 if cfg else 0x02, bytes(addrs))
+        for _ in range(self.read_attempts):
+            t0 = self._send(pkt)
+            if self._wait(4 * len(addrs) + 6, t0, self.read_timeout_s):
+                r = self.ser.read(4 * len(addrs) + 6)
+                if r[:2] == b"\xff\xff" and 255 - sum(r[2:-1]) % 256 == r[-1]:
+                    return r[4], r[5:-1]
+            self.failures["read_resend"] += 1
+        return None
+
+    def write(self, ident: int, values: list[tuple[int, bytes]], cfg: bool = False) -> None:
+        """WRITE_STAT (0x03) or WRITE_CFG (0x05): no reply is expected."""
+        self._send(self.packet(ident, 0x05 if cfg else 0x03, b"".join(bytes((a,)) + v for a, v in values)))
+
+    def bulk_packet(self, ids: list[int], read: bytes, write: bytes = b"", rows: list[bytes] = ()) -> bytes:
+        p = bytes((len(ids), (len(read) << 4) | len(write))) + bytes(read) + bytes(write)
+        for k, i in enumerate(ids):
+            p += bytes((i,)) + (rows[k] if write else b"")
+        return self.packet(0xFE, 0x12, p)
+
+    def bulk(self, ids: list[int], pkt: bytes, nread: int) -> list[tuple[int, int, bytes]] | None:
+        """``[(id, err, data), ...]`` in list order, or None after ``bulk_attempts`` (PyBEAR's bulk)."""
+        m = len(ids)
+        for attempt in range(self.bulk_attempts):
+            if attempt:
+                self.failures["bulk_retry"] += 1
+            t0 = self._send(pkt)
+            if not self._wait(4, t0, self.bulk_timeout_s):
+                continue
+            head = self.ser.read(4)
+            ln = head[3]
+            total = m * (ln + 4)
+            if ln != 4 * nread + 2 or not self._wait(total - 4, t0, self.bulk_timeout_s):
+                continue
+            data = head + self.ser.read(total - 4)
+            res = []
+            for k in range(m):
+                sl = data[k * (ln + 4): (k + 1) * (ln + 4)]
+                if sl[:2] != b"\xff\xff" or 255 - sum(sl[2:-1]) % 256 != sl[-1]:
+                    break
+                if sl[2] != ids[k]:
+                    self.failures["id_mismatch"] += 1
+                res.append((sl[2], sl[4], sl[5:-1]))
+            if len(res) == m:
+                return res
+            self.failures["bulk_corrupt"] += 1
+        self.failures["bulk_none"] += 1
+        return None
 
 
 def run(args) -> dict:
@@ -77,7 +197,104 @@ def run(args) -> dict:
                         "wire_time_us": bp.wire_time_s(bp.bulk_len(10, 3, 1) + 4 + 10 * bp.reply_size(3)) * 1e6}
     out["bus_cycle_roundtrip"] = {**percentiles_us(wall), "what": "wall time incl. emulator process on a pty"}
     out["bus_timeout"] = _bus_timeout(max(5, n // 500))
+    out["pybear_style"] = pybear_style(ids, robot.actuators.torque_constant, min(n, 2000), args.rt_priority)
     return out
+
+
+def _hog() -> None:
+    while True:
+        pass
+
+
+def pybear_style(ids: tuple[int, ...], kt: float, n: int, rt_priority: int) -> dict:
+    """Round trips [us] and PyBEAR-rule failures against the emulator process (see the module docstring)."""
+    from bruce.bench.harness import percentiles_us
+    from bruce.hw.emulator_process import EmulatorProcess
+
+    ids = list(ids)
+    res: dict = {"what": "PyBEAR-style client (independent packer), emulator in its own process; the machine is "
+                 "shared with other work, figures as measured", "n": n}
+    ctx = mp.get_context("fork")
+    for hogs in (0, 2):
+        procs = [ctx.Process(target=_hog, daemon=True) for _ in range(hogs)]
+        for pr in procs:
+            pr.start()
+        try:
+            for prio in (None, rt_priority):
+                emu = EmulatorProcess(tuple(ids), kt, rt_priority=prio)
+                with emu as port:
+                    case, sent = _pybear_round_trips(port, ids, n)
+                case["request_to_reply"] = _turnaround(sent, emu.tx_log)
+                case["emulator_turnaround"] = _firmware_turnaround(emu.rx_log, emu.tx_log)
+                if emu.rt_error:
+                    case["rt_error"] = emu.rt_error
+                res[f"{'two_hogs' if hogs else 'quiet'}_{'fifo' if prio else 'normal'}"] = case
+        finally:
+            for pr in procs:
+                pr.terminate()
+                pr.join(5.0)
+    return res
+
+
+def _firmware_turnaround(rx_ns: list[int], tx_ns: list[int]) -> dict:
+    """The emulator's own turnaround [us]: from reading a request off the pty to writing its reply (each reply
+    paired with the last read before it), the part a real BEAR's firmware takes."""
+    from bruce.bench.harness import percentiles_us
+
+    rx, tx = np.asarray(rx_ns, np.int64), np.asarray(tx_ns, np.int64)
+    k = np.searchsorted(rx, tx, side="right") - 1
+    d = tx[k >= 0] - rx[k[k >= 0]]
+    return {**percentiles_us(d), "max_us": float(d.max() / 1e3) if d.size else float("nan"),
+            "what": "emulator: request read -> reply written"}
+
+
+def _turnaround(sent_ns: list[int], tx_ns: list[int]) -> dict:
+    """Emulator turnaround [us]: from the client's write of each request to the emulator's write of its reply
+    (both CLOCK_MONOTONIC; the first reply written after the request; requests with no reply are left out)."""
+    from bruce.bench.harness import percentiles_us
+
+    sent, tx = np.asarray(sent_ns, np.int64), np.asarray(tx_ns, np.int64)
+    k = np.searchsorted(tx, sent)
+    ok = k < tx.size
+    nxt = np.append(sent[1:], np.iinfo(np.int64).max)
+    ok &= np.where(ok, tx[np.minimum(k, tx.size - 1)] < nxt, False)  # the reply belongs to this request
+    d = tx[k[ok]] - sent[ok]
+    return {**percentiles_us(d), "max_us": float(d.max() / 1e3) if d.size else float("nan"),
+            "unanswered": int((~ok).sum()),
+            "what": "client about to write the request -> emulator reply written (includes the client being "
+                    "descheduled between its timestamp and the write, the pty and the emulator's wake-up)"}
+
+
+def _pybear_round_trips(port: str, ids: list[int], n: int) -> tuple[dict, list[int]]:
+    from bruce.bench.harness import percentiles_us
+
+    out: dict = {}
+    sent: list[int] = []
+    read3 = bytes((0x09, 0x08, 0x07))  # present position, velocity, iq
+    for name, timeout in (("bulk_1ms", 0.001), ("bulk_2ms", 0.002)):
+        cl = PyBearStyleClient(port, bulk_timeout_s=timeout)
+        pkt = cl.bulk_packet(ids, read3)
+        for _ in range(100):
+            cl.bulk(ids, pkt, 3)
+        cl.failures = dict.fromkeys(cl.failures, 0)
+        wall = np.empty(n, dtype=np.int64)
+        for k in range(n):
+            t0 = time.perf_counter_ns()
+            cl.bulk(ids, pkt, 3)
+            wall[k] = time.perf_counter_ns() - t0
+        out[name] = {**percentiles_us(wall), **{k: v for k, v in cl.failures.items() if k.startswith(("bulk", "id"))}}
+        sent += cl.sent_ns[-n - (cl.failures["bulk_retry"]):]
+        cl.close()
+    cl = PyBearStyleClient(port)
+    wall = np.empty(n, dtype=np.int64)
+    for k in range(n):
+        t0 = time.perf_counter_ns()
+        cl.ping(ids[k % len(ids)])
+        wall[k] = time.perf_counter_ns() - t0
+    out["ping_2ms"] = {**percentiles_us(wall), "ping_none": cl.failures["ping_none"]}
+    sent += cl.sent_ns
+    cl.close()
+    return out, sent
 
 
 def _bus_timeout(n: int) -> dict:

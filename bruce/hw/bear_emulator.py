@@ -10,8 +10,21 @@ PING / READ_* / BULK_COMM with status packets and executes WRITE_* / SAVE_CFG si
 - the watchdog (config ``watchdog_timeout`` in us, mode 0 while enabled): no packet for this motor within the
   timeout -> damping + ERR bit 3;
 - the external E-STOP line (:meth:`BearChainEmulator.set_estop`);
+- ID changes: a WRITE_CFG of ``id`` takes effect at once (the next packet must use the new ID, as PyBEAR's ID
+  tool assumes; the manual's range 0..0xFC is enforced, a value outside it is ignored); two motors given one ID
+  both answer and their replies collide on the wire (emulated as one garbled packet);
+- position and velocity limits (config ``limit_position_min/max``, ``limit_velocity_max``): in modes 0-2 a
+  present position outside the limits or a speed above the limit sets ERR bit 4 (JOINT_LIMIT) and the motor goes
+  to damping; position-mode goals are clamped into the limits and velocity-mode goals to the speed limit; mode 3
+  does not enforce them (manual). Writing 0 to ``torque_enable`` clears the bit once the motor is back inside;
 - injectable faults (:class:`bruce.hw.faults.Faults`): corrupt reply bytes, dropped / delayed replies, wrong IDs,
   garbage before a reply, missing motors, forced error bits, a dead bus.
+
+Turnaround: replies are built from the register tables without allocation-heavy work and all the replies to
+one request go out in one write, so the first byte leaves tens of microseconds after the request arrived (run the
+emulator in its own process, :mod:`bruce.hw.emulator_process`, optionally SCHED_FIFO: in the client's process
+the interpreter lock, not the emulator, sets the turnaround). ``turnaround_s`` adds a fixed firmware delay.
+docs/hardware.md lists what of this is verified against vendor code and what is assumed.
 
 The motors are moved by a physics backend (:mod:`bruce.hw.physics`, in encoder coordinates): torque = Kt * iq,
 ``present_position = encoder + homing_offset``.
@@ -38,6 +51,14 @@ CFG_DEFAULTS = {  # reference section 4.1 (manual defaults); registers not liste
     "watchdog_timeout": 0, "temp_limit_low": 80.0, "temp_limit_high": 100.0,
 }
 FIRMWARE_VERSION = 0x0002_0B02
+_PRESENT_POSITION = bp.STAT["present_position"].addr
+_PRESENT_VELOCITY = bp.STAT["present_velocity"].addr
+_PRESENT_IQ = bp.STAT["present_iq"].addr
+_TORQUE_ENABLE = bp.STAT["torque_enable"].addr
+_MODE = bp.CFG["mode"].addr
+_LIMIT_POS_MIN = bp.CFG["limit_position_min"].addr
+_LIMIT_POS_MAX = bp.CFG["limit_position_max"].addr
+_LIMIT_VEL_MAX = bp.CFG["limit_velocity_max"].addr
 
 
 def _f32(x: float) -> float:
@@ -49,6 +70,7 @@ class EmulatedBear:
     """Register state of one BEAR (values stored as they would round-trip through the wire)."""
 
     ident: int
+    slot: int = 0  # position in the chain = index into the physics backend's arrays
     cfg: dict[int, float | int] = field(default_factory=dict)
     stat: dict[int, float | int] = field(default_factory=dict)
     err: int = bp.ERR_OK
@@ -86,11 +108,14 @@ class BearChainEmulator(PtyDevice):
 
     def __init__(self, ids: list[int] | tuple[int, ...], physics: PhysicsBackend | None = None,
                  faults: Faults | None = None, kt: float = 0.35, damping: float = 2.0,
-                 turnaround_s: float = 0.0) -> None:
-        super().__init__()
+                 turnaround_s: float = 0.0, rt_priority: int | None = None) -> None:
+        super().__init__(rt_priority=rt_priority)
         self.ids = tuple(ids)
         self.index = {i: k for k, i in enumerate(self.ids)}
-        self.motors = {i: EmulatedBear(i) for i in self.ids}
+        self.chain = [EmulatedBear(i, slot=k) for k, i in enumerate(self.ids)]  # in chain order, fixed
+        self.motors: dict[int, EmulatedBear] = {}  # ID now -> motor (first in chain order if shared)
+        self.shared_ids: set[int] = set()
+        self._rekey()
         self.physics = physics if physics is not None else RigidRotors(len(self.ids))
         self.faults = faults if faults is not None else Faults()
         self.kt = kt
@@ -100,6 +125,9 @@ class BearChainEmulator(PtyDevice):
         self.parser = bp.FrameParser()
         self.requests = 0
         self.watchdog_trips = 0
+        self.limit_trips = 0
+        self.collisions = 0
+        self._out = bytearray()
         self._state = None
         self._refresh(time.monotonic_ns())
 
@@ -109,13 +137,24 @@ class BearChainEmulator(PtyDevice):
         with self._lock:
             self.estop_line = active
             if active:
-                for m in self.motors.values():
+                for m in self.chain:
                     m.err |= bp.ErrBit.ESTOP
                     if m.torque_enable == bp.TorqueEnable.ENABLED:
                         m.stat[bp.STAT["torque_enable"].addr] = int(bp.TorqueEnable.DAMPING)
 
     def motor(self, ident: int) -> EmulatedBear:
+        """The motor that answers to ``ident`` now (after an ID change, its new ID)."""
         return self.motors[ident]
+
+    def _rekey(self) -> None:
+        """Rebuild the ID -> motor map after an ID change (first in chain order wins the map entry; IDs held by
+        more than one motor are remembered: their replies collide)."""
+        self.motors = {}
+        seen: dict[int, int] = {}
+        for m in self.chain:
+            seen[m.ident] = seen.get(m.ident, 0) + 1
+            self.motors.setdefault(m.ident, m)
+        self.shared_ids = {i for i, n in seen.items() if n > 1}
 
     def positions(self) -> np.ndarray:
         with self._lock:
@@ -126,8 +165,7 @@ class BearChainEmulator(PtyDevice):
         n = len(self.ids)
         d = MotorDrive.off(n)
         kt = self.kt
-        for k, i in enumerate(self.ids):
-            m = self.motors[i]
+        for k, m in enumerate(self.chain):
             te = m.torque_enable
             d.tau_max[k] = kt * float(m.c("limit_i_max"))
             if te == bp.TorqueEnable.DAMPING:
@@ -140,10 +178,13 @@ class BearChainEmulator(PtyDevice):
             if mode == bp.Mode.TORQUE:
                 d.tau_ff[k] = kt * float(m.s("goal_iq"))
             elif mode == bp.Mode.VELOCITY:
-                d.v_ref[k] = float(m.s("goal_velocity"))
+                vmax = float(m.c("limit_velocity_max"))
+                d.v_ref[k] = min(max(float(m.s("goal_velocity")), -vmax), vmax)
                 d.kd[k] = kt * float(m.c("p_gain_velocity"))
             elif mode == bp.Mode.POSITION:
-                d.p_ref[k] = float(m.s("goal_position")) - float(m.c("homing_offset"))
+                goal = min(max(float(m.s("goal_position")), float(m.c("limit_position_min"))),
+                           float(m.c("limit_position_max")))
+                d.p_ref[k] = goal - float(m.c("homing_offset"))
                 d.kp[k] = kt * float(m.c("p_gain_position"))
                 d.kd[k] = kt * float(m.c("d_gain_position"))
             elif mode == bp.Mode.FORCE:
@@ -157,14 +198,30 @@ class BearChainEmulator(PtyDevice):
     def _refresh(self, t_ns: int) -> None:
         st = self.physics.exchange(t_ns, self._drive())
         self._state = st
-        for k, i in enumerate(self.ids):
-            m = self.motors[i]
-            m.stat[bp.STAT["present_position"].addr] = _f32(float(st.p[k]) + float(m.c("homing_offset")))
-            m.stat[bp.STAT["present_velocity"].addr] = _f32(float(st.v[k]))
-            m.stat[bp.STAT["present_iq"].addr] = _f32(float(st.tau[k]) / self.kt)
+        p_f = (st.p + np.array([float(m.c("homing_offset")) for m in self.chain])).astype(np.float32).tolist()
+        v_f = st.v.astype(np.float32).tolist()
+        i_f = (st.tau / self.kt).astype(np.float32).tolist()
+        limits_hit = False
+        for k, m in enumerate(self.chain):
+            stat = m.stat
+            stat[_PRESENT_POSITION], stat[_PRESENT_VELOCITY], stat[_PRESENT_IQ] = p_f[k], v_f[k], i_f[k]
+            if self._out_of_limits(m) and m.torque_enable == bp.TorqueEnable.ENABLED \
+                    and int(m.cfg[_MODE]) != bp.Mode.FORCE:
+                m.err |= bp.ErrBit.JOINT_LIMIT
+                stat[_TORQUE_ENABLE] = int(bp.TorqueEnable.DAMPING)
+                self.limit_trips += 1
+                limits_hit = True
+        if limits_hit:  # the damping drive holds from now on
+            self.physics.exchange(t_ns, self._drive())
+
+    @staticmethod
+    def _out_of_limits(m: EmulatedBear) -> bool:
+        p = m.stat[_PRESENT_POSITION]
+        return (p < m.cfg[_LIMIT_POS_MIN] or p > m.cfg[_LIMIT_POS_MAX]
+                or abs(m.stat[_PRESENT_VELOCITY]) > m.cfg[_LIMIT_VEL_MAX])
 
     def on_idle(self, t_ns: int) -> None:
-        for m in self.motors.values():
+        for m in self.chain:
             wd = int(m.c("watchdog_timeout"))
             if (wd > 0 and m.torque_enable == bp.TorqueEnable.ENABLED and int(m.c("mode")) == bp.Mode.TORQUE
                     and t_ns - m.last_rx_ns > wd * 1000):
@@ -179,6 +236,12 @@ class BearChainEmulator(PtyDevice):
         for fr in frames:
             self.requests += 1
             self._handle(fr, t_ns)
+            self._flush()
+
+    def _flush(self) -> None:
+        if self._out:
+            self.send(bytes(self._out))
+            self._out.clear()
 
     def _write_reg(self, m: EmulatedBear, table: str, addr: int, raw: bytes) -> None:
         regs = bp.CFG_BY_ADDR if table == "cfg" else bp.STAT_BY_ADDR
@@ -189,7 +252,11 @@ class BearChainEmulator(PtyDevice):
         val = bp.unpack_value(reg, raw)
         if table == "cfg":
             if reg.name == "id":
-                return  # ID changes are not emulated
+                if 0 <= val <= bp.MAX_UNICAST_ID and val != m.ident:
+                    m.ident = int(val)
+                    m.cfg[addr] = int(val)
+                    self._rekey()
+                return
             m.cfg[addr] = val
             return
         if reg.name == "torque_enable":
@@ -201,6 +268,8 @@ class BearChainEmulator(PtyDevice):
                 if not self.estop_line:
                     m.err &= ~bp.ErrBit.ESTOP
                     m.stat[addr] = 0
+                if not self._out_of_limits(m):
+                    m.err &= ~bp.ErrBit.JOINT_LIMIT
                 elif te == bp.TorqueEnable.ENABLED:
                     m.stat[addr] = int(bp.TorqueEnable.DAMPING)
             elif val == bp.TorqueEnable.ENABLED:
@@ -232,10 +301,11 @@ class BearChainEmulator(PtyDevice):
             pkt = f.garbage_bytes() + pkt
         pkt = f.corrupt_bytes(pkt)
         if f.hit("delay"):
+            self._flush()
             time.sleep(f.delay_s)
-        if self.turnaround_s:
+        if self.turnaround_s and not self._out:
             time.sleep(self.turnaround_s)
-        self.send(pkt)
+        self._out += pkt
 
     def _values(self, m: EmulatedBear, table: str, addrs: bytes) -> bytes:
         regs = bp.CFG_BY_ADDR if table == "cfg" else bp.STAT_BY_ADDR
@@ -250,19 +320,46 @@ class BearChainEmulator(PtyDevice):
                 out += bp.pack_value(reg, tab[a])
         return bytes(out)
 
-    def _present(self, ident: int) -> EmulatedBear | None:
+    def _answer(self, ms: list[EmulatedBear], fn) -> None:
+        """Run ``fn(m)`` for every motor that answers to one ID. Several motors given the same ID all act on the
+        packet and reply in the same slot: on the RS-485 pair the dominant 0 bits win, so the host reads the
+        bytewise AND of their packets (a checksum error unless they happen to be identical)."""
+        if len(ms) == 1:
+            fn(ms[0])
+            return
+        replies = []
+        for m in ms:
+            n0 = len(self._out)
+            fn(m)
+            replies.append(bytes(self._out[n0:]))
+            del self._out[n0:]
+        n = max(len(r) for r in replies)
+        if n:
+            self.collisions += 1
+            out = bytearray(b"\xff" * n)
+            for r in replies:
+                for k, x in enumerate(r):
+                    out[k] &= x
+            self._out += out
+
+    def _answering(self, ident: int) -> list[EmulatedBear]:
         if ident in self.faults.missing:
-            return None
-        return self.motors.get(ident)
+            return []
+        if ident in self.shared_ids:
+            return [m for m in self.chain if m.ident == ident]
+        m = self.motors.get(ident)
+        return [m] if m is not None else []
 
     def _handle(self, fr: bp.Frame, t_ns: int) -> None:
         code, p = fr.code, fr.payload
         if fr.ident == bp.BROADCAST_ID and code == bp.Inst.BULK_COMM:
             self._bulk(p, t_ns)
             return
-        m = self._present(fr.ident)
-        if m is None:
-            return
+        ms = self._answering(fr.ident)
+        if ms:
+            self._answer(ms, lambda m: self._unicast(m, code, p, t_ns))
+
+    def _unicast(self, m: EmulatedBear, code: int, p: bytes, t_ns: int) -> None:
         m.last_rx_ns = t_ns
         m.packets += 1
         if code == bp.Inst.PING:
@@ -294,20 +391,22 @@ class BearChainEmulator(PtyDevice):
             return  # malformed bulk: ignored by everyone
         raddr, waddr = p[2: 2 + r], p[2 + r: 2 + r + w]
         off = 2 + r + w
-        listed: list[EmulatedBear] = []
+        listed: list[list[EmulatedBear]] = []
+        done: set[int] = set()
         for _ in range(mcount):
             ident = p[off]
             vals = p[off + 1: off + 1 + 4 * w]
             off += 1 + 4 * w
-            m = self._present(ident)
-            if m is None:
-                continue
-            m.last_rx_ns = t_ns
-            m.packets += 1
-            for k, a in enumerate(waddr):
-                self._write_reg(m, "stat", a, vals[4 * k: 4 * k + 4])
-            listed.append(m)
+            ms = [m for m in self._answering(ident) if m.slot not in done]  # an ID listed twice answers once
+            for m in ms:
+                done.add(m.slot)
+                m.last_rx_ns = t_ns
+                m.packets += 1
+                for k, a in enumerate(waddr):
+                    self._write_reg(m, "stat", a, vals[4 * k: 4 * k + 4])
+            if ms:
+                listed.append(ms)
         self._refresh(t_ns)
         if r:
-            for m in listed:
-                self._reply(m, self._values(m, "stat", raddr))
+            for ms in listed:
+                self._answer(ms, lambda m: self._reply(m, self._values(m, "stat", raddr)))

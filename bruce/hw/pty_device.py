@@ -4,6 +4,11 @@ The driver opens :attr:`PtyDevice.port` (``/dev/pts/N``) with pyserial exactly a
 the emulator reads and writes the master side in a background thread. Subclasses implement :meth:`on_bytes` (bytes
 the host sent) and :meth:`on_idle` (called at least every :attr:`idle_s` seconds, e.g. to stream data or run a
 watchdog).
+
+``rt_priority`` runs the device thread SCHED_FIFO at that priority (a device answers when bytes arrive, not when the
+scheduler gets round to it, as firmware does); when the OS refuses, the thread runs normally and
+:attr:`PtyDevice.rt_error` says why. The thread blocks in ``poll`` between packets, so it never starves the
+machine.
 """
 
 from __future__ import annotations
@@ -19,7 +24,9 @@ import tty
 class PtyDevice:
     idle_s = 0.01
 
-    def __init__(self) -> None:
+    def __init__(self, rt_priority: int | None = None) -> None:
+        self.rt_priority = rt_priority
+        self.rt_error: str | None = None
         self._master, self._slave = os.openpty()
         tty.setraw(self._slave)
         os.set_blocking(self._master, False)
@@ -28,6 +35,9 @@ class PtyDevice:
         self._thread: threading.Thread | None = None
         self._lock = threading.RLock()
         self.tx_dropped = 0
+        # set both to [] to log CLOCK_MONOTONIC ns of each read from / write to the host (benchmarks)
+        self.tx_log: list[int] | None = None
+        self.rx_log: list[int] | None = None
         self.error: BaseException | None = None
 
     # ------------------------------------------------------------------ lifecycle
@@ -65,10 +75,21 @@ class PtyDevice:
             if e.errno in (errno.EIO, errno.EBADF):
                 return
             raise
+        if self.tx_log is not None:
+            self.tx_log.append(time.monotonic_ns())
         if n < len(data):
             self.tx_dropped += len(data) - n
 
+    def _set_rt(self) -> None:
+        if self.rt_priority is None:
+            return
+        try:  # Linux applies sched_setscheduler(0) to the calling thread only
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.rt_priority))
+        except (PermissionError, OSError) as e:
+            self.rt_error = f"SCHED_FIFO {self.rt_priority} refused: {e}"
+
     def _run(self) -> None:
+        self._set_rt()
         poller = select.poll()
         poller.register(self._master, select.POLLIN)
         try:
@@ -86,8 +107,11 @@ class PtyDevice:
                         else:
                             raise
                     if data:
+                        t_rx = time.monotonic_ns()
+                        if self.rx_log is not None:
+                            self.rx_log.append(t_rx)
                         with self._lock:
-                            self.on_bytes(data, time.monotonic_ns())
+                            self.on_bytes(data, t_rx)
                 with self._lock:
                     self.on_idle(time.monotonic_ns())
         except BaseException as e:  # noqa: BLE001 - surfaced to tests through .error
