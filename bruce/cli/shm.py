@@ -153,7 +153,7 @@ def _cmd_ls(args: argparse.Namespace) -> int:
     for e in entries:
         st = e.status
         if st is None:
-            rows.append((e.name, "?", "-", "corrupt", "-", "-", "-", "-"))
+            rows.append((e.name, "?", "-", e.state, "-", "-", "-", "-"))
             continue
         age = st.age_ms()
         rows.append((e.name, f"{st.schema or 'ad-hoc'} v{st.schema_version}", str(st.writer_pid or "-"),

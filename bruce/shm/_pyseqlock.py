@@ -34,6 +34,11 @@ def _libc():
     return lib
 
 
+class Truncated(OSError):
+    """Same name as the C helper's exception (this fallback cannot catch SIGBUS: the Segment checks the file size
+    before each access instead)."""
+
+
 class Seqlock:
     """Seqlock(mapping, payload_offset, payload_size) over a writable mapping (mmap)."""
 
@@ -113,6 +118,8 @@ class Seqlock:
                 s = int(self._seq[0])
                 if s > k and s % 2 == 0:
                     return True
+                if s < k and s % 2 == 0:
+                    return "rewound"  # type: ignore[return-value]
                 rem = deadline - time.monotonic_ns()
                 if rem <= 0:
                     return False

@@ -12,11 +12,21 @@
  * The fences compile to nothing extra on x86-64 (TSO) and to DMB ISH / LDAR / STLR on aarch64, which is what
  * makes the same protocol correct on ARM (a pure-Python seqlock has no barriers there).
  * The payload copies race with the writer by design (a seqlock); the sequence check discards torn copies.
+ *
+ * SIGBUS guard: a segment file shrunk under its mapping (ftruncate by its owner) makes every access past the new end
+ * raise SIGBUS, which would kill the process. Every access of the mapping here runs under a per-thread guard: a
+ * SIGBUS handler (installed once, chaining to whatever handler was there before, e.g. faulthandler) jumps back out
+ * of a guarded access and the call raises bruce.shm._seqlock.Truncated instead. Faults outside a guarded access go
+ * to the previous handler (or the default action). SA_NODEFER: a later fault is not blocked after the jump.
+ * wait() decodes "the sequence went backwards" (a rewound or tampered segment) as its own result (-3 in C,
+ * "rewound" in Python), so a waiter fails at once instead of waiting for a sequence it will never see.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 
 #include <errno.h>
+#include <setjmp.h>
+#include <signal.h>
 #include <limits.h>
 #include <sched.h>
 #include <stdint.h>
@@ -37,7 +47,7 @@
 #define OFF_HEARTBEAT 168
 #define OFF_WAITERS 192
 #define HEADER_MIN 256
-#define HELPER_VERSION 2 /* bump on any change; bruce/shm/backend.py refuses a helper of another version */
+#define HELPER_VERSION 3 /* bump on any change; bruce/shm/backend.py refuses a helper of another version */
 
 typedef struct {
     PyObject_HEAD
@@ -49,6 +59,56 @@ typedef struct {
     int inwait;  /* threads of this process inside wait() (GIL released): the mapping must outlive them */
     int closing; /* set by release(): waiters leave at once */
 } Seqlock;
+
+static PyObject *TruncatedError; /* bruce.shm._seqlock.Truncated */
+
+/* the guard: the jump buffer of the access in progress in this thread (NULL: none) */
+static __thread sigjmp_buf *guard_jb;
+static struct sigaction prev_bus;
+static int bus_installed;
+
+static void bus_handler(int sig, siginfo_t *si, void *uc) {
+    sigjmp_buf *jb = guard_jb;
+    if (jb != NULL) {
+        siglongjmp(*jb, 1); /* the guarded call restores guard_jb */
+    }
+    if (prev_bus.sa_flags & SA_SIGINFO) {
+        if (prev_bus.sa_sigaction != NULL) {
+            prev_bus.sa_sigaction(sig, si, uc);
+            return;
+        }
+    } else if (prev_bus.sa_handler != SIG_DFL && prev_bus.sa_handler != SIG_IGN) {
+        prev_bus.sa_handler(sig);
+        return;
+    }
+    signal(sig, SIG_DFL); /* default action: the faulting access runs again and the process dies as it would */
+}
+
+/* install the handler unless it is ours already (faulthandler or another module may have replaced it since) */
+static void install_bus_handler(void) {
+    struct sigaction cur;
+    if (sigaction(SIGBUS, NULL, &cur) == 0 && (cur.sa_flags & SA_SIGINFO) && cur.sa_sigaction == bus_handler)
+        return;
+    struct sigaction sa;
+    memset(&sa, 0, sizeof sa);
+    sa.sa_sigaction = bus_handler;
+    sa.sa_flags = SA_SIGINFO | SA_NODEFER | SA_ONSTACK;
+    sigemptyset(&sa.sa_mask);
+    if (sigaction(SIGBUS, &sa, &prev_bus) == 0) bus_installed = 1;
+}
+
+/* GUARD(cleanup): run the accesses that follow under the guard; on SIGBUS run `cleanup`, raise Truncated, return */
+#define GUARD(cleanup)                                                                         \
+    sigjmp_buf jb_;                                                                            \
+    sigjmp_buf *prev_jb_ = guard_jb; /* nested guards (a signal handler run from wait()) */    \
+    if (sigsetjmp(jb_, 0) != 0) {                                                              \
+        guard_jb = prev_jb_;                                                                   \
+        cleanup;                                                                               \
+        PyErr_SetString(TruncatedError, "segment file shrunk under its mapping (SIGBUS caught)"); \
+        return NULL;                                                                           \
+    }                                                                                          \
+    guard_jb = &jb_
+#define UNGUARD() (guard_jb = prev_jb_)
 
 #define U64(p, off) ((uint64_t *)((p)->base + (off)))
 #define I64(p, off) ((int64_t *)((p)->base + (off)))
@@ -96,6 +156,7 @@ static int Seqlock_init(Seqlock *self, PyObject *args, PyObject *kw) {
     }
     self->payload_off = off;
     self->payload_size = size;
+    install_bus_handler();
     return 0;
 }
 
@@ -150,6 +211,7 @@ static PyObject *Seqlock_write(Seqlock *self, PyObject *args) {
         PyBuffer_Release(&b);
         return NULL;
     }
+    GUARD(PyBuffer_Release(&b));
     uint64_t s = __atomic_load_n(U64(self, OFF_SEQ), __ATOMIC_RELAXED);
     if ((s & 1u) == 0) s += 1; /* odd; an odd value left by a dead writer is reused */
     __atomic_store_n(U64(self, OFF_SEQ), s, __ATOMIC_RELAXED);
@@ -160,8 +222,10 @@ static PyObject *Seqlock_write(Seqlock *self, PyObject *args) {
     __atomic_store_n(I64(self, OFF_HEARTBEAT), (int64_t)t_mono, __ATOMIC_RELAXED);
     __atomic_store_n(U64(self, OFF_WRITE_COUNT), __atomic_load_n(U64(self, OFF_WRITE_COUNT), __ATOMIC_RELAXED) + 1,
                      __ATOMIC_RELAXED);
+    uint64_t published = publish(self, s);
+    UNGUARD();
     PyBuffer_Release(&b);
-    return PyLong_FromUnsignedLongLong(publish(self, s));
+    return PyLong_FromUnsignedLongLong(published);
 }
 
 /* read_into(dst, give_up_ns) -> (seq, t_stamp_ns) or None if the sequence stayed odd for give_up_ns */
@@ -181,6 +245,7 @@ static PyObject *Seqlock_read_into(Seqlock *self, PyObject *args) {
     unsigned tries = 0;
     uint64_t s1, s2;
     int64_t ts;
+    GUARD(PyBuffer_Release(&b));
     for (;;) {
         s1 = __atomic_load_n(U64(self, OFF_SEQ), __ATOMIC_ACQUIRE);
         if ((s1 & 1u) == 0) {
@@ -194,25 +259,32 @@ static PyObject *Seqlock_read_into(Seqlock *self, PyObject *args) {
         if (tries < 64) continue;
         if (tries == 64) t0 = mono_ns();
         if (mono_ns() - t0 > give_up_ns) {
+            UNGUARD();
             PyBuffer_Release(&b);
             Py_RETURN_NONE;
         }
         sched_yield();
     }
+    UNGUARD();
     PyBuffer_Release(&b);
     return Py_BuildValue("KL", (unsigned long long)s1, (long long)ts);
 }
 
 static PyObject *Seqlock_seq(Seqlock *self, PyObject *Py_UNUSED(ignored)) {
     if (check_open(self) < 0) return NULL;
-    return PyLong_FromUnsignedLongLong(__atomic_load_n(U64(self, OFF_SEQ), __ATOMIC_ACQUIRE));
+    GUARD((void)0);
+    uint64_t s = __atomic_load_n(U64(self, OFF_SEQ), __ATOMIC_ACQUIRE);
+    UNGUARD();
+    return PyLong_FromUnsignedLongLong(s);
 }
 
 static PyObject *Seqlock_heartbeat(Seqlock *self, PyObject *args) {
     long long t;
     if (!PyArg_ParseTuple(args, "L", &t)) return NULL;
     if (check_open(self) < 0) return NULL;
+    GUARD((void)0);
     __atomic_store_n(I64(self, OFF_HEARTBEAT), (int64_t)t, __ATOMIC_RELEASE);
+    UNGUARD();
     Py_RETURN_NONE;
 }
 
@@ -223,7 +295,8 @@ static PyObject *Seqlock_wake(Seqlock *self, PyObject *Py_UNUSED(ignored)) {
     Py_RETURN_NONE;
 }
 
-/* wait(k, timeout_ns) -> True once seq is even and > k, False on timeout. Blocks in FUTEX_WAIT, GIL released. */
+/* wait(k, timeout_ns) -> True once seq is even and > k, False on timeout, "rewound" if the sequence is even and
+ * below k (it went backwards: that record will never come). Blocks in FUTEX_WAIT, GIL released. */
 static PyObject *Seqlock_wait(Seqlock *self, PyObject *args) {
     unsigned long long k;
     long long timeout_ns;
@@ -233,6 +306,8 @@ static PyObject *Seqlock_wait(Seqlock *self, PyObject *args) {
     uint32_t *fw = U32(self, OFF_FUTEX);
     uint32_t *waiters = U32(self, OFF_WAITERS);
     __atomic_fetch_add(&self->inwait, 1, __ATOMIC_SEQ_CST);
+    /* on SIGBUS the mapping is gone: leave without touching the waiter count in it */
+    GUARD(__atomic_fetch_sub(&self->inwait, 1, __ATOMIC_SEQ_CST));
     __atomic_fetch_add(waiters, 1u, __ATOMIC_SEQ_CST);
     int result = 0;
     for (;;) {
@@ -244,6 +319,10 @@ static PyObject *Seqlock_wait(Seqlock *self, PyObject *args) {
         uint64_t s = __atomic_load_n(U64(self, OFF_SEQ), __ATOMIC_ACQUIRE);
         if (s > k && (s & 1u) == 0) {
             result = 1;
+            break;
+        }
+        if (s < k && (s & 1u) == 0) {
+            result = -3;
             break;
         }
         int64_t rem = deadline - mono_ns();
@@ -272,7 +351,9 @@ static PyObject *Seqlock_wait(Seqlock *self, PyObject *args) {
 #endif
     }
     __atomic_fetch_sub(waiters, 1u, __ATOMIC_SEQ_CST);
+    UNGUARD();
     __atomic_fetch_sub(&self->inwait, 1, __ATOMIC_SEQ_CST); /* last access to the mapping is above */
+    if (result == -3) return PyUnicode_FromString("rewound");
     if (result == -2) return NULL; /* a signal handler raised (KeyboardInterrupt) */
     if (result == -1) {
         PyErr_SetString(PyExc_ValueError, "segment closed while waiting");
@@ -319,6 +400,12 @@ PyMODINIT_FUNC PyInit__seqlock(void) {
         Py_DECREF(m);
         return NULL;
     }
+    TruncatedError = PyErr_NewException("bruce.shm._seqlock.Truncated", PyExc_OSError, NULL);
+    if (TruncatedError == NULL || PyModule_AddObject(m, "Truncated", TruncatedError) < 0) {
+        Py_DECREF(m);
+        return NULL;
+    }
+    Py_INCREF(TruncatedError);
     PyModule_AddIntConstant(m, "HELPER_VERSION", HELPER_VERSION);
     PyModule_AddIntConstant(m, "OFF_SEQ", OFF_SEQ);
     PyModule_AddIntConstant(m, "OFF_FUTEX", OFF_FUTEX);

@@ -9,23 +9,27 @@ from typing import Any
 
 import posix_ipc
 
-from bruce.shm.errors import ShmError
+from bruce.shm.errors import ForeignSegment, ShmError
 from bruce.shm.names import list_segments, resolve_namespace, shm_name, shm_path
 from bruce.shm.segment import Segment, SegmentStatus
 
 
 @dataclass(frozen=True)
 class Entry:
-    """One segment of a namespace: its status, or why it could not be read (``error``; state "corrupt")."""
+    """One segment of a namespace: its status, or why it could not be read (``error``; state "corrupt", or
+    "foreign" for a file of another user or with a mode open to other users)."""
 
     name: str
     status: SegmentStatus | None
     error: str = ""
     rate_hz: float | None = None
+    foreign: bool = False
 
     @property
     def state(self) -> str:
-        return self.status.writer_state if self.status is not None else "corrupt"
+        if self.status is not None:
+            return self.status.writer_state
+        return "foreign" if self.foreign else "corrupt"
 
     def to_json(self) -> dict[str, Any]:
         d: dict[str, Any] = {"name": self.name, "state": self.state, "rate_hz": self.rate_hz}
@@ -42,6 +46,8 @@ class Entry:
 def _status(namespace: str, name: str) -> Entry:
     try:
         seg = Segment.attach(name, None, namespace=namespace)
+    except ForeignSegment as e:
+        return Entry(name, None, str(e), foreign=True)
     except ShmError as e:
         return Entry(name, None, str(e))
     try:
@@ -65,7 +71,7 @@ def scan(namespace: str | None = None, window: float = 0.0) -> list[Entry]:
         rate = None
         if e.status is not None and e2.status is not None:
             rate = max(e2.status.write_count - e.status.write_count, 0) / dt
-        out.append(Entry(e2.name, e2.status, e2.error, rate))
+        out.append(Entry(e2.name, e2.status, e2.error, rate, e2.foreign))
     return out
 
 
@@ -75,13 +81,24 @@ def remove(namespace: str, name: str) -> None:
         posix_ipc.unlink_shared_memory(shm_name(namespace, name))
     except posix_ipc.ExistentialError:
         pass
+    except posix_ipc.PermissionsError as e:
+        raise ShmError(f"{shm_path(namespace, name)}: cannot remove it ({e})") from None
+
+
+def _others(namespace: str, name: str) -> bool:
+    """Whether the file belongs to another user (never removed by reset: its owner or root removes it by hand)."""
+    try:
+        return os.stat(shm_path(namespace, name)).st_uid != os.geteuid()
+    except FileNotFoundError:
+        return False
 
 
 def reset(namespace: str | None = None, everything: bool = False, force: bool = False) -> list[Entry]:
     """Remove the stale, closed and corrupt segments of ``namespace`` (``everything``: all of them).
 
     ``everything`` refuses (ShmError, nothing removed) while a live writer exists, unless ``force``. Returns the
-    entries removed.
+    entries removed. Files of another user are never removed (listed as "foreign" by ``scan``), even by root: a
+    squatted name is reported, and its owner removes it.
     """
     ns = resolve_namespace(namespace)
     entries = scan(ns)
@@ -89,7 +106,8 @@ def reset(namespace: str | None = None, everything: bool = False, force: bool = 
     if everything and live and not force:
         who = ", ".join(f"{e.name} (pid {e.status.writer_pid})" for e in live if e.status is not None)
         raise ShmError(f"refusing to remove segments with live writers: {who} (stop them, or add --force)")
-    doomed = entries if everything else [e for e in entries if e.state != "live"]
+    doomed = [e for e in (entries if everything else [e for e in entries if e.state != "live"])
+              if not _others(ns, e.name)]
     for e in doomed:
         if os.path.exists(shm_path(ns, e.name)):
             remove(ns, e.name)

@@ -27,3 +27,12 @@ class StaleWriter(ShmError):
 
 class NotWritable(ShmError):
     """An operator tried to set a field of a segment that is not operator-writable, or an unknown field."""
+
+
+class ForeignSegment(ShmError):
+    """A segment file owned by another user, or whose mode lets another user read or write it (refused)."""
+
+
+class SegmentCorrupt(ShmError):
+    """A segment whose file was shrunk under its mapping, whose header is not a valid bruce header, or whose
+    sequence went backwards: its records cannot be trusted."""

@@ -14,6 +14,15 @@ Guarantees (see docs/blackboard.md for what was verified where):
   pid and process start time in the header, so a dead writer (even with its pid reused) is reported as stale and a
   new writer can reclaim the segment in place (readers that stay attached carry on seeing its records).
 * Segments are created with mode 0600 and never touched by CPython's resource tracker (posix_ipc + mmap).
+* Ownership: a segment file owned by another user, or whose mode lets another user in, is refused with one line
+  naming the file and its owner (:class:`ForeignSegment`), at create and attach; a change of owner or mode of a
+  live segment is noticed by its writer and readers (a write/read raises within ``CHECK_EVERY`` accesses once
+  ``CHECK_NS`` passed; :meth:`Segment.verify` at once).
+* Readers never hang: a sequence left odd for ``STALL_NS`` raises :class:`StaleWriter` (dead or stopped writer); a
+  sequence that goes backwards raises :class:`SegmentCorrupt` (``read``) or fails ``wait_newer`` at once.
+* A file shrunk under its mapping never kills the process with SIGBUS: the compiled helper guards every access
+  (the fallback checks the size first) and the call raises :class:`SegmentCorrupt`; :meth:`Segment.verify` also
+  reports a segment whose name now refers to another file (replaced).
 """
 
 from __future__ import annotations
@@ -31,11 +40,17 @@ import posix_ipc
 
 from bruce.shm import layout as L
 from bruce.shm.backend import seqlock_class
-from bruce.shm.errors import SchemaMismatch, SegmentNotFound, ShmError, StaleWriter, WriterExists
+from bruce.shm.errors import (ForeignSegment, SchemaMismatch, SegmentCorrupt, SegmentNotFound, ShmError, StaleWriter,
+                              WriterExists)
 from bruce.shm.names import resolve_namespace, shm_name, shm_path
 from bruce.shm.proc import is_alive, self_identity
 
 GIVE_UP_NS = 20_000_000  # a read retries this long on an odd sequence before checking whether the writer lives
+STALL_NS = 100_000_000   # ... and gives up (StaleWriter) once the sequence stayed odd this long, writer alive or not:
+                         # a write takes microseconds, so 100 ms odd is a writer stopped mid-write (SIGSTOP, a
+                         # debugger), and a control loop must not freeze behind it
+CHECK_NS = 100_000_000   # owner, mode and size of the file are re-checked (fstat) at most this often per segment,
+CHECK_EVERY = 16         # looking at the clock every this many reads/writes (the C helper guards SIGBUS meanwhile)
 
 # The writer mappings of this process, for fork hygiene only: a forked child must not inherit the writer's lock or
 # role (it would otherwise keep the segment locked after the writer died, or unlink it at its own exit).
@@ -84,6 +99,40 @@ class SegmentStatus:
         return ((time.monotonic_ns() if now_ns is None else now_ns) - self.heartbeat_ns) / 1e6
 
 
+def _owner_name(uid: int) -> str:
+    try:
+        import pwd
+
+        return pwd.getpwuid(uid).pw_name
+    except (KeyError, ImportError):
+        return "?"
+
+
+def _check_owner(st: os.stat_result, path: str) -> None:
+    """ForeignSegment unless the file is this user's and closed to every other user (no group/other bits)."""
+    me = os.geteuid()
+    if st.st_uid != me:
+        raise ForeignSegment(f"{path} is owned by uid {st.st_uid} ({_owner_name(st.st_uid)}), not by this user "
+                             f"(uid {me}): refusing to use it (its owner or root must remove it)")
+    if st.st_mode & 0o077:
+        raise ForeignSegment(f"{path} has mode {stat_mode(st)}, which lets other users read or write it: refusing "
+                             f"to use it (`bruce shm reset` or `rm {path}` removes it)")
+
+
+def stat_mode(st: os.stat_result) -> str:
+    return f"{st.st_mode & 0o7777:04o}"
+
+
+def _denied(path: str, pname: str, e: Exception) -> ShmError:
+    """The error for a permission denied on open: name the owner when the file can be stat'ed."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return ShmError(f"{pname}: permission denied ({e})")
+    return ForeignSegment(f"{path} is owned by uid {st.st_uid} ({_owner_name(st.st_uid)}), mode {stat_mode(st)}: "
+                          "permission denied (it is not this user's segment)")
+
+
 def _split_schema(dtype: Any) -> tuple[np.dtype, str, int]:
     """``(dtype, schema name, schema version)`` from a numpy dtype or a schema object (``.dtype .name .version``)."""
     if isinstance(dtype, np.dtype):
@@ -98,10 +147,11 @@ class _Mapping:
     """The OS resources of an open segment; closed explicitly or by a finalizer (never by a resource tracker)."""
 
     def __init__(self, path: str, posix_name: str, fd: int | None, mm: mmap.mmap, seqlock: Any, writer: bool,
-                 ino: int):
+                 ino: int, sfd: int | None = None):
         self.path = path
         self.posix_name = posix_name
         self.fd = fd  # kept open (with its flock) by the writer only
+        self.sfd = sfd  # an open file description without the lock, for fstat (size, owner, mode) by everyone
         self.mm = mm
         self.mv = memoryview(mm)
         self.seqlock = seqlock
@@ -117,11 +167,20 @@ class _Mapping:
             self.fd = None
         self.writer = False
 
+    def size_ok(self) -> bool:
+        """Whether the file still covers the whole mapping (False: shrunk; touching the end would SIGBUS)."""
+        if self.sfd is None:
+            return True
+        try:
+            return os.fstat(self.sfd).st_size >= len(self.mm)
+        except OSError:
+            return False
+
     def close(self, unlink: bool) -> None:
         if self.closed:
             return
         self.closed = True
-        if self.writer:
+        if self.writer and self.size_ok():
             L.write_fmt(self.mv, "<i", L.OFF_PID, 0)
             L.write_fmt(self.mv, "<Q", L.OFF_START, 0)
             L.write_fmt(self.mv, "<I", L.OFF_FLAGS, L.FLAG_CLOSED)
@@ -138,6 +197,9 @@ class _Mapping:
         if self.fd is not None:
             os.close(self.fd)  # releases the writer's flock
             self.fd = None
+        if self.sfd is not None:
+            os.close(self.sfd)
+            self.sfd = None
 
 
 class Segment:
@@ -155,6 +217,10 @@ class Segment:
         self._sl = res.seqlock
         self._mv = res.mv
         self._fin = weakref.finalize(self, res.close, unlink_on_exit)
+        self._next_check = 0     # monotonic ns of the next fstat check (owner, mode, size)
+        self._countdown = 0      # accesses left before the clock is looked at again (keeps read/write cheap)
+        self._last_seq = 0       # highest sequence this object has read: a lower one means a rewound segment
+        self._guarded = not type(res.seqlock).__module__.endswith("_pyseqlock")  # C helper: SIGBUS is caught
 
     # ------------------------------------------------------------------ opening
     @classmethod
@@ -189,10 +255,17 @@ class Segment:
                     shm = posix_ipc.SharedMemory(pname, 0)
                 except posix_ipc.ExistentialError:
                     continue  # removed meanwhile: try to create again
+                except posix_ipc.PermissionsError as e:  # another user's file
+                    raise _denied(path, pname, e) from None
             except posix_ipc.PermissionsError as e:
-                raise ShmError(f"{pname}: permission denied ({e})") from None
+                raise _denied(path, pname, e) from None
             fd = os.dup(shm.fd)
             shm.close_fd()
+            try:  # before the lock: never write into a file another user owns or may have mapped (loose mode)
+                _check_owner(os.fstat(fd), path)
+            except ForeignSegment:
+                os.close(fd)
+                raise
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
@@ -234,7 +307,7 @@ class Segment:
             if fresh and callable(getattr(dtype, "zeros", None)):  # a schema: seq 0 holds its default record
                 mm[off:off + dt.itemsize] = np.asarray(dtype.zeros(), dtype=dt).tobytes()
             sl = seqlock_class()(mm, off, dt.itemsize)
-            res = _Mapping(path, pname, fd, mm, sl, writer=True, ino=st.st_ino)
+            res = _Mapping(path, pname, fd, mm, sl, writer=True, ino=st.st_ino, sfd=_separate_fd(fd))
             _WRITERS.add(res)
             pid, start = self_identity()
             L.write_fmt(res.mv, "<Q", L.OFF_START, start)
@@ -266,17 +339,19 @@ class Segment:
                                           "lists it)") from None
                 time.sleep(0.005)
             except posix_ipc.PermissionsError as e:
-                raise ShmError(f"{pname}: permission denied ({e})") from None
+                raise _denied(path, pname, e) from None
         t_size = time.monotonic() + 0.2
         try:
             st = os.fstat(shm.fd)
+            _check_owner(st, path)  # never read another user's records as the stack's
             size = st.st_size
             while size < L.HEADER_SIZE and time.monotonic() < t_size:
                 time.sleep(0.002)         # a writer has just created it and not yet sized it (shm_open, ftruncate)
                 size = os.fstat(shm.fd).st_size
             if size < L.HEADER_SIZE:
-                raise ShmError(f"{pname} is not a bruce segment ({size} bytes)")
+                raise SegmentCorrupt(f"{pname} is not a bruce segment ({size} bytes); `bruce shm reset` removes it")
             mm = mmap.mmap(shm.fd, size)
+            sfd = os.dup(shm.fd)
         finally:
             shm.close_fd()
         mv = memoryview(mm)
@@ -287,11 +362,18 @@ class Segment:
             hdr = L.HeaderInfo(mv)
         try:
             if not hdr.magic_ok:
-                raise ShmError(f"{pname} is not an initialised bruce segment (bad magic or layout); "
-                               "`bruce shm reset` removes it")
-            if hdr.payload_off + hdr.payload_size > size:
-                raise ShmError(f"{pname} is truncated ({size} bytes)")
-            stored = hdr.dtype()
+                raise SegmentCorrupt(f"{pname} is not an initialised bruce segment (bad magic or layout); "
+                                     "`bruce shm reset` removes it")
+            if hdr.payload_off < L.HEADER_SIZE or hdr.payload_off + hdr.payload_size > size:
+                raise SegmentCorrupt(f"{pname} is truncated or its header is corrupt ({size} bytes, payload "
+                                     f"{hdr.payload_size} B at {hdr.payload_off}); `bruce shm reset` removes it")
+            try:
+                stored = hdr.dtype()
+                if stored.itemsize != hdr.payload_size:
+                    raise ValueError(f"dtype of {stored.itemsize} B for a payload of {hdr.payload_size} B")
+            except (ValueError, KeyError, TypeError, IndexError) as e:  # JSONDecodeError is a ValueError
+                raise SegmentCorrupt(f"{pname} has a corrupt header (its record type cannot be read: "
+                                     f"{str(e).splitlines()[0][:80]}); `bruce shm reset` removes it") from None
             if dtype is not None:
                 dt, sname, sver = _split_schema(dtype)
                 mismatch = L.dtype_hash(dt) != hdr.schema_hash or (sname and hdr.schema_name and (
@@ -301,13 +383,17 @@ class Segment:
                                          f"{L.schema_label(sname, sver, dt)}")
             else:
                 dt, sname, sver = stored, hdr.schema_name, hdr.schema_version
-            sl = seqlock_class()(mm, hdr.payload_off, hdr.payload_size)
+            try:
+                sl = seqlock_class()(mm, hdr.payload_off, hdr.payload_size)
+            except ValueError as e:
+                raise SegmentCorrupt(f"{pname}: {e}") from None
         except BaseException:
             mv.release()
             mm.close()
+            os.close(sfd)
             raise
         mv.release()
-        res = _Mapping(path, pname, None, mm, sl, writer=False, ino=st.st_ino)
+        res = _Mapping(path, pname, None, mm, sl, writer=False, ino=st.st_ino, sfd=sfd)
         return cls(ns, name, dt, sname, sver, res, hdr.payload_off, False)
 
     # ------------------------------------------------------------------ records
@@ -325,10 +411,54 @@ class Segment:
             raise ShmError(f"{self._res.posix_name}: this Segment is not the writer (attached for reading, or "
                            "inherited by a forked child)")
         mono = time.monotonic_ns()
+        self._countdown -= 1
+        if self._countdown <= 0:
+            self._maybe_check()
         dt = getattr(record, "dtype", None)
         if dt is not self.dtype and dt != self.dtype:
             record = self._coerce(record)
-        return self._sl.write(record, mono if t_ns is None else int(t_ns), mono)
+        try:
+            return self._sl.write(record, mono if t_ns is None else int(t_ns), mono)
+        except OSError as e:  # the helper's Truncated: the file shrank under the mapping (SIGBUS caught)
+            raise self._truncated(e) from None
+
+    def _truncated(self, e: BaseException) -> SegmentCorrupt:
+        return SegmentCorrupt(f"{self._res.path} was truncated under its mapping ({e}); its records are gone")
+
+    def _maybe_check(self) -> None:
+        """Every ``CHECK_EVERY`` accesses (every access without the SIGBUS guard): fstat if ``CHECK_NS`` passed."""
+        self._countdown = CHECK_EVERY if self._guarded else 1
+        now = time.monotonic_ns()
+        if now >= self._next_check or not self._guarded:
+            self._check_file(now)
+
+    def _check_file(self, now_ns: int) -> None:
+        """fstat the file: SegmentCorrupt if it shrank, ForeignSegment if its owner or mode changed."""
+        self._next_check = now_ns + CHECK_NS
+        sfd = self._res.sfd
+        if sfd is None:
+            return
+        try:
+            st = os.fstat(sfd)
+        except OSError as e:
+            raise SegmentCorrupt(f"{self._res.path}: cannot stat ({e})") from None
+        if st.st_size < len(self._res.mm):
+            raise SegmentCorrupt(f"{self._res.path} was truncated under its mapping ({st.st_size} of "
+                                 f"{len(self._res.mm)} bytes left); its records are gone")
+        _check_owner(st, self._res.path)
+
+    def _header_ok(self) -> None:
+        """Before a Python-level access of the header: the file must still cover it (else SegmentCorrupt)."""
+        if not self._res.closed and not self._res.size_ok():
+            raise SegmentCorrupt(f"{self._res.path} was truncated under its mapping; its records are gone")
+
+    def verify(self) -> None:
+        """Raise unless this segment is intact and still the blackboard's: ForeignSegment (owner/mode changed),
+        SegmentCorrupt (truncated, or the name now refers to another file: replaced or removed)."""
+        self._check_file(time.monotonic_ns())
+        if self.is_orphaned():
+            raise SegmentCorrupt(f"{self._res.path} was replaced or removed since it was opened (this mapping is "
+                                 "no longer on the blackboard)")
 
     def _coerce(self, record: Any) -> np.ndarray:
         if isinstance(record, Mapping):
@@ -351,24 +481,67 @@ class Segment:
 
     def read_into(self, out: np.ndarray) -> tuple[int, int]:
         """Copy the current record into ``out`` (a contiguous 0-d/1-element array of this dtype): ``(seq, t_ns)``."""
-        while True:
+        self._countdown -= 1
+        if self._countdown <= 0:
+            self._maybe_check()
+        try:
             r = self._sl.read_into(out, GIVE_UP_NS)
+        except OSError as e:  # the helper's Truncated (SIGBUS caught)
+            raise self._truncated(e) from None
+        if r is not None and r[0] >= self._last_seq:
+            self._last_seq = r[0]
+            return r
+        return self._read_slow(out, r)
+
+    def _read_slow(self, out: np.ndarray, r: tuple[int, int] | None) -> tuple[int, int]:
+        """The rare cases of a read: the sequence went backwards, or stayed odd (bounded by ``STALL_NS``)."""
+        t0 = 0
+        while True:
             if r is not None:
+                if r[0] < self._last_seq:
+                    raise SegmentCorrupt(f"{self._res.path}: sequence went backwards ({self._last_seq} -> {r[0]}): "
+                                         "the segment was rewritten by something other than its writer")
+                self._last_seq = r[0]
                 return r
+            self._header_ok()
             if not self.writer_alive():
                 raise StaleWriter(f"{self._res.posix_name}: writer pid {self.writer_pid} died during a write; "
                                   "no consistent record until a new writer reclaims the segment")
+            now = time.monotonic_ns()
+            t0 = t0 or now - GIVE_UP_NS
+            if now - t0 >= STALL_NS:
+                raise StaleWriter(f"{self._res.posix_name}: writer pid {self.writer_pid} is alive but has been in "
+                                  f"the middle of a write for over {STALL_NS / 1e6:.0f} ms (stopped?): stale")
+            try:
+                r = self._sl.read_into(out, GIVE_UP_NS)
+            except OSError as e:
+                raise self._truncated(e) from None
 
     def seq(self) -> int:
         """The current sequence number (no copy; odd while a write is in progress)."""
-        return self._sl.seq()
+        if not self._guarded:
+            self._header_ok()
+        try:
+            return self._sl.seq()
+        except OSError as e:
+            raise self._truncated(e) from None
 
     def wait_newer(self, seq: int, timeout: float) -> tuple[np.void, int, int]:
         """Block (futex, no polling) until a record newer than ``seq`` is published, then :meth:`read` it.
 
         Raises TimeoutError after ``timeout`` seconds. Returns at once if a newer record is already there.
         """
-        if not self._sl.wait(int(seq), int(timeout * 1e9)):
+        if not self._guarded:
+            self._check_file(time.monotonic_ns())
+        try:
+            ok = self._sl.wait(int(seq), int(timeout * 1e9))
+        except OSError as e:
+            raise self._truncated(e) from None
+        if ok == "rewound":
+            raise SegmentCorrupt(f"{self._res.path}: sequence {self.seq()} is below {seq}, which was asked for: "
+                                 "the segment was rewound or rewritten (it will never reach that record)")
+        if not ok:
+            self._header_ok()
             state = "alive" if self.writer_alive() else "not alive"
             raise TimeoutError(f"{self._res.posix_name}: no record newer than seq {seq} within {timeout:g} s "
                                f"(writer pid {self.writer_pid} {state})")
@@ -376,7 +549,12 @@ class Segment:
 
     def heartbeat(self, t_ns: int | None = None) -> None:
         """Writer: mark itself alive without publishing a record (monotonic ns, default now)."""
-        self._sl.heartbeat(time.monotonic_ns() if t_ns is None else int(t_ns))
+        if not self._guarded:
+            self._header_ok()
+        try:
+            self._sl.heartbeat(time.monotonic_ns() if t_ns is None else int(t_ns))
+        except OSError as e:
+            raise self._truncated(e) from None
 
     # ------------------------------------------------------------------ writer / health
     @property
@@ -386,10 +564,12 @@ class Segment:
     @property
     def writer_pid(self) -> int:
         """Pid stored by the current (or last, if stale) writer; 0 if none."""
+        self._header_ok()
         return L.read_i32(self._mv, L.OFF_PID)
 
     def writer_alive(self) -> bool:
         """Whether the writer recorded in the header runs (pid alive with the recorded start time)."""
+        self._header_ok()
         return is_alive(L.read_i32(self._mv, L.OFF_PID), L.read_u64(self._mv, L.OFF_START))
 
     @property
@@ -406,12 +586,15 @@ class Segment:
 
     def last_write_ns(self) -> int:
         """Monotonic ns of the last write (0 if none)."""
+        self._header_ok()
         return L.read_i64(self._mv, L.OFF_T_MONO)
 
     def heartbeat_ns(self) -> int:
+        self._header_ok()
         return L.read_i64(self._mv, L.OFF_HEARTBEAT)
 
     def status(self) -> SegmentStatus:
+        self._header_ok()
         mv = self._mv
         hdr = L.HeaderInfo(mv)
         pid, start = L.read_i32(mv, L.OFF_PID), L.read_u64(mv, L.OFF_START)
@@ -460,6 +643,15 @@ def _map_separately(fd: int, size: int) -> mmap.mmap:
         return mmap.mmap(fd2, size)
     finally:
         os.close(fd2)
+
+
+def _separate_fd(fd: int) -> int | None:
+    """A read-only open file description of the file of ``fd`` (without ``fd``'s flock, so a forked child that
+    inherits it does not keep the writer's lock)."""
+    try:
+        return os.open(f"/proc/self/fd/{fd}", os.O_RDONLY)
+    except OSError:
+        return None
 
 
 def _peek(fd: int, n: int) -> bytes:

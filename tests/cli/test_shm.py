@@ -162,9 +162,11 @@ def test_missing_and_corrupt_segments(capsys, ns):
         assert_error(capsys, "shm", *sub, "--robot", ns, match="no segment")
     with open(shm_path(ns, "junk"), "wb") as f:
         f.write(b"x" * 400)
+    os.chmod(shm_path(ns, "junk"), 0o600)  # as the stack's own files (a mode open to others is refused first)
     assert_error(capsys, "shm", "show", "junk", "--robot", ns, match="not an initialised bruce segment")
     with open(shm_path(ns, "tiny"), "wb") as f:
         f.write(b"x" * 10)
+    os.chmod(shm_path(ns, "tiny"), 0o600)
     assert_error(capsys, "shm", "show", "tiny", "--robot", ns, match="not a bruce segment")
     rc, out, _ = run(capsys, "shm", "ls", "--robot", ns)
     assert rc == 0 and "corrupt" in out
@@ -252,3 +254,42 @@ def test_extension_hook_registers_subcommands(monkeypatch, capsys):
     assert mod in cli_shm._extensions()
     rc, out, _ = run(capsys, "shm", "record", "--robot", "x")
     assert rc == 0 and out.strip() == "recording x"
+
+
+# ------------------------------------------------------------------------------------------- issue 19: corrupt
+@pytest.mark.parametrize("damage", ["json", "truncated", "magic_only"])
+def test_ls_show_reset_on_a_corrupt_segment(capsys, ns, damage):
+    """A corrupt header used to crash ls/show/reset with a JSONDecodeError traceback."""
+    from bruce.shm import layout as L
+
+    w = Segment.create("demo", DEMO_DTYPE, namespace=ns)
+    w.write({"counter": 1})
+    w.close(unlink=False)
+    path = shm_path(ns, "demo")
+    with open(path, "r+b") as f:
+        if damage == "json":
+            f.seek(L.HEADER_SIZE)
+            f.write(b"{not json at all")
+        elif damage == "truncated":
+            f.truncate(100)
+        else:
+            f.truncate(L.HEADER_SIZE)
+            f.seek(0)
+            f.write(L.MAGIC)
+    rc, out, err = run(capsys, "shm", "ls", "--robot", ns, "--window", "0.01")
+    assert rc == 0 and "corrupt" in out and "Traceback" not in err, (out, err)
+    assert_error(capsys, "shm", "show", "demo", "--robot", ns, match="demo")
+    rc, out, err = run(capsys, "shm", "reset", "--robot", ns)
+    assert rc == 0 and "removed" in out and leftovers(ns) == [], (out, err)
+
+
+def test_reset_never_removes_another_users_file(capsys, ns):
+    if os.geteuid() != 0:
+        pytest.skip("chown to another uid needs root")
+    w = Segment.create("demo", DEMO_DTYPE, namespace=ns)
+    w.close(unlink=False)
+    os.chown(shm_path(ns, "demo"), 65534, 65534)
+    rc, out, err = run(capsys, "shm", "ls", "--robot", ns, "--window", "0.01")
+    assert rc == 0 and "foreign" in out and "uid 65534" in out, out
+    rc, out, err = run(capsys, "shm", "reset", "--robot", ns, "--all")
+    assert rc == 0 and leftovers(ns) == [f"bruce.{ns}.demo"], (out, err)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import stat
 import struct
+import sys
 import threading
 import time
 
@@ -324,6 +325,7 @@ def test_scan_and_reset(ns):
     closed.close(unlink=False)
     with open(shm_path(ns, "junk"), "wb") as f:
         f.write(b"\0" * 300)
+    os.chmod(shm_path(ns, "junk"), 0o600)  # the stack's own mode (one open to others is "foreign")
     states = {e.name: e.state for e in scan(ns)}
     assert states == {"stale": "stale", "live": "live", "closed": "closed", "junk": "corrupt"}
     removed = {e.name for e in reset(ns)}
@@ -493,3 +495,230 @@ def test_reader_cannot_write(ns):
         with pytest.raises(Exception, match="not the writer"):
             r.write(demo(1))
         r.close()
+
+
+# ------------------------------------------------------------------------------------------- issue 19: attacks
+OTHER_UID = 65534  # nobody
+
+
+def as_other_user(fn) -> int:
+    """Run ``fn()`` in a forked child that dropped to uid/gid 65534; return its exit status (fn's int, or 99 on
+    an exception; the child's stderr shows it). Skips unless this test runs as root (CI does)."""
+    if os.geteuid() != 0:
+        pytest.skip("dropping to another uid needs root (CI runs the tests as root)")
+    pid = os.fork()
+    if pid == 0:  # child: never return into pytest
+        code = 99
+        try:
+            os.setgroups([])
+            os.setgid(OTHER_UID)
+            os.setuid(OTHER_UID)
+            code = int(fn() or 0)
+        except BaseException as e:  # noqa: BLE001 - reported through the exit status
+            print(f"child: {type(e).__name__}: {e}", file=sys.stderr, flush=True)
+        os._exit(code)
+    _, status = os.waitpid(pid, 0)
+    return os.waitstatus_to_exitcode(status)
+
+
+def test_segment_of_another_user_is_refused_at_start(ns):
+    """Attack: another user creates the stack's segment beforehand (valid header, mode 0666) and keeps it mapped
+    to write torque commands into it. The stack must refuse the name with one line naming file and owner."""
+    import fcntl as _f  # noqa: F401
+
+    r_fd, w_fd = os.pipe()
+
+    def squat() -> int:
+        w = Segment.create("demo", DEMO_DTYPE, namespace=ns, unlink_on_exit=False)
+        os.chmod(shm_path(ns, "demo"), 0o666)
+        w.close(unlink=False)
+        os.write(w_fd, b"x")
+        return 0
+
+    assert as_other_user(squat) == 0 and os.read(r_fd, 1) == b"x"
+    st = os.stat(shm_path(ns, "demo"))
+    assert st.st_uid == OTHER_UID
+    from bruce.shm.errors import ForeignSegment
+
+    for opener in (lambda: Segment.create("demo", DEMO_DTYPE, namespace=ns),
+                   lambda: Segment.attach("demo", DEMO_DTYPE, namespace=ns)):
+        with pytest.raises(ForeignSegment) as e:
+            opener()
+        msg = str(e.value)
+        assert shm_path(ns, "demo") in msg and f"uid {OTHER_UID}" in msg and "\n" not in msg
+    assert os.stat(shm_path(ns, "demo")).st_uid == OTHER_UID  # untouched: nothing written into it
+    os.close(r_fd)
+    os.close(w_fd)
+
+
+def test_another_user_cannot_open_truncate_or_take_over_a_stack_segment(ns):
+    w = Segment.create("demo", DEMO_DTYPE, namespace=ns)
+    w.write(demo(5))
+    path = shm_path(ns, "demo")
+
+    def attack() -> int:
+        import posix_ipc
+
+        from bruce.shm import ShmError
+
+        fails = 0
+        for mode in (os.O_RDONLY, os.O_RDWR):
+            try:
+                os.open(path, mode)
+            except PermissionError:
+                fails += 1
+        try:
+            os.truncate(path, 0)
+        except PermissionError:
+            fails += 1
+        try:
+            os.unlink(path)  # /dev/shm is sticky: only the owner (or root) removes a name
+        except PermissionError:
+            fails += 1
+        try:
+            posix_ipc.SharedMemory(shm_name_of(ns), 0)
+        except posix_ipc.PermissionsError:
+            fails += 1
+        for opener in (lambda: Segment.attach("demo", DEMO_DTYPE, namespace=ns),
+                       lambda: Segment.create("demo", DEMO_DTYPE, namespace=ns)):
+            try:
+                opener()
+            except ShmError as e:  # one line naming the owner, never a traceback
+                fails += "uid 0" in str(e)
+        return fails
+
+    assert as_other_user(attack) == 7
+    rec, seq, _ = w.read() if False else Segment.attach("demo", DEMO_DTYPE, namespace=ns).read()
+    assert int(rec["counter"]) == 5 and seq == 2
+    w.close(unlink=True)
+
+
+def shm_name_of(ns: str) -> str:
+    return f"/bruce.{ns}.demo"
+
+
+@pytest.mark.parametrize("change", ["mode", "owner"])
+def test_changed_mode_or_owner_of_a_live_segment_is_noticed(ns, backend, change):
+    from bruce.shm.errors import ForeignSegment
+
+    w = Segment.create("demo", DEMO_DTYPE, namespace=ns)
+    r = Segment.attach("demo", DEMO_DTYPE, namespace=ns)
+    w.write(demo(1))
+    r.read()
+    if change == "mode":
+        os.chmod(shm_path(ns, "demo"), 0o666)
+    else:
+        if os.geteuid() != 0:
+            pytest.skip("chown to another uid needs root")
+        os.chown(shm_path(ns, "demo"), OTHER_UID, -1)
+    for seg in (r, w):
+        with pytest.raises(ForeignSegment):
+            seg.verify()
+    time.sleep(0.15)  # > CHECK_NS: the next CHECK_EVERY writes and reads re-check the file (no timing asserted)
+    from bruce.shm.segment import CHECK_EVERY
+
+    with pytest.raises(ForeignSegment):
+        for k in range(CHECK_EVERY + 1):
+            w.write(demo(k))
+    with pytest.raises(ForeignSegment):
+        for _ in range(CHECK_EVERY + 1):
+            r.read()
+    r.close()
+    w.close(unlink=True)
+
+
+def test_read_of_a_stopped_writer_mid_write_is_bounded_and_stale(ns, backend):
+    """Attack: the writer stops (SIGSTOP) in the middle of a write: the sequence stays odd while it is alive. A read
+    must give up and report the segment stale instead of spinning forever (it froze lockstep for 56 s)."""
+    code = f"""
+import os, struct, sys, time, numpy as np
+from bruce.shm import Segment
+from bruce.shm import layout as L
+w = Segment.create("demo", {DEMO_DTYPE_CODE}, namespace={ns!r})
+w.write(np.zeros((), w.dtype))
+struct.pack_into("<Q", w._mv, L.OFF_SEQ, w.seq() + 1)  # odd: a write in progress
+print("ready", flush=True)
+sys.stdin.read()
+"""
+    import subprocess
+
+    p = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+                         env={**os.environ})
+    try:
+        assert p.stdout.readline().strip() == "ready"
+        reader = run_child(f"""
+from bruce.shm import Segment, StaleWriter
+import numpy as np
+r = Segment.attach("demo", {DEMO_DTYPE_CODE}, namespace={ns!r})
+try:
+    r.read()
+    print("read")
+except StaleWriter as e:
+    print("stale:", e)
+""", timeout=30)  # a hang guard only: the old code never returns
+        assert reader.stdout.startswith("stale:") and "alive" in reader.stdout, reader.stdout + reader.stderr
+    finally:
+        p.kill()
+        p.wait()
+
+
+def test_sequence_going_backwards_is_detected_not_waited_on(ns, backend):
+    from bruce.shm.errors import SegmentCorrupt
+
+    w = Segment.create("demo", DEMO_DTYPE, namespace=ns)
+    r = Segment.attach("demo", DEMO_DTYPE, namespace=ns)
+    for k in range(1, 4):
+        w.write(demo(k))
+    _, seq, _ = r.read()
+    assert seq == 6
+    struct.pack_into("<Q", w._mv, L.OFF_SEQ, 2)  # rewound behind the writer's back
+    with pytest.raises(SegmentCorrupt, match="backwards"):
+        r.read()
+    r2 = Segment.attach("demo", DEMO_DTYPE, namespace=ns)
+    with pytest.raises(SegmentCorrupt, match="rewound"):
+        r2.wait_newer(6, timeout=30.0)  # the old code waited the whole timeout for seq 8
+    r.close()
+    r2.close()
+    w.close(unlink=True)
+
+
+@pytest.mark.parametrize("who", ["reader", "writer"])
+def test_truncated_segment_raises_instead_of_sigbus(ns, backend, who):
+    """Attack: the segment file is shrunk under the mappings (SIGBUS killed every process that mapped it)."""
+    w = Segment.create("demo", DEMO_DTYPE, namespace=ns)
+    w.write(demo(1))
+    code = f"""
+import os, numpy as np
+from bruce.shm import Segment, ShmError
+if {who!r} == "reader":
+    s = Segment.attach("demo", {DEMO_DTYPE_CODE}, namespace={ns!r})
+else:
+    s = Segment.create("demo", {DEMO_DTYPE_CODE}, namespace={ns!r})
+s.read()
+os.truncate({shm_path(ns, "demo")!r}, 0)
+for op in ("read", "seq", "wait", "write", "status"):
+    try:
+        if op == "read": s.read()
+        elif op == "seq": s.seq()
+        elif op == "wait": s.wait_newer(0, timeout=0.01)
+        elif op == "write": s.write(np.zeros((), s.dtype))
+        else: s.status()
+        print(op, "ok")
+    except ShmError as e:
+        print(op, "corrupt" if "truncated" in str(e) else e)
+    except TimeoutError:
+        print(op, "timeout")
+s.close()
+print("done")
+"""
+    if who == "writer":
+        w.close(unlink=False)
+    p = run_child(code, timeout=60)
+    assert p.returncode == 0, (p.returncode, p.stderr)  # -7 = killed by SIGBUS
+    lines = dict(ln.split(" ", 1) for ln in p.stdout.splitlines() if " " in ln)
+    assert lines["read"] == "corrupt" and lines["wait"] == "corrupt" and lines["status"] == "corrupt", p.stdout
+    if who == "writer":
+        assert lines["write"] == "corrupt", p.stdout
+    assert "done" in p.stdout
+    if who == "reader":
+        w.close(unlink=True)
