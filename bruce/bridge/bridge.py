@@ -26,7 +26,7 @@ from typing import Any
 
 from bruce.bridge import wire
 from bruce.bridge.commands import CommandGate
-from bruce.bridge.session import SessionSpec, bridge_spec, callback, open_session
+from bruce.bridge.session import SessionSpec, authentication_gaps, bridge_spec, callback, open_session
 from bruce.errors import UserError
 
 ATTACH_RETRY_S = 0.5  # a segment that does not exist yet is looked for again this often
@@ -74,6 +74,11 @@ class ZenohBridge:
             wire.data_key(opts.robot, s)
         if opts.rate_hz is not None and not opts.rate_hz > 0:
             raise UserError(f"--rate must be > 0 Hz or 'full', got {opts.rate_hz!r}")
+        if opts.allow_commands:
+            gaps = authentication_gaps(opts.session)
+            if gaps:
+                raise UserError(f"--allow-commands on {', '.join(gaps)} (not loopback) needs authentication: set "
+                                "user/password or mutual TLS in --zenoh-config (docs/bridge.md)")
         self.segments = segs
         self.gate = CommandGate(opts.allow_commands, opts.deadline_s)
         self._stop = threading.Event()

@@ -17,7 +17,7 @@ from bruce.errors import UserError
 
 def remote_record(endpoint: str, path: str, *, robot: str | None = None, segments: tuple[str, ...] | None = None,
                   duration: float | None = None, stop: threading.Event | None = None, session: Any = None,
-                  timeout: float = 3.0) -> dict[str, Any]:
+                  timeout: float = 3.0, config_file: str | None = None) -> dict[str, Any]:
     """Record until ``duration`` s pass, ``stop`` is set, or Ctrl-C; returns a summary (messages, gaps per segment).
 
     ``segments``: None = every segment the bridge publishes (from its ``_bridge/ls`` answer).
@@ -31,7 +31,7 @@ def remote_record(endpoint: str, path: str, *, robot: str | None = None, segment
     from bruce.bridge.remote import Received, RemoteRobot
     from bruce.log import format as fmt
 
-    with RemoteRobot(endpoint, robot, session=session, timeout=timeout) as rr:
+    with RemoteRobot(endpoint, robot, session=session, timeout=timeout, config_file=config_file) as rr:
         info = rr.ls(timeout=timeout)[0]
         rr.robot = info["robot"]
         published = [s["name"] for s in info["segments"] if s.get("published")]

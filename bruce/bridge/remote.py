@@ -165,13 +165,13 @@ class RemoteRobot:
     """A connection to a robot's bridge. ``robot``: its namespace; None = the first bridge that answers."""
 
     def __init__(self, endpoint: str | None = None, robot: str | None = None, *, session: Any = None,
-                 timeout: float = 3.0) -> None:
+                 timeout: float = 3.0, config_file: str | None = None) -> None:
         if session is None and endpoint is None:
             raise UserError("a remote endpoint (or an open session) is needed")
         self.endpoint = endpoint
         self.timeout = timeout
         self._own = session is None
-        self.session = open_session(remote_spec(endpoint, timeout)) if session is None else session
+        self.session = open_session(remote_spec(endpoint, timeout, config_file)) if session is None else session
         self.robot = robot
         self._subs: list[Subscription] = []
 

@@ -32,50 +32,147 @@ def normalize_endpoint(text: str) -> str:
                     "HOST:PORT")
 
 
+def load_config_file(path: str) -> Any:
+    """A ``zenoh.Config`` from a standard Zenoh JSON5 configuration file; UserError (one line) if unreadable."""
+    import zenoh
+
+    try:
+        return zenoh.Config.from_file(str(path))
+    except (zenoh.ZError, OSError, ValueError) as e:
+        first = re.sub(r" at /\S+:\d+\.?", "", str(e).splitlines()[0] if str(e) else repr(e))
+        raise UserError(f"--zenoh-config {path}: {first}") from None
+
+
+def _get(cfg: Any, key: str) -> Any:
+    """A value of a zenoh.Config as plain JSON (None if unset or unknown)."""
+    try:
+        return json.loads(cfg.get_json(key))
+    except Exception:  # noqa: BLE001 - zenoh raises its own error for unknown keys
+        return None
+
+
+def _endpoints(cfg: Any, key: str, mode: str) -> list[str]:
+    """``listen/endpoints`` or ``connect/endpoints`` a config file set: a list, or per mode ``{peer: [...]}``.
+    Zenoh fills keys a file leaves out with its defaults (listen on every interface, any port): a value equal to
+    the default is taken as not set, so that only endpoints named somewhere are opened."""
+    import zenoh
+
+    v = _get(cfg, key)
+    if v == _get(zenoh.Config(), key):
+        return []
+    if isinstance(v, dict):
+        v = v.get(mode)
+    return [str(e) for e in v] if isinstance(v, list) else []
+
+
 @dataclass(frozen=True)
 class SessionSpec:
-    """How to open a session. ``mode``: ``peer`` or ``client`` (client needs ``connect``)."""
+    """How to open a session. ``mode``: ``peer`` or ``client`` (client needs ``connect``).
+
+    ``config_file``: a standard Zenoh JSON5 config (TLS, user/password authentication, access control, ...); its
+    listen/connect endpoints are kept and ``listen``/``connect`` are added to them; ``mode`` and multicast
+    scouting (always off) override it."""
 
     mode: str = "peer"
     listen: tuple[str, ...] = ()
     connect: tuple[str, ...] = ()
     extra: dict[str, Any] = field(default_factory=dict)  # further Zenoh config keys (JSON values), e.g. for tests
+    config_file: str | None = None
+
+    def base(self) -> Any:
+        """The config file's ``zenoh.Config`` (a default one without a file)."""
+        import zenoh
+
+        return zenoh.Config() if self.config_file is None else load_config_file(self.config_file)
+
+    def endpoints(self, base: Any = None) -> tuple[list[str], list[str]]:
+        """``(listen, connect)`` locators in effect: the file's, then ours (the default listen endpoint when there
+        is none at all in peer mode)."""
+        b = self.base() if base is None else base
+        lis = [*_endpoints(b, "listen/endpoints", self.mode), *(normalize_endpoint(e) for e in self.listen)]
+        con = [*_endpoints(b, "connect/endpoints", self.mode), *(normalize_endpoint(e) for e in self.connect)]
+        if self.mode == "peer" and self.default_listen and not lis and not con:
+            lis = [DEFAULT_LISTEN]
+        return lis, con
+
+    default_listen: bool = False  # bridge: listen on DEFAULT_LISTEN when neither the file nor we name an endpoint
 
     def config(self) -> Any:
         """The ``zenoh.Config``."""
-        import zenoh
-
         if self.mode not in ("peer", "client"):
             raise UserError(f"--mode must be peer or client, got {self.mode!r}")
-        if self.mode == "client" and not self.connect:
+        c = self.base()
+        lis, con = self.endpoints(c)
+        if self.mode == "client" and not con:
             raise UserError("client mode needs --connect ENDPOINT (a zenohd router or a peer)")
         if self.mode == "client" and self.listen:
             raise UserError("client mode does not listen: drop --listen or use --mode peer")
-        c = zenoh.Config()
         c.insert_json5("mode", json.dumps(self.mode))
         c.insert_json5("scouting/multicast/enabled", "false")
-        c.insert_json5("connect/endpoints", json.dumps([normalize_endpoint(e) for e in self.connect]))
+        c.insert_json5("connect/endpoints", json.dumps(con))
         if self.mode == "peer":
-            c.insert_json5("listen/endpoints", json.dumps([normalize_endpoint(e) for e in self.listen]))
+            c.insert_json5("listen/endpoints", json.dumps(lis))
         for k, v in self.extra.items():
             c.insert_json5(k, json.dumps(v))
         return c
 
-
-def bridge_spec(mode: str = "peer", listen: list[str] | None = None, connect: list[str] | None = None) -> SessionSpec:
-    """The bridge's session: listens on ``listen`` (default: loopback :7447 in peer mode, none with ``connect``)."""
-    lis = tuple(listen or ())
-    con = tuple(connect or ())
-    if mode == "peer" and not lis and not con:
-        lis = (DEFAULT_LISTEN,)
-    return SessionSpec(mode, lis, con)
+    def describe(self) -> str:
+        lis, con = self.endpoints()
+        return ", ".join([*(f"listening {e}" for e in lis), *(f"connecting {e}" for e in con)])
 
 
-def remote_spec(endpoint: str, timeout: float = 3.0) -> SessionSpec:
+_LOOPBACK = re.compile(r"^(127\.\d+\.\d+\.\d+|\[::1\]|localhost)$")
+
+
+def is_loopback(locator: str) -> bool:
+    """Whether a Zenoh locator only reaches this machine (127.0.0.0/8, [::1], localhost, a unix socket)."""
+    proto, _, rest = str(locator).partition("/")
+    if proto.startswith("unixsock"):
+        return True
+    host = rest.split("#")[0].split("?")[0].rpartition(":")[0]
+    return bool(_LOOPBACK.match(host))
+
+
+def authentication_gaps(spec: SessionSpec) -> list[str]:
+    """The non-loopback endpoints of ``spec`` that Zenoh does not authenticate (empty: every one is).
+
+    A listen endpoint is authenticated with a user/password dictionary (``transport/auth/usrpwd/dictionary_file``:
+    peers without valid credentials are refused) or, for ``tls/``/``quic/``, with mutual TLS
+    (``transport/link/tls/enable_mtls`` and a ``root_ca_certificate``: peers without a certificate of that CA are
+    refused). A connect endpoint (a router) is authenticated with our user/password or mutual TLS; that router must
+    then apply access control to whoever it forwards commands from (docs/bridge.md)."""
+    base = spec.base()
+    lis, con = spec.endpoints(base)
+    pw = _get(base, "transport/auth/usrpwd") or {}
+    tls = _get(base, "transport/link/tls") or {}
+    mtls = bool(tls.get("enable_mtls")) and bool(tls.get("root_ca_certificate"))
+    gaps = []
+    for kind, eps, pw_ok in (("listen", lis, bool(pw.get("dictionary_file"))),
+                             ("connect", con, bool(pw.get("user")) and bool(pw.get("password")))):
+        for e in eps:
+            if is_loopback(e):
+                continue
+            if pw_ok or (mtls and e.split("/")[0] in ("tls", "quic")):
+                continue
+            gaps.append(f"{kind} {e}")
+    return gaps
+
+
+def bridge_spec(mode: str = "peer", listen: list[str] | None = None, connect: list[str] | None = None,
+                config_file: str | None = None) -> SessionSpec:
+    """The bridge's session: listens on ``listen`` (default: loopback :7447 in peer mode when neither the config
+    file nor ``connect`` names an endpoint)."""
+    return SessionSpec(mode, tuple(listen or ()), tuple(connect or ()), config_file=config_file,
+                       default_listen=True)
+
+
+def remote_spec(endpoint: str, timeout: float = 3.0, config_file: str | None = None) -> SessionSpec:
     """A remote tool's session: a peer that connects to ``endpoint`` (failing after ``timeout`` s if it cannot)
-    and listens nowhere."""
+    and listens nowhere. ``config_file``: a Zenoh JSON5 config with our credentials (user/password, client
+    certificate) for a bridge that authenticates."""
     return SessionSpec("peer", (), (normalize_endpoint(endpoint),),
-                       {"connect/exit_on_failure": True, "connect/timeout_ms": int(timeout * 1000)})
+                       {"connect/exit_on_failure": True, "connect/timeout_ms": int(timeout * 1000),
+                        "listen/endpoints": []}, config_file=config_file)
 
 
 def open_session(spec: SessionSpec) -> Any:
@@ -85,7 +182,10 @@ def open_session(spec: SessionSpec) -> Any:
     try:
         return zenoh.open(spec.config())
     except zenoh.ZError as e:
-        where = ", ".join([*(f"listen {x}" for x in spec.listen), *(f"connect {x}" for x in spec.connect)])
+        try:
+            where = spec.describe()
+        except UserError:
+            where = ""
         msg = re.sub(r" at /\S+:\d+\.?", "", str(e).splitlines()[0] if str(e) else repr(e))
         raise UserError(f"cannot open the Zenoh session ({where}): {msg}") from None
 

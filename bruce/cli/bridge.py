@@ -52,6 +52,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     z.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
                    help="listen on ENDPOINT (repeatable; default tcp/127.0.0.1:7447 in peer mode without "
                    "--connect). tcp/0.0.0.0:7447 opens it to the network")
+    z.add_argument("--zenoh-config", default=None, metavar="FILE",
+                   help="a standard Zenoh JSON5 config file (TLS, user/password authentication, access control); "
+                   "its endpoints are kept and --listen/--connect added. --allow-commands on a non-loopback "
+                   "endpoint needs authentication there (docs/bridge.md)")
     z.add_argument("--segments", type=_segments, default=None, metavar="A,B,...",
                    help="segments to publish (default: every segment of the stack; missing ones are attached "
                    "when they appear)")
@@ -81,6 +85,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                       "velocity once the commands stop).")
     sd.add_argument("--remote", required=True, metavar="ENDPOINT", help="the bridge's endpoint (tcp/HOST:PORT)")
     sd.add_argument("--robot", default=None, metavar="NAME", help="robot name (default: the one that answers)")
+    sd.add_argument("--zenoh-config", default=None, metavar="FILE",
+                    help="Zenoh JSON5 config with our credentials (user/password or client certificate)")
     sd.add_argument("assignments", nargs="+", metavar="FIELD=VALUE")
     sd.add_argument("--repeat", type=positive_float, default=None, metavar="HZ", help="re-send at HZ")
     sd.add_argument("--duration", type=positive_float, default=1.0, metavar="S",
@@ -97,6 +103,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     rc.add_argument("file", metavar="FILE")
     rc.add_argument("--remote", required=True, metavar="ENDPOINT")
     rc.add_argument("--robot", default=None, metavar="NAME")
+    rc.add_argument("--zenoh-config", default=None, metavar="FILE",
+                    help="Zenoh JSON5 config with our credentials (user/password or client certificate)")
     rc.add_argument("--segments", type=_segments, default=None, metavar="A,B,...",
                     help="segments to record (default: every segment the bridge publishes)")
     rc.add_argument("--duration", type=positive_float, default=None, metavar="S")
@@ -110,18 +118,20 @@ def _cmd_zenoh(args: argparse.Namespace) -> int:
     from bruce.shm.names import resolve_namespace
 
     robot = resolve_namespace(args.robot)
-    spec = bridge_spec(args.mode, args.listen, args.connect)
+    spec = bridge_spec(args.mode, args.listen, args.connect, args.zenoh_config)
     sys.setswitchinterval(0.0005)  # a segment thread woken by a write gets the GIL within ~0.5 ms, not 5 ms
     bridge = ZenohBridge(BridgeOptions(robot, args.segments, args.rate, args.allow_commands, args.deadline, spec,
                                          args.rt_priority))
-    # the main thread sleeps in sigtimedwait (no GIL wake-ups); SIGINT/SIGTERM are blocked for every thread
-    # started from here on, so they reach only this wait
-    sigs = {signal.SIGINT, signal.SIGTERM}
+    # the main thread sleeps in sigtimedwait (no GIL wake-ups); SIGINT/SIGTERM/SIGUSR1 are blocked for every
+    # thread started from here on, so they reach only this wait. SIGUSR1 is the local e-stop reset: only someone
+    # on the robot allowed to signal this process can clear a remote e-stop
+    stops = {signal.SIGINT, signal.SIGTERM}
+    sigs = stops | {signal.SIGUSR1}
     old_mask = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
     try:
         bridge.start()
         try:
-            where = ", ".join([*(f"listening {e}" for e in spec.listen), *(f"connecting {e}" for e in spec.connect)])
+            where = spec.describe()
             rate = "full rate" if args.rate is None else f"<= {args.rate:g} Hz"
             cmds = f"commands allowed (deadline {args.deadline:g} s)" if args.allow_commands else "commands off"
             sys.stderr.write(f"bruce bridge: robot {robot}, {spec.mode} {where}; {len(bridge.segments)} segments "
@@ -136,7 +146,12 @@ def _cmd_zenoh(args: argparse.Namespace) -> int:
             t_end = None if args.duration is None else time.monotonic() + args.duration
             while True:
                 left = 3600.0 if t_end is None else t_end - time.monotonic()
-                if left <= 0 or signal.sigtimedwait(sigs, left) is not None:
+                got = None if left <= 0 else signal.sigtimedwait(sigs, left)
+                if got is not None and got.si_signo == signal.SIGUSR1:
+                    user_seq = bridge.reset_estop()
+                    sys.stderr.write(f"bruce bridge: local e-stop reset (user seq {user_seq})\n")
+                    continue
+                if left <= 0 or got is not None:
                     break
         finally:
             stats = bridge.stats()
@@ -168,7 +183,7 @@ def _cmd_send(args: argparse.Namespace) -> int:
             fields[k] = int(v) if v.lstrip("+-").isdigit() else float(v)
         except ValueError:
             pass
-    with RemoteRobot(args.remote, args.robot, timeout=args.timeout) as robot:
+    with RemoteRobot(args.remote, args.robot, timeout=args.timeout, config_file=args.zenoh_config) as robot:
         info = robot.ls(timeout=args.timeout)[0]
         sender = CommandSender(robot.session, info["robot"])
         try:
@@ -197,7 +212,7 @@ def _cmd_record(args: argparse.Namespace) -> int:
     from bruce.bridge.record import remote_record
 
     summary = remote_record(args.remote, args.file, robot=args.robot, segments=args.segments,
-                            duration=args.duration)
+                            duration=args.duration, config_file=args.zenoh_config)
     if args.json:
         print_json(summary)
     else:

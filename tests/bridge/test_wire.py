@@ -154,8 +154,8 @@ def test_session_specs():
     for bad in ("nohost", "1.2.3.4:0", "1.2.3.4:99999", "http://x"):
         with pytest.raises(UserError):
             normalize_endpoint(bad)
-    assert bridge_spec().listen == ("tcp/127.0.0.1:7447",)  # loopback only by default
-    assert bridge_spec(connect=["tcp/10.0.0.1:7447"]).listen == ()
+    assert bridge_spec().endpoints() == (["tcp/127.0.0.1:7447"], [])  # loopback only by default
+    assert bridge_spec(connect=["tcp/10.0.0.1:7447"]).endpoints() == ([], ["tcp/10.0.0.1:7447"])
     assert remote_spec("h:1").listen == () and remote_spec("h:1").connect == ("tcp/h:1",)
     with pytest.raises(UserError, match="client"):
         SessionSpec("client").config()
