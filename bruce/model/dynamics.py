@@ -25,14 +25,59 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
+from numba import njit
 
 from bruce.config import LEGS, RobotConfig
 from bruce.model.pin_model import NQ, NV, build_model
 from bruce.model.kinematics import POINT_INDEX
 from bruce.model.structure import CONTACT_POINTS
-from bruce.model.wholebody import WholeBodyKinematics, rotation_from_quat_xyzw
+from bruce.model.wholebody import WholeBodyKinematics, wholebody
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_ANKLE, _MID = POINT_INDEX["ankle"], POINT_INDEX["mid"]
+
+
+@njit(cache=True)
+def _closed_form_terms(M, nle, Ag, com, q, v, kin, c_leg, c_pt, H, Cv_G, A_G, p_com, p_wb, R_wb,
+                       wp, wJ, wJdv, wR, wJw, wJdw, p_c, J_c, Jdv_c, p_a, J_a, Jdv_a, p_m, R_f, J_w_f, Jdw_f):
+    """Copy pinocchio's H, C v + G, A_G and CoM (F-ordered views of its data) into the outputs, the base pose from
+    ``q``, run the closed-form whole-body kinematics and scatter its points into the contact/ankle/foot outputs.
+    One call instead of ~20 numpy slice assignments (each ~1 us from Python); every value is a plain copy or the
+    same scalar expression as before (:func:`bruce.model.wholebody.rotation_from_quat_xyzw`), so bit-identical."""
+    n = H.shape[0]
+    for i in range(n):
+        Cv_G[i] = nle[i]
+        for j in range(n):
+            H[i, j] = M[i, j]
+    for i in range(6):
+        for j in range(n):
+            A_G[i, j] = Ag[i, j]
+    x, y, z, w = q[3], q[4], q[5], q[6]
+    R_wb[0, 0], R_wb[0, 1], R_wb[0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
+    R_wb[1, 0], R_wb[1, 1], R_wb[1, 2] = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
+    R_wb[2, 0], R_wb[2, 1], R_wb[2, 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+    for r in range(3):
+        p_com[r] = com[r]
+        p_wb[r] = q[r]
+    wholebody(R_wb, p_wb, v, q[7:], kin, wp, wJ, wJdv, wR, wJw, wJdw)
+    for i in range(c_leg.size):
+        leg, k = c_leg[i], c_pt[i]
+        for r in range(3):
+            p_c[i, r] = wp[leg, k, r]
+            Jdv_c[i, r] = wJdv[leg, k, r]
+            for j in range(n):
+                J_c[i, r, j] = wJ[leg, k, r, j]
+    for leg in range(2):
+        for r in range(3):
+            p_a[leg, r] = wp[leg, _ANKLE, r]
+            Jdv_a[leg, r] = wJdv[leg, _ANKLE, r]
+            p_m[leg, r] = wp[leg, _MID, r]
+            Jdw_f[leg, r] = wJdw[leg, r]
+            for c in range(3):
+                R_f[leg, r, c] = wR[leg, r, c]
+            for j in range(n):
+                J_a[leg, r, j] = wJ[leg, _ANKLE, r, j]
+                J_w_f[leg, r, j] = wJw[leg, r, j]
 
 class RobotDynamics:
     """Preallocated pinocchio wrapper; see the module docstring for the outputs and their frames."""
@@ -61,6 +106,12 @@ class RobotDynamics:
         self._fid_a = [self.model.getFrameId(f"ankle_{leg}") for leg in LEGS]
         self._fid_m = [self.model.getFrameId(f"mid_{leg}") for leg in LEGS]
         self._zero_v = np.zeros(NV)
+        self._c_leg = np.array([leg for leg, _ in self._c_rows], dtype=np.int64)
+        self._c_pt = np.array([k for _, k in self._c_rows], dtype=np.int64)
+        # pinocchio's data arrays as numpy views (eigenpy returns references to the Eigen members; reading an
+        # attribute costs ~0.5-1.5 us per access, so they are taken once; their storage does not move)
+        d = self.data
+        self._M, self._nle, self._Ag, self._dAg, self._com0 = d.M, d.nle, d.Ag, d.dAg, d.com[0]
         self.q = np.zeros(NQ)
         self.q[6] = 1.0
         self.v = np.zeros(NV)
@@ -82,6 +133,7 @@ class RobotDynamics:
         self.R_f = np.zeros((2, 3, 3))
         self.J_w_f = np.zeros((2, 3, NV))
         self.Jdw_f = np.zeros((2, 3))
+        self._A_G_lin = self.A_G[:3]
 
     def update(self, q: np.ndarray, v: np.ndarray) -> None:
         """Compute all model terms at configuration ``q`` (17) and velocity ``v`` (16) (pinocchio convention)."""
@@ -131,30 +183,20 @@ class RobotDynamics:
         m, d = self.model, self.data
         self.q[:] = q
         self.v[:] = v
-        self.H[:] = pin.crba(m, d, self.q)               # symmetric copy in pinocchio 4
-        self.Cv_G[:] = pin.nonLinearEffects(m, d, self.q, self.v)
+        # the three passes write data.M (made symmetric by the binding), data.nle, data.Ag / dAg / com[0], read
+        # below through the views cached in __init__ (the returned copies are dropped)
+        pin.crba(m, d, self.q)
+        pin.nonLinearEffects(m, d, self.q, self.v)
         pin.computeCentroidalMapTimeVariation(m, d, self.q, self.v)
-        self.A_G[:] = d.Ag
-        np.matmul(d.dAg, self.v, out=self.A_G_dot_v)
-        self.p_com[:] = d.com[0]
-        np.matmul(self.A_G[:3], self.v, out=self.v_com)
-        self.v_com /= self.mass
-        self.p_wb[:] = self.q[:3]
-        self.R_wb[:] = rotation_from_quat_xyzw(self.q[3], self.q[4], self.q[5], self.q[6])
         wb = self._wb
-        wb.update(self.R_wb, self.p_wb, self.v, self.q[7:])
-        for i, (leg, k) in enumerate(self._c_rows):
-            self.p_c[i] = wb.p[leg, k]
-            self.J_c[i] = wb.J[leg, k]
-            self.Jdv_c[i] = wb.Jdv[leg, k]
-        a, mid = POINT_INDEX["ankle"], POINT_INDEX["mid"]
-        self.p_a[:] = wb.p[:, a]
-        self.J_a[:] = wb.J[:, a]
-        self.Jdv_a[:] = wb.Jdv[:, a]
-        self.p_m[:] = wb.p[:, mid]
-        self.R_f[:] = wb.R
-        self.J_w_f[:] = wb.Jw
-        self.Jdw_f[:] = wb.Jdw
+        _closed_form_terms(self._M, self._nle, self._Ag, self._com0, self.q, self.v, wb.kin, self._c_leg,
+                           self._c_pt, self.H, self.Cv_G, self.A_G, self.p_com, self.p_wb, self.R_wb,
+                           wb.p, wb.J, wb.Jdv, wb.R, wb.Jw, wb.Jdw, self.p_c, self.J_c, self.Jdv_c, self.p_a,
+                           self.J_a, self.Jdv_a, self.p_m, self.R_f, self.J_w_f, self.Jdw_f)
+        # BLAS products kept as numpy calls (a hand loop would sum in another order: not bit-identical)
+        np.matmul(self._dAg, self.v, out=self.A_G_dot_v)
+        np.matmul(self._A_G_lin, self.v, out=self.v_com)
+        self.v_com /= self.mass
 
     @property
     def weight(self) -> float:

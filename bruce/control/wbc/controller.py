@@ -24,16 +24,17 @@ import numpy as np
 from bruce.config import RobotConfig
 from bruce.control.contact import Phase, stance_legs
 from bruce.control.rotations import rot_y, rot_z
-from bruce.control.wbc.kernels import assemble_tasks, fill_qp, joint_torques
+from bruce.control.wbc.kernels import (all_finite, any_true, assemble_tasks, blend_tables, clamp_actuator_torques, fill_qp,
+                                       joint_torques, pd_references)
 from bruce.control.wbc.command import MODE_DAMPING, MODE_PD, JointCommand
 from bruce.control.wbc.params import N_ROWS, ROWS, WbcParams, load_wbc_params, torque_limit
 from bruce.control.wbc.qp import NQDD, WbcQP
 from bruce.control.wbc.references import WbcReferences
 from bruce.control.wbc.swing_ik import ClosedFormSwingIK, SwingLegIK
-from bruce.model.actuator import actuator_from_joint_torque, joint_from_actuator_torque
 from bruce.model.dynamics import RobotDynamics
 
 _DT_MAX = 0.02
+_FLIGHT = int(Phase.FLIGHT)
 
 
 class WholeBodyController:
@@ -74,6 +75,9 @@ class WholeBodyController:
         self._kappa = np.zeros(10)
         self._eye16 = np.eye(NQDD)
         self._gate = np.ones(1)               # contact gate (any foot switch closed), ramped like the phases
+        self._stance = {int(ph): stance_legs(ph) for ph in Phase}
+        self._work = (self._w, self._kp, self._kd, self._fzmin, self._fzmax)
+        self._qdd_zero = np.zeros(NQDD)
 
     def reset(self) -> None:
         """Clear the latched safety stop and the timers (e.g. after the robot is put back on its feet)."""
@@ -108,11 +112,7 @@ class WholeBodyController:
         s = self._ramp
         self._mu = tab.mu if first else (1.0 - s) * self._mu_from + s * tab.mu
         self.qp.set_mu(self._mu)
-        for a, b, dst in zip(self._from, tgt, cur):
-            np.multiply(a, 1.0 - s, out=dst)
-            dst += s * b
-        for src, dst in zip(cur, (self._w, self._kp, self._kd, self._fzmin, self._fzmax)):
-            dst[:] = src
+        blend_tables(s, *self._from, *tgt, *cur, *self._work)       # one kernel for the 2 x 5 array updates
 
     def _apply_contact_gate(self, est, first: bool) -> None:
         """When NO foot switch is closed (robot lifted or airborne while the phase says stance), the contact rows'
@@ -124,7 +124,7 @@ class WholeBodyController:
             return
         step = 1.0 if (first or p.ramp_s <= 0.0) else self._dt / p.ramp_s
         g = self._gate[0]
-        g = min(1.0, g + step) if bool(np.any(est.contacts)) else max(0.0, g - step)
+        g = min(1.0, g + step) if any_true(est.contacts) else max(0.0, g - step)
         self._gate[:] = g
         if g < 1.0:
             self._w[ROWS["contact_r"]] *= g
@@ -184,22 +184,15 @@ class WholeBodyController:
         """Clamp in ACTUATOR space (the hip differential and the knee/ankle linkage couple the joints, so the
         current limit binds on the motor torques kappa = V^T tau), then map back. Returns the number of clamped
         actuators."""
-        lim = self.tau_max
-        kappa = self._kappa
-        actuator_from_joint_torque(tau, kappa)
-        sat = int(np.count_nonzero(np.abs(kappa) > lim))
-        if sat:
-            np.clip(kappa, -lim, lim, out=kappa)
-            joint_from_actuator_torque(kappa, tau)
-        return sat
+        return int(clamp_actuator_torques(tau, float(self.tau_max), self._kappa))
 
     def _joint_references(self, est, ref: WbcReferences, qdd: np.ndarray) -> None:
         p, c = self.params, self.cmd
         dt = self._dt
         q, dq = est.q_joints, est.dq_joints
-        c.dq_ref[:] = dq + qdd[6:] * dt
-        c.q_ref[:] = q + c.dq_ref * dt
-        stance = stance_legs(self._phase)
+        pd_references(q, dq, qdd, dt, c.q_ref, c.dq_ref)
+        stance = self._stance[self._phase]
+        refs = getattr(self.ik, "references", None)
         R = est.R_wb
         for i in range(2):
             sl = slice(5 * i, 5 * i + 5)
@@ -212,8 +205,8 @@ class WholeBodyController:
             c.kd[sl] = p.swing_kd
             if not p.swing_ik:
                 continue
-            if hasattr(self.ik, "references"):          # one-kernel path (ClosedFormSwingIK)
-                ok = self.ik.references(i, R, est.p_wb, est.v_wb, est.w_bb, ref.p_ankle[i], ref.v_ankle[i],
+            if refs is not None:                        # one-kernel path (ClosedFormSwingIK)
+                ok = refs(i, R, est.p_wb, est.v_wb, est.w_bb, ref.p_ankle[i], ref.v_ankle[i],
                                         float(ref.foot_yaw[i]), float(ref.foot_yaw_rate[i]),
                                         float(ref.foot_pitch[i]), self._theta_ik[i], self._dtheta_ik[i])
                 if ok:
@@ -239,7 +232,7 @@ class WholeBodyController:
         dt = self._dt
         tilt = math.degrees(math.acos(min(1.0, max(-1.0, float(est.R_wb[2, 2])))))
         self._tilt_time = self._tilt_time + dt if tilt > p.tilt_max_deg else 0.0
-        if phase != int(Phase.FLIGHT) and not est.contacts.any():
+        if phase != _FLIGHT and not any_true(est.contacts):
             self._no_contact_time += dt
         else:
             self._no_contact_time = 0.0
@@ -258,12 +251,12 @@ class WholeBodyController:
         s.ticks += 1
         c.t = float(t)
         first = self._t_prev is None
-        self._dt = 0.0 if first else float(np.clip(t - self._t_prev, 0.0, _DT_MAX))
+        self._dt = 0.0 if first else float(min(max(t - self._t_prev, 0.0), _DT_MAX))   # np.clip of a scalar: ~5 us
         self._t_prev = float(t)
         phase = int(ref.phase)
         if phase not in p.phases:
             phase = int(Phase.DOUBLE)
-        finite = bool(np.all(np.isfinite(est.q)) and np.all(np.isfinite(est.v)))
+        finite = bool(all_finite(est.q, est.v))
         if finite and not s.safety_stop:
             reason = self._safety(est, phase)
             if reason:
@@ -286,7 +279,7 @@ class WholeBodyController:
             c.qdd[:] = x[:NQDD]
             c.forces[:] = x[NQDD:].reshape(4, 3)
             self._torques_from(c.qdd, x[NQDD:], tau)
-        if res.ok and np.all(np.isfinite(tau)):
+        if res.ok and all_finite(tau, tau):
             self._fail_streak = 0
             s.fallback = False
             self._last_good_tau[:] = tau
@@ -301,7 +294,7 @@ class WholeBodyController:
                 tau[:] = self._last_good_tau
             else:
                 self._gravity_compensation(tau)
-            if not np.all(np.isfinite(tau)):
+            if not all_finite(tau, tau):
                 tau[:] = 0.0
             c.qdd[:] = 0.0
             c.forces[:] = 0.0

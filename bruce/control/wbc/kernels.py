@@ -12,6 +12,8 @@ import math
 import numpy as np
 from numba import njit
 
+from bruce.model.actuator import actuator_from_joint_torque, joint_from_actuator_torque
+
 NV = 16
 NQDD = 16
 
@@ -279,3 +281,69 @@ def kkt_residuals(P, A, q, l, u, x, y, out):
     out[2] = 1.0 + sp
     out[3] = 1.0 + max(sd, sq)
     return True
+
+
+@njit(cache=True)
+def all_finite(a, b):
+    """True if every entry of the 1-D arrays ``a`` and ``b`` is finite (one call instead of four numpy ones)."""
+    for i in range(a.size):
+        if not math.isfinite(a[i]):
+            return False
+    for i in range(b.size):
+        if not math.isfinite(b[i]):
+            return False
+    return True
+
+
+@njit(cache=True)
+def _blend1(s, a, b, cur, work):
+    t = 1.0 - s
+    for i in range(cur.size):
+        x = a[i] * t + s * b[i]        # as np.multiply(a, 1 - s, out=cur); cur += s * b: same two roundings
+        cur[i] = x
+        work[i] = x
+
+
+@njit(cache=True)
+def blend_tables(s, f0, f1, f2, f3, f4, t0, t1, t2, t3, t4, c0, c1, c2, c3, c4, w0, w1, w2, w3, w4):
+    """Phase blending (4.4.6) of the five tables (weights, kp, kd, fz_min, fz_max): ``c_k = (1 - s) f_k + s t_k``
+    (blended state) and ``w_k = c_k`` (working copy the contact gate may scale)."""
+    _blend1(s, f0, t0, c0, w0)
+    _blend1(s, f1, t1, c1, w1)
+    _blend1(s, f2, t2, c2, w2)
+    _blend1(s, f3, t3, c3, w3)
+    _blend1(s, f4, t4, c4, w4)
+
+
+@njit(cache=True)
+def pd_references(q, dq, qdd, dt, q_ref, dq_ref):
+    """One-tick prediction of the joint references: ``dq_ref = dq + qdd_j dt``, ``q_ref = q + dq_ref dt`` (10)."""
+    for i in range(q.size):
+        d = dq[i] + qdd[6 + i] * dt
+        dq_ref[i] = d
+        q_ref[i] = q[i] + d * dt
+
+
+@njit(cache=True)
+def clamp_actuator_torques(tau, lim, kappa):
+    """Clamp joint torques ``tau`` (10) so the actuator torques ``kappa = V^T tau`` stay within ``+-lim`` (then map
+    back into ``tau``); returns the number of clamped actuators (``tau`` untouched if none)."""
+    actuator_from_joint_torque(tau, kappa)
+    sat = 0
+    for i in range(kappa.size):
+        if abs(kappa[i]) > lim:
+            sat += 1
+    if sat:
+        for i in range(kappa.size):
+            kappa[i] = min(max(kappa[i], -lim), lim)
+        joint_from_actuator_torque(kappa, tau)
+    return sat
+
+
+@njit(cache=True)
+def any_true(a):
+    """``a.any()`` for a 1-D bool array (the foot switches) without the ufunc-reduce overhead."""
+    for i in range(a.size):
+        if a[i]:
+            return True
+    return False
