@@ -4,6 +4,9 @@ Per cycle: one 8-byte command per motor (torque mode: ``kp = kd = 0, t = tau``; 
 with ``force_kp``/``force_kd`` from config around ``p``/``v``, plus ``t``), then replies are collected until every
 motor answered or ``timeout_s`` passed. Damping: ``kp = 0, kd = force_kd, t = 0`` (the motor keeps damping if the
 host dies, since it holds the last command; the protocol has no watchdog register). Counters as for BEAR.
+The firmware variant (``[can] variant``) decides how the reply's third field becomes a torque (torque as sent, or
+current times ``kt``) and how floats are packed (truncation or rounding); the driver enters motor mode only after
+a zero command, so neither variant has a stale command to execute at enter.
 """
 
 from __future__ import annotations
@@ -40,6 +43,7 @@ class CanBackend:
         self.names = names or tuple(f"can{i}" for i in self.ids)
         self.index = {i: k for k, i in enumerate(self.ids)}
         self.limits = limits_from_settings(settings)
+        self.field = mc.VARIANTS[settings.variant].reply_field
         self.kt = np.array(per_motor(settings.kt, self.n))
         self.force_kp = np.array(per_motor(settings.force_kp, self.n))
         self.force_kd = np.array(per_motor(settings.force_kd, self.n))
@@ -67,8 +71,8 @@ class CanBackend:
             msg = self.bus.recv(timeout=left)
             if msg is None:
                 break
-            r = mc.unpack_reply(self.limits[0], msg.data) if len(msg.data) >= 6 else None
-            if r is None or msg.arbitration_id != self.s.host_id:
+            r = mc.unpack_reply(self.limits[0], msg.data, self.field) if len(msg.data) >= 6 else None
+            if r is None or msg.arbitration_id != self.s.host_id or msg.is_extended_id:
                 self.counters["foreign_frames"] += 1
                 continue
             ident = r[0]
@@ -79,8 +83,8 @@ class CanBackend:
                 self.counters["duplicate"] += 1
                 continue
             k = self.index[ident]
-            _, p, v, i = mc.unpack_reply(self.limits[k], msg.data)
-            self._p[k], self._v[k], self._tau[k] = p, v, self.kt[k] * i
+            _, p, v, x = mc.unpack_reply(self.limits[k], msg.data, self.field)
+            self._p[k], self._v[k], self._tau[k] = p, v, (x if self.field == "torque" else self.kt[k] * x)
             got.add(ident)
         return got
 
@@ -113,6 +117,9 @@ class CanBackend:
         return {"ids": list(self.ids), "mode": "force" if self.force else "torque", "watchdog": "none (protocol)"}
 
     def enable(self) -> None:
+        # a zero command first: a firmware that stores commands until enter must not act on an old one
+        self._exchange({i: mc.pack_command(self.limits[k], self._p[k], 0.0, 0.0, 0.0, 0.0)
+                        for k, i in enumerate(self.ids)})
         got = self._exchange({i: mc.ENTER_MOTOR_MODE for i in self.ids})
         if len(got) != self.n:
             raise HardwareError(f"CAN motors {sorted(set(self.ids) - got)} did not confirm motor mode")

@@ -59,6 +59,7 @@ class DriverSettings:
 
 @dataclass(frozen=True)
 class CanSettings:
+    variant: str = "mini-cheetah"
     interface: str = "socketcan"
     channel: str = "can0"
     bitrate: int = 1_000_000
@@ -119,6 +120,8 @@ def load_hardware(path: str = "hardware") -> HardwareSettings:
                          calibration=_section(CalibrationSettings, d.get("calibration", {}), "calibration"))
     if s.bear.mode not in ("torque", "force"):
         raise ConfigError(f"hardware.toml [bear] mode must be 'torque' or 'force', got {s.bear.mode!r}")
+    if s.can.variant not in ("mini-cheetah", "current-reply"):
+        raise ConfigError(f"hardware.toml [can] variant must be 'mini-cheetah' or 'current-reply', got {s.can.variant!r}")
     if s.bear.backend not in ("bear", "can"):
         raise ConfigError(f"hardware.toml [bear] backend must be 'bear' or 'can', got {s.bear.backend!r}")
     return s

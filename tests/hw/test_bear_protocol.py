@@ -144,7 +144,7 @@ def test_imu_parser_boot_text_resync_and_rejects():
 
 
 def test_mit_pack_roundtrip_and_clamp():
-    lim = mc.MitLimits(p_max=12.5, v_max=45.0, kp_max=500.0, kd_max=5.0, t_max=18.0, i_max=40.0)
+    lim = mc.MitLimits(p_max=12.5, v_max=45.0, kp_max=500.0, kd_max=5.0, t_max=18.0, i_max=40.0, truncate=False)
     d = mc.pack_command(lim, 1.0, -2.0, 50.0, 1.5, 3.0)
     assert len(d) == 8
     p, v, kp, kd, t = mc.unpack_command(lim, d)
@@ -153,25 +153,34 @@ def test_mit_pack_roundtrip_and_clamp():
     assert kp == pytest.approx(50.0, abs=mc.resolution(0, 500, 12))
     assert kd == pytest.approx(1.5, abs=mc.resolution(0, 5, 12))
     assert t == pytest.approx(3.0, abs=mc.resolution(-18, 18, 12))
-    # zero command: mid-scale fields
+    # zero command: mid-scale fields (rounded up with rounding, one below with the original's truncation)
     z = mc.pack_command(lim, 0.0, 0.0, 0.0, 0.0, 0.0)
     assert z == bytes((0x80, 0x00, 0x80, 0x00, 0x00, 0x00, 0x08, 0x00))
+    orig = mc.MitLimits(12.5, 65.0, 500.0, 5.0, 18.0, 40.0, truncate=True)
+    assert mc.pack_command(orig, 0.0, 0.0, 0.0, 0.0, 0.0) == bytes((0x7F, 0xFF, 0x7F, 0xF0, 0x00, 0x00, 0x07, 0xFF))
     # clamping: beyond the per-motor range goes to full scale, never wraps
     big = mc.unpack_command(lim, mc.pack_command(lim, 100.0, -1e3, 1e4, -1.0, 1e9))
     assert big == pytest.approx((12.5, -45.0, 500.0, 0.0, 18.0))
-    other = mc.MitLimits(p_max=4 * math.pi, v_max=30.0, kp_max=200.0, kd_max=3.0, t_max=10.5, i_max=30.0)
+    other = mc.MitLimits(p_max=4 * math.pi, v_max=30.0, kp_max=200.0, kd_max=3.0, t_max=10.5, i_max=30.0,
+                         truncate=True)
     assert mc.unpack_command(other, mc.pack_command(other, 20.0, 0, 0, 0, 0))[0] == pytest.approx(4 * math.pi)
 
 
 def test_mit_reply_roundtrip():
-    lim = mc.MitLimits()
-    r = mc.pack_reply(lim, 7, -0.5, 3.0, -10.0)
+    lim = mc.MitLimits(12.5, 45.0, 500.0, 5.0, 18.0, 40.0, truncate=False)
+    r = mc.pack_reply(lim, 7, -0.5, 3.0, -10.0, "current")
     assert len(r) == 6 and r[0] == 7
-    ident, p, v, i = mc.unpack_reply(lim, r)
+    ident, p, v, i = mc.unpack_reply(lim, r, "current")
     assert ident == 7 and p == pytest.approx(-0.5, abs=4e-4) and v == pytest.approx(3.0, abs=0.03)
     assert i == pytest.approx(-10.0, abs=0.02)
-    assert mc.unpack_reply(lim, r[:5]) is None
-    assert mc.unpack_reply(lim, r + b"\x20\x00") is not None  # 8-byte variants (temperature, error) accepted
+    assert mc.unpack_reply(lim, r[:5], "current") is None
+    assert mc.unpack_reply(lim, r + b"\x20\x00", "current") is not None  # 8-byte variants (temperature, error)
+    # the original firmware's third field is torque, +-t_max
+    r = mc.pack_reply(lim, 7, 0.0, 0.0, 17.0, "torque")
+    assert mc.unpack_reply(lim, r, "torque")[3] == pytest.approx(17.0, abs=0.01)
+    assert mc.unpack_reply(lim, r, "current")[3] == pytest.approx(17.0 * 40 / 18, abs=0.03)
+    with pytest.raises(ValueError):
+        mc.pack_reply(lim, 7, 0.0, 0.0, 1.0, "amps")
 
 
 def test_bulk_encoder_matches_encode_bulk():
