@@ -1,4 +1,6 @@
-"""A minimal Foxglove WebSocket protocol client (subprotocol ``foxglove.sdk.v1``, the successor of ``foxglove.websocket.v1`` with the same framing), for tests and ``bruce bench view``.
+"""A minimal Foxglove WebSocket protocol client (subprotocol ``foxglove.sdk.v1``, the successor of
+``foxglove.websocket.v1`` with the same framing, or ``foxglove.websocket.v1`` itself), for tests and
+``bruce bench view``.
 
 Protocol (https://github.com/foxglove/ws-protocol): text frames are JSON operations (``serverInfo``, ``advertise``
 with ``channels`` [{id, topic, encoding, schemaName, schema, schemaEncoding}], ``subscribe``); binary frames start
@@ -14,15 +16,17 @@ import time
 from typing import Any
 
 SUBPROTOCOL = "foxglove.sdk.v1"  # the SDK server (0.30) accepts this one; older servers spoke "foxglove.websocket.v1"
+V1_SUBPROTOCOL = "foxglove.websocket.v1"  # what @foxglove/ws-protocol and Lichtblick offer (bruce foxglove serves both)
 
 
 class FoxgloveClient:
     """Connect, collect advertised channels, subscribe to topics, and receive messages."""
 
-    def __init__(self, url: str, timeout: float = 10.0):
+    def __init__(self, url: str, timeout: float = 10.0, subprotocol: str = SUBPROTOCOL):
         from websockets.sync.client import connect
 
-        self.ws = connect(url, subprotocols=[SUBPROTOCOL], open_timeout=timeout, max_size=2**26)
+        self.ws = connect(url, subprotocols=[subprotocol], open_timeout=timeout, max_size=2**26)  # type: ignore[list-item]
+        self.subprotocol = self.ws.subprotocol  # what the server accepted
         self.server_info: dict[str, Any] | None = None
         self.channels: dict[int, dict[str, Any]] = {}
         self._sub_topic: dict[int, str] = {}

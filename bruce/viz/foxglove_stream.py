@@ -15,12 +15,20 @@ Foxglove's live clock lines up; each JSON record also carries the writer's own `
 
 A segment is only read while some client subscribes to a topic fed by it, by one thread per segment blocked in
 ``wait_newer`` (futex): with no client connected the stack's writers pay nothing.
+
+Subprotocols: foxglove-sdk's server accepts only ``foxglove.sdk.v1`` and answers HTTP 400 to a client that offers
+``foxglove.websocket.v1`` (the official ``@foxglove/ws-protocol`` client, Lichtblick, older Foxglove). Both are the
+same framing and messages (``foxglove.sdk.v1`` being a superset: extra fields a v1 client ignores), so
+:class:`SubprotocolRelay` listens on the public port, rewrites only the subprotocol of the HTTP upgrade (request and
+answer) and then copies bytes both ways unchanged to the SDK server, which listens on loopback.
 """
 
 from __future__ import annotations
 
+import asyncio
 import json
 import math
+import re
 import threading
 import time
 from typing import Any
@@ -94,6 +102,100 @@ def _nulls(x: Any) -> Any:
     return x
 
 
+SDK_SUBPROTOCOL = "foxglove.sdk.v1"
+V1_SUBPROTOCOL = "foxglove.websocket.v1"
+_MAX_HEADER = 16384  # bytes of an HTTP upgrade request or answer
+_PROTO_HEADER = re.compile(rb"(?im)^(sec-websocket-protocol:)([^\r\n]*)\r\n")
+
+
+def rewrite_request(head: bytes) -> tuple[bytes, bool]:
+    """The upgrade request ``head`` for the SDK server: ``foxglove.websocket.v1`` offered without
+    ``foxglove.sdk.v1`` is offered as ``foxglove.sdk.v1``. Returns ``(head, rewritten)``."""
+    offered = [p.strip() for m in _PROTO_HEADER.finditer(head) for p in m.group(2).decode("latin-1").split(",")]
+    if SDK_SUBPROTOCOL in offered or V1_SUBPROTOCOL not in offered:
+        return head, False
+    out = _PROTO_HEADER.sub(b"", head)
+    i = out.index(b"\r\n") + 2  # after the request line
+    return out[:i] + f"Sec-WebSocket-Protocol: {SDK_SUBPROTOCOL}\r\n".encode() + out[i:], True
+
+
+def rewrite_answer(head: bytes) -> bytes:
+    """The SDK server's upgrade answer for a v1 client: the accepted subprotocol named ``foxglove.websocket.v1``."""
+    return _PROTO_HEADER.sub(f"Sec-WebSocket-Protocol: {V1_SUBPROTOCOL}\r\n".encode(), head)
+
+
+class SubprotocolRelay:
+    """A TCP relay in front of the SDK's WebSocket server that also admits ``foxglove.websocket.v1`` clients.
+
+    Only the HTTP upgrade is read and (for a v1 client) rewritten; afterwards bytes are copied as they come, so the
+    WebSocket frames are the SDK server's own. Runs an asyncio loop in a daemon thread; :meth:`stop` ends it.
+    """
+
+    def __init__(self, host: str, port: int, upstream_port: int) -> None:
+        self.upstream_port = upstream_port
+        self.connections = 0
+        self.v1_connections = 0
+        self._loop = asyncio.new_event_loop()
+        self._server = self._loop.run_until_complete(asyncio.start_server(self._client, host, port))
+        self.port = int(self._server.sockets[0].getsockname()[1])
+        self._tasks: set[asyncio.Task] = set()
+        self._thread = threading.Thread(target=self._loop.run_forever, name="fox-relay", daemon=True)
+        self._thread.start()
+
+    async def _client(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        task = asyncio.current_task()
+        if task is not None:
+            self._tasks.add(task)
+        up_w = None
+        try:
+            head = await reader.readuntil(b"\r\n\r\n")
+            if len(head) > _MAX_HEADER:
+                return
+            head, v1 = rewrite_request(head)
+            up_r, up_w = await asyncio.open_connection("127.0.0.1", self.upstream_port)
+            up_w.write(head)
+            answer = await up_r.readuntil(b"\r\n\r\n")
+            writer.write(rewrite_answer(answer) if v1 else answer)
+            self.connections += 1
+            self.v1_connections += int(v1)
+            await asyncio.gather(self._pipe(reader, up_w), self._pipe(up_r, writer))
+        except (asyncio.IncompleteReadError, asyncio.LimitOverrunError, ConnectionError, OSError):
+            pass
+        finally:
+            for w in (writer, up_w):
+                if w is not None:
+                    w.close()
+            if task is not None:
+                self._tasks.discard(task)
+
+    @staticmethod
+    async def _pipe(src: asyncio.StreamReader, dst: asyncio.StreamWriter) -> None:
+        try:
+            while True:
+                data = await src.read(1 << 16)
+                if not data:
+                    break
+                dst.write(data)
+                await dst.drain()
+        except (ConnectionError, OSError):
+            pass
+        finally:
+            dst.close()
+
+    def stop(self) -> None:
+        async def close() -> None:
+            self._server.close()
+            for t in list(self._tasks):
+                t.cancel()
+            await asyncio.sleep(0)
+
+        if self._loop.is_running():
+            asyncio.run_coroutine_threadsafe(close(), self._loop).result(timeout=5)
+            self._loop.call_soon_threadsafe(self._loop.stop)
+        self._thread.join(timeout=5)
+        self._loop.close()
+
+
 def _ts(t_ns: int) -> Any:
     from foxglove.messages import Timestamp
 
@@ -147,10 +249,16 @@ class FoxgloveStreamer:
                     return [foxglove.Parameter("/robot_description", value=streamer.urdf)]
                 return []
 
+        # the SDK server on loopback (any port); the relay on the public host:port admits both subprotocols
         self.server = foxglove.start_server(
-            name=f"bruce {namespace}", host=host, port=port, capabilities=[foxglove.Capability.Parameters],
+            name=f"bruce {namespace}", host="127.0.0.1", port=0, capabilities=[foxglove.Capability.Parameters],
             server_listener=Listener(), asset_handler=self._asset)
-        self.port = self.server.port
+        try:
+            self.relay = SubprotocolRelay(host, port, self.server.port)
+        except BaseException:
+            self.server.stop()
+            raise
+        self.port = self.relay.port
         self.threads = [threading.Thread(target=self._reader, args=(seg,), daemon=True, name=f"fox-{seg}")
                         for seg in RECORD_TOPICS]
         for th in self.threads:
@@ -296,4 +404,5 @@ class FoxgloveStreamer:
         self._stop.set()
         for th in self.threads:
             th.join(timeout=2.0)
+        self.relay.stop()
         self.server.stop()
