@@ -154,3 +154,12 @@ def valid_push(Px: np.ndarray, Ax: np.ndarray, q: np.ndarray, l: np.ndarray, u: 
         if not (np.isfinite(l[i]) and np.isfinite(u[i]) and l[i] <= u[i]):
             return False
     return True
+
+
+@nb.njit(cache=True)
+def all_finite(x: np.ndarray) -> bool:
+    """Every entry of the 1-D array ``x`` finite (the solution check, without numpy's temporaries)."""
+    for v in x:
+        if not np.isfinite(v):
+            return False
+    return True

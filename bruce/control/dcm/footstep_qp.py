@@ -61,6 +61,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from bruce.control.dcm._qp_kernel import all_finite, assemble, offsets, valid_push
 from bruce.control.dcm.nominal import NominalGait, nominal_gait
 from bruce.control.dcm.params import GaitParams
 
@@ -126,11 +127,13 @@ def _rot(yaw: float) -> np.ndarray:
 
 
 def _finite(*xs: Any) -> bool:
+    isf = math.isfinite
     for x in xs:
         if x is None:
             continue
-        if not np.all(np.isfinite(np.asarray(x, dtype=float))):
-            return False
+        for v in np.asarray(x, dtype=float).flat:      # 2 values: a loop beats np.all(np.isfinite(...)) (~3 us)
+            if not isf(v):
+                return False
     return True
 
 
@@ -220,8 +223,6 @@ class FootstepQP:
         Calls the OSQP 1.x extension object directly (``OSQP._solver``): the Python wrapper's ``update``/``solve``
         add ~40 us per tick (a SimpleNamespace of the info, derivative caches). The update return codes are checked.
         """
-        from bruce.control.dcm._qp_kernel import valid_push
-
         Px, Ax, q, l, u = self._Px, self._Ax, self.q, self.l, self.u
         if not valid_push(Px, Ax, q, l, u):
             return None, -1, 0
@@ -239,9 +240,12 @@ class FootstepQP:
             info = ext.info
             st, it = int(info.status_val), int(info.iter)
             x = ext.solution.x
-        if st != self._SOLVED or x is None or not np.all(np.isfinite(x)):
+        if st != self._SOLVED or x is None:
             return None, st, it
-        return np.array(x, dtype=float), st, it
+        x = np.array(x, dtype=float)
+        if not all_finite(x):
+            return None, st, it
+        return x, st, it
 
     def warm_start(self, x: np.ndarray) -> None:
         if np.all(np.isfinite(x)):
@@ -333,8 +337,6 @@ class FootstepPlanner:
 
     def _warm_kernel(self) -> None:
         """Compile/load the numba kernels once (before any real-time loop)."""
-        from bruce.control.dcm._qp_kernel import assemble, offsets, valid_push
-
         qp = self.qp
         Px, Ax, q, l, u = qp._Px.copy(), qp._Ax.copy(), qp.q.copy(), qp.l.copy(), qp.u.copy()
         G, h, H = qp.G.copy(), qp.h.copy(), qp.H.copy()
@@ -499,8 +501,6 @@ class FootstepPlanner:
 
     def _solve(self, st: _StepState, tau: float, px: float, py: float, xx: float, xy: float, c: Any,
                cd: Any) -> None:
-        from bruce.control.dcm._qp_kernel import assemble, offsets
-
         P = self.params
         qp = self.qp
         N = self.N
