@@ -14,7 +14,7 @@ import numpy as np
 
 from bruce.control.estimator import Estimator, EstimatorOutput
 from bruce.control.wbc import JointCommand, WbcReferences, WholeBodyController
-from bruce.sim.driver import JointTarget, MujocoDriver, Push
+from bruce.sim.driver import MujocoDriver, Push
 from bruce.sim.settings import load_sim_settings
 
 RefFn = Callable[[float, EstimatorOutput, WbcReferences], None]
@@ -98,8 +98,8 @@ class Loop:
             self.ref_fn(drv.t, o, self.ref)
         c = self.wbc.step(drv.t, o, self.ref)
         self.cmd = c
-        drv.apply(JointTarget(c.mode, c.tau_ff.copy(), c.q_ref.copy(), c.dq_ref.copy(), c.kp.copy(), c.kd.copy(),
-                              drv.t))
+        t_ns = int(round(drv.t * 1e9))
+        drv.command(c, written_ns=t_ns, now_ns=t_ns)  # written and applied at the same simulated instant
         L = self.log
         p, R = drv.base_pose()
         v, w = drv.base_twist()

@@ -42,7 +42,7 @@ def record(robot, seconds: float = 25.0) -> list[Tick]:
     from bruce.control.contact import Phase
     from bruce.control.estimator import Estimator
     from bruce.control.wbc import WbcReferences, WholeBodyController
-    from bruce.sim.driver import JointTarget, MujocoDriver, Push
+    from bruce.sim.driver import MujocoDriver, Push
     from bruce.sim.settings import load_sim_settings
 
     pushes = tuple(Push(t=2.05 + 5.0 * k, force=5.0, angle_deg=90.0 * k, duration=0.1) for k in range(int(seconds / 5)))
@@ -89,7 +89,8 @@ def record(robot, seconds: float = 25.0) -> list[Tick]:
             ref.p_com[:2] = (1 - b) * target + b * ref0.p_com[:2]
         c = wbc.step(t, o, ref)
         ticks.append(Tick(t, acc, gyr, q, dq, con.copy(), phase, copy.deepcopy(o), copy.deepcopy(ref)))
-        drv.apply(JointTarget(c.mode, c.tau_ff.copy(), c.q_ref.copy(), c.dq_ref.copy(), c.kp.copy(), c.kd.copy(), t))
+        t_ns = int(round(t * 1e9))
+        drv.command(c, written_ns=t_ns, now_ns=t_ns)
         drv.step()
     return ticks
 

@@ -1,21 +1,25 @@
-"""The hardware driver component: devices -> ``sense`` / ``joints`` records; ``command_joints`` -> actuators.
+"""The hardware driver: devices -> ``sense`` / ``joints`` records; ``command_joints`` -> actuators.
 
-Same contract as the MuJoCo driver (:mod:`bruce.sim.driver`), in DH joint space, command modes of
+What a command means is decided by the one command interpretation every driver uses
+(:mod:`bruce.control.joint_command`: modes, finite checks, torque limits, freshness as the receiver's clock minus
+the blackboard's write time, never a stamp inside the record), in DH joint space, command modes of
 :class:`bruce.shm.schemas.CommandMode`:
 
 - ``TORQUE``: ``tau = tau_ff``; ``PD_TORQUE``: ``tau = tau_ff + kp (q_ref - q) + kd (dq_ref - dq)`` evaluated on the
   host every bus cycle with the newest measurement ("torque" actuator mode; in "force" mode the actuators run their
   own PD around ``q_ref``/``dq_ref`` with their configured gains and ``tau_ff`` is fed forward);
-- ``DAMPING`` or a stale command (older than ``command_deadline_s``, or past its own ``deadline_ns``):
-  ``tau = -damping_kd dq`` computed on the host; stale for longer than ``stale_latch_s`` -> latched hardware damping.
+- ``DAMPING``, a stale command (older than ``command_deadline_s`` by the receiver's clock), none valid yet, or
+  ``force_damping``: ``tau = -damping_kd dq`` computed on the host; stale for longer than ``stale_latch_s`` ->
+  latched hardware damping.
 
 State machine: ``IDLE`` -> :meth:`start` (configure, enable) -> ``RAMP`` (host PD from the measured pose to
-``joints.stand`` over ``ramp_s``) -> ``HOLD`` (keep the standing pose until the first fresh command) -> ``RUN``.
-Any actuator fault, an actuator silent for ``joint_deadline_s``, an E-STOP seen on the bus, or :meth:`estop`
--> ``DAMPED``: every reachable actuator is put in its own hardware damping, latched until restart.
+``joints.stand`` over ``ramp_s``) -> ``HOLD`` (keep the standing pose until the first fresh valid command) -> ``RUN``.
+Any actuator fault, an actuator silent for ``joint_deadline_s``, an E-STOP seen on the bus, ``user_estop`` or
+:meth:`estop` -> ``DAMPED``: every reachable actuator is put in its own hardware damping, latched until restart.
 
 :meth:`step` does no shared-memory I/O: it returns plain records (field names of the ``sense`` and ``joints``
-schemas), so tests drive it directly and :mod:`bruce.hw.process` publishes them.
+schemas), so tests drive it directly; :class:`bruce.hw.driver_component.HardwareDriverComponent` is the driver
+contract's component around it.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ from enum import IntEnum
 import numpy as np
 
 from bruce.config import RobotConfig
+from bruce.control.joint_command import Action, CommandInterpreter, CommandRules, JointCommand, Reason
 from bruce.hw.backend import ActuatorBackend, ActuatorCommand, ActuatorMeasurement, HardwareError
 from bruce.hw.imu_driver import ImuBoard
 from bruce.hw.joint_map import JointMap
@@ -43,32 +48,13 @@ class DriverState(IntEnum):
 
 
 @dataclass
-class JointCommand:
-    """A ``command_joints`` record as the driver uses it (DH joint space, 10 joints). ``t_ns`` is when it was
-    issued (monotonic); ``deadline_ns`` (0 = none) is the issuer's own deadline."""
-
-    mode: int
-    tau_ff: np.ndarray
-    q_ref: np.ndarray
-    dq_ref: np.ndarray
-    kp: np.ndarray
-    kd: np.ndarray
-    t_ns: int
-    deadline_ns: int = 0
-
-    @classmethod
-    def from_record(cls, rec) -> "JointCommand":
-        return cls(int(rec["mode"]), np.array(rec["tau_ff"]), np.array(rec["q_ref"]), np.array(rec["dq_ref"]),
-                   np.array(rec["kp"]), np.array(rec["kd"]), int(rec["t_ns"]), int(rec["deadline_ns"]))
-
-
-@dataclass
 class StepOutput:
     sense: dict[str, object]
     joints: dict[str, object]
     state: DriverState
     damping: bool
     reason: str = ""
+    action: Action | None = None   # the command interpretation's decision of this cycle
 
 
 @dataclass
@@ -97,6 +83,9 @@ class HardwareDriver:
         self.reason = ""
         self.counters = DriverCounters()
         self.stand = np.concatenate([robot.joints.stand, robot.joints.stand])
+        self.commands = CommandInterpreter(CommandRules.from_settings(self.s.command_deadline_s, self.s.damping_kd,
+                                                                      robot.actuators.torque_max))
+        self.action: Action = self.commands.decide(0)
         self._ramp_t0 = 0
         self._ramp_q0 = self.stand.copy()
         self._stale_since: int | None = None
@@ -146,62 +135,65 @@ class HardwareDriver:
             self.imu.stop()
 
     # ------------------------------------------------------------------ the cycle
-    def _stale(self, cmd: JointCommand | None, now: int) -> bool:
-        if cmd is None:
-            return True
-        if cmd.deadline_ns and now > cmd.deadline_ns:
-            return True
-        return now - cmd.t_ns > self.s.command_deadline_s * 1e9
-
-    def _joint_torque(self, cmd: JointCommand | None, now: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
-        """Joint torque (and force-mode references q, dq) for this cycle; the bool says "damping"."""
+    def _joint_torque(self, a: Action, now: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+        """Joint torque (and force-mode references q, dq) for this cycle from the interpreted action ``a``; the
+        bool says "damping"."""
         q, dq = self.q, self.dq
         s = self.s
         if self.state in (DriverState.RAMP, DriverState.HOLD):
             if self.state == DriverState.RAMP:
-                a = min(1.0, (now - self._ramp_t0) / max(s.ramp_s * 1e9, 1.0))
-                a = a * a * (3.0 - 2.0 * a)  # smoothstep: zero velocity at both ends
-                if a >= 1.0:
+                x = min(1.0, (now - self._ramp_t0) / max(s.ramp_s * 1e9, 1.0))
+                x = x * x * (3.0 - 2.0 * x)  # smoothstep: zero velocity at both ends
+                if x >= 1.0:
                     self.state = DriverState.HOLD
             else:
-                a = 1.0
-            q_ref = self._ramp_q0 + a * (self.stand - self._ramp_q0)
-            if self.state == DriverState.HOLD and cmd is not None and not self._stale(cmd, now):
+                x = 1.0
+            q_ref = self._ramp_q0 + x * (self.stand - self._ramp_q0)
+            if self.state == DriverState.HOLD and a.reason in (Reason.COMMANDED, Reason.DAMPING_MODE):
                 self.state = DriverState.RUN
             else:
                 return s.ramp_kp * (q_ref - q) - s.ramp_kd * dq, q_ref, np.zeros(10), False
         if self.state != DriverState.RUN:
             return np.zeros(10), q.copy(), np.zeros(10), True
-        if self._stale(cmd, now):
+        if a.reason == Reason.STALE:
             self.counters.stale_cycles += 1
             if self._stale_since is None:
                 self._stale_since = now
             elif now - self._stale_since > s.stale_latch_s * 1e9:
                 self.estop(f"command stale for more than {s.stale_latch_s} s")
-            return -s.damping_kd * dq, q.copy(), np.zeros(10), True
-        self._stale_since = None
-        if cmd.mode == CommandMode.TORQUE:
-            return np.array(cmd.tau_ff, float), q.copy(), np.zeros(10), False
-        if cmd.mode == CommandMode.PD_TORQUE:
-            if self.force:
-                return np.array(cmd.tau_ff, float), cmd.q_ref, cmd.dq_ref, False
-            tau = cmd.tau_ff + cmd.kp * (cmd.q_ref - q) + cmd.kd * (cmd.dq_ref - dq)
-            return tau, cmd.q_ref, cmd.dq_ref, False
-        return -s.damping_kd * dq, q.copy(), np.zeros(10), True
+        else:
+            self._stale_since = None
+        if a.damping:
+            return a.torque(q, dq), q.copy(), np.zeros(10), True
+        if a.mode == CommandMode.PD_TORQUE and self.force:   # the actuators run the PD: feed tau_ff forward
+            return np.clip(a.tau_ff, -a.tau_max, a.tau_max), a.q_ref, a.dq_ref, False
+        return a.torque(q, dq), (a.q_ref if a.mode == CommandMode.PD_TORQUE else q.copy()), \
+            (a.dq_ref if a.mode == CommandMode.PD_TORQUE else np.zeros(10)), False
 
     def _absorb(self, meas: ActuatorMeasurement, now: int) -> None:
         self._meas = meas
         self.q, self.dq, self.tau = self.map.joints_from_actuators(meas.p, meas.v, meas.tau)
         self._last_fresh[meas.fresh] = now
 
-    def step(self, cmd: JointCommand | None, now_ns: int | None = None, user_estop: bool = False) -> StepOutput:
-        """One bus cycle. ``cmd`` is the newest command (None: none yet); ``user_estop`` latches damping."""
-        now = time.monotonic_ns() if now_ns is None else now_ns
+    def step(self, cmd: JointCommand | np.void | None = None, written_ns: int | None = None,
+             now_ns: int | None = None, user_estop: bool = False, force_damping: bool = False) -> StepOutput:
+        """One bus cycle at ``now_ns`` (the receiver's clock, default ``time.monotonic_ns()``).
+
+        ``cmd``: the current ``command_joints`` record (or a :class:`JointCommand`; None: nothing published yet or
+        nothing new), ``written_ns`` the time the blackboard layer recorded at its write, on the same clock as
+        ``now_ns`` (required with ``cmd``; the same record offered again is recognised by it). ``user_estop``
+        latches hardware damping; ``force_damping`` (the supervisor's verdict) damps on the host while it holds."""
+        now = time.monotonic_ns() if now_ns is None else int(now_ns)
         if self.state == DriverState.IDLE:
             raise HardwareError("HardwareDriver.step before start()")
+        if cmd is not None:
+            if written_ns is None:
+                raise HardwareError("HardwareDriver.step: a command needs its blackboard write time (written_ns)")
+            self.commands.receive(cmd, int(written_ns), now)
         if user_estop:
             self.estop("software e-stop (user)")
-        tau_j, q_ref, dq_ref, damping = self._joint_torque(cmd, now)
+        self.action = a = self.commands.decide(now, force_damping)
+        tau_j, q_ref, dq_ref, damping = self._joint_torque(a, now)
         tau_j = np.where(np.isfinite(tau_j), tau_j, 0.0)
         self.tau_cmd = tau_j
         if self.force and damping:
@@ -227,7 +219,7 @@ class HardwareDriver:
             self.counters.damping_cycles += 1
         elif self.state == DriverState.RUN:
             self.counters.run_cycles += 1
-        return StepOutput(self._sense(t_meas), self._joints(meas, t_meas), self.state, damping, self.reason)
+        return StepOutput(self._sense(t_meas), self._joints(meas, t_meas), self.state, damping, self.reason, a)
 
     def _sense(self, t: int) -> dict[str, object]:
         if self.imu is None:
@@ -253,7 +245,8 @@ class HardwareDriver:
         c = self.counters
         out: dict[str, object] = {"state": self.state.name.lower(), "reason": self.reason, "cycles": c.cycles,
                                   "run_cycles": c.run_cycles, "stale_cycles": c.stale_cycles, "damping_cycles": c.damping_cycles,
-                                  "imu_stale_cycles": c.imu_stale_cycles, "actuators": self.act.health()}
+                                  "imu_stale_cycles": c.imu_stale_cycles, "commands": self.commands.counters.as_dict(),
+                                  "actuators": self.act.health()}
         if self.imu is not None:
             out["imu"] = self.imu.health()
         return out

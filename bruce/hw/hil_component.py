@@ -5,12 +5,16 @@ Per tick, ``control_dt * driver.rate_hz`` times (2 at 500 Hz control and a 1 kHz
 fraction of the control period under the emulated BEAR firmware's torque law
 (:meth:`bruce.hw.hil.MujocoHil.advance`), the IMU board emulator puts a fresh frame on its pty, then
 :class:`bruce.hw.driver.HardwareDriver` runs one real bus cycle (BEAR protocol over a pseudo-terminal, pyserial,
-the resynchronising parsers, torque -> iq, stale-command -> damping) and its ``joints``/``sense`` records are
-published. Ground truth (metrics, log) and the scenario operator (``user``) come from
+the resynchronising parsers, the one command interpretation of :mod:`bruce.control.joint_command`, torque -> iq,
+stale-command -> damping) and its ``joints``/``sense`` records are published. Ground truth (metrics, log) and the
+scenario operator (``user``) come from
 :class:`bruce.threads.sim_driver.SimDriverComponent`, which this subclasses, so ``bruce launch robot --emulated``
 prints the ``bruce sim`` summary, plus ``hw_faults``. Faults (``--inject``) are injected into both emulators.
 
-Time: command freshness is judged in simulated time (as in the MuJoCo driver); device deadlines stay in wall time.
+Time: command freshness is the robot's rule (``config/hardware.toml`` ``command_deadline_s``, ``stale_latch_s``) on
+the stack's clock: the receiver's simulated time at each bus cycle minus the tick time the blackboard recorded at the
+command's write (the driver contract of :class:`bruce.threads.sim_driver.SimDriverComponent`), so the emulated walk
+exercises the robot's stale-command rule. Device deadlines stay in wall time.
 """
 
 from __future__ import annotations
@@ -20,7 +24,6 @@ from typing import Mapping
 import numpy as np
 
 from bruce.config import RobotConfig
-from bruce.hw.driver import JointCommand
 from bruce.hw.faults import Faults
 from bruce.hw.hil import MujocoHil
 from bruce.hw.rig import EmulatedRig
@@ -28,19 +31,18 @@ from bruce.hw.settings import HardwareSettings, load_hardware
 from bruce.threads.sim_driver import SimDriverComponent
 
 
-def hil_settings(s: HardwareSettings, command_deadline_s: float) -> HardwareSettings:
-    """Lockstep HIL: commands judged in simulated time with the simulator's deadline; device deadlines generous
-    (the emulators share the interpreter, and a lockstep tick may take longer than its simulated period)."""
+def hil_settings(s: HardwareSettings) -> HardwareSettings:
+    """Lockstep HIL: the robot's command rule unchanged (judged on the stack's simulated clock); device deadlines
+    generous (the emulators share the interpreter, and a lockstep tick may take longer than its simulated period)."""
     return s.with_(bear={"timeout_margin_s": max(s.bear.timeout_margin_s, 0.005), "watchdog_us": 10_000_000},
-                   driver={"command_deadline_s": command_deadline_s, "joint_deadline_s": 2.0,
-                           "stale_latch_s": 1e9})
+                   driver={"joint_deadline_s": 2.0})
 
 
 class HilDriverComponent(SimDriverComponent):
     def __init__(self, robot: RobotConfig, settings, scenario, hw: HardwareSettings | None = None,
                  inject: tuple[str, ...] = (), seed: int = 0) -> None:
         super().__init__(robot, settings, scenario)
-        self.hw_settings = hil_settings(hw or load_hardware(), settings.command_deadline_s)
+        self.hw_settings = hil_settings(hw or load_hardware())
         self.hil = MujocoHil(robot, sim=self.drv, lockstep=True)
         self.faults = Faults.parse(list(inject), seed=seed)
         self.imu_faults = Faults.parse(list(inject), seed=seed + 1)
@@ -70,19 +72,22 @@ class HilDriverComponent(SimDriverComponent):
                     s[k] = v
         return out
 
-    def step(self, tick: int, t: float, inputs: Mapping[str, np.void]) -> dict[str, np.void]:
+    def step(self, tick: int, t: float, inputs: Mapping[str, np.void], *, written_ns: Mapping[str, int],
+             now_ns: int, force_damping: bool = False) -> dict[str, np.void]:
+        """The driver contract of :class:`SimDriverComponent`: the command (its blackboard write time
+        ``written_ns["command_joints"]``) is judged by the hardware driver at each bus cycle, at ``now_ns`` plus the
+        simulated time elapsed since this tick began (lockstep: the clock is the simulation)."""
         rec = inputs.get("command_joints")
-        cmd = None
-        if rec is not None and int(rec["tick"]) >= 0:
-            cmd = JointCommand.from_record(rec)
-            cmd.deadline_ns = 0  # freshness in simulated time from t_ns (the low level's deadline is wall-clock)
+        written = 0 if rec is None else int(written_ns["command_joints"])
         self._log(tick - 1, inputs)
         n = self.bus_cycles_per_tick
         damping = False
+        t0_ns = int(round(self.drv.t * 1e9))
         for _ in range(n):  # the driver's own rate (1 kHz) under the control rate (500 Hz), as on the robot
             self.hil.advance(self.settings.control_dt / n)
             self.rig.imu_emu.emit_now()
-            self._out = o = self.hwd.step(cmd, now_ns=int(round(self.drv.t * 1e9)))
+            now = int(now_ns) + int(round(self.drv.t * 1e9)) - t0_ns
+            self._out = o = self.hwd.step(rec, written_ns=written, now_ns=now, force_damping=force_damping)
             damping = damping or o.damping
         o.damping = damping
         if o.damping and not self._damping:
@@ -94,6 +99,10 @@ class HilDriverComponent(SimDriverComponent):
         walking = self.scenario is not None and self.scenario.command_at(self.drv.t).walk
         self.metrics.update(self.drv.t, self.drv.com(), R, v, w, walking)
         return self._publish(tick)
+
+    def command_counters(self) -> dict[str, object]:
+        """The hardware driver's command interpretation (the MuJoCo driver's own is not used here)."""
+        return self.hwd.commands.counters.as_dict()
 
     def hw_faults(self) -> dict[str, object]:
         h = self.hwd.health()

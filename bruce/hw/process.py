@@ -2,7 +2,7 @@
 
 Writes ``sense``, ``joints`` (every cycle) and ``hw_health`` (every ``health_every`` cycles); reads
 ``command_joints`` (the newest record; stale when its publication, the segment's monotonic write time, is older
-than ``command_deadline_s``, or past its own ``deadline_ns``) and ``user.estop``. Those two segments may appear later (attached lazily). Paced at
+than ``command_deadline_s``: :mod:`bruce.control.joint_command`) and ``user.estop``. Those two segments may appear later (attached lazily). Paced at
 ``driver.rate_hz`` by sleeping to each deadline. Always ends in damping (SIGTERM, SIGINT, an exception, the end of
 ``--duration``), then removes its segments.
 
@@ -32,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from bruce.config import load_robot
-from bruce.hw.driver import HardwareDriver, JointCommand
+from bruce.hw.driver import HardwareDriver
 from bruce.hw.health import HW_HEALTH, health_record
 from bruce.hw.settings import HardwareSettings, load_hardware
 
@@ -130,26 +130,25 @@ def run(ns: str | None = None, emulated: bool = False, hil: bool = True, inject:
         next_t = time.monotonic_ns()
         k = 0
         last_cmd_seq = -1
-        cmd = None
         while not stop.is_set() and (t_end is None or time.monotonic() < t_end):
             t0 = time.monotonic_ns()
             if cmd_seg is None and k % 100 == 0:
                 cmd_seg = _try_attach("command_joints", ns)
             if user_seg is None and k % 100 == 50:
                 user_seg = _try_attach("user", ns)
+            cmd = written = None
             if cmd_seg is not None:
                 rec, seq, _ = cmd_seg.read()
                 if seq and seq != last_cmd_seq:
-                    cmd = JointCommand.from_record(rec)
-                    # age = time since the low-level controller published it (monotonic write time of the
-                    # segment header); the record's own deadline_ns, if set, can be stricter
-                    cmd.t_ns = cmd_seg.last_write_ns()
+                    # judged by the driver's one command interpretation: age = now minus the monotonic write time
+                    # the segment header recorded (never a stamp inside the record)
+                    cmd, written = rec, cmd_seg.last_write_ns()
                     last_cmd_seq = seq
             estop = False
             if user_seg is not None:
                 urec, useq, _ = user_seg.read()
                 estop = bool(useq and urec["estop"])
-            out = drv.step(cmd, user_estop=estop)
+            out = drv.step(cmd, written, user_estop=estop)
             sense_seg.write(SENSE.record(**out.sense))
             joints_seg.write(JOINTS.record(**out.joints))
             dur = time.monotonic_ns() - t0

@@ -1,53 +1,46 @@
 """The MuJoCo driver: physics, sensors, and joint commands applied the way the BEAR actuators apply them.
 
 Per control tick (``settings.control_dt``, 2 ms at 500 Hz) the driver runs ``settings.substeps`` physics steps
-(0.5 ms each). In every physics step the joint torque is evaluated from the latest command, like the BEAR's 2 kHz
-internal loop:
+(0.5 ms each). What a command means is decided once per tick by the one command interpretation every driver uses
+(:mod:`bruce.control.joint_command`: modes, finite checks, torque limits, freshness from the blackboard's write time
+on the receiver's clock, damping past ``command_deadline_s``); the resulting
+:class:`~bruce.control.joint_command.Action` is evaluated in every physics step, like the BEAR's 2 kHz internal
+loop:
 
 - ``MODE_TORQUE``: ``tau = tau_ff``
 - ``MODE_PD``: ``tau = tau_ff + kp (q_ref - q) + kd (dq_ref - dq)`` (BEAR "force" mode)
-- ``MODE_DAMPING`` (also used when the command is older than ``command_deadline_s`` or never arrived):
-  ``tau = -damping_kd * dq``
+- damping (``MODE_DAMPING``, a stale command, none yet, or forced): ``tau = -damping_kd * dq``
 
-and clamped to ``robot.actuators.torque_max``. All joint quantities are DH joint space (package docstring).
+clamped to ``robot.actuators.torque_max``. All joint quantities are DH joint space (package docstring).
 Pushes are applied at the torso's centre of mass in the heading frame (0 deg forward, 90 deg left).
+
+Divergence: when MuJoCo finds a NaN, inf or huge value in the state (its "Nan, Inf or huge value in QACC" warning,
+after which it resets the data and time rewinds), the driver records :attr:`MujocoDriver.diverged` (simulated time
+and MuJoCo's message) and stops advancing: the run is failed with that reason
+(:meth:`bruce.sim.metrics.Metrics.diverge`), never "stayed up".
 """
 
 from __future__ import annotations
-
-from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 
 from bruce.config import RobotConfig
+from bruce.control.joint_command import (MODE_DAMPING, MODE_PD, MODE_TORQUE, Action,  # noqa: F401 (re-exported)
+                                         CommandInterpreter, CommandRules, JointCommand, Reason)
 from bruce.model.mjcf import build_mjcf
 from bruce.model.structure import CONTACT_POINTS
 from bruce.sim.push import Push  # noqa: F401  (re-exported: bruce.sim.driver.Push)
 from bruce.sim.settings import SimSettings
-from bruce.sim.terrain import terrain_xml
+from bruce.sim.terrain import terrain_model
 
-from bruce.shm.schemas import CommandMode  # noqa: E402  (the one numbering of command modes)
-
-MODE_DAMPING = int(CommandMode.DAMPING)
-MODE_TORQUE = int(CommandMode.TORQUE)
-MODE_PD = int(CommandMode.PD_TORQUE)
+_DIVERGED = {int(mujoco.mjtWarning.mjWARN_BADQPOS): "QPOS", int(mujoco.mjtWarning.mjWARN_BADQVEL): "QVEL",
+             int(mujoco.mjtWarning.mjWARN_BADQACC): "QACC"}
 
 
-@dataclass
-class JointTarget:
-    """A joint command as the driver receives it (DH joint space, 10 joints, right leg first).
-
-    ``stamp`` [s] is the (simulated) time the command was computed; it is stale after ``command_deadline_s``.
-    """
-
-    mode: int
-    tau_ff: np.ndarray
-    q_ref: np.ndarray
-    dq_ref: np.ndarray
-    kp: np.ndarray
-    kd: np.ndarray
-    stamp: float
+def command_rules(robot: RobotConfig, settings: SimSettings) -> CommandRules:
+    """The MuJoCo driver's command rules (``config/sim.toml`` ``[driver]``, ``robot.toml`` torque limit)."""
+    return CommandRules.from_settings(settings.command_deadline_s, settings.damping_kd, robot.actuators.torque_max)
 
 
 class MujocoDriver:
@@ -57,9 +50,10 @@ class MujocoDriver:
                  pushes: tuple[Push, ...] = ()) -> None:
         self.robot = robot
         self.settings = settings
-        world, act, self.ground_height = terrain_xml(terrain, settings.terrain)
-        self.xml = build_mjcf(robot, timestep=settings.timestep, extra_world=world, extra_actuator=act,
-                              contact_solref=settings.contact_solref)
+        tr = terrain_model(terrain, settings.terrain)
+        self.ground_height = tr.ground_height
+        self.xml = build_mjcf(robot, timestep=settings.timestep, contact_solref=settings.contact_solref,
+                              **tr.mjcf_kwargs())
         self.model = mujoco.MjModel.from_xml_string(self.xml)
         self.data = mujoco.MjData(self.model)
         self.terrain = terrain
@@ -75,12 +69,13 @@ class MujocoDriver:
         gyr = m.sensor("imu_gyro")
         self._acc_adr = slice(acc.adr[0], acc.adr[0] + 3)
         self._gyr_adr = slice(gyr.adr[0], gyr.adr[0] + 3)
-        self._tau_max = robot.actuators.torque_max
-        self._cmd: JointTarget | None = None
+        self.commands = CommandInterpreter(command_rules(robot, settings))
+        self.action: Action = self.commands.decide(0)   # nothing received yet: damping
         self._f6 = np.zeros(6)
         self.tau_applied = np.zeros(10)
         self.stale_ticks = 0
         self.damping_since: float | None = None   # sim time the driver entered damping (None while commanded)
+        self.diverged: tuple[float, str] | None = None   # (sim time, MuJoCo's message) once the physics diverged
         self.seesaw_target = 0.0
         self.reset()
 
@@ -104,30 +99,32 @@ class MujocoDriver:
         z_sole = min(d.site(f"{p}_{leg}").xpos[2] for p, leg in CONTACT_POINTS)
         d.qpos[2] = self.ground_height - z_sole + self.settings.start_height_margin
         mujoco.mj_forward(m, d)
-        self._cmd = None
+        self.commands = CommandInterpreter(self.commands.rules)
+        self.action = self.commands.decide(0)
         self.damping_since = 0.0
+        self.diverged = None
 
     # ------------------------------------------------------------------ commands
-    def apply(self, cmd: JointTarget | None) -> None:
-        """Latch a new joint command (``None`` keeps the previous one)."""
-        if cmd is not None:
-            self._cmd = cmd
+    def command(self, cmd: JointCommand | np.void | None, written_ns: int, now_ns: int,
+                force_damping: bool = False) -> Action:
+        """Interpret the current ``command_joints`` record (``cmd``; ``None``: nothing published) written at
+        ``written_ns`` by the blackboard's clock, at the receiver's ``now_ns`` (same clock), and latch the resulting
+        action for the next :meth:`step`. ``force_damping``: supervisor verdict / latched e-stop."""
+        return self.apply(self.commands.step(cmd, written_ns, now_ns, force_damping))
+
+    def apply(self, action: Action) -> Action:
+        """Latch an interpreted action for the next :meth:`step` (bookkeeping of the damping episodes)."""
+        self.action = action
+        if action.damping:
+            if self.damping_since is None:
+                self.damping_since = self.t
+                self.stale_ticks += action.reason == Reason.STALE
+        else:
+            self.damping_since = None
+        return action
 
     def _torque(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
-        c = self._cmd
-        t = self.t
-        if c is None or c.mode == MODE_DAMPING or (t - c.stamp) > self.settings.command_deadline_s + 1e-9:
-            if c is not None and c.mode != MODE_DAMPING and self.damping_since is None:
-                self.stale_ticks += 1
-            if self.damping_since is None:
-                self.damping_since = t
-            return -self.settings.damping_kd * dq
-        self.damping_since = None
-        if c.mode == MODE_PD:
-            tau = c.tau_ff + c.kp * (c.q_ref - q) + c.kd * (c.dq_ref - dq)
-        else:
-            tau = c.tau_ff
-        return np.clip(tau, -self._tau_max, self._tau_max)
+        return self.action.torque(q, dq)
 
     def _push_force(self, t: float) -> np.ndarray:
         f = np.zeros(3)
@@ -140,9 +137,13 @@ class MujocoDriver:
         return f
 
     def step(self) -> None:
-        """Advance one control period, evaluating the joint command at every physics step."""
+        """Advance one control period, evaluating the latched action at every physics step. After a divergence the
+        physics no longer advances (its state was reset by MuJoCo and is meaningless)."""
         m, d = self.model, self.data
         for _ in range(self.settings.substeps):
+            if self.diverged is not None:
+                return
+            t_before = d.time
             q = d.qpos[7:17]
             dq = d.qvel[6:16]
             tau = self._torque(q, dq)
@@ -152,6 +153,17 @@ class MujocoDriver:
                 d.ctrl[10] = self.seesaw_target
             d.xfrc_applied[self._base, :3] = self._push_force(d.time)
             mujoco.mj_step(m, d)
+            self._check_divergence(t_before)
+
+    def _check_divergence(self, t_before: float) -> None:
+        d = self.data
+        for w, what in _DIVERGED.items():
+            if d.warning[w].number:
+                self.diverged = (float(t_before), f"MuJoCo diverged at t = {t_before:.4f} s: Nan, Inf or huge value "
+                                 f"in {what} at DOF {int(d.warning[w].lastinfo)} (MuJoCo reset the state)")
+                return
+        if d.time < t_before:      # a reset we did not name: time rewound
+            self.diverged = (float(t_before), f"MuJoCo reset the simulation at t = {t_before:.4f} s")
 
     # ------------------------------------------------------------------ readings
     def contact_forces(self) -> np.ndarray:

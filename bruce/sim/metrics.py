@@ -3,7 +3,10 @@
 Definitions (documented once, used by ``bruce sim`` and the tests):
 
 - **fell**: at any time the whole-body CoM is below 60 % of its nominal standing height above the ground, or the
-  torso tilt (angle between the base z axis and world z) exceeds 45 deg.
+  torso tilt (angle between the base z axis and world z) exceeds 45 deg; also set when the simulation diverged
+  (the robot's state is lost, so no check that a run stayed up may pass).
+- **failure**: why the run failed when it was not a fall (``None`` otherwise): MuJoCo's divergence ("Nan, Inf or
+  huge value in QACC", after which MuJoCo resets the state and time rewinds), named with its simulated time.
 - **distance_m**: horizontal distance between the CoM at the start and at the end.
 - **mean_velocity**: ``[vx, vy, yaw_rate]`` of the base in the heading frame, averaged over the walking part of the
   run (the operator commands walking) after its first second.
@@ -33,6 +36,7 @@ class Metrics:
     fell: bool = False
     t_fell: float | None = None
     max_tilt_deg: float = 0.0
+    failure: str | None = None
     _p0: np.ndarray | None = None
     _p_last: np.ndarray | None = None
     _walk_start: float | None = None
@@ -71,6 +75,14 @@ class Metrics:
         else:
             self._walk_start = None if self._v_n == 0 else self._walk_start
 
+    def diverge(self, t: float, reason: str) -> None:
+        """The simulation diverged at ``t`` [s]: a failed run with ``reason`` (idempotent: the first one counts)."""
+        if self.failure is None:
+            self.failure = reason
+            if not self.fell:
+                self.fell = True
+                self.t_fell = t
+
     def summary(self) -> dict:
         dist = 0.0 if self._p0 is None else float(np.linalg.norm((self._p_last - self._p0)[:2]))
         mean_v = (self._v_sum / self._v_n).tolist() if self._v_n else [0.0, 0.0, 0.0]
@@ -82,6 +94,6 @@ class Metrics:
             survived = applied and not (self.fell and self.t_fell is not None and self.t_fell <= judge)
             pushes.append({"t": p.t, "force": p.force, "angle": p.angle_deg, "duration": p.duration,
                            "applied": applied, "survived": bool(survived)})
-        return {"fell": self.fell, "t_fell": self.t_fell, "distance_m": dist, "mean_velocity": mean_v,
-                "max_tilt_deg": self.max_tilt_deg, "pushes": pushes,
+        return {"fell": self.fell, "t_fell": self.t_fell, "failure": self.failure, "distance_m": dist,
+                "mean_velocity": mean_v, "max_tilt_deg": self.max_tilt_deg, "pushes": pushes,
                 "flight_fraction": self._n_flight / self._n_ticks if self._n_ticks else 0.0}

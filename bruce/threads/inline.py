@@ -29,6 +29,7 @@ def run_inline(driver, components: Sequence[Component], n_ticks: int,
     Returns the final blackboard (segment name -> record)."""
     bb: dict[str, np.void] = {name: s.zeros() for name, s in SCHEMAS.items()}
     bb.update(driver.start())
+    written = {name: 0 for name in bb}   # the blackboard layer's write time of each record (stack tick time, ns)
     for k in range(n_ticks):
         t_ns = int(round(driver.t * 1e9))
         t = t_ns * 1e-9              # exactly what a process reads from a record stamp: inline == lockstep
@@ -37,7 +38,8 @@ def run_inline(driver, components: Sequence[Component], n_ticks: int,
             for name, rec in out.items():
                 stamp(rec, k, t_ns)
                 bb[name] = rec
-        bb.update(driver.step(k + 1, t, {name: bb[name] for name in driver.inputs}))
+                written[name] = t_ns
+        bb.update(driver.step(k + 1, t, {name: bb[name] for name in driver.inputs}, written_ns=written, now_ns=t_ns))
         if on_tick is not None and on_tick(k, bb):
             break
     return bb

@@ -235,18 +235,22 @@ def _drive(comp, outs, ins, args, stats: LoopStats, parent: int) -> dict[str, An
                 if not lost:
                     stalls += 1
                 lost = True
-                rec = cmd_seg.read()[0]
             else:
                 lost = False
+            # the command and the tick time the blackboard recorded at its write (the driver judges its age on
+            # the stack's clock; in lockstep nothing newer can be written until this tick is published)
+            rec, _, written = cmd_seg.read()
+            now_ns = int(round(comp.t * 1e9))
         else:
             rec = cmd_seg.read()[0]
+            written, now_ns = cmd_seg.last_write_ns(), time.monotonic_ns()   # real time: the monotonic clock
         if lost:
             # the control pipeline is broken: what its surviving stages publish now depends on scheduling, so it is
             # no longer logged (the physics, and so the outcome, stays deterministic)
             inputs = {"command_joints": rec, "state": None, "plan": None}
         else:
             inputs = {"command_joints": rec, "state": ins["state"].read()[0], "plan": ins["plan"].read()[0]}
-        recs = comp.step(k + 1, comp.t, inputs)
+        recs = comp.step(k + 1, comp.t, inputs, written_ns={"command_joints": written}, now_ns=now_ns)
         while pauses and comp.t >= pauses[0] - 1e-9:
             # deterministic fault injection: hold the clock before publishing this tick until the supervisor has
             # applied the faults scheduled at this time (it answers on our stdin)

@@ -1,9 +1,10 @@
 """The simulator process: the MuJoCo driver (:mod:`bruce.sim.driver`) as the clock of the stack.
 
-Each tick it applies the latest ``command_joints`` (stale -> damping, as the real driver does), advances the
-physics one control period and publishes ``joints`` and ``sense``. When it runs a scenario it is also the scenario's
-operator: it writes ``user`` from the scenario's command schedule before ``sense``, so every process sees the
-command of the same tick (deterministic lockstep). Ground truth feeds the outcome :class:`~bruce.sim.metrics.Metrics`
+Each tick it interprets the latest ``command_joints`` with the one command interpretation of every driver
+(:mod:`bruce.control.joint_command`: freshness from the blackboard's write time on the receiver's clock, stale ->
+damping, as the real driver does), advances the physics one control period and publishes ``joints`` and ``sense``.
+When it runs a scenario it is also the scenario's operator: it writes ``user`` from the scenario's command schedule
+before ``sense``, so every process sees the command of the same tick (deterministic lockstep). Ground truth feeds the outcome :class:`~bruce.sim.metrics.Metrics`
 and a trajectory log for plots (it also reads ``state`` and ``plan``, for the log only).
 """
 
@@ -19,7 +20,7 @@ from bruce.control.dcm.params import load_gait
 from bruce.control.gaits import gait_id
 from bruce.model.structure import CONTACT_POINTS
 from bruce.shm.schemas import JOINTS, SENSE, USER, Source, UserMode
-from bruce.sim.driver import JointTarget, MujocoDriver
+from bruce.sim.driver import MujocoDriver
 from bruce.sim.metrics import Metrics
 from bruce.sim.scenario import Scenario
 from bruce.sim.settings import SimSettings
@@ -58,6 +59,20 @@ def seesaw_profile(p: dict, t: float) -> float:
 
 
 class SimDriverComponent(Component):
+    """The MuJoCo driver as a component (the driver contract, shared with
+    :class:`bruce.hw.driver_component.HardwareDriverComponent` and :class:`bruce.hw.hil_component.HilDriverComponent`):
+
+    - ``start() -> records`` of tick 0; ``t`` the simulated time [s]; the component is the stack's clock
+      (``trigger = None``);
+    - ``step(tick, t, inputs, written_ns=..., now_ns=..., force_damping=False)``: ``inputs`` the records of
+      :attr:`inputs`; ``written_ns[name]`` the time the **blackboard layer** recorded when that record was written
+      (lockstep/inline: the tick time [ns] the runner passed to the write; real time: the segment header's monotonic
+      write time) and ``now_ns`` the receiver's clock on the same time base (lockstep/inline: this tick's time
+      ``round(t * 1e9)``; real time: ``time.monotonic_ns()``); ``force_damping`` the supervisor verdict / latched
+      e-stop. Both times are required: a stamp inside the record (``t_ns``, ``deadline_ns``) is never used;
+    - ``safe_outputs(tick, t)``: nothing (a driver publishes measurements, never commands).
+    """
+
     name = "driver"
     inputs = ("command_joints", "state", "plan")
     outputs = ("joints", "sense", "user")
@@ -127,13 +142,13 @@ class SimDriverComponent(Component):
         """The records of tick 0 (before any command)."""
         return self._publish(0)
 
-    def step(self, tick: int, t: float, inputs: Mapping[str, np.void]) -> dict[str, np.void]:
-        """Apply the command computed for tick ``tick - 1``, advance one control period, publish tick ``tick``."""
+    def step(self, tick: int, t: float, inputs: Mapping[str, np.void], *, written_ns: Mapping[str, int],
+             now_ns: int, force_damping: bool = False) -> dict[str, np.void]:
+        """Apply the command computed for tick ``tick - 1`` (interpreted at ``now_ns``, see the class docstring),
+        advance one control period, publish tick ``tick``."""
         cmd = inputs.get("command_joints")
         d = self.drv
-        if cmd is not None and int(cmd["tick"]) >= 0:
-            d.apply(JointTarget(int(cmd["mode"]), cmd["tau_ff"].copy(), cmd["q_ref"].copy(), cmd["dq_ref"].copy(),
-                                cmd["kp"].copy(), cmd["kd"].copy(), int(cmd["t_ns"]) * 1e-9))
+        d.command(cmd, 0 if cmd is None else int(written_ns["command_joints"]), int(now_ns), force_damping)
         if cmd is not None:
             self.controller_counters = {k: int(cmd[k]) for k in ("solver_failures", "fallback_ticks",
                                                                   "saturation_ticks", "safety_stop")}
@@ -155,7 +170,13 @@ class SimDriverComponent(Component):
         v, w = d.base_twist()
         walking = self.scenario is not None and self.scenario.command_at(d.t).walk
         self.metrics.update(d.t, d.com(), R, v, w, walking, contacts=d.contact_forces() > 0.0)
+        if d.diverged is not None:
+            self.metrics.diverge(*d.diverged)
         return self._publish(tick)
+
+    def command_counters(self) -> dict[str, object]:
+        """What the command interpretation saw (received, accepted, rejected per cause, stale/damping cycles)."""
+        return self.drv.commands.counters.as_dict()
 
     def _log(self, tick: int, inputs: Mapping[str, np.void]) -> None:
         if tick % self.log_every:

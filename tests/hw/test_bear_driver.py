@@ -204,7 +204,7 @@ def step_until(d, pred, timeout_s, cmd_fn=lambda: None):
     t_end = time.monotonic() + timeout_s
     out, cycles = None, 0
     while time.monotonic() < t_end:
-        out = d.step(cmd_fn())
+        out = d.step(cmd_fn(), time.monotonic_ns())   # a command (if any) written to the blackboard just now
         cycles += 1
         if pred(out):
             break
@@ -212,15 +212,14 @@ def step_until(d, pred, timeout_s, cmd_fn=lambda: None):
 
 
 def test_missing_motor_mid_run_ends_in_damping(robot, hw):
-    from bruce.hw.driver import JointCommand
+    from bruce.control.joint_command import JointCommand
 
     with EmulatedRig(robot, hw, with_imu=False) as rig:
         d = rig.driver
         d.start(skip_ramp=True)
 
         def cmd():
-            return JointCommand(1, np.zeros(10), d.stand, np.zeros(10), np.zeros(10), np.zeros(10),
-                                time.monotonic_ns())
+            return JointCommand(1, np.zeros(10), d.stand, np.zeros(10), np.zeros(10), np.zeros(10))
 
         out, _ = step_until(d, lambda o: o.state.name == "RUN", 5.0, cmd)
         assert out.state.name == "RUN"

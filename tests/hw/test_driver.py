@@ -8,7 +8,8 @@ import time
 import numpy as np
 import pytest
 
-from bruce.hw.driver import DriverState, JointCommand
+from bruce.control.joint_command import JointCommand
+from bruce.hw.driver import DriverState
 from bruce.hw.joint_map import JointMap
 from bruce.hw.rig import EmulatedRig, actuator_ids
 from bruce.hw.settings import load_hardware
@@ -22,10 +23,15 @@ def hw():
                                          "stale_latch_s": 0.3})
 
 
-def cmd_now(mode, tau=None, q=None, kp=0.0, kd=0.0):
+def cmd(mode, tau=None, q=None, kp=0.0, kd=0.0):
     z = np.zeros(10)
     return JointCommand(int(mode), z if tau is None else tau, z if q is None else q, z, np.full(10, kp),
-                        np.full(10, kd), time.monotonic_ns())
+                        np.full(10, kd))
+
+
+def step_now(d, c, **kw):
+    """One cycle with ``c`` written to the blackboard just now (monotonic clock, as on the robot)."""
+    return d.step(c, time.monotonic_ns(), **kw)
 
 
 def test_ramp_to_stand_then_commands(robot, hw):
@@ -50,8 +56,8 @@ def test_ramp_to_stand_then_commands(robot, hw):
         assert out.joints["fault"].max() == 0
         # TORQUE mode: the joint torques reach the BEARs as kappa / Kt
         tau = np.linspace(-1, 1, 10)
-        out = d.step(cmd_now(CommandMode.TORQUE, tau=tau))
-        out = d.step(cmd_now(CommandMode.TORQUE, tau=tau))
+        out = step_now(d, cmd(CommandMode.TORQUE, tau=tau))
+        out = step_now(d, cmd(CommandMode.TORQUE, tau=tau))
         assert d.state == DriverState.RUN and not out.damping
         kappa = JointMap().actuator_torque(tau)
         time.sleep(0.02)
@@ -65,19 +71,18 @@ def test_stale_command_damps_then_latches(robot, hw):
     with EmulatedRig(robot, hw, with_imu=False) as rig:
         d = rig.driver
         d.start(skip_ramp=True)
-        d.step(cmd_now(CommandMode.PD_TORQUE, q=d.stand, kp=10, kd=0.3))
+        step_now(d, cmd(CommandMode.PD_TORQUE, q=d.stand, kp=10, kd=0.3))
         assert d.state == DriverState.RUN
-        old = cmd_now(CommandMode.PD_TORQUE, q=d.stand, kp=10, kd=0.3)
-        old.t_ns -= int(1e9)  # issued a second ago: stale
+        old = cmd(CommandMode.PD_TORQUE, q=d.stand, kp=10, kd=0.3)
         dq_before = d.dq.copy()
-        out = d.step(old)
+        out = d.step(old, time.monotonic_ns() - int(1e9))  # written to the blackboard a second ago: stale
         assert out.damping and d.state == DriverState.RUN and d.counters.stale_cycles == 1
         assert d.tau_cmd == pytest.approx(-hw.driver.damping_kd * dq_before, abs=1e-9)
-        out = d.step(cmd_now(CommandMode.PD_TORQUE, q=d.stand, kp=10, kd=0.3))  # fresh again: recovers
+        out = step_now(d, cmd(CommandMode.PD_TORQUE, q=d.stand, kp=10, kd=0.3))  # fresh again: recovers
         assert not out.damping
-        expired = cmd_now(CommandMode.PD_TORQUE, q=d.stand)
-        expired.deadline_ns = time.monotonic_ns() - 1  # its own deadline passed
-        assert d.step(expired).damping
+        nan = cmd(CommandMode.TORQUE, tau=np.full(10, np.nan))   # never applied; the last valid one ages out
+        out = step_now(d, nan)
+        assert np.isfinite(d.tau_cmd).all() and d.commands.counters.rejected == {"NONFINITE": 1}
         t_end = time.monotonic() + 10
         while d.state != DriverState.DAMPED and time.monotonic() < t_end:
             out = d.step(None)
@@ -87,7 +92,7 @@ def test_stale_command_damps_then_latches(robot, hw):
                                                    for i in actuator_ids(robot)):
             time.sleep(0.005)
         assert all(rig.bear_emu.motor(i).torque_enable == 3 for i in actuator_ids(robot))
-        out = d.step(cmd_now(CommandMode.TORQUE, tau=np.ones(10)))  # latched: commands are ignored
+        out = step_now(d, cmd(CommandMode.TORQUE, tau=np.ones(10)))  # latched: commands are ignored
         assert out.damping and d.state == DriverState.DAMPED
 
 
@@ -95,10 +100,10 @@ def test_damping_mode_and_user_estop(robot, hw):
     with EmulatedRig(robot, hw, with_imu=False) as rig:
         d = rig.driver
         d.start(skip_ramp=True)
-        d.step(cmd_now(CommandMode.TORQUE))
-        out = d.step(cmd_now(CommandMode.DAMPING))
+        step_now(d, cmd(CommandMode.TORQUE))
+        out = step_now(d, cmd(CommandMode.DAMPING))
         assert out.damping and d.state == DriverState.RUN
-        out = d.step(cmd_now(CommandMode.TORQUE), user_estop=True)
+        out = step_now(d, cmd(CommandMode.TORQUE), user_estop=True)
         assert d.state == DriverState.DAMPED and "user" in out.reason
         d.stop()
         assert d.health()["state"] == "damped"
@@ -107,4 +112,4 @@ def test_damping_mode_and_user_estop(robot, hw):
 def test_command_record_conversion():
     rec = COMMAND_JOINTS.record(mode=2, tau_ff=np.arange(10.0), kp=np.full(10, 3.0), t_ns=5, deadline_ns=9)
     c = JointCommand.from_record(rec)
-    assert c.mode == 2 and c.tau_ff[3] == 3.0 and c.kp[0] == 3.0 and c.t_ns == 5 and c.deadline_ns == 9
+    assert c.mode == 2 and c.tau_ff[3] == 3.0 and c.kp[0] == 3.0  # the record's own stamps are not carried

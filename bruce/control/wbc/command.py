@@ -1,4 +1,5 @@
-"""The joint command the whole-body controller produces (DH joint space, 10 joints, right leg first)."""
+"""What the whole-body controller produces: the one joint-command type (:mod:`bruce.control.joint_command`, DH
+joint space, 10 joints, right leg first) extended by the QP solution and the controller's health."""
 
 from __future__ import annotations
 
@@ -6,14 +7,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bruce.shm.schemas import CommandMode  # the one numbering, shared with the drivers and command_joints
+from bruce.control.joint_command import MODE_DAMPING, MODE_PD, MODE_TORQUE, JointCommand
 
-MODE_DAMPING = int(CommandMode.DAMPING)
-"""Joint damping only (``tau = -kd dq`` in the actuator)."""
-MODE_TORQUE = int(CommandMode.TORQUE)
-"""Feed-forward torque only."""
-MODE_PD = int(CommandMode.PD_TORQUE)
-"""``tau = tau_ff + kp (q_ref - q) + kd (dq_ref - dq)`` evaluated by the actuator at 2 kHz (BEAR "force" mode)."""
+__all__ = ["JointCommand", "MODE_DAMPING", "MODE_PD", "MODE_TORQUE", "WbcCommand", "WbcStatus"]
 
 
 @dataclass
@@ -35,21 +31,11 @@ class WbcStatus:
 
 
 @dataclass
-class JointCommand:
-    """One command for the actuators. Arrays are owned by the controller and overwritten next tick.
+class WbcCommand(JointCommand):
+    """The whole-body controller's output: the one :class:`~bruce.control.joint_command.JointCommand` (what goes to
+    the actuators; arrays owned by the controller and overwritten next tick) plus the QP solution for logging:
+    ``qdd`` (16) and ``forces`` (4x3, world, toe_r/heel_r/toe_l/heel_l), and the controller's ``status``."""
 
-    ``tau_ff`` [N m], ``q_ref`` [rad], ``dq_ref`` [rad/s], ``kp`` [N m/rad], ``kd`` [N m s/rad] per joint;
-    ``mode`` one of :data:`MODE_DAMPING`, :data:`MODE_TORQUE`, :data:`MODE_PD`; ``t`` the state time it was computed
-    for [s]. ``qdd`` (16) and ``forces`` (4x3, world, toe_r/heel_r/toe_l/heel_l) are the QP solution, for logging.
-    """
-
-    t: float = 0.0
-    mode: int = MODE_DAMPING
-    tau_ff: np.ndarray = field(default_factory=lambda: np.zeros(10))
-    q_ref: np.ndarray = field(default_factory=lambda: np.zeros(10))
-    dq_ref: np.ndarray = field(default_factory=lambda: np.zeros(10))
-    kp: np.ndarray = field(default_factory=lambda: np.zeros(10))
-    kd: np.ndarray = field(default_factory=lambda: np.zeros(10))
     qdd: np.ndarray = field(default_factory=lambda: np.zeros(16))
     forces: np.ndarray = field(default_factory=lambda: np.zeros((4, 3)))
     status: WbcStatus = field(default_factory=WbcStatus)

@@ -26,7 +26,7 @@ from bruce.control.contact import Phase, stance_legs
 from bruce.control.rotations import rot_y, rot_z
 from bruce.control.wbc.kernels import (all_finite, any_true, assemble_tasks, blend_tables, clamp_actuator_torques, fill_qp,
                                        joint_torques, pd_references)
-from bruce.control.wbc.command import MODE_DAMPING, MODE_PD, JointCommand
+from bruce.control.wbc.command import MODE_DAMPING, MODE_PD, WbcCommand
 from bruce.control.wbc.params import N_ROWS, ROWS, WbcParams, load_wbc_params, torque_limit
 from bruce.control.wbc.qp import NQDD, WbcQP
 from bruce.control.wbc.references import WbcReferences
@@ -38,7 +38,7 @@ _FLIGHT = int(Phase.FLIGHT)
 
 
 class WholeBodyController:
-    """Weighted-QP whole-body controller. ``step`` returns the same :class:`JointCommand` object every tick."""
+    """Weighted-QP whole-body controller. ``step`` returns the same :class:`WbcCommand` object every tick."""
 
     def __init__(self, robot: RobotConfig, params: WbcParams | None = None, ik: SwingLegIK | None = None):
         self.robot = robot
@@ -47,7 +47,7 @@ class WholeBodyController:
         self.qp = WbcQP(p.mu, p.osqp, p.residual_check)
         self.ik: SwingLegIK = ik or ClosedFormSwingIK(robot)
         self.tau_max = torque_limit(robot, p)
-        self.cmd = JointCommand()
+        self.cmd = WbcCommand()
         self.J = np.zeros((N_ROWS, NQDD))      # stacked task Jacobian
         self.e = np.zeros(N_ROWS)              # desired task acceleration minus drift
         tab = self._table = p.phases[int(Phase.DOUBLE)]
@@ -243,7 +243,7 @@ class WholeBodyController:
         return ""
 
     # ------------------------------------------------------------------ the tick
-    def step(self, t: float, est, ref: WbcReferences) -> JointCommand:
+    def step(self, t: float, est, ref: WbcReferences) -> WbcCommand:
         """One control tick for the estimated state ``est`` (:class:`bruce.control.estimator.EstimatorOutput`) and
         the references ``ref`` at time ``t`` [s]."""
         p, c = self.params, self.cmd
@@ -311,7 +311,7 @@ class WholeBodyController:
             s.saturated_joints += sat
         return c
 
-    def _damping(self, est, finite: bool) -> JointCommand:
+    def _damping(self, est, finite: bool) -> WbcCommand:
         c, s = self.cmd, self.cmd.status
         s.fallback = True
         s.fallback_ticks += 1
