@@ -95,6 +95,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_json_flag(st)
     st.set_defaults(func=_cmd_set)
 
+    es = s.add_parser("estop", parents=[parent], help="latch the e-stop of the running stack (--reset releases it)",
+                      description="Latch the stack's e-stop: every joint is damped, whoever writes the user segment "
+                      "(teleop, a bridge), until `bruce shm estop --reset`. Refused (exit 2, nothing written) if no "
+                      "stack runs in the namespace.")
+    es.add_argument("--reset", action="store_true", help="release the latch (the deliberate local reset)")
+    es.add_argument("--status", action="store_true", help="only print whether it is latched")
+    es.add_argument("--reason", default="", metavar="TEXT", help="one line recorded with it")
+    add_json_flag(es)
+    es.set_defaults(func=_cmd_estop)
+
     rs = s.add_parser("reset", parents=[parent], help="remove stale segments (--all: every segment)",
                       description="Remove the segments whose writer is dead or closed (and unreadable ones). "
                       "--all removes every segment of the namespace, refusing while a live writer exists unless "
@@ -255,30 +265,43 @@ def _parse_assignments(items: list[str]) -> dict[str, str]:
 
 
 def _cmd_set(args: argparse.Namespace) -> int:
-    from bruce.shm import Segment, SegmentNotFound
+    from bruce.shm import Segment, SegmentNotFound, ShmError
     from bruce.shm.display import record_json
     from bruce.shm.schemas import Source, get_schema, validate_update
+
+    from bruce.shm.estop import require_stack
+    from bruce.shm.schemas import sanitize_record
 
     ns = _namespace(args)
     schema = get_schema(args.segment)
     updates = _parse_assignments(args.assignments)
-    base = None
+    validate_update(schema, updates)  # a bad field or value: one line before anything else
+    require_stack(ns)  # a namespace without a live stack (a typo): refused, nothing created
     try:
         cur = Segment.attach(args.segment, schema, namespace=ns)
     except SegmentNotFound:
-        cur = None
-    if cur is not None:
-        try:
-            rec, seq, _t = cur.read()
-            if seq > 0:
-                base = rec
-        finally:
-            cur.close()
+        raise UserError(f"the running stack in namespace {ns!r} has no {args.segment!r} segment: refused, nothing "
+                        "written") from None
+    try:
+        rec, seq, _t = cur.read()
+        base = rec if seq > 0 else None
+    finally:
+        cur.close()
+    if base is not None:
+        base, bad = sanitize_record(schema, base)
+        if bad:  # never carry an invalid field (a NaN written through the API) forward
+            print(f"note: the current record had invalid {', '.join(bad)}; reset to the default", file=sys.stderr)
     new = validate_update(schema, updates, base)  # raises before anything is opened for writing
     new["t_ns"] = time.monotonic_ns()
     if "source" in (schema.dtype.names or ()):
         new["source"] = int(Source.CLI)
-    w = Segment.create(args.segment, schema, namespace=ns, unlink_on_exit=False)
+    try:
+        w = Segment.create(args.segment, schema, namespace=ns, unlink_on_exit=False)
+    except SegmentNotFound:
+        raise
+    except ShmError as e:
+        hint = " (`bruce shm estop` e-stops whoever writes it)" if "already written" in str(e) else ""
+        raise UserError(f"{e}{hint}") from None
     try:
         seq = w.write(new, t_ns=int(new["t_ns"]))
     finally:
@@ -289,6 +312,30 @@ def _cmd_set(args: argparse.Namespace) -> int:
     else:
         print(f"/bruce.{ns}.{args.segment} seq {seq}: " + ", ".join(f"{k}={record_json(new, [k])[k]}"
                                                                     for k in updates))
+    return 0
+
+
+def _cmd_estop(args: argparse.Namespace) -> int:
+    from bruce.shm import estop
+
+    ns = _namespace(args)
+    if args.status:
+        rec = estop.read(ns)
+        latched = rec is not None and bool(rec["latched"])
+        reason = "" if rec is None else rec["reason"].decode(errors="replace")
+        if args.json:
+            print_json({"namespace": ns, "latched": latched, "reason": reason})
+        else:
+            print(f"/bruce.{ns}.estop: {'LATCHED' if latched else 'released'}" + (f" ({reason})" if reason else ""))
+        return 0
+    if args.reset:
+        rec = estop.release(ns, reason=args.reason or "reset by operator")
+    else:
+        rec = estop.trigger(ns, reason=args.reason or "bruce shm estop")
+    if args.json:
+        print_json({"namespace": ns, "latched": bool(rec["latched"]), "count": int(rec["count"])})
+    else:
+        print(f"/bruce.{ns}.estop: {'LATCHED: every joint damped until `bruce shm estop --reset`' if rec['latched'] else 'released'}")
     return 0
 
 

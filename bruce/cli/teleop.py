@@ -1,7 +1,10 @@
 """``bruce teleop``: a keyboard cockpit in the terminal for a running stack.
 
 It writes only the ``user`` segment, through the same validation as ``bruce shm set``
-(:func:`bruce.shm.schemas.validate_user_update`), and shows the robot's state and loop health.
+(:func:`bruce.shm.schemas.validate_user_update`), and shows the robot's state and loop health. The e-stop key also
+latches the stack's e-stop (:mod:`bruce.shm.estop`), which only ``bruce shm estop --reset`` releases. Before every
+write it checks that its stack is still there (a live writer in the namespace, its ``user`` segment not replaced) and
+says so instead of writing into a dead segment.
 """
 
 from __future__ import annotations
@@ -87,11 +90,24 @@ def _status_line(ns: str) -> str:
     return " | ".join(parts)
 
 
+def stack_gone(ns: str, w) -> str:
+    """Why the stack this teleop drives is gone ("" if it is there): the user segment was replaced (a restart) or
+    removed, or no process writes any segment of the namespace any more."""
+    from bruce.shm.estop import stack_alive
+
+    if w.is_orphaned():
+        return "its user segment was removed or replaced (the stack stopped or restarted): restart teleop"
+    if not stack_alive(ns):
+        return f"no process of namespace {ns!r} is alive any more (the stack stopped)"
+    return ""
+
+
 def run(args: argparse.Namespace) -> int:
     from bruce.config import load_robot
     from bruce.errors import UserError
-    from bruce.shm import Segment
-    from bruce.shm.schemas import USER, Source, validate_user_update
+    from bruce.shm import Segment, ShmError
+    from bruce.shm import estop as estop_latch
+    from bruce.shm.schemas import USER, Source, sanitize_record, validate_user_update
 
     ns = args.robot or load_robot().name
     interactive = args.keys is None
@@ -103,13 +119,26 @@ def run(args: argparse.Namespace) -> int:
         cur_seg.close()
     except Exception:  # noqa: BLE001
         raise UserError(f"no running stack in namespace {ns!r} (start one with `bruce launch sim`)") from None
+    estop_latch.require_stack(ns)
+    base, _bad = sanitize_record(USER, base)  # never carry a NaN written through the API forward
     w = Segment.create("user", USER, namespace=ns, unlink_on_exit=False)
     fields = {f: (float(base[f]) if f not in ("walk", "estop", "gait") else int(base[f]))
               for f in ("walk", "vx", "vy", "yaw_rate", "dz_com", "roll", "pitch", "estop", "gait")}
     rec = base
+    next_check = [0.0]
 
     def send(new: dict) -> tuple[dict, str]:
         nonlocal rec
+        if int(new.get("estop", 0)) and not int(fields.get("estop", 0)):  # the e-stop key: latch it as well
+            try:
+                estop_latch.trigger(ns, "teleop e-stop key", Source.TELEOP)
+            except ShmError as e:
+                return fields, f"E-STOP NOT LATCHED: {e}"
+        if time.monotonic() >= next_check[0]:  # checked at most every 0.2 s (it scans the namespace)
+            gone = stack_gone(ns, w)
+            if gone:
+                return fields, f"STACK GONE: {gone}"
+            next_check[0] = time.monotonic() + (0.0 if not interactive else 0.2)
         try:
             upd = validate_user_update(new, base=rec)
         except UserError as e:

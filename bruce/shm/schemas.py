@@ -148,6 +148,21 @@ class Schema:
             rec[k] = v
         return rec[()]
 
+    @cached_property
+    def checks(self) -> tuple[tuple[str, str, Any], ...]:
+        """What :func:`check_record` verifies, per field: ("finite", name, None) for float fields,
+        ("enum", name, allowed values) and ("range", name, (lo, hi)) for the fields that declare them."""
+        out: list[tuple[str, str, Any]] = []
+        for f in self.fields:
+            kind = np.dtype(f.type).kind
+            if f.enum is not None:
+                out.append(("enum", f.name, frozenset(int(m) for m in f.enum)))
+            elif f.lo is not None and f.hi is not None:
+                out.append(("range", f.name, (float(f.lo), float(f.hi))))
+            elif kind == "f":
+                out.append(("finite", f.name, None))
+        return tuple(out)
+
     def record(self, **values: Any) -> np.void:
         """A fresh record with the given fields set (others from :meth:`zeros`); unknown names raise ShmError."""
         rec = self.zeros()
@@ -225,7 +240,7 @@ STATE = Schema("state", 3, "estimation", "Estimated floating-base state, CoM, DC
 ), defaults={"tick": -1, "R_wb": np.eye(3), "R_wf": np.stack([np.eye(3)] * 2),
              "q_model": np.r_[np.zeros(6), 1.0, np.zeros(10)]})
 
-PLAN = Schema("plan", 3, "high_level", "Gait plan: phase and timing, footholds, swing and CoM references.", (
+PLAN = Schema("plan", 4, "high_level", "Gait plan: phase and timing, footholds, swing and CoM references.", (
     *_hdr(),
     F("phase", "u1", doc="planned gait phase", enum=Phase),
     F("stance_leg", "i1", doc="0 right, 1 left, -1 both (double support)"),
@@ -255,6 +270,8 @@ PLAN = Schema("plan", 3, "high_level", "Gait plan: phase and timing, footholds, 
     F("v_w_ankle_ref", "f8", (2, 3), "m/s", "ankle velocity reference per leg, world"),
     F("a_w_ankle_ref", "f8", (2, 3), "m/s^2", "ankle acceleration reference per leg, world"),
     F("foot_yaw_ref", "f8", 2, "rad", "foot yaw reference per leg, world"),
+    F("input_faults", "i8", doc="user records rejected by the validator (non-finite or out of range; the last valid "
+      "one was used)"),
 ), defaults={"tick": -1, "stance_leg": -1})
 
 # Operator command. The ranges are interface sanity bounds (what an operator may ask for); the planner clamps the
@@ -336,8 +353,19 @@ HW_HEALTH = Schema("hw_health", 1, "driver", "Hardware driver state and per-devi
     F("imu_age_ms", "f4", unit="ms", doc="age of the newest IMU sample"),
 ))
 
+# The e-stop latch (bruce/shm/estop.py): its own segment, written for an instant by whichever local tool triggers or
+# resets it (never held by one writer), read by the drivers' command path. Not operator-settable through `shm set`.
+ESTOP = Schema("estop", 1, "any local tool", "E-stop latch: damp every joint until a deliberate local reset.", (
+    F("t_ns", "i8", unit="ns", doc="when it was last triggered or reset (monotonic)"),
+    F("latched", "u1", doc="1 = e-stop active (joints damped); 0 = released by `bruce shm estop --reset`"),
+    F("source", "u1", doc="tool that last changed it", enum=Source),
+    F("pid", "i4", doc="process that last changed it"),
+    F("count", "i8", doc="times it was triggered since the segment was created"),
+    F("reason", "S48", doc="why, one line"),
+))
+
 SCHEMAS: dict[str, Schema] = {s.name: s for s in (SENSE, JOINTS, COMMAND_JOINTS, STATE, PLAN, USER, SUPERVISOR,
-                                                  GAINS, MODEL, HW_HEALTH)}
+                                                  GAINS, MODEL, HW_HEALTH, ESTOP)}
 
 
 def get_schema(name: str) -> Schema:
@@ -346,6 +374,69 @@ def get_schema(name: str) -> Schema:
         return SCHEMAS[name]
     except KeyError:
         raise ShmError(f"no schema for segment {name!r} (known: {', '.join(SCHEMAS)})") from None
+
+
+def _field_problem(schema: Schema, kind: str, name: str, arg: Any, v: Any) -> str:
+    if kind == "finite":
+        if not np.isfinite(v).all():
+            return f"{schema.name}.{name}: not finite ({np.ravel(v).tolist()})"[:120]
+    elif kind == "enum":
+        if np.ndim(v) == 0:
+            if int(v) not in arg:
+                return f"{schema.name}.{name}: {int(v)} is not a valid value"
+        elif not all(int(x) in arg for x in np.ravel(v)):
+            return f"{schema.name}.{name}: not a valid value ({np.ravel(v).tolist()})"[:120]
+    else:
+        lo, hi = arg
+        x = float(v)
+        if not lo <= x <= hi:  # False for NaN
+            return f"{schema.name}.{name}: {x!r} is out of range [{lo:g}, {hi:g}]"
+    return ""
+
+
+def check_record(schema: Schema, rec: Any) -> str:
+    """The first reason ``rec`` is not a valid record of ``schema`` ("" if it is): a float field not finite
+    (``np.clip`` passes NaN, so consumers must check, not only clip), an enum field outside its enum, or a ranged
+    field (the operator fields) outside its range (a NaN fails every range). One line, naming the field."""
+    for kind, name, arg in schema.checks:
+        err = _field_problem(schema, kind, name, arg, rec[name])
+        if err:
+            return err
+    return ""
+
+
+class RecordGuard:
+    """A consumer's check of one input: a valid record passes unchanged; an invalid one is rejected (counted in
+    :attr:`faults`, reason in :attr:`last_error`) and the last valid record is used instead (the schema's fresh
+    record until one arrives: for ``user`` that is damping)."""
+
+    def __init__(self, schema: Schema) -> None:
+        self.schema = schema
+        self.last = schema.zeros()
+        self.faults = 0
+        self.last_error = ""
+
+    def accept(self, rec: np.void) -> np.void:
+        err = check_record(self.schema, rec)
+        if err:
+            self.faults += 1
+            self.last_error = err
+            return self.last
+        self.last = np.array(rec, dtype=self.schema.dtype)[()]  # a copy: the caller may reuse its buffer
+        return rec
+
+
+def sanitize_record(schema: Schema, rec: np.void) -> tuple[np.void, list[str]]:
+    """``rec`` with every invalid field reset to the schema's fresh value, and the names of the fields reset (for a
+    read-modify-write such as ``bruce shm set``, which must never carry an invalid field forward)."""
+    out = np.array(rec, dtype=schema.dtype)
+    fresh = schema.zeros()
+    bad = []
+    for kind, name, arg in schema.checks:
+        if _field_problem(schema, kind, name, arg, out[name]):
+            out[name] = fresh[name]
+            bad.append(name)
+    return out[()], bad
 
 
 def _parse_value(schema: Schema, f: Field, value: Any) -> float | int:
@@ -394,7 +485,7 @@ def validate_update(schema: Schema, fields: Mapping[str, Any], base: np.void | N
                           f"{', '.join(s.name for s in SCHEMAS.values() if s.operator_writable)})")
     if not fields:
         raise UserError(f"{schema.name}: no field to set")
-    rec = np.array(schema.zeros() if base is None else base, dtype=schema.dtype)
+    rec = np.array(schema.zeros() if base is None else sanitize_record(schema, base)[0], dtype=schema.dtype)
     for name, value in fields.items():
         if name not in schema.by_name:
             settable = ", ".join(f.name for f in schema.fields if f.settable)
@@ -403,6 +494,9 @@ def validate_update(schema: Schema, fields: Mapping[str, Any], base: np.void | N
         if not f.settable:
             raise NotWritable(f"{schema.name}.{name} is not operator-settable")
         rec[name] = _parse_value(schema, f, value)
+    err = check_record(schema, rec[()])
+    if err:  # a field no operator sets (e.g. `source`) is invalid: never write such a record
+        raise UserError(f"{schema.name}: the record would be invalid ({err})")
     return rec[()]
 
 

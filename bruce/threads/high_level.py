@@ -9,7 +9,7 @@ import numpy as np
 from bruce.config import RobotConfig, load_toml
 from bruce.control.walking import OperatorCommand, WalkingController, WalkingParams
 from bruce.errors import ConfigError
-from bruce.shm.schemas import PLAN
+from bruce.shm.schemas import PLAN, USER, RecordGuard
 from bruce.threads.component import Component
 from bruce.threads.records import StateView, user_to_command, walking_to_plan
 
@@ -34,10 +34,11 @@ class HighLevelComponent(Component):
         self.view = StateView()
         self.cmd = OperatorCommand()
         self.rec = PLAN.zeros()
+        self.user_guard = RecordGuard(USER)  # a NaN or out-of-range user record never reaches the planner (#19)
 
     def step(self, tick: int, t: float, inputs: Mapping[str, np.void]) -> dict[str, np.void]:
         st = self.view.load(inputs["state"])
-        user_to_command(inputs["user"], self.cmd)
+        user_to_command(self.user_guard.accept(inputs["user"]), self.cmd)
         rec = inputs["state"]
         if int(rec["sensor_faults"]):
             self.cmd.walk = False          # a sensor fault: stop walking, balance (bruce.control.sensor_health)
@@ -45,4 +46,5 @@ class HighLevelComponent(Component):
             self.cmd.mode = 0              # orientation unknown: damp
         w = self.walk.step(t, st, self.cmd)
         walking_to_plan(w, self.rec)
+        self.rec["input_faults"] = self.user_guard.faults
         return {"plan": self.rec}

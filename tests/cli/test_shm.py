@@ -45,12 +45,28 @@ def user_seq(ns: str) -> int:
         r.close()
 
 
+def make_user(ns: str) -> None:
+    """The stack's empty `user` segment, as the supervisor leaves it (created, released, nothing written)."""
+    Segment.create("user", schemas.USER, namespace=ns, unlink_on_exit=False).close(unlink=False)
+
+
+@pytest.fixture
+def stack(ns):
+    """A live "stack" in ``ns``: this process writes `sense`, and the `user` segment exists (`shm set` refuses a
+    namespace without one)."""
+    w = Segment.create("sense", schemas.SENSE, namespace=ns)
+    make_user(ns)
+    yield w
+    w.close(unlink=True)
+
+
 # ------------------------------------------------------------------------------------------- happy paths
 def test_ls_show_set_watch_reset(capsys, ns):
     rc, out, _ = run(capsys, "shm", "ls", "--robot", ns)
     assert rc == 0 and "no segments" in out
     w = Segment.create("sense", schemas.SENSE, namespace=ns)
     w.write(schemas.SENSE.record(accel=[0.0, 0.0, 9.81], contacts=[1, 1, 0, 0]))
+    make_user(ns)
     rc, out, _ = run(capsys, "shm", "set", "user", "vx=0.2", "mode=stand", "walk=1", "--robot", ns)
     assert rc == 0 and "vx=0.2" in out
     rc, out, _ = run(capsys, "shm", "ls", "--robot", ns, "--json", "--window", "0.05")
@@ -199,7 +215,7 @@ def test_unknown_field_in_show_and_watch(capsys, ns):
     (["vx=0.1", "vx=0.2"], "given twice"),
     (["vx=0.1", "vy=9"], "out of range"),  # one bad value: nothing written, not even vx
 ])
-def test_set_rejects_bad_values_and_writes_nothing(capsys, ns, assign, match):
+def test_set_rejects_bad_values_and_writes_nothing(capsys, ns, stack, assign, match):
     rc, _, _ = run(capsys, "shm", "set", "user", "vx=0.05", "--robot", ns)
     assert rc == 0 and user_seq(ns) == 2
     assert_error(capsys, "shm", "set", "user", *assign, "--robot", ns, match=match)
@@ -215,7 +231,7 @@ def test_set_refuses_segments_that_are_not_operator_writable(capsys, ns):
     assert leftovers(ns) == []
 
 
-def test_set_refuses_while_a_live_writer_owns_the_segment(capsys, ns):
+def test_set_refuses_while_a_live_writer_owns_the_segment(capsys, ns, stack):
     w = Segment.create("user", schemas.USER, namespace=ns)
     w.write(schemas.USER.record(vx=0.1))
     assert_error(capsys, "shm", "set", "user", "vx=0.2", "--robot", ns, match="already written by live pid")
@@ -223,7 +239,7 @@ def test_set_refuses_while_a_live_writer_owns_the_segment(capsys, ns):
     w.close(unlink=True)
 
 
-def test_set_refuses_a_user_segment_of_another_schema(capsys, ns):
+def test_set_refuses_a_user_segment_of_another_schema(capsys, ns, stack):
     w = Segment.create("user", DEMO_DTYPE, namespace=ns)
     assert_error(capsys, "shm", "set", "user", "vx=0.2", "--robot", ns, match="holds schema")
     w.close(unlink=True)
@@ -293,3 +309,56 @@ def test_reset_never_removes_another_users_file(capsys, ns):
     assert rc == 0 and "foreign" in out and "uid 65534" in out, out
     rc, out, err = run(capsys, "shm", "reset", "--robot", ns, "--all")
     assert rc == 0 and leftovers(ns) == [f"bruce.{ns}.demo"], (out, err)
+
+
+# ------------------------------------------------------------------------------------------- issue 19: e-stop
+def test_set_to_a_namespace_without_a_live_stack_is_refused_and_leaves_nothing(capsys, ns):
+    """Attack: `bruce shm set user estop=1 --robot TYPO` printed `seq 2: estop=1`, exited 0 and left a segment."""
+    for seg in [s.name for s in schemas.SCHEMAS.values() if s.operator_writable]:
+        assert_error(capsys, "shm", "set", seg, "estop=1", "--robot", ns, match="no running stack")
+    assert_error(capsys, "shm", "estop", "--robot", ns, match="no running stack")
+    assert_error(capsys, "shm", "estop", "--reset", "--robot", ns, match="no running stack")
+    assert leftovers(ns) == []
+    dead_writer(ns, "demo")  # only a dead writer's leftovers: still no stack
+    assert_error(capsys, "shm", "set", "user", "estop=1", "--robot", ns, match="no running stack")
+    assert leftovers(ns) == [f"bruce.{ns}.demo"]
+
+
+def test_set_never_carries_an_invalid_field_forward(capsys, ns, stack):
+    """Attack: a NaN pitch written into `user` through the API survived later validated `shm set` calls."""
+    import numpy as np
+
+    w = Segment.create("user", schemas.USER, namespace=ns, unlink_on_exit=False)
+    rec = schemas.USER.record(mode=1, vx=0.1)
+    rec["pitch"] = np.nan
+    w.write(rec)
+    w.close(unlink=False)
+    rc, out, err = run(capsys, "shm", "set", "user", "vy=0.1", "--robot", ns)
+    assert rc == 0 and "pitch" in err, (out, err)
+    r = Segment.attach("user", schemas.USER, namespace=ns)
+    rec, _, _ = r.read()
+    r.close()
+    assert float(rec["pitch"]) == 0.0 and float(rec["vx"]) == 0.1 and float(rec["vy"]) == 0.1
+    assert schemas.check_record(schemas.USER, rec) == ""
+
+
+def test_estop_latches_while_another_tool_holds_user_until_reset(capsys, ns, stack):
+    """Attack: while teleop held the `user` writer nobody else could e-stop."""
+    from bruce.shm.estop import EstopMonitor
+
+    teleop = Segment.create("user", schemas.USER, namespace=ns)  # the user writer is held
+    mon = EstopMonitor(ns)
+    assert not mon.active()
+    assert_error(capsys, "shm", "set", "user", "estop=1", "--robot", ns, match="bruce shm estop")
+    rc, out, err = run(capsys, "shm", "estop", "--robot", ns, "--reason", "test")
+    assert rc == 0 and "LATCHED" in out, (out, err)
+    mon._next_try = 0  # the monitor found no latch before: look again now (it does so every 0.1 s)
+    assert mon.active() and mon.reason == "test"
+    for _ in range(3):
+        assert mon.active()  # latched: stays on
+    rc, out, _ = run(capsys, "shm", "estop", "--status", "--robot", ns, "--json")
+    assert rc == 0 and json.loads(out)["latched"] is True
+    rc, out, _ = run(capsys, "shm", "estop", "--reset", "--robot", ns)
+    assert rc == 0 and "released" in out and not mon.active()
+    mon.close()
+    teleop.close(unlink=True)

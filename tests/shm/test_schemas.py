@@ -103,3 +103,62 @@ def test_record_helper_checks_field_names():
     assert list(rec["accel"]) == [1, 2, 3] and int(rec["tick"]) == -1
     with pytest.raises(ShmError, match="no field"):
         S.SENSE.record(acc=[1, 2, 3])
+
+
+# ------------------------------------------------------------------------------------------- issue 19: validators
+def test_every_fresh_record_is_valid():
+    from bruce.shm.schemas import SCHEMAS, check_record
+
+    for s in SCHEMAS.values():
+        assert check_record(s, s.zeros()) == "", s.name
+
+
+@pytest.mark.parametrize("schema,field,value,match", [
+    ("user", "pitch", float("nan"), "user.pitch"),      # np.clip passes NaN: a range check must not
+    ("user", "vx", float("inf"), "user.vx"),
+    ("user", "yaw_rate", 9.0, "out of range"),
+    ("user", "mode", 7, "not a valid value"),
+    ("user", "gait", 200, "not a valid value"),
+    ("command_joints", "tau_ff", float("nan"), "not finite"),
+    ("command_joints", "mode", 9, "not a valid value"),
+    ("state", "R_wb", float("inf"), "not finite"),
+    ("plan", "phase", 8, "not a valid value"),
+    ("joints", "temperature", float("nan"), "not finite"),  # float32 fields too
+])
+def test_check_record_names_the_first_invalid_field(schema, field, value, match):
+    from bruce.shm.schemas import SCHEMAS, check_record
+
+    s = SCHEMAS[schema]
+    rec = s.zeros()
+    if rec[field].ndim:
+        rec[field].flat[-1] = value
+    else:
+        rec[field] = value
+    err = check_record(s, rec)
+    assert match in err and field in err and "\n" not in err
+
+
+def test_record_guard_keeps_the_last_valid_record_and_counts():
+    from bruce.shm.schemas import USER, RecordGuard
+
+    g = RecordGuard(USER)
+    ok = USER.record(mode=1, vx=0.2)
+    assert g.accept(ok) is ok and g.faults == 0
+    bad = USER.record(mode=1, vx=0.3)
+    bad["pitch"] = np.nan
+    got = g.accept(bad)
+    assert float(got["vx"]) == 0.2 and float(got["pitch"]) == 0.0 and g.faults == 1 and "pitch" in g.last_error
+    g2 = RecordGuard(USER)
+    assert int(g2.accept(bad)["mode"]) == 0  # nothing valid yet: the fresh record (damping)
+
+
+def test_validate_update_never_keeps_an_invalid_base_field():
+    from bruce.shm.schemas import USER, check_record, sanitize_record, validate_user_update
+
+    base = USER.record(mode=1, vx=0.1)
+    base["pitch"] = np.nan
+    base["mode"] = 99
+    clean, bad = sanitize_record(USER, base)
+    assert bad == ["mode", "pitch"] and check_record(USER, clean) == ""
+    new = validate_user_update({"vy": 0.1}, base=base)
+    assert check_record(USER, new) == "" and float(new["vx"]) == 0.1 and float(new["pitch"]) == 0.0
