@@ -31,7 +31,7 @@ import pinocchio as pin
 
 from bruce.config import RobotConfig, load_toml
 from bruce.control import estimator_kernels as K
-from bruce.control.contact import stance_legs
+from bruce.control.contact import Phase, stance_legs
 from bruce.control.rotations import quat_xyzw
 from bruce.errors import ConfigError
 from bruce.model.pin_model import NQ, NV, build_model
@@ -176,6 +176,12 @@ class Estimator:
         self._vb = np.zeros(NV)
         self._th = np.zeros(10)
         self._thd = np.zeros(10)
+        self._stance = {int(ph): stance_legs(ph) for ph in Phase}
+        # pinocchio's CoM results as numpy views (eigenpy references; each attribute read costs ~1 us)
+        self._com0, self._vcom0 = self.data.com[0], self.data.vcom[0]
+        self._Rc = np.zeros(3)
+        self._Rv = np.zeros(3)
+        self._vb3 = np.zeros(3)
         K.warm_up()
 
     def step_actuator(self, t: float, imu_acc: np.ndarray, imu_gyro: np.ndarray, phi: np.ndarray,
@@ -202,7 +208,8 @@ class Estimator:
         self._dqj[:] = dq_joints
         self._raw[:] = contacts
         if p.use_phase_hint and phase_hint is not None:
-            self._allow[:] = stance_legs(phase_hint)
+            legs = self._stance.get(phase_hint)
+            self._allow[:] = stance_legs(phase_hint) if legs is None else legs
         else:
             self._allow[:] = True
         ok = K.cf_step(float(t), self._acc, self._gyr, self._qj, self._dqj, self._raw, self._allow, self._prm,
@@ -219,19 +226,13 @@ class Estimator:
         o.dt_clamped = int(m[K.M_DT_CLAMPED])
         R = o.R_wb
         quat_xyzw(R, o.quat_wb)
-        o.q_joints[:] = self._qj
-        o.q[:3] = o.p_wb
-        o.q[3:7] = o.quat_wb
-        o.q[7:] = self._qj
-        o.v[:3] = o.v_wb @ R
-        o.v[3:6] = o.w_bb
-        o.v[6:] = o.dq_joints
+        K.pack_model_state(o.p_wb, o.w_bb, self._qj, o.dq_joints, o.quat_wb, o.q, o.v, o.q_joints, self._qb,
+                           self._vb)
+        np.matmul(o.v_wb, R, out=self._vb3)             # numpy (BLAS) products kept: same bits as before
+        o.v[:3] = self._vb3
         # CoM: base-frame position and velocity (incl. w x c) from pinocchio, then to world
-        self._qb[7:] = self._qj
-        self._vb[3:6] = o.w_bb
-        self._vb[6:] = o.dq_joints
-        c_b = pin.centerOfMass(self.model, self.data, self._qb, self._vb, False)
-        o.p_com[:] = o.p_wb + R @ c_b
-        o.v_com[:] = o.v_wb + R @ self.data.vcom[0]
-        o.dcm[:] = o.p_com + o.v_com / o.omega
+        pin.centerOfMass(self.model, self.data, self._qb, self._vb, False)
+        np.matmul(R, self._com0, out=self._Rc)
+        np.matmul(R, self._vcom0, out=self._Rv)
+        K.com_outputs(o.p_wb, o.v_wb, self._Rc, self._Rv, o.omega, o.p_com, o.v_com, o.dcm)
         return o

@@ -295,8 +295,41 @@ def cf_step(t, acc, gyr, qj, dqj, raw_con, phase_allow, prm, kin,
     return True
 
 
+@njit(cache=True)
+def pack_model_state(p_wb, w_bb, qj, dq, quat, q, v, q_joints, qb, vb):
+    """The model configuration/velocity outputs after :func:`cf_step`: ``q = [p_wb, quat, qj]``,
+    ``v[3:] = [w_bb, dq]`` (``v[:3] = v_wb R`` stays a numpy product, as does the quaternion, whose normalisation is
+    a BLAS dot), ``q_joints = qj`` and the base-frame CoM inputs ``qb[7:] = qj``, ``vb[3:6] = w_bb``,
+    ``vb[6:] = dq``. One call instead of ten numpy slice copies."""
+    for i in range(3):
+        q[i] = p_wb[i]
+        v[3 + i] = w_bb[i]
+        vb[3 + i] = w_bb[i]
+    for i in range(4):
+        q[3 + i] = quat[i]
+    for i in range(qj.size):
+        q[7 + i] = qj[i]
+        q_joints[i] = qj[i]
+        qb[7 + i] = qj[i]
+        v[6 + i] = dq[i]
+        vb[6 + i] = dq[i]
+
+
+@njit(cache=True)
+def com_outputs(p_wb, v_wb, Rc, Rv, omega, p_com, v_com, dcm):
+    """``p_com = p_wb + R c_b``, ``v_com = v_wb + R cdot_b``, ``dcm = p_com + v_com / omega`` (elementwise, as the
+    numpy expressions they replace)."""
+    for i in range(3):
+        pc = p_wb[i] + Rc[i]
+        vc = v_wb[i] + Rv[i]
+        p_com[i] = pc
+        v_com[i] = vc
+        dcm[i] = pc + vc / omega
+
+
 def warm_up() -> None:
-    """Compile (or load from the cache) :func:`cf_step` with the argument types the estimator uses."""
+    """Compile (or load from the cache) :func:`cf_step` and the output kernels with the argument types the
+    estimator uses."""
     z3, z10 = np.zeros(3), np.zeros(10)
     prm = np.zeros(N_PARAMS)
     prm[P_G] = 9.81
@@ -310,3 +343,6 @@ def warm_up() -> None:
             np.zeros(4, dtype=np.bool_), np.zeros(2, dtype=np.bool_), np.zeros((2, 3)), np.zeros((4, 3)),
             np.zeros((4, 3)), np.zeros((2, 3)), np.zeros((2, 3)), np.zeros((2, 3)), np.zeros((2, 3)),
             np.zeros((2, 3, 3)))
+    pack_model_state(z3, z3, z10, z10.copy(), np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(17), np.zeros(16),
+                     z10.copy(), np.zeros(17), np.zeros(16))
+    com_outputs(z3, z3, z3, z3, 1.0, z3.copy(), z3.copy(), z3.copy())
