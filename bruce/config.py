@@ -7,6 +7,7 @@ variable, or ``config/`` next to the package (the repository checkout installed 
 
 from __future__ import annotations
 
+import math
 import os
 import tomllib
 from dataclasses import dataclass, field
@@ -147,22 +148,74 @@ class RobotConfig:
         return self.links[f"{name}_{leg}"]
 
 
+_REQUIRED = object()
+
+
+def check_keys(d: Any, allowed: tuple[str, ...] | set[str], where: str) -> dict[str, Any]:
+    """``d`` if it is a table whose keys are all in ``allowed``; else ConfigError naming the first unknown key (a
+    typo such as ``positon`` must never leave a parameter at its default silently)."""
+    if not isinstance(d, dict):
+        raise ConfigError(f"{where}: expected a table, got {d!r}"[:160])
+    extra = sorted(set(d) - set(allowed))
+    if extra:
+        raise ConfigError(f"{where}: unknown key '{extra[0]}' (known: {', '.join(sorted(allowed))})")
+    return d
+
+
+def number(d: dict[str, Any], key: str, where: str, *, lo: float | None = None, hi: float | None = None,
+           lo_open: bool = False, integer: bool = False, unit: str = "", default: Any = _REQUIRED) -> Any:
+    """``d[key]`` checked: a number (not a string, not a bool), finite, an integer if ``integer``, within
+    ``[lo, hi]`` (``(lo, hi]`` if ``lo_open``). ConfigError names ``where.key``, the rule and the value, one line."""
+    if key not in d:
+        if default is _REQUIRED:
+            raise ConfigError(f"{where}: missing key '{key}'")
+        return default
+    v = d[key]
+    label = f"{where}.{key}"
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ConfigError(f"{label}: must be {'an integer' if integer else 'a number'}, got {v!r}"[:160])
+    if integer and not isinstance(v, int):
+        raise ConfigError(f"{label}: must be an integer, got {v!r}")
+    if not math.isfinite(v):
+        raise ConfigError(f"{label}: must be finite, got {v!r}")
+    bad = (lo is not None and (v <= lo if lo_open else v < lo)) or (hi is not None and v > hi)
+    if bad:
+        lo_t = "-inf" if lo is None else f"{lo:g}"
+        hi_t = "inf" if hi is None else f"{hi:g}"
+        rng = f"{'(' if lo_open or lo is None else '['}{lo_t}, {hi_t}{']' if hi is not None else ')'}"
+        raise ConfigError(f"{label}: {v!r}{' ' + unit if unit else ''} is out of range {rng}")
+    return v
+
+
 def _vec(d: dict[str, Any], key: str, n: int, where: str) -> np.ndarray:
     try:
-        v = np.asarray(d[key], dtype=float)
+        raw = d[key]
+        if isinstance(raw, str) or (isinstance(raw, list) and any(isinstance(x, (str, bool)) for x in raw)):
+            raise ValueError(raw)
+        v = np.asarray(raw, dtype=float)
     except KeyError:
         raise ConfigError(f"{where}: missing key '{key}'") from None
+    except (TypeError, ValueError):
+        raise ConfigError(f"{where}.{key}: expected {n} finite numbers, got {d[key]!r}"[:160]) from None
     if v.shape != (n,) or not np.all(np.isfinite(v)):
         raise ConfigError(f"{where}.{key}: expected {n} finite numbers, got {d[key]!r}")
     return v
 
 
+MAX_BODY_MASS = 10.0    # kg: a bound per rigid body of a 4.5 kg robot (catches 1e300 or a unit slip, not tuning)
+MAX_LENGTH = 2.0        # m: a bound for geometry constants and centre-of-mass offsets
+MAX_INERTIA = 1.0       # kg m^2: a bound per inertia entry
+
+
 def _inertia(d: dict[str, Any], where: str) -> LinkInertia:
-    m = float(d.get("mass", -1.0))
-    if not np.isfinite(m) or m < 0:
-        raise ConfigError(f"{where}.mass: must be >= 0, got {d.get('mass')!r}")
+    check_keys(d, ("mass", "com", "inertia"), where)
+    m = float(number(d, "mass", where, lo=0.0, hi=MAX_BODY_MASS, unit="kg"))
     com = _vec(d, "com", 3, where)
+    if np.any(np.abs(com) > MAX_LENGTH):
+        raise ConfigError(f"{where}.com: beyond {MAX_LENGTH} m from the link frame: {com.tolist()}")
     ixx, iyy, izz, ixy, ixz, iyz = _vec(d, "inertia", 6, where)
+    if max(abs(ixx), abs(iyy), abs(izz), abs(ixy), abs(ixz), abs(iyz)) > MAX_INERTIA:
+        raise ConfigError(f"{where}.inertia: an entry beyond {MAX_INERTIA} kg m^2")
     I = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
     if m > 0 and np.min(np.linalg.eigvalsh(I)) <= 0:
         raise ConfigError(f"{where}.inertia: not positive definite")
@@ -182,8 +235,25 @@ def _float(d: dict[str, Any], key: str, where: str, positive: bool = False) -> f
 
 
 def parse_robot(d: dict[str, Any], source: str = "") -> RobotConfig:
-    """Validate a parsed ``robot.toml`` dictionary."""
+    """Validate a parsed ``robot.toml`` dictionary (every table's keys checked: unknown keys are errors)."""
+    where = source or "robot.toml"
+    check_keys(d, ("name", "kinematics", "foot", "joints", "actuators", "links", "imu", "geometry"), where)
     try:
+        check_keys(d["kinematics"], ("hx", "hy", "hz", "d2", "a3", "a4", "a5", "a_toe", "a_heel", "design_a3",
+                                     "design_a4"), "kinematics")
+        check_keys(d["foot"], ("width", "contact_radius", "toe_switch_N", "heel_switch_N"), "foot")
+        check_keys(d["joints"], ("names", "lower", "upper", "straight", "stand", "ankle_range"), "joints")
+        check_keys(d["joints"]["ankle_range"], ("knee_deg", "ankle_min_deg", "ankle_max_deg"), "joints.ankle_range")
+        check_keys(d["actuators"], ("ids_right", "ids_left", "torque_constant", "iq_max", "iq_clamp", "torque_max",
+                                    "reduction", "reflected_inertia", "motor_lower", "motor_upper", "joint_armature"),
+                   "actuators")
+        check_keys(d["links"], ("body", *(f"{n}_{leg}" for n in LINK_NAMES for leg in LEGS)), "links")
+        check_keys(d.get("imu", {}), ("position",), "imu")
+        check_keys(d.get("geometry", {}), ("torso_box_half", "torso_box_center", "limb_radius"), "geometry")
+        if not isinstance(d.get("name", "bruce"), str):
+            raise ConfigError(f"{where}: name must be a string, got {d['name']!r}")
+        for f_ in ("hx", "hy", "hz", "d2", "a3", "a4", "a5", "a_toe", "a_heel"):
+            number(d["kinematics"], f_, "kinematics", lo=-MAX_LENGTH, hi=MAX_LENGTH, unit="m")
         k = d["kinematics"]
         kin = Kinematics(**{f: _float(k, f, "kinematics", positive=f not in ("d2",)) for f in
                             ("hx", "hy", "hz", "d2", "a3", "a4", "a5", "a_toe", "a_heel")})

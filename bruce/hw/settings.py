@@ -5,7 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass, fields, replace
 from typing import Any
 
-from bruce.config import load_toml
+import math
+
+from bruce.config import check_keys, load_toml, number
 from bruce.errors import ConfigError
 
 
@@ -101,18 +103,66 @@ class HardwareSettings:
         return out
 
 
+# Sanity ranges (lo, hi, lo_open, unit) of the numeric keys: they catch a typo, a unit slip or a value that switches a
+# protection off (watchdog_us = 0, command_deadline_s = 1e9, stale_latch_s = inf), not tuning.
+RANGES: dict[str, dict[str, tuple[float, float, bool, str]]] = {
+    "bear": {"baud": (9600, 12e6, False, "baud"), "timeout_margin_s": (0, 0.1, True, "s"), "retries": (0, 10, False, ""),
+             "ping_attempts": (1, 100, False, ""), "ping_interval_s": (0, 5, False, "s"),
+             "verify_attempts": (1, 100, False, ""),
+             "watchdog_us": (1000, 200_000, False, "us"),  # 0 would disable the actuator watchdog
+             "status_every": (1, 100_000, False, "cycles"), "max_consecutive_misses": (1, 1000, False, "cycles"),
+             "limit_velocity_max": (0, 1000, True, "rad/s"), "limit_acc_max": (0, 1e5, True, "rad/s^2")},
+    "imu": {"baud": (9600, 12e6, False, "baud"), "cooling": (0, 10, False, ""), "keepalive_s": (0, 60, True, "s"),
+            "stale_s": (0, 1, True, "s"), "start_timeout_s": (0, 600, True, "s"), "check_frames": (1, 1e6, False, ""),
+            "check_max_std": (0, 100, True, "m/s^2"), "calibration_timeout_s": (0, 3600, True, "s")},
+    "driver": {"rate_hz": (1, 10_000, False, "Hz"), "command_deadline_s": (0, 1.0, True, "s"),
+               "joint_deadline_s": (0, 1.0, True, "s"), "stale_latch_s": (0, 60, True, "s"),
+               "damping_kd": (0, 100, False, "N m s/rad"), "ramp_s": (0, 60, True, "s"),
+               "ramp_kp": (0, 1000, False, "N m/rad"), "ramp_kd": (0, 100, False, "N m s/rad")},
+    "can": {"bitrate": (10_000, 8e6, False, "bit/s"), "host_id": (0, 0x7FF, False, ""),
+            "timeout_s": (0, 1, True, "s"), "max_consecutive_misses": (1, 1000, False, "cycles")},
+    "calibration": {"samples": (1, 10_000, False, "")},
+}
+
+
+def _check_value(cls_field, v: Any, label: str) -> Any:
+    """Type of one value from its dataclass field's default: str, int, float, tuple of numbers, number-or-list."""
+    default = cls_field.default
+    if isinstance(default, str):
+        if not isinstance(v, str):
+            raise ConfigError(f"{label}: must be a string, got {v!r}"[:160])
+        return v
+    if isinstance(default, tuple) or isinstance(v, list):
+        if not isinstance(v, list) or not v or any(isinstance(x, bool) or not isinstance(x, (int, float))
+                                                   or not math.isfinite(x) for x in v):
+            raise ConfigError(f"{label}: must be a list of finite numbers, got {v!r}"[:160])
+        return tuple(v) if isinstance(default, tuple) else v
+    want_int = isinstance(default, int) and not isinstance(default, bool)
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or (want_int and not isinstance(v, int)):
+        raise ConfigError(f"{label}: must be {'an integer' if want_int else 'a number'}, got {v!r}"[:160])
+    if not math.isfinite(v):
+        raise ConfigError(f"{label}: must be finite, got {v!r}")
+    return v
+
+
 def _section(cls, data: dict[str, Any], name: str):
     known = {f.name: f for f in fields(cls)}
-    unknown = set(data) - set(known)
-    if unknown:
-        raise ConfigError(f"hardware.toml [{name}]: unknown keys {sorted(unknown)}")
-    kw = {k: tuple(v) if isinstance(v, list) and k.startswith(("gains", "ids", "jig")) else v for k, v in data.items()}
+    check_keys(data, tuple(known), f"hardware.toml [{name}]")
+    kw = {k: _check_value(known[k], v, f"hardware.toml [{name}] {k}") for k, v in data.items()}
+    for k, (lo, hi, lo_open, unit) in RANGES.get(name, {}).items():
+        if k in kw:
+            number(kw, k, f"hardware.toml [{name}]", lo=lo, hi=hi, lo_open=lo_open, unit=unit)
+    for k, v in kw.items():  # the CAN scaling limits and the like: one positive number or a list of them
+        if known[k].type == "Any" and any(x <= 0 for x in (v if isinstance(v, list) else [v])):
+            raise ConfigError(f"hardware.toml [{name}] {k}: must be > 0, got {v!r}")
     return cls(**kw)
 
 
 def load_hardware(path: str = "hardware") -> HardwareSettings:
     """Parse ``config/hardware.toml`` (or ``path``)."""
     d = load_toml(path)
+    # [dynamixel] is the arms' driver's own table (bruce/hw/dynamixel_driver.py checks it)
+    check_keys(d, ("bear", "imu", "driver", "can", "calibration", "dynamixel"), "hardware.toml")
     s = HardwareSettings(bear=_section(BearSettings, d.get("bear", {}), "bear"),
                          imu=_section(ImuSettings, d.get("imu", {}), "imu"),
                          driver=_section(DriverSettings, d.get("driver", {}), "driver"),

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from bruce.config import load_toml
+from bruce.config import check_keys, load_toml, number
 from bruce.errors import ConfigError
 
 
@@ -39,8 +39,22 @@ class SimSettings:
 def load_sim_settings(path: str | None = None, **overrides: Any) -> SimSettings:
     """Parse ``config/sim.toml`` (or ``path``); keyword overrides replace single fields."""
     d = load_toml(path or "sim")
+    # typed and range-checked, unknown keys refused (#19): the bounds are sanity bounds, not tuning
+    check_keys(d, ("physics", "driver", "imu", "terrain", "pushes"), "sim.toml")
+    for sec, keys in (("physics", ("timestep", "control_rate_hz", "contact_solref", "start_height_margin")),
+                      ("driver", ("command_deadline_s", "damping_kd")),
+                      ("imu", ("accel_noise_std", "gyro_noise_std", "accel_bias", "gyro_bias", "seed"))):
+        check_keys(d.get(sec, {}), keys, f"sim.toml [{sec}]")
+    ph, dr, imu = d.get("physics", {}), d.get("driver", {}), d.get("imu", {})
+    number(ph, "timestep", "sim.toml physics", lo=0.0, lo_open=True, hi=0.01, unit="s")
+    number(ph, "control_rate_hz", "sim.toml physics", lo=1.0, hi=10_000.0, unit="Hz")
+    number(ph, "start_height_margin", "sim.toml physics", lo=0.0, hi=0.5, unit="m")
+    number(dr, "command_deadline_s", "sim.toml driver", lo=0.0, lo_open=True, hi=1.0, unit="s")
+    number(dr, "damping_kd", "sim.toml driver", lo=0.0, hi=100.0, unit="N m s/rad")
+    number(imu, "accel_noise_std", "sim.toml imu", lo=0.0, hi=100.0, unit="m/s^2")
+    number(imu, "gyro_noise_std", "sim.toml imu", lo=0.0, hi=100.0, unit="rad/s")
+    number(imu, "seed", "sim.toml imu", lo=0, integer=True)
     try:
-        ph, dr, imu = d["physics"], d["driver"], d["imu"]
         s = dict(timestep=float(ph["timestep"]), control_rate_hz=float(ph["control_rate_hz"]),
                  contact_solref=str(ph["contact_solref"]), start_height_margin=float(ph["start_height_margin"]),
                  command_deadline_s=float(dr["command_deadline_s"]), damping_kd=float(dr["damping_kd"]),

@@ -1,0 +1,136 @@
+"""Config files are typed and range-checked, the key named in one line; unknown keys are errors (#19).
+
+Each case edits one line of a copy of the real file (the attack the issue lists) and loads it with the real loader.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+from bruce.config import config_dir, load_toml, parse_robot
+from bruce.errors import ConfigError
+from bruce.hw.settings import load_hardware
+from bruce.sim.settings import load_sim_settings
+
+
+def edited(tmp_path, name: str, section: str, key: str, value: str | None, add: str | None = None):
+    """A copy of config/<name>.toml with ``key`` of ``[section]`` set to ``value`` (or the line ``add`` appended
+    to the section)."""
+    text = (config_dir() / f"{name}.toml").read_text()
+    head = re.search(rf"(?m)^\[{re.escape(section)}\]\s*(#.*)?$", text)
+    assert head, section
+    start = head.end()
+    nxt = re.search(r"(?m)^\[", text[start:])
+    end = start + nxt.start() if nxt else len(text)
+    body = text[start:end]
+    if add is not None:
+        body = body.rstrip("\n") + "\n" + add + "\n\n"
+    else:
+        body, n = re.subn(rf"(?m)^{re.escape(key)}\s*=.*$", f"{key} = {value}", body, count=1)
+        assert n == 1, (section, key)
+    p = tmp_path / f"{name}.toml"
+    p.write_text(text[:start] + body + text[end:])
+    return p
+
+
+def one_line(e: pytest.ExceptionInfo, *words: str) -> None:
+    msg = str(e.value)
+    assert "\n" not in msg and all(w in msg for w in words), msg
+
+
+@pytest.mark.parametrize("section,key,value,words", [
+    ("links.body", "mass", '"heavy"', ("links.body.mass", "number")),
+    ("links.body", "mass", "1e300", ("links.body.mass", "out of range")),
+    ("links.knee_r", "mass", "-1.0", ("links.knee_r.mass", "out of range")),
+    ("links.body", "com", "[0.0, nan, 0.0]", ("links.body.com",)),
+    ("kinematics", "hx", '"far"', ("kinematics.hx",)),
+    ("imu", "position", "[0.0, 0.0]", ("imu.position",)),
+])
+def test_robot_values_are_typed_and_ranged(tmp_path, section, key, value, words):
+    p = edited(tmp_path, "robot", section, key, value)
+    with pytest.raises(ConfigError) as e:
+        parse_robot(load_toml(p), source=str(p))
+    one_line(e, *words)
+
+
+@pytest.mark.parametrize("section,line,words", [
+    ("imu", "positon = [0.01, 0.0, 0.05]", ("imu", "positon")),     # the typo that put the IMU at the origin
+    ("links.body", "masss = 2.0", ("links.body", "masss")),
+    ("kinematics", "hxx = 0.1", ("kinematics", "hxx")),
+])
+def test_robot_unknown_keys_are_errors(tmp_path, section, line, words):
+    p = edited(tmp_path, "robot", section, "", None, add=line)
+    with pytest.raises(ConfigError) as e:
+        parse_robot(load_toml(p), source=str(p))
+    one_line(e, "unknown key", *words)
+
+
+@pytest.mark.parametrize("section,key,value,words", [
+    ("physics", "timestep", "nan", ("timestep", "finite")),
+    ("physics", "timestep", '"fast"', ("timestep", "number")),
+    ("physics", "control_rate_hz", "0", ("control_rate_hz", "out of range")),
+    ("driver", "command_deadline_s", "1e9", ("command_deadline_s", "out of range")),   # would never damp
+    ("driver", "command_deadline_s", "-1", ("command_deadline_s", "out of range")),
+    ("driver", "damping_kd", "-0.5", ("damping_kd", "out of range")),
+    ("imu", "seed", "1.5", ("seed", "integer")),
+])
+def test_sim_values_are_typed_and_ranged(tmp_path, section, key, value, words):
+    p = edited(tmp_path, "sim", section, key, value)
+    with pytest.raises(ConfigError) as e:
+        load_sim_settings(str(p))
+    one_line(e, *words)
+
+
+def test_sim_unknown_key_is_an_error(tmp_path):
+    p = edited(tmp_path, "sim", "driver", "", None, add="comand_deadline_s = 0.01")
+    with pytest.raises(ConfigError) as e:
+        load_sim_settings(str(p))
+    one_line(e, "unknown key", "comand_deadline_s")
+
+
+@pytest.mark.parametrize("section,key,value,words", [
+    ("driver", "stale_latch_s", "inf", ("stale_latch_s", "finite")),
+    ("driver", "command_deadline_s", "1e9", ("command_deadline_s", "out of range")),
+    ("driver", "command_deadline_s", "-1", ("command_deadline_s", "out of range")),
+    ("driver", "damping_kd", "-0.5", ("damping_kd", "out of range")),
+    ("bear", "watchdog_us", "0", ("watchdog_us", "out of range")),           # 0 switches the watchdog off
+    ("bear", "watchdog_us", "2e4", ("watchdog_us", "integer")),
+    ("bear", "port", "5", ("port", "string")),
+    ("can", "p_max", "-12.5", ("p_max", "> 0")),
+    ("bear", "gains_iq", '["a", 0.0, 0.0]', ("gains_iq", "list of finite numbers")),
+])
+def test_hardware_values_are_typed_and_ranged(tmp_path, section, key, value, words):
+    p = edited(tmp_path, "hardware", section, key, value)
+    with pytest.raises(ConfigError) as e:
+        load_hardware(str(p))
+    one_line(e, *words)
+
+
+def test_hardware_unknown_key_is_an_error(tmp_path):
+    p = edited(tmp_path, "hardware", "driver", "", None, add="stale_lacth_s = 0.5")
+    with pytest.raises(ConfigError) as e:
+        load_hardware(str(p))
+    one_line(e, "unknown key", "stale_lacth_s")
+
+
+def test_the_shipped_files_pass():
+    parse_robot(load_toml(config_dir() / "robot.toml"))
+    load_sim_settings()
+    load_hardware()
+
+
+def test_a_bad_config_is_one_line_exit_2_on_the_command_line(tmp_path):
+    d = tmp_path / "config"
+    shutil.copytree(config_dir(), d)
+    p = edited(tmp_path, "robot", "links.body", "mass", '"heavy"')
+    shutil.copy(p, d / "robot.toml")
+    r = subprocess.run([sys.executable, "-m", "bruce.cli.main", "shm", "ls"], capture_output=True, text=True,
+                       env={**os.environ, "BRUCE_CONFIG_DIR": str(d)}, timeout=120)
+    assert r.returncode == 2 and "links.body.mass" in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
