@@ -15,6 +15,9 @@ Modes
     re-generated every tick (:class:`~bruce.control.swing.SwingTrajectory`). Touchdown = a foot switch of the landing
     foot closes (in stance: after ``T_s_min``, dissertation 4.5 / vendor rule); the swing keeps descending until it
     does. Walking stops (back to ``BALANCE``) at the first touchdown after the operator clears ``walk``.
+    Within ``WALK`` the locomotion state (:mod:`bruce.control.gait_fsm`: STANCE, FLIGHT, LANDING, STOPPING, and
+    DOUBLE_SUPPORT outside ``WALK``) moves only along that module's transition table; what the gait kinds do at each
+    point is their strategy (:mod:`bruce.control.gait_kinds`: Biped, Hop1, Hop2).
 
 Gaits (:mod:`bruce.control.gaits`; dissertation 4.5.1: one planner, one WBC, only the nominal gait changes)
     ``biped`` (walk, run, dance): alternating stance legs. With ``T_f_max > 0`` the stance ends at the planned
@@ -49,13 +52,13 @@ import numpy as np
 from bruce.control.contact import Phase
 from bruce.control.dcm.footstep_qp import FootstepPlanner, StepPlan
 from bruce.control.dcm.params import GaitParams
+from bruce.control.gait_fsm import FLIGHT_STATES, Event, WalkState, next_state
+from bruce.control.gait_kinds import GAIT_KINDS, LEG_INDEX, OTHER, GaitKind, _smooth
 from bruce.control.gaits import GAIT_NAMES, GaitStyle, gait_id, gait_name
 from bruce.control.rotations import rot_x, rot_y, rot_z, yaw_of
 from bruce.control.swing import SwingTrajectory, quintic_coeffs, quintic_eval
 from bruce.control.wbc.references import WbcReferences
 
-LEG_INDEX = {"r": 0, "l": 1}
-OTHER = {"r": "l", "l": "r"}
 LEGS = ("r", "l")
 
 
@@ -128,18 +131,17 @@ class WalkingOutput:
     flight: bool = False              # in a flight phase
 
 
-def _smooth(s: float) -> float:
-    """Cubic ease 0 -> 1 on s in [0, 1] (zero slope at both ends)."""
-    s = min(max(s, 0.0), 1.0)
-    return s * s * (3.0 - 2.0 * s)
-
-
 @dataclass
 class _Gait:
     name: str
     params: GaitParams
     style: GaitStyle
     planner: FootstepPlanner
+    kind: GaitKind
+
+
+def _gait_entry(name: str, params: GaitParams, style: GaitStyle) -> _Gait:
+    return _Gait(name, params, style, FootstepPlanner(params), GAIT_KINDS[style.kind])
 
 
 class WalkingController:
@@ -153,10 +155,10 @@ class WalkingController:
                  gaits: Mapping[str, tuple[GaitParams, GaitStyle]] | None = None) -> None:
         self.params = params or WalkingParams()
         self.a5 = float(a5)           # ankle axis above the sole [m] (config/robot.toml kinematics.a5)
-        self._gaits: dict[str, _Gait] = {name: _Gait(name, gait, style or GaitStyle(), FootstepPlanner(gait))}
+        self._gaits: dict[str, _Gait] = {name: _gait_entry(name, gait, style or GaitStyle())}
         for n, (gp, gs) in (gaits or {}).items():
             if n not in self._gaits:
-                self._gaits[n] = _Gait(n, gp, gs, FootstepPlanner(gp))
+                self._gaits[n] = _gait_entry(n, gp, gs)
         self.default_gait = name
         self._use(name)
         self.out = WalkingOutput()
@@ -175,14 +177,12 @@ class WalkingController:
         self._t_td = 0.0
         self.swings = [SwingTrajectory(self.gait.swing_t_apex, self.gait.swing_descent_speed) for _ in LEGS]
         self._t_sw0 = np.zeros(2)     # lift-off time of each leg's current swing
-        self._flight = False
+        self.state = WalkState.DOUBLE_SUPPORT  # locomotion state (bruce.control.gait_fsm)
         self._t_lift = 0.0
         self._seen_open = np.zeros(2, bool)
         self._open_t = np.zeros(2)    # how long each foot switch has been open in this flight [s]
-        self._both_land = False       # hop1 stopping: this flight lands on both feet
         self._p_st = np.zeros(3)      # stance foot (CoP) at the start of the cycle, world
         self._stance_z = 0.0
-        self._landing = False         # hop1 stopping: putting the held foot down
         self._hold_from = np.zeros(3)
         self._t_hold0 = 0.0
         self._want = name
@@ -219,6 +219,7 @@ class WalkingController:
     def _use(self, name: str) -> None:
         g = self._gaits[name]
         self.gait, self.style, self.planner, self.gait_name = g.params, g.style, g.planner, name
+        self.kind = g.kind
         for sw in getattr(self, "swings", ()):
             sw.t_apex = float(g.params.swing_t_apex)
             sw.descent_speed = float(g.params.swing_descent_speed)
@@ -229,6 +230,8 @@ class WalkingController:
         return self.swings[1 - LEG_INDEX[self._leg]]
 
     def _set_mode(self, mode: WalkMode, t: float, est) -> None:
+        if mode != WalkMode.WALK:                # leaving locomotion (a stop, or damping) ends in double support
+            self.state = next_state(self.state, Event.HALT)
         self.mode = mode
         self._t_mode = t
         self._com_from = np.asarray(est.p_com, float).copy()
@@ -260,9 +263,7 @@ class WalkingController:
                 self.params.shift_time if s.shift_time is None else s.shift_time)
 
     def _first_leg(self, vy: float) -> str:
-        if self.style.kind == "hop1":
-            return self.style.hop_leg
-        return ("r" if vy > 0 else "l") if vy != 0 else self.params.first_stance
+        return self.kind.first_leg(self, vy)
 
     # ------------------------------------------------------------------ the tick
     def step(self, t: float, est, cmd: OperatorCommand) -> WalkingOutput:
@@ -305,7 +306,7 @@ class WalkingController:
         o.qp_failures = sum(g.planner.fail_count for g in self._gaits.values())
         o.gait = gait_id(self.gait_name)
         o.refs.gait = o.gait
-        o.flight = self._flight and self.mode == WalkMode.WALK
+        o.flight = self.state in FLIGHT_STATES and self.mode == WalkMode.WALK
         if o.flight:
             self.flight_ticks += 1
         return o
@@ -349,40 +350,21 @@ class WalkingController:
     # ------------------------------------------------------------------ locomotion
     def _stance_point(self, est) -> np.ndarray:
         """The CoP of the current stance (world): the stance mid-foot, or the feet midpoint for hop2."""
-        if self.style.kind == "hop2":
-            return self._feet_mid(est)
-        return np.asarray(est.p_wm, float)[LEG_INDEX[self._leg]].copy()
+        return self.kind.stance_point(self, est)
 
     def _begin_walk(self, t: float, est) -> None:
-        kind = self.style.kind
         self._vleg = self._leg
         p_st = self._stance_point(est)
         self.planner.start_step(self._vleg, p_st[:2])
-        if kind == "biped":
-            sw = 1 - LEG_INDEX[self._leg]
-            self.swings[sw].start(np.asarray(est.p_wa, float)[sw])
-            self._t_sw0[sw] = t
-        elif kind == "hop1":
-            o = 1 - LEG_INDEX[self._leg]
-            self._hold_from = np.asarray(est.p_wa, float)[o].copy()
-            self._t_hold0 = t
+        self.kind.begin(self, t, est)
         self._t_step0 = t
         self._p_st = p_st
         self._stance_z = float(p_st[2])
         self._com_td = None
-        self._flight = False
-        self._landing = False
+        self.state = next_state(self.state, Event.START)
         self._start_vertical(est)
         self._set_mode(WalkMode.WALK, t, est)
         self.out.step_count = 0
-
-    def _landing_legs(self) -> tuple[int, ...]:
-        k = self.style.kind
-        if k == "hop2":
-            return (0, 1)
-        if k == "hop1":
-            return (0, 1) if self._both_land else (LEG_INDEX[self._leg],)
-        return (1 - LEG_INDEX[self._leg],)
 
     def _walk_tick(self, t: float, est, vel: tuple[float, float, float]) -> None:
         if self.style.calib_from_velocity:
@@ -390,9 +372,9 @@ class WalkingController:
             self._t_int += self._dt
         contacts = np.asarray(est.contacts, bool)
         foot_c = np.array([contacts[0] or contacts[1], contacts[2] or contacts[3]])
-        if self._flight:
+        if self.state in FLIGHT_STATES:
             tf = t - self._t_lift
-            legs = self._landing_legs()
+            legs = self.kind.landing_legs(self)
             for j in legs:
                 self._open_t[j] = 0.0 if foot_c[j] else self._open_t[j] + self._dt
                 if not foot_c[j] and self._open_t[j] >= self.style.min_open_time:
@@ -401,7 +383,7 @@ class WalkingController:
             T_f = plan_prev.T_f if plan_prev is not None else self.gait.T_f
             # biped: the landing foot is not the lift-off foot, any contact is a touchdown; hopping: the lift-off
             # foot lands again, its switch must have opened first (or the flight is overdue)
-            late = self.style.kind == "biped" or tf >= T_f + self.params.flight_timeout
+            late = self.kind.alternates or tf >= T_f + self.params.flight_timeout
             if any(foot_c[j] and (self._seen_open[j] or late) for j in legs):
                 self._calibrate(t, est, vel)
                 self._touchdown(t, est)
@@ -412,13 +394,13 @@ class WalkingController:
                 self._flight_tick(t, est, vel, tf)
                 return
         tau = t - self._t_step0
-        kind = self.style.kind
+        stopping = self.state == WalkState.STOPPING
         plan_prev = self.planner.plan
-        if self._landing or kind == "biped":
+        if stopping or self.kind.alternates:     # the free foot may land during this stance
             sw = 1 - LEG_INDEX[self._leg]
-            t_min = (self.gait.T_s_min if plan_prev is None or self._landing
+            t_min = (self.gait.T_s_min if plan_prev is None or stopping
                      else max(self.gait.T_s_min, plan_prev.T_s - self.params.early_touchdown))
-            if self._landing:
+            if stopping:
                 t_min = self.style.min_open_time  # hop1 stop: the held foot was up, any contact is its landing
             if tau >= t_min and foot_c[sw]:
                 self._calibrate(t, est, vel)
@@ -427,7 +409,7 @@ class WalkingController:
                     self._double_support(t, est, OperatorCommand())
                     return
                 tau = 0.0
-        has_flight = self.gait.T_f_max > 0.0 and not self._landing
+        has_flight = self.gait.T_f_max > 0.0 and self.state != WalkState.STOPPING
         plan_prev = self.planner.plan
         if has_flight and plan_prev is not None and plan_prev.stance_leg == self._vleg and tau > 0.0 \
                 and tau >= plan_prev.T_s:
@@ -476,8 +458,9 @@ class WalkingController:
         return self._stance_z + self.a5
 
     def _stance_tick(self, t: float, est, vel: tuple[float, float, float], tau: float) -> None:
-        o, r, g, kind = self.out, self.out.refs, self.gait, self.style.kind
-        if self._landing:
+        o, r, g = self.out, self.out.refs, self.gait
+        stopping = self.state == WalkState.STOPPING
+        if stopping:
             plan = self.planner.plan
             assert plan is not None
         else:
@@ -497,37 +480,14 @@ class WalkingController:
         for k in range(2):
             r.foot_yaw[k] = yaw_of(np.asarray(est.R_wf[k]))
         yaw_next = float(plan.yaw[0]) if len(plan.yaw) else float(self._yaw_ref)
-        if kind == "hop2" and not self._landing:
-            r.phase = int(Phase.DOUBLE)
-            o.stance_leg = -1
-        else:
-            i = LEG_INDEX[self._leg]
-            sw = 1 - i
-            r.phase = int(Phase.RIGHT_STANCE if i == 0 else Phase.LEFT_STANCE)
-            o.stance_leg = i
-            if kind == "biped" or self._landing:
-                if self._landing:
-                    target = p_wa[i][:2] + self._hold_offset(i)[:2]
-                    T = self.style.hold_time
-                    p, v, a = self.swings[sw].update(tau, target, T, z_ankle + g.swing_apex, z_ankle + g.swing_z_land)
-                else:
-                    T = (self._t_step0 - self._t_sw0[sw]) + plan.T_s + plan.T_f
-                    p, v, a = self.swings[sw].update(t - self._t_sw0[sw], plan.p_next, T, z_ankle + g.swing_apex,
-                                                     z_ankle + g.swing_z_land)
-                    r.foot_yaw[sw] = yaw_next
-                r.p_ankle[sw], r.v_ankle[sw], r.a_ankle[sw] = p, v, a
-            else:                                    # hop1: hold the other foot up beside the stance foot
-                target = p_wa[i] + self._hold_offset(i)
-                s = _smooth((t - self._t_hold0) / self.style.hold_time)
-                r.p_ankle[sw] = self._hold_from + s * (target - self._hold_from)
-                r.foot_yaw[sw] = float(self._yaw_ref)
+        self.kind.stance_feet(self, t, est, plan, tau, z_ankle, p_wa, yaw_next)
         c = rot_z(float(self._yaw_ref))
         r.p_com[:2] = np.asarray(est.p_com, float)[:2]
         r.p_com[2] = self._stance_z + g.com_height
         r.v_com[:2] = (c @ np.array([vel[0], vel[1], 0.0]))[:2]
         r.v_com[2] = 0.0
         r.a_com[:] = 0.0
-        if g.T_f_max > 0.0 and self.style.liftoff_speed > 0.0 and not self._landing:
+        if g.T_f_max > 0.0 and self.style.liftoff_speed > 0.0 and not stopping:
             self._vertical(tau, plan, r)
         self._outputs(plan, tau, yaw_next)
 
@@ -566,26 +526,20 @@ class WalkingController:
 
     def _lift_off(self, t: float, est) -> None:
         """End of the planned stance: flight begins; the lift-off leg(s) start their swing."""
-        self._flight = True
+        self.state = next_state(self.state, Event.LIFT_OFF_LAST if self.kind.last_flight(self) else Event.LIFT_OFF)
         self._t_lift = t
         self._seen_open[:] = False
         self._open_t[:] = 0.0
-        self._both_land = self.style.kind == "hop1" and self.style.stop_both_feet and self._stop_requested
         p_wa = np.asarray(est.p_wa, float)
         # the lifting foot starts with the CoM's upward velocity (else it trails and stays on the ground)
         v0 = np.array([0.0, 0.0, self.style.liftoff_vfoot * self._zv_lo])
-        legs = range(2) if self.style.kind == "hop2" else (LEG_INDEX[self._leg],)
-        for i in legs:
+        for i in self.kind.lift_off_legs(self):
             self.swings[i].start(p_wa[i], v0)
             self._t_sw0[i] = t
-        if self.style.kind == "hop1":                # relative to the CoM: the foot rests on the ground at lift-off
-            i = LEG_INDEX[self._leg]
-            self._hop_rel.t_apex = float(self.gait.swing_t_apex)
-            self._hop_rel.descent_speed = float(self.gait.swing_descent_speed)
-            self._hop_rel.start(p_wa[i] - np.asarray(est.p_com, float), -np.asarray(est.v_com, float))
+        self.kind.lift_off(self, est)
 
     def _flight_tick(self, t: float, est, vel: tuple[float, float, float], tf: float) -> None:
-        o, r, g, kind = self.out, self.out.refs, self.gait, self.style.kind
+        o, r, g = self.out, self.out.refs, self.gait
         plan = self._replan(tf, est, vel, True)
         o.plan = plan
         z_ankle = self._z_ankle()
@@ -594,40 +548,7 @@ class WalkingController:
         r.foot_yaw_rate[:] = 0.0
         r.foot_pitch[:] = 0.0
         yaw_next = float(plan.yaw[0]) if len(plan.yaw) else float(self._yaw_ref)
-        if kind == "biped":
-            i = LEG_INDEX[self._leg]
-            j = 1 - i
-            T_j = (self._t_lift - self._t_sw0[j]) + plan.T_f
-            r.p_ankle[j], r.v_ankle[j], r.a_ankle[j] = self.swings[j].update(t - self._t_sw0[j], plan.p_next, T_j,
-                                                                             z_apex, z_land)
-            nxt = plan.footholds[1] if len(plan.footholds) > 1 else plan.p_next
-            T_i = plan.T_f + g.T_s + g.T_f
-            r.p_ankle[i], r.v_ankle[i], r.a_ankle[i] = self.swings[i].update(t - self._t_sw0[i], nxt, T_i, z_apex,
-                                                                             z_land)
-            r.foot_yaw[j] = yaw_next
-            r.foot_yaw[i] = float(self._yaw_ref)
-            o.stance_leg = i
-        elif kind == "hop1":
-            i = LEG_INDEX[self._leg]
-            off = self._hold_offset(i)
-            if self._both_land:                      # stopping: both feet land about the planned foothold
-                off[2] = 0.0
-            target = plan.p_next - 0.5 * off[:2] if self._both_land else plan.p_next
-            if self.style.flight_relative:
-                p, v, a = self._hop_flight_relative(tf, est, target, plan.T_f)
-            else:
-                p, v, a = self.swings[i].update(tf, target, plan.T_f, z_apex, z_land)
-            r.p_ankle[i], r.v_ankle[i], r.a_ankle[i] = p, v, a
-            r.p_ankle[1 - i] = p + off
-            r.v_ankle[1 - i], r.a_ankle[1 - i] = v, a
-            r.foot_yaw[:] = yaw_next
-            o.stance_leg = i
-        else:
-            for i in range(2):
-                tgt = plan.p_next + self._foot_offset(i)
-                r.p_ankle[i], r.v_ankle[i], r.a_ankle[i] = self.swings[i].update(tf, tgt, plan.T_f, z_apex, z_land)
-            r.foot_yaw[:] = yaw_next
-            o.stance_leg = -1
+        self.kind.flight_feet(self, t, est, plan, tf, z_apex, z_land, yaw_next)
         r.p_com[:] = np.asarray(est.p_com, float)
         r.v_com[:] = np.asarray(est.v_com, float)
         r.a_com[:] = 0.0
@@ -659,7 +580,7 @@ class WalkingController:
         v_mean = self._v_int / self._t_int if self._t_int > 0.0 else None
         self._v_int[:] = 0.0
         self._t_int = 0.0
-        if self._com_td is not None and t > self._t_td and not self._landing:
+        if self._com_td is not None and t > self._t_td and self.state != WalkState.STOPPING:
             v_w = (com - self._com_td) / (t - self._t_td)
             if self.style.calib_from_velocity and v_mean is not None:
                 v_w = v_mean
@@ -673,39 +594,29 @@ class WalkingController:
         self._com_td, self._t_td = com, t
 
     def _touchdown(self, t: float, est) -> None:
+        """The landing foot (feet) closed its switch: the next stance, or the end of a stop."""
         self.touchdowns += 1
         self.out.step_count += 1
-        kind = self.style.kind
-        from_flight = self._flight
-        self._flight = False
-        if self._landing or (from_flight and self._both_land):   # hop1 stop: the held foot is down
-            self._landing = self._both_land = False
+        kind = self.kind                          # the gait of the step that ends (a switch below is biped -> biped)
+        from_flight = self.state in FLIGHT_STATES
+        event = Event.TOUCHDOWN
+        if self._stop_requested and self.state not in (WalkState.LANDING, WalkState.STOPPING):
+            event = kind.stop_event(self) or Event.TOUCHDOWN
+        self.state = next_state(self.state, event)
+        if self.state == WalkState.DOUBLE_SUPPORT:
             self._set_mode(WalkMode.BALANCE, t, est)
             return
-        new_leg = OTHER[self._leg] if kind == "biped" else self._leg
-        if self._stop_requested and not (kind == "hop1" and self.style.stop_both_feet):
-            if kind == "hop1":                       # put the held foot down first
-                self._landing = True
-                sw = 1 - LEG_INDEX[self._leg]
-                self.swings[sw].start(np.asarray(est.p_wa, float)[sw])
-                self._t_step0 = t
-                self._stance_z = float(np.asarray(est.p_wm, float)[LEG_INDEX[self._leg], 2])
-                return
-            self._set_mode(WalkMode.BALANCE, t, est)
+        if self.state == WalkState.STOPPING:      # hop1: put the held foot down first
+            kind.begin_stopping(self, t, est)
             return
+        new_leg = kind.next_leg(self)
         if self._want != self.gait_name and not self._stop_requested:   # biped -> biped gait switch at a touchdown
             self._use(self._want)
         self._leg = new_leg
         self._vleg = OTHER[self._vleg]
         p_new = self._stance_point(est)
         self.planner.start_step(self._vleg, p_new[:2])
-        if kind == "biped" and not from_flight:
-            i_old = 1 - LEG_INDEX[new_leg]
-            self.swings[i_old].start(np.asarray(est.p_wa, float)[i_old])
-            self._t_sw0[i_old] = t
-        if kind == "hop1":
-            self._hold_from = np.asarray(est.p_wa, float)[1 - LEG_INDEX[new_leg]].copy()
-            self._t_hold0 = t - self.style.hold_time   # already held: no blend
+        kind.after_step(self, t, est, new_leg, from_flight)
         self._t_step0 = t
         self._p_st = p_new
         self._stance_z = float(p_new[2])
