@@ -75,18 +75,18 @@ class HilDriverComponent(SimDriverComponent):
     def step(self, tick: int, t: float, inputs: Mapping[str, np.void], *, written_ns: Mapping[str, int],
              now_ns: int, force_damping: bool = False) -> dict[str, np.void]:
         """The driver contract of :class:`SimDriverComponent`: the command (its blackboard write time
-        ``written_ns["command_joints"]``) is judged by the hardware driver at each bus cycle, at ``now_ns`` plus the
-        simulated time elapsed since this tick began (lockstep: the clock is the simulation)."""
+        ``written_ns["command_joints"]``) is judged by the hardware driver at each bus cycle ``i`` of the tick, at
+        ``now_ns + i * bus period`` (lockstep: the clock is the simulation; cycle 0 at ``now_ns``, as the MuJoCo
+        driver judges it)."""
         rec = inputs.get("command_joints")
         written = 0 if rec is None else int(written_ns["command_joints"])
         self._log(tick - 1, inputs)
         n = self.bus_cycles_per_tick
         damping = False
-        t0_ns = int(round(self.drv.t * 1e9))
-        for _ in range(n):  # the driver's own rate (1 kHz) under the control rate (500 Hz), as on the robot
+        for i in range(n):  # the driver's own rate (1 kHz) under the control rate (500 Hz), as on the robot
             self.hil.advance(self.settings.control_dt / n)
             self.rig.imu_emu.emit_now()
-            now = int(now_ns) + int(round(self.drv.t * 1e9)) - t0_ns
+            now = int(now_ns) + int(round(i * self.settings.control_dt / n * 1e9))
             self._out = o = self.hwd.step(rec, written_ns=written, now_ns=now, force_damping=force_damping)
             damping = damping or o.damping
         o.damping = damping

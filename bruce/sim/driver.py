@@ -161,9 +161,12 @@ class MujocoDriver:
             if d.warning[w].number:
                 self.diverged = (float(t_before), f"MuJoCo diverged at t = {t_before:.4f} s: Nan, Inf or huge value "
                                  f"in {what} at DOF {int(d.warning[w].lastinfo)} (MuJoCo reset the state)")
+                break
+        else:
+            if d.time >= t_before:
                 return
-        if d.time < t_before:      # a reset we did not name: time rewound
             self.diverged = (float(t_before), f"MuJoCo reset the simulation at t = {t_before:.4f} s")
+        d.time = t_before          # the stack's clock never runs backwards (MuJoCo's reset rewound it)
 
     # ------------------------------------------------------------------ readings
     def contact_forces(self) -> np.ndarray:
