@@ -8,9 +8,13 @@ import sys
 from bruce.cli.common import Parser, add_json_flag, print_json
 
 
-def _common(p: argparse.ArgumentParser, port: bool = True) -> None:
+def _common(p: argparse.ArgumentParser, port: bool = True, dxl: bool = False) -> None:
     if port:
         p.add_argument("--port", metavar="DEV", help="BEAR serial port (default: config/hardware.toml [bear] port)")
+    if dxl:
+        p.add_argument("--dxl-port", metavar="DEV",
+                       help="Dynamixel (arms) serial port (default: config/hardware.toml [dynamixel] port)")
+        p.add_argument("--no-arms", action="store_true", help="skip the arms' Dynamixel servos")
     p.add_argument("--emulated", action="store_true", help="use the emulated devices (pseudo-terminals)")
     add_json_flag(p)
 
@@ -23,17 +27,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(_parser=p)
     s = p.add_subparsers(dest="hw_command", metavar="<subcommand>", parser_class=Parser)
 
-    q = s.add_parser("scan", help="ping every BEAR ID on a chain and list the ones that answer")
-    _common(q)
+    q = s.add_parser("scan", help="ping every BEAR and Dynamixel ID on the chains and list the ones that answer")
+    _common(q, dxl=True)
     q.add_argument("--max-id", type=int, default=32, metavar="N", help="scan IDs 0..N (default 32, at most 252)")
     q.set_defaults(func=_guard(cmd_scan))
 
-    q = s.add_parser("ping", help="ping the robot's BEARs (IDs from config/robot.toml): errors, latency")
-    _common(q)
+    q = s.add_parser("ping", help="ping the robot's BEARs (IDs from config/robot.toml) and arm servos: errors, "
+                     "latency")
+    _common(q, dxl=True)
     q.set_defaults(func=_guard(cmd_ping))
 
-    q = s.add_parser("selftest", help="start every device, verify registers, time bus cycles, check the IMU")
-    _common(q, port=False)
+    q = s.add_parser("selftest", help="start every device, verify registers, time bus cycles, check the IMU and "
+                     "the arm servos")
+    _common(q, port=False, dxl=True)
     q.add_argument("--cycles", type=int, default=500, metavar="N", help="bus cycles to time (default 500)")
     q.add_argument("--no-imu", action="store_true", help="skip the IMU/contact board")
     q.add_argument("--backend", choices=("bear", "can"), help="actuator backend (default: from config)")
@@ -71,6 +77,37 @@ def _settings(args=None):
         s = s.with_(bear={"timeout_margin_s": max(s.bear.timeout_margin_s, 0.02)},
                     can={"timeout_s": max(s.can.timeout_s, 0.02)})
     return s
+
+
+def _dxl_settings(args):
+    """config/hardware.toml [dynamixel]; with --emulated the deadline margin is widened to 20 ms (same reason)."""
+    import dataclasses
+
+    from bruce.hw.dynamixel_driver import load_dynamixel
+
+    d = load_dynamixel()
+    if args.emulated:
+        d = dataclasses.replace(d, timeout_margin_s=max(d.timeout_margin_s, 0.02))
+    return d
+
+
+def _arms(args, fn):
+    """``fn(arms)`` on the Dynamixel port (or a fresh emulated chain); ``(result, None)`` or ``(None, error)``."""
+    from bruce.hw.backend import HardwareError
+    from bruce.hw.selftest import open_arms
+
+    try:
+        arms, emu = open_arms(_dxl_settings(args), args.dxl_port, args.emulated)
+    except HardwareError as e:
+        return None, str(e)
+    try:
+        return fn(arms), None
+    except HardwareError as e:
+        return None, str(e)
+    finally:
+        arms.port.closePort()
+        if emu:
+            emu.stop()
 
 
 def _guard(fn):
@@ -117,12 +154,23 @@ def cmd_scan(args) -> int:
         if emu:
             emu.stop()
     out["port"] = bus.link.port
+    if not args.no_arms:
+        from bruce.hw.selftest import dxl_scan
+
+        out["dynamixel"], err = _arms(args, lambda a: dxl_scan(a, range(0, args.max_id + 1)))
+        out["dynamixel"] = out["dynamixel"] or []
+        if err:
+            out["dynamixel_error"] = err
     if args.json:
         print_json(out)
     else:
         print(f"{bus.link.port}: {len(out['found'])} BEAR(s): "
               + ", ".join(f"{i} ({','.join(v['errors']) or 'ok'})" for i, v in out["found"].items()))
-    return 0 if out["found"] else 1
+        if not args.no_arms:
+            print(f"Dynamixel: {len(out['dynamixel'])} servo(s): "
+                  + ", ".join(f"{d['id']} (model {d['model']}, {'+'.join(d['hardware_error'] or []) or 'ok'})"
+                              for d in out["dynamixel"]) + (f"  [{out['dynamixel_error']}]" if err else ""))
+    return 0 if out["found"] or out.get("dynamixel") else 1
 
 
 def cmd_ping(args) -> int:
@@ -138,6 +186,13 @@ def cmd_ping(args) -> int:
         bus.link.close()
         if emu:
             emu.stop()
+    if not args.no_arms:
+        from bruce.hw.selftest import dxl_ping
+
+        out["dynamixel"], err = _arms(args, dxl_ping)
+        if err:
+            out["dynamixel"] = {"ok": False, "error": err}
+        out["ok"] = out["ok"] and out["dynamixel"]["ok"]
     if args.json:
         print_json(out)
     else:
@@ -145,6 +200,15 @@ def cmd_ping(args) -> int:
             print(f"BEAR {i:>3}: {','.join(v['errors']) or 'ok'}  {v['latency_us']:.0f} us  fw {v['version']}")
         if out["missing"]:
             print(f"missing: {out['missing']}")
+        d = out.get("dynamixel")
+        if d and "error" in d:
+            print(f"Dynamixel: {d['error']}")
+        elif d:
+            for i, v in d["servos"].items():
+                print(f"DXL  {i:>3}: {'+'.join(v['hardware_error'] or []) or 'ok'}  {v['latency_us']:.0f} us  "
+                      f"model {v['model']}")
+            if d["missing"]:
+                print(f"missing Dynamixel: {d['missing']}")
     return 0 if out["ok"] else 1
 
 
@@ -157,7 +221,7 @@ def cmd_selftest(args) -> int:
 
         raise UserError("--cycles must be >= 1")
     out = selftest(load_robot(), _settings(args), args.emulated, cycles=args.cycles, with_imu=not args.no_imu,
-                   backend=args.backend)
+                   backend=args.backend, arms=None if args.no_arms else _dxl_settings(args), arms_port=args.dxl_port)
     if args.json:
         print_json(out)
     else:
@@ -168,6 +232,9 @@ def cmd_selftest(args) -> int:
                   f"{out['incomplete_cycles']} incomplete")
         if "imu" in out:
             print(f"  imu {out['imu'].get('rate_hz', 0):.0f} Hz")
+        if "cycle" in out.get("arms", {}):
+            ac = out["arms"]["cycle"]
+            print(f"  arms sync read p50 {ac['p50_us']:.0f} us, p99 {ac['p99_us']:.0f} us over {ac['n']} cycles")
         for e in out["errors"]:
             print(f"  error: {e}")
     return 0 if out["ok"] else 1

@@ -1,4 +1,5 @@
-"""Device checks behind ``bruce hw scan | ping | selftest | calibrate`` (real ports or the emulators).
+"""Device checks behind ``bruce hw scan | ping | selftest | calibrate`` (real ports or the emulators): the BEAR
+chain, the IMU board and the arms' Dynamixel servos.
 
 Each function returns plain JSON-able data; ``ok`` is False (with ``errors``) rather than raising when a device
 misbehaves, so the CLI can always print a report.
@@ -13,7 +14,10 @@ import numpy as np
 from bruce.config import RobotConfig
 from bruce.hw import bear_protocol as bp
 from bruce.hw.backend import ActuatorCommand, HardwareError
+from bruce.hw import dynamixel_protocol as dp
 from bruce.hw.bear_driver import READ_FAST, BearBus
+from bruce.hw.dynamixel_driver import DynamixelArms, DynamixelSettings
+from bruce.hw.dynamixel_emulator import DynamixelChainEmulator
 from bruce.hw.link import SerialLink
 from bruce.hw.settings import HardwareSettings
 
@@ -49,10 +53,86 @@ def ping(bus: BearBus, ids: tuple[int, ...], attempts: int = 3) -> dict[str, obj
             "missing": missing, "latency": _pcts(lat)}
 
 
+def open_arms(dxl: DynamixelSettings, port: str | None, emulated: bool
+              ) -> tuple[DynamixelArms, DynamixelChainEmulator | None]:
+    """The arm driver on ``port`` (default: config), or on a fresh emulated chain of the configured IDs (returned
+    so the caller stops it); opened. Raises HardwareError when the port cannot be opened."""
+    emu = DynamixelChainEmulator(dxl.ids).start() if emulated else None
+    arms = DynamixelArms(dxl, emu.port if emu else port)
+    try:
+        arms.open()
+    except HardwareError:
+        if emu:
+            emu.stop()
+        raise
+    return arms, emu
+
+
+def _hw_error(arms: DynamixelArms, ident: int) -> list[str] | None:
+    r = arms.read(ident, "hardware_error_status")
+    return None if r is None else dp.hw_error_names(r[0])
+
+
+def dxl_scan(arms: DynamixelArms, ids: range) -> list[dict[str, object]]:
+    """Ping every ID in ``ids`` once on the Dynamixel port: the servos that answer, each with its ``id``, model
+    number and hardware error status."""
+    found = []
+    for i in ids:
+        r = arms.ping(i)
+        if r is not None:
+            found.append({"id": i, "model": r[0], "alert": bool(r[1] & dp.ALERT),
+                          "hardware_error": _hw_error(arms, i)})
+    return found
+
+
+def dxl_ping(arms: DynamixelArms, attempts: int = 3) -> dict[str, object]:
+    """Ping the robot's arm servos: model, status byte, latency, hardware error status."""
+    out, missing, lat = {}, [], []
+    for i in arms.ids:
+        r = arms.ping(i, attempts)
+        if r is None:
+            missing.append(i)
+            continue
+        lat.append(arms.last_latency_ns)
+        out[str(i)] = {"model": r[0], "err": r[1], "latency_us": arms.last_latency_ns / 1e3,
+                       "hardware_error": _hw_error(arms, i)}
+    ok = not missing and all(v["err"] == 0 and v["hardware_error"] == [] for v in out.values())
+    return {"ok": ok, "servos": out, "missing": missing, "latency": _pcts(lat)}
+
+
+def arms_selftest(arms: DynamixelArms, cycles: int) -> dict[str, object]:
+    """Start the arm servos as the driver does (config written and read back), then ``cycles`` sync reads with the
+    torque left off (no goals written): latency p50/p99, incomplete cycles, health."""
+    rep: dict[str, object] = {}
+    errors: list[str] = []
+    try:
+        rep["start"] = arms.start()
+    except HardwareError as e:
+        return {"ok": False, "errors": [str(e)], "health": arms.health()}
+    lat, bad = [], 0
+    for _ in range(cycles):
+        t0 = time.perf_counter_ns()
+        m = arms.cycle(None)
+        lat.append(time.perf_counter_ns() - t0)
+        bad += int(not m.fresh.all())
+    rep["cycle"] = _pcts(lat)
+    rep["incomplete_cycles"] = bad
+    rep["q"] = m.q.tolist()
+    rep["health"] = arms.health()
+    if bad > max(1, cycles // 100):
+        errors.append(f"arms: {bad} of {cycles} sync reads incomplete")
+    if m.faulted:
+        errors.append(f"arms: {m.fault_reason}")
+    rep["ok"], rep["errors"] = not errors, errors
+    return rep
+
+
 def selftest(robot: RobotConfig, settings: HardwareSettings, emulated: bool, cycles: int = 500,
-             with_imu: bool = True, backend: str | None = None) -> dict[str, object]:
+             with_imu: bool = True, backend: str | None = None, arms: DynamixelSettings | None = None,
+             arms_port: str | None = None) -> dict[str, object]:
     """Start every device as the driver does (config written and read back), then ``cycles`` bus cycles at zero
-    torque with the actuators left disabled (latency p50/p99, error counters), then the IMU stream."""
+    torque with the actuators left disabled (latency p50/p99, error counters), then the IMU stream, then (with
+    ``arms``) the arm servos (:func:`arms_selftest`, torque left off)."""
     from bruce.hw.rig import EmulatedRig, open_devices
 
     report: dict[str, object] = {"emulated": emulated, "backend": backend or settings.bear.backend}
@@ -104,12 +184,34 @@ def selftest(robot: RobotConfig, settings: HardwareSettings, emulated: bool, cyc
         act.disable()  # never enabled by the selftest: leave the actuators disabled
         if rig is not None:
             errors += [f"emulator: {e!r}" for e in rig.emulator_errors()]
+        if arms is not None:
+            report["arms"] = _arms_report(arms, arms_port, emulated, cycles)
+            errors += report["arms"]["errors"]
     finally:
         if rig is not None:
             rig.close()
     report["ok"] = not errors
     report["errors"] = errors
     return report
+
+
+def _arms_report(dxl: DynamixelSettings, port: str | None, emulated: bool, cycles: int) -> dict[str, object]:
+    try:
+        a, emu = open_arms(dxl, port, emulated)
+    except HardwareError as e:
+        return {"ok": False, "errors": [f"arms: {e}"]}
+    try:
+        rep = arms_selftest(a, min(cycles, 200))
+    except HardwareError as e:
+        rep = {"ok": False, "errors": [f"arms: {e}"]}
+    finally:
+        a.close()
+        if emu:
+            emu.stop()
+    if emu and emu.error is not None:
+        rep["errors"].append(f"arms emulator: {emu.error!r}")
+        rep["ok"] = False
+    return rep
 
 
 def wrap_pi(x: float) -> float:

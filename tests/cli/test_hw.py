@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 
 
 def test_selftest_emulated_json(cli):
@@ -12,6 +13,9 @@ def test_selftest_emulated_json(cli):
     assert out["ok"] is True and out["errors"] == []
     assert out["actuators"]["config_verified"] and out["bus_cycle"]["n"] == 200
     assert out["imu"]["rate_hz"] > 0 and "health" in out["imu"]
+    arms = out["arms"]
+    assert arms["ok"] and arms["start"]["ids"] == [11, 12, 13, 14, 15, 16] and arms["cycle"]["n"] == 200
+    assert arms["incomplete_cycles"] <= 2 and arms["health"]["enabled"] is False  # torque left off
 
 
 def test_selftest_can_backend(cli):
@@ -21,12 +25,31 @@ def test_selftest_can_backend(cli):
 
 
 def test_scan_and_ping_emulated(cli):
-    r = cli("hw", "scan", "--emulated", "--json", "--max-id", "12")
+    r = cli("hw", "scan", "--emulated", "--json", "--max-id", "20")
     assert r.returncode == 0, r.stderr
-    assert sorted(int(i) for i in json.loads(r.stdout)["found"]) == list(range(1, 11))
+    out = json.loads(r.stdout)
+    assert sorted(int(i) for i in out["found"]) == list(range(1, 11))
+    assert [d["id"] for d in out["dynamixel"]] == [11, 12, 13, 14, 15, 16]  # the arms' servos
+    assert all(d["model"] == 1030 and d["hardware_error"] == [] for d in out["dynamixel"])
     r = cli("hw", "ping", "--emulated", "--json")
     out = json.loads(r.stdout)
     assert r.returncode == 0 and out["ok"] and not out["missing"] and out["latency"]["n"] == 10
+    assert out["dynamixel"]["ok"] and sorted(out["dynamixel"]["servos"]) == [str(i) for i in range(11, 17)]
+    r = cli("hw", "scan", "--emulated", "--json", "--max-id", "3", "--no-arms")
+    assert r.returncode == 0 and "dynamixel" not in json.loads(r.stdout)
+
+
+def test_scan_reports_a_missing_dynamixel_port(cli):
+    master, slave = os.openpty()  # a BEAR port where nothing answers
+    try:
+        r = cli("hw", "scan", "--json", "--port", os.ttyname(slave), "--dxl-port", "/dev/nonexistent-bruce-dxl",
+                "--max-id", "1")
+    finally:
+        os.close(master)
+        os.close(slave)
+    out = json.loads(r.stdout)
+    assert r.returncode == 1 and out["found"] == {}
+    assert out["dynamixel"] == [] and "cannot open" in out["dynamixel_error"]
 
 
 def test_calibrate_refuses_without_tty_and_runs_with_yes(cli):
