@@ -335,7 +335,8 @@ def _cmd_estop(args: argparse.Namespace) -> int:
     if args.json:
         print_json({"namespace": ns, "latched": bool(rec["latched"]), "count": int(rec["count"])})
     else:
-        print(f"/bruce.{ns}.estop: {'LATCHED: every joint damped until `bruce shm estop --reset`' if rec['latched'] else 'released'}")
+        state = "LATCHED: every joint damped until `bruce shm estop --reset`" if rec["latched"] else "released"
+        print(f"/bruce.{ns}.estop: {state}")
     return 0
 
 

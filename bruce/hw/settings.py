@@ -106,7 +106,8 @@ class HardwareSettings:
 # Sanity ranges (lo, hi, lo_open, unit) of the numeric keys: they catch a typo, a unit slip or a value that switches a
 # protection off (watchdog_us = 0, command_deadline_s = 1e9, stale_latch_s = inf), not tuning.
 RANGES: dict[str, dict[str, tuple[float, float, bool, str]]] = {
-    "bear": {"baud": (9600, 12e6, False, "baud"), "timeout_margin_s": (0, 0.1, True, "s"), "retries": (0, 10, False, ""),
+    "bear": {"baud": (9600, 12e6, False, "baud"), "timeout_margin_s": (0, 0.1, True, "s"),
+             "retries": (0, 10, False, ""),
              "ping_attempts": (1, 100, False, ""), "ping_interval_s": (0, 5, False, "s"),
              "verify_attempts": (1, 100, False, ""),
              "watchdog_us": (1000, 200_000, False, "us"),  # 0 would disable the actuator watchdog
