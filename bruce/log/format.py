@@ -12,6 +12,19 @@ Schema (encoding :data:`SCHEMA_ENCODING`, message encoding :data:`MESSAGE_ENCODI
 (``dtype``: the blackboard's own dtype text, offsets included), its 16-byte hash as on the blackboard, and per field
 the numpy type, shape, unit and doc (units and docs from :mod:`bruce.shm.schemas` when the segment uses a registered
 schema), so a recording can be decoded without this package: ``np.frombuffer(data, dtype)``.
+
+Well-known encoding (``encoding`` "both", the default, or "protobuf"): each segment also (or only) has a channel
+``/<namespace>/<segment>/pb`` with schema encoding and message encoding ``protobuf`` (schema name
+``bruce.<schema>``, data a FileDescriptorSet; :mod:`bruce.log.pbenc`), same ``sequence``/``publish_time``/
+``log_time``. Its channel metadata carries ``dtype`` (the dtype text) and ``schema_hash``:
+``bruce.log.pbenc.decode_record(data, dtype)`` gives back the raw record byte for byte.
+
+Schema hash (``schema_hash``, ``hash``): ``blake2b(text, digest_size=16)`` of the canonical dtype text, UTF-8,
+:func:`bruce.shm.layout.dtype_text`: compact JSON (separators ``,`` and ``:``, no spaces), keys in this order:
+``names`` (field names in dtype order), ``formats`` (per field numpy's ``dtype.str`` such as ``"<f8"``, ``"|u1"``,
+``"|S16"``, or for an array field ``[base.str, [shape...]]``), ``offsets`` (byte offsets), ``itemsize``. E.g.
+``{"names":["t_ns","q"],"formats":["<i8",["<f8",[10]]],"offsets":[0,8],"itemsize":88}``. The same hash is in
+every blackboard header and every Zenoh sample attachment.
 """
 
 from __future__ import annotations
@@ -29,6 +42,8 @@ PROFILE = "bruce"
 SEQ_MOD = 2 ** 32
 META_RECORDER = "bruce.recorder"  # metadata record written at start (namespace, host, ...)
 META_STATS = "bruce.recorder.stats"  # metadata record written on a clean stop (per-segment counts, gaps)
+ENCODINGS = ("both", "raw", "protobuf")
+PB_SUFFIX = "/pb"  # topic of the protobuf channel: /<namespace>/<segment>/pb
 
 
 @dataclass(frozen=True)
@@ -106,3 +121,43 @@ def parse_schema(data: bytes) -> SchemaInfo:
 
 def topic(namespace: str, segment: str) -> str:
     return f"/{namespace}/{segment}"
+
+
+def pb_topic(namespace: str, segment: str) -> str:
+    return topic(namespace, segment) + PB_SUFFIX
+
+
+def register_channels(writer: Any, encoding: str, namespace: str, segment: str, dtype: np.dtype, schema_name: str,
+                      schema_version: int, encoders: dict[int, Any], also: dict[int, list[tuple[int, Any]]],
+                      meta: dict[str, str] | None = None) -> int:
+    """Register the schema(s) and channel(s) of one segment on an ``mcap.writer.Writer``; returns the channel id
+    records are queued under. ``encoders`` / ``also`` are filled for the writer: channel id -> protobuf encoder of
+    its own messages, and channel id -> further ``(channel id, encoder)`` each record also goes to."""
+    from bruce.log import pbenc
+    from bruce.shm import layout as L
+
+    h = L.dtype_hash(dtype).hex()
+    base = {"namespace": namespace, "segment": segment, "schema_hash": h,
+            "sequence": "segment seq (+2 per write) mod 2^32", "publish_time": "writer stamp t_ns", **(meta or {})}
+
+    def raw() -> int:
+        sid = writer.register_schema(schema_name or segment, SCHEMA_ENCODING,
+                                     schema_json(segment, dtype, schema_name, schema_version))
+        return int(writer.register_channel(topic(namespace, segment), MESSAGE_ENCODING, sid, base))
+
+    raw_cid = raw() if encoding in ("both", "raw") else None
+    if raw_cid is not None and encoding == "raw":
+        return raw_cid
+    try:
+        enc = pbenc.RecordProtobuf(dtype)
+    except pbenc.ProtobufLayoutError:  # an ad-hoc dtype protobuf cannot hold (big-endian, complex): raw only
+        return raw_cid if raw_cid is not None else raw()
+    sid = writer.register_schema(pbenc.full_name(schema_name or segment), pbenc.SCHEMA_ENCODING,
+                                 pbenc.descriptor_set(dtype, schema_name or segment))
+    pb_cid = writer.register_channel(pb_topic(namespace, segment), pbenc.MESSAGE_ENCODING, sid, {
+        **base, "dtype": L.dtype_text(dtype), "raw_record": "bruce.log.pbenc.decode_record(data, dtype)"})
+    if raw_cid is None:
+        encoders[pb_cid] = enc
+        return pb_cid
+    also[raw_cid] = [(pb_cid, enc)]
+    return raw_cid

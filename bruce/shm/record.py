@@ -98,13 +98,15 @@ class Recorder:
     ``segments``: names to record (default: every segment of the namespace, including ones that appear later).
     ``compression``: "zstd", "lz4" or "none". ``chunk_size``: bytes per MCAP chunk; ``flush_interval``: seconds
     after which a partial chunk is written anyway (bounds what a crash loses). ``metadata``: extra strings stored
-    in the file's ``bruce.recorder`` metadata record.
+    in the file's ``bruce.recorder`` metadata record. ``encoding``: "both" (the raw ``bruce.numpy`` channel and a
+    protobuf channel per segment), "raw" or "protobuf" (:mod:`bruce.log.format`).
     """
 
     def __init__(self, namespace: str | None, path: str, segments: Sequence[str] | None = None, *,
                  compression: str = "zstd", chunk_size: int = 1 << 20, flush_interval: float = 1.0,
-                 metadata: dict[str, str] | None = None) -> None:
+                 metadata: dict[str, str] | None = None, encoding: str = "both") -> None:
         from bruce.errors import UserError
+        from bruce.log import format as fmt
         from bruce.shm.names import check_part, resolve_namespace
 
         self.namespace = resolve_namespace(namespace)
@@ -113,6 +115,11 @@ class Recorder:
         if compression not in ("zstd", "lz4", "none"):
             raise UserError(f"compression must be zstd, lz4 or none, got {compression!r}")
         self.compression = compression
+        if encoding not in fmt.ENCODINGS:
+            raise UserError(f"encoding must be one of {', '.join(fmt.ENCODINGS)}, got {encoding!r}")
+        self.encoding = encoding
+        self._enc: dict[int, Any] = {}  # channel id -> protobuf encoder of its messages (absent: raw bytes)
+        self._also: dict[int, list[tuple[int, Any]]] = {}  # channel id -> further (channel id, encoder) per record
         self.chunk_size = int(chunk_size)
         self.flush_interval = float(flush_interval)
         self.metadata = dict(metadata or {})
@@ -149,11 +156,14 @@ class Recorder:
         except OSError as e:
             raise UserError(f"{self.path}: cannot write ({e.strerror})") from None
         comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
-        self._writer = Writer(self._file, chunk_size=self.chunk_size, compression=comp[self.compression])
+        # data CRCs: the DataEnd record carries the CRC-32 of the data section (readers can check the whole file)
+        self._writer = Writer(self._file, chunk_size=self.chunk_size, compression=comp[self.compression],
+                              enable_data_crcs=True)
         self._writer.start(profile=fmt.PROFILE, library="bruce.shm.record")
         self.started_ns = time.time_ns()
         meta = {"namespace": self.namespace, "host": socket.gethostname(), "pid": str(os.getpid()),
                 "start_unix_ns": str(self.started_ns), "format": f"{fmt.SCHEMA_ENCODING}/{fmt.FORMAT_VERSION}",
+                "encoding": self.encoding,
                 "segments": ",".join(self.wanted) if self.wanted is not None else "*", **self.metadata}
         self._writer.add_metadata(fmt.META_RECORDER, meta)
         self._initial = self._scan()
@@ -235,14 +245,9 @@ class Recorder:
         with self._lock:
             cid = self._channels.get(key)
             if cid is None:
-                sid = self._writer.register_schema(seg.schema_name or seg.name, fmt.SCHEMA_ENCODING,
-                                                   fmt.schema_json(seg.name, seg.dtype, seg.schema_name,
-                                                                   seg.schema_version))
-                cid = self._writer.register_channel(
-                    fmt.topic(self.namespace, seg.name), fmt.MESSAGE_ENCODING, sid,
-                    {"namespace": self.namespace, "segment": seg.name, "schema_hash": key[1],
-                     "sequence": "segment seq (+2 per write) mod 2^32", "publish_time": "writer stamp t_ns",
-                     "log_time": "recorder wall clock, unix ns"})
+                cid = fmt.register_channels(self._writer, self.encoding, self.namespace, seg.name, seg.dtype,
+                                            seg.schema_name, seg.schema_version, self._enc, self._also,
+                                            {"log_time": "recorder wall clock, unix ns"})
                 self._channels[key] = cid
         return cid
 
@@ -326,9 +331,16 @@ class Recorder:
                 cid, data, seq, t_ns, log_ns = q.get_nowait()
             except queue.Empty:
                 break
-            w.add_message(cid, log_ns, data, t_ns if t_ns > 0 else 0, seq % 4294967296)
+            self._add(w, cid, log_ns, data, t_ns if t_ns > 0 else 0, seq % 4294967296)
             n += 1
         return n
+
+    def _add(self, w: Any, cid: int, log_ns: int, data: bytes, t_ns: int, seq: int) -> None:
+        """One record into its channel(s): raw bytes, or protobuf (encoded here, in the writer thread)."""
+        enc = self._enc.get(cid)
+        w.add_message(cid, log_ns, data if enc is None else enc.encode_bytes(data), t_ns, seq)
+        for xcid, xenc in self._also.get(cid, ()):
+            w.add_message(xcid, log_ns, xenc.encode_bytes(data), t_ns, seq)
 
     def _write_loop(self) -> None:
         last_flush = last_scan = time.monotonic()
@@ -426,7 +438,7 @@ class RecorderThread:
 def start_recorder(namespace: str | None, path: str, segments: Sequence[str] | None = None, *,
                    process: bool = True, wait: bool = True, timeout: float = 10.0,
                    compression: str = "zstd", flush_interval: float = 1.0, priority: str = "rt",
-                   metadata: dict[str, str] | None = None) -> RecorderProcess | RecorderThread:
+                   metadata: dict[str, str] | None = None, encoding: str = "both") -> RecorderProcess | RecorderThread:
     """Start recording ``namespace`` to ``path``; returns a handle whose ``stop()`` returns the stats.
 
     ``segments``: the names to record (default: all, also those created later). ``process``: run the recorder in a
@@ -445,11 +457,12 @@ def start_recorder(namespace: str | None, path: str, segments: Sequence[str] | N
         raise UserError(f"{path}: directory {d} does not exist")
     if not process:
         rec = Recorder(ns, path, segments, compression=compression, flush_interval=flush_interval,
-                       metadata=metadata).start()
+                       metadata=metadata, encoding=encoding).start()
         h: RecorderProcess | RecorderThread = RecorderThread(rec)
     else:
         cmd = [sys.executable, "-m", "bruce.shm.record", "--robot", ns, path, "--parent", str(os.getpid()),
-               "--compression", compression, "--flush-interval", repr(flush_interval), "--priority", priority]
+               "--compression", compression, "--flush-interval", repr(flush_interval), "--priority", priority,
+               "--encoding", encoding]
         if segments is not None:
             cmd += ["--segments", ",".join(segments)]
         for k, v in (metadata or {}).items():
@@ -491,6 +504,10 @@ def _add_record_arguments(p: argparse.ArgumentParser) -> None:
                    "including segments created while recording)")
     p.add_argument("--compression", choices=("zstd", "lz4", "none"), default="zstd",
                    help="chunk compression (default zstd)")
+    p.add_argument("--encoding", choices=("both", "raw", "protobuf"), default="both",
+                   help="both (default): each segment as raw records (bruce.numpy, read by `bruce log`) and as "
+                   "protobuf (plotted by Foxglove, Lichtblick, PlotJuggler; exact too); raw or protobuf: only one "
+                   "(docs/recording.md)")
     p.add_argument("--priority", choices=("rt", "normal"), default="rt",
                    help="rt (default): the recorder's threads run SCHED_FIFO at priority 1, the lowest real-time "
                    "priority, so that a loaded machine does not make it miss writes (falls back to normal "
@@ -585,7 +602,7 @@ def _cmd_record(args: argparse.Namespace) -> int:
     from bruce.cli.common import print_json
 
     rec = Recorder(args.robot, args.file, args.segments, compression=args.compression,
-                   flush_interval=args.flush_interval)
+                   flush_interval=args.flush_interval, encoding=args.encoding)
     res = _run(rec, args.duration, status=True, priority=args.priority)
     if args.json:
         print_json(res)
@@ -612,7 +629,7 @@ def main(argv: list[str] | None = None) -> int:
     meta = dict(m.partition("=")[::2] for m in args.meta)
     try:
         rec = Recorder(args.robot, args.file, args.segments, compression=args.compression,
-                       flush_interval=args.flush_interval, metadata=meta)
+                       flush_interval=args.flush_interval, metadata=meta, encoding=args.encoding)
 
         def ready(ok: bool) -> None:
             print(json.dumps({"ready": ok, "pid": os.getpid(), "segments": sorted(rec._attached)}), flush=True)

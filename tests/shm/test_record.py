@@ -172,7 +172,7 @@ def test_mcap_reader_and_embedded_schema(ns, tmp_path):
 
     w = Writer(ns, 200.0, 40, ("sense", "state"))
     path = str(tmp_path / "s.mcap")
-    rec = start_recorder(ns, path, process=False)  # the in-process variant, same file
+    rec = start_recorder(ns, path, process=False, encoding="raw")  # the in-process variant, same file
     w.go()
     w.wait()
     stats = rec.stop()
@@ -247,7 +247,7 @@ def test_sigkill_leaves_a_readable_file(ns, tmp_path):
 
     w = Writer(ns, 500.0, 600, ("sense", "joints"))
     path = str(tmp_path / "k.mcap")
-    rec = start_recorder(ns, path, flush_interval=0.2)
+    rec = start_recorder(ns, path, flush_interval=0.2, encoding="raw")
     w.go()
     time.sleep(0.8)
     rec.kill()
