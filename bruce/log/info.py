@@ -57,6 +57,7 @@ def info(log: Log) -> dict[str, Any]:
         "truncated": log.truncated,
         "chunks": log.chunks,
         "corrupt_chunks": log.corrupt_chunks,
+        "bad_channels": dict(log.bad_channels),
         "duration_s": (max(t_hi) - min(t_lo)) / 1e9 if t_lo else 0.0,
         "messages": sum(s["messages"] for s in segs.values()),
         "gaps": sum(s["gaps"] for s in segs.values()),
@@ -70,7 +71,8 @@ def format_info(d: dict[str, Any]) -> str:
     lines = [f"{d['file']}: namespace {d['namespace'] or '?'}, {d['duration_s']:.2f} s, {d['messages']} messages, "
              f"{d['gaps']} gaps, {d['chunks']} chunks" + ("  (TRUNCATED: recorder did not finish the file)"
                                                           if d["truncated"] else "")
-             + (f"  ({d['corrupt_chunks']} CORRUPT chunks skipped)" if d["corrupt_chunks"] else "")]
+             + (f"  ({d['corrupt_chunks']} CORRUPT chunks skipped)" if d["corrupt_chunks"] else "")
+             + "".join(f"\n  skipped channel {t}: {why}" for t, why in d.get("bad_channels", {}).items())]
     rows = [("SEGMENT", "SCHEMA", "MSGS", "RATE_HZ", "WALL_HZ", "GAPS", "RESTARTS")]
     for name, s in d["segments"].items():
         rows.append((name, f"{s['schema'] or 'ad-hoc'} v{s['version']}", str(s["messages"]),

@@ -58,6 +58,7 @@ class Log:
     chunks: int = 0
     corrupt_chunks: int = 0
     recorded: list[str] = field(default_factory=list)  # every segment in the file (also those not loaded)
+    bad_channels: dict[str, str] = field(default_factory=dict)  # topic -> why it was skipped (unreadable schema)
 
     def channel(self, segment: str) -> Channel:
         try:
@@ -126,21 +127,27 @@ def read_log(path: str, segments: list[str] | None = None, payload: bool = True)
         f.close()
     out: dict[str, Channel] = {}
     recorded: set[str] = set()
+    bad: dict[str, str] = {}
     for cid, ch in chans.items():
         if ch.message_encoding != fmt.MESSAGE_ENCODING:
             continue
         sc = schemas.get(ch.schema_id)
         if sc is None or sc.encoding != fmt.SCHEMA_ENCODING:
             continue
-        try:
+        try:  # one unreadable schema skips its channel (listed in Log.bad_channels), never the whole file
             info = fmt.parse_schema(sc.data)
-        except ValueError as e:
-            raise UserError(f"{path}: channel {ch.topic}: {e}") from None
+        except (ValueError, KeyError, TypeError) as e:
+            bad[ch.topic] = str(e).splitlines()[0][:120] if str(e) else type(e).__name__
+            continue
         recorded.add(info.segment)
         if segments is not None and info.segment not in segments:
             continue
         msgs = raw.get(cid, [])
-        out_ch = _decode(ch.topic, info, msgs)
+        try:
+            out_ch = _decode(ch.topic, info, msgs)
+        except (ValueError, TypeError) as e:
+            bad[ch.topic] = str(e).splitlines()[0][:120]
+            continue
         if info.segment in out:  # the same segment re-created with another dtype: keep the longer channel
             if len(out[info.segment]) >= len(out_ch):
                 continue
@@ -149,8 +156,9 @@ def read_log(path: str, segments: list[str] | None = None, payload: bool = True)
         raise UserError(f"{path}: MCAP file without any channel" + (" (truncated before its first chunk)"
                                                                       if truncated else ""))
     if not out and segments is None:
-        raise UserError(f"{path}: not a bruce recording (no {fmt.MESSAGE_ENCODING} channel)")
-    return Log(path, dict(sorted(out.items())), meta, truncated, chunks, corrupt, sorted(recorded))
+        why = f" ({len(bad)} channel(s) with an unreadable schema: {next(iter(bad.values()))})" if bad else ""
+        raise UserError(f"{path}: not a bruce recording (no readable {fmt.MESSAGE_ENCODING} channel){why}")
+    return Log(path, dict(sorted(out.items())), meta, truncated, chunks, corrupt, sorted(recorded), bad)
 
 
 def _take(rec: Any, schemas: dict, chans: dict, raw: dict, payload: bool, want: set[str] | None) -> None:
