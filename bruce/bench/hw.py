@@ -223,9 +223,12 @@ def pybear_style(ids: tuple[int, ...], kt: float, n: int, rt_priority: int) -> d
             for prio in (None, rt_priority):
                 emu = EmulatorProcess(tuple(ids), kt, rt_priority=prio)
                 with emu as port:
-                    case, sent = _pybear_round_trips(port, ids, n)
-                case["request_to_reply"] = _turnaround(sent, emu.tx_log)
-                case["emulator_turnaround"] = _firmware_turnaround(emu.rx_log, emu.tx_log)
+                    case, windows = _pybear_round_trips(port, ids, n)
+                rx, tx = np.asarray(emu.rx_log, np.int64), np.asarray(emu.tx_log, np.int64)
+                for name, (t0, t1, sent) in windows.items():
+                    w_rx, w_tx = rx[(rx >= t0) & (rx <= t1)], tx[(tx >= t0) & (tx <= t1)]
+                    case[name]["emulator_turnaround"] = _firmware_turnaround(w_rx, w_tx)
+                    case[name]["request_to_reply"] = _turnaround(sent, w_tx)
                 if emu.rt_error:
                     case["rt_error"] = emu.rt_error
                 res[f"{'two_hogs' if hogs else 'quiet'}_{'fifo' if prio else 'normal'}"] = case
@@ -265,11 +268,12 @@ def _turnaround(sent_ns: list[int], tx_ns: list[int]) -> dict:
                     "descheduled between its timestamp and the write, the pty and the emulator's wake-up)"}
 
 
-def _pybear_round_trips(port: str, ids: list[int], n: int) -> tuple[dict, list[int]]:
+def _pybear_round_trips(port: str, ids: list[int], n: int) -> tuple[dict, dict]:
+    """Each sub-case's figures, and its window ``(t0, t1, request send times)`` in CLOCK_MONOTONIC ns."""
     from bruce.bench.harness import percentiles_us
 
     out: dict = {}
-    sent: list[int] = []
+    windows: dict = {}
     read3 = bytes((0x09, 0x08, 0x07))  # present position, velocity, iq
     for name, timeout in (("bulk_1ms", 0.001), ("bulk_2ms", 0.002)):
         cl = PyBearStyleClient(port, bulk_timeout_s=timeout)
@@ -277,24 +281,27 @@ def _pybear_round_trips(port: str, ids: list[int], n: int) -> tuple[dict, list[i
         for _ in range(100):
             cl.bulk(ids, pkt, 3)
         cl.failures = dict.fromkeys(cl.failures, 0)
+        cl.sent_ns.clear()
         wall = np.empty(n, dtype=np.int64)
+        w0 = time.monotonic_ns()
         for k in range(n):
             t0 = time.perf_counter_ns()
             cl.bulk(ids, pkt, 3)
             wall[k] = time.perf_counter_ns() - t0
+        windows[name] = (w0, time.monotonic_ns(), list(cl.sent_ns))
         out[name] = {**percentiles_us(wall), **{k: v for k, v in cl.failures.items() if k.startswith(("bulk", "id"))}}
-        sent += cl.sent_ns[-n - (cl.failures["bulk_retry"]):]
         cl.close()
     cl = PyBearStyleClient(port)
     wall = np.empty(n, dtype=np.int64)
+    w0 = time.monotonic_ns()
     for k in range(n):
         t0 = time.perf_counter_ns()
         cl.ping(ids[k % len(ids)])
         wall[k] = time.perf_counter_ns() - t0
+    windows["ping_2ms"] = (w0, time.monotonic_ns(), list(cl.sent_ns))
     out["ping_2ms"] = {**percentiles_us(wall), "ping_none": cl.failures["ping_none"]}
-    sent += cl.sent_ns
     cl.close()
-    return out, sent
+    return out, windows
 
 
 def _bus_timeout(n: int) -> dict:

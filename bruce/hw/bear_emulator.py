@@ -24,6 +24,9 @@ Turnaround: replies are built from the register tables without allocation-heavy 
 one request go out in one write, so the first byte leaves tens of microseconds after the request arrived (run the
 emulator in its own process, :mod:`bruce.hw.emulator_process`, optionally SCHED_FIFO: in the client's process
 the interpreter lock, not the emulator, sets the turnaround). ``turnaround_s`` adds a fixed firmware delay.
+``reply_first=True`` answers reads from the state of the previous physics exchange and advances the physics after
+the reply has left, as a real BEAR answers from its latest sample while its control loop runs on: the turnaround
+then excludes the physics (for wall-clock physics only; a lockstep owner wants the state after the exchange).
 docs/hardware.md lists what of this is verified against vendor code and what is assumed.
 
 The motors are moved by a physics backend (:mod:`bruce.hw.physics`, in encoder coordinates): torque = Kt * iq,
@@ -35,6 +38,7 @@ from __future__ import annotations
 import struct
 import time
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -51,6 +55,9 @@ CFG_DEFAULTS = {  # reference section 4.1 (manual defaults); registers not liste
     "watchdog_timeout": 0, "temp_limit_low": 80.0, "temp_limit_high": 100.0,
 }
 FIRMWARE_VERSION = 0x0002_0B02
+_CFG_ADDR = {n: r.addr for n, r in bp.CFG.items()}
+_STAT_ADDR = {n: r.addr for n, r in bp.STAT.items()}
+_HOMING = bp.CFG["homing_offset"].addr
 _PRESENT_POSITION = bp.STAT["present_position"].addr
 _PRESENT_VELOCITY = bp.STAT["present_velocity"].addr
 _PRESENT_IQ = bp.STAT["present_iq"].addr
@@ -59,6 +66,17 @@ _MODE = bp.CFG["mode"].addr
 _LIMIT_POS_MIN = bp.CFG["limit_position_min"].addr
 _LIMIT_POS_MAX = bp.CFG["limit_position_max"].addr
 _LIMIT_VEL_MAX = bp.CFG["limit_velocity_max"].addr
+
+
+@lru_cache(maxsize=512)
+def _packer(table: str, addrs: bytes) -> tuple[struct.Struct, tuple[bool, ...]] | None:
+    """The struct packing the registers ``addrs`` of ``table`` and which of them are uint32 (None: an unknown
+    address)."""
+    regs = bp.CFG_BY_ADDR if table == "cfg" else bp.STAT_BY_ADDR
+    if any(a not in regs for a in addrs):
+        return None
+    kinds = [regs[a].kind for a in addrs]
+    return struct.Struct("<" + "".join("I" if k == "u" else "f" for k in kinds)), tuple(k == "u" for k in kinds)
 
 
 def _f32(x: float) -> float:
@@ -90,10 +108,10 @@ class EmulatedBear:
             self.stat[bp.STAT[name].addr] = _f32(30.0)
 
     def c(self, name: str):
-        return self.cfg[bp.CFG[name].addr]
+        return self.cfg[_CFG_ADDR[name]]
 
     def s(self, name: str):
-        return self.stat[bp.STAT[name].addr]
+        return self.stat[_STAT_ADDR[name]]
 
     @property
     def torque_enable(self) -> int:
@@ -108,8 +126,9 @@ class BearChainEmulator(PtyDevice):
 
     def __init__(self, ids: list[int] | tuple[int, ...], physics: PhysicsBackend | None = None,
                  faults: Faults | None = None, kt: float = 0.35, damping: float = 2.0,
-                 turnaround_s: float = 0.0, rt_priority: int | None = None) -> None:
+                 turnaround_s: float = 0.0, rt_priority: int | None = None, reply_first: bool = False) -> None:
         super().__init__(rt_priority=rt_priority)
+        self.reply_first = reply_first
         self.ids = tuple(ids)
         self.index = {i: k for k, i in enumerate(self.ids)}
         self.chain = [EmulatedBear(i, slot=k) for k, i in enumerate(self.ids)]  # in chain order, fixed
@@ -198,7 +217,7 @@ class BearChainEmulator(PtyDevice):
     def _refresh(self, t_ns: int) -> None:
         st = self.physics.exchange(t_ns, self._drive())
         self._state = st
-        p_f = (st.p + np.array([float(m.c("homing_offset")) for m in self.chain])).astype(np.float32).tolist()
+        p_f = (st.p + np.array([float(m.cfg[_HOMING]) for m in self.chain])).astype(np.float32).tolist()
         v_f = st.v.astype(np.float32).tolist()
         i_f = (st.tau / self.kt).astype(np.float32).tolist()
         limits_hit = False
@@ -308,17 +327,14 @@ class BearChainEmulator(PtyDevice):
         self._out += pkt
 
     def _values(self, m: EmulatedBear, table: str, addrs: bytes) -> bytes:
-        regs = bp.CFG_BY_ADDR if table == "cfg" else bp.STAT_BY_ADDR
+        packer = _packer(table, bytes(addrs))
         tab = m.cfg if table == "cfg" else m.stat
-        out = bytearray()
-        for a in addrs:
-            reg = regs.get(a)
-            if reg is None:
-                out += b"\0\0\0\0"
-                m.err |= bp.ErrBit.COMMUNICATION
-            else:
-                out += bp.pack_value(reg, tab[a])
-        return bytes(out)
+        if packer is None:  # an unknown address among them: zeros for it, and the Communication warning
+            m.err |= bp.ErrBit.COMMUNICATION
+            regs = bp.CFG_BY_ADDR if table == "cfg" else bp.STAT_BY_ADDR
+            return b"".join(bp.pack_value(regs[a], tab[a]) if a in regs else b"\0\0\0\0" for a in addrs)
+        st, ints = packer
+        return st.pack(*[int(round(tab[a])) if u else tab[a] for a, u in zip(addrs, ints)])
 
     def _answer(self, ms: list[EmulatedBear], fn) -> None:
         """Run ``fn(m)`` for every motor that answers to one ID. Several motors given the same ID all act on the
@@ -365,9 +381,12 @@ class BearChainEmulator(PtyDevice):
         if code == bp.Inst.PING:
             self._reply(m, struct.pack("<I", FIRMWARE_VERSION))
         elif code in (bp.Inst.READ_STAT, bp.Inst.READ_CFG):
-            if code == bp.Inst.READ_STAT:
+            if code == bp.Inst.READ_STAT and not self.reply_first:
                 self._refresh(t_ns)
             self._reply(m, self._values(m, "stat" if code == bp.Inst.READ_STAT else "cfg", p))
+            if code == bp.Inst.READ_STAT and self.reply_first:
+                self._flush()
+                self._refresh(t_ns)
         elif code in (bp.Inst.WRITE_STAT, bp.Inst.WRITE_CFG):
             if len(p) % 5:
                 m.err |= bp.ErrBit.COMMUNICATION
@@ -406,7 +425,11 @@ class BearChainEmulator(PtyDevice):
                     self._write_reg(m, "stat", a, vals[4 * k: 4 * k + 4])
             if ms:
                 listed.append(ms)
-        self._refresh(t_ns)
+        if not self.reply_first:
+            self._refresh(t_ns)
         if r:
             for ms in listed:
                 self._answer(ms, lambda m: self._reply(m, self._values(m, "stat", raddr)))
+        if self.reply_first:
+            self._flush()
+            self._refresh(t_ns)

@@ -9,9 +9,13 @@ import multiprocessing as mp
 
 
 def _child(conn, ids, kt, rt_priority) -> None:
+    import gc
+
     from bruce.hw.bear_emulator import BearChainEmulator
 
-    emu = BearChainEmulator(ids, kt=kt, rt_priority=rt_priority)
+    gc.disable()  # no collection pauses in the device thread (it makes no reference cycles worth collecting)
+
+    emu = BearChainEmulator(ids, kt=kt, rt_priority=rt_priority, reply_first=True)  # wall-clock physics
     emu.tx_log, emu.rx_log = [], []
     emu.start()
     conn.send(emu.port)

@@ -158,3 +158,15 @@ def test_partial_and_unknown_bulks(chain):
     assert cl.ping(2)[0] == 0x80
     assert len(emu.tx_log) == 1  # the ping's reply only
     assert emu.motor(2).s("goal_iq") == pytest.approx(0.2)
+
+
+def test_reply_first_answers_from_the_last_sample_then_advances():
+    with BearChainEmulator([1, 2], physics=frozen(2), reply_first=True) as emu:
+        cl = PyBearStyleClient(emu.port, ping_timeout_s=GUARD, bulk_timeout_s=GUARD, read_timeout_s=GUARD,
+                               bulk_attempts=1, read_attempts=1)
+        res = cl.bulk([1, 2], cl.bulk_packet([1, 2], bytes((POS,)), b"\x03", [f32(0.5), f32(-0.5)]), 1)
+        assert [struct.unpack("<f", r[2])[0] for r in res] == [pytest.approx(0.1), pytest.approx(0.2)]
+        assert cl.ping(1)[0] == 0x80  # the write and the physics step after the reply are done by now
+        assert emu.motor(2).s("goal_iq") == -0.5
+        cl.close()
+        assert emu.error is None
