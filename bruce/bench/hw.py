@@ -13,7 +13,10 @@ Cases (torque mode: bulk read of position, velocity, current; bulk write of goal
   with the vendor SDK PyBEAR's transaction rules and default timeouts: ping 2 ms, bulk 1 ms and 2 ms as BRUCE-OP
   sets it, 3 bulk attempts), quiet and beside two CPU hogs, with the emulator thread at normal priority and
   SCHED_FIFO: round trip p50/p99 of a ping and of the 10 x 3 bulk read, and the failures PyBEAR would report.
-  PyBEAR itself is not on PyPI (the ``pybear`` there is an unrelated data-analytics package), hence the stand-in.
+  PyBEAR itself is not on PyPI (the ``pybear`` there is an unrelated data-analytics package), hence the stand-in;
+- ``dynamixel_cycle``: the arm driver (dynamixel-sdk underneath) against the Dynamixel emulator in its own
+  process (SCHED_FIFO): wall time of one arm cycle (sync write of 6 goals + sync read of 6 x 10 bytes), and the
+  per-transaction deadline of the bounded port next to the library's default.
 """
 
 from __future__ import annotations
@@ -198,7 +201,64 @@ def run(args) -> dict:
     out["bus_cycle_roundtrip"] = {**percentiles_us(wall), "what": "wall time incl. emulator process on a pty"}
     out["bus_timeout"] = _bus_timeout(max(5, n // 500))
     out["pybear_style"] = pybear_style(ids, robot.actuators.torque_constant, min(n, 2000), args.rt_priority)
+    out["dynamixel_cycle"] = dynamixel_cycle(min(n, 2000), args.rt_priority)
     return out
+
+
+def _dxl_child(conn, ids, rt_priority) -> None:
+    import gc
+
+    from bruce.hw.dynamixel_emulator import DynamixelChainEmulator
+
+    gc.disable()
+    emu = DynamixelChainEmulator(ids, rt_priority=rt_priority).start()
+    conn.send(emu.port)
+    try:
+        conn.recv()
+    except EOFError:
+        pass
+    emu.stop()
+
+
+def dynamixel_cycle(n: int, rt_priority: int) -> dict:
+    """Arm cycle wall time [us] against the emulated servos in a child process."""
+    from bruce.bench.harness import percentiles_us
+    from bruce.hw.dynamixel_driver import DynamixelArms, load_dynamixel
+
+    s = load_dynamixel()
+    ctx = mp.get_context("fork")
+    parent, child = ctx.Pipe()
+    proc = ctx.Process(target=_dxl_child, args=(child, s.ids, rt_priority), daemon=True)
+    proc.start()
+    try:
+        if not parent.poll(10.0):
+            raise RuntimeError("Dynamixel emulator process did not start")
+        arms = DynamixelArms(s, parent.recv())
+        arms.start()
+        arms.enable()
+        goal = np.zeros(arms.n)
+        wall = np.empty(n, dtype=np.int64)
+        incomplete = 0
+        for k in range(n):
+            goal[:] = 0.3 * np.sin(2 * np.pi * k / 100)
+            t0 = time.perf_counter_ns()
+            m = arms.cycle(goal)
+            wall[k] = time.perf_counter_ns() - t0
+            incomplete += int(not m.fresh.all())
+        health = arms.health()
+        arms.close()
+    finally:
+        parent.send("stop")
+        proc.join(5.0)
+        if proc.is_alive():
+            proc.terminate()
+    wire_ms = 10.0 / s.baud * 1e3
+    return {**percentiles_us(wall), "what": "arm cycle: sync write 6 goals + sync read 6 x 10 bytes, emulator in "
+            "its own process (SCHED_FIFO); machine shared, as measured", "incomplete_cycles": incomplete,
+            "faulted": health["fault"] or False, "bus": health["bus"],
+            "deadline_sync_read_ms": {"bounded": wire_ms * 21 * len(s.ids) + 2 * s.latency_timer_ms
+                                      + s.timeout_margin_s * 1e3,
+                                      "library_default": wire_ms * 21 * len(s.ids) + 2 * 16.0 + 2.0}}
 
 
 def _hog() -> None:
