@@ -3,7 +3,8 @@
 The file has the layout of a local recording (:mod:`bruce.log.format`, so ``bruce log info|plot|export`` read it):
 one channel per segment, topic ``/<robot>/<segment>``, encodings ``bruce.numpy``, message data = the record's raw
 bytes, ``sequence`` = blackboard seq mod 2^32, ``publish_time`` = the robot writer's ``t_ns``, ``log_time`` = our
-wall clock at arrival. Differences from a local recording: only the segments the bridge publishes, at the bridge's
+wall clock at arrival; with ``encoding`` "both" (default) or "protobuf" also (only) the protobuf channel
+``/<robot>/<segment>/pb`` that Foxglove, Lichtblick and PlotJuggler plot (:mod:`bruce.log.pbenc`). Differences from a local recording: only the segments the bridge publishes, at the bridge's
 rate (``--rate`` decimates), and the recorder metadata says ``"source": "zenoh <endpoint>"``.
 """
 
@@ -17,7 +18,7 @@ from bruce.errors import UserError
 
 def remote_record(endpoint: str, path: str, *, robot: str | None = None, segments: tuple[str, ...] | None = None,
                   duration: float | None = None, stop: threading.Event | None = None, session: Any = None,
-                  timeout: float = 3.0, config_file: str | None = None) -> dict[str, Any]:
+                  timeout: float = 3.0, config_file: str | None = None, encoding: str = "both") -> dict[str, Any]:
     """Record until ``duration`` s pass, ``stop`` is set, or Ctrl-C; returns a summary (messages, gaps per segment).
 
     ``segments``: None = every segment the bridge publishes (from its ``_bridge/ls`` answer).
@@ -41,23 +42,22 @@ def remote_record(endpoint: str, path: str, *, robot: str | None = None, segment
         lock = threading.Lock()
         counts: dict[str, int] = {}
         with open(path, "wb") as f:
-            w = Writer(f, compression=CompressionType.ZSTD)
+            w = Writer(f, compression=CompressionType.ZSTD, enable_data_crcs=True)
             w.start(profile=fmt.PROFILE, library="bruce.bridge.record")
             w.add_metadata(fmt.META_RECORDER, {
                 "namespace": rr.robot, "host": socket.gethostname(), "start_unix_ns": str(time.time_ns()),
                 "format": f"{fmt.SCHEMA_ENCODING}/{fmt.FORMAT_VERSION}", "segments": ",".join(todo),
+                "encoding": encoding,
                 "source": f"zenoh {endpoint or 'session'}"})
             channels: dict[str, int] = {}
             schemas = {}
+            encoders: dict[int, Any] = {}
+            also: dict[int, list[tuple[int, Any]]] = {}
             for seg in todo:
                 sch = rr.schema(seg, None, timeout)
-                sid = w.register_schema(sch.name or seg, fmt.SCHEMA_ENCODING,
-                                        fmt.schema_json(seg, sch.dtype, sch.name, sch.version))
-                channels[seg] = w.register_channel(
-                    fmt.topic(sch.robot, seg), fmt.MESSAGE_ENCODING, sid,
-                    {"namespace": sch.robot, "segment": seg, "schema_hash": sch.hash.hex(),
-                     "sequence": "segment seq (+2 per write) mod 2^32", "publish_time": "writer stamp t_ns",
-                     "log_time": "receiver wall clock, unix ns", "source": "zenoh bridge"})
+                channels[seg] = fmt.register_channels(
+                    w, encoding, sch.robot, seg, sch.dtype, sch.name, sch.version, encoders, also,
+                    {"log_time": "receiver wall clock, unix ns", "source": "zenoh bridge"})
                 schemas[seg] = sch
                 counts[seg] = 0
 
@@ -65,8 +65,12 @@ def remote_record(endpoint: str, path: str, *, robot: str | None = None, segment
                 with lock:
                     if w is None:
                         return
-                    w.add_message(channels[r.segment], time.time_ns(), r.record.tobytes(), max(int(r.t_ns), 0),
+                    cid, data, now = channels[r.segment], r.record.tobytes(), time.time_ns()
+                    enc = encoders.get(cid)
+                    w.add_message(cid, now, data if enc is None else enc.encode_bytes(data), max(int(r.t_ns), 0),
                                   r.seq % fmt.SEQ_MOD)
+                    for xcid, xenc in also.get(cid, ()):
+                        w.add_message(xcid, now, xenc.encode_bytes(data), max(int(r.t_ns), 0), r.seq % fmt.SEQ_MOD)
                     counts[r.segment] += 1
 
             subs = [rr.subscribe(seg, schemas[seg], callback=on) for seg in todo]

@@ -127,7 +127,8 @@ def remote_record_cmd(args: argparse.Namespace) -> int:
     if isinstance(segs, str):
         segs = tuple(s for s in segs.split(",") if s)
     summary = remote_record(args.remote, getattr(args, "file", None) or args.path, robot=getattr(args, "robot", None),
-                            segments=segs, duration=getattr(args, "duration", None))
+                            segments=segs, duration=getattr(args, "duration", None),
+                            encoding=getattr(args, "encoding", None) or "both")
     if getattr(args, "json", False):
         print_json(summary)
     else:

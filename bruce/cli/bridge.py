@@ -108,6 +108,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     rc.add_argument("--segments", type=_segments, default=None, metavar="A,B,...",
                     help="segments to record (default: every segment the bridge publishes)")
     rc.add_argument("--duration", type=positive_float, default=None, metavar="S")
+    rc.add_argument("--encoding", choices=("both", "raw", "protobuf"), default="both",
+                    help="both (default): raw records (bruce.numpy) and protobuf (Foxglove, Lichtblick, "
+                    "PlotJuggler); raw or protobuf: only one (docs/recording.md)")
     add_json_flag(rc)
     rc.set_defaults(func=_cmd_record)
 
@@ -212,7 +215,7 @@ def _cmd_record(args: argparse.Namespace) -> int:
     from bruce.bridge.record import remote_record
 
     summary = remote_record(args.remote, args.file, robot=args.robot, segments=args.segments,
-                            duration=args.duration, config_file=args.zenoh_config)
+                            duration=args.duration, config_file=args.zenoh_config, encoding=args.encoding)
     if args.json:
         print_json(summary)
     else:

@@ -411,6 +411,16 @@ def test_remote_record_writes_a_bruce_log(ns, cli, tmp_path):
     assert np.all(np.diff(ticks) >= 1) and np.array_equal(ch.records["p_wb"][:, 0], ticks)
     assert ch.gaps()[0] == summary["segments"]["state"]["gaps"]
     assert log.metadata["bruce.recorder"]["source"] == f"zenoh {ep}"
+    # the protobuf channel holds the same records, byte for byte
+    from mcap.reader import make_reader
+
+    from bruce.log import pbenc
+    from bruce.shm import layout as L
+
+    with open(path, "rb") as f:
+        pb = [pbenc.decode_record(m.data, L.dtype_from_text(c.metadata["dtype"]))
+              for _s, c, m in make_reader(f).iter_messages(topics=[f"/{ns}/state/pb"])]
+    assert pb == [r.tobytes() for r in ch.records]
 
 
 def test_launch_argv_ready_fd_and_clean_sigterm(ns):
