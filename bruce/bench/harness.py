@@ -38,6 +38,52 @@ def time_case(fn: Callable[[], object], n: int = 10000, warmup: int = 200,
     return percentiles_us(out)
 
 
+def time_pair(fn: Callable[[], object], base: Callable[[], object], n: int = 10000, warmup: int = 200,
+              setup: Callable[[int], object] | None = None) -> tuple[dict[str, float | int], dict[str, float | int],
+                                                                  dict[str, float]]:
+    """Time ``fn`` and its baseline ``base`` side by side: call i runs ``setup(i)`` then ``fn`` (timed), then
+    ``setup(i)`` again and ``base`` (timed), so both see the same inputs and the same machine load (on a shared
+    machine two separate runs can differ by more than the effect measured). Returns ``(fn_stats, base_stats,
+    ratio)`` with ``ratio = {"p50": fn_p50 / base_p50, "p99": fn_p99 / base_p99}`` (the thread CPU clock is
+    used as well: ``cpu_p50_us``/``cpu_p99_us`` in each, robust to preemption)."""
+    for i in range(warmup):
+        if setup is not None:
+            setup(i)
+        fn()
+        if setup is not None:
+            setup(i)
+        base()
+    a = np.empty(n, dtype=np.int64)
+    b = np.empty(n, dtype=np.int64)
+    ac = np.empty(n, dtype=np.int64)
+    bc = np.empty(n, dtype=np.int64)
+    pc, tt = time.perf_counter_ns, time.thread_time_ns
+    for i in range(n):
+        if setup is not None:
+            setup(i)
+        c0 = tt()
+        t0 = pc()
+        fn()
+        t1 = pc()
+        c1 = tt()
+        a[i], ac[i] = t1 - t0, c1 - c0
+        if setup is not None:
+            setup(i)
+        c0 = tt()
+        t0 = pc()
+        base()
+        t1 = pc()
+        c1 = tt()
+        b[i], bc[i] = t1 - t0, c1 - c0
+    ra, rb = percentiles_us(a), percentiles_us(b)
+    for r, c in ((ra, ac), (rb, bc)):
+        r["cpu_p50_us"] = float(np.percentile(c, 50) / 1e3)
+        r["cpu_p99_us"] = float(np.percentile(c, 99) / 1e3)
+    ratio = {"p50": ra["p50_us"] / rb["p50_us"], "p99": ra["p99_us"] / rb["p99_us"],
+             "cpu_p50": ra["cpu_p50_us"] / rb["cpu_p50_us"], "cpu_p99": ra["cpu_p99_us"] / rb["cpu_p99_us"]}
+    return ra, rb, ratio
+
+
 def machine_info() -> dict[str, object]:
     """CPU count, Python version and versions of the packages that matter for speed."""
     pkgs = {}

@@ -7,12 +7,18 @@ Cases (each called from Python with preallocated outputs, inputs varied per call
 - ``fk_jacobian_dot``: the same plus their time derivatives (:func:`leg_fk_jac_dot`);
 - ``ik``: :meth:`bruce.model.ik.LegIK.solve_status`, one leg, mid-foot target, with the FK verification and the
   joint-limit check (the call a control loop makes; :meth:`LegIK.solve` adds argument conversion and is ``ik_solve``);
-- ``pinocchio_update``: :meth:`bruce.model.dynamics.RobotDynamics.update`: H, C v + G, A_G, A_G_dot v, CoM, the
-  4 contact-point Jacobians with J_dot v, ankle and foot-orientation Jacobians;
+- ``pinocchio_update``: :meth:`bruce.model.dynamics.RobotDynamics.update` as the whole-body controller runs it
+  (``points="closed_form"``): H, C v + G, A_G, A_G_dot v, CoM from pinocchio (crba, nonLinearEffects,
+  computeCentroidalMapTimeVariation), the 4 contact-point Jacobians with J_dot v, ankle and foot-orientation
+  Jacobians from the closed-form whole-body kinematics, all copied into the object's own arrays;
+- ``pinocchio_calls`` (the in-run baseline): the same terms from pinocchio's own calls alone, outputs left in
+  pinocchio's data (no copies): crba, nonLinearEffects, computeCentroidalMapTimeVariation, forwardKinematics at zero
+  acceleration, updateFramePlacements, and getFrameJacobian + getFrameClassicalAcceleration of the 4 contact and 2
+  ankle frames, timed alternately with ``pinocchio_update`` on the same inputs
+  (:func:`bruce.bench.harness.time_pair`); ``pinocchio_update_over_calls`` is their ratio (p50, p99, CPU clock);
+- ``pinocchio_update_frames``: the same update with every point term from pinocchio frames (``points="pinocchio"``,
+  the independent reference path of the tests);
 - ``wholebody``: :meth:`bruce.model.wholebody.WholeBodyKinematics.update` (both legs, 8 points, closed form);
-- ``pinocchio_terms_closed_form_kinematics``: the same outputs as ``pinocchio_update`` obtained as pinocchio
-  ``computeAllTerms`` (H, C v + G, A_G) + ``computeCentroidalMomentumTimeVariation`` (A_G_dot v) + the closed-form
-  whole-body kinematics for every foot-point Jacobian and drift (a candidate layout for RobotDynamics);
 - ``actuator_maps``: position, velocity and torque maps joint -> actuator, both legs.
 """
 
@@ -29,8 +35,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args) -> dict:
+    import pinocchio as pin
+
     import bruce.model.warmup  # noqa: F401  (loads every kernel before timing)
-    from bruce.bench.harness import time_case
+    from bruce.bench.harness import time_case, time_pair
     from bruce.config import load_robot
     from bruce.model import actuator as act
     from bruce.model.dynamics import RobotDynamics
@@ -73,7 +81,7 @@ def run(args) -> dict:
     out["ik"] = time_case(lambda: solver.solve_status(targets[cur["i"]], xdirs[cur["i"]], 1), n, 500, setup)
     out["ik_solve"] = time_case(lambda: solver.solve(targets[cur["i"]], xdirs[cur["i"]], "mid"), n, 500, setup)
 
-    dyn = RobotDynamics(robot)
+    dyn = RobotDynamics(robot, points="closed_form")
     qs = np.zeros((m, 17))
     vs = rng.normal(size=(m, 16))
     for i in range(m):
@@ -83,27 +91,31 @@ def run(args) -> dict:
         qs[i, 3:7] = quat
         qs[i, 7:12] = th[i]
         qs[i, 12:17] = th[(i + 1) % m]
-    out["pinocchio_update"] = time_case(lambda: dyn.update(qs[cur["i"]], vs[cur["i"]]), n, 500, setup)
+    pm = dyn.model
+    pd = pm.createData()
+    fids = [pm.getFrameId(f) for f in dyn.contact_names] + [pm.getFrameId(f"ankle_{leg}") for leg in "rl"]
+    lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    z16 = np.zeros(16)
+
+    def calls() -> None:
+        q, v = qs[cur["i"]], vs[cur["i"]]
+        pin.crba(pm, pd, q)
+        pin.nonLinearEffects(pm, pd, q, v)
+        pin.computeCentroidalMapTimeVariation(pm, pd, q, v)
+        pin.forwardKinematics(pm, pd, q, v, z16)
+        pin.updateFramePlacements(pm, pd)
+        for f in fids:
+            pin.getFrameJacobian(pm, pd, f, lwa)
+            pin.getFrameClassicalAcceleration(pm, pd, f, lwa)
+
+    out["pinocchio_update"], out["pinocchio_calls"], out["pinocchio_update_over_calls"] = time_pair(
+        lambda: dyn.update(qs[cur["i"]], vs[cur["i"]]), calls, n, 500, setup)
+    frames = RobotDynamics(robot)
+    out["pinocchio_update_frames"] = time_case(lambda: frames.update(qs[cur["i"]], vs[cur["i"]]), n, 500, setup)
     wb = WholeBodyKinematics(robot)
     Rs = np.array([np.eye(3)] * m)
     out["wholebody"] = time_case(
         lambda: wb.update(Rs[cur["i"]], qs[cur["i"], :3], vs[cur["i"]], qs[cur["i"], 7:]), n, 500, setup)
-    import pinocchio as pin
-
-    pm, pd = dyn.model, dyn.data
-    H, nle, Ag, dAg, z16 = np.zeros((16, 16)), np.zeros(16), np.zeros((6, 16)), np.zeros(6), np.zeros(16)
-
-    def lean() -> None:
-        q, v = qs[cur["i"]], vs[cur["i"]]
-        pin.computeAllTerms(pm, pd, q, v)
-        H[:] = pd.M
-        nle[:] = pd.nle
-        Ag[:] = pd.Ag
-        wb.update(pd.oMi[1].rotation, q[:3], v, q[7:])
-        pin.computeCentroidalMomentumTimeVariation(pm, pd, q, v, z16)
-        dAg[:] = pd.dhg.vector
-
-    out["pinocchio_terms_closed_form_kinematics"] = time_case(lean, n, 500, setup)
     x10 = np.ascontiguousarray(qs[:, 7:])
     y10 = np.zeros(10)
 
@@ -114,6 +126,7 @@ def run(args) -> dict:
         act.actuator_from_joint_torque(x, y10)
 
     out["actuator_maps"] = time_case(maps, n, 500, setup)
-    out["targets_p99_us"] = {"fk_jacobian": 5.0, "ik": 5.0, "pinocchio_update": 60.0}
+    out["targets_p99_us"] = {"fk_jacobian": 5.0, "ik": 5.0, "pinocchio_update": 35.0}
+    out["targets_ratio"] = {"pinocchio_update_over_calls": 1.3}
     out["load_average_1min"] = os.getloadavg()[0]      # p99 on 2 shared cores depends on it: judge with it
     return out

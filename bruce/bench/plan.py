@@ -6,13 +6,18 @@ are skipped, so every timed call solves a QP. The garbage collector is disabled 
 loops). Extra figures per case: ``cpu_p50_us``/``cpu_p99_us`` (the same calls timed with the thread CPU clock, which
 excludes preemption by other processes: on a shared 2-core machine the wall-clock p99 is dominated by it), mean OSQP
 iterations, solved fraction, failures.
+
+In-run baseline per N, ``qp_nN_osqp_calls``: OSQP's own calls alone (``update_data_vec`` + ``update_data_mat`` +
+``solve`` of the extension object) on the very values the planner pushed at that call (recorded in an untimed pass),
+on a second solver warm-started through the same sequence, timed alternately with the planner call
+(:func:`bruce.bench.harness.time_pair`); ``qp_nN_over_osqp_calls`` is the ratio (p50, p99, CPU clock): what the
+planner's Python/numba work (input checks, assembly, plan record) adds on top of the solver.
 """
 
 from __future__ import annotations
 
 import argparse
 import gc
-import time
 from typing import Any
 
 import numpy as np
@@ -44,8 +49,8 @@ def _record(params: Any, N: int, fixed: bool) -> list[tuple]:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    from bruce.bench.harness import time_case
-    from bruce.control.dcm.footstep_qp import FootstepPlanner
+    from bruce.bench.harness import time_pair
+    from bruce.control.dcm.footstep_qp import FootstepPlanner, FootstepQP
     from bruce.control.dcm.params import load_gait
 
     params = load_gait(getattr(args, "gait", "bruce.walk"))
@@ -67,24 +72,32 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             iters.append(plan.iterations)
             status.append(plan.status)
 
+        # the values each call pushes to OSQP (an untimed pass of a separate planner), for the baseline
+        pushed: list[tuple[np.ndarray, ...]] = []
+        rec = FootstepPlanner(params, preview=N, fixed_timing=fixed)
+        q = rec.qp
+        for a in calls:
+            rec.update(*a)
+            pushed.append((q._Px.copy(), q._Ax.copy(), q.q.copy(), q.l.copy(), q.u.copy()))
+        ext = FootstepQP(N)._ext
+
+        def osqp_calls() -> None:
+            Px, Ax, qv, lv, uv = pushed[state["i"]]
+            ext.update_data_vec(qv, lv, uv)
+            ext.update_data_mat(Px, None, Ax, None)
+            ext.solve()
+
         gc.collect()
         gc.disable()                     # as in the real-time loops (dependency-notes: gc.freeze/disable)
         try:
-            res = time_case(fn, n=n, warmup=500, setup=setup)
-            # the same calls timed in thread CPU time: excludes preemption by other processes on a loaded machine
-            cpu = np.empty(n, dtype=np.int64)
-            tt = time.thread_time_ns
-            for i in range(n):
-                setup(i)
-                t0 = tt()
-                fn()
-                cpu[i] = tt() - t0
+            res, base, ratio = time_pair(fn, osqp_calls, n=n, warmup=500, setup=setup)
         finally:
             gc.enable()
-        res["cpu_p50_us"] = float(np.percentile(cpu, 50) / 1e3)
-        res["cpu_p99_us"] = float(np.percentile(cpu, 99) / 1e3)
         res["mean_iterations"] = float(np.mean(iters))
         res["solved_fraction"] = float(np.mean([s == "solved" for s in status]))
         res["failures"] = pl.fail_count
         out[f"qp_n{N}"] = res
+        out[f"qp_n{N}_osqp_calls"] = base
+        out[f"qp_n{N}_over_osqp_calls"] = ratio
+    out["targets_p99_us"] = {"qp_n3": 80.0}
     return out

@@ -4,8 +4,14 @@ Inputs: >= 10^4 recorded closed-loop states (:mod:`bruce.bench._lowlevel_states`
 at 0.3 m/s in MuJoCo), replayed in order into a fresh WholeBodyController so warm starts
 see realistic successive problems. The garbage collector is disabled while timing (as in the real-time loops).
 Cases: ``wbc_tick`` (the whole ``step``), ``wbc_model_terms`` (RobotDynamics.update alone), ``wbc_qp_solve``
-(QP value update + solve + residual check alone). Extra figures: mean OSQP iterations, solver failures, and
-``cpu_p50_us``/``cpu_p99_us`` of ``wbc_tick`` (thread CPU time: robust to preemption on the shared machine).
+(QP value update + solve + residual check alone, re-solving the tick's own problem: warm, few iterations).
+In-run baseline ``wbc_library_calls``: for the same recorded state, only the library calls a tick cannot avoid,
+timed alternately with ``wbc_tick`` (:func:`bruce.bench.harness.time_pair`): pinocchio's crba, nonLinearEffects and
+computeCentroidalMapTimeVariation, and OSQP's update_data_vec + update_data_mat + solve of the very QP the
+controller built at that tick, on a second solver warm-started through the same sequence.
+``wbc_tick_over_library_calls`` is the ratio (p50, p99, CPU clock): what the controller's own Python/numba work
+adds on top of the two libraries. Extra figures: mean OSQP iterations, solver failures, and
+``cpu_p50_us``/``cpu_p99_us`` (thread CPU time: robust to preemption on the shared machine).
 """
 
 from __future__ import annotations
@@ -24,10 +30,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    from bruce.bench._lowlevel_states import describe, record_states, time_cpu
-    from bruce.bench.harness import time_case
+    import pinocchio as pin
+
+    from bruce.bench._lowlevel_states import describe, record_states
+    from bruce.bench.harness import time_case, time_pair
     from bruce.config import load_robot
     from bruce.control.wbc import WholeBodyController
+    from bruce.control.wbc.qp import WbcQP
 
     robot = load_robot()
     ticks, source = record_states(robot, float(getattr(args, "seconds", 25.0)), getattr(args, "states", "walk"))
@@ -44,14 +53,37 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         c = wbc.step(k.t, k.est, k.ref)
         iters.append(c.status.solver_iterations)
 
+    # the QP data each tick pushes (one untimed pass of a separate controller), for the library-calls baseline
+    rec = WholeBodyController(robot)
+    qps: list[tuple[np.ndarray, ...]] = []
+    for k in ticks:
+        rec.step(k.t, k.est, k.ref)
+        qp = rec.qp
+        qps.append((qp._Px.copy(), qp._Ax.copy(), qp.q.copy(), qp.l.copy(), qp.u.copy()))
+    p = wbc.params
+    lib = WbcQP(p.mu, p.osqp, p.residual_check)
+    ext = lib._ext if lib._ext is not None else lib.solver._solver
+    pm = wbc.dyn.model
+    pd = pm.createData()
+
+    def library_calls() -> None:
+        k = ticks[cur["i"]]
+        Px, Ax, q, l, u = qps[cur["i"]]
+        pin.crba(pm, pd, k.est.q)
+        pin.nonLinearEffects(pm, pd, k.est.q, k.est.v)
+        pin.computeCentroidalMapTimeVariation(pm, pd, k.est.q, k.est.v)
+        ext.update_data_vec(q, l, u)
+        ext.update_data_mat(Px, None, Ax, None)
+        ext.solve()
+
     out: dict[str, Any] = {"states": n, "states_source": source, "recorded": describe(ticks)}
     gc.collect()
     gc.disable()
     try:
-        out["wbc_tick"] = time_case(tick, n=n, warmup=200, setup=setup)
+        out["wbc_tick"], out["wbc_library_calls"], out["wbc_tick_over_library_calls"] = time_pair(
+            tick, library_calls, n=n, warmup=200, setup=setup)
         iters_tick = iters[200:]
         fails = wbc.cmd.status.solver_failures
-        out["wbc_tick"].update(time_cpu(tick, n, setup))
         dyn = wbc.dyn
 
         def model_terms() -> None:
@@ -73,5 +105,5 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     out["wbc_tick"]["p99_osqp_iterations"] = float(np.percentile(iters_tick, 99))
     out["wbc_tick"]["solver_failures"] = int(fails)
     out["wbc_tick"]["fallback_or_safety_ticks"] = int(wbc.cmd.status.fallback_ticks)
-    out["wbc_tick"]["target_p99_us"] = 1000.0
+    out["wbc_tick"]["target_p99_us"] = 250.0
     return out

@@ -163,3 +163,13 @@ def all_finite(x: np.ndarray) -> bool:
         if not np.isfinite(v):
             return False
     return True
+
+
+@nb.njit(cache=True)
+def plan_outputs(N: int, G: np.ndarray, h: np.ndarray, z: np.ndarray, px: float, py: float, foot: np.ndarray,
+                 b: np.ndarray) -> None:
+    """World footholds ``foot[k] = z[2k:2k+2] + (px, py)`` and the offsets ``b`` (:func:`offsets`) of a solution."""
+    for k in range(N):
+        foot[k, 0] = z[2 * k] + px
+        foot[k, 1] = z[2 * k + 1] + py
+    offsets(N, G, h, z, b)

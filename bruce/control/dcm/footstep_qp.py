@@ -61,7 +61,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from bruce.control.dcm._qp_kernel import all_finite, assemble, offsets, valid_push
+from bruce.control.dcm._qp_kernel import all_finite, assemble, offsets, plan_outputs, valid_push
 from bruce.control.dcm.nominal import NominalGait, nominal_gait
 from bruce.control.dcm.params import GaitParams
 
@@ -344,6 +344,7 @@ class FootstepPlanner:
                  self._e, self._cd1, self._rhs1, self._bounds, self._Lmin_a, self._Lmax_a, qp.idx_tf_reach,
                  qp.idx_rot, qp.idx_rotm, G, h, H, Px, Ax, q, l, u, self._Ln, self._bn)
         offsets(self.N, G, h, q, self._bn.copy())
+        plan_outputs(self.N, G, h, q, 0.0, 0.0, np.empty((self.N, 2)), np.empty((self.N, 2)))
         valid_push(Px, Ax, q, l, u)
 
     def _legs(self, leg: str) -> list[str]:
@@ -563,17 +564,16 @@ class FootstepPlanner:
             self.fail_count += 1
             self._replace_status(st, "failed", tau, status)
             return
-        o = np.array([px, py])
-        foot = x[0:2 * N].reshape(N, 2) + o
+        foot = np.empty((N, 2))
         b = np.empty((N, 2))
-        offsets(N, qp.G, qp.h, x, b)
+        plan_outputs(N, qp.G, qp.h, x, px, py, foot, b)      # foot = x[:2N] + (px, py), b = G x + h
         if not st.flight:
-            eta = min(max(x[2 * N], eta_lo), eta_hi)
+            eta = min(max(float(x[2 * N]), eta_lo), eta_hi)  # Python floats: numpy scalars in min/max cost ~1 us
             st.eta = eta
             st.T_s = max(min(math.log(eta) / om, P.T_s_max), P.T_s_min, tau)
-        st.T_f = min(max(x[2 * N + 1], tf_lo, 0.0), tf_hi)
+        st.T_f = min(max(float(x[2 * N + 1]), tf_lo, 0.0), tf_hi)
         st.x_rel = x
-        st.p0 = o
+        st.p0 = np.array([px, py])
         st.plan = self._make_plan(st, tau, foot, b, self._bn.copy(), self._Ln.copy(), "solved", status, iters)
 
 

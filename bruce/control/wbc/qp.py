@@ -138,13 +138,15 @@ class WbcQP:
                 return QPResult(False, "update rejected by OSQP", -2, 0, np.inf, np.inf)
             ext.solve()
             info = ext.info
-            x, y = ext.solution.x, ext.solution.y
+            sol = ext.solution                  # one binding object for both vectors (each access builds one)
+            x, y = sol.x, sol.y
         st = int(info.status_val)
         if st not in self._ok_status or x is None:
             self.failures += 1
             return QPResult(False, str(info.status), st, int(info.iter), np.inf, np.inf)
-        x = np.asarray(x, dtype=float)
-        y = np.asarray(y, dtype=float)
+        if x.dtype != np.float64 or y.dtype != np.float64:    # the extension returns float64 arrays
+            x = np.asarray(x, dtype=float)
+            y = np.asarray(y, dtype=float)
         r = self._res
         if not kkt_residuals(self.P, self.A, self.q, self.l, self.u, x, y, r):
             self.failures += 1
