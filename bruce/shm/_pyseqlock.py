@@ -42,8 +42,15 @@ class Truncated(OSError):
 class Seqlock:
     """Seqlock(mapping, payload_offset, payload_size) over a writable mapping (mmap)."""
 
-    def __init__(self, mem, payload_off: int, payload_size: int) -> None:
+    def __init__(self, mem, payload_off: int, payload_size: int, ring_off: int = 0, ring_n: int = 0,
+                 slot_size: int = 0) -> None:
         self._arr = np.frombuffer(mem, dtype=np.uint8)
+        if ring_n and (ring_off < payload_off + payload_size or ring_off % 64 or slot_size < 16 + payload_size
+                       or slot_size % 64 or ring_off + ring_n * slot_size > self._arr.size):
+            raise ValueError(f"bad history ring {ring_n} x {slot_size} B at {ring_off}")
+        self._ring_n = int(ring_n)
+        self._slots = (self._arr[ring_off:ring_off + ring_n * slot_size].reshape(ring_n, slot_size)
+                       if ring_n else None)
         if payload_off < L.HEADER_SIZE or payload_off + payload_size > self._arr.size:
             raise ValueError(f"bad payload offset/size {payload_off}/{payload_size}")
         self._seq = self._arr[L.OFF_SEQ:L.OFF_SEQ + 8].view(np.uint64)
@@ -67,6 +74,13 @@ class Seqlock:
             s += 1
         self._seq[0] = s
         self._payload[:] = data
+        if self._ring_n:
+            slot = self._slots[((s + 1) // 2 - 1) % self._ring_n]
+            head = slot[:16].view(np.int64)
+            head[0] = s
+            slot[16:16 + self._size] = data
+            head[1] = t_stamp
+            head[0] = s + 1
         self._t[0] = t_stamp
         self._t[1] = t_mono
         self._t[2] += 1
@@ -94,6 +108,20 @@ class Seqlock:
                 if time.monotonic_ns() - t0 > give_up_ns:
                     return None
                 os.sched_yield()
+
+    def read_slot(self, want: int, dst):
+        if not self._ring_n or want < 2 or want % 2:
+            return None
+        out = np.frombuffer(dst, dtype=np.uint8)
+        if out.size != self._size:
+            raise ValueError(f"buffer has {out.size} bytes, segment payload has {self._size}")
+        slot = self._slots[(want // 2 - 1) % self._ring_n]
+        head = slot[:16].view(np.int64)
+        if int(head[0]) != want:
+            return None
+        out[:] = slot[16:16 + self._size]
+        ts = int(head[1])
+        return ts if int(head[0]) == want else None
 
     def seq(self) -> int:
         return int(self._seq[0])
@@ -135,4 +163,5 @@ class Seqlock:
             self.wake()      # during their futex syscall, so they can run)
             time.sleep(0.0001)
         self._seq = self._futex = self._t = self._waiters = self._payload = self._arr = None  # type: ignore
+        self._slots = None
 

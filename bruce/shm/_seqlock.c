@@ -18,6 +18,10 @@
  * SIGBUS handler (installed once, chaining to whatever handler was there before, e.g. faulthandler) jumps back out
  * of a guarded access and the call raises bruce.shm._seqlock.Truncated instead. Faults outside a guarded access go
  * to the previous handler (or the default action). SA_NODEFER: a later fault is not blocked after the jump.
+ * History ring (optional, ring_n > 0): after the latest record, ring_n slots of [u64 seq][i64 t_stamp][payload] (slot
+ * size a multiple of 64). The write of record seq s (even, s = 2k) also stores it in slot (k - 1) % ring_n, under the
+ * slot's own seqlock word (odd while written, then s): a reader that wakes late drains the records it missed with
+ * read_slot(s) -- consistent copy or None if the slot already holds a newer record (lost: counted as a gap).
  * wait() decodes "the sequence went backwards" (a rewound or tampered segment) as its own result (-3 in C,
  * "rewound" in Python), so a waiter fails at once instead of waiting for a sequence it will never see.
  */
@@ -47,7 +51,7 @@
 #define OFF_HEARTBEAT 168
 #define OFF_WAITERS 192
 #define HEADER_MIN 256
-#define HELPER_VERSION 3 /* bump on any change; bruce/shm/backend.py refuses a helper of another version */
+#define HELPER_VERSION 4 /* bump on any change; bruce/shm/backend.py refuses a helper of another version */
 
 typedef struct {
     PyObject_HEAD
@@ -56,6 +60,9 @@ typedef struct {
     char *base;
     Py_ssize_t payload_off;
     Py_ssize_t payload_size;
+    Py_ssize_t ring_off;  /* history ring: offset of slot 0, 0 if none */
+    Py_ssize_t ring_n;    /* slots */
+    Py_ssize_t slot_size; /* bytes per slot (16-byte slot header + payload, multiple of 64) */
     int inwait;  /* threads of this process inside wait() (GIL released): the mapping must outlive them */
     int closing; /* set by release(): waiters leave at once */
 } Seqlock;
@@ -131,7 +138,8 @@ static int check_open(Seqlock *self) {
 static int Seqlock_init(Seqlock *self, PyObject *args, PyObject *kw) {
     PyObject *mem;
     Py_ssize_t off, size;
-    if (!PyArg_ParseTuple(args, "Onn", &mem, &off, &size)) return -1;
+    Py_ssize_t ring_off = 0, ring_n = 0, slot_size = 0;
+    if (!PyArg_ParseTuple(args, "Onn|nnn", &mem, &off, &size, &ring_off, &ring_n, &slot_size)) return -1;
     if (self->has_view) {
         PyBuffer_Release(&self->view);
         self->has_view = 0;
@@ -156,6 +164,17 @@ static int Seqlock_init(Seqlock *self, PyObject *args, PyObject *kw) {
     }
     self->payload_off = off;
     self->payload_size = size;
+    if (ring_n < 0 || (ring_n > 0 && (ring_off < off + size || (ring_off % 64) != 0 || slot_size < 16 + size ||
+                                      (slot_size % 64) != 0 || ring_off + ring_n * slot_size > self->view.len))) {
+        PyBuffer_Release(&self->view);
+        self->has_view = 0;
+        PyErr_Format(PyExc_ValueError, "bad history ring %zd x %zd B at %zd for a mapping of %zd bytes", ring_n,
+                     slot_size, ring_off, self->view.len);
+        return -1;
+    }
+    self->ring_off = ring_n > 0 ? ring_off : 0;
+    self->ring_n = ring_n;
+    self->slot_size = slot_size;
     install_bus_handler();
     return 0;
 }
@@ -217,6 +236,15 @@ static PyObject *Seqlock_write(Seqlock *self, PyObject *args) {
     __atomic_store_n(U64(self, OFF_SEQ), s, __ATOMIC_RELAXED);
     __atomic_thread_fence(__ATOMIC_RELEASE); /* odd seq visible before any payload store */
     memcpy(self->base + self->payload_off, b.buf, (size_t)b.len);
+    if (self->ring_n > 0) { /* the same record into its history slot, under the slot's seqlock word */
+        char *slot = self->base + self->ring_off + (Py_ssize_t)((((s + 1) >> 1) - 1) % (uint64_t)self->ring_n) *
+                                                       self->slot_size;
+        __atomic_store_n((uint64_t *)slot, s, __ATOMIC_RELAXED);
+        __atomic_thread_fence(__ATOMIC_RELEASE);
+        memcpy(slot + 16, b.buf, (size_t)b.len);
+        __atomic_store_n((int64_t *)(slot + 8), (int64_t)t_stamp, __ATOMIC_RELAXED);
+        __atomic_store_n((uint64_t *)slot, s + 1, __ATOMIC_RELEASE);
+    }
     __atomic_store_n(I64(self, OFF_T_STAMP), (int64_t)t_stamp, __ATOMIC_RELAXED);
     __atomic_store_n(I64(self, OFF_T_MONO), (int64_t)t_mono, __ATOMIC_RELAXED);
     __atomic_store_n(I64(self, OFF_HEARTBEAT), (int64_t)t_mono, __ATOMIC_RELAXED);
@@ -268,6 +296,38 @@ static PyObject *Seqlock_read_into(Seqlock *self, PyObject *args) {
     UNGUARD();
     PyBuffer_Release(&b);
     return Py_BuildValue("KL", (unsigned long long)s1, (long long)ts);
+}
+
+/* read_slot(seq, dst) -> t_stamp_ns, or None if the history slot of record `seq` holds another record now */
+static PyObject *Seqlock_read_slot(Seqlock *self, PyObject *args) {
+    unsigned long long want;
+    PyObject *dst;
+    if (!PyArg_ParseTuple(args, "KO", &want, &dst)) return NULL;
+    if (check_open(self) < 0) return NULL;
+    if (self->ring_n <= 0 || want < 2 || (want & 1u)) Py_RETURN_NONE;
+    Py_buffer b;
+    if (PyObject_GetBuffer(dst, &b, PyBUF_WRITABLE | PyBUF_C_CONTIGUOUS) < 0) return NULL;
+    if (b.len != self->payload_size) {
+        PyErr_Format(PyExc_ValueError, "buffer has %zd bytes, segment payload has %zd", b.len, self->payload_size);
+        PyBuffer_Release(&b);
+        return NULL;
+    }
+    char *slot = self->base + self->ring_off + (Py_ssize_t)(((want >> 1) - 1) % (uint64_t)self->ring_n) *
+                                                   self->slot_size;
+    GUARD(PyBuffer_Release(&b));
+    uint64_t s1 = __atomic_load_n((uint64_t *)slot, __ATOMIC_ACQUIRE);
+    int64_t ts = 0;
+    int ok = 0;
+    if (s1 == want) {
+        memcpy(b.buf, slot + 16, (size_t)b.len);
+        ts = __atomic_load_n((int64_t *)(slot + 8), __ATOMIC_RELAXED);
+        __atomic_thread_fence(__ATOMIC_ACQUIRE);
+        ok = __atomic_load_n((uint64_t *)slot, __ATOMIC_RELAXED) == want;
+    }
+    UNGUARD();
+    PyBuffer_Release(&b);
+    if (!ok) Py_RETURN_NONE;
+    return PyLong_FromLongLong((long long)ts);
 }
 
 static PyObject *Seqlock_seq(Seqlock *self, PyObject *Py_UNUSED(ignored)) {
@@ -368,6 +428,8 @@ static PyMethodDef Seqlock_methods[] = {
     {"read_into", (PyCFunction)Seqlock_read_into, METH_VARARGS,
      "read_into(dst, give_up_ns) -> (seq, t_stamp_ns) | None: copy a consistent payload into dst."},
     {"seq", (PyCFunction)Seqlock_seq, METH_NOARGS, "seq() -> current sequence (load-acquire)."},
+    {"read_slot", (PyCFunction)Seqlock_read_slot, METH_VARARGS,
+     "read_slot(seq, dst) -> t_stamp_ns | None: copy record `seq` from the history ring if it is still there."},
     {"heartbeat", (PyCFunction)Seqlock_heartbeat, METH_VARARGS, "heartbeat(t_mono_ns): store the heartbeat."},
     {"wake", (PyCFunction)Seqlock_wake, METH_NOARGS, "wake(): FUTEX_WAKE every waiter."},
     {"wait", (PyCFunction)Seqlock_wait, METH_VARARGS,

@@ -15,7 +15,7 @@ from bruce.shm import layout as L
 TSO_MACHINES = ("x86_64", "amd64", "i686", "i386")
 
 
-HELPER_VERSION = 3  # must equal HELPER_VERSION in _seqlock.c
+HELPER_VERSION = 4  # must equal HELPER_VERSION in _seqlock.c
 
 
 def _check_offsets(mod: ModuleType) -> None:

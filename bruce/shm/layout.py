@@ -13,7 +13,7 @@ All integers little-endian. Offsets (bytes)::
      80  i64  created, wall clock ns (time.time_ns) -- for display only
      88  i32  writer pid (0: no writer attached), 92 u32 flags (FLAG_*)
      96  u64  writer start time (clock ticks since boot, /proc/<pid>/stat field 22): pid-reuse guard
-    104  i64  reserved
+    104  u32  history: slots of the history ring (0: none), 108 u32 slot size (bytes, multiple of 64)
     128  u64  seq: seqlock counter, odd while a write is in progress, +2 per record   (cache line 2: writer-hot)
     136  u32  futex word: low 32 bits of seq after each publish (FUTEX_WAIT/WAKE target)
     144  i64  t_stamp_ns of the last record (monotonic, or simulated time in lockstep runs)
@@ -22,6 +22,9 @@ All integers little-endian. Offsets (bytes)::
     168  i64  heartbeat, monotonic ns (every write, and Segment.heartbeat())
     192  u32  waiters: number of readers blocked in wait_newer                       (cache line 4: reader-hot)
     256  dtype text (JSON), then zero padding up to the payload offset
+    payload offset: the latest record; then (history > 0) the ring, from the next multiple of 64: ``history`` slots
+    of [u64 seq (odd while written), i64 t_stamp_ns, record], the record of seq 2k in slot (k - 1) % history
+    (a reader that wakes late drains the records it missed from it: ``Segment.read_since``).
 """
 
 from __future__ import annotations
@@ -50,6 +53,9 @@ OFF_CREATED = 80
 OFF_PID = 88
 OFF_FLAGS = 92
 OFF_START = 96
+OFF_RING_N = 104
+OFF_SLOT_SIZE = 108
+SLOT_HEADER = 16
 OFF_SEQ = 128
 OFF_FUTEX = 136
 OFF_T_STAMP = 144
@@ -93,12 +99,25 @@ def payload_offset(descr_len: int) -> int:
     return (HEADER_SIZE + descr_len + ALIGN - 1) // ALIGN * ALIGN
 
 
-def segment_size(dtype: np.dtype) -> int:
-    """Total bytes of a segment holding one record of ``dtype``."""
-    return payload_offset(len(dtype_text(dtype).encode())) + np.dtype(dtype).itemsize
+def slot_size(itemsize: int) -> int:
+    """Bytes of one history slot: its 16-byte header and a record, rounded up to 64."""
+    return (SLOT_HEADER + itemsize + ALIGN - 1) // ALIGN * ALIGN
 
 
-def write_static(buf: memoryview, dtype: np.dtype, schema_name: str, schema_version: int, created_ns: int) -> None:
+def ring_offset(payload_off: int, payload_size: int) -> int:
+    """Offset of the first history slot: the first multiple of 64 after the latest record."""
+    return (payload_off + payload_size + ALIGN - 1) // ALIGN * ALIGN
+
+
+def segment_size(dtype: np.dtype, history: int = 0) -> int:
+    """Total bytes of a segment holding one record of ``dtype`` and a ring of ``history`` more."""
+    off = payload_offset(len(dtype_text(dtype).encode()))
+    n = np.dtype(dtype).itemsize
+    return ring_offset(off, n) + history * slot_size(n) if history > 0 else off + n
+
+
+def write_static(buf: memoryview, dtype: np.dtype, schema_name: str, schema_version: int, created_ns: int,
+                 history: int = 0) -> None:
     """Fill the static part of a fresh header (magic last, so a half-written header never looks valid)."""
     text = dtype_text(dtype).encode()
     off = payload_offset(len(text))
@@ -107,6 +126,7 @@ def write_static(buf: memoryview, dtype: np.dtype, schema_name: str, schema_vers
                           dtype_hash(dtype), name, HEADER_SIZE, len(text), created_ns)
     buf[0:_STATIC.size] = packed
     buf[HEADER_SIZE:HEADER_SIZE + len(text)] = text
+    struct.pack_into("<II", buf, OFF_RING_N, history, slot_size(np.dtype(dtype).itemsize) if history > 0 else 0)
     buf[OFF_MAGIC:OFF_MAGIC + 8] = MAGIC
 
 

@@ -281,6 +281,15 @@ class Recorder:
         st.last_seq = seq
         return seq
 
+    def _catch_up(self, seg: Any, st: SegmentStats, cid: int, seq: int, prev: int) -> int:
+        """Woke late (``seq`` more than one write after ``prev``): queue the missed records still in the segment's
+        history ring (:meth:`bruce.shm.Segment.read_since`), oldest first; only those overwritten count as gaps."""
+        if prev < 0 or seq - prev <= 2 or not seg.history:
+            return prev
+        for r, s, t in seg.read_since(prev, until=seq - 2):
+            prev = self._emit(st, cid, r, s, t, prev)
+        return prev
+
     def _segment_loop(self, name: str) -> None:
         from bruce.shm.errors import StaleWriter
 
@@ -298,6 +307,7 @@ class Recorder:
                     fresh = seq > 0  # seq 0: nothing written yet
                     while True:
                         if fresh:
+                            prev = self._catch_up(seg, st, cid, seq, prev)
                             prev = self._emit(st, cid, rec, seq, t_ns, prev)
                         if self._stop.is_set():
                             try:  # a write that came while this thread was busy
@@ -305,6 +315,7 @@ class Recorder:
                             except StaleWriter:
                                 return
                             if seq > max(prev, 0):
+                                prev = self._catch_up(seg, st, cid, seq, prev)
                                 self._emit(st, cid, rec, seq, t_ns, prev)
                             return
                         try:

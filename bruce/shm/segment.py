@@ -45,7 +45,8 @@ from bruce.shm.errors import (ForeignSegment, SchemaMismatch, SegmentCorrupt, Se
 from bruce.shm.names import resolve_namespace, shm_name, shm_path
 from bruce.shm.proc import is_alive, self_identity
 
-GIVE_UP_NS = 20_000_000  # a read retries this long on an odd sequence before checking whether the writer lives
+GIVE_UP_NS = 20_000  # a read spins this long on an odd sequence, then sleeps between retries (a writer of lower
+#                      SCHED_FIFO priority preempted on the reader's CPU must get the CPU back: issue 18)
 STALL_NS = 100_000_000   # ... and gives up (StaleWriter) once the sequence stayed odd this long, writer alive or not:
                          # a write takes microseconds, so 100 ms odd is a writer stopped mid-write (SIGSTOP, a
                          # debugger), and a control loop must not freeze behind it
@@ -131,6 +132,12 @@ def _denied(path: str, pname: str, e: Exception) -> ShmError:
         return ShmError(f"{pname}: permission denied ({e})")
     return ForeignSegment(f"{path} is owned by uid {st.st_uid} ({_owner_name(st.st_uid)}), mode {stat_mode(st)}: "
                           "permission denied (it is not this user's segment)")
+
+
+def _ring_args(mv: memoryview, payload_off: int, payload_size: int) -> tuple[int, ...]:
+    """The history-ring arguments of the seqlock (ring offset, slots, slot size) from a header; () if none."""
+    n, size = L.read_u32(mv, L.OFF_RING_N), L.read_u32(mv, L.OFF_SLOT_SIZE)
+    return (L.ring_offset(payload_off, payload_size), n, size) if n else ()
 
 
 def _split_schema(dtype: Any) -> tuple[np.dtype, str, int]:
@@ -221,11 +228,12 @@ class Segment:
         self._countdown = 0      # accesses left before the clock is looked at again (keeps read/write cheap)
         self._last_seq = 0       # highest sequence this object has read: a lower one means a rewound segment
         self._guarded = not type(res.seqlock).__module__.endswith("_pyseqlock")  # C helper: SIGBUS is caught
+        self.history = L.read_u32(res.mv, L.OFF_RING_N)  # slots of past records kept for late readers (0: none)
 
     # ------------------------------------------------------------------ opening
     @classmethod
     def create(cls, name: str, dtype: Any = None, namespace: str | None = None, *,
-               unlink_on_exit: bool = True) -> "Segment":
+               unlink_on_exit: bool = True, history: int | None = None) -> "Segment":
         """Open segment ``name`` for writing (creating it, owner-only 0600).
 
         ``dtype``: a structured numpy dtype, or a schema of :mod:`bruce.shm.schemas` (None: the schema registered
@@ -233,7 +241,8 @@ class Segment:
         a live process writes it. A stale segment (writer dead, or closed) of the same schema is reclaimed in place
         (its sequence continues, attached readers keep working); one of another schema is replaced.
         ``unlink_on_exit``: remove the segment when this object is garbage-collected or the interpreter exits
-        without an explicit :meth:`close`.
+        without an explicit :meth:`close`. ``history``: slots of the ring of past records that late readers drain
+        (:meth:`read_since`); None: the schema's ``history`` (0 for a plain dtype).
         """
         if dtype is None:
             from bruce.shm.schemas import get_schema
@@ -243,7 +252,10 @@ class Segment:
         ns = resolve_namespace(namespace)
         pname, path = shm_name(ns, name), shm_path(ns, name)
         text = L.dtype_text(dt)
-        size = L.segment_size(dt)
+        hist = int(getattr(dtype, "history", 0) if history is None else history)
+        if not 0 <= hist <= 65536:
+            raise ShmError(f"{name}: history must be 0..65536 slots, got {hist}")
+        size = L.segment_size(dt, hist)
         want_hash = L.dtype_hash(dt)
         for attempt in range(10):
             fresh = True
@@ -296,7 +308,7 @@ class Segment:
             os.fchmod(fd, 0o600)
             mm = _map_separately(fd, size)
             if fresh:
-                L.write_static(memoryview(mm), dt, sname, sver, time.time_ns())
+                L.write_static(memoryview(mm), dt, sname, sver, time.time_ns(), hist)
             else:  # reclaim in place: keep seq, refresh schema label (same dtype, maybe a new name/version)
                 mv = memoryview(mm)
                 mv[L.OFF_SCHEMA_VERSION:L.OFF_SCHEMA_VERSION + 4] = int(sver).to_bytes(4, "little")
@@ -306,7 +318,8 @@ class Segment:
             off = L.payload_offset(len(text.encode()))
             if fresh and callable(getattr(dtype, "zeros", None)):  # a schema: seq 0 holds its default record
                 mm[off:off + dt.itemsize] = np.asarray(dtype.zeros(), dtype=dt).tobytes()
-            sl = seqlock_class()(mm, off, dt.itemsize)
+            ring = (L.ring_offset(off, dt.itemsize), hist, L.slot_size(dt.itemsize)) if hist else ()
+            sl = seqlock_class()(mm, off, dt.itemsize, *ring)
             res = _Mapping(path, pname, fd, mm, sl, writer=True, ino=st.st_ino, sfd=_separate_fd(fd))
             _WRITERS.add(res)
             pid, start = self_identity()
@@ -384,7 +397,8 @@ class Segment:
             else:
                 dt, sname, sver = stored, hdr.schema_name, hdr.schema_version
             try:
-                sl = seqlock_class()(mm, hdr.payload_off, hdr.payload_size)
+                sl = seqlock_class()(mm, hdr.payload_off, hdr.payload_size,
+                                     *_ring_args(mv, hdr.payload_off, hdr.payload_size))
             except ValueError as e:
                 raise SegmentCorrupt(f"{pname}: {e}") from None
         except BaseException:
@@ -512,10 +526,33 @@ class Segment:
             if now - t0 >= STALL_NS:
                 raise StaleWriter(f"{self._res.posix_name}: writer pid {self.writer_pid} is alive but has been in "
                                   f"the middle of a write for over {STALL_NS / 1e6:.0f} ms (stopped?): stale")
+            # sleep, not spin: under SCHED_FIFO a writer of lower priority preempted mid-write on this CPU only
+            # finishes its write when this reader leaves the CPU (priority inversion, issue 18)
+            time.sleep(50e-6)
             try:
                 r = self._sl.read_into(out, GIVE_UP_NS)
             except OSError as e:
                 raise self._truncated(e) from None
+
+    def read_since(self, seq: int, until: int | None = None) -> list[tuple[np.void, int, int]]:
+        """The records published after ``seq`` (up to ``until``, default: the latest), oldest first, as
+        ``(record, seq, t_ns)``, from the history ring: what a reader that woke late missed. Records already
+        overwritten in the ring are absent (the caller sees the jump in ``seq``); empty without a ring."""
+        if self.history == 0:
+            return []
+        top = self.seq() if until is None else int(until)
+        top -= top & 1  # odd: a write in progress; the last complete record is the one before
+        lo = max(int(seq) - (int(seq) & 1) + 2, top - 2 * (self.history - 1), 2)
+        out = []
+        for k in range(lo, top + 1, 2):
+            buf = np.empty((), self.dtype)
+            try:
+                t = self._sl.read_slot(k, buf)
+            except OSError as e:
+                raise self._truncated(e) from None
+            if t is not None:
+                out.append((buf[()], k, t))
+        return out
 
     def seq(self) -> int:
         """The current sequence number (no copy; odd while a write is in progress)."""

@@ -196,13 +196,16 @@ def test_mcap_reader_and_embedded_schema(ns, tmp_path):
     assert f.unit == "m/s^2" and f.shape == (3,)
 
 
-def test_gaps_counted_exactly_when_recorder_is_frozen(ns, tmp_path):
-    """SIGSTOP the recorder, let the writer write 10 records, SIGCONT: exactly 9 writes missed, one gap event."""
+@pytest.mark.parametrize("history,expect", [(0, (9, 1, 11)), (4, (6, 1, 14)), (64, (0, 0, 20))])
+def test_gaps_counted_exactly_when_recorder_is_frozen(ns, tmp_path, history, expect):
+    """SIGSTOP the recorder, let the writer write 10 records, SIGCONT: without a history ring exactly 9 writes are
+    missed (one gap event: the recorder copies the latest); a ring of 4 gives back the last 3 before the latest;
+    the stack's ring (64) gives back every record (#19: a late recorder catches up)."""
     from bruce.shm import Segment
     from bruce.shm.record import start_recorder
     from bruce.shm.schemas import SENSE
 
-    seg = Segment.create("sense", SENSE, namespace=ns)
+    seg = Segment.create("sense", SENSE, namespace=ns, history=history)
     path = str(tmp_path / "g.mcap")
     rec = start_recorder(ns, path, segments=["sense"])
     r = SENSE.zeros()
@@ -231,9 +234,9 @@ def test_gaps_counted_exactly_when_recorder_is_frozen(ns, tmp_path):
     finally:
         seg.close(unlink=True)
     s = stats["segments"]["sense"]
-    assert (s["gaps"], s["gap_events"], s["messages"]) == (9, 1, 11)
+    assert (s["gaps"], s["gap_events"], s["messages"]) == expect
     d = check_file(path, stats, {"sense": 20})
-    assert d["segments"]["sense"]["gap_events"] == 1
+    assert d["segments"]["sense"]["gap_events"] == expect[1]
 
 
 def test_sigkill_leaves_a_readable_file(ns, tmp_path):

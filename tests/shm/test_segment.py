@@ -722,3 +722,25 @@ print("done")
     assert "done" in p.stdout
     if who == "reader":
         w.close(unlink=True)
+
+
+def test_history_ring_returns_every_record_a_late_reader_missed(ns, backend):
+    w = Segment.create("demo", DEMO_DTYPE, namespace=ns, history=8)
+    r = Segment.attach("demo", DEMO_DTYPE, namespace=ns)
+    assert r.history == 8 and r.read_since(0) == []
+    for k in range(1, 6):
+        w.write(demo(k), t_ns=1000 + k)
+    got = r.read_since(0)
+    assert [(int(x["counter"]), s, t) for x, s, t in got] == [(k, 2 * k, 1000 + k) for k in range(1, 6)]
+    assert [s for _, s, _ in r.read_since(6)] == [8, 10] and r.read_since(10) == []
+    for k in range(6, 21):  # 15 more: the ring keeps the last 8
+        w.write(demo(k))
+    assert [int(x["counter"]) for x, _, _ in r.read_since(10)] == list(range(13, 21))
+    assert [s for _, s, _ in r.read_since(10, until=30)] == [26, 28, 30]
+    assert list(r.read_since(38)[0][0]["x"]) == [20, 40, 60, 80]  # payload intact
+    plain = Segment.create("plain", DEMO_DTYPE, namespace=ns)
+    plain.write(demo(1))
+    assert plain.history == 0 and plain.read_since(0) == []  # a plain dtype has no ring (schemas have one)
+    assert Segment.create("s", schemas.SENSE, namespace=ns).history == schemas.HISTORY
+    r.close()
+    w.close(unlink=True)
