@@ -153,8 +153,10 @@ def _cmd_ls(args: argparse.Namespace) -> int:
 
     ns = _namespace(args)
     entries = scan(ns, window=args.window)
+    safety = _safety_status(ns, entries)
     if args.json:
-        print_json({"namespace": ns, "backend": backend_name(), "segments": [e.to_json() for e in entries]})
+        print_json({"namespace": ns, "backend": backend_name(), "segments": [e.to_json() for e in entries],
+                    **safety})
         return 0
     if not entries:
         print(f"no segments in namespace {ns!r}")
@@ -177,7 +179,43 @@ def _cmd_ls(args: argparse.Namespace) -> int:
     for e in entries:
         if e.status is None:
             print(f"{e.name}: {e.error}")
+    if safety.get("estop", {}).get("latched"):
+        print(f"E-STOP LATCHED ({safety['estop']['reason']}): `bruce shm estop --reset` releases it")
+    hw = safety.get("hardware")
+    if hw and hw["bringup"]:
+        print(f"BRING-UP MODE: torque limits x{hw['torque_scale']:.2f} (robot on a stand, docs/safety.md)")
+    if hw and hw["power_state"]:
+        print(f"POWER: {hw['power_reason']}")
     return 0
+
+
+def _safety_status(ns: str, entries: list) -> dict[str, Any]:
+    """The e-stop latch and the hardware driver's bring-up / power state, when those segments exist."""
+    from bruce.shm import Segment, ShmError
+    from bruce.shm.schemas import ESTOP, HW_HEALTH
+
+    out: dict[str, Any] = {}
+    names = {e.name for e in entries if e.status is not None}
+    for name, schema in (("estop", ESTOP), ("hw_health", HW_HEALTH)):
+        if name not in names:
+            continue
+        try:
+            seg = Segment.attach(name, schema, namespace=ns)
+        except ShmError:
+            continue
+        try:
+            rec, seq, _ = seg.read()
+        finally:
+            seg.close()
+        if not seq:
+            continue
+        if name == "estop":
+            out["estop"] = {"latched": bool(rec["latched"]), "reason": rec["reason"].decode(errors="replace")}
+        else:
+            out["hardware"] = {"bringup": bool(rec["bringup"]), "torque_scale": float(rec["torque_scale"]),
+                               "power_state": int(rec["power_state"]),
+                               "power_reason": rec["power_reason"].decode(errors="replace")}
+    return out
 
 
 def _open(args: argparse.Namespace):

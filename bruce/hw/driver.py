@@ -33,6 +33,7 @@ import numpy as np
 from bruce.config import RobotConfig
 from bruce.control.joint_command import Action, CommandInterpreter, CommandRules, JointCommand, Reason
 from bruce.hw.backend import ActuatorBackend, ActuatorCommand, ActuatorMeasurement, HardwareError
+from bruce.hw.health import PowerGuard, PowerState
 from bruce.hw.imu_driver import ImuBoard
 from bruce.hw.joint_map import JointMap
 from bruce.hw.settings import HardwareSettings
@@ -72,8 +73,10 @@ class HardwareDriver:
     """Owns the actuator backend and the IMU board (either may be shared with an emulator in tests)."""
 
     def __init__(self, robot: RobotConfig, settings: HardwareSettings, actuators: ActuatorBackend,
-                 imu: ImuBoard | None = None, joint_map: JointMap | None = None) -> None:
+                 imu: ImuBoard | None = None, joint_map: JointMap | None = None, bringup: bool = False) -> None:
         self.robot = robot
+        # over-temperature / under-voltage (derate, then damp) and the bring-up torque scale (#19)
+        self.power = PowerGuard(settings.health, bringup)
         self.s = settings.driver
         self.force = settings.bear.mode == "force"
         self.act = actuators
@@ -195,6 +198,9 @@ class HardwareDriver:
         self.action = a = self.commands.decide(now, force_damping)
         tau_j, q_ref, dq_ref, damping = self._joint_torque(a, now)
         tau_j = np.where(np.isfinite(tau_j), tau_j, 0.0)
+        if self.power.scale < 1.0:  # bring-up mode or derated: the torque limit scaled down
+            lim = self.power.scale * self.commands.rules.tau_max
+            tau_j = np.clip(tau_j, -lim, lim)
         self.tau_cmd = tau_j
         if self.force and damping:
             q_ref, dq_ref = self.q.copy(), np.zeros(10)
@@ -214,6 +220,12 @@ class HardwareDriver:
                 names = [getattr(self.act, "names", ())[k] if k < len(getattr(self.act, "names", ())) else str(k)
                          for k in map(int, np.flatnonzero(silent))]
                 self.estop(f"actuators {names} silent for > {self.s.joint_deadline_s} s")
+            else:
+                volt = np.asarray(getattr(self.act, "voltage", np.full(10, np.nan)), float)
+                vmin = float(np.nanmin(volt)) if np.isfinite(volt).any() else float("nan")
+                if self.power.update(getattr(self.act, "temperature", np.full(10, np.nan)), vmin) \
+                        == PowerState.DAMPED:
+                    self.estop(f"power: {self.power.damp_reason}")
         damping = damping or self.state == DriverState.DAMPED
         if damping:
             self.counters.damping_cycles += 1

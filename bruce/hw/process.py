@@ -35,6 +35,7 @@ from bruce.config import load_robot
 from bruce.hw.driver import HardwareDriver
 from bruce.hw.health import HW_HEALTH, health_record
 from bruce.hw.settings import HardwareSettings, load_hardware
+from bruce.shm.estop import EstopMonitor
 
 
 def _try_attach(name: str, ns: str):
@@ -86,7 +87,7 @@ def start_emulator(hil: bool, inject: list[str], workdir: str, ns: str | None = 
 def run(ns: str | None = None, emulated: bool = False, hil: bool = True, inject: list[str] | None = None,
         ports_file: str | None = None, duration: float | None = None, summary_file: str | None = None,
         skip_ramp: bool = False, health_every: int = 100, stop: threading.Event | None = None,
-        ready_fd: int | None = None) -> dict:
+        ready_fd: int | None = None, bringup: bool = False) -> dict:
     from bruce.hw.imu_driver import ImuBoard
     from bruce.hw.link import SerialLink
     from bruce.hw.rig import make_bear_backend, open_devices
@@ -111,10 +112,12 @@ def run(ns: str | None = None, emulated: bool = False, hil: bool = True, inject:
                              ImuBoard(SerialLink(ports["imu"], settings.imu.baud), settings.imu))
     else:
         drv = open_devices(robot, settings)
+    drv.power.bringup = bool(bringup)  # explicit only: torque limits x [health] bringup_torque_scale (#19)
     segs = [Segment.create("sense", SENSE, namespace=ns), Segment.create("joints", JOINTS, namespace=ns),
             Segment.create("hw_health", HW_HEALTH, namespace=ns)]
     sense_seg, joints_seg, health_seg = segs
     cmd_seg = user_seg = None
+    latch = EstopMonitor(ns)  # the e-stop any local tool latches (bruce shm estop), whoever writes `user` (#19)
     period_ns = int(1e9 / settings.driver.rate_hz)
     durations: deque[int] = deque(maxlen=2000)
     overruns = 0
@@ -148,6 +151,7 @@ def run(ns: str | None = None, emulated: bool = False, hil: bool = True, inject:
             if user_seg is not None:
                 urec, useq, _ = user_seg.read()
                 estop = bool(useq and urec["estop"])
+            estop = latch.active() or estop  # polled every cycle: latches the driver's hardware damping
             out = drv.step(cmd, written, user_estop=estop)
             sense_seg.write(SENSE.record(**out.sense))
             joints_seg.write(JOINTS.record(**out.joints))
@@ -182,6 +186,7 @@ def run(ns: str | None = None, emulated: bool = False, hil: bool = True, inject:
             for seg in (cmd_seg, user_seg):
                 if seg is not None:
                     seg.close()
+            latch.close()
             if emu_proc is not None:
                 emu_proc.send_signal(signal.SIGTERM)
                 try:
@@ -208,13 +213,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, help="stop (in damping) after this many seconds")
     ap.add_argument("--summary-file", help="write the JSON summary (hw_faults, timing) here at exit")
     ap.add_argument("--skip-ramp", action="store_true", help="hold the measured pose instead of ramping to stand")
+    ap.add_argument("--bringup", action="store_true", help="bring-up mode: torque limits scaled by hardware.toml "
+                    "[health] bringup_torque_scale (robot on a stand; shown in `bruce shm ls`, docs/safety.md)")
     ap.add_argument("--ready-fd", type=int, help="write 'ready driver PID' here once the devices are up")
     a = ap.parse_args(argv)
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
     out = run(a.robot, a.emulated, not a.no_hil, a.inject, a.ports_file, a.duration, a.summary_file, a.skip_ramp,
-              stop=stop, ready_fd=a.ready_fd)
+              stop=stop, ready_fd=a.ready_fd, bringup=a.bringup)
     return 0 if out.get("final_state") == "damped" else 1
 
 

@@ -88,12 +88,28 @@ class CalibrationSettings:
 
 
 @dataclass(frozen=True)
+class HealthSettings:
+    """Actuator temperature / bus voltage rules (bruce.hw.health.PowerGuard) and the bring-up torque scale."""
+
+    temp_derate_c: float = 70.0
+    temp_damp_c: float = 80.0
+    volt_derate_v: float = 14.5
+    volt_damp_v: float = 13.5
+    derate_scale: float = 0.5
+    hysteresis_c: float = 5.0
+    hysteresis_v: float = 0.3
+    confirm_cycles: int = 100
+    bringup_torque_scale: float = 0.2
+
+
+@dataclass(frozen=True)
 class HardwareSettings:
     bear: BearSettings
     imu: ImuSettings
     driver: DriverSettings
     can: CanSettings
     calibration: CalibrationSettings = CalibrationSettings()
+    health: HealthSettings = HealthSettings()
 
     def with_(self, **sections: dict[str, Any]) -> "HardwareSettings":
         """A copy with some fields of some sections replaced: ``s.with_(bear={"retries": 3})``."""
@@ -123,6 +139,11 @@ RANGES: dict[str, dict[str, tuple[float, float, bool, str]]] = {
     "can": {"bitrate": (10_000, 8e6, False, "bit/s"), "host_id": (0, 0x7FF, False, ""),
             "timeout_s": (0, 1, True, "s"), "max_consecutive_misses": (1, 1000, False, "cycles")},
     "calibration": {"samples": (1, 10_000, False, "")},
+    "health": {"temp_derate_c": (20, 125, False, "degC"), "temp_damp_c": (20, 125, False, "degC"),
+               "volt_derate_v": (6, 60, False, "V"), "volt_damp_v": (6, 60, False, "V"),
+               "derate_scale": (0, 1, True, ""), "hysteresis_c": (0, 50, False, "degC"),
+               "hysteresis_v": (0, 10, False, "V"), "confirm_cycles": (1, 100_000, False, "cycles"),
+               "bringup_torque_scale": (0, 1, True, "")},
 }
 
 
@@ -163,12 +184,17 @@ def load_hardware(path: str = "hardware") -> HardwareSettings:
     """Parse ``config/hardware.toml`` (or ``path``)."""
     d = load_toml(path)
     # [dynamixel] is the arms' driver's own table (bruce/hw/dynamixel_driver.py checks it)
-    check_keys(d, ("bear", "imu", "driver", "can", "calibration", "dynamixel"), "hardware.toml")
+    check_keys(d, ("bear", "imu", "driver", "can", "calibration", "dynamixel", "health"), "hardware.toml")
     s = HardwareSettings(bear=_section(BearSettings, d.get("bear", {}), "bear"),
                          imu=_section(ImuSettings, d.get("imu", {}), "imu"),
                          driver=_section(DriverSettings, d.get("driver", {}), "driver"),
                          can=_section(CanSettings, d.get("can", {}), "can"),
-                         calibration=_section(CalibrationSettings, d.get("calibration", {}), "calibration"))
+                         calibration=_section(CalibrationSettings, d.get("calibration", {}), "calibration"),
+                         health=_section(HealthSettings, d.get("health", {}), "health"))
+    h = s.health
+    if not (h.temp_derate_c < h.temp_damp_c and h.volt_derate_v > h.volt_damp_v):
+        raise ConfigError("hardware.toml [health]: derating must come first: temp_derate_c < temp_damp_c and "
+                          "volt_derate_v > volt_damp_v")
     if s.bear.mode not in ("torque", "force"):
         raise ConfigError(f"hardware.toml [bear] mode must be 'torque' or 'force', got {s.bear.mode!r}")
     if s.can.variant not in ("mini-cheetah", "current-reply"):

@@ -33,6 +33,8 @@ LEGS = ("r", "l")
 FOOT_POINTS = ("toe", "heel", "mid", "ankle")
 CONTACTS = ("toe_r", "heel_r", "toe_l", "heel_l")
 N_PROC_SLOTS = 8  # supervisor: processes tracked
+HISTORY = 64      # records kept in each stack segment's history ring (128 ms at 500 Hz): a recorder or bridge that
+                  # wakes late drains what it missed (Segment.read_since) instead of losing it
 
 
 class CommandMode(IntEnum):
@@ -125,6 +127,7 @@ class Schema:
     fields: tuple[Field, ...]
     operator_writable: bool = False
     defaults: Mapping[str, Any] = field(default_factory=dict)
+    history: int = HISTORY
 
     @cached_property
     def dtype(self) -> np.dtype:
@@ -327,7 +330,7 @@ MODEL = Schema("model", 1, "estimation", "Rigid-body model terms at the current 
 ), defaults={"tick": -1})
 
 # Hardware driver health (bruce/hw/process.py writes it; actuator arrays in actuator order, right leg first).
-HW_HEALTH = Schema("hw_health", 1, "driver", "Hardware driver state and per-device error counters.", (
+HW_HEALTH = Schema("hw_health", 2, "driver", "Hardware driver state and per-device error counters.", (
     F("t_ns", "i8", unit="ns", doc="time of this report (monotonic)"),
     F("state", "u1", doc="driver state: 0 idle, 1 ramp, 2 hold, 3 run, 4 damped"),
     F("reason", "S64", doc="why the driver is damping (empty while running)"),
@@ -351,6 +354,12 @@ HW_HEALTH = Schema("hw_health", 1, "driver", "Hardware driver state and per-devi
     F("imu_garbage_bytes", "i8", doc="IMU bytes skipped"),
     F("imu_stale_cycles", "i8", doc="cycles whose IMU sample was stale"),
     F("imu_age_ms", "f4", unit="ms", doc="age of the newest IMU sample"),
+    F("torque_scale", "f4", doc="factor on the torque limits now (bring-up scale x derating; 1 = full)"),
+    F("bringup", "u1", doc="1 = bring-up mode (torque limits scaled down, robot on a stand)"),
+    F("power_state", "u1", doc="0 ok, 1 derated (hot or low bus voltage), 2 damped (beyond the damping threshold)"),
+    F("temp_max", "f4", unit="degC", doc="hottest actuator winding (NaN: not read yet)"),
+    F("volt_min", "f4", unit="V", doc="lowest actuator bus voltage (NaN: not read yet)"),
+    F("power_reason", "S64", doc="why derated or damped (empty while ok)"),
 ))
 
 # The e-stop latch (bruce/shm/estop.py): its own segment, written for an instant by whichever local tool triggers or

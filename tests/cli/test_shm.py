@@ -362,3 +362,17 @@ def test_estop_latches_while_another_tool_holds_user_until_reset(capsys, ns, sta
     assert rc == 0 and "released" in out and not mon.active()
     mon.close()
     teleop.close(unlink=True)
+
+
+def test_ls_shows_bringup_mode_and_a_latched_estop(capsys, ns, stack):
+    from bruce.shm import estop
+
+    hw = Segment.create("hw_health", schemas.HW_HEALTH, namespace=ns)
+    hw.write(schemas.HW_HEALTH.record(bringup=1, torque_scale=0.2))
+    estop.trigger(ns, "operator", schemas.Source.CLI)
+    rc, out, _ = run(capsys, "shm", "ls", "--robot", ns, "--window", "0.01")
+    assert rc == 0 and "BRING-UP MODE: torque limits x0.20" in out and "E-STOP LATCHED (operator)" in out
+    rc, out, _ = run(capsys, "shm", "ls", "--robot", ns, "--window", "0.01", "--json")
+    doc = json.loads(out)
+    assert doc["hardware"]["bringup"] is True and doc["estop"]["latched"] is True
+    hw.close(unlink=True)
