@@ -36,9 +36,13 @@ def add_scenario_arguments(p: argparse.ArgumentParser, default_runner: str) -> N
     p.add_argument("--vx", type=finite_float, metavar="V", help="forward velocity command [m/s] while walking")
     p.add_argument("--vy", type=finite_float, metavar="V", help="lateral velocity command [m/s] (left positive)")
     p.add_argument("--yaw-rate", type=finite_float, metavar="W", help="yaw rate command [rad/s] (CCW positive)")
-    p.add_argument("--push", action="append", default=[], metavar="T:F:ANGLE[:DUR]",
-                   help="push on the torso at time T [s], F [N], ANGLE [deg] in the heading frame (0 forward, 90 "
-                        "left, 180 back, -90 right), for DUR [s] (default 0.1); repeatable; replaces the scenario's")
+    p.add_argument("--push", action="append", default=[], metavar="T:F:ANGLE[:DUR[:BODY]]",
+                   help="push at time T [s], F [N], ANGLE [deg] in the heading frame (0 forward, 90 left, 180 back, "
+                        "-90 right), for DUR [s] (default 0.1), at the COM of BODY: torso (default), thigh_r, "
+                        "thigh_l, shank_r, shank_l, foot_r, foot_l; repeatable; replaces the scenario's")
+    p.add_argument("--random-pushes", metavar="N:FMIN-FMAX:DURMIN-DURMAX",
+                   help="N pushes at random times, angles, forces [N], durations [s] and bodies (deterministic for "
+                        "bruce sim --seed); with --push: both; replaces the scenario's")
     p.add_argument("--terrain", choices=TERRAINS, help="terrain (default: the scenario's)")
     p.add_argument("--gait", metavar="G", type=gait_name_arg,
                    help="gait: walk, run, hop1, hop2 or dance (parameter sets of config/gait.toml; default: walk)")
@@ -69,6 +73,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                        "writing bruce-sim.png. Everything in the JSON outside 'timing' is a pure function of the "
                        "scenario (inline and lockstep runners).")
     add_scenario_arguments(p, default_runner="lockstep")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of --random-pushes (default 0)")
     p.set_defaults(func=run)
 
 

@@ -41,10 +41,13 @@ def _inertial(li) -> str:
 
 
 def build_mjcf(robot: RobotConfig, timestep: float = TIMESTEP, floor: bool = True, extra_world: str = "",
-               contact_solref: str = "0.005 1", extra_actuator: str = "") -> str:
+               contact_solref: str = "0.005 1", extra_actuator: str = "", extra_asset: str = "",
+               extra_world_end: str = "") -> str:
     """MJCF XML text of BRUCE standing on a floor (when ``floor``), with ``extra_world`` inserted in the worldbody
     (terrain), ``extra_actuator`` appended after the ten leg motors (so ``ctrl[:10]`` are always the legs, in the
-    package's joint order) and foot contact parameters ``contact_solref``."""
+    package's joint order) and foot contact parameters ``contact_solref``. Terrain with more parts: ``extra_asset``
+    (an ``<asset>`` section, e.g. a height field) and ``extra_world_end`` (world bodies after the robot: free bodies
+    there keep the robot's free joint first in ``qpos``). Both empty: the text is what it was without them."""
     g = robot.geometry
     box_half = g.get("torso_box_half", [0.05, 0.07, 0.09])
     box_c = g.get("torso_box_center", [0.02, 0.0, 0.08])
@@ -119,7 +122,7 @@ def build_mjcf(robot: RobotConfig, timestep: float = TIMESTEP, floor: bool = Tru
     <geom contype="1" conaffinity="0"/>
     <motor ctrllimited="false"/>
   </default>
-  <visual><global offwidth="640" offheight="480"/></visual>
+  <visual><global offwidth="640" offheight="480"/></visual>{f"<asset>{extra_asset}</asset>" if extra_asset else ""}
   <worldbody>
     <light name="sun" pos="0 0 3" dir="0 0 -1" directional="true"/>
     {floor_xml}
@@ -132,7 +135,7 @@ def build_mjcf(robot: RobotConfig, timestep: float = TIMESTEP, floor: bool = Tru
       <site name="imu" pos="{_f(robot.imu_position)}" size="0.005"/>
       {legs_xml[0]}
       {legs_xml[1]}
-    </body>
+    </body>{extra_world_end}
   </worldbody>
   <actuator>
     {"".join(f'<motor name="{js.name}" joint="{js.name}"/>' for leg in LEGS for js in leg_joints(robot, leg))}

@@ -93,7 +93,7 @@ class Metrics:
             applied = self._t_last >= p.t
             survived = applied and not (self.fell and self.t_fell is not None and self.t_fell <= judge)
             pushes.append({"t": p.t, "force": p.force, "angle": p.angle_deg, "duration": p.duration,
-                           "applied": applied, "survived": bool(survived)})
+                           "body": p.body, "applied": applied, "survived": bool(survived)})
         return {"fell": self.fell, "t_fell": self.t_fell, "failure": self.failure, "distance_m": dist,
                 "mean_velocity": mean_v, "max_tilt_deg": self.max_tilt_deg, "pushes": pushes,
                 "flight_fraction": self._n_flight / self._n_ticks if self._n_ticks else 0.0}

@@ -9,8 +9,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
+import numpy as np
+
+from bruce.config import load_toml
 from bruce.errors import UserError
-from bruce.sim.push import Push
+from bruce.sim.push import PUSH_BODIES, Push
 
 
 @dataclass(frozen=True)
@@ -108,10 +111,14 @@ def scenario(name: str) -> Scenario:
 
 
 def parse_push(text: str) -> Push:
-    """``T:F:ANGLE[:DUR]`` -> :class:`Push` (seconds, newtons, degrees in the heading frame, seconds)."""
+    """``T:F:ANGLE[:DUR[:BODY]]`` -> :class:`Push` (seconds, newtons, degrees in the heading frame, seconds; BODY one
+    of :data:`bruce.sim.push.PUSH_BODIES`, default torso)."""
     parts = text.split(":")
-    if len(parts) not in (3, 4):
-        raise UserError(f"--push {text!r}: expected T:F:ANGLE[:DUR]")
+    if len(parts) not in (3, 4, 5):
+        raise UserError(f"--push {text!r}: expected T:F:ANGLE[:DUR[:BODY]]")
+    body = parts.pop() if len(parts) == 5 else "torso"
+    if body not in PUSH_BODIES:
+        raise UserError(f"--push {text!r}: BODY must be one of {', '.join(PUSH_BODIES)}")
     try:
         vals = [float(p) for p in parts]
     except ValueError:
@@ -122,7 +129,55 @@ def parse_push(text: str) -> Push:
     dur = vals[3] if len(vals) == 4 else 0.1
     if t < 0 or f < 0 or dur <= 0:
         raise UserError(f"--push {text!r}: need T >= 0, F >= 0, DUR > 0")
-    return Push(t, f, a, dur)
+    return Push(t, f, a, dur, body)
+
+
+@dataclass(frozen=True)
+class RandomPushes:
+    """``n`` pushes of uniform random force in ``[f_min, f_max]`` [N] and duration in ``[dur_min, dur_max]`` [s]."""
+
+    n: int
+    f_min: float
+    f_max: float
+    dur_min: float
+    dur_max: float
+
+
+def parse_random_pushes(text: str) -> RandomPushes:
+    """``N:FMIN-FMAX:DURMIN-DURMAX`` -> :class:`RandomPushes` (:class:`UserError` on a bad spec)."""
+    usage = f"--random-pushes {text!r}: expected N:FMIN-FMAX:DURMIN-DURMAX with N >= 1, 0 <= FMIN <= FMAX, " \
+            "0 < DURMIN <= DURMAX (e.g. 5:10-15:0.1-0.2)"
+    parts = text.split(":")
+    try:
+        n = int(parts[0])
+        (f0, f1), (d0, d1) = ([float(x) for x in p.split("-")] for p in parts[1:3])
+    except (ValueError, IndexError):
+        raise UserError(usage) from None
+    if len(parts) != 3 or n < 1 or not (0 <= f0 <= f1 < float("inf")) or not (0 < d0 <= d1 < float("inf")):
+        raise UserError(usage)
+    return RandomPushes(n, f0, f1, d0, d1)
+
+
+def random_pushes(spec: RandomPushes, duration: float, seed: int) -> tuple[Push, ...]:
+    """``spec.n`` pushes at uniform random times in the window of ``[pushes]`` of config/sim.toml (from
+    ``random_t_start`` to ``duration - random_end_margin`` [s]), angles in [-180, 180) deg, forces, durations and
+    bodies (:data:`~bruce.sim.push.PUSH_BODIES`) uniform; the same for the same ``seed``. Sorted by time."""
+    cfg = load_toml("sim")["pushes"]
+    t0, t1 = float(cfg["random_t_start"]), duration - float(cfg["random_end_margin"])
+    if t1 <= t0:
+        raise UserError(f"--random-pushes: the run ({duration:g} s) is too short for the push window "
+                        f"({t0:g} s to {cfg['random_end_margin']:g} s before the end, config/sim.toml [pushes])")
+    rng = np.random.default_rng(seed)
+    names = tuple(PUSH_BODIES)
+    ts = np.sort(rng.uniform(t0, t1, spec.n))
+    out = []
+    for t in ts:
+        f = rng.uniform(spec.f_min, spec.f_max)
+        a = rng.uniform(-180.0, 180.0)
+        d = rng.uniform(spec.dur_min, spec.dur_max)
+        out.append(Push(round(float(t), 4), round(float(f), 3), round(float(a), 2), round(float(d), 4),
+                        names[int(rng.integers(len(names)))]))
+    return tuple(out)
 
 
 def parse_sensor_fault(text: str) -> SensorFault:
@@ -143,8 +198,11 @@ def parse_sensor_fault(text: str) -> SensorFault:
 
 def with_overrides(base: Scenario, duration: float | None = None, vx: float | None = None, vy: float | None = None,
                    yaw_rate: float | None = None, pushes: list[Push] | None = None, terrain: str | None = None,
-                   gait: str | None = None, sensor_faults: list[SensorFault] | None = None) -> Scenario:
-    """Apply command-line overrides. A velocity override replaces every walking command's velocity."""
+                   gait: str | None = None, sensor_faults: list[SensorFault] | None = None,
+                   random: RandomPushes | None = None, seed: int = 0) -> Scenario:
+    """Apply command-line overrides. A velocity override replaces every walking command's velocity. ``pushes`` and
+    the ``random`` pushes (:func:`random_pushes` with ``seed``, over the final duration) together replace the
+    scenario's pushes."""
     s = base
     if vx is not None or vy is not None or yaw_rate is not None:
         moving = [c for c in s.commands if c.walk and (c.vx or c.vy or c.yaw_rate)]
@@ -163,6 +221,8 @@ def with_overrides(base: Scenario, duration: float | None = None, vx: float | No
         if duration <= 0:
             raise UserError(f"--duration must be > 0, got {duration}")
         s = replace(s, duration=duration)
+    if random is not None:
+        pushes = sorted(list(pushes or []) + list(random_pushes(random, s.duration, seed)), key=lambda p: p.t)
     if pushes:
         s = replace(s, pushes=tuple(pushes))
     if terrain is not None:

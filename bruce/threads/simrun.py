@@ -39,15 +39,16 @@ def default_scenario(args: argparse.Namespace, moving: str = "demo", still: str 
 def build_scenario(args: argparse.Namespace):
     """The scenario named by ``--scenario`` (:func:`default_scenario` when not given) with the command-line
     overrides applied."""
-    from bruce.sim.scenario import parse_push, scenario, with_overrides
+    from bruce.sim.scenario import parse_push, parse_random_pushes, scenario, with_overrides
 
     from bruce.sim.scenario import parse_sensor_fault
 
     pushes = [parse_push(p) for p in (args.push or [])]
+    rnd = parse_random_pushes(args.random_pushes) if getattr(args, "random_pushes", None) else None
     faults = [parse_sensor_fault(f) for f in (getattr(args, "sensor_fault", None) or [])]
     return with_overrides(scenario(default_scenario(args)), duration=args.duration, vx=args.vx, vy=args.vy,
                           yaw_rate=args.yaw_rate, pushes=pushes, terrain=args.terrain, gait=args.gait,
-                          sensor_faults=faults)
+                          sensor_faults=faults, random=rnd, seed=getattr(args, "seed", 0))
 
 
 def summarize(driver, scenario, wall_s: float, timing_extra: dict | None = None) -> dict[str, Any]:
