@@ -3,9 +3,9 @@
 Each period it copies the latest ``state`` (estimated base orientation, ``q_model[3:7]``, and validity) and
 ``joints`` (measured DH angles ``q``) records -- seqlock reads, which never block their writers -- steps
 :class:`GainMonitorComponent` (the pure :class:`bruce.analysis.monitor.GainMonitor`: both stance legs' horizontal
-gain matrices and norms) and publishes one ``gains`` record stamped with the state's time. It runs at a lower
-scheduling priority (``nice``) so that it can never take CPU from the control loops, and it sleeps to its
-deadlines (a missed period is skipped, not caught up).
+gain matrices and norms) and publishes one ``gains`` record stamped with the state's time. It runs in the stack's one
+process loop (:mod:`bruce.threads.loop`: absolute deadlines, a missed period skipped, not caught up; its timing in
+``loop_gains``) at the ``gains`` priority and CPU of ``config/runtime.toml``, below every control loop.
 
 ``valid = 0`` is published while an input is missing, never written, older than ``--max-age`` seconds, not yet
 converged (``state.valid = 0``) or not finite.
@@ -26,9 +26,13 @@ from typing import Mapping
 import numpy as np
 
 from bruce.analysis.monitor import GainMonitor
-from bruce.config import LEGS, RobotConfig, load_robot
+from bruce.config import LEGS, RobotConfig, load_robot, load_runtime
+from bruce.shm import Segment
+from bruce.shm.errors import SegmentNotFound
 from bruce.shm.schemas import GAINS, JOINTS, STATE
 from bruce.threads.component import Component
+from bruce.threads.loop import LoopHealth, RealtimeClock, parent_alive
+from bruce.threads.rt import apply_realtime, freeze_gc, thaw_gc
 
 
 class GainMonitorComponent(Component):
@@ -81,12 +85,11 @@ def _fresh(seg, max_age_ns: int, now_ns: int):
 
 
 def run(namespace: str | None = None, rate_hz: float = 50.0, duration: float | None = None,
-        max_age: float = 0.25, robot: RobotConfig | None = None, ready_fd: int | None = None) -> int:
-    """The monitor loop (returns 0 on a clean stop: SIGINT/SIGTERM or ``duration`` elapsed)."""
-    from bruce.shm import Segment
-    from bruce.shm.errors import SegmentNotFound
-
+        max_age: float = 0.25, robot: RobotConfig | None = None, ready_fd: int | None = None,
+        parent: int | None = None, realtime: bool = True) -> int:
+    """The monitor loop (returns 0 on a clean stop: SIGINT/SIGTERM, ``duration`` elapsed, or ``parent`` gone)."""
     robot = robot or load_robot()
+    cfg = load_runtime()
     comp = GainMonitorComponent(robot)
     comp.warmup()
     stop = [False]
@@ -97,20 +100,23 @@ def run(namespace: str | None = None, rate_hz: float = 50.0, duration: float | N
     signal.signal(signal.SIGTERM, _stop)
     signal.signal(signal.SIGINT, _stop)
     out = Segment.create("gains", GAINS, namespace=namespace)
+    hyg = apply_realtime("gains", cfg) if realtime else None
+    health = LoopHealth("gains", rate_hz, cfg, namespace, fifo=hyg is not None and hyg.policy == "fifo",
+                        priority=hyg.priority if hyg else 0)
     if ready_fd is not None:      # started by the supervisor (bruce launch --gains)
         os.write(ready_fd, b"ready gains\n")
         os.close(ready_fd)
     inputs: dict[str, Segment | None] = {"state": None, "joints": None}
     schemas = {"state": STATE, "joints": JOINTS}
-    period_ns = int(1e9 / rate_hz)
     max_age_ns = int(max_age * 1e9)
+    clock = RealtimeClock(rate_hz)
     t_start = time.monotonic_ns()
-    t_next = t_start
     tick = 0
+    freeze_gc(cfg)
     try:
-        while not stop[0]:
-            now = time.monotonic_ns()
-            if duration is not None and now - t_start >= duration * 1e9:
+        while not stop[0] and (parent is None or parent_alive(parent)):
+            t0 = time.monotonic_ns()
+            if duration is not None and t0 - t_start >= duration * 1e9:
                 break
             for k, seg in inputs.items():
                 if seg is None or seg.is_orphaned():
@@ -118,19 +124,18 @@ def run(namespace: str | None = None, rate_hz: float = 50.0, duration: float | N
                         inputs[k] = Segment.attach(k, schemas[k], namespace=namespace)
                     except SegmentNotFound:
                         inputs[k] = None
-            recs = {k: _fresh(seg, max_age_ns, now) for k, seg in inputs.items()}
-            res = comp.step(tick, now * 1e-9, recs)["gains"]
-            out.write(res, t_ns=int(res["t_ns"]) if res["valid"] else now)
+            recs = {k: _fresh(seg, max_age_ns, t0) for k, seg in inputs.items()}
+            res = comp.step(tick, t0 * 1e-9, recs)["gains"]
+            out.write(res, t_ns=int(res["t_ns"]) if res["valid"] else t0)
+            health.account(t0, time.monotonic_ns(), tick, t0)
             tick += 1
-            t_next += period_ns
-            now = time.monotonic_ns()
-            if t_next < now:  # overran: skip the missed periods
-                t_next = now + period_ns - (now - t_next) % period_ns
-            time.sleep((t_next - now) * 1e-9)
+            clock.wait()
     finally:
+        thaw_gc()
         for seg in inputs.values():
             if seg is not None:
                 seg.close()
+        health.close()
         out.close(unlink=True)
     return 0
 
@@ -141,17 +146,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rate", type=float, default=50.0, help="publish rate [Hz] (default 50)")
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds (default: run)")
     p.add_argument("--max-age", type=float, default=0.25, help="inputs older than this [s] give valid = 0")
-    p.add_argument("--nice", type=int, default=10, help="niceness increment (default 10: below the control loops)")
     p.add_argument("--ready-fd", type=int, default=None, help="write 'ready' on this fd once publishing (supervisor)")
+    p.add_argument("--parent", type=int, default=None, help="the supervisor's pid: exit when it is gone")
     a = p.parse_args(argv)
     if not (0 < a.rate <= 1000) or not (a.max_age > 0):
         p.error("--rate must be in (0, 1000] and --max-age > 0")
-    if a.nice:
-        try:
-            os.nice(a.nice)
-        except OSError:
-            pass
-    return run(a.robot, a.rate, a.duration, a.max_age, ready_fd=a.ready_fd)
+    return run(a.robot, a.rate, a.duration, a.max_age, ready_fd=a.ready_fd, parent=a.parent)
 
 
 if __name__ == "__main__":

@@ -1,13 +1,28 @@
-"""``bruce launch sim|robot``: start the full stack as supervised processes."""
+"""``bruce launch sim|robot``: start the full stack as supervised processes (front-ends over
+:meth:`bruce.threads.supervisor.Supervisor.run`)."""
 
 from __future__ import annotations
 
 import argparse
-import importlib.util
+import json
 import os
+import sys
 
-from bruce.cli.common import Parser
+from bruce.cli.common import Parser, to_jsonable
+from bruce.cli.sim import add_scenario_arguments, corrupt_windows, human_summary, plot_run, slow_faults
+from bruce.config import load_runtime
 from bruce.errors import UserError
+
+ROBOT_DOC = """``bruce launch robot [--emulated]``: the full stack on the hardware driver (registered by ``bruce launch``).
+
+- ``--emulated`` (default runner lockstep): estimation, high level and low level as usual, and as the driver
+  :mod:`bruce.hw.hil_process`: MuJoCo world, BEAR chain and IMU board emulated byte-exactly on pseudo-terminals,
+  the real driver code in between (``--inject KIND:RATE`` faults). Prints the ``bruce sim`` summary plus
+  ``hw_faults`` (driver state and per-device counters, faults injected).
+- without ``--emulated``: the real robot, real time only: the control processes and :mod:`bruce.hw.process` on the
+  ports of config/hardware.toml. With ``--duration``/``--vx`` the launcher is the operator (writes ``user`` from
+  the scenario on the wall clock); otherwise it runs until Ctrl-C and takes commands from ``bruce teleop`` /
+  ``bruce shm set user``. Every exit path ends in damping (the driver's own stop, and the actuator watchdog)."""
 
 PROCESSES = ("estimation", "high_level", "low_level", "driver")
 
@@ -30,8 +45,6 @@ def _fault(kind: str):
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from bruce.cli.sim import add_scenario_arguments
-
     p = sub.add_parser("launch", help="start the full stack as supervised processes (sim or robot)",
                        description="Start the stack (estimation, high level, low level, driver) as supervised "
                        "processes over the blackboard. Ctrl-C stops everything and removes every segment.")
@@ -55,19 +68,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--gains", action="store_true",
                    help="also run the balance-gain monitor (writes the 'gains' segment at 50 Hz: bruce shm watch gains)")
     s.set_defaults(func=run_sim)
-    if importlib.util.find_spec("bruce.hw.launch") is not None:
-        from bruce.hw import launch as hw_launch
-
-        hw_launch.register(targets)
+    register_robot(targets)
 
 
 def _tools(args: argparse.Namespace, ns: str) -> list[tuple[str, list[str]]]:
     """Extra processes requested on the command line (the Zenoh bridge, the gain monitor)."""
-    import sys
-
     tools: list[tuple[str, list[str]]] = []
     if getattr(args, "gains", False):
-        tools.append(("gains", [sys.executable, "-m", "bruce.analysis.monitor_process", "--robot", ns]))
+        tools.append(("gains", [sys.executable, "-I", "-m", "bruce.analysis.monitor_process", "--robot", ns,
+                                "--parent", str(os.getpid())]))
     if args.bridge is None:
         if args.bridge_allow_commands:
             raise UserError("--bridge-allow-commands needs --bridge")
@@ -75,18 +84,14 @@ def _tools(args: argparse.Namespace, ns: str) -> list[tuple[str, list[str]]]:
     from bruce.bridge.launch import bridge_argv
 
     tools.append(("bridge", bridge_argv(ns, allow_commands=args.bridge_allow_commands,
-                                        listen=[args.bridge] if args.bridge else [])))
+                                        listen=[args.bridge] if args.bridge else [],
+                                        rt_priority=load_runtime().priority.get("bridge", 0))))
     return tools
 
 
 def run_sim(args: argparse.Namespace) -> int:
-    import json
-    import sys
-
-    from bruce.cli.common import to_jsonable
-    from bruce.config import load_robot
-    from bruce.threads.simrun import build_scenario, default_scenario, human_summary, plot_run
-    from bruce.threads.supervisor import run_process_scenario
+    from bruce.threads.simrun import build_scenario, default_scenario
+    from bruce.threads.supervisor import StackSpec, Supervisor
 
     if args.runner == "inline":
         raise UserError("bruce launch runs processes: --runner must be lockstep or realtime (use bruce sim for inline)")
@@ -95,40 +100,127 @@ def run_sim(args: argparse.Namespace) -> int:
     scripted = any(v is not None for v in (args.scenario, args.duration, args.vx, args.vy, args.yaw_rate)) \
         or args.push or args.terrain
     faults = [*args.kill, *args.stop]
-    robot = load_robot()
-    tools: list[tuple[str, list[str]]] = []
+    slow = slow_faults(args)
+    if not scripted and faults:
+        raise UserError("--kill/--stop need a scripted run (--duration S, --vx V or --scenario NAME)")
+    sc = None
     if scripted:
         args.scenario = default_scenario(args, moving="walk", still="stand")
         sc = build_scenario(args)
-        corrupt: dict[str, list[tuple[float, float]]] = {}
-        for proc, t, d in args.corrupt:
-            corrupt.setdefault(proc, []).append((t, d))
         ns = args.robot or f"sim{os.getpid()}"
-        tools = _tools(args, ns)
-        drv, summary = run_process_scenario(robot, sc, runner=args.runner, gait=args.gait or "walk",
-                                            robot_name=ns, faults=faults, corrupt=corrupt,
-                                            record=args.record, tools=tools)
-        if args.plot:
-            plot_run(drv.log.arrays(), summary, args.plot)
-        if args.json:
-            print(json.dumps(to_jsonable(summary)))
-        else:
-            print(human_summary(summary))
-            if "fault" in summary:
-                print(f"  fault: {summary['fault']}; damping after {summary['damping_after_ms']} ms")
-        return 1 if summary["fell"] and not faults else 0
-    if faults:
-        raise UserError("--kill/--stop need a scripted run (--duration S, --vx V or --scenario NAME)")
-    name = args.robot or robot.name
+    else:
+        from bruce.config import load_robot
+
+        ns = args.robot or load_robot().name
 
     def announce(ns: str) -> None:
-        print(f"stack running in namespace {ns!r} ({args.runner}). Inspect: bruce shm ls --robot {ns}; "
-              f"drive: bruce teleop --robot {ns}; stop: Ctrl-C", file=sys.stderr, flush=True)
+        if sc is None:
+            print(f"stack running in namespace {ns!r} ({args.runner}). Inspect: bruce shm ls --robot {ns}; "
+                  f"drive: bruce teleop --robot {ns}; stop: Ctrl-C", file=sys.stderr, flush=True)
 
-    try:
-        run_process_scenario(robot, None, runner=args.runner, gait=args.gait or "walk", robot_name=name,
-                             on_running=announce, record=args.record, tools=_tools(args, name))
-    except KeyboardInterrupt:
-        print("stopped: every process ended and every segment was removed", file=sys.stderr)
+    res = Supervisor.run(StackSpec(ns, sc, args.runner, "sim", args.gait or "walk", faults=tuple(faults),
+                                   corrupt=corrupt_windows(args), slow=slow, record=args.record,
+                                   tools=tuple((n, tuple(a)) for n, a in _tools(args, ns)),
+                                   keep_run_dir=args.keep_run_dir, on_running=announce))
+    summary = res.summary
+    if res.interrupted or sc is None:
+        left = summary.get("segments_left")
+        print("stopped: every process ended, " + (f"segments left: {', '.join(left)}" if left else
+                                                  "every segment was removed")
+              + (f"; run folder kept: {res.run_dir}" if res.run_dir else ""), file=sys.stderr)
         return 0
-    return 0
+    if args.plot:
+        plot_run(res.log, summary, args.plot)
+    if args.json:
+        print(json.dumps(to_jsonable(summary)))
+    else:
+        print(human_summary(summary))
+        if "fault" in summary:
+            print(f"  fault: {summary['fault']}; damping after {summary['damping_after_ms']} ms")
+    return 1 if summary["fell"] and not (faults or slow) else 0
+
+
+def register_robot(targets: argparse._SubParsersAction) -> None:
+    r = targets.add_parser("robot", help="the stack on the hardware driver (real robot, or --emulated HIL)",
+                           description=ROBOT_DOC.split("\n\n")[0] + " The real robot and --emulated use the same "
+                           "control processes; only the driver changes.")
+    add_scenario_arguments(r, default_runner="auto")
+    r.set_defaults(scenario=None)
+    r.add_argument("--emulated", action="store_true",
+                   help="emulated BEARs and IMU board on pseudo-terminals, backed by MuJoCo (hardware in the loop)")
+    r.add_argument("--inject", action="append", default=[], metavar="KIND:RATE",
+                   help="with --emulated: fault injection into both emulators: corrupt (per byte), drop, delay, "
+                        "wrong_id, garbage (per packet), e.g. --inject corrupt:0.005 --inject drop:0.01")
+    r.add_argument("--seed", type=int, default=0, help="fault injection seed (default 0)")
+    r.set_defaults(func=run_robot)
+
+
+def run_robot(args: argparse.Namespace) -> int:
+    from bruce.config import load_robot
+    from bruce.hw.faults import Faults
+
+    runner = args.runner
+    if runner == "auto":
+        runner = "lockstep" if args.emulated else "realtime"
+    if runner == "inline":
+        raise UserError("bruce launch runs processes: --runner must be lockstep or realtime")
+    if runner == "lockstep" and not args.emulated:
+        raise UserError("the real robot runs in real time: --runner lockstep needs --emulated")
+    if args.inject and not args.emulated:
+        raise UserError("--inject needs --emulated (faults are injected by the emulators)")
+    if args.video or args.viewer or args.record:
+        raise UserError("--video/--viewer/--record: not available for launch robot")
+    try:
+        Faults.parse(args.inject)
+    except ValueError as e:
+        raise UserError(str(e)) from None
+    robot = load_robot()
+    scripted = any(v is not None for v in (args.scenario, args.duration, args.vx, args.vy, args.yaw_rate)) \
+        or args.push or args.terrain
+    sc = None
+    if scripted:
+        from bruce.threads.simrun import build_scenario, default_scenario
+
+        args.scenario = default_scenario(args, moving="walk", still="stand")
+        sc = build_scenario(args)
+    if not args.emulated and (args.push or args.terrain):
+        raise UserError("--push/--terrain exist only in simulation: use --emulated")
+    if args.emulated:
+        return _run(args, sc, runner, args.robot or f"hil{os.getpid()}", "hil")
+    return _run(args, sc, "realtime", args.robot or robot.name, "hardware")
+
+
+def _run(args, sc, runner: str, ns: str, driver: str) -> int:
+    """The stack through the one orchestrator (:meth:`bruce.threads.supervisor.Supervisor.run`)."""
+    from bruce.threads.supervisor import StackSpec, Supervisor
+
+    def announce(ns: str) -> None:
+        if sc is None:
+            what = "emulated robot" if driver == "hil" else "robot stack"
+            print(f"{what} running in namespace {ns!r} ({runner}). Inspect: bruce shm ls --robot {ns}; drive: "
+                  f"bruce teleop --robot {ns}; stop: Ctrl-C (ends in damping)", file=sys.stderr, flush=True)
+
+    res = Supervisor.run(StackSpec(ns, sc, runner, driver, args.gait or "walk", inject=tuple(args.inject),
+                                   seed=args.seed, slow=slow_faults(args), keep_run_dir=args.keep_run_dir,
+                                   on_running=announce))
+    summary = res.summary
+    if res.interrupted:
+        left = summary.get("segments_left")
+        print("stopped: the driver damped, every process ended, " + (f"segments left: {', '.join(left)}" if left
+              else "every segment was removed"), file=sys.stderr)
+        return 0
+    if args.plot and res.log:
+        plot_run(res.log, summary, args.plot)
+    if args.json:
+        print(json.dumps(to_jsonable(summary)))
+    else:
+        if "fell" in summary:
+            print(human_summary(summary))
+        h = summary.get("hw_faults", {})
+        bus = h.get("actuators", {}).get("bus", {})
+        print(f"  hardware: {h.get('state')} ({h.get('reason') or 'ok'}); bus cycles {bus.get('cycles', 0)}, "
+              f"timeouts {bus.get('timeouts', 0)}, retries {bus.get('retries', 0)}, checksum errors "
+              f"{bus.get('checksum_errors', 0)}; injected {h.get('injected', {})}")
+    if driver == "hardware":
+        return 0 if summary.get("final_state") == "damped" else 1
+    return 1 if summary["fell"] else 0

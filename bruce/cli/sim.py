@@ -1,10 +1,15 @@
-"""``bruce sim``: run a scenario of the full stack in MuJoCo, headless by default, and summarise it."""
+"""``bruce sim``: run a scenario of the full stack in MuJoCo, headless by default, and summarise it (printing,
+plots and video live here; the runs themselves in :mod:`bruce.threads.simrun` and :mod:`bruce.threads.supervisor`)."""
 
 from __future__ import annotations
 
 import argparse
+import os
+
+import numpy as np
 
 from bruce.cli.common import Parser, finite_float, gait_name_arg, positive_float
+from bruce.errors import UserError
 
 RUNNERS = ("inline", "lockstep", "realtime")
 
@@ -22,6 +27,22 @@ def corrupt_spec(text: str) -> tuple[str, float, float]:
         raise argparse.ArgumentTypeError(f"expected PROC@T[:DUR] with PROC one of estimation, high_level, "
                                          f"low_level and T, DUR >= 0, got {text!r}")
     return proc, vals[0], vals[1] if len(vals) == 2 else 0.05
+
+
+def slow_spec(text: str) -> tuple[str, float, float]:
+    """``PROC@T:MS`` for ``--slow``: MS milliseconds of extra work on every tick of PROC from stack time T."""
+    proc, sep, rest = text.partition("@")
+    parts = rest.split(":")
+    try:
+        vals = [float(x) for x in parts]
+    except ValueError:
+        vals = []
+    procs = ("estimation", "high_level", "low_level", "driver")
+    if not sep or proc not in procs or len(vals) != 2 or not all(0 <= v < float("inf") for v in vals) \
+            or vals[1] > 1000:
+        raise argparse.ArgumentTypeError(f"expected PROC@T:MS with PROC one of {', '.join(procs)}, T >= 0 s and "
+                                         f"0 <= MS <= 1000, got {text!r}")
+    return proc, vals[0], vals[1]
 
 
 def add_scenario_arguments(p: argparse.ArgumentParser, default_runner: str) -> None:
@@ -64,6 +85,12 @@ def add_scenario_arguments(p: argparse.ArgumentParser, default_runner: str) -> N
     p.add_argument("--corrupt", action="append", default=[], type=corrupt_spec, metavar="PROC@T[:DUR]",
                    help="fault injection: the outputs of PROC (estimation, high_level, low_level) are NaN from T "
                         "for DUR s (default 0.05); repeatable")
+    p.add_argument("--slow", action="append", default=[], type=slow_spec, metavar="PROC@T:MS",
+                   help="fault injection: MS milliseconds of extra work on every tick of PROC (estimation, "
+                        "high_level, low_level, driver) from stack time T [s]; with --runner realtime the overrun "
+                        "rule names it (config/runtime.toml); repeatable (one per process)")
+    p.add_argument("--keep-run-dir", action="store_true",
+                   help="keep the run folder (/tmp/bruce-run-*: loop statistics, the driver's result) and print it")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -77,7 +104,155 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def run(args: argparse.Namespace) -> int:
-    from bruce.threads.simrun import run_sim_command
+def plot_run(log: dict[str, np.ndarray], summary: dict, path: str) -> None:
+    """Figure in the style of dissertation fig. 4.4: (a) CoM, DCM and feet in the plane, (b) planned step duration
+    over time with stance shading and push markers."""
+    import matplotlib
 
-    return run_sim_command(args)
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a, b) = plt.subplots(2, 1, figsize=(9, 7.5), gridspec_kw={"height_ratios": [1.3, 1]})
+    com, dcm, feet = log["com"], log["dcm_est"], log["feet"]
+    a.plot(com[:, 0], com[:, 1], label="CoM (truth)", lw=1.5)
+    a.plot(dcm[:, 0], dcm[:, 1], label="DCM (estimated)", lw=1.0, alpha=0.8)
+    for leg, (name, col) in enumerate((("right foot", "tab:green"), ("left foot", "tab:orange"))):
+        on = log["contact"][:, leg]
+        a.plot(feet[on, leg, 0], feet[on, leg, 1], ".", ms=2, color=col, label=name)
+    for p in summary["pushes"]:
+        k = int(np.searchsorted(log["t"], p["t"]))
+        if k < len(com):
+            ang = np.deg2rad(p["angle"])
+            a.annotate("", xy=(com[k, 0], com[k, 1]),
+                       xytext=(com[k, 0] - 0.08 * np.cos(ang), com[k, 1] - 0.08 * np.sin(ang)),
+                       arrowprops=dict(arrowstyle="->", color="red"))
+    a.set_xlabel("x [m]")
+    a.set_ylabel("y [m]")
+    a.set_aspect("equal", adjustable="datalim")
+    a.legend(loc="upper left", fontsize=8)
+    a.set_title(f"{summary['scenario']}: fell={summary['fell']}, steps={summary['steps']}, "
+                f"v={summary['mean_velocity'][0]:.2f} m/s")
+    t = log["t"]
+    st = log["stance_plan"]
+    T = np.where(st >= 0, log["T_step_plan"], np.nan)
+    b.plot(t, T, color="k", lw=1.2, label="planned step duration T_s")
+    for leg, col in ((0, "tab:green"), (1, "tab:orange")):
+        b.fill_between(t, 0, 1, where=st == leg, color=col, alpha=0.25, transform=b.get_xaxis_transform(),
+                       label=("right" if leg == 0 else "left") + " stance")
+    for p in summary["pushes"]:
+        b.axvspan(p["t"], p["t"] + p["duration"], color="gray", alpha=0.5)
+    b.set_xlabel("t [s]")
+    b.set_ylabel("T_s [s]")
+    b.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def corrupt_windows(args: argparse.Namespace) -> dict[str, list[tuple[float, float]]]:
+    """``--corrupt`` as per-process windows."""
+    corrupt: dict[str, list[tuple[float, float]]] = {}
+    for proc, t, d in getattr(args, "corrupt", None) or []:
+        corrupt.setdefault(proc, []).append((t, d))
+    return corrupt
+
+
+def slow_faults(args: argparse.Namespace) -> dict[str, tuple[float, float]]:
+    """``--slow`` as ``{process: (t, ms)}`` (one per process)."""
+    slow: dict[str, tuple[float, float]] = {}
+    for proc, t, ms in getattr(args, "slow", None) or []:
+        if proc in slow:
+            raise UserError(f"--slow: {proc} given twice")
+        slow[proc] = (t, ms)
+    return slow
+
+
+def human_summary(s: dict) -> str:
+    lines = [f"scenario {s['scenario']} ({s['duration_s']:.2f} s simulated, terrain {s['terrain']}): "
+             + ("FAILED at t = %.2f s: %s" % (s["t_fell"], s["failure"]) if s.get("failure")
+                else "FELL at t = %.2f s" % s["t_fell"] if s["fell"] else "stayed up"),
+             f"  distance {s['distance_m']:.2f} m, mean velocity vx {s['mean_velocity'][0]:+.3f} m/s, "
+             f"vy {s['mean_velocity'][1]:+.3f} m/s, yaw rate {s['mean_velocity'][2]:+.3f} rad/s "
+             f"(walking part after its first second)",
+             f"  steps {s['steps']}, max torso tilt {s['max_tilt_deg']:.1f} deg",
+             f"  sensors: {s.get('sensor_faults', 'ok')}; controller: "
+             + ", ".join(f"{k} {v}" for k, v in s.get("controller", {}).items())]
+    for p in s["pushes"]:
+        lines.append(f"  push t={p['t']:.2f} s {p['force']:.0f} N at {p['angle']:.0f} deg for {p['duration']:.2f} s: "
+                     + ("survived" if p["survived"] else ("not applied" if not p["applied"] else "FELL")))
+    for f in s.get("faults", []):
+        lines.append(f"  fault: {f['process']} {f['kind']} at t = {f['t']:.3f} s"
+                     + (f" ({f.get('cause') or f.get('reason')})" if f.get("cause") or f.get("reason") else ""))
+    tm = s["timing"]
+    lines.append(f"  wall {tm['wall_s']:.1f} s, real-time factor {tm['realtime_factor']:.2f}")
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    """``bruce sim``."""
+    import json
+
+    from bruce.cli.common import to_jsonable
+    from bruce.config import load_robot
+    from bruce.threads.simrun import build_scenario, run_inline_scenario
+
+    scenario = build_scenario(args)
+    if args.viewer:
+        raise UserError("--viewer: the interactive viewer is not available in this build (use --video FILE.mp4)")
+    if args.record and args.runner == "inline":
+        raise UserError("--record records the blackboard: use --runner lockstep or realtime (inline has none)")
+    robot = load_robot()
+    gait = args.gait or "walk"
+    corrupt = corrupt_windows(args)
+    slow = slow_faults(args)
+    if args.runner == "inline" or scenario.extra.get("pipeline"):   # the demos run inline only
+        if slow:
+            raise UserError("--slow adds work to a process's ticks: use --runner realtime (or lockstep)")
+        drv, summary = run_inline_scenario(robot, scenario, gait=gait, corrupt=corrupt)
+        log = drv.log.arrays()
+    else:
+        from bruce.threads.supervisor import StackSpec, Supervisor
+
+        res = Supervisor.run(StackSpec(args.robot or f"sim{os.getpid()}", scenario, args.runner, "sim", gait,
+                                       corrupt=corrupt, slow=slow, record=args.record,
+                                       keep_run_dir=args.keep_run_dir))
+        summary, log = res.summary, res.log
+        if res.run_dir:
+            summary["run_dir"] = res.run_dir
+    plot = args.plot
+    if plot is None and scenario.name == "demo" and not args.json:
+        plot = "bruce-sim.png"
+    if plot:
+        plot_run(log, summary, plot)
+        summary["plot"] = os.path.abspath(plot)
+    if getattr(args, "cycle_plot", None):
+        from bruce.sim.gait_plot import plot_gait_cycles
+
+        t0, t1 = plot_gait_cycles({gait: log}, args.cycle_plot, t_from=0.5 * float(log["t"][-1]))[gait]
+        summary["cycle_plot"] = {"path": os.path.abspath(args.cycle_plot), "t": [t0, t1]}
+    if args.video:
+        from bruce.sim.render import render_video
+
+        from bruce.model.mjcf import build_mjcf
+        from bruce.sim.settings import load_sim_settings
+        from bruce.sim.terrain import terrain_model
+
+        settings = load_sim_settings()
+        tr = terrain_model(scenario.terrain, settings.terrain)
+        xml = build_mjcf(robot, timestep=settings.timestep, **tr.mjcf_kwargs())
+        frames = render_video(xml, log, args.video)
+        summary["video"] = {"path": os.path.abspath(args.video), "frames": frames}
+    if args.json:
+        print(json.dumps(to_jsonable(summary)))
+    else:
+        print(human_summary(summary))
+        if plot:
+            print(f"  plot written to {plot}")
+        if "cycle_plot" in summary:
+            print(f"  gait cycles written to {args.cycle_plot}")
+        if args.video:
+            print(f"  video written to {args.video}")
+        if "record" in summary:
+            r = summary["record"]
+            print(f"  recorded {r['messages']} records to {args.record} ({r['gaps']} sequence gaps)")
+    return 1 if summary["fell"] and not slow else 0

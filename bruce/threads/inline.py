@@ -11,6 +11,7 @@ import numpy as np
 
 from bruce.shm.schemas import SCHEMAS
 from bruce.threads.component import Component
+from bruce.threads.loop import driver_step
 
 
 def stamp(rec: np.void, tick: int, t_ns: int) -> None:
@@ -23,10 +24,11 @@ def stamp(rec: np.void, tick: int, t_ns: int) -> None:
 
 
 def run_inline(driver, components: Sequence[Component], n_ticks: int,
-               on_tick: Callable[[int, dict[str, np.void]], bool] | None = None) -> dict[str, np.void]:
+               on_tick: Callable[[int, dict[str, np.void]], bool] | None = None, gate=None) -> dict[str, np.void]:
     """Run ``n_ticks`` control ticks. ``driver`` is the clock (``start()``, ``step(tick, t, inputs)``, ``t``);
     ``components`` run in order after it each tick. ``on_tick(k, blackboard)`` may return True to stop early.
-    Returns the final blackboard (segment name -> record)."""
+    ``gate``: a :class:`bruce.threads.loop.Gate` applied to the driver's inputs, as the process driver's loop does
+    (the fall rule: damping from the tick a fall is detected). Returns the final blackboard (segment name -> record)."""
     bb: dict[str, np.void] = {name: s.zeros() for name, s in SCHEMAS.items()}
     bb.update(driver.start())
     written = {name: 0 for name in bb}   # the blackboard layer's write time of each record (stack tick time, ns)
@@ -39,7 +41,9 @@ def run_inline(driver, components: Sequence[Component], n_ticks: int,
                 stamp(rec, k, t_ns)
                 bb[name] = rec
                 written[name] = t_ns
-        bb.update(driver.step(k + 1, t, {name: bb[name] for name in driver.inputs}, written_ns=written, now_ns=t_ns))
+        inputs = {name: bb[name] for name in driver.inputs}
+        damp = gate.apply(inputs) if gate is not None else False
+        bb.update(driver_step(driver, k + 1, t, inputs, written, t_ns, damp))
         if on_tick is not None and on_tick(k, bb):
             break
     return bb

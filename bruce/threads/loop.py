@@ -25,10 +25,11 @@ from typing import Callable
 
 import numpy as np
 
-from bruce.config import RuntimeConfig
+from bruce.config import RuntimeConfig, load_runtime
+from bruce.control.dcm.params import load_gait
 from bruce.shm import Segment
 from bruce.shm.errors import SegmentNotFound, ShmError
-from bruce.shm.schemas import SCHEMAS, CommandMode, Field, ProcState, Schema
+from bruce.shm.schemas import SCHEMAS, Field, ProcState, Schema
 from bruce.threads.overrun import Action, FallRule, FaultKind, OverrunRule, safe_action
 
 LOOP = Schema("loop", 1, "any process", "One process loop's timing, written every tick (bruce.threads.loop).", (
@@ -171,8 +172,6 @@ class Gate:
         self.sup: Segment | None = None
         self.action = Action.RUN
         self.fell_t_ns: int | None = None
-        self._damp = SCHEMAS["command_joints"].zeros()
-        self._damp["mode"] = int(CommandMode.DAMPING)
 
     def _verdict(self) -> Action:
         """The stack's action from the supervisor segment (overruns only; falls act locally, see the module)."""
@@ -188,26 +187,22 @@ class Gate:
         return safe_action([(rec["name"][i].decode(), FaultKind(int(rec["fault_code"][i])))
                             for i in range(min(n, len(rec["name"]))) if int(rec["fault_code"][i]) == FaultKind.OVERRUN])
 
-    def apply(self, inputs: dict, tick: int, t_ns: int) -> dict:
-        """Filter one tick's inputs in place (and return them)."""
+    def apply(self, inputs: dict) -> bool:
+        """Filter one tick's inputs in place; returns ``force_damping`` for a driver (the verdict, or a fall)."""
         act = self._verdict()
         if act > self.action:
             self.action = act           # latched: the stack stays safe until it is restarted
         st = inputs.get("state")
         if self.fall is not None and st is not None and self.fell_t_ns is None:
             if self.fall.tick(st["R_wb"], float(st["p_wcom"][2]), bool(st["valid"])):
-                self.fell_t_ns = t_ns
+                self.fell_t_ns = int(st["t_ns"])
                 if self.health is not None:
-                    self.health.raise_fault(FaultKind.FELL, t_ns, f"fell: {self.fall.cause}")
-        if "command_joints" in inputs and (self.action >= Action.DAMP or self.fell_t_ns is not None):
-            d = self._damp
-            d["tick"], d["t_ns"] = tick, t_ns
-            inputs["command_joints"] = d
+                    self.health.raise_fault(FaultKind.FELL, self.fell_t_ns, f"fell: {self.fall.cause}")
         if "user" in inputs and self.action >= Action.STOP_WALKING and inputs["user"] is not None:
             u = inputs["user"].copy()
             u["walk"], u["vx"], u["vy"], u["yaw_rate"] = 0, 0.0, 0.0, 0.0
             inputs["user"] = u
-        return inputs
+        return self.action >= Action.DAMP or self.fell_t_ns is not None
 
     def filter_outputs(self, outputs: dict) -> dict:
         """The driver writes ``user`` as a scenario's operator: the verdict applies to what it publishes too."""
@@ -220,6 +215,28 @@ class Gate:
         if self.sup is not None:
             self.sup.close()
             self.sup = None
+
+
+def driver_step(driver, tick: int, t: float, inputs: dict, written_ns: dict[str, int], now_ns: int,
+                force_damping: bool) -> dict:
+    """Step a driver component under the driver contract (``written_ns``: the blackboard layer's write time of each
+    input, ``now_ns``: the receiver's clock, ``force_damping``: the gate's verdict; see
+    :class:`bruce.threads.sim_driver.SimDriverComponent`)."""
+    return driver.step(tick, t, inputs, written_ns=written_ns, now_ns=now_ns, force_damping=force_damping)
+
+
+def fall_rule() -> FallRule:
+    """The fall rule of ``config/runtime.toml`` for the walking gait's nominal CoM height."""
+    cfg = load_runtime()
+    return FallRule(cfg.tilt_deg, cfg.com_height_fraction, load_gait("bruce.walk").com_height, cfg.confirm_ticks)
+
+
+def fell_fault(gate: Gate) -> dict | None:
+    """The fall a driver's gate detected, as a run-summary fault (None: no fall detected)."""
+    if gate.fell_t_ns is None or gate.fall is None:
+        return None
+    return {"process": "driver", "kind": "fell", "t": gate.fell_t_ns * 1e-9, "cause": gate.fall.cause,
+            "action": "damping"}
 
 
 class SlowInjection:

@@ -1,17 +1,25 @@
 """One component per OS process over the blackboard: ``python -m bruce.threads.process NAME [options]``.
 
-Runners
-    ``lockstep``: the simulator is the clock. The driver publishes tick k; each control process blocks (futex wait in
-    :meth:`bruce.shm.Segment.wait_newer`, no busy poll) until its trigger input of a newer tick arrives, steps, and
-    publishes its outputs stamped with the same tick; the driver waits for the command of tick k before advancing.
-    The result is bit-identical between runs. If the command does not come within ``--stall-timeout`` wall seconds
-    (a controller died or was stopped) the driver stops waiting and keeps simulating: the stale command turns into
-    damping after its deadline, as on the robot.
-    ``realtime``: every process loops at its own rate, sleeping to its deadline, on the latest inputs.
+Every process of a stack is this program (the supervisor starts it with ``python -I -m``, from ``/``): the control
+components (estimation, high_level, low_level) and the driver (``--driver sim``: MuJoCo; ``--driver hil``: MuJoCo
+behind the emulated BEAR chain and IMU board and the real serial driver). The loop pieces are in
+:mod:`bruce.threads.loop`.
 
-Start-up handshake: a process creates its outputs, attaches its inputs, warms up (numba, OSQP), writes ``ready`` on
-``--ready-fd`` and waits for the supervisor segment to say RUNNING. It stops on SIGTERM/SIGINT or when its parent
-dies (PR_SET_PDEATHSIG), closing and unlinking its own segments. Loop statistics go to ``--stats FILE`` at exit.
+Runners
+    ``lockstep``: the simulator is the clock. The driver publishes tick k; each control process blocks (futex wait,
+    no busy poll) until its trigger input of a newer tick arrives, steps, and publishes its outputs stamped with the
+    same tick; the driver waits for the command of tick k before advancing. The result is bit-identical between
+    runs and to the inline runner. If the command does not come within ``--stall-timeout`` wall seconds (a
+    controller died or was stopped) the driver stops waiting and keeps simulating: the stale command turns into
+    damping after its deadline, as on the robot.
+    ``realtime``: every process loops at its own rate to absolute deadlines, on the latest inputs, under the
+    scheduling of ``config/runtime.toml`` (:mod:`bruce.threads.rt`), its ticks judged by the overrun rule.
+
+Start-up handshake: a process creates its outputs and its ``loop_<name>`` segment, attaches its inputs, warms up
+(numba, OSQP), writes ``ready`` on ``--ready-fd`` and waits for the supervisor segment to say RUNNING. Every wait of
+the start-up checks every 0.2 s that its parent lives (and PR_SET_PDEATHSIG sends SIGTERM when it dies), so a child
+outlives its parent by at most a fraction of a second. It stops on SIGTERM/SIGINT, publishing its safe outputs and
+unlinking its own segments. Loop statistics go to ``--stats FILE`` (every second, and at exit).
 """
 
 from __future__ import annotations
@@ -27,15 +35,22 @@ from typing import Any
 
 import numpy as np
 
+from bruce.config import RobotConfig, load_robot, load_runtime
 from bruce.shm import Segment
+from bruce.shm.errors import ShmError
 from bruce.shm.schemas import SCHEMAS, ProcState
 from bruce.threads.inline import stamp
+from bruce.threads.loop import (Gate, LockstepClock, LoopHealth, RealtimeClock, SlowInjection, attach_inputs,
+                                driver_step, fall_rule, fell_fault, parent_alive, stack_running)
+from bruce.threads.rt import apply_realtime, freeze_gc, thaw_gc
 
 _STOP = {"flag": False}
 
 
 def _on_signal(signum, frame) -> None:  # noqa: ARG001
     _STOP["flag"] = True
+    if not _STOP.get("looping"):
+        raise SystemExit(0)      # during start-up (warm-up, attach waits): leave at once, through the clean-up
 
 
 def set_parent_death_signal(sig: int = signal.SIGTERM) -> None:
@@ -47,132 +62,83 @@ def set_parent_death_signal(sig: int = signal.SIGTERM) -> None:
         pass
 
 
-class LoopStats:
-    """Step durations and loop periods [us] and deadline overruns of one process."""
-
-    def __init__(self, period_s: float) -> None:
-        self.period_s = period_s
-        self.work: list[int] = []
-        self.periods: list[int] = []
-        self.overruns = 0
-        self._last: int | None = None
-
-    def tick(self, t0_ns: int, t1_ns: int) -> None:
-        self.work.append(t1_ns - t0_ns)
-        if self._last is not None:
-            p = t0_ns - self._last
-            self.periods.append(p)
-            if p > 1.5 * self.period_s * 1e9:
-                self.overruns += 1
-        self._last = t0_ns
-
-    def maybe_dump(self, path: str | None, every_s: float = 1.0) -> None:
-        """Publish the statistics of the last window to ``path`` about once per ``every_s`` (the supervisor copies
-        them into the ``supervisor`` segment)."""
-        now = time.monotonic()
-        if path is None or now < getattr(self, "_next_dump", 0.0):
-            return
-        self._next_dump = now + every_s
-        w = self.periods[-1000:]
-        d = {"period_p50_us": float(np.percentile(w, 50)) / 1e3 if w else None,
-             "period_p99_us": float(np.percentile(w, 99)) / 1e3 if w else None,
-             "overruns": self.overruns, "ticks": len(self.work), "live": True}
-        tmp = path + ".tmp"
-        with open(tmp, "w") as fh:
-            json.dump(d, fh)
-        os.replace(tmp, path)
-
-    def summary(self) -> dict[str, Any]:
-        def pct(a: list[int], q: float) -> float | None:
-            return float(np.percentile(np.asarray(a) / 1e3, q)) if a else None
-
-        return {"ticks": len(self.work), "work_p50_us": pct(self.work, 50), "work_p99_us": pct(self.work, 99),
-                "period_p50_us": pct(self.periods, 50), "period_p99_us": pct(self.periods, 99),
-                "overruns": self.overruns}
-
-
-def _wait_running(ns: str, parent: int) -> None:
-    sup = Segment.attach("supervisor", SCHEMAS["supervisor"], namespace=ns, timeout=60.0)
-    try:
-        rec, seq, _ = sup.read()
-        while int(rec["stack_state"]) != int(ProcState.RUNNING):
-            if _STOP["flag"] or os.getppid() != parent:
-                raise SystemExit(0)
-            try:
-                rec, seq, _ = sup.wait_newer(seq, timeout=0.2)
-            except TimeoutError:
-                pass
-    finally:
-        sup.close()
-
-
-def _wait_tick(seg: Segment, seq: int, tick_min: int, timeout: float, parent: int, abort=None):
-    """Block until ``seg`` holds a record with ``tick >= tick_min``; ``None`` after ``timeout`` wall seconds, on a
-    stop request, or when ``abort()`` says so."""
-    rec, s, t = seg.read()
-    deadline = time.monotonic() + timeout
-    while int(rec["tick"]) < tick_min:
-        if _STOP["flag"] or os.getppid() != parent or (abort is not None and abort()):
-            return None
-        left = deadline - time.monotonic()
-        if left <= 0:
-            return None
-        try:
-            rec, s, t = seg.wait_newer(s, timeout=min(left, 0.2))
-        except TimeoutError:
-            pass
-    return rec
-
-
-def run(args: argparse.Namespace) -> int:
-    from bruce.config import load_robot
-    from bruce.threads.stack import make_component
-
-    parent = os.getppid()
-    set_parent_death_signal()
-    signal.signal(signal.SIGTERM, _on_signal)
-    signal.signal(signal.SIGINT, _on_signal)
-    robot = load_robot()
-    ns = args.robot
+def _build(args: argparse.Namespace, robot: RobotConfig):
     if args.name == "driver":
         from bruce.sim.scenario import scenario_from_json
         from bruce.sim.settings import load_sim_settings
-        from bruce.threads.sim_driver import SimDriverComponent
 
         sc = scenario_from_json(open(args.scenario).read()) if args.scenario else None
-        comp = SimDriverComponent(robot, load_sim_settings(), sc)
-    else:
-        windows = [tuple(float(x) for x in w.split(":")) for w in args.corrupt.split(",")] if args.corrupt else None
-        comp = make_component(args.name, robot, args.gait, corrupt=windows)
-    if args.runner == "realtime" and args.name != "driver":   # the clock will not wait for a slow first tick
-        from bruce.threads.warmup import warm_up_controllers
+        if args.driver == "hil":
+            from bruce.hw.hil_component import HilDriverComponent
 
-        warm_up_controllers(robot, args.gait)
-    comp.warmup()
-    outs = {n: Segment.create(n, SCHEMAS[n], namespace=ns) for n in comp.outputs}
-    for n, seg in outs.items():      # a defined initial record (tick -1) before anybody reads
-        seg.write(SCHEMAS[n].zeros(), t_ns=0)
+            return HilDriverComponent(robot, load_sim_settings(), sc, inject=tuple(args.inject), seed=args.seed)
+        from bruce.threads.sim_driver import SimDriverComponent
+
+        return SimDriverComponent(robot, load_sim_settings(), sc)
+    from bruce.threads.stack import make_component
+
+    windows = [tuple(float(x) for x in w.split(":")) for w in args.corrupt.split(",")] if args.corrupt else None
+    return make_component(args.name, robot, args.gait, corrupt=windows)
+
+
+def run(args: argparse.Namespace) -> int:
+    # the supervisor's pid comes on the command line: if it died before this line, getppid() is already someone else
+    parent = args.parent if args.parent is not None else os.getppid()
+    set_parent_death_signal()
+    signal.signal(signal.SIGTERM, _on_signal)
+    signal.signal(signal.SIGINT, _on_signal)
+    if not parent_alive(parent):
+        return 0
+
+    def stop() -> bool:
+        return _STOP["flag"] or not parent_alive(parent)
+
+    robot = load_robot()
+    cfg = load_runtime()
+    ns = args.robot
+    realtime = args.runner == "realtime"
+    comp = _build(args, robot)
+    outs: dict[str, Segment] = {}
     ins: dict[str, Segment] = {}
+    health = gate = None
     try:
-        for n in comp.inputs:
-            ins[n] = Segment.attach(n, SCHEMAS[n], namespace=ns, timeout=60.0)
+        if realtime and args.name != "driver":   # the clock will not wait for a slow first tick
+            from bruce.threads.warmup import warm_up_controllers
+
+            warm_up_controllers(robot, args.gait)
+        comp.warmup()
+        outs = {n: Segment.create(n, SCHEMAS[n], namespace=ns) for n in comp.outputs}
+        for n, seg in outs.items():      # a defined initial record (tick -1) before anybody reads
+            seg.write(SCHEMAS[n].zeros(), t_ns=0)
+        ins = attach_inputs(comp.inputs, ns, stop)
+        hyg = apply_realtime(args.name, cfg) if realtime else None
+        health = LoopHealth(args.name, comp.rate_hz, cfg, ns, judge=realtime,
+                            fifo=hyg is not None and hyg.policy == "fifo", priority=hyg.priority if hyg else 0)
+        gate = Gate(ns, fall_rule() if args.name == "driver" else None, health)
         if args.ready_fd is not None:
             os.write(args.ready_fd, f"ready {args.name} {os.getpid()}\n".encode())
             if not args.pause_at:
                 os.close(args.ready_fd)
-        _wait_running(ns, parent)
-        stats = LoopStats(1.0 / comp.rate_hz)
+        stack_running(ns, stop)
+        _STOP["looping"] = True      # from here a stop request ends the loop after its tick
+        if realtime:
+            freeze_gc(cfg)
         if args.name == "driver":
-            result = _drive(comp, outs, ins, args, stats, parent)
+            result = drive(comp, outs, ins, args, health, gate, stop)
+            thaw_gc()
+            result["loop"] = health.summary()
+            if hyg is not None:
+                result["loop"]["hygiene"] = hyg.to_json()
             if args.result:
+                _finish_driver(comp, result)
                 np.savez(args.result + ".npz", **comp.log.arrays())
                 with open(args.result, "w") as fh:
-                    json.dump(result, fh)
+                    json.dump(_jsonable(result), fh)
         else:
-            _control_loop(comp, outs, ins, args, stats, parent)
+            control(comp, outs, ins, args, health, gate, stop)
+            thaw_gc()
         if args.stats:
-            with open(args.stats, "w") as fh:
-                json.dump(stats.summary(), fh)
+            _dump(args.stats, health, hyg)
     finally:
         for n, seg in outs.items():
             try:
@@ -184,7 +150,13 @@ def run(args: argparse.Namespace) -> int:
             seg.close(unlink=True)
         for seg in ins.values():
             seg.close()
-        if args.name == "driver" and os.getppid() != parent:
+        if health is not None:
+            health.close()
+        if gate is not None:
+            gate.close()
+        if hasattr(comp, "close"):
+            comp.close()               # the HIL driver ends in damping
+        if args.name == "driver" and _supervisor_gone(ns, parent):
             # the supervisor died (SIGKILL): nobody else will remove its own segments
             import posix_ipc
 
@@ -196,6 +168,68 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _supervisor_gone(ns: str, parent: int) -> bool:
+    """Whether the supervisor died instead of stopping the stack (it marks the stack STOPPED before its SIGTERM).
+    A dying multi-threaded parent first re-parents its children to one of its own threads (same pid), so the death
+    is waited for, up to a second."""
+    try:
+        sup = Segment.attach("supervisor", SCHEMAS["supervisor"], namespace=ns)
+    except ShmError:
+        return False
+    try:
+        if int(sup.read()[0]["stack_state"]) == int(ProcState.STOPPED):
+            return False
+        deadline = time.monotonic() + 1.0
+        while parent_alive(parent) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        return not parent_alive(parent)
+    finally:
+        sup.close()
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.generic):
+        return x.item()
+    return x
+
+
+def _finish_driver(comp, result: dict) -> None:
+    """Driver-specific parts of the result (the HIL driver's hardware faults)."""
+    if hasattr(comp, "hw_faults"):
+        state_at_end = comp.hwd.state.name.lower()
+        comp.close()
+        result["hw_faults"] = comp.hw_faults()
+        result["hw_faults"]["state_at_end_of_run"] = state_at_end
+
+
+def _dump(path: str, health: LoopHealth, hyg) -> None:
+    d = health.summary()
+    d["live"] = True
+    if hyg is not None:
+        d["hygiene"] = hyg.to_json()
+    tmp = path + ".tmp"
+    with open(tmp, "w") as fh:
+        json.dump(d, fh)
+    os.replace(tmp, path)
+
+
+class _Dumper:
+    """The loop's figures to ``--stats`` about once a second (the supervisor copies p50/p99 into its segment)."""
+
+    def __init__(self, path: str | None, health: LoopHealth) -> None:
+        self.path, self.health = path, health
+        self.next = time.monotonic() + 1.0
+
+    def __call__(self) -> None:
+        if self.path is not None and time.monotonic() >= self.next:
+            self.next = time.monotonic() + 1.0
+            _dump(self.path, self.health, None)
+
+
 def _publish(outs: dict[str, Segment], records: dict[str, np.void], tick: int, t_ns: int) -> None:
     for n in outs:           # creation order = the component's declared output order (user, joints, sense last)
         rec = records.get(n)
@@ -204,8 +238,8 @@ def _publish(outs: dict[str, Segment], records: dict[str, np.void], tick: int, t
             outs[n].write(rec, t_ns=t_ns)
 
 
-def _drive(comp, outs, ins, args, stats: LoopStats, parent: int) -> dict[str, Any]:
-    """The clock: lockstep (wait for each command) or real time (paced by the wall clock)."""
+def drive(comp, outs, ins, args, health: LoopHealth, gate: Gate, stop) -> dict[str, Any]:
+    """The driver's loop, the stack's clock: lockstep (wait for each command) or real time (absolute deadlines)."""
     n_ticks = int(round(args.duration / comp.settings.control_dt))
     order = [n for n in ("user", "joints", "sense") if n in outs]
     outs = {n: outs[n] for n in order}
@@ -213,6 +247,10 @@ def _drive(comp, outs, ins, args, stats: LoopStats, parent: int) -> dict[str, An
     _publish(outs, recs, 0, 0)
     cmd_seg = ins["command_joints"]
     sup = Segment.attach("supervisor", SCHEMAS["supervisor"], namespace=args.robot, timeout=5.0)
+    lock = LockstepClock(cmd_seg, stop)
+    clock = RealtimeClock(1.0 / comp.settings.control_dt)
+    slow = SlowInjection(args.slow)
+    dump = _Dumper(args.stats, health)
 
     def faulted() -> bool:
         """The supervisor saw a control process die or stop: stop waiting for commands."""
@@ -220,53 +258,53 @@ def _drive(comp, outs, ins, args, stats: LoopStats, parent: int) -> dict[str, An
 
     lost = False
     stalls = 0
-    dt = comp.settings.control_dt
     pauses = sorted(float(x) for x in args.pause_at.split(",")) if args.pause_at else []
     t_wall0 = time.monotonic()
+    clock.start()
     for k in range(n_ticks):
-        t0 = time.perf_counter_ns()
-        if _STOP["flag"] or os.getppid() != parent:
+        t0 = time.monotonic_ns()
+        if stop():
             break
         if args.runner == "lockstep":
-            rec = _wait_tick(cmd_seg, 0, k, 0.0 if lost else args.stall_timeout, parent, faulted)
+            rec = lock.wait_tick(k, 0.0 if lost else args.stall_timeout, faulted)
             if rec is None:
-                if _STOP["flag"] or os.getppid() != parent:
+                if stop():
                     break
                 if not lost:
                     stalls += 1
                 lost = True
             else:
                 lost = False
-            # the command and the tick time the blackboard recorded at its write (the driver judges its age on
-            # the stack's clock; in lockstep nothing newer can be written until this tick is published)
-            rec, _, written = cmd_seg.read()
-            now_ns = int(round(comp.t * 1e9))
+        rec, _, w_cmd = cmd_seg.read()
+        t_ns = int(round(comp.t * 1e9))
+        if args.runner == "lockstep":
+            # freshness on the stack's tick: the write stamp the low level passed (its trigger's tick time)
+            written, now = {"command_joints": w_cmd}, t_ns
         else:
-            rec = cmd_seg.read()[0]
-            written, now_ns = cmd_seg.last_write_ns(), time.monotonic_ns()   # real time: the monotonic clock
+            # freshness on the monotonic clock: the time the blackboard layer recorded at the write
+            written, now = {"command_joints": cmd_seg.last_write_ns()}, time.monotonic_ns()
         if lost:
             # the control pipeline is broken: what its surviving stages publish now depends on scheduling, so it is
             # no longer logged (the physics, and so the outcome, stays deterministic)
             inputs = {"command_joints": rec, "state": None, "plan": None}
         else:
             inputs = {"command_joints": rec, "state": ins["state"].read()[0], "plan": ins["plan"].read()[0]}
-        recs = comp.step(k + 1, comp.t, inputs, written_ns={"command_joints": written}, now_ns=now_ns)
+        written.update({"state": written["command_joints"], "plan": written["command_joints"]})
+        damp = gate.apply(inputs)
+        recs = gate.filter_outputs(driver_step(comp, k + 1, comp.t, inputs, written, now, damp))
+        slow(comp.t)
         while pauses and comp.t >= pauses[0] - 1e-9:
             # deterministic fault injection: hold the clock before publishing this tick until the supervisor has
             # applied the faults scheduled at this time (it answers on our stdin)
             os.write(args.ready_fd, f"pause {pauses.pop(0)!r} {comp.t!r}\n".encode())
             if sys.stdin.readline().strip() != "go":
                 break
-        _publish(outs, recs, k + 1, int(round(comp.t * 1e9)))
-        stats.tick(t0, time.perf_counter_ns())
-        stats.maybe_dump(args.stats)
+        t_pub = int(round(comp.t * 1e9))
+        _publish(outs, recs, k + 1, t_pub)
+        health.account(t0, time.monotonic_ns(), k + 1, t_pub)
+        dump()
         if args.runner == "realtime":
-            target = t_wall0 + (k + 1) * dt
-            now = time.monotonic()
-            if target - now > 0.0003:
-                time.sleep(target - now - 0.0002)
-            while time.monotonic() < target:
-                pass
+            clock.wait()
     wall = time.monotonic() - t_wall0
     sup.close()
     m = comp.metrics.summary()
@@ -274,36 +312,37 @@ def _drive(comp, outs, ins, args, stats: LoopStats, parent: int) -> dict[str, An
     for f in comp.log.sensor_faults:
         flags |= int(f)
     return {"metrics": m, "t": comp.t, "wall_s": wall, "stalls": stalls, "sensor_faults": flags,
-            "controller": comp.controller_counters,
+            "controller": comp.controller_counters, "fell_fault": fell_fault(gate),
             "damping_events": comp.damping_events, "steps": int(max(comp.log.steps_plan, default=0))}
 
 
-def _control_loop(comp, outs, ins, args, stats: LoopStats, parent: int) -> None:
+def control(comp, outs, ins, args, health: LoopHealth, gate: Gate, stop) -> None:
+    """A control component's loop: lockstep (each new trigger record) or real time (absolute deadlines, latest)."""
     trig = ins[comp.trigger]
+    lock = LockstepClock(trig, stop)
+    clock = RealtimeClock(comp.rate_hz)
+    slow = SlowInjection(args.slow)
+    dump = _Dumper(args.stats, health)
     last = -1
-    period = 1.0 / comp.rate_hz
-    t_next = time.monotonic()
-    while not _STOP["flag"] and os.getppid() == parent:
+    clock.start()
+    while not stop():
         if args.runner == "lockstep":
-            rec = _wait_tick(trig, 0, last + 1, 0.5, parent)
+            rec = lock.wait_tick(last + 1, 0.5)
             if rec is None:
                 continue
         else:
-            t_next += period
-            now = time.monotonic()
-            if t_next - now > 0.0003:
-                time.sleep(t_next - now - 0.0002)
-            elif now - t_next > period:
-                t_next = now
+            clock.wait()
             rec = trig.read()[0]
-        t0 = time.perf_counter_ns()
+        t0 = time.monotonic_ns()
         k = int(rec["tick"])
-        t = int(rec["t_ns"]) * 1e-9
+        t_ns = int(rec["t_ns"])
         inputs = {n: (rec if n == comp.trigger else s.read()[0]) for n, s in ins.items()}
-        out = comp.step(k, t, inputs)
-        _publish({n: outs[n] for n in out}, out, k, int(rec["t_ns"]))
-        stats.tick(t0, time.perf_counter_ns())
-        stats.maybe_dump(args.stats)
+        gate.apply(inputs)
+        out = comp.step(k, t_ns * 1e-9, inputs)
+        slow(t_ns * 1e-9)
+        _publish({n: outs[n] for n in out}, out, k, t_ns)
+        health.account(t0, time.monotonic_ns(), k, t_ns)
+        dump()
         last = k
 
 
@@ -312,13 +351,20 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("name", help="component: driver, estimation, high_level, low_level")
     p.add_argument("--robot", required=True, help="namespace")
     p.add_argument("--runner", choices=("lockstep", "realtime"), default="lockstep")
+    p.add_argument("--driver", choices=("sim", "hil"), default="sim", help="driver: MuJoCo, or MuJoCo behind the "
+                   "emulated hardware (hardware in the loop)")
     p.add_argument("--gait", default="walk")
     p.add_argument("--scenario", help="scenario JSON file (driver)")
     p.add_argument("--duration", type=float, default=10.0, help="simulated seconds (driver)")
     p.add_argument("--result", help="result JSON file (driver)")
     p.add_argument("--stats", help="loop statistics JSON file")
     p.add_argument("--ready-fd", type=int)
+    p.add_argument("--parent", type=int, help="the supervisor's pid: exit when it is no longer our parent")
     p.add_argument("--corrupt", default="", help="T:DUR,... windows in which the outputs are NaN (fault injection)")
+    p.add_argument("--slow", default="", help="T:MS: add MS milliseconds of work to every tick from stack time T "
+                   "(fault injection)")
+    p.add_argument("--inject", action="append", default=[], metavar="KIND:RATE", help="HIL driver: device faults")
+    p.add_argument("--seed", type=int, default=0, help="HIL driver: fault injection seed")
     p.add_argument("--pause-at", default="", help="driver: comma-separated simulated times at which to hold the "
                    "clock and ask the supervisor (on --ready-fd, answer on stdin) to inject its faults")
     p.add_argument("--stall-timeout", type=float, default=60.0,

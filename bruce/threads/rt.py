@@ -71,7 +71,9 @@ def apply_realtime(name: str, cfg: RuntimeConfig, report: bool = True) -> Hygien
     prio = cfg.priority.get(name)
     if cfg.policy == "fifo" and prio:
         try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
+            # reset on fork: a process this one starts (the supervisor starts the stack) begins under the normal
+            # scheduler and asks for its own priority after its start-up
+            os.sched_setscheduler(0, os.SCHED_FIFO | os.SCHED_RESET_ON_FORK, os.sched_param(prio))
             h.policy, h.priority = "fifo", prio
         except OSError as e:
             h.refused.append(f"SCHED_FIFO priority {prio} ({e.strerror}: needs root, CAP_SYS_NICE or "
@@ -94,6 +96,14 @@ def freeze_gc(cfg: RuntimeConfig) -> None:
         gc.collect()
         gc.freeze()
         gc.disable()
+
+
+def normal_scheduling() -> None:
+    """Back to the normal scheduler (the supervisor's process after the run: plots and printing)."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except OSError:
+        pass
 
 
 def thaw_gc() -> None:

@@ -1,9 +1,20 @@
-"""The supervisor: start the stack's processes in order, wait until all are ready, watch them, stop them all.
+"""The one orchestrator: a declarative :class:`StackSpec` in, a :class:`RunResult` out (``Supervisor.run(spec)``).
 
-It owns the ``supervisor`` segment (per-process pid, state, loop statistics, faults). Children get
-``PR_SET_PDEATHSIG`` so a dead supervisor takes them down; on any exit path (end of run, Ctrl-C, SIGTERM, a child
-failing) every child is terminated (SIGTERM, then SIGKILL after a grace period) and every segment of the namespace
-is removed, so a new launch starts clean.
+``bruce sim`` (lockstep, realtime), ``bruce launch sim`` and ``bruce launch robot [--emulated]`` are front-ends that
+build a spec. The supervisor starts the stack's processes in order (control components first, the driver, the clock,
+last), waits until all are ready, watches them, and stops them all.
+
+It owns the ``supervisor`` segment (per-process pid, state, heartbeat, loop periods, overruns, fault code and text).
+It watches every loop through its ``loop_<name>`` segment (:mod:`bruce.threads.loop`): a loop that raised the
+overrun rule gets ``fault_code`` OVERRUN (:class:`bruce.threads.overrun.FaultKind`), the stack state becomes FAULT,
+and every loop's gate reads the verdict (:func:`bruce.threads.overrun.safe_action`: damping after an overrun of the
+driver or the low level, stop walking otherwise). A fall is raised by the driver's gate itself.
+
+Children are started with ``python -I -m ...`` from ``/`` (the operator's working directory and ``PYTHONPATH`` are
+never on their import path), get ``--parent PID`` and ``PR_SET_PDEATHSIG`` so a dead supervisor takes them down at
+any point of their start-up; on any exit path (end of run, Ctrl-C, a second Ctrl-C, SIGTERM, a child failing) every
+child is terminated (SIGTERM, then SIGKILL after a grace period), every segment of the namespace is removed, what
+could not be removed is named, and the run folder (``/tmp/bruce-run-*``) is deleted unless ``keep_run_dir``.
 """
 
 from __future__ import annotations
@@ -11,6 +22,7 @@ from __future__ import annotations
 import json
 import os
 import select
+import shutil
 import signal
 import subprocess
 import sys
@@ -18,17 +30,84 @@ import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
+from bruce.config import load_runtime
 from bruce.errors import UserError
 from bruce.shm import Segment
-from bruce.shm.schemas import SCHEMAS, ProcState
+from bruce.shm.errors import ShmError
+from bruce.shm.names import list_segments
+from bruce.shm.schemas import SCHEMAS, ProcState, Source, UserMode
+from bruce.threads.loop import LOOP, loop_segment_name
+from bruce.threads.overrun import FaultKind
+from bruce.threads.rt import apply_realtime, normal_scheduling
+from bruce.threads.simrun import summary_from_result
 from bruce.threads.stack import PIPELINE
 
 START_ORDER = (*PIPELINE, "driver")
 """Control processes first (they attach to the driver's segments with a timeout), the clock last."""
+
+DRIVERS = ("sim", "hil", "hardware")
+
+
+def child_argv(module: str, *args: str) -> list[str]:
+    """``python -I -m module args``: isolated mode (no working directory, no PYTHONPATH, no user site on the
+    import path), so a ``bruce/`` folder where the operator stands is never imported by a control process."""
+    return [sys.executable, "-I", "-m", module, *args]
+
+
+@dataclass(frozen=True)
+class StackSpec:
+    """What to run. ``driver``: "sim" (MuJoCo), "hil" (MuJoCo behind the emulated hardware and the real serial
+    driver) or "hardware" (the robot, real time only). ``scenario`` None: no scenario operator (``user`` is left to
+    ``bruce teleop`` / ``bruce shm set``), the stack runs for ``duration`` [s] (None: until interrupted).
+    ``faults``: ``(process, "kill"|"stop", t)`` applied deterministically at simulated time t (the driver holds its
+    clock); ``corrupt``: per process, ``(t, duration)`` windows of NaN outputs; ``slow``: per process, ``(t, ms)``:
+    ms of extra work per tick from t; ``inject``/``seed``: HIL device faults; ``tools``: ``(name, argv)`` of extra
+    processes (the Zenoh bridge, the gain monitor) started once the stack runs; ``record``: MCAP file;
+    ``on_running(namespace)``: called once every process is ready."""
+
+    namespace: str
+    scenario: Any = None
+    runner: str = "lockstep"
+    driver: str = "sim"
+    gait: str = "walk"
+    duration: float | None = None
+    components: tuple[str, ...] = PIPELINE
+    faults: tuple[tuple[str, str, float], ...] = ()
+    corrupt: dict[str, list[tuple[float, float]]] = field(default_factory=dict)
+    slow: dict[str, tuple[float, float]] = field(default_factory=dict)
+    inject: tuple[str, ...] = ()
+    seed: int = 0
+    record: str | None = None
+    tools: tuple[tuple[str, tuple[str, ...]], ...] = ()
+    keep_run_dir: bool = False
+    on_running: Callable[[str], None] | None = None
+
+    def check(self) -> None:
+        if self.runner not in ("lockstep", "realtime"):
+            raise UserError(f"unknown runner {self.runner!r} (lockstep or realtime)")
+        if self.driver not in DRIVERS:
+            raise UserError(f"unknown driver {self.driver!r} ({', '.join(DRIVERS)})")
+        if self.driver == "hardware" and self.runner != "realtime":
+            raise UserError("the real robot runs in real time: --runner lockstep needs --emulated")
+        for name in (*self.corrupt, *self.slow, *(f[0] for f in self.faults)):
+            if name not in START_ORDER:
+                raise UserError(f"no process named {name!r} (processes: {', '.join(START_ORDER)})")
+
+
+@dataclass
+class RunResult:
+    """A finished run: the JSON summary, the driver's trajectory log (empty for the hardware driver), where it ran,
+    and whether the operator interrupted it."""
+
+    summary: dict[str, Any]
+    log: dict[str, np.ndarray]
+    namespace: str
+    interrupted: bool = False
+    run_dir: str | None = None
 
 
 @dataclass
@@ -36,9 +115,13 @@ class Child:
     name: str
     proc: subprocess.Popen
     stats_path: str
+    ready_fd: int = -1
+    keep_channel: bool = False
     ready: bool = False
     exit_reported: bool = False
     fault: str = ""
+    fault_code: int = 0
+    loop: Segment | None = None
 
 
 @dataclass
@@ -48,11 +131,22 @@ class Supervisor:
     workdir: str = field(default_factory=lambda: tempfile.mkdtemp(prefix="bruce-run-"))
     children: list[Child] = field(default_factory=list)
     faults: list[dict[str, Any]] = field(default_factory=list)
+    keep_run_dir: bool = False
 
     def __post_init__(self) -> None:
         self.seg = Segment.create("supervisor", SCHEMAS["supervisor"], namespace=self.namespace)
         self.rec = SCHEMAS["supervisor"].zeros()
+        self.t_stack_ns = 0
+        self.final_stats: dict[str, Any] | None = None
         self._publish(ProcState.STARTING)
+
+    # ------------------------------------------------------------------ the one entry point
+    @classmethod
+    def run(cls, spec: StackSpec) -> RunResult:
+        """Run the stack ``spec`` describes to its end (or Ctrl-C), then stop and clean up everything."""
+        spec.check()
+        _refuse_live_writer(spec.namespace)
+        return _run(spec)
 
     # ------------------------------------------------------------------ process table
     def _publish(self, state: ProcState) -> None:
@@ -64,11 +158,13 @@ class Supervisor:
             r["name"][i] = c.name.encode()[:16]
             r["pid"][i] = c.proc.pid
             rc = c.proc.poll()
-            r["state"][i] = int(ProcState.RUNNING if rc is None and c.ready else
-                                ProcState.STARTING if rc is None else
+            r["state"][i] = int(ProcState.RUNNING if rc is None and c.ready and not c.fault_code else
+                                ProcState.STARTING if rc is None and not c.fault_code else
                                 ProcState.STOPPED if rc == 0 else ProcState.FAULT)
+            r["fault_code"][i] = c.fault_code
             r["fault_text"][i] = c.fault.encode()[:48]
-            r["heartbeat_ns"][i] = r["t_ns"] if rc is None else r["heartbeat_ns"][i]
+            if rc is None:
+                r["heartbeat_ns"][i] = c.loop.last_write_ns() if c.loop is not None else r["t_ns"]
             st = self._live_stats(c)
             if st:
                 r["period_p50_us"][i] = st.get("period_p50_us") or 0.0
@@ -82,37 +178,32 @@ class Supervisor:
         except (OSError, ValueError):
             return None
 
-    def spawn(self, name: str, extra: list[str], keep_channel: bool = False) -> Child:
-        """Start a component process. ``keep_channel``: keep its ready pipe open afterwards and give it a stdin pipe
-        (the driver's fault-injection handshake)."""
+    def _spawn(self, name: str, argv: list[str], keep_channel: bool = False, stdout=None) -> Child:
         rfd, wfd = os.pipe()
         stats = os.path.join(self.workdir, f"{name}.stats.json")
-        cmd = [sys.executable, "-m", "bruce.threads.process", name, "--robot", self.namespace, "--runner", self.runner,
-               "--ready-fd", str(wfd), "--stats", stats, *extra]
-        proc = subprocess.Popen(cmd, pass_fds=(wfd,), stdin=subprocess.PIPE if keep_channel else subprocess.DEVNULL,
-                                text=True if keep_channel else None)
+        proc = subprocess.Popen([*argv, "--ready-fd", str(wfd)], pass_fds=(wfd,), cwd="/",
+                                stdin=subprocess.PIPE if keep_channel else subprocess.DEVNULL,
+                                stdout=stdout, text=True if keep_channel else None)
         os.close(wfd)
-        c = Child(name, proc, stats)
-        c._ready_fd = rfd  # type: ignore[attr-defined]
-        c._keep = keep_channel  # type: ignore[attr-defined]
+        c = Child(name, proc, stats, rfd, keep_channel)
         self.children.append(c)
         return c
+
+    def spawn(self, name: str, extra: list[str], keep_channel: bool = False) -> Child:
+        """Start a component process of :mod:`bruce.threads.process`. ``keep_channel``: keep its ready pipe open
+        afterwards and give it a stdin pipe (the driver's fault-injection handshake)."""
+        stats = os.path.join(self.workdir, f"{name}.stats.json")
+        return self._spawn(name, child_argv("bruce.threads.process", name, "--robot", self.namespace, "--runner",
+                                            self.runner, "--stats", stats, "--parent", str(os.getpid()), *extra),
+                           keep_channel)
 
     def spawn_cmd(self, name: str, argv: list[str]) -> Child:
         """Start a tool process of the stack (e.g. the Zenoh bridge) that reports ``ready`` on ``--ready-fd``."""
-        rfd, wfd = os.pipe()
-        proc = subprocess.Popen([*argv, "--ready-fd", str(wfd)], pass_fds=(wfd,), stdin=subprocess.DEVNULL,
-                                stdout=sys.stderr.fileno())   # keep our stdout for the summary (--json)
-        os.close(wfd)
-        c = Child(name, proc, os.path.join(self.workdir, f"{name}.stats.json"))
-        c._ready_fd = rfd  # type: ignore[attr-defined]
-        c._keep = False  # type: ignore[attr-defined]
-        self.children.append(c)
-        return c
+        return self._spawn(name, argv, stdout=sys.stderr.fileno())   # keep our stdout for the summary (--json)
 
     def wait_ready(self, timeout: float = 180.0) -> None:
         deadline = time.monotonic() + timeout
-        pending = {c._ready_fd: c for c in self.children if not c.ready}  # type: ignore[attr-defined]
+        pending = {c.ready_fd: c for c in self.children if not c.ready}
         while pending:
             left = deadline - time.monotonic()
             if left <= 0:
@@ -121,7 +212,7 @@ class Supervisor:
             for fd in r:
                 c = pending.pop(fd)
                 data = os.read(fd, 256)
-                if not c._keep:  # type: ignore[attr-defined]
+                if not c.keep_channel:
                     os.close(fd)
                 if not data.startswith(b"ready"):
                     raise RuntimeError(f"process {c.name} exited during start-up (exit code {c.proc.poll()})")
@@ -131,47 +222,98 @@ class Supervisor:
                     raise RuntimeError(f"process {c.name} exited during start-up (exit code {c.proc.returncode})")
         self._publish(ProcState.RUNNING)
 
+    def _watch_loop(self, c: Child) -> None:
+        """Read a child's ``loop_<name>`` segment: its stack time and a fault its loop raised."""
+        if c.loop is None:
+            try:
+                c.loop = Segment.attach(loop_segment_name(c.name), LOOP, namespace=self.namespace)
+            except ShmError:
+                return
+        rec = c.loop.read()[0]
+        if c.name == "driver":
+            self.t_stack_ns = int(rec["t_ns"])
+        kind = int(rec["fault"])
+        if kind and not c.fault_code:
+            c.fault_code = kind
+            c.fault = rec["fault_text"].decode()
+            if kind == FaultKind.OVERRUN:     # a fall is in the driver's result (deterministic)
+                self.faults.append({"process": c.name, "kind": "overrun", "t": int(rec["fault_t_ns"]) * 1e-9,
+                                    "reason": c.fault, "t_wall": time.monotonic()})
+
     def poll(self) -> None:
-        """Record processes that ended or were stopped since the last poll (with the signal or exit code)."""
+        """Record processes that ended, were stopped or raised a fault since the last poll."""
         for c in self.children:
             rc = c.proc.poll()
+            if rc is None:
+                self._watch_loop(c)
             if rc is None and not c.exit_reported and _is_stopped(c.proc.pid):
                 c.exit_reported = True
-                c.fault = f"{c.name} stopped (SIGSTOP)"
-                self.faults.append({"process": c.name, "reason": "stopped (SIGSTOP)", "t_wall": time.monotonic()})
+                c.fault, c.fault_code = f"{c.name} stopped (SIGSTOP)", int(FaultKind.STOPPED)
+                self.faults.append({"process": c.name, "kind": "stopped", "reason": "stopped (SIGSTOP)",
+                                    "t": self.t_stack_ns * 1e-9, "t_wall": time.monotonic()})
                 continue
             if rc is not None and not c.exit_reported:
                 c.exit_reported = True
                 if rc != 0:
                     why = f"killed by {signal.Signals(-rc).name}" if rc < 0 else f"exit code {rc}"
-                    c.fault = f"{c.name} {why}"
-                    self.faults.append({"process": c.name, "reason": why, "t_wall": time.monotonic()})
-        self._publish(ProcState.FAULT if self.faults else ProcState.RUNNING)
+                    c.fault, c.fault_code = f"{c.name} {why}", int(FaultKind.EXITED)
+                    self.faults.append({"process": c.name, "kind": "exited", "reason": why,
+                                        "t": self.t_stack_ns * 1e-9, "t_wall": time.monotonic()})
+        self._publish(ProcState.FAULT if any(c.fault_code for c in self.children) or self.faults
+                      else ProcState.RUNNING)
 
-    def stop(self, grace: float = 5.0) -> None:
-        """Terminate every child (SIGTERM, SIGCONT for stopped ones, SIGKILL after ``grace``) and clean up."""
-        for c in self.children:
-            if c.proc.poll() is None:
-                try:
-                    c.proc.send_signal(signal.SIGTERM)
-                    c.proc.send_signal(signal.SIGCONT)
-                except ProcessLookupError:
-                    pass
-        deadline = time.monotonic() + grace
-        for c in self.children:
-            try:
-                c.proc.wait(timeout=max(deadline - time.monotonic(), 0.01))
-            except subprocess.TimeoutExpired:
-                c.proc.kill()
-                c.proc.wait()
+    def stop(self, grace: float = 5.0) -> list[str]:
+        """Terminate every child (SIGTERM, SIGCONT for stopped ones, SIGKILL after ``grace``), remove every segment
+        of the namespace and the run folder. Returns the segments that could not be removed. SIGINT is ignored
+        meanwhile: a second Ctrl-C cannot interrupt the clean-up."""
+        old = signal.signal(signal.SIGINT, signal.SIG_IGN) if _main_thread() else None
         try:
-            self._publish(ProcState.STOPPED)
-        except Exception:  # noqa: BLE001
-            pass
-        self.seg.close(unlink=True)
-        remove_namespace(self.namespace)
+            try:
+                self._publish(ProcState.STOPPED)   # first: a child told to stop knows the supervisor cleans up
+            except Exception:  # noqa: BLE001
+                pass
+            for c in self.children:
+                if c.proc.poll() is None:
+                    try:
+                        c.proc.send_signal(signal.SIGTERM)
+                        c.proc.send_signal(signal.SIGCONT)
+                    except ProcessLookupError:
+                        pass
+            deadline = time.monotonic() + grace
+            for c in self.children:
+                try:
+                    c.proc.wait(timeout=max(deadline - time.monotonic(), 0.01))
+                except subprocess.TimeoutExpired:
+                    c.proc.kill()
+                    c.proc.wait()
+                if c.loop is not None:
+                    c.loop.close()
+                    c.loop = None
+                if c.ready_fd >= 0 and c.keep_channel:
+                    try:
+                        os.close(c.ready_fd)
+                    except OSError:
+                        pass
+            try:
+                self._publish(ProcState.STOPPED)
+            except Exception:  # noqa: BLE001
+                pass
+            self.seg.close(unlink=True)
+            remove_namespace(self.namespace)
+            left = list_segments(self.namespace)
+            self.final_stats = self.stats()      # the children wrote them on their way out
+            if not self.keep_run_dir:
+                shutil.rmtree(self.workdir, ignore_errors=True)
+            normal_scheduling()
+            return left
+        finally:
+            if old is not None:
+                signal.signal(signal.SIGINT, old)
 
     def stats(self) -> dict[str, Any]:
+        """Every child's loop statistics (after :meth:`stop`: as they were when the run folder was removed)."""
+        if self.final_stats is not None:
+            return self.final_stats
         out = {}
         for c in self.children:
             try:
@@ -179,6 +321,12 @@ class Supervisor:
             except (OSError, ValueError):
                 out[c.name] = None
         return out
+
+
+def _main_thread() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
 
 
 def _is_stopped(pid: int) -> bool:
@@ -206,110 +354,184 @@ def remove_namespace(ns: str) -> int:
     return n
 
 
-def run_process_scenario(robot, scenario, runner: str = "lockstep", gait: str = "walk",
-                         robot_name: str | None = None, faults: list[tuple[str, str, float]] = (),
-                         duration: float | None = None, on_running=None,
-                         corrupt: dict[str, list[tuple[float, float]]] | None = None,
-                         record: str | None = None, tools: list[tuple[str, list[str]]] = ()):
-    """Run a scenario as a supervised stack of processes. ``faults``: ``(process, "kill"|"stop", t_sim)``, applied
-    deterministically: the driver holds the clock at ``t_sim`` until the fault is in place. ``scenario`` None: no
-    scenario operator (the ``user`` segment is left to ``bruce teleop`` / ``bruce shm set``) and the stack runs for
-    ``duration`` (default: until interrupted). ``on_running(namespace)`` is called once every process is ready.
-    ``tools``: ``(name, argv)`` of extra processes (the Zenoh bridge) started once the stack runs.
+def _driver_argv(spec: StackSpec, sup: Supervisor, duration: float, scen_path: str | None,
+                 pauses: list[float]) -> list[str]:
+    result = os.path.join(sup.workdir, "result.json")
+    stats = os.path.join(sup.workdir, "driver.stats.json")
+    if spec.driver == "hardware":
+        argv = child_argv("bruce.hw.process", "--robot", spec.namespace, "--summary-file",
+                          os.path.join(sup.workdir, "hw-summary.json"), "--stats", stats,
+                          "--parent", str(os.getpid()))
+        if spec.scenario is not None:
+            argv += ["--duration", repr(duration)]
+        return argv
+    argv = child_argv("bruce.threads.process", "driver", "--robot", spec.namespace, "--runner", spec.runner,
+                      "--driver", spec.driver, "--gait", spec.gait, "--duration", repr(duration), "--result", result,
+                      "--stats", stats, "--parent", str(os.getpid()), "--seed", str(spec.seed))
+    for x in spec.inject:
+        argv += ["--inject", x]
+    if scen_path is not None:
+        argv += ["--scenario", scen_path]
+    if pauses:
+        argv += ["--pause-at", ",".join(repr(t) for t in pauses)]
+    if spec.corrupt.get("driver"):
+        argv += ["--corrupt", ",".join(f"{t!r}:{d!r}" for t, d in spec.corrupt["driver"])]
+    if "driver" in spec.slow:
+        argv += ["--slow", "%r:%r" % spec.slow["driver"]]
+    return argv
 
-    Returns ``(log_holder, summary)`` like the inline runner (``log_holder.log.arrays()``).
-    """
-    from bruce.sim.scenario import scenario_to_json
-    from bruce.threads.simrun import summary_from_result
 
-    ns = robot_name or f"sim{os.getpid()}"
-    _refuse_live_writer(ns)
+def _run(spec: StackSpec) -> RunResult:
+    ns = spec.namespace
     recorder = None
-    if record:
+    if spec.record:
         from bruce.shm.record import start_recorder
 
-        recorder = start_recorder(ns, record)   # before any segment exists: it records them from their creation
-    sup = Supervisor(ns, runner)
-    result_path = os.path.join(sup.workdir, "result.json")
-    scen_path = os.path.join(sup.workdir, "scenario.json")
-    if scenario is not None:
-        Path(scen_path).write_text(scenario_to_json(scenario))
-        duration = scenario.duration if duration is None else duration
+        recorder = start_recorder(ns, spec.record)   # before any segment exists: it records them from their creation
+    sup = Supervisor(ns, spec.runner, keep_run_dir=spec.keep_run_dir)
+    if spec.runner == "realtime":     # the watchdog of the stack: above every loop (config/runtime.toml)
+        apply_realtime("supervisor", load_runtime())
+    scen_path = None
+    user = None
+    duration = spec.duration
+    if spec.scenario is not None:
+        duration = spec.scenario.duration if duration is None else duration
+        if spec.driver != "hardware":
+            from bruce.sim.scenario import scenario_to_json
+
+            scen_path = os.path.join(sup.workdir, "scenario.json")
+            Path(scen_path).write_text(scenario_to_json(spec.scenario))
+        else:                        # the launcher is the operator, on the wall clock
+            user = Segment.create("user", SCHEMAS["user"], namespace=ns)
+            user.write(SCHEMAS["user"].record(mode=int(UserMode.STAND), source=int(Source.SCRIPT),
+                                              t_ns=time.monotonic_ns()))
     else:
         _create_user_segment(ns)
     duration = 1e9 if duration is None else duration
     by_time: dict[float, list[tuple[str, str]]] = {}
-    for proc_name, kind, t_f in faults:
+    for proc_name, kind, t_f in spec.faults:
         by_time.setdefault(float(t_f), []).append((proc_name, kind))
     fault_log: list[dict[str, Any]] = []
     t0 = time.perf_counter()
     wall = 0.0
+    interrupted = False
+    result: dict[str, Any] | None = None
+    log: dict[str, np.ndarray] = {}
+    left: list[str] = []
     try:
-        for name in START_ORDER:
-            extra = ["--gait", gait]
-            if corrupt and corrupt.get(name):
-                extra += ["--corrupt", ",".join(f"{t!r}:{d!r}" for t, d in corrupt[name])]
-            if name == "driver":
-                extra += ["--duration", repr(duration), "--result", result_path]
-                if scenario is not None:
-                    extra += ["--scenario", scen_path]
-                if by_time:
-                    extra += ["--pause-at", ",".join(repr(t) for t in sorted(by_time))]
-            sup.spawn(name, extra, keep_channel=(name == "driver" and bool(by_time)))
-        sup.wait_ready()
-        for name, argv in tools:
-            sup.spawn_cmd(name, argv)
-        if tools:
+        for name in spec.components:
+            extra = ["--gait", spec.gait]
+            if spec.corrupt.get(name):
+                extra += ["--corrupt", ",".join(f"{t!r}:{d!r}" for t, d in spec.corrupt[name])]
+            if name in spec.slow:
+                extra += ["--slow", "%r:%r" % spec.slow[name]]
+            sup.spawn(name, extra)
+        driver = sup._spawn("driver", _driver_argv(spec, sup, duration, scen_path, sorted(by_time)),
+                            keep_channel=bool(by_time))
+        sup.wait_ready(timeout=300.0 if spec.driver == "hardware" else 180.0)
+        for name, argv in spec.tools:
+            sup.spawn_cmd(name, list(argv))
+        if spec.tools:
             sup.wait_ready()
-        if on_running is not None:
-            on_running(ns)
+        if spec.on_running is not None:
+            spec.on_running(ns)
         t_start = time.perf_counter()
-        driver = next(c for c in sup.children if c.name == "driver")
-        chan = driver._ready_fd if by_time else None  # type: ignore[attr-defined]
+        chan = driver.ready_fd if by_time else None
         buf = b""
-        while driver.proc.poll() is None:
-            if chan is not None:
-                r, _, _ = select.select([chan], [], [], 0.05)
-                if r:
-                    data = os.read(chan, 256)
-                    buf += data
-                    while b"\n" in buf:
-                        line, buf = buf.split(b"\n", 1)
-                        parts = line.decode().split()
-                        if parts and parts[0] == "pause":
-                            t_req, t_sim = float(parts[1]), float(parts[2])
-                            for proc_name, kind in by_time.get(t_req, []):
-                                _inject(sup, proc_name, kind)
-                                fault_log.append({"process": proc_name, "kind": kind, "t": t_sim})
-                            sup.poll()
-                            driver.proc.stdin.write("go\n")
-                            driver.proc.stdin.flush()
-                    if not data:
-                        chan = None
-            else:
-                time.sleep(0.05)
-            sup.poll()
+        poll_s = 0.01 if spec.runner == "realtime" else 0.05
+        try:
+            while driver.proc.poll() is None:
+                if user is not None:
+                    c = spec.scenario.command_at(time.perf_counter() - t_start)
+                    user.write(SCHEMAS["user"].record(mode=int(UserMode.STAND), source=int(Source.SCRIPT),
+                                                      walk=int(c.walk), vx=c.vx, vy=c.vy, yaw_rate=c.yaw_rate,
+                                                      t_ns=time.monotonic_ns()))
+                if chan is not None:
+                    r, _, _ = select.select([chan], [], [], poll_s)
+                    if r:
+                        data = os.read(chan, 256)
+                        buf += data
+                        while b"\n" in buf:
+                            line, buf = buf.split(b"\n", 1)
+                            parts = line.decode().split()
+                            if parts and parts[0] == "pause":
+                                t_req, t_sim = float(parts[1]), float(parts[2])
+                                for proc_name, kind in by_time.get(t_req, []):
+                                    _inject(sup, proc_name, kind)
+                                    fault_log.append({"process": proc_name, "kind": kind, "t": t_sim})
+                                sup.poll()
+                                driver.proc.stdin.write("go\n")
+                                driver.proc.stdin.flush()
+                        if not data:
+                            chan = None
+                else:
+                    time.sleep(poll_s)
+                sup.poll()
+        except KeyboardInterrupt:
+            interrupted = True
         sup.poll()
         wall = time.perf_counter() - t_start
-        if driver.proc.returncode != 0 or not os.path.exists(result_path):
-            raise RuntimeError(f"the driver process failed (exit code {driver.proc.returncode})")
+        result_path = os.path.join(sup.workdir, "result.json")
+        if spec.driver == "hardware":
+            hw = os.path.join(sup.workdir, "hw-summary.json")
+            result = json.loads(Path(hw).read_text()) if os.path.exists(hw) else {}
+        elif not interrupted:
+            if driver.proc.returncode != 0 or not os.path.exists(result_path):
+                raise RuntimeError(f"the driver process failed (exit code {driver.proc.returncode})")
+            result = json.loads(Path(result_path).read_text())
+            log = dict(np.load(result_path + ".npz"))
     finally:
-        sup.stop()
-        rec_stats = recorder.stop() if recorder is not None else None
-    result = json.loads(Path(result_path).read_text())
-    log = dict(np.load(result_path + ".npz"))
-    summary = summary_from_result(scenario, result, wall, sup.stats(), time.perf_counter() - t0)
+        try:
+            left = sup.stop()
+        finally:
+            rec_stats = recorder.stop() if recorder is not None else None
+            if user is not None:
+                user.close(unlink=True)
+    stats = sup.stats()
+    faults = [{k: f[k] for k in ("process", "kind", "t", "reason") if k in f} for f in sup.faults]
+    if spec.driver == "hardware" or result is None:
+        summary: dict[str, Any] = {"scenario": spec.scenario.name if spec.scenario else None, "faults": faults,
+                                   "timing": {"wall_s": wall, "total_wall_s": time.perf_counter() - t0,
+                                              "processes": stats}}
+        if result:
+            summary.update({"hw_faults": result.get("hw_faults", {}), "final_state": result.get("final_state"),
+                            "cycle_p50_us": result.get("cycle_p50_us"), "cycle_p99_us": result.get("cycle_p99_us"),
+                            "overruns": result.get("overruns")})
+    else:
+        summary = summary_from_result(spec.scenario, result, wall, stats, time.perf_counter() - t0, faults)
+        if spec.driver == "hil":
+            summary["hw_faults"] = result.get("hw_faults", {})
+            summary["emulated"] = True
+    if left:
+        summary["segments_left"] = left
     if rec_stats is not None:
-        summary["record"] = {"file": os.path.abspath(record), "messages": rec_stats["messages"],
+        summary["record"] = {"file": os.path.abspath(spec.record), "messages": rec_stats["messages"],
                              "gaps": rec_stats["gaps"], "bytes": rec_stats["bytes"]}
-    if faults:
+    if spec.faults and result is not None and "damping_events" in result:
         t_fault = min(f["t"] for f in fault_log) if fault_log else None
         damp = [t for t in result["damping_events"] if t_fault is not None and t >= t_fault - 1e-9]
         summary["damping_after_ms"] = (damp[0] - t_fault) * 1e3 if damp else None
         summary["fault"] = {"injected": fault_log,
                             "reported": [{"process": f["process"], "reason": f["reason"]} for f in sup.faults]}
-    holder = type("RunLog", (), {"log": type("L", (), {"arrays": staticmethod(lambda: log)})})()
-    return holder, summary
+    if spec.slow and result is not None and "damping_events" in result:
+        summary["slow"] = {p: {"t": t, "ms": ms} for p, (t, ms) in spec.slow.items()}
+    return RunResult(summary, log, ns, interrupted, sup.workdir if spec.keep_run_dir else None)
+
+
+def run_process_scenario(robot, scenario, runner: str = "lockstep", gait: str = "walk",
+                         robot_name: str | None = None, faults: list[tuple[str, str, float]] = (),
+                         duration: float | None = None, on_running=None,
+                         corrupt: dict[str, list[tuple[float, float]]] | None = None,
+                         record: str | None = None, tools: list[tuple[str, list[str]]] = (),
+                         slow: dict[str, tuple[float, float]] | None = None, driver: str = "sim",
+                         keep_run_dir: bool = False) -> tuple[RunResult, dict[str, Any]]:
+    """``Supervisor.run`` with keyword arguments (tests, benchmarks): returns ``(run_result, summary)``."""
+    del robot   # every process loads config/robot.toml itself
+    spec = StackSpec(robot_name or f"sim{os.getpid()}", scenario, runner, driver, gait, duration,
+                     faults=tuple(faults), corrupt=dict(corrupt or {}), slow=dict(slow or {}), record=record,
+                     tools=tuple((n, tuple(a)) for n, a in tools), keep_run_dir=keep_run_dir, on_running=on_running)
+    res = Supervisor.run(spec)
+    return res, res.summary
 
 
 def _inject(sup: Supervisor, proc_name: str, kind: str) -> None:
