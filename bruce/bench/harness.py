@@ -79,8 +79,8 @@ def time_pair(fn: Callable[[], object], base: Callable[[], object], n: int = 100
     for r, c in ((ra, ac), (rb, bc)):
         r["cpu_p50_us"] = float(np.percentile(c, 50) / 1e3)
         r["cpu_p99_us"] = float(np.percentile(c, 99) / 1e3)
-    ratio = {"p50": ra["p50_us"] / rb["p50_us"], "p99": ra["p99_us"] / rb["p99_us"],
-             "cpu_p50": ra["cpu_p50_us"] / rb["cpu_p50_us"], "cpu_p99": ra["cpu_p99_us"] / rb["cpu_p99_us"]}
+    ratio = {k: (ra[f"{k}_us"] / rb[f"{k}_us"] if rb[f"{k}_us"] > 0 else None)   # None: below clock resolution
+             for k in ("p50", "p99", "cpu_p50", "cpu_p99")}
     return ra, rb, ratio
 
 
