@@ -19,6 +19,7 @@ Frames and coordinates (world z up; the walking direction is +y, the hip bar lie
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 import sys
@@ -447,9 +448,70 @@ def _progress(stream, label: str) -> Callable[[int, int, float], None]:
     return bar
 
 
+@dataclass(frozen=True)
+class DesignObjective:
+    """One global objective (19) as a pure function of the optimized Table II ratios ``x`` (names ``names``, the
+    others 0): what an executor ships to another process (``map_fn`` of :func:`optimize`)."""
+
+    names: tuple[str, ...]
+    lo: np.ndarray
+    hi: np.ndarray
+    grid: np.ndarray
+    wg2: np.ndarray
+    Wa_inv: np.ndarray
+    index: tuple[int, int, int]
+    mass_total: float
+    length_total: float
+    hip_width_ratio: float
+
+    def __call__(self, x: np.ndarray) -> float:
+        x = np.clip(np.asarray(x, dtype=float), self.lo, self.hi)
+        full = np.zeros(len(PARAM_NAMES))
+        full[: len(self.names)] = x
+        phys = physical(Biped5Params.from_array(full), self.mass_total, self.length_total, self.hip_width_ratio)
+        gi, ri, ni = self.index
+        return float(_grid_with(phys, self.grid, self.wg2, self.Wa_inv).mean[gi, ri, ni])
+
+
+def polish_from(obj: DesignObjective, x0: np.ndarray) -> tuple[float, np.ndarray, int]:
+    """A bounded L-BFGS-B ascent of ``obj`` from ``x0``: ``(best value seen, its x, evaluations)`` (one start of the
+    multi-start stage; runs where it is sent)."""
+    from scipy.optimize import minimize
+
+    best = [-np.inf, np.asarray(x0, dtype=float)]
+    count = [0]
+
+    def neg(x: np.ndarray) -> float:
+        v = obj(x)
+        count[0] += 1
+        if v > best[0]:
+            best[0], best[1] = v, np.clip(x, obj.lo, obj.hi).copy()
+        return -v
+
+    minimize(neg, x0, method="L-BFGS-B", bounds=list(zip(obj.lo, obj.hi)), options={"maxiter": 200, "eps": 1e-7})
+    return float(best[0]), best[1], count[0]
+
+
+def _distinct_best(pts: np.ndarray, vals: np.ndarray, k: int, span: np.ndarray, min_dist: float) -> list[int]:
+    """Indices of up to ``k`` best points, each at least ``min_dist`` (in bound-normalized max-norm) from the ones
+    taken before it: the starts of the multi-start stage, spread over the basins the grid found."""
+    taken: list[int] = []
+    for i in np.argsort(-vals):
+        if all(np.max(np.abs(pts[i] - pts[j]) / span) >= min_dist for j in taken):
+            taken.append(int(i))
+            if len(taken) == k:
+                break
+    return taken
+
+
+MULTISTART = 8
+"""Starts of the multi-start local stage of :func:`optimize` with an executor (distinct basins of the grid)."""
+
+
 def optimize(gain: str, rows: str = "xy", norm: str = "2", n: int = 3, wg: np.ndarray | None = None,
              wa: np.ndarray | None = None, cfg: Biped5Config | None = None, optimize_inertia: bool = False,
-             levels: int = 3, de_maxiter: int = 60, seed: int = 0, progress=sys.stderr) -> OptimResult:
+             levels: int = 3, de_maxiter: int = 60, seed: int = 0, progress=sys.stderr,
+             map_fn: Callable | None = None) -> OptimResult:
     """Bounded global maximization (18) of one global objective (19) over Table II.
 
     Three stages: (1) a full ``levels``-per-parameter grid over the bounds (vertices included, since the optimum
@@ -457,6 +519,12 @@ def optimize(gain: str, rows: str = "xy", norm: str = "2", n: int = 3, wg: np.nd
     bounded L-BFGS-B polish from the best point. The result is the best point seen in any stage, so it is never
     beaten by a point of the stage-1 grid. ``optimize_inertia`` adds r_b, r_t, r_s (else they are 0).
     A progress bar goes to ``progress`` (None: silent).
+
+    ``map_fn(f, items) -> list`` (e.g. a Dask cluster's map, ``bruce gains optimize --workers N``): the independent
+    evaluations go through it and the search is made more global with the evaluations it buys: the grid in
+    parallel, differential evolution with its population evaluated in parallel (``updating="deferred"``), then
+    :data:`MULTISTART` L-BFGS-B ascents in parallel from the best distinct grid points and the DE optimum, instead
+    of one polish from the best point. Without ``map_fn`` the stages run in this process, as before.
     """
     from scipy.optimize import differential_evolution, minimize
 
@@ -487,6 +555,10 @@ def optimize(gain: str, rows: str = "xy", norm: str = "2", n: int = 3, wg: np.nd
             best[0], best[1] = float(v), x.copy()
         return float(v)
 
+    if map_fn is not None:
+        obj = DesignObjective(names, lo, hi, grid, wg2, Wa_inv, (gi, ri, ni), cfg.mass_total, cfg.length_total,
+                              cfg.hip_width_ratio)
+        return _optimize_mapped(obj, gain, rows, norm, levels, de_maxiter, seed, progress, map_fn, t0)
     stages: dict[str, float] = {}
     # stage 1: grid over the bounds
     pts = np.array(list(itertools.product(*[np.linspace(a, b, levels) for a, b in zip(lo, hi)])))
@@ -529,6 +601,75 @@ def optimize(gain: str, rows: str = "xy", norm: str = "2", n: int = 3, wg: np.nd
     return OptimResult(Biped5Params.from_array(full), best[0], count[0], time.monotonic() - t0, stages)
 
 
+def _optimize_mapped(obj: DesignObjective, gain: str, rows: str, norm: str, levels: int, de_maxiter: int, seed: int,
+                     progress, map_fn: Callable, t0: float) -> OptimResult:
+    """:func:`optimize` with every batch of independent evaluations through ``map_fn`` (see its docstring)."""
+    from scipy.optimize import differential_evolution
+
+    lo, hi = obj.lo, obj.hi
+    label = f"optimize {gain}_{rows} norm {norm}"
+    stages: dict[str, float] = {}
+    pts = np.array(list(itertools.product(*[np.linspace(a, b, levels) for a, b in zip(lo, hi)])))
+    _progress(progress, f"{label}: grid ({len(pts)} in parallel)")(0, 1, -np.inf)
+    vals = np.array(map_fn(obj, list(pts)), dtype=float)
+    count = len(pts)
+    k = int(np.argmax(vals))
+    best_v, best_x = float(vals[k]), pts[k].copy()
+    stages["grid"] = best_v
+    _progress(progress, f"{label}: grid ({len(pts)} in parallel)")(1, 1, best_v)
+    # stage 2: DE, its population evaluated through map_fn
+    popsize = max(15, 2 * len(lo))
+    order = np.argsort(-vals)
+    init = pts[order[:popsize]].copy()
+    rng = np.random.default_rng(seed)
+    init[popsize // 2:] = lo + rng.random((popsize - popsize // 2, len(lo))) * (hi - lo)
+    if progress is not None:
+        progress.write("\n")
+    bar = _progress(progress, f"{label}: DE  ")
+    gen = [0]
+
+    def cb(*_a, **_k) -> bool:
+        gen[0] += 1
+        bar(gen[0], de_maxiter, best_v)
+        return False
+
+    de = differential_evolution(_Neg(obj), list(zip(lo, hi)), init=init, maxiter=de_maxiter, tol=1e-8, seed=seed,
+                                polish=False, callback=cb, updating="deferred",
+                                workers=lambda f, xs: map_fn(f, list(xs)))
+    count += int(de.nfev)
+    if -de.fun > best_v:
+        best_v, best_x = float(-de.fun), np.clip(de.x, lo, hi)
+    stages["de"] = best_v
+    # stage 3: multi-start local ascents in parallel from distinct good grid points and the DE optimum
+    starts = [pts[i] for i in _distinct_best(pts, vals, MULTISTART - 1, hi - lo, 0.5 / max(levels - 1, 1))]
+    starts.insert(0, best_x)
+    if progress is not None:
+        progress.write("\n")
+    _progress(progress, f"{label}: {len(starts)} local ascents in parallel")(0, 1, best_v)
+    for v, x, c in map_fn(functools.partial(polish_from, obj), starts):
+        count += c
+        if v > best_v:
+            best_v, best_x = v, x
+    stages["multistart"] = best_v
+    if progress is not None:
+        _progress(progress, f"{label}: {len(starts)} local ascents in parallel")(1, 1, best_v)
+        progress.write("\n")
+        progress.flush()
+    full = np.zeros(len(PARAM_NAMES))
+    full[: len(lo)] = best_x
+    return OptimResult(Biped5Params.from_array(full), best_v, count, time.monotonic() - t0, stages)
+
+
+@dataclass(frozen=True)
+class _Neg:
+    """``-obj(x)`` as a picklable callable (DE minimizes)."""
+
+    obj: DesignObjective
+
+    def __call__(self, x: np.ndarray) -> float:
+        return -self.obj(x)
+
+
 def baseline_params() -> Biped5Params:
     """The centre of Table II's bounds (point masses): a neutral parameter set for demos and benchmarks."""
     cfg = load_biped5()
@@ -537,6 +678,6 @@ def baseline_params() -> Biped5Params:
     return Biped5Params.from_array(x)
 
 
-__all__ = ["Biped5Params", "Biped5Config", "GridResult", "OptimResult", "load_biped5", "parse_params",
+__all__ = ["Biped5Params", "Biped5Config", "GridResult", "OptimResult", "DesignObjective", "polish_from", "load_biped5", "parse_params",
            "physical", "augmented_inertia", "stick_points", "pose_grid", "grid_objectives", "optimize",
            "baseline_params", "weights"]

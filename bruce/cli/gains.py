@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from bruce.cli.campaign import add_engine_args, engine_map
 from bruce.cli.common import add_json_flag, floats, print_json, require
 from bruce.errors import UserError
 
@@ -42,6 +43,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     o.add_argument("--inertia", action="store_true", help="also optimize the radii of gyration rb, rt, rs")
     o.add_argument("--seed", type=int, default=0)
     o.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_engine_args(o, "parallel grid and DE population, and a multi-start local stage; default: in this process")
     add_json_flag(o)
     o.set_defaults(func=_cmd_optimize)
 
@@ -133,9 +135,10 @@ def _cmd_optimize(args) -> int:
     n = _grid(args)
     require(2 <= args.levels <= 5, "--levels must be in 2..5")
     require(0 <= args.maxiter <= 10000, "--maxiter must be in 0..10000")
-    res = B.optimize(args.gain, args.rows, args.norm, n, wg, wa, cfg, optimize_inertia=args.inertia,
-                     levels=args.levels, de_maxiter=args.maxiter, seed=args.seed,
-                     progress=None if args.quiet else sys.stderr)
+    with engine_map(args) as map_fn:
+        res = B.optimize(args.gain, args.rows, args.norm, n, wg, wa, cfg, optimize_inertia=args.inertia,
+                         levels=args.levels, de_maxiter=args.maxiter, seed=args.seed,
+                         progress=None if args.quiet else sys.stderr, map_fn=map_fn)
     if args.json:
         print_json({"params": res.params.as_dict(), "objective": res.objective, "gain": args.gain,
                     "rows": args.rows, "norm": args.norm, "grid": n, "evaluations": res.n_evaluations,

@@ -14,6 +14,7 @@ import math
 import sys
 from typing import Any
 
+from bruce.cli.campaign import add_engine_args, engine_map
 from bruce.cli.common import add_json_flag, finite_float, positive_float, print_json
 from bruce.cli.plan import add_gait_args, gait_from_args
 from bruce.errors import UserError
@@ -66,6 +67,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                      "boundary from (3.109)-(3.110) and the viability kernel.")
     r.add_argument("--angles", type=_posint, default=16, help="number of evenly spaced directions (default 16)")
     r.add_argument("--tol", type=positive_float, default=1.0, help="bisection tolerance [N] (default 1)")
+    add_engine_args(r, "the directions in parallel; default: in this process")
     _common(r)
     r.set_defaults(func=cmd_region)
 
@@ -131,7 +133,8 @@ def cmd_region(args: argparse.Namespace) -> int:
             sys.stderr.write("\n")
         sys.stderr.flush()
 
-    out = force_region(g, exp, args.angles, args.preview, args.fixed_timing, args.tol, progress)
+    with engine_map(args) as map_fn:
+        out = force_region(g, exp, args.angles, args.preview, args.fixed_timing, args.tol, progress, map_fn=map_fn)
     diffs = [abs(s - t) for s, t in zip(out["max_force_sim"], out["max_force_theory"])
              if math.isfinite(s) and math.isfinite(t)]
     rel = [abs(s - t) / t for s, t in zip(out["max_force_sim"], out["max_force_theory"])

@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from bruce.cli.campaign import add_engine_args, engine_map
 from bruce.cli.common import add_json_flag, positive_float, print_json
 from bruce.errors import UserError
 
@@ -33,6 +34,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--base-frequency", type=positive_float, metavar="HZ",
                    help="fundamental of the series [Hz] (default from config/sysid.toml)")
     c.add_argument("--force", action="store_true", help="replace an existing --out")
+    add_engine_args(c, "the random starts in parallel; default: in this process")
     add_json_flag(c)
     c.set_defaults(func=_plan)
 
@@ -109,7 +111,9 @@ def _plan(args) -> int:
     s = ExcitationSettings.from_dict(cfg["excitation"])
     if args.base_frequency is not None:
         s = dataclasses.replace(s, f0=args.base_frequency)
-    exc, cond, feasible = optimize_excitation(robot, s, seed=args.seed, iterations=args.iters, starts=args.starts)
+    with engine_map(args) as map_fn:
+        exc, cond, feasible = optimize_excitation(robot, s, seed=args.seed, iterations=args.iters,
+                                                  starts=args.starts, map_fn=map_fn)
     if not feasible:
         raise UserError("no feasible excitation found (try more --starts or another --seed)")
     val = random_trajectory(robot, s, seed=args.seed + 1000)

@@ -16,6 +16,8 @@ symmetry at no extra optimization cost.
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -192,12 +194,24 @@ def feasibility_report(robot: RobotConfig, traj: FourierTrajectory, s: Excitatio
             "q_min": q.min(axis=0).tolist(), "q_max": q.max(axis=0).tolist()}
 
 
-def optimize_excitation(robot: RobotConfig, s: ExcitationSettings, seed: int = 0, iterations: int = 60,
-                        starts: int = 2) -> tuple[FourierTrajectory, float, bool]:
-    """Optimized excitation: ``(trajectory, condition number, feasible)``. ``starts`` random initial points (seeded),
-    each refined by L-BFGS-B (finite differences) for ``iterations`` iterations; the best feasible one is kept."""
+def refine_start(prob: _Problem, iterations: int, x0: np.ndarray) -> tuple[tuple[bool, float], FourierTrajectory,
+                                                                             float, bool]:
+    """One start of :func:`optimize_excitation`: L-BFGS-B from ``x0``, shrunk to feasible; ``(sort key,
+    trajectory, condition number, feasible)`` (module level, so that an executor can ship it to another process)."""
     from scipy.optimize import minimize
 
+    res = minimize(prob.cost, x0, method="L-BFGS-B", options={"maxiter": iterations, "eps": 1e-5})
+    traj, feasible = _shrink_to_feasible(prob, prob.unpack(res.x))
+    c = float(np.exp(prob.log_cond(traj)))
+    return (not feasible, c), traj, c, feasible
+
+
+def optimize_excitation(robot: RobotConfig, s: ExcitationSettings, seed: int = 0, iterations: int = 60,
+                        starts: int = 2, map_fn: Callable | None = None) -> tuple[FourierTrajectory, float, bool]:
+    """Optimized excitation: ``(trajectory, condition number, feasible)``. ``starts`` random initial points (seeded),
+    each refined by L-BFGS-B (finite differences) for ``iterations`` iterations; the best feasible one is kept.
+    ``map_fn(f, items)``: how the (independent) starts are refined, e.g. on a Dask cluster (``bruce sysid plan
+    --workers N``); default one after the other here. The result does not depend on it."""
     from bruce.model.limits import limit_params
 
     reg = FixedBaseRegressor.from_robot(robot)
@@ -212,18 +226,17 @@ def optimize_excitation(robot: RobotConfig, s: ExcitationSettings, seed: int = 0
     rng = np.random.default_rng(seed)
     L = s.harmonics
     w = 2 * np.pi * s.f0
-    best = None
+    x0s = []
     for _ in range(starts):
         # amplitudes a/(l w) start at a fraction of the half range, split over the harmonics
         half = 0.5 * (hi - lo)
         amp = rng.uniform(-1, 1, size=(2, 5, L)) * (0.35 * half[None, :, None] / L) * (w * np.arange(1, L + 1))
-        x0 = np.concatenate([0.5 * (lo + hi), amp[0].ravel(), amp[1].ravel()])
-        res = minimize(prob.cost, x0, method="L-BFGS-B", options={"maxiter": iterations, "eps": 1e-5})
-        traj, feasible = _shrink_to_feasible(prob, prob.unpack(res.x))
-        c = float(np.exp(prob.log_cond(traj)))
-        key = (not feasible, c)
-        if best is None or key < best[0]:
-            best = (key, traj, c, feasible)
+        x0s.append(np.concatenate([0.5 * (lo + hi), amp[0].ravel(), amp[1].ravel()]))
+    one = functools.partial(refine_start, prob, iterations)
+    best = None
+    for r in (map_fn(one, x0s) if map_fn is not None else map(one, x0s)):
+        if best is None or r[0] < best[0]:      # strict: the first of equal starts, as in start order
+            best = r
     assert best is not None
     return best[1], best[2], best[3]
 

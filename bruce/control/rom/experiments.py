@@ -6,6 +6,7 @@ World = heading frame here (the walker goes straight along +x). Angles in degree
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any, Callable
@@ -165,17 +166,34 @@ def sim_max_force(params: GaitParams, exp: Experiment, angle_deg: float, preview
     return lo
 
 
+def direction_max_force(params: GaitParams, exp: Experiment, preview: int | None, fixed_timing: bool, tol: float,
+                        angle_deg: float) -> tuple[float, float]:
+    """``(simulated, theoretical)`` largest survived force [N] in one direction: one independent evaluation of
+    :func:`force_region` (module level, so that an executor can ship it to another process)."""
+    ft = theory_max_force(params, exp, angle_deg, fixed_timing)
+    start = 1.2 * ft if math.isfinite(ft) and ft > 0 else None
+    return sim_max_force(params, exp, angle_deg, preview, fixed_timing, tol, start), ft
+
+
 def force_region(params: GaitParams, exp: Experiment, angles: int = 16, preview: int | None = None,
                  fixed_timing: bool = False, tol: float = 1.0,
-                 progress: Callable[[int, int], None] | None = None) -> dict[str, Any]:
-    """Simulated and theoretical maximum force for ``angles`` evenly spaced push directions (figure 3.6)."""
+                 progress: Callable[[int, int], None] | None = None,
+                 map_fn: Callable[[Callable[[float], Any], list[float]], list[Any]] | None = None) -> dict[str, Any]:
+    """Simulated and theoretical maximum force for ``angles`` evenly spaced push directions (figure 3.6).
+
+    ``map_fn(f, items)``: how the directions (independent) are evaluated, e.g. on a Dask cluster (``bruce rom region
+    --workers N``); default in this process, one after the other. ``progress(i, n)`` after each direction (with a
+    ``map_fn``: once, at the end)."""
     angs = [360.0 * i / angles for i in range(angles)]
-    sim, th = [], []
-    for i, a in enumerate(angs):
-        ft = theory_max_force(params, exp, a, fixed_timing)
-        start = 1.2 * ft if math.isfinite(ft) and ft > 0 else None
-        sim.append(sim_max_force(params, exp, a, preview, fixed_timing, tol, start))
-        th.append(ft)
+    one = functools.partial(direction_max_force, params, exp, preview, fixed_timing, tol)
+    if map_fn is None:
+        res = []
+        for i, a in enumerate(angs):
+            res.append(one(a))
+            if progress is not None:
+                progress(i + 1, angles)
+    else:
+        res = list(map_fn(one, angs))
         if progress is not None:
-            progress(i + 1, angles)
-    return {"angles_deg": angs, "max_force_sim": sim, "max_force_theory": th}
+            progress(angles, angles)
+    return {"angles_deg": angs, "max_force_sim": [r[0] for r in res], "max_force_theory": [r[1] for r in res]}
