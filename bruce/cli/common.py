@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import difflib
 import json
 import math
 import re
@@ -14,16 +15,67 @@ import numpy as np
 from bruce.errors import UserError
 
 
+_ROLE = re.compile(r":(?:mod|func|class|meth|attr|data|exc|obj|ref):`~?([^`]+)`")
+_LITERAL = re.compile(r"``([^`]+)``")
+_LIST_ITEM = re.compile(r"^\s*(?:[-*]\s|\d+[.)]\s|\S+ {2,}\S)")
+
+
+def plain_text(text: str) -> str:
+    """Docstring markup as a terminal shows it: Sphinx roles become their target, double-backquoted literals become
+    single-quoted. Help texts come from docstrings written for the API docs; ``--help`` is read as plain text."""
+    return _LITERAL.sub(r"'\1'", _ROLE.sub(r"\1", text))
+
+
+class HelpFormatter(argparse.HelpFormatter):
+    """argparse's formatter with plain text (:func:`plain_text`) and the line structure of descriptions kept:
+    paragraphs are refilled, but a paragraph of list lines (``- item``, ``1. item``, ``key  meaning``) keeps one
+    line per item instead of being squashed into one."""
+
+    def _fill_text(self, text: str, width: int, indent: str) -> str:
+        out = []
+        for para in re.split(r"\n\s*\n", plain_text(text).strip("\n")):
+            lines = para.splitlines()
+            if len(lines) > 1 and all(_LIST_ITEM.match(ln) or ln.startswith("  ") for ln in lines[1:]):
+                out.append("\n".join(indent + ln.rstrip() for ln in lines))
+            else:
+                out.append(super()._fill_text(para, width, indent))
+        return "\n\n".join(out)
+
+    def _split_lines(self, text: str, width: int) -> list[str]:
+        return super()._split_lines(plain_text(text), width)
+
+
+class _SubParsers(argparse._SubParsersAction):
+    """Subcommands whose ``--help`` describes them: a subparser added with ``help=`` only (the one-line summary of
+    the parent's list) gets that line as its description too."""
+
+    def add_parser(self, name: str, **kwargs: Any) -> argparse.ArgumentParser:
+        if kwargs.get("help") and not kwargs.get("description"):
+            kwargs["description"] = kwargs["help"][0].upper() + kwargs["help"][1:] + "."
+        return super().add_parser(name, **kwargs)
+
+
 class Parser(argparse.ArgumentParser):
     """ArgumentParser that reports bad arguments in one line (``bruce <cmd>: error: ...``) and exits with 2.
 
     Values starting with a negative number (``--theta -1.57,1.57,0,0,0``) are taken as values, not options
-    (Python 3.13's rule; 3.11 only accepted plain numbers like ``-1.5``).
+    (Python 3.13's rule; 3.11 only accepted plain numbers like ``-1.5``). Help is plain text
+    (:class:`HelpFormatter`).
     """
 
     def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", HelpFormatter)
         super().__init__(*args, **kwargs)
+        self.register("action", "parsers", _SubParsers)
         self._negative_number_matcher = re.compile(r"^-\.?\d")
+
+    def unknown_arguments(self, extras: list[str]) -> None:
+        """Report arguments this (sub)command does not take, with the closest option as a suggestion; exits 2."""
+        opts = [o for a in self._actions for o in a.option_strings]
+        flag = next((x for x in extras if x.startswith("-")), extras[0])
+        close = difflib.get_close_matches(flag.split("=", 1)[0], opts, n=1)
+        hint = f"; did you mean {close[0]}?" if close else ""
+        self.error(f"unrecognized arguments: {' '.join(extras)}{hint}")
 
     def error(self, message: str) -> None:  # type: ignore[override]
         sys.stderr.write(f"{self.prog}: error: {message} (see --help)\n")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import importlib
 import pkgutil
 import sys
@@ -26,9 +27,25 @@ def build_parser() -> Parser:
     return parser
 
 
+def _command_parser(parser: Parser, argv: list[str]) -> Parser:
+    """The deepest (sub)command parser that ``argv`` names (``bruce sim --vxx`` -> the ``sim`` parser)."""
+    p = parser
+    for tok in argv:
+        subs = [a for a in p._actions if isinstance(a, argparse._SubParsersAction)]
+        if not subs or tok not in subs[0].choices:
+            if not tok.startswith("-") and subs:
+                break
+            continue
+        p = subs[0].choices[tok]
+    return p
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args, extras = parser.parse_known_args(argv)
+    if extras:  # reported by the command that was given them, not by 'bruce'
+        _command_parser(parser, argv).unknown_arguments(extras)
     func = getattr(args, "func", None)
     if func is None:
         # a command group without its subcommand, or no command at all

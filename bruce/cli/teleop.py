@@ -55,7 +55,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("teleop", help="keyboard cockpit for a running stack (writes the user segment)",
                        description="Keyboard cockpit: walk/stop, velocity and yaw-rate steps within the user "
                        "segment's limits, CoM height and torso offsets, an always-available stop (space) and "
-                       "e-stop (x). Shows state and loop health. " + KEYS)
+                       "e-stop (x). Shows state and loop health.\n\n" + KEYS)
     p.add_argument("--robot", metavar="NAME", help="namespace of the running stack (default: config robot name)")
     p.add_argument("--keys", metavar="KEYS", help="non-interactive: apply these keys in order and exit (scripts, "
                    "tests), e.g. --keys 'ww\\r'")
