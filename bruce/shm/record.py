@@ -139,6 +139,7 @@ class Recorder:
         self._wthread: threading.Thread | None = None
         self._error: BaseException | None = None
         self._result: dict[str, Any] | None = None
+        self.failed = ""  # why recording stopped early (the file could not be written: disk full, size limit)
 
     # ------------------------------------------------------------------ life cycle
     def start(self) -> "Recorder":
@@ -199,23 +200,38 @@ class Recorder:
 
         with self._lock:
             if self._writer is not None:
-                self._drain(limit=None)
-                res = self.summary()
-                self._writer.add_metadata(fmt.META_STATS, {"json": json.dumps(res)})
-                self._writer.finish()
+                try:
+                    if not self.failed:
+                        self._drain(limit=None)
+                        res = self.summary()
+                        self._writer.add_metadata(fmt.META_STATS, {"json": json.dumps(res)})
+                        self._writer.finish()
+                except OSError as e:  # the disk filled up at the very end: the chunks before it stay readable
+                    self._fail(e)
                 self._writer = None
         if self._file is not None:
-            self._file.close()
+            try:
+                self._file.close()
+            except OSError as e:
+                self._fail(e)
         self._result = self.summary()
         if self._error is not None:
             raise self._error
         return self._result
 
+    def _fail(self, e: OSError) -> None:
+        """The file cannot be written any more (ENOSPC, EFBIG, EIO): stop recording, keep the summary (#19). What
+        was written before stays readable (``bruce log repair`` completes the file)."""
+        if not self.failed:
+            n = sum(st.messages for st in self.stats.values())
+            self.failed = f"{self.path}: {e.strerror or e} after {n} queued messages: recording stopped"
+        self._stop.set()
+
     def summary(self) -> dict[str, Any]:
         """``{"namespace", "path", "messages", "gaps", "duration_s", "segments": {name: SegmentStats}}`` now."""
         end = self.stopped_ns or time.time_ns()
         segs = {k: v.to_json() for k, v in sorted(self.stats.items())}
-        return {"namespace": self.namespace, "path": self.path, "priority": self.priority,
+        return {"namespace": self.namespace, "path": self.path, "priority": self.priority, "failed": self.failed,
                 "messages": sum(s["messages"] for s in segs.values()),
                 "gaps": sum(s["gaps"] for s in segs.values()),
                 "bytes": sum(s["bytes"] for s in segs.values()),
@@ -368,6 +384,8 @@ class Recorder:
                 if now - last_scan >= SCAN_S:
                     self._scan()
                     last_scan = now
+        except OSError as e:  # the file cannot be written (disk full): a health fault, not a crash
+            self._fail(e)
         except BaseException as e:  # noqa: BLE001 - reported by stop()
             self._error = e
             self._stop.set()
@@ -424,6 +442,17 @@ class RecorderProcess:
         raise UserError(f"recorder pid {self.proc.pid} exited with code {self.proc.returncode} without stats"
                         + (f": {tail[-1]}" if tail else ""))
 
+    def failure(self) -> str | None:
+        """Live check (the supervisor's health loop): None while recording; the reason once the recorder stopped
+        by itself (it could not write the file, or died). Never blocks for long."""
+        if self.proc.poll() is None:
+            return None
+        try:
+            res = self.stop(timeout=1.0)
+        except Exception as e:  # noqa: BLE001 - died without stats
+            return f"recorder died: {e}"
+        return res.get("failed") or f"recorder exited (code {self.proc.returncode})"
+
     def kill(self) -> None:
         """SIGKILL the recorder (the file stays readable up to its last completed chunk)."""
         if self.proc.poll() is None:
@@ -444,6 +473,10 @@ class RecorderThread:
 
     def stop(self, timeout: float = 10.0) -> dict[str, Any]:
         return self.recorder.stop()
+
+    def failure(self) -> str | None:
+        """None while recording; why it stopped by itself otherwise (see :meth:`RecorderProcess.failure`)."""
+        return self.recorder.failed or None
 
 
 def start_recorder(namespace: str | None, path: str, segments: Sequence[str] | None = None, *,
@@ -620,6 +653,8 @@ def _cmd_record(args: argparse.Namespace) -> int:
     else:
         print(f"{res['path']}: {res['messages']} messages from {len(res['segments'])} segments in "
               f"{res['duration_s']:.1f} s, {res['gaps']} gaps")
+        if res.get("failed"):
+            print(f"RECORDING FAILED: {res['failed']}")
         for name, s in res["segments"].items():
             print(f"  {name:16s} {s['messages']:8d} msgs  gaps {s['gaps']}"
                   + (f"  restarts {s['restarts']}" if s["restarts"] else ""))

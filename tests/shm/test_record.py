@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import signal
+import json
 import subprocess
 import sys
 import time
@@ -374,3 +375,42 @@ def test_ad_hoc_dtype_segment_is_recorded_without_units(ns, tmp_path):
     np.testing.assert_array_equal(ch.records["k"], np.arange(1, 6))
     assert ch.records["v"].shape == (5, 2, 3) and ch.records["v"][4, 1, 2] == 2.5
     assert ch.schema.dtype == dt and ch.schema.field("v").unit == ""
+
+
+def test_recorder_failing_mid_run_is_reported_and_the_summary_kept(ns, tmp_path):
+    """Attack: the disk fills up mid-run (here: RLIMIT_FSIZE of 64 kB on the recorder process). The recorder stops
+    recording, is seen as failed while the stack still runs (failure()), its summary is still returned, and the
+    file written before the failure reads back."""
+    import textwrap
+
+    from bruce.log.reader import read_log
+
+    path = tmp_path / "full.mcap"
+    code = textwrap.dedent(f"""
+        import json, resource, time
+        from bruce.shm import Segment
+        from bruce.shm.record import start_recorder
+        from bruce.shm.schemas import STATE
+        seg = Segment.create("state", STATE, namespace={ns!r})
+        resource.setrlimit(resource.RLIMIT_FSIZE, (64_000, 64_000))  # inherited by the recorder child
+        rec = start_recorder({ns!r}, {str(path)!r}, compression="none", flush_interval=0.05, encoding="raw")
+        r = STATE.zeros()
+        failure = None
+        for k in range(4000):  # 1.3 kB records: the limit is reached after ~50
+            r["tick"] = k
+            seg.write(r)
+            time.sleep(0.001)
+            if k % 50 == 0 and rec.failure() is not None:
+                failure = rec.failure()
+                break
+        stats = rec.stop()
+        seg.close(unlink=True)
+        print(json.dumps({{"failure": failure, "stats": stats}}))
+    """)
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout.strip().splitlines()[-1])
+    assert out["failure"] and "File too large" in out["failure"], out
+    assert "File too large" in out["stats"]["failed"] and out["stats"]["messages"] > 0
+    log = read_log(str(path))
+    assert log.truncated and len(log.channels["state"]) > 0
