@@ -23,6 +23,7 @@ debounced), optionally gated by the planner's phase (a leg the phase calls swing
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -32,7 +33,6 @@ import pinocchio as pin
 from bruce.config import RobotConfig, load_toml
 from bruce.control import estimator_kernels as K
 from bruce.control.contact import Phase, stance_legs
-from bruce.control.rotations import quat_xyzw
 from bruce.errors import ConfigError
 from bruce.model.pin_model import NQ, NV, build_model
 
@@ -225,9 +225,10 @@ class Estimator:
         o.ticks = int(m[K.M_TICKS])
         o.dt_clamped = int(m[K.M_DT_CLAMPED])
         R = o.R_wb
-        quat_xyzw(R, o.quat_wb)
-        K.pack_model_state(o.p_wb, o.w_bb, self._qj, o.dq_joints, o.quat_wb, o.q, o.v, o.q_joints, self._qb,
-                           self._vb)
+        qt = o.quat_wb
+        K.quat_unnormalised(R, qt)                      # quat_xyzw(R, qt) in two kernels around its BLAS dot
+        K.pack_model_state(o.p_wb, o.w_bb, self._qj, o.dq_joints, qt, math.sqrt(qt @ qt), o.q, o.v, o.q_joints,
+                           self._qb, self._vb)
         np.matmul(o.v_wb, R, out=self._vb3)             # numpy (BLAS) products kept: same bits as before
         o.v[:3] = self._vb3
         # CoM: base-frame position and velocity (incl. w x c) from pinocchio, then to world

@@ -296,11 +296,48 @@ def cf_step(t, acc, gyr, qj, dqj, raw_con, phase_allow, prm, kin,
 
 
 @njit(cache=True)
-def pack_model_state(p_wb, w_bb, qj, dq, quat, q, v, q_joints, qb, vb):
-    """The model configuration/velocity outputs after :func:`cf_step`: ``q = [p_wb, quat, qj]``,
-    ``v[3:] = [w_bb, dq]`` (``v[:3] = v_wb R`` stays a numpy product, as does the quaternion, whose normalisation is
-    a BLAS dot), ``q_joints = qj`` and the base-frame CoM inputs ``qb[7:] = qj``, ``vb[3:6] = w_bb``,
+def quat_unnormalised(R, quat):
+    """The quaternion ``(x, y, z, w)``, ``w >= 0``, of rotation ``R`` before its final normalisation: the scalar
+    steps of :func:`bruce.control.rotations.quat_xyzw` (same expressions, so the same bits); the caller divides by
+    ``sqrt(quat @ quat)`` (a BLAS dot, kept in numpy) through :func:`pack_model_state`."""
+    t = R[0, 0] + R[1, 1] + R[2, 2]
+    if t > 0.0:
+        s = 2.0 * np.sqrt(t + 1.0)
+        quat[3] = 0.25 * s
+        quat[0] = (R[2, 1] - R[1, 2]) / s
+        quat[1] = (R[0, 2] - R[2, 0]) / s
+        quat[2] = (R[1, 0] - R[0, 1]) / s
+    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
+        quat[3] = (R[2, 1] - R[1, 2]) / s
+        quat[0] = 0.25 * s
+        quat[1] = (R[0, 1] + R[1, 0]) / s
+        quat[2] = (R[0, 2] + R[2, 0]) / s
+    elif R[1, 1] > R[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
+        quat[3] = (R[0, 2] - R[2, 0]) / s
+        quat[0] = (R[0, 1] + R[1, 0]) / s
+        quat[1] = 0.25 * s
+        quat[2] = (R[1, 2] + R[2, 1]) / s
+    else:
+        s = 2.0 * np.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
+        quat[3] = (R[1, 0] - R[0, 1]) / s
+        quat[0] = (R[0, 2] + R[2, 0]) / s
+        quat[1] = (R[1, 2] + R[2, 1]) / s
+        quat[2] = 0.25 * s
+    if quat[3] < 0.0:
+        for i in range(4):
+            quat[i] *= -1.0
+
+
+@njit(cache=True)
+def pack_model_state(p_wb, w_bb, qj, dq, quat, norm, q, v, q_joints, qb, vb):
+    """The model configuration/velocity outputs after :func:`cf_step`: ``quat /= norm`` (the normalisation of
+    :func:`quat_unnormalised`), ``q = [p_wb, quat, qj]``, ``v[3:] = [w_bb, dq]`` (``v[:3] = v_wb R`` stays a
+    numpy product), ``q_joints = qj`` and the base-frame CoM inputs ``qb[7:] = qj``, ``vb[3:6] = w_bb``,
     ``vb[6:] = dq``. One call instead of ten numpy slice copies."""
+    for i in range(4):
+        quat[i] = quat[i] / norm
     for i in range(3):
         q[i] = p_wb[i]
         v[3 + i] = w_bb[i]
@@ -343,6 +380,8 @@ def warm_up() -> None:
             np.zeros(4, dtype=np.bool_), np.zeros(2, dtype=np.bool_), np.zeros((2, 3)), np.zeros((4, 3)),
             np.zeros((4, 3)), np.zeros((2, 3)), np.zeros((2, 3)), np.zeros((2, 3)), np.zeros((2, 3)),
             np.zeros((2, 3, 3)))
-    pack_model_state(z3, z3, z10, z10.copy(), np.array([0.0, 0.0, 0.0, 1.0]), np.zeros(17), np.zeros(16),
-                     z10.copy(), np.zeros(17), np.zeros(16))
+    quat = np.array([0.0, 0.0, 0.0, 1.0])
+    quat_unnormalised(np.eye(3), quat)
+    pack_model_state(z3, z3, z10, z10.copy(), quat, 1.0, np.zeros(17), np.zeros(16), z10.copy(), np.zeros(17),
+                     np.zeros(16))
     com_outputs(z3, z3, z3, z3, 1.0, z3.copy(), z3.copy(), z3.copy())
