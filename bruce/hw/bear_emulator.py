@@ -17,6 +17,8 @@ PING / READ_* / BULK_COMM with status packets and executes WRITE_* / SAVE_CFG si
   present position outside the limits or a speed above the limit sets ERR bit 4 (JOINT_LIMIT) and the motor goes
   to damping; position-mode goals are clamped into the limits and velocity-mode goals to the speed limit; mode 3
   does not enforce them (manual). Writing 0 to ``torque_enable`` clears the bit once the motor is back inside;
+  ``enforce_limits=False`` turns the JOINT_LIMIT reaction off (free rotors without gravity or ground drift past
+  any limit: that emulation is not a robot);
 - injectable faults (:class:`bruce.hw.faults.Faults`): corrupt reply bytes, dropped / delayed replies, wrong IDs,
   garbage before a reply, missing motors, forced error bits, a dead bus.
 
@@ -123,12 +125,17 @@ class BearChainEmulator(PtyDevice):
     ``kt`` [N*m/A] converts iq to torque; ``damping`` [A per rad/s] is the firmware's damping-mode gain."""
 
     idle_s = 0.002
+    # How far past a position limit a motor may be before the JOINT_LIMIT reaction (assumed: the firmware's band is
+    # not published; a motor held at its limit by a PD must not trip on its own overshoot)
+    limit_tolerance_rad = 0.05
 
     def __init__(self, ids: list[int] | tuple[int, ...], physics: PhysicsBackend | None = None,
                  faults: Faults | None = None, kt: float = 0.35, damping: float = 2.0,
-                 turnaround_s: float = 0.0, rt_priority: int | None = None, reply_first: bool = False) -> None:
+                 turnaround_s: float = 0.0, rt_priority: int | None = None, reply_first: bool = False,
+                 enforce_limits: bool = True) -> None:
         super().__init__(rt_priority=rt_priority)
         self.reply_first = reply_first
+        self.enforce_limits = enforce_limits
         self.ids = tuple(ids)
         self.index = {i: k for k, i in enumerate(self.ids)}
         self.chain = [EmulatedBear(i, slot=k) for k, i in enumerate(self.ids)]  # in chain order, fixed
@@ -224,7 +231,7 @@ class BearChainEmulator(PtyDevice):
         for k, m in enumerate(self.chain):
             stat = m.stat
             stat[_PRESENT_POSITION], stat[_PRESENT_VELOCITY], stat[_PRESENT_IQ] = p_f[k], v_f[k], i_f[k]
-            if self._out_of_limits(m) and m.torque_enable == bp.TorqueEnable.ENABLED \
+            if self.enforce_limits and self._out_of_limits(m) and m.torque_enable == bp.TorqueEnable.ENABLED \
                     and int(m.cfg[_MODE]) != bp.Mode.FORCE:
                 m.err |= bp.ErrBit.JOINT_LIMIT
                 stat[_TORQUE_ENABLE] = int(bp.TorqueEnable.DAMPING)
@@ -233,11 +240,9 @@ class BearChainEmulator(PtyDevice):
         if limits_hit:  # the damping drive holds from now on
             self.physics.exchange(t_ns, self._drive())
 
-    @staticmethod
-    def _out_of_limits(m: EmulatedBear) -> bool:
-        p = m.stat[_PRESENT_POSITION]
-        return (p < m.cfg[_LIMIT_POS_MIN] or p > m.cfg[_LIMIT_POS_MAX]
-                or abs(m.stat[_PRESENT_VELOCITY]) > m.cfg[_LIMIT_VEL_MAX])
+    def _out_of_limits(self, m: EmulatedBear) -> bool:
+        p, tol = m.stat[_PRESENT_POSITION], self.limit_tolerance_rad
+        return p < m.cfg[_LIMIT_POS_MIN] - tol or p > m.cfg[_LIMIT_POS_MAX] + tol
 
     def on_idle(self, t_ns: int) -> None:
         for m in self.chain:

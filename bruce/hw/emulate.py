@@ -66,7 +66,8 @@ def run(ports_file: str, hil: bool = True, inject: tuple[str, ...] = (), duratio
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
-    bear = BearChainEmulator(actuator_ids(robot), physics, faults, kt=robot.actuators.torque_constant).start()
+    bear = BearChainEmulator(actuator_ids(robot), physics, faults, kt=robot.actuators.torque_constant,
+                             enforce_limits=hil).start()  # free rotors (--no-hil) drift past the joint limits
     imu = ImuBoardEmulator(source, imu_faults, nominal_cmd_period_s=1.0).start()
     try:
         tmp = Path(ports_file).with_suffix(".tmp")
