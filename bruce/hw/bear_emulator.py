@@ -14,9 +14,9 @@ PING / READ_* / BULK_COMM with status packets and executes WRITE_* / SAVE_CFG si
   tool assumes; the manual's range 0..0xFC is enforced, a value outside it is ignored); two motors given one ID
   both answer and their replies collide on the wire (emulated as one garbled packet);
 - position and velocity limits (config ``limit_position_min/max``, ``limit_velocity_max``): in modes 0-2 a
-  present position outside the limits or a speed above the limit sets ERR bit 4 (JOINT_LIMIT) and the motor goes
-  to damping; position-mode goals are clamped into the limits and velocity-mode goals to the speed limit; mode 3
-  does not enforce them (manual). Writing 0 to ``torque_enable`` clears the bit once the motor is back inside;
+  present position more than ``limit_tolerance_rad`` outside the limits sets ERR bit 4 (JOINT_LIMIT) and the motor
+  goes to damping; position-mode goals are clamped into the limits and velocity-mode goals to the speed limit;
+  mode 3 does not enforce them (manual). Writing 0 to ``torque_enable`` clears the bit once the motor is back inside;
   ``enforce_limits=False`` turns the JOINT_LIMIT reaction off (free rotors without gravity or ground drift past
   any limit: that emulation is not a robot);
 - injectable faults (:class:`bruce.hw.faults.Faults`): corrupt reply bytes, dropped / delayed replies, wrong IDs,
