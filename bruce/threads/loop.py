@@ -29,6 +29,7 @@ from bruce.config import RuntimeConfig, load_runtime
 from bruce.control.dcm.params import load_gait
 from bruce.shm import Segment
 from bruce.shm.errors import SegmentNotFound, ShmError
+from bruce.shm.estop import EstopMonitor
 from bruce.shm.schemas import SCHEMAS, Field, ProcState, Schema
 from bruce.threads.overrun import Action, FallRule, FaultKind, OverrunRule, safe_action
 
@@ -172,6 +173,8 @@ class Gate:
         self.sup: Segment | None = None
         self.action = Action.RUN
         self.fell_t_ns: int | None = None
+        # the e-stop latch any local tool sets (bruce shm estop, #19): damps the driver while latched
+        self.estop = EstopMonitor(namespace) if namespace is not None else None
 
     def _verdict(self) -> Action:
         """The stack's action from the supervisor segment (overruns only; falls act locally, see the module)."""
@@ -202,7 +205,8 @@ class Gate:
             u = inputs["user"].copy()
             u["walk"], u["vx"], u["vy"], u["yaw_rate"] = 0, 0.0, 0.0, 0.0
             inputs["user"] = u
-        return self.action >= Action.DAMP or self.fell_t_ns is not None
+        latched = self.estop is not None and self.estop.active()
+        return self.action >= Action.DAMP or self.fell_t_ns is not None or latched
 
     def filter_outputs(self, outputs: dict) -> dict:
         """The driver writes ``user`` as a scenario's operator: the verdict applies to what it publishes too."""
@@ -215,6 +219,8 @@ class Gate:
         if self.sup is not None:
             self.sup.close()
             self.sup = None
+        if self.estop is not None:
+            self.estop.close()
 
 
 def driver_step(driver, tick: int, t: float, inputs: dict, written_ns: dict[str, int], now_ns: int,
