@@ -64,7 +64,10 @@ def add_scenario_arguments(p: argparse.ArgumentParser, default_runner: str) -> N
     p.add_argument("--random-pushes", metavar="N:FMIN-FMAX:DURMIN-DURMAX",
                    help="N pushes at random times, angles, forces [N], durations [s] and bodies (deterministic for "
                         "bruce sim --seed); with --push: both; replaces the scenario's")
-    p.add_argument("--terrain", choices=TERRAINS, help="terrain (default: the scenario's)")
+    p.add_argument("--terrain", choices=TERRAINS, help="terrain (default: the scenario's): flat, slats, seesaw, rough "
+                   "(+-1.5 cm height field), soft (compliant mat, 1-2 cm sink), sliding (loose boards)")
+    p.add_argument("--terrain-seed", type=int, metavar="S", help="seed of the random terrains (rough, slats, sliding; "
+                   "default: config/sim.toml)")
     p.add_argument("--gait", metavar="G", type=gait_name_arg,
                    help="gait: walk, run, hop1, hop2 or dance (parameter sets of config/gait.toml; default: walk)")
     p.add_argument("--runner", choices=RUNNERS, default=default_runner,

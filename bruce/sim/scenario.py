@@ -14,6 +14,7 @@ import numpy as np
 from bruce.config import load_toml
 from bruce.errors import UserError
 from bruce.sim.push import PUSH_BODIES, Push
+from bruce.sim.terrain import with_seed
 
 
 @dataclass(frozen=True)
@@ -199,10 +200,10 @@ def parse_sensor_fault(text: str) -> SensorFault:
 def with_overrides(base: Scenario, duration: float | None = None, vx: float | None = None, vy: float | None = None,
                    yaw_rate: float | None = None, pushes: list[Push] | None = None, terrain: str | None = None,
                    gait: str | None = None, sensor_faults: list[SensorFault] | None = None,
-                   random: RandomPushes | None = None, seed: int = 0) -> Scenario:
+                   random: RandomPushes | None = None, seed: int = 0, terrain_seed: int | None = None) -> Scenario:
     """Apply command-line overrides. A velocity override replaces every walking command's velocity. ``pushes`` and
     the ``random`` pushes (:func:`random_pushes` with ``seed``, over the final duration) together replace the
-    scenario's pushes."""
+    scenario's pushes. ``terrain_seed`` makes the terrain ``NAME@SEED`` (:func:`bruce.sim.terrain.with_seed`)."""
     s = base
     if vx is not None or vy is not None or yaw_rate is not None:
         moving = [c for c in s.commands if c.walk and (c.vx or c.vy or c.yaw_rate)]
@@ -227,6 +228,8 @@ def with_overrides(base: Scenario, duration: float | None = None, vx: float | No
         s = replace(s, pushes=tuple(pushes))
     if terrain is not None:
         s = replace(s, terrain=terrain)
+    if terrain_seed is not None:
+        s = replace(s, terrain=with_seed(s.terrain, terrain_seed))
     if sensor_faults:
         s = replace(s, sensor_faults=tuple(sensor_faults))
     return s

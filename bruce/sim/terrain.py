@@ -126,13 +126,14 @@ def rough_xml(p: dict[str, Any], seed: int) -> tuple[str, str, float]:
     """``(asset, world, level)`` of the rough terrain: a MuJoCo height field over the grid of :func:`rough_heights`.
 
     MuJoCo scales the elevation data to ``[0, size_z]`` from its minimum to its maximum, so the geom sits at
-    ``level + min(h)`` and ``size_z = max(h) - min(h)``: the surface is then exactly ``level + h``."""
+    ``level + min(h)`` and ``size_z = max(h) - min(h)``: the surface is then exactly ``level + h`` (to the 6 digits
+    written; tests/sim/test_terrain.py ray-casts it)."""
     x, y, h = rough_heights(p, seed)
     level = float(p["level"])
     lo, hi = float(h.min()), float(h.max())
     span = max(hi - lo, 1e-6)
     hx, hy = 0.5 * (x[-1] - x[0]), 0.5 * (y[-1] - y[0])
-    elev = " ".join(f"{v:.6g}" for v in (h - lo).ravel())
+    elev = " ".join(f"{v:.6g}" for v in (h - lo)[::-1].ravel())   # MuJoCo's first row is the +y edge
     asset = (f'<hfield name="rough" nrow="{len(y)}" ncol="{len(x)}" size="{hx:.6g} {hy:.6g} {span:.6g} 0.01" '
              f'elevation="{elev}"/>')
     world = (f'<geom name="rough" type="hfield" hfield="rough" pos="{0.5 * (x[0] + x[-1]):.6g} '

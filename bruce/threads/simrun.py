@@ -37,7 +37,8 @@ def build_scenario(args: argparse.Namespace):
     faults = [parse_sensor_fault(f) for f in (getattr(args, "sensor_fault", None) or [])]
     return with_overrides(scenario(default_scenario(args)), duration=args.duration, vx=args.vx, vy=args.vy,
                           yaw_rate=args.yaw_rate, pushes=pushes, terrain=args.terrain, gait=args.gait,
-                          sensor_faults=faults, random=rnd, seed=getattr(args, "seed", 0))
+                          sensor_faults=faults, random=rnd, seed=getattr(args, "seed", 0),
+                          terrain_seed=getattr(args, "terrain_seed", None))
 
 
 def summarize(driver, scenario, wall_s: float, timing_extra: dict | None = None,
