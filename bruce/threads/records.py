@@ -13,7 +13,7 @@ from bruce.control.contact import Phase
 from bruce.control.estimator import EstimatorOutput
 from bruce.control.rotations import rot_x, rot_y, rot_z, yaw_of
 from bruce.control.walking import OperatorCommand, WalkingOutput
-from bruce.control.wbc import JointCommand, WbcReferences
+from bruce.control.wbc import WbcCommand, WbcReferences
 from bruce.shm.schemas import COMMAND_JOINTS, PLAN, STATE, USER
 
 _POINT = {"toe": 0, "heel": 1, "mid": 2, "ankle": 3}
@@ -164,14 +164,11 @@ def plan_to_references(rec: np.void, st: StateView, ref: WbcReferences) -> WbcRe
     return ref
 
 
-def command_to_record(c: JointCommand, rec: np.void, deadline_ns: int) -> None:
-    """Fill a ``command_joints`` record from the WBC's command."""
-    rec["mode"] = c.mode
-    rec["tau_ff"] = c.tau_ff
-    rec["q_ref"] = c.q_ref
-    rec["dq_ref"] = c.dq_ref
-    rec["kp"] = c.kp
-    rec["kd"] = c.kd
+def command_to_record(c: WbcCommand, rec: np.void, deadline_ns: int) -> None:
+    """Fill a ``command_joints`` record from the WBC's command: the one joint-command type's fields
+    (:meth:`bruce.control.joint_command.JointCommand.to_record`), then the controller's counters. ``deadline_ns`` is
+    informational only: every driver judges a command's age from the blackboard's write time, never from it."""
+    c.to_record(rec)
     rec["deadline_ns"] = deadline_ns
     st = c.status
     rec["solver_failures"] = st.solver_failures

@@ -152,6 +152,8 @@ class SimDriverComponent(Component):
         if cmd is not None:
             self.controller_counters = {k: int(cmd[k]) for k in ("solver_failures", "fallback_ticks",
                                                                   "saturation_ticks", "safety_stop")}
+            # records the driver refused (non-finite, negative gain, bad mode, written in its future): counted
+            self.controller_counters["rejected_commands"] = sum(self.command_counters()["rejected"].values())
         pl = inputs.get("plan")
         if pl is not None:
             self.controller_counters["planner_failures"] = int(pl["qp_failures"])

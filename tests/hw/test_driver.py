@@ -47,7 +47,7 @@ def test_ramp_to_stand_then_commands(robot, hw):
         t_end = time.monotonic() + 2.0
         while time.monotonic() < t_end:  # settle in HOLD (no command yet: holds the pose, no damping)
             out = d.step(None)
-        assert d.state == DriverState.HOLD and not out.damping
+        assert d.state == DriverState.HOLD and not out.damping, d.reason
         assert np.abs(d.q - d.stand).max() < 0.05
         # records carry the blackboard field names and fit the schemas
         j = JOINTS.record(**out.joints)

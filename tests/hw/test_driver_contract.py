@@ -151,3 +151,21 @@ def test_mujoco_divergence_is_a_failed_run(robot):
     t_after = sim.t
     sim.step(7, sim.t, {"command_joints": None, "state": None, "plan": None}, written_ns={}, now_ns=t)
     assert sim.t == t_after >= t_before     # stopped, not rewound
+
+
+def test_nan_commands_in_a_walk_are_counted_never_applied_and_damp_past_the_deadline(robot):
+    """The low level publishes NaN commands (fault injection) for 4 ms, later for 30 ms: every one is rejected and
+    counted; the last valid command carries the 4 ms gap, and the 30 ms one ends in damping once that command is
+    older than the deadline (10 ms), never with a NaN torque in MuJoCo."""
+    from bruce.sim.scenario import scenario, with_overrides
+    from bruce.threads.simrun import run_inline_scenario
+
+    drv, s = run_inline_scenario(robot, with_overrides(scenario("walk"), duration=2.3),
+                                 corrupt={"low_level": [(1.0, 0.004), (2.0, 0.03)]})
+    assert s["controller"]["rejected_commands"] == 2 + 15
+    assert drv.command_counters()["rejected"] == {"NONFINITE": 17}
+    late = [t for t in drv.damping_events if t > 0.5]
+    # not at 1.0 s; at 2 s: the last valid command was written at 1.998 s, the first 2 ms tick at which it is older
+    # than 10 ms is 2.010 s
+    assert len(late) == 1 and late[0] == pytest.approx(2.010, abs=1e-9)
+    assert s["failure"] is None
