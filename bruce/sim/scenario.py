@@ -14,6 +14,7 @@ import numpy as np
 from bruce.config import load_toml
 from bruce.errors import UserError
 from bruce.sim.push import PUSH_BODIES, Push
+from bruce.shm.schemas import USER
 from bruce.sim.terrain import with_seed
 
 
@@ -205,6 +206,11 @@ def with_overrides(base: Scenario, duration: float | None = None, vx: float | No
     the ``random`` pushes (:func:`random_pushes` with ``seed``, over the final duration) together replace the
     scenario's pushes. ``terrain_seed`` makes the terrain ``NAME@SEED`` (:func:`bruce.sim.terrain.with_seed`)."""
     s = base
+    for name, v in (("vx", vx), ("vy", vy), ("yaw_rate", yaw_rate)):
+        f = USER.by_name[name]  # the operator's bounds: the planner rejects a user record outside them (#19)
+        if v is not None and not f.lo <= v <= f.hi:
+            raise UserError(f"--{name.replace('_', '-')} {v:g} {f.unit} is out of range {f.range_text()} (the user "
+                            "segment's bounds)")
     if vx is not None or vy is not None or yaw_rate is not None:
         moving = [c for c in s.commands if c.walk and (c.vx or c.vy or c.yaw_rate)]
         targets = moving or [c for c in s.commands if c.walk]

@@ -37,3 +37,16 @@ def test_invalid_user_record_is_rejected_counted_and_the_last_valid_kept(compone
     plan2 = component.step(1, 0.002, {"state": st, "user": bad})["plan"]
     assert np.all(np.isfinite(plan2["torso_rpy_ref"])) and np.allclose(plan2["torso_rpy_ref"][1], 0.1)
     assert plan2["input_faults"] == before + 1 and field in component.user_guard.last_error
+
+
+def test_a_scripted_velocity_beyond_the_user_bounds_is_refused_up_front():
+    """The planner rejects such user records (above): `bruce sim/launch --vx 0.8` must be one line, not a robot that
+    never gets a valid command."""
+    from bruce.errors import UserError
+    from bruce.sim.scenario import scenario, with_overrides
+
+    with pytest.raises(UserError, match="--vx 0.8 m/s is out of range"):
+        with_overrides(scenario("walk"), vx=0.8)
+    with pytest.raises(UserError, match="--yaw-rate"):
+        with_overrides(scenario("walk"), yaw_rate=-9.0)
+    assert with_overrides(scenario("walk"), vx=0.5).commands
