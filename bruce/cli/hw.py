@@ -63,6 +63,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     q.add_argument("--inject", action="append", default=[], metavar="KIND:RATE",
                    help="fault injection (corrupt, drop, delay, wrong_id, garbage), e.g. corrupt:0.005")
     q.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+    q.add_argument("--rt-priority", type=int, metavar="P",
+                   help="BEAR emulator thread SCHED_FIFO at P (1-99), answering from the last physics sample: a "
+                   "real BEAR's turnaround, for vendor clients with 1-2 ms timeouts (needs root or CAP_SYS_NICE)")
     add_json_flag(q)
     q.set_defaults(func=_guard(cmd_emulate))
 
@@ -325,8 +328,11 @@ def cmd_emulate(args) -> int:
         Faults.parse(args.inject)
     except ValueError as e:
         raise UserError(str(e)) from None
+    if args.rt_priority is not None and not 1 <= args.rt_priority <= 99:
+        raise UserError(f"--rt-priority must be in 1..99, got {args.rt_priority}")
     sys.stderr.write(f"emulated devices: ports in {args.ports_file} (Ctrl-C to stop)\n")
-    out = run(args.ports_file, hil=not args.no_hil, inject=tuple(args.inject), duration=args.duration)
+    out = run(args.ports_file, hil=not args.no_hil, inject=tuple(args.inject), duration=args.duration,
+              rt_priority=args.rt_priority)
     if args.json:
         print_json(out)
     return 0

@@ -51,7 +51,11 @@ def _walking_from_user(ns: str):
 
 
 def run(ports_file: str, hil: bool = True, inject: tuple[str, ...] = (), duration: float | None = None,
-        summary_file: str | None = None, seed: int = 0, ns: str | None = None) -> dict[str, object]:
+        summary_file: str | None = None, seed: int = 0, ns: str | None = None,
+        rt_priority: int | None = None) -> dict[str, object]:
+    """``rt_priority``: the BEAR emulator's device thread SCHED_FIFO at that priority, answering from the last
+    physics sample (see :class:`bruce.hw.bear_emulator.BearChainEmulator`): a real BEAR's turnaround, for vendor
+    clients with millisecond timeouts."""
     robot = load_robot()
     faults = Faults.parse(list(inject), seed=seed)
     imu_faults = Faults.parse(list(inject), seed=seed + 1)
@@ -67,7 +71,8 @@ def run(ports_file: str, hil: bool = True, inject: tuple[str, ...] = (), duratio
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
     bear = BearChainEmulator(actuator_ids(robot), physics, faults, kt=robot.actuators.torque_constant,
-                             enforce_limits=hil).start()  # free rotors (--no-hil) drift past the joint limits
+                             enforce_limits=hil,  # free rotors (--no-hil) drift past the joint limits
+                             rt_priority=rt_priority, reply_first=rt_priority is not None).start()
     imu = ImuBoardEmulator(source, imu_faults, nominal_cmd_period_s=1.0).start()
     try:
         tmp = Path(ports_file).with_suffix(".tmp")
@@ -78,7 +83,7 @@ def run(ports_file: str, hil: bool = True, inject: tuple[str, ...] = (), duratio
             stop.wait(0.1)
         out: dict[str, object] = {"injected_bear": dict(faults.injected), "injected_imu": dict(imu_faults.injected),
                                   "bear_requests": bear.requests, "imu_frames": imu.frames_sent,
-                                  "watchdog_trips": bear.watchdog_trips,
+                                  "watchdog_trips": bear.watchdog_trips, "bear_rt_error": bear.rt_error,
                                   "errors": [repr(e) for e in (bear.error, imu.error) if e]}
         if sim is not None:
             p, R = sim.base()

@@ -71,3 +71,35 @@ def test_bad_input_one_line_exit_2(cli):
 def test_missing_port_is_reported(cli):
     r = cli("hw", "ping", "--port", "/dev/nonexistent-bruce-port")
     assert r.returncode == 2 and "cannot open serial port" in r.stderr
+
+
+def test_emulate_with_rt_priority_answers_a_pybear_style_client(tmp_path):
+    """``bruce hw emulate --rt-priority``: the emulated chain a vendor client is pointed at (behaviour only; its
+    turnaround is benchmarked by ``bruce bench hw``, pybear_style)."""
+    import subprocess
+    import sys
+    import time
+
+    from bruce.bench.hw import PyBearStyleClient
+
+    ports = tmp_path / "ports.json"
+    proc = subprocess.Popen([sys.executable, "-m", "bruce.cli.main", "hw", "emulate", "--no-hil", "--duration", "20",
+                             "--rt-priority", "10", "--ports-file", str(ports), "--json"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        t_end = time.monotonic() + 60
+        while not ports.exists() and time.monotonic() < t_end and proc.poll() is None:
+            time.sleep(0.05)
+        cl = PyBearStyleClient(json.loads(ports.read_text())["bear"], ping_timeout_s=0.5, bulk_timeout_s=0.5)
+        assert cl.ping(1)[0] == 0x80
+        ids = list(range(1, 11))
+        res = cl.bulk(ids, cl.bulk_packet(ids, bytes((0x09, 0x08, 0x07))), 3)
+        assert [r[0] for r in res] == ids
+        cl.close()
+    finally:
+        proc.terminate()
+        out, err = proc.communicate(timeout=30)
+    assert json.loads(out)["bear_requests"] >= 2, err
+    r = subprocess.run([sys.executable, "-m", "bruce.cli.main", "hw", "emulate", "--rt-priority", "0"], capture_output=True,
+                       text=True, timeout=60)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
