@@ -32,6 +32,7 @@ from bruce.control.joint_command import (MODE_DAMPING, MODE_PD, MODE_TORQUE, Act
 from bruce.model.mjcf import build_mjcf
 from bruce.model.structure import CONTACT_POINTS
 from bruce.sim.push import PUSH_BODIES, Push, push_bodies, push_forces  # Push re-exported: bruce.sim.driver.Push
+from bruce.sim.realism import Realism, load_realism
 from bruce.sim.settings import SimSettings
 from bruce.sim.terrain import terrain_model
 
@@ -81,6 +82,7 @@ class MujocoDriver:
         self.damping_since: float | None = None   # sim time the driver entered damping (None while commanded)
         self.diverged: tuple[float, str] | None = None   # (sim time, MuJoCo's message) once the physics diverged
         self.seesaw_target = 0.0
+        self.realism = Realism(load_realism())   # sensor noise, quantization, latency ([realism]; off: unchanged)
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -117,7 +119,9 @@ class MujocoDriver:
         return self.apply(self.commands.step(cmd, written_ns, now_ns, force_damping))
 
     def apply(self, action: Action) -> Action:
-        """Latch an interpreted action for the next :meth:`step` (bookkeeping of the damping episodes)."""
+        """Latch an interpreted action for the next :meth:`step` (bookkeeping of the damping episodes); with the
+        realism latency on, the action latched is the one of ``latency_cycles`` calls ago."""
+        action = self.realism.commands.push(action)
         self.action = action
         if action.damping:
             if self.damping_since is None:
@@ -190,12 +194,14 @@ class MujocoDriver:
             acc = acc + self._rng.normal(0.0, s.accel_noise_std, 3)
         if s.gyro_noise_std > 0:
             gyr = gyr + self._rng.normal(0.0, s.gyro_noise_std, 3)
+        acc, gyr = self.realism.imu(acc, gyr, self.settings.control_dt)
         return acc.copy(), gyr.copy(), self.contact_forces() >= self._switch_N
 
     def read_joints(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(q, dq, tau)`` of the ten leg joints (DH joint space; tau is the torque applied in the last step)."""
         d = self.data
-        return d.qpos[7:17].copy(), d.qvel[6:16].copy(), self.tau_applied.copy()
+        q, dq = self.realism.encoders(d.qpos[7:17].copy(), d.qvel[6:16].copy())
+        return q, dq, self.tau_applied.copy()
 
     # ------------------------------------------------------------------ ground truth (for summaries and tests)
     def base_pose(self) -> tuple[np.ndarray, np.ndarray]:
