@@ -154,9 +154,10 @@ def _cmd_ls(args: argparse.Namespace) -> int:
     ns = _namespace(args)
     entries = scan(ns, window=args.window)
     safety = _safety_status(ns, entries)
+    stack = _stack_status(ns, entries)
     if args.json:
         print_json({"namespace": ns, "backend": backend_name(), "segments": [e.to_json() for e in entries],
-                    **safety})
+                    **safety, **stack})
         return 0
     if not entries:
         print(f"no segments in namespace {ns!r}")
@@ -186,7 +187,37 @@ def _cmd_ls(args: argparse.Namespace) -> int:
         print(f"BRING-UP MODE: torque limits x{hw['torque_scale']:.2f} (robot on a stand, docs/safety.md)")
     if hw and hw["power_state"]:
         print(f"POWER: {hw['power_reason']}")
+    if stack:
+        st = stack["stack"]
+        print(f"stack {st['state']}" + "".join(f"; FAULT {f['process']}: {f['kind']} ({f['text']})"
+                                              for f in st["faults"]))
     return 0
+
+
+def _stack_status(ns: str, entries: list) -> dict[str, Any]:
+    """The supervisor's verdict (issue 18): stack state and each process's fault (overrun, fell, exited, stopped)."""
+    from bruce.shm import Segment, ShmError
+    from bruce.shm.schemas import SCHEMAS, ProcState
+    from bruce.threads.overrun import FaultKind
+
+    if "supervisor" not in {e.name for e in entries if e.status is not None}:
+        return {}
+    try:
+        seg = Segment.attach("supervisor", SCHEMAS["supervisor"], namespace=ns)
+    except ShmError:
+        return {}
+    try:
+        rec, seq, _ = seg.read()
+    finally:
+        seg.close()
+    n = min(int(rec["n_proc"]), len(rec["name"]))
+    faults = [{"process": rec["name"][i].decode(errors="replace"),
+               "kind": FaultKind(int(rec["fault_code"][i])).name.lower(),
+               "text": rec["fault_text"][i].decode(errors="replace")}
+              for i in range(n) if int(rec["fault_code"][i]) in FaultKind._value2member_map_
+              and int(rec["fault_code"][i])]
+    return {"stack": {"state": ProcState(int(rec["stack_state"])).name.lower() if seq else "empty",
+                      "faults": faults}}
 
 
 def _safety_status(ns: str, entries: list) -> dict[str, Any]:

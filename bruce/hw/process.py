@@ -216,12 +216,25 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--bringup", action="store_true", help="bring-up mode: torque limits scaled by hardware.toml "
                     "[health] bringup_torque_scale (robot on a stand; shown in `bruce shm ls`, docs/safety.md)")
     ap.add_argument("--ready-fd", type=int, help="write 'ready driver PID' here once the devices are up")
+    ap.add_argument("--parent", type=int, help="the supervisor's pid: stop (in damping) when it is gone")
+    ap.add_argument("--stats", help="loop statistics JSON file, written at exit (the supervisor's run summary)")
     a = ap.parse_args(argv)
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
+    if a.parent is not None:      # a dead supervisor (SIGKILL) must not leave the robot running: check every 0.2 s
+        def watch_parent() -> None:
+            while not stop.wait(0.2):
+                if os.getppid() != a.parent:
+                    stop.set()
+
+        threading.Thread(target=watch_parent, daemon=True).start()
     out = run(a.robot, a.emulated, not a.no_hil, a.inject, a.ports_file, a.duration, a.summary_file, a.skip_ramp,
               stop=stop, ready_fd=a.ready_fd, bringup=a.bringup)
+    if a.stats:
+        Path(a.stats).write_text(json.dumps({"period_p99_us": None, "work_p50_us": out.get("cycle_p50_us"),
+                                             "work_p99_us": out.get("cycle_p99_us"), "overruns": out.get("overruns"),
+                                             "policy": "other"}))
     return 0 if out.get("final_state") == "damped" else 1
 
 

@@ -31,6 +31,7 @@ import os
 import signal
 import sys
 import time
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -95,6 +96,8 @@ def run(args: argparse.Namespace) -> int:
 
     robot = load_robot()
     cfg = load_runtime()
+    if args.sched_policy:
+        cfg = replace(cfg, policy=args.sched_policy)
     ns = args.robot
     realtime = args.runner == "realtime"
     comp = _build(args, robot)
@@ -156,8 +159,9 @@ def run(args: argparse.Namespace) -> int:
             gate.close()
         if hasattr(comp, "close"):
             comp.close()               # the HIL driver ends in damping
-        if args.name == "driver" and _supervisor_gone(ns, parent):
-            # the supervisor died (SIGKILL): nobody else will remove its own segments
+        if _supervisor_gone(ns, parent):
+            # the supervisor died (SIGKILL), at any point of the start-up or the run: nobody else will remove its
+            # own segments (every child tries; the first one does it)
             import posix_ipc
 
             for n in ("supervisor", "user"):
@@ -359,6 +363,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--result", help="result JSON file (driver)")
     p.add_argument("--stats", help="loop statistics JSON file")
     p.add_argument("--ready-fd", type=int)
+    p.add_argument("--sched-policy", choices=("fifo", "other"), help="override config/runtime.toml's policy")
     p.add_argument("--parent", type=int, help="the supervisor's pid: exit when it is no longer our parent")
     p.add_argument("--corrupt", default="", help="T:DUR,... windows in which the outputs are NaN (fault injection)")
     p.add_argument("--slow", default="", help="T:MS: add MS milliseconds of work to every tick from stack time T "

@@ -28,7 +28,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable
 
@@ -67,7 +67,8 @@ class StackSpec:
     clock); ``corrupt``: per process, ``(t, duration)`` windows of NaN outputs; ``slow``: per process, ``(t, ms)``:
     ms of extra work per tick from t; ``inject``/``seed``: HIL device faults; ``tools``: ``(name, argv)`` of extra
     processes (the Zenoh bridge, the gain monitor) started once the stack runs; ``record``: MCAP file;
-    ``on_running(namespace)``: called once every process is ready."""
+    ``on_running(namespace)``: called once every process is ready; ``policy``: "fifo" or "other" instead of the
+    scheduling policy of ``config/runtime.toml`` (benchmarks compare both)."""
 
     namespace: str
     scenario: Any = None
@@ -85,12 +86,15 @@ class StackSpec:
     tools: tuple[tuple[str, tuple[str, ...]], ...] = ()
     keep_run_dir: bool = False
     on_running: Callable[[str], None] | None = None
+    policy: str | None = None       # override config/runtime.toml's scheduling policy ("fifo", "other")
 
     def check(self) -> None:
         if self.runner not in ("lockstep", "realtime"):
             raise UserError(f"unknown runner {self.runner!r} (lockstep or realtime)")
         if self.driver not in DRIVERS:
             raise UserError(f"unknown driver {self.driver!r} ({', '.join(DRIVERS)})")
+        if self.policy not in (None, "fifo", "other"):
+            raise UserError(f"unknown scheduling policy {self.policy!r} (fifo or other)")
         if self.driver == "hardware" and self.runner != "realtime":
             raise UserError("the real robot runs in real time: --runner lockstep needs --emulated")
         for name in (*self.corrupt, *self.slow, *(f[0] for f in self.faults)):
@@ -368,6 +372,8 @@ def _driver_argv(spec: StackSpec, sup: Supervisor, duration: float, scen_path: s
     argv = child_argv("bruce.threads.process", "driver", "--robot", spec.namespace, "--runner", spec.runner,
                       "--driver", spec.driver, "--gait", spec.gait, "--duration", repr(duration), "--result", result,
                       "--stats", stats, "--parent", str(os.getpid()), "--seed", str(spec.seed))
+    if spec.policy:
+        argv += ["--sched-policy", spec.policy]
     for x in spec.inject:
         argv += ["--inject", x]
     if scen_path is not None:
@@ -389,8 +395,11 @@ def _run(spec: StackSpec) -> RunResult:
 
         recorder = start_recorder(ns, spec.record)   # before any segment exists: it records them from their creation
     sup = Supervisor(ns, spec.runner, keep_run_dir=spec.keep_run_dir)
+    cfg = load_runtime()
+    if spec.policy is not None:
+        cfg = replace(cfg, policy=spec.policy)
     if spec.runner == "realtime":     # the watchdog of the stack: above every loop (config/runtime.toml)
-        apply_realtime("supervisor", load_runtime())
+        apply_realtime("supervisor", cfg)
     scen_path = None
     user = None
     duration = spec.duration
@@ -420,7 +429,7 @@ def _run(spec: StackSpec) -> RunResult:
     left: list[str] = []
     try:
         for name in spec.components:
-            extra = ["--gait", spec.gait]
+            extra = ["--gait", spec.gait, *(["--sched-policy", spec.policy] if spec.policy else [])]
             if spec.corrupt.get(name):
                 extra += ["--corrupt", ",".join(f"{t!r}:{d!r}" for t, d in spec.corrupt[name])]
             if name in spec.slow:

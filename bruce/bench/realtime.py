@@ -1,0 +1,121 @@
+"""The walking stack in real time beside CPU hogs: every loop's overrun fraction, period and work p99, policy.
+
+``bruce bench realtime --duration 30 --hogs 2 --json``: the stack of processes (``bruce sim --runner realtime``,
+the scheduling of ``config/runtime.toml``) walks at ``--vx`` for ``--duration`` simulated seconds while this
+benchmark runs ``--hogs`` CPU-bound busy processes at normal priority (started when the stack's clock starts).
+Per loop: ``overrun_fraction`` (late ticks by the overrun rule: period > late_factor x nominal or work > nominal),
+``period_p99_us``, ``period_max_us``, ``work_p99_us``, ``longest_late_run``, ``policy``, ``nominal_period_us``,
+and as the baseline measured in the same run, ``work_inline_p99_us``: the same component's step timed in one
+process on an idle stack before the hogs start (a ratio to it is what compares across machines: this machine is
+shared with other work, and its absolute figures move with that load).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import time
+from typing import Any, Mapping
+
+import numpy as np
+
+from bruce.bench.harness import percentiles_us
+from bruce.errors import UserError
+
+_HOG = "while True:\n    pass\n"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--duration", type=float, default=30.0, help="simulated (= wall) seconds of walking (default 30)")
+    p.add_argument("--hogs", type=int, default=2, help="CPU-bound busy processes at normal priority (default 2)")
+    p.add_argument("--vx", type=float, default=0.3, help="walking velocity [m/s] (default 0.3)")
+    p.add_argument("--policy", choices=("fifo", "other"), default=None,
+                   help="override config/runtime.toml's scheduling policy (other: the normal scheduler, to compare)")
+    p.add_argument("--baseline-s", type=float, default=2.0,
+                   help="simulated seconds of the inline baseline (per-component work, idle machine; default 2)")
+
+
+class _Timed:
+    """A component whose every step is timed (the inline baseline)."""
+
+    def __init__(self, inner) -> None:
+        self.inner = inner
+        self.name, self.inputs, self.outputs = inner.name, inner.inputs, inner.outputs
+        self.ns: list[int] = []
+
+    def step(self, tick: int, t: float, inputs: Mapping[str, Any]):
+        t0 = time.perf_counter_ns()
+        out = self.inner.step(tick, t, inputs)
+        self.ns.append(time.perf_counter_ns() - t0)
+        return out
+
+
+def _baseline(robot, vx: float, seconds: float) -> dict[str, dict]:
+    """Per-component step time [us] in one process (inline runner), walking, nothing else of ours running."""
+    from bruce.sim.scenario import scenario, with_overrides
+    from bruce.sim.settings import load_sim_settings
+    from bruce.threads.inline import run_inline
+    from bruce.threads.sim_driver import SimDriverComponent
+    from bruce.threads.stack import PIPELINE, make_component
+
+    settings = load_sim_settings()
+    sc = with_overrides(scenario("walk"), duration=seconds, vx=vx)
+    drv = SimDriverComponent(robot, settings, sc)
+    comps = [_Timed(make_component(n, robot)) for n in PIPELINE]
+    n = int(round(seconds / settings.control_dt))
+    t0 = time.perf_counter_ns()
+    run_inline(drv, comps, n)
+    total = time.perf_counter_ns() - t0
+    out = {c.name: percentiles_us(np.asarray(c.ns[n // 4:])) for c in comps}   # after the first steps' warm-up
+    per_tick = total / n - sum(np.mean(c.ns) for c in comps)
+    out["driver"] = {"mean_us": float(per_tick / 1e3), "n": n}
+    return out
+
+
+def run(args: argparse.Namespace) -> dict:
+    from bruce.config import load_robot
+    from bruce.sim.scenario import scenario, with_overrides
+    from bruce.threads.supervisor import StackSpec, Supervisor
+
+    if args.hogs < 0 or not args.duration > 0:
+        raise UserError("--hogs must be >= 0 and --duration > 0")
+    robot = load_robot()
+    base = _baseline(robot, args.vx, args.baseline_s)
+    sc = with_overrides(scenario("walk"), duration=args.duration, vx=args.vx)
+    hogs: list[subprocess.Popen] = []
+    load0 = os.getloadavg()
+
+    def start_hogs(ns: str) -> None:   # noqa: ARG001 - when every process is ready and the clock starts
+        for _ in range(args.hogs):
+            hogs.append(subprocess.Popen([sys.executable, "-I", "-c", _HOG], cwd="/"))
+
+    try:
+        res = Supervisor.run(StackSpec(f"bench{os.getpid()}", sc, "realtime", "sim", on_running=start_hogs,
+                                       policy=args.policy))
+    finally:
+        for h in hogs:
+            h.kill()
+            h.wait()
+    s = res.summary
+    loops = {}
+    for name, st in (s["timing"]["processes"] or {}).items():
+        if not st:
+            loops[name] = None
+            continue
+        b = base.get(name, {})
+        loops[name] = {k: st.get(k) for k in ("overrun_fraction", "period_p50_us", "period_p99_us", "period_max_us",
+                                              "work_p50_us", "work_p99_us", "longest_late_run", "overruns",
+                                              "ticks", "policy", "priority", "nominal_period_us")}
+        loops[name]["cpus"] = (st.get("hygiene") or {}).get("cpus")
+        loops[name]["refused"] = (st.get("hygiene") or {}).get("refused")
+        loops[name]["work_inline_p99_us"] = b.get("p99_us", b.get("mean_us"))
+        nom = st.get("nominal_period_us") or 0
+        loops[name]["period_p99_over_nominal"] = (st["period_p99_us"] / nom) if nom and st.get("period_p99_us") \
+            else None
+    return {"fell": s["fell"], "t_fell": s["t_fell"], "faults": s.get("faults", []), "loops": loops,
+            "hogs": args.hogs, "vx": args.vx, "duration_s": s["duration_s"], "distance_m": s["distance_m"],
+            "realtime_factor": s["timing"]["realtime_factor"], "load_average_before": list(load0),
+            "load_average_after": list(os.getloadavg()),
+            "note": "measured on a machine shared with other work: absolute figures move with its load"}
