@@ -11,8 +11,9 @@ What the library does not give, added here:
   once ``latency_timer`` is set, as BRUCE-OP does at boot) and margin instead, so a silent servo costs one
   deadline, not a stalled arm loop. The library measures that deadline with ``time.time()`` and polls the port with
   ``timeout=0`` reads (it spins; a cycle is well under a millisecond of that at 2 Mbaud);
-- **the error byte of every status**: ``GroupSyncRead`` drops it, so the sync read is done with the library's own
-  ``syncReadTx`` / ``readRx`` (same packets) keeping each servo's ERR byte; an alert bit (0x80) means a hardware
+- **the error byte of every status**: ``GroupSyncRead`` drops it (and its ``readRx`` discards a reply of another
+  ID while waiting, so one silent servo also loses the next one's reply), so the sync read is the library's own
+  ``syncReadTx`` + ``rxPacket``, replies matched by ID, each servo's ERR byte kept; an alert bit (0x80) means a hardware
   error: the driver reads Hardware Error Status (70) and, for overload, overheating, electrical shock, encoder or
   input-voltage errors, switches the torque of every arm servo off and reports which servo and what (latched:
   the servo needs a REBOOT, :meth:`DynamixelArms.reboot`); Hardware Error Status and temperature are also read
@@ -285,19 +286,42 @@ class DynamixelArms:
         self._call(lambda _port: w.txPacket())
 
     def _sync_read(self) -> dict[int, tuple[bytes, int]]:
+        """One SYNC_READ of the state block: ``{id: (data, err)}`` of the servos that answered. The statuses are
+        taken with the library's ``rxPacket`` and matched by ID (its ``readRx`` discards a packet of another ID
+        while waiting for the next one, so one silent servo would also lose its successor's reply); one deadline
+        for the whole sync read."""
         addr, ln = dp.STATE_BLOCK
         res = self._call(self.ph.syncReadTx, addr, ln, list(self.ids), self.n, False)
-        out = {}
+        out: dict[int, tuple[bytes, int]] = {}
         if res != sdk.COMM_SUCCESS:
             self._count(res)
             return out
-        for i in self.ids:
-            data, res, err = self._call(self.ph.readRx, i, ln)
-            self._count(res)
-            if res == sdk.COMM_SUCCESS and err & 0x7F:
+        for _ in range(2 * self.n):  # bounded: each call consumes a packet or ends at the deadline
+            rx, res = self._call(self.ph.rxPacket, False)
+            if res == sdk.COMM_RX_TIMEOUT:
+                break
+            if res != sdk.COMM_SUCCESS:
+                self._count(res)
+                continue
+            ident, err = rx[4], rx[8]
+            if ident not in self.misses or ident in out:
+                self.counters["unexpected_id"] += 1
+                continue
+            if err & 0x7F:
                 self.counters[f"status_{dp.result_name(err)}"] += 1
-            elif res == sdk.COMM_SUCCESS and len(data) == ln:
-                out[i] = (bytes(data), err)
+                continue
+            data = bytes(rx[9: 9 + ln])
+            if len(data) != ln:
+                self.counters["bad_length"] += 1
+                continue
+            self.counters["ok"] += 1
+            out[ident] = (data, err)
+            if len(out) == self.n:
+                break
+        missed = self.n - len(out)
+        if missed:
+            self.counters["timeouts"] += missed
+        self.port.is_using = False
         return out
 
     def cycle(self, q_goal: np.ndarray | None) -> ArmMeasurement:

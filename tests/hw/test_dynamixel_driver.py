@@ -93,7 +93,7 @@ def test_silent_servo_and_corrupt_replies(cfg):
         f.corrupt = 0.0
         f.missing.add(12)
         ms = [arms.cycle(np.zeros(6)) for _ in range(cfg.max_consecutive_misses)]
-        assert not ms[0].fresh[1] and ms[0].fresh[0]  # the others still read
+        assert not ms[0].fresh[1] and ms[0].fresh[[0, 2, 3, 4, 5]].all()  # the others still read
         assert ms[-1].faulted and "r_shoulder_roll" in ms[-1].fault_reason
         assert not arms.enabled
         with pytest.raises(HardwareError, match=r"\[12\]"):
@@ -110,8 +110,7 @@ def test_silent_port_calls_give_up_after_their_deadline(cfg):
         assert arms.ping(11, attempts=3) is None
         m = arms.cycle(np.zeros(6))
         assert not m.fresh.any()
-        # 3 pings, then the sync read's six replies: one deadline for the whole sync read (once it has expired, the
-        # library's reads of the next replies only look at bytes already received)
+        # 3 pings, then the sync read's six replies, all missed within one deadline
         assert arms.health()["bus"]["timeouts"] == 3 + 6
         with pytest.raises(HardwareError, match="do not answer"):
             arms.start()
