@@ -101,21 +101,30 @@ def dxl_ping(arms: DynamixelArms, attempts: int = 3) -> dict[str, object]:
 
 
 def arms_selftest(arms: DynamixelArms, cycles: int) -> dict[str, object]:
-    """Start the arm servos as the driver does (config written and read back), then ``cycles`` sync reads with the
-    torque left off (no goals written): latency p50/p99, incomplete cycles, health."""
+    """Start the arm servos as the driver does (config written and read back), then ``cycles`` sync reads at
+    ``rate_hz`` with the torque left off (no goals written): latency p50/p99, incomplete and late cycles, health."""
     rep: dict[str, object] = {}
     errors: list[str] = []
     try:
         rep["start"] = arms.start()
     except HardwareError as e:
         return {"ok": False, "errors": [str(e)], "health": arms.health()}
-    lat, bad = [], 0
+    lat, bad, late = [], 0, 0
+    period_ns = int(1e9 / arms.s.rate_hz)  # paced as the arm loop runs ([dynamixel] rate_hz)
+    t_next = time.monotonic_ns()
     for _ in range(cycles):
         t0 = time.perf_counter_ns()
         m = arms.cycle(None)
         lat.append(time.perf_counter_ns() - t0)
         bad += int(not m.fresh.all())
+        t_next += period_ns
+        wait = t_next - time.monotonic_ns()
+        if wait > 0:
+            time.sleep(wait / 1e9)
+        else:
+            late += 1
     rep["cycle"] = _pcts(lat)
+    rep["rate_hz"], rep["late_cycles"] = arms.s.rate_hz, late
     rep["incomplete_cycles"] = bad
     rep["q"] = m.q.tolist()
     rep["health"] = arms.health()
