@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import difflib
-import json
 import math
 import re
 import sys
@@ -13,6 +12,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from bruce.errors import UserError
+from bruce.jsonout import print_json, to_jsonable  # noqa: F401 (the CLI's JSON output)
 
 
 _ROLE = re.compile(r":(?:mod|func|class|meth|attr|data|exc|obj|ref):`~?([^`]+)`")
@@ -135,28 +135,6 @@ def positive_float(text: str) -> float:
     if v <= 0:
         raise argparse.ArgumentTypeError(f"must be > 0: {text!r}")
     return v
-
-
-def to_jsonable(x: Any) -> Any:
-    """Convert numpy scalars/arrays (nested in dicts/lists) to plain JSON types."""
-    if isinstance(x, dict):
-        return {str(k): to_jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [to_jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return to_jsonable(x.tolist())
-    if isinstance(x, (np.floating,)):
-        return float(x)
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, (np.bool_,)):
-        return bool(x)
-    return x
-
-
-def print_json(obj: Any) -> None:
-    """Print one JSON object on stdout."""
-    print(json.dumps(to_jsonable(obj)))
 
 
 def add_json_flag(p: argparse.ArgumentParser) -> None:
