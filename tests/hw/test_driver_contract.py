@@ -65,11 +65,14 @@ def _events(stand):
 @pytest.fixture(scope="module")
 def hw():
     # device deadlines generous (a shared 2-core machine); the command rule is the robot's own
-    return load_hardware().with_(bear={"timeout_margin_s": 0.05, "watchdog_us": 5_000_000},
+    return load_hardware().with_(bear={"timeout_margin_s": 0.05, "watchdog_us": 5_000_000}, can={"timeout_s": 0.05},
                                  driver={"joint_deadline_s": 2.0, "rate_hz": 500.0})
 
 
-def test_sim_hil_and_hardware_drivers_take_the_same_actions(robot, hw):
+@pytest.mark.parametrize("backend", ["bear", "can"])
+def test_sim_hil_and_hardware_drivers_take_the_same_actions(robot, hw, backend):
+    """``backend``: the hardware driver over the BEAR chain on a pty, or MIT-CAN motors on python-can's virtual
+    bus."""
     sim_settings = load_sim_settings()
     assert hw.driver.command_deadline_s == sim_settings.command_deadline_s      # one rule (config/*.toml)
     assert hw.driver.damping_kd == sim_settings.damping_kd
@@ -85,7 +88,7 @@ def test_sim_hil_and_hardware_drivers_take_the_same_actions(robot, hw):
     try:
         hil.start()
         assert hil.bus_cycles_per_tick == 1   # one bus cycle per tick: judged at exactly now_ns
-        with EmulatedRig(robot, hw, with_imu=False) as rig:
+        with EmulatedRig(robot, hw, with_imu=False, backend=backend) as rig:
             real = HardwareDriverComponent(rig.driver, skip_ramp=True)
             real.start()
             keys = {"sim": [], "hil": [], "hardware": []}
@@ -115,10 +118,14 @@ def test_sim_hil_and_hardware_drivers_take_the_same_actions(robot, hw):
             c = [{k: x.commands.counters.as_dict()[k] for k in keep} for x in (sim.drv, hil.hwd, d)]
             assert c[0] == c[1] == c[2]
             assert c[0]["rejected"] == {"NONFINITE": 1, "FUTURE": 1} and c[0]["stale_cycles"] == 4
-            # and the last action reached the emulated BEARs over the wire: a damping torque's goal current
             for _ in range(3):
                 real.step(99, 0.0, {"command_joints": None, "user": None}, written_ns={}, now_ns=T0 + 46 * MS)
             assert d.action.reason == Reason.STALE
+            if backend != "bear":
+                real.stop()
+                assert d.health()["state"] == "damped" and rig.emulator_errors() == []
+                return
+            # and the last action reached the emulated BEARs over the wire: a damping torque's goal current
             want = jm.actuator_torque(d.tau_cmd) / robot.actuators.torque_constant    # kappa / Kt of the last cycle
             got = lambda: np.array([rig.bear_emu.motor(i).s("goal_iq") for i in actuator_ids(robot)])  # noqa: E731
             t_end = time.monotonic() + 5     # a hang guard: the emulator thread applies the packet when it runs
