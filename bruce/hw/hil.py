@@ -14,7 +14,9 @@ simulation advances at most ``max_gap_s`` (it runs slow rather than jumping), co
 With ``lockstep=True`` the owner advances time explicitly (:meth:`advance`, one control period per tick of the
 lockstep runner) and exchanges only latch the drive and read the state: deterministic physics whatever the load.
 Until the emulated actuators are first enabled (``hold_until_enabled``), the simulation does not advance: the robot
-is "held in its stand" while the driver configures the devices, as an operator holds the real robot.
+is "held in its stand" while the driver configures the devices, as an operator holds the real robot. A MuJoCo
+divergence is detected as in the MuJoCo driver (:attr:`bruce.sim.driver.MujocoDriver.diverged`) and stops the
+physics.
 """
 
 from __future__ import annotations
@@ -67,6 +69,9 @@ class MujocoHil:
         m, d = self.sim.model, self.sim.data
         dr = self._drive
         for _ in range(n):
+            if self.sim.diverged is not None:     # MuJoCo reset a diverged state: the physics stops (failed run)
+                break
+            t_before = d.time
             p = self.map.actuator_pos(d.qpos[7:17])
             v = self.map.actuator_vel(d.qvel[6:16])
             self._kappa = dr.torque(p, v)
@@ -77,6 +82,7 @@ class MujocoHil:
                 d.ctrl[10] = self.sim.seesaw_target
             d.xfrc_applied[self.sim._base, :3] = self.sim._push_force(d.time)
             self._mj.mj_step(m, d)
+            self.sim.check_divergence(t_before)
         self.steps += n
 
     def advance(self, dt: float) -> None:

@@ -98,6 +98,8 @@ class HilDriverComponent(SimDriverComponent):
         v, w = self.drv.base_twist()
         walking = self.scenario is not None and self.scenario.command_at(self.drv.t).walk
         self.metrics.update(self.drv.t, self.drv.com(), R, v, w, walking)
+        if self.drv.diverged is not None:
+            self.metrics.diverge(*self.drv.diverged)
         return self._publish(tick)
 
     def command_counters(self) -> dict[str, object]:

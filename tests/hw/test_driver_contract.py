@@ -176,3 +176,17 @@ def test_nan_commands_in_a_walk_are_counted_never_applied_and_damp_past_the_dead
     # than 10 ms is 2.010 s
     assert len(late) == 1 and late[0] == pytest.approx(2.010, abs=1e-9)
     assert s["failure"] is None
+
+
+def test_hil_physics_divergence_is_a_failed_run(robot):
+    from bruce.hw.hil import MujocoHil
+
+    hil = MujocoHil(robot, lockstep=True)
+    hil.advance(0.002)
+    hil.sim.data.qvel[8] = 1e12
+    t_before = hil.sim.t
+    hil.advance(0.002)
+    assert hil.sim.diverged is not None and "QVEL" in hil.sim.diverged[1]
+    assert hil.sim.t >= t_before
+    hil.advance(0.002)
+    assert hil.sim.t == pytest.approx(t_before, abs=0.0021)        # stopped
