@@ -83,14 +83,16 @@ def _settings(args=None):
 
 
 def _dxl_settings(args):
-    """config/hardware.toml [dynamixel]; with --emulated the deadline margin is widened to 20 ms (same reason)."""
+    """config/hardware.toml [dynamixel]; with --emulated the deadline margin is widened to 50 ms: the emulated chain
+    runs in this process, and the vendor library spins on the port while it waits, so the emulator thread gets the
+    interpreter only at its switch interval (5 ms), several times per transaction on a loaded machine."""
     import dataclasses
 
     from bruce.hw.dynamixel_driver import load_dynamixel
 
     d = load_dynamixel()
     if args.emulated:
-        d = dataclasses.replace(d, timeout_margin_s=max(d.timeout_margin_s, 0.02))
+        d = dataclasses.replace(d, timeout_margin_s=max(d.timeout_margin_s, 0.05))
     return d
 
 
