@@ -93,6 +93,8 @@ class ZenohBridge:
         self._gate_lock = threading.Lock()  # the gate and the user segment: command thread, watchdog, reset
         self._cmd_thread: threading.Thread | None = None
         self._link_auth: dict[str, str] = {}  # remote zid -> authenticated id of its link ("" if none)
+        self._estop_shm = False  # a remote e-stop latched the blackboard's e-stop (bruce.shm.estop) too
+        self._estop_monitor: Any = None
         self._decls: list[Any] = []
         self.command_errors: list[str] = []
 
@@ -171,6 +173,9 @@ class ZenohBridge:
             except Exception:  # noqa: BLE001 - the session may already be closed
                 pass
         self._decls.clear()
+        if self._estop_monitor is not None:
+            self._estop_monitor.close()
+            self._estop_monitor = None
         if self._session is not None:
             self._session.close()
             self._session = None
@@ -429,15 +434,41 @@ class ZenohBridge:
             raw, ident = item
             try:
                 with self._gate_lock:
+                    was_latched = self.gate.estop_latched
                     v = self.gate.decide(raw, self._user_base(), time.time_ns(), time.monotonic_ns(), ident)
                     user_seq = self._write_user(v.record) if v.accepted else None
                 if not v.accepted:
                     self._command_error(v.error)
+                elif self.gate.estop_latched and not was_latched:
+                    self._latch_blackboard_estop(v.identity or v.sender)
                 self._ack(v.ack(user_seq))
             except Exception as e:  # noqa: BLE001 - e.g. the user segment failed: answer and go on
                 self._command_error(f"command failed: {type(e).__name__}: {e}")
                 self._ack({"sender": "", "seq": -1, "accepted": False, "identity": ident, "user_seq": None,
                            "error": f"command failed on the robot ({type(e).__name__})"})
+
+    def _latch_blackboard_estop(self, who: str) -> None:
+        """A remote e-stop also latches the blackboard's e-stop (drivers damp every joint until ``bruce shm estop
+        --reset``, a local reset). Without a running stack there is no latch to set: the gate's latch alone holds."""
+        from bruce.shm import ShmError, estop
+
+        try:
+            estop.trigger(self.opts.robot, reason=f"remote e-stop via bridge ({who})"[:48],
+                          source=estop.Source.BRIDGE)
+        except (ShmError, OSError) as e:
+            self._command_error(f"remote e-stop kept in the bridge only: {e}")
+            return
+        self._estop_shm = True
+
+    def _estop_released_locally(self) -> bool:
+        """Whether the blackboard latch this bridge set has since been released (``bruce shm estop --reset``)."""
+        from bruce.shm.estop import EstopMonitor
+
+        if not self._estop_shm:
+            return False
+        if self._estop_monitor is None:
+            self._estop_monitor = EstopMonitor(self.opts.robot)
+        return not self._estop_monitor.active()
 
     def _watchdog(self) -> None:
         """Loss of the sender, independent of the command thread: zero velocity after ``deadline_s`` without an
@@ -465,6 +496,11 @@ class ZenohBridge:
                 if dead and not self._stop.is_set():
                     self._command_error("command thread died: restarted")
                     self._start_command_thread()
+                if self.gate.estop_latched and self._estop_released_locally():
+                    self._estop_shm = False
+                    user_seq = self.reset_estop()
+                    self._ack({"sender": "*", "seq": None, "accepted": True, "event": "estop_reset",
+                               "identity": None, "error": "e-stop reset locally", "user_seq": user_seq})
             except Exception as e:  # noqa: BLE001 - the watchdog itself must not die
                 self._command_error(f"watchdog: {type(e).__name__}: {e}")
 
@@ -475,10 +511,20 @@ class ZenohBridge:
         self._threads.append(t)
 
     def reset_estop(self) -> int | None:
-        """The local e-stop reset (``kill -USR1`` of ``bruce bridge zenoh``): clears the remote e-stop latch and
-        writes estop = 0 at zero velocity. Returns the user seq written (None without --allow-commands)."""
+        """The local e-stop reset: clears the bridge's remote e-stop latch and writes estop = 0 at zero velocity
+        (and releases the blackboard latch if this bridge set it and it is still set). Called when ``bruce shm
+        estop --reset`` released the blackboard latch, or on SIGUSR1 to ``bruce bridge zenoh``. Returns the user
+        seq written (None without --allow-commands)."""
+        from bruce.shm import ShmError, estop
+
         if self._user is None:
             return None
+        if self._estop_shm:
+            self._estop_shm = False
+            try:
+                estop.release(self.opts.robot, reason="reset (bridge SIGUSR1)", source=estop.Source.BRIDGE)
+            except (ShmError, OSError) as e:
+                self._command_error(f"e-stop release: {e}")
         with self._gate_lock:
             return self._write_user(self.gate.reset_estop(self._user_base(), time.monotonic_ns()))
 

@@ -16,7 +16,8 @@ The gate is pure: it is given the clocks, decides, and returns the record to wri
   carries no source information. Replay state (the last accepted ``seq``) is kept per ``(identity, sender)``, for
   as long as a replayed command could still pass the age check.
 * Remote e-stop: once a remote command set ``estop = 1`` the gate is latched: every remote command that would
-  leave ``estop = 0`` is rejected until :meth:`CommandGate.reset_estop` (a local reset, never a remote one).
+  leave ``estop = 0`` is rejected until :meth:`CommandGate.reset_estop` (a local reset, never a remote one; the
+  bridge also latches the blackboard's e-stop, :mod:`bruce.shm.estop`, and resets the gate when that is released).
 """
 
 from __future__ import annotations

@@ -247,3 +247,40 @@ def test_gate_never_raises_on_any_bytes():
     for raw in HOSTILE:
         v = g.decide(raw, None, 100 * SEC, 1)
         assert not v.accepted and v.error
+
+
+def test_remote_estop_latches_the_blackboard_estop_until_the_local_reset(ns, cli):
+    """With a stack running, a remote e-stop also latches ``bruce.shm.estop`` (drivers damp); a remote command
+    cannot clear it; ``bruce shm estop --reset`` (local) releases it and the bridge then writes estop = 0."""
+    from bruce.bridge.remote import RemoteRobot
+    from bruce.shm import estop
+    from bruce.shm.schemas import STATE, Source
+
+    stack = Segment.create("state", STATE, namespace=ns)  # a live writer of a stack segment: a "running stack"
+    stack.write(STATE.zeros())
+    port = free_port()
+    try:
+        with bridge(ns, port, segments=(), allow_commands=True, deadline_s=60.0) as b:
+            with RemoteRobot(f"tcp/127.0.0.1:{port}", ns) as rr:
+                s = sender_for(rr, ns)
+                raw = RawSender(rr.session, ns)
+                assert raw.ask(_valid(1, estop=1))["accepted"]
+                latch = wait_for(lambda: estop.read(ns), 10, "the blackboard latch")
+                assert latch["latched"] == 1 and latch["source"] == int(Source.BRIDGE)
+                nack = raw.ask(_valid(2, estop=0))
+                assert not nack["accepted"] and "latched" in nack["error"]
+                assert estop.read(ns)["latched"] == 1 and user_record(ns)[0]["estop"] == 1
+                r = cli("shm", "estop", "--reset", "--robot", ns, timeout=60)
+                assert r.returncode == 0, r.stderr
+                wait_for(lambda: user_record(ns)[0]["estop"] == 0, 15, "estop = 0 written by the bridge")
+                assert not b.gate.estop_latched
+                assert raw.ask(_valid(3, walk=0))["accepted"]
+                raw.close()
+                s.close()
+    finally:
+        stack.close(unlink=True)
+        for name in ("user", "estop"):
+            try:
+                Segment.create(name, USER if name == "user" else estop.ESTOP, namespace=ns).close(unlink=True)
+            except Exception:  # noqa: BLE001 - not created
+                pass
