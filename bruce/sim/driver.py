@@ -12,7 +12,8 @@ loop:
 - damping (``MODE_DAMPING``, a stale command, none yet, or forced): ``tau = -damping_kd * dq``
 
 clamped to ``robot.actuators.torque_max``. All joint quantities are DH joint space (package docstring).
-Pushes are applied at the torso's centre of mass in the heading frame (0 deg forward, 90 deg left).
+Pushes are applied at the centre of mass of their link (torso by default, :mod:`bruce.sim.push`), horizontal in the
+heading frame (0 deg forward, 90 deg left).
 
 Divergence: when MuJoCo finds a NaN, inf or huge value in the state (its "Nan, Inf or huge value in QACC" warning,
 after which it resets the data and time rewinds), the driver records :attr:`MujocoDriver.diverged` (simulated time
@@ -30,7 +31,7 @@ from bruce.control.joint_command import (MODE_DAMPING, MODE_PD, MODE_TORQUE, Act
                                          CommandInterpreter, CommandRules, JointCommand, Reason)
 from bruce.model.mjcf import build_mjcf
 from bruce.model.structure import CONTACT_POINTS
-from bruce.sim.push import Push  # noqa: F401  (re-exported: bruce.sim.driver.Push)
+from bruce.sim.push import PUSH_BODIES, Push, push_bodies, push_forces  # Push re-exported: bruce.sim.driver.Push
 from bruce.sim.realism import Realism, load_realism
 from bruce.sim.settings import SimSettings
 from bruce.sim.terrain import terrain_model
@@ -62,6 +63,9 @@ class MujocoDriver:
         self._rng = np.random.default_rng(settings.seed)
         m = self.model
         self._base = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "base")
+        self._push_targets = push_bodies(self.pushes) or ("torso",)
+        self._push_ids = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, PUSH_BODIES[b])
+                                   for b in self._push_targets])
         self._foot_geoms = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{p}_{leg}")
                                      for p, leg in CONTACT_POINTS])
         self._switch_N = np.array([robot.foot.toe_switch_N if p == "toe" else robot.foot.heel_switch_N
@@ -131,14 +135,9 @@ class MujocoDriver:
         return self.action.torque(q, dq)
 
     def _push_force(self, t: float) -> np.ndarray:
-        f = np.zeros(3)
-        for p in self.pushes:
-            if p.t <= t < p.t + p.duration:
-                R = self.data.xmat[self._base].reshape(3, 3)
-                yaw = np.arctan2(R[1, 0], R[0, 0])
-                a = yaw + np.deg2rad(p.angle_deg)
-                f += p.force * np.array([np.cos(a), np.sin(a), 0.0])
-        return f
+        """Forces [N] on the push targets' COMs (rows of ``_push_ids``), horizontal in the base's heading frame."""
+        R = self.data.xmat[self._base].reshape(3, 3)
+        return push_forces(self.pushes, self._push_targets, t, float(np.arctan2(R[1, 0], R[0, 0])))
 
     def step(self) -> None:
         """Advance one control period, evaluating the latched action at every physics step. After a divergence the
@@ -155,7 +154,7 @@ class MujocoDriver:
             self.tau_applied[:] = tau
             if m.nu > 10:
                 d.ctrl[10] = self.seesaw_target
-            d.xfrc_applied[self._base, :3] = self._push_force(d.time)
+            d.xfrc_applied[self._push_ids, :3] = self._push_force(d.time)
             mujoco.mj_step(m, d)
             self.check_divergence(t_before)
 
