@@ -284,3 +284,37 @@ def test_remote_estop_latches_the_blackboard_estop_until_the_local_reset(ns, cli
                 Segment.create(name, USER if name == "user" else estop.ESTOP, namespace=ns).close(unlink=True)
             except Exception:  # noqa: BLE001 - not created
                 pass
+
+
+def test_cli_bridge_sigusr1_is_the_local_estop_reset(ns):
+    """`bruce bridge zenoh --allow-commands`: a remote e-stop latches (no stack here: the bridge's own latch);
+    SIGUSR1 to the bridge process (a local user) resets it, the process keeps running, SIGTERM stops it."""
+    import signal
+    import subprocess
+    import sys
+
+    from bruce.bridge.remote import RemoteRobot
+
+    port = free_port()
+    p = subprocess.Popen([sys.executable, "-m", "bruce.cli.main", "bridge", "zenoh", "--robot", ns, "--segments",
+                          "user", "--listen", f"tcp/127.0.0.1:{port}", "--allow-commands", "--deadline", "60"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert p.stdout.readline().strip() == "ready"
+        with RemoteRobot(f"tcp/127.0.0.1:{port}", ns) as rr:
+            s = sender_for(rr, ns)
+            assert s.send({"estop": 1}, wait=10)["accepted"]
+            with pytest.raises(Exception, match="latched"):
+                s.send({"estop": 0}, wait=10)
+            p.send_signal(signal.SIGUSR1)
+            wait_for(lambda: user_record(ns)[0]["estop"] == 0, 15, "the reset record")
+            assert s.send({"estop": 0, "walk": 0}, wait=10)["accepted"]  # no longer latched
+            s.close()
+        p.terminate()
+        _out, err = p.communicate(timeout=20)
+        assert p.returncode == 0 and "local e-stop reset" in err, err
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+        Segment.create("user", USER, namespace=ns).close(unlink=True)
