@@ -13,6 +13,8 @@ import argparse
 import sys
 import time
 
+from bruce.cli.gamepad import mapper_for, open_gamepad
+
 KEYS = """keys: enter walk/stand   space STOP (zero velocity, stand)   w/s vx +-   a/d vy +-   q/e yaw rate +-
       r/f CoM height +-   i/k torso pitch +-   j/l torso roll +-   g next gait (walk run hop1 hop2 dance)
       0 damping   1 stand mode   x e-stop   Esc/Ctrl-C quit"""
@@ -59,6 +61,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--robot", metavar="NAME", help="namespace of the running stack (default: config robot name)")
     p.add_argument("--keys", metavar="KEYS", help="non-interactive: apply these keys in order and exit (scripts, "
                    "tests), e.g. --keys 'ww\\r'")
+    p.add_argument("--gamepad", nargs="?", const="", metavar="DEVICE",
+                   help="also (or, without a terminal, only) take commands from a gamepad over evdev: left stick "
+                        "vx/vy, right stick yaw rate, A walk/stand, B stop, Y next gait, X stand mode, Select "
+                        "e-stop. DEVICE: an /dev/input/event* path (default: the first gamepad found)")
     p.set_defaults(func=run)
 
 
@@ -111,8 +117,12 @@ def run(args: argparse.Namespace) -> int:
 
     ns = args.robot or load_robot().name
     interactive = args.keys is None
-    if interactive and not sys.stdin.isatty():
-        raise UserError("teleop needs a terminal (or use --keys for scripted input)")
+    pad = getattr(args, "gamepad", None)
+    keyboard = interactive and sys.stdin.isatty()
+    if interactive and not keyboard and pad is None:
+        raise UserError("teleop needs a terminal (or use --keys for scripted input, or --gamepad)")
+    gamepad = open_gamepad(pad or None) if interactive and pad is not None else None
+    mapper = mapper_for(gamepad) if gamepad is not None else None
     try:
         cur_seg = Segment.attach("user", USER, namespace=ns)
         base, _, _ = cur_seg.read()
@@ -161,19 +171,28 @@ def run(args: argparse.Namespace) -> int:
         import termios
         import tty
 
-        fd = sys.stdin.fileno()
-        old = termios.tcgetattr(fd)
-        tty.setcbreak(fd)
-        print(KEYS)
+        fd = sys.stdin.fileno() if keyboard else -1
+        old = termios.tcgetattr(fd) if keyboard else None
+        if keyboard:
+            tty.setcbreak(fd)
+        print(KEYS if gamepad is None else f"{KEYS}\ngamepad {gamepad.name!r} ({gamepad.path})")
         msg = ""
+        inputs = ([sys.stdin] if keyboard else []) + ([gamepad] if gamepad is not None else [])
         try:
             while True:
-                r, _, _ = select.select([sys.stdin], [], [], 0.1)
-                if r:
+                r, _, _ = select.select(inputs, [], [], 0.1)
+                if sys.stdin in r:
                     key = sys.stdin.read(1)
                     if key == "\x1b":
                         break
                     fields, msg = send(apply_key(key, fields))
+                if gamepad is not None and gamepad in r:
+                    for ev in gamepad.read():
+                        act = mapper.event(ev.type, ev.code, ev.value)
+                        if isinstance(act, str):
+                            fields, msg = send(apply_key(act, fields))
+                        elif act:
+                            fields, msg = send({**fields, **act})
                 sys.stdout.write("\r\x1b[2K" + f"walk={fields.get('walk')} vx={fields.get('vx', 0):+.2f} "
                                  f"vy={fields.get('vy', 0):+.2f} wz={fields.get('yaw_rate', 0):+.2f} "
                                  f"gait={gait_label(fields.get('gait', 0))} {msg} | "
@@ -182,7 +201,10 @@ def run(args: argparse.Namespace) -> int:
         except KeyboardInterrupt:
             pass
         finally:
-            termios.tcsetattr(fd, termios.TCSADRAIN, old)
+            if keyboard:
+                termios.tcsetattr(fd, termios.TCSADRAIN, old)
+            if gamepad is not None:
+                gamepad.close()
             send(apply_key(" ", fields))     # leave the robot standing still
             print()
     finally:
