@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import shutil
 import subprocess
+import time
 
 import pytest
 
@@ -154,3 +155,68 @@ def test_mutual_tls_identity_and_access_control(ns, tmp_path):
         st = b.stats()["commands"]
         assert user_record(ns)[1] == seq and st["accepted"] == 1 and st["rejected"] == 0, st
     Segment.create("user", USER, namespace=ns).close(unlink=True)
+
+
+def test_router_acl_keeps_fake_state_samples_from_remote_viewers(ns, tmp_path):
+    """The router setup of docs/bridge.md with three sessions around a router (a zenoh-python session in router
+    mode, user/password + access control): the bridge (client, as the robot user) publishes `state`; a rogue
+    authenticated client puts well-formed fake `state` samples; the operator's subscription sees only the robot's."""
+    import zenoh
+
+    from bruce.bridge import wire
+    from bruce.shm import layout as L
+    from bruce.shm.schemas import STATE
+    from tests.bridge.test_bridge import wait_for
+
+    port = free_port()
+    ep = f"tcp/127.0.0.1:{port}"
+    users = tmp_path / "users.txt"
+    users.write_text("robot:robot-pw\noperator:op-pw\nrogue:rogue-pw\n")
+    router_cfg = {"mode": "router", "listen": {"endpoints": [ep]}, "scouting": {"multicast": {"enabled": False}},
+                  "transport": {"auth": {"usrpwd": {"user": "router", "password": "-",
+                                                    "dictionary_file": str(users)}}},
+                  "access_control": {
+                      "enabled": True, "default_permission": "allow",
+                      "rules": [{"id": "telemetry-is-the-robots", "permission": "deny", "flows": ["ingress"],
+                                 "messages": ["put"], "key_exprs": [f"bruce/{ns}/state", f"bruce/{ns}/state/schema"]}],
+                      "subjects": [{"id": "not-the-robot", "usernames": ["operator", "rogue"]}],
+                      "policies": [{"rules": ["telemetry-is-the-robots"], "subjects": ["not-the-robot"]}]}}
+    router = zenoh.open(zenoh.Config.from_json5(json.dumps(router_cfg)))
+
+    def creds(name: str, user: str, pw: str) -> str:
+        return write(tmp_path / f"{name}.json5", {"transport": {"auth": {"usrpwd": {"user": user, "password": pw}}}})
+
+    w = Segment.create("state", STATE, namespace=ns)
+    rogue = None
+    try:
+        w.write(STATE.record(tick=0))
+        spec = SessionSpec("client", (), (ep,), config_file=creds("robot", "robot", "robot-pw"))
+        with ZenohBridge(BridgeOptions(ns, ("state",), session=spec)):
+            with RemoteRobot(ep, ns, config_file=creds("op", "operator", "op-pw")) as rr:
+                sub = rr.subscribe("state", STATE)
+                rogue = zenoh.open(zenoh.Config.from_json5(json.dumps({
+                    "mode": "client", "connect": {"endpoints": [ep]}, "scouting": {"multicast": {"enabled": False}},
+                    "transport": {"auth": {"usrpwd": {"user": "rogue", "password": "rogue-pw"}}}})))
+                fake = STATE.record(tick=999_999, p_wb=[9.0, 9.0, 9.0])
+                att = wire.pack_attachment(10**6, 0, L.dtype_hash(STATE.dtype))
+                k = 0
+                t_end = time.monotonic() + 30  # hang guard
+                while sub.stats()["received"] < 40 and time.monotonic() < t_end:
+                    k += 1
+                    w.write(STATE.record(tick=k))
+                    rogue.put(wire.data_key(ns, "state"), fake.tobytes(), encoding=wire.ENCODING_RECORD,
+                              attachment=att)
+                    time.sleep(0.01)
+                wait_for(lambda: sub.stats()["received"] >= 40, 10, "the robot's samples")
+                ticks = []
+                while True:
+                    try:
+                        ticks.append(int(sub.get(timeout=0.2).record["tick"]))
+                    except TimeoutError:
+                        break
+        assert len(ticks) >= 40 and 999_999 not in ticks and ticks == sorted(ticks)
+    finally:
+        if rogue is not None:
+            rogue.close()
+        router.close()
+        w.close(unlink=True)
