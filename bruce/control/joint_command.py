@@ -186,12 +186,25 @@ class CommandInterpreter:
         self.rules = rules
         self.counters = CommandCounters()
         self.last_reject: Reject | None = None
-        self._cand = JointCommand()          # scratch for validation (no allocation per record)
-        self._cmd = JointCommand()           # the last valid command
+        # two commands whose five arrays are the rows of one (5, 10) block each: one finite check and one copy per
+        # record (a command_joints record holds the five fields contiguously); no allocation per record
+        self._blocks = np.zeros((2, len(_ARRAYS), N_JOINTS))
+        self._slots = [JointCommand(MODE_DAMPING, *blk) for blk in self._blocks]
+        self._ci = 0                         # slot of the candidate; the other holds the last valid command
+        self._cmd = self._slots[1]
         self._written_ns: int | None = None  # its write time (None: no valid command yet)
         self._seen_ns: int | None = None     # write time of the newest record seen (valid or not)
         self._seen_key: object = None        # and its content
-        self._zero = np.zeros(N_JOINTS)
+        self._offsets: dict[np.dtype, int | None] = {}   # record dtype -> byte offset of its contiguous block
+
+    def _offset(self, dtype: np.dtype) -> int | None:
+        """Byte offset of ``tau_ff .. kd`` when they are five consecutive float64[10] fields of ``dtype``."""
+        if dtype not in self._offsets:
+            f = dtype.fields
+            ok = all(k in f and f[k][0] == np.dtype((np.float64, (N_JOINTS,))) and
+                     f[k][1] == f[_ARRAYS[0]][1] + 8 * N_JOINTS * i for i, k in enumerate(_ARRAYS))
+            self._offsets[dtype] = f[_ARRAYS[0]][1] if ok else None
+        return self._offsets[dtype]
 
     @property
     def command(self) -> JointCommand | None:
@@ -202,15 +215,14 @@ class CommandInterpreter:
     def written_ns(self) -> int | None:
         return self._written_ns
 
-    def _check(self, c: JointCommand, written_ns: int, now_ns: int) -> Reject | None:
+    def _check(self, c: JointCommand, block: np.ndarray, written_ns: int, now_ns: int) -> Reject | None:
         if written_ns > now_ns:
             return Reject.FUTURE
         if c.mode not in _MODES:
             return Reject.BAD_MODE
-        for k in _ARRAYS:
-            if not np.isfinite(getattr(c, k)).all():
-                return Reject.NONFINITE
-        if (c.kp < 0).any() or (c.kd < 0).any():
+        if not np.isfinite(block).all():
+            return Reject.NONFINITE
+        if (block[3:] < 0.0).any():      # kp, kd
             return Reject.NEGATIVE_GAIN
         return None
 
@@ -224,19 +236,32 @@ class CommandInterpreter:
         new invalid record, else None."""
         if rec is None:
             return None
-        key = rec.tobytes() if isinstance(rec, np.void) else (int(rec.mode), *(getattr(rec, k).tobytes()
-                                                                               for k in _ARRAYS))
-        if written_ns == self._seen_ns and key == self._seen_key:
-            return None
+        c, block = self._slots[self._ci], self._blocks[self._ci]
+        if isinstance(rec, np.void):
+            raw = rec.tobytes()
+            if written_ns == self._seen_ns and raw == self._seen_key:
+                return None
+            off = self._offset(rec.dtype)
+            if off is not None:
+                block[:] = np.frombuffer(raw, np.float64, block.size, off).reshape(block.shape)
+                c.mode = int(rec["mode"])
+            else:
+                c.load(rec)
+            key: object = raw
+        else:
+            c.load(rec)
+            key = (c.mode, block.tobytes())
+            if written_ns == self._seen_ns and key == self._seen_key:
+                return None
         self._seen_ns, self._seen_key = int(written_ns), key
         self.counters.received += 1
-        c = self._cand.load(rec)
-        why = self._check(c, int(written_ns), int(now_ns))
+        why = self._check(c, block, int(written_ns), int(now_ns))
         if why is not None:
             self.last_reject = why
             self.counters.rejected[why.name] = self.counters.rejected.get(why.name, 0) + 1
             return why
-        self._cand, self._cmd = self._cmd, c
+        self._cmd = c
+        self._ci ^= 1
         self._written_ns = int(written_ns)
         self.counters.accepted += 1
         return None
