@@ -36,6 +36,8 @@ from typing import Any
 import numpy as np
 
 from bruce.config import RobotConfig
+from bruce.viz.foxglove_client import SUBPROTOCOL as SDK_SUBPROTOCOL
+from bruce.viz.foxglove_client import V1_SUBPROTOCOL
 from bruce.viz.geometry import RobotPoser, quat_wxyz, support_polygon
 from bruce.viz.urdf import URDF_PATH, build_urdf
 
@@ -102,8 +104,6 @@ def _nulls(x: Any) -> Any:
     return x
 
 
-SDK_SUBPROTOCOL = "foxglove.sdk.v1"
-V1_SUBPROTOCOL = "foxglove.websocket.v1"
 _MAX_HEADER = 16384  # bytes of an HTTP upgrade request or answer
 _PROTO_HEADER = re.compile(rb"(?im)^(sec-websocket-protocol:)([^\r\n]*)\r\n")
 
