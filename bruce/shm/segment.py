@@ -508,8 +508,11 @@ class Segment:
         return self._read_slow(out, r)
 
     def _read_slow(self, out: np.ndarray, r: tuple[int, int] | None) -> tuple[int, int]:
-        """The rare cases of a read: the sequence went backwards, or stayed odd (bounded by ``STALL_NS``)."""
+        """The rare cases of a read: the sequence went backwards, or stayed odd. Bounded by ``STALL_NS`` of one
+        odd value that does not move (a writer stopped mid-write); a writer that keeps writing (the value moves)
+        only delays the read, as before."""
         t0 = 0
+        stuck = -1
         while True:
             if r is not None:
                 if r[0] < self._last_seq:
@@ -522,7 +525,9 @@ class Segment:
                 raise StaleWriter(f"{self._res.posix_name}: writer pid {self.writer_pid} died during a write; "
                                   "no consistent record until a new writer reclaims the segment")
             now = time.monotonic_ns()
-            t0 = t0 or now - GIVE_UP_NS
+            cur = self.seq()
+            if cur != stuck:  # the writer made progress since the last attempt: not stalled
+                stuck, t0 = cur, now - GIVE_UP_NS
             if now - t0 >= STALL_NS:
                 raise StaleWriter(f"{self._res.posix_name}: writer pid {self.writer_pid} is alive but has been in "
                                   f"the middle of a write for over {STALL_NS / 1e6:.0f} ms (stopped?): stale")
