@@ -49,9 +49,13 @@ _STOP = {"flag": False}
 
 
 def _on_signal(signum, frame) -> None:  # noqa: ARG001
+    first = not _STOP["flag"]
     _STOP["flag"] = True
-    if not _STOP.get("looping"):
-        raise SystemExit(0)      # during start-up (warm-up, attach waits): leave at once, through the clean-up
+    if first and not _STOP.get("looping"):
+        # during start-up (warm-up, attach waits): leave at once, through the clean-up. Only once: a dying
+        # multi-threaded parent sends its death signal twice (re-parenting to a sibling thread, then to init), and
+        # the second must not abort the clean-up
+        raise SystemExit(0)
 
 
 def set_parent_death_signal(sig: int = signal.SIGTERM) -> None:
@@ -88,7 +92,8 @@ def run(args: argparse.Namespace) -> int:
     set_parent_death_signal()
     signal.signal(signal.SIGTERM, _on_signal)
     signal.signal(signal.SIGINT, _on_signal)
-    if not parent_alive(parent):
+    if not parent_alive(parent):      # it died while this process started (before its death signal was set)
+        _clean_after_supervisor(args.robot, parent)
         return 0
 
     def stop() -> bool:
@@ -100,11 +105,12 @@ def run(args: argparse.Namespace) -> int:
         cfg = replace(cfg, policy=args.sched_policy)
     ns = args.robot
     realtime = args.runner == "realtime"
-    comp = _build(args, robot)
+    comp = None
     outs: dict[str, Segment] = {}
     ins: dict[str, Segment] = {}
     health = gate = None
     try:
+        comp = _build(args, robot)
         if realtime and args.name != "driver":   # the clock will not wait for a slow first tick
             from bruce.threads.warmup import warm_up_controllers
 
@@ -145,7 +151,7 @@ def run(args: argparse.Namespace) -> int:
     finally:
         for n, seg in outs.items():
             try:
-                last = comp.safe_outputs(-1, 0.0).get(n)
+                last = comp.safe_outputs(-1, 0.0).get(n)  # type: ignore[union-attr] - outs exist only with comp
                 if last is not None:
                     seg.write(last)
             except Exception:  # noqa: BLE001 - best effort on the way out
@@ -157,19 +163,24 @@ def run(args: argparse.Namespace) -> int:
             health.close()
         if gate is not None:
             gate.close()
-        if hasattr(comp, "close"):
+        if comp is not None and hasattr(comp, "close"):
             comp.close()               # the HIL driver ends in damping
-        if _supervisor_gone(ns, parent):
-            # the supervisor died (SIGKILL), at any point of the start-up or the run: nobody else will remove its
-            # own segments (every child tries; the first one does it)
-            import posix_ipc
-
-            for n in ("supervisor", "user"):
-                try:
-                    posix_ipc.unlink_shared_memory(f"/bruce.{ns}.{n}")
-                except posix_ipc.ExistentialError:
-                    pass
+        _clean_after_supervisor(ns, parent)
     return 0
+
+
+def _clean_after_supervisor(ns: str, parent: int) -> None:
+    """The supervisor died (SIGKILL), at any point of the start-up or the run: nobody else will remove its own
+    segments (every child tries; the first one does it)."""
+    if not _supervisor_gone(ns, parent):
+        return
+    import posix_ipc
+
+    for n in ("supervisor", "user"):
+        try:
+            posix_ipc.unlink_shared_memory(f"/bruce.{ns}.{n}")
+        except posix_ipc.ExistentialError:
+            pass
 
 
 def _supervisor_gone(ns: str, parent: int) -> bool:
