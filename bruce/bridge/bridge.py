@@ -33,6 +33,7 @@ ATTACH_RETRY_S = 0.5  # a segment that does not exist yet is looked for again th
 WAIT_S = 0.25          # wait_newer timeout: how quickly a pump notices stop / a replaced segment
 MAX_BACKLOG = 2000     # records of one segment waiting for Zenoh (4 s at 500 Hz) before the bridge drops them
 CMD_QUEUE = 256        # commands waiting for the command thread; more are answered "queue full" (negative ack)
+MAX_ZIDS = 4096        # source zids remembered (with their link's identity); beyond that the memory starts afresh
 
 
 @dataclass
@@ -373,12 +374,15 @@ class ZenohBridge:
             return None
         zid = str(si.source_id.zid)
         auth = self._link_auth.get(zid)
-        if auth is None:
+        if auth is None:  # a zid not seen yet: a new link, or a sender behind a router (remembered as "")
+            if len(self._link_auth) >= MAX_ZIDS:
+                self._link_auth.clear()
             try:
-                self._link_auth = {str(ln.zid): ln.auth_identifier or "" for ln in self._session.info.links()}
+                for ln in self._session.info.links():
+                    self._link_auth[str(ln.zid)] = ln.auth_identifier or ""
             except Exception:  # noqa: BLE001 - the session is closing
                 pass
-            auth = self._link_auth.get(zid, "")
+            auth = self._link_auth.setdefault(zid, "")
         return auth or f"zid:{zid}"
 
     def _on_command(self, sample: Any) -> None:
