@@ -158,10 +158,15 @@ def authentication_gaps(spec: SessionSpec) -> list[str]:
     return gaps
 
 
-def bridge_spec(mode: str = "peer", listen: list[str] | None = None, connect: list[str] | None = None,
+def bridge_spec(mode: str | None = "peer", listen: list[str] | None = None, connect: list[str] | None = None,
                 config_file: str | None = None) -> SessionSpec:
     """The bridge's session: listens on ``listen`` (default: loopback :7447 in peer mode when neither the config
-    file nor ``connect`` names an endpoint)."""
+    file nor ``connect`` names an endpoint). ``mode`` None: the config file's ``mode`` (Zenoh's default: peer)."""
+    if mode is None:
+        mode = "peer"
+        if config_file is not None:
+            m = _get(load_config_file(config_file), "mode")
+            mode = m if isinstance(m, str) else "peer"
     return SessionSpec(mode, tuple(listen or ()), tuple(connect or ()), config_file=config_file,
                        default_listen=True)
 

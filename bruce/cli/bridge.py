@@ -45,8 +45,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                      "velocity (vx = vy = yaw_rate = 0, walk = 0).")
     z.add_argument("--robot", default=None, metavar="NAME", help="namespace of the segments (default: the robot "
                    "name in config/robot.toml); also the <robot> of the keys")
-    z.add_argument("--mode", choices=("peer", "client"), default="peer",
-                   help="Zenoh mode: peer (default) or client (of a zenohd router given by --connect)")
+    z.add_argument("--mode", choices=("peer", "client"), default=None,
+                   help="Zenoh mode: peer or client (of a zenohd router given by --connect); default: the "
+                   "--zenoh-config file's mode, else peer")
     z.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
                    help="connect to ENDPOINT (tcp/HOST:PORT; repeatable), e.g. a zenohd router")
     z.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",

@@ -56,6 +56,10 @@ def test_loopback_and_authentication_rules(tmp_path):
         ZenohBridge(BridgeOptions("r", (), allow_commands=True, session=bridge_spec(listen=["tcp/0.0.0.0:7447"])))
     with pytest.raises(UserError, match="zenoh-config"):
         bridge_spec(config_file=str(tmp_path / "missing.json5")).config()
+    # without --mode the file's mode counts (a bridge that is a client of the file's router)
+    cl = write(tmp_path / "client.json5", {"mode": "client", "connect": {"endpoints": ["tcp/127.0.0.1:9"]}})
+    assert bridge_spec(None, config_file=cl).mode == "client" and bridge_spec(None).mode == "peer"
+    assert bridge_spec("peer", config_file=cl).mode == "peer"
 
 
 def test_cli_refuses_unauthenticated_network_commands(cli, tmp_path):
