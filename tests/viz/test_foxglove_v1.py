@@ -77,8 +77,10 @@ def _npm_client() -> Path:
     if not (d / "node_modules" / "@foxglove" / "ws-protocol").is_dir() or not (d / "node_modules" / "ws").is_dir():
         d.mkdir(parents=True, exist_ok=True)
         try:
-            r = subprocess.run([npm, "install", "--no-audit", "--no-fund", "--loglevel=error", "--prefix", str(d),
-                                *NPM_PACKAGES], capture_output=True, text=True, timeout=120)
+            # offline: fail fast (no retries, 20 s per request) and skip, rather than wait on npm's back-off
+            r = subprocess.run([npm, "install", "--no-audit", "--no-fund", "--loglevel=error", "--fetch-retries=0",
+                                "--fetch-timeout=20000", "--prefix", str(d), *NPM_PACKAGES],
+                               capture_output=True, text=True, timeout=120)
         except subprocess.TimeoutExpired:
             pytest.skip("npm install of @foxglove/ws-protocol timed out (offline?)")
         if r.returncode != 0:
