@@ -61,13 +61,14 @@ def open_client(workers: int | None = None, scheduler: str | None = None) -> Ite
 
 def dashboard_link(client: Client) -> str | None:
     """The dashboard URL when the scheduler serves one (asked over HTTP: without bokeh the scheduler still lists a
-    dashboard port that answers 404)."""
+    dashboard port, whose page only says that bokeh is missing)."""
     try:
         if "dashboard" not in client.scheduler_info().get("services", {}):
             return None
         link = client.dashboard_link
         with urllib.request.urlopen(link, timeout=2.0) as r:
-            return link if r.status == 200 else None
+            # without bokeh the page is only "Dask needs bokeh for the dashboard"
+            return link if r.status == 200 and b"needs bokeh" not in r.read(4096) else None
     except Exception:  # no dashboard (404, refused, no info): no link rather than no campaign
         return None
 
@@ -146,11 +147,11 @@ def _row_stats(res: ResultsDir) -> tuple[int, int]:
 
 
 def run_campaign(camp: Campaign, out: str, client: Client, progress: Callable[[Progress], None] | None = None,
-                 on_row: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
+                 on_row: Callable[[dict[str, Any]], None] | None = None, retry_failed: bool = False) -> dict[str, Any]:
     """Run every run of ``camp`` without a row in ``out`` on ``client``'s workers; returns the summary. Rows are
     durable as they come (``rows.jsonl``); the table and summary are rewritten every :data:`TABLE_EVERY_S` and at
-    the end (also on Ctrl-C)."""
-    res = ResultsDir(camp, out)
+    the end (also on Ctrl-C). ``retry_failed``: also rerun the runs whose row says the run raised."""
+    res = ResultsDir(camp, out, retry_failed)
     todo = [i for i in range(camp.runs) if i not in res.done()]
     inputs = {i: camp.run_inputs(i) for i in todo}
     seeds = {i: camp.run_seed(i) for i in todo}

@@ -7,8 +7,9 @@
 ``DIR/summary.json``   runs, completed, survived, survival rate with its 95 % Wilson interval, failures by cause.
 
 Row ``status``: ``ok`` (the run finished: ``survived`` says whether BRUCE stayed up), ``failed`` (the run raised:
-``error``; deterministic, so a rerun keeps it) or ``lost`` (the engine gave up on it, e.g. its workers kept dying;
-a rerun retries it).
+``error``; deterministic for a given installation, so a rerun keeps it unless asked to retry failed runs, e.g.
+after fixing the configuration) or ``lost`` (the engine gave up on it, e.g. its workers kept dying; a rerun retries
+it). A run's row in ``rows.jsonl`` may be followed by a later one of a retry: the last ``ok``/``failed`` one counts.
 """
 
 from __future__ import annotations
@@ -79,9 +80,10 @@ def _column_key(c: str) -> tuple[int, str]:
 class ResultsDir:
     """The output folder of one campaign (see the module docstring). Only the client process writes it."""
 
-    def __init__(self, camp: Campaign, out: str | Path) -> None:
+    def __init__(self, camp: Campaign, out: str | Path, retry_failed: bool = False) -> None:
         self.camp = camp
         self.dir = Path(out)
+        self.retry_failed = retry_failed
         self.rows_path = self.dir / "rows.jsonl"
         self.rows: dict[int, dict[str, Any]] = {}
         self._open()
@@ -117,9 +119,11 @@ class ResultsDir:
                     r = json.loads(ln)
                 except ValueError:      # a torn line from a crash mid-write: that run is simply not done
                     continue
-                if r.get("status") == "lost":   # the engine's failure, not the run's: retried
-                    continue
-                self.rows.setdefault(int(r["run"]), r)
+                if r.get("status") == "lost" or (self.retry_failed and r.get("status") == "failed"):
+                    continue            # lost: the engine's failure, not the run's; failed: asked to retry
+                i = int(r["run"])
+                if i not in self.rows or self.rows[i]["status"] == "failed":   # a retried run's later row wins
+                    self.rows[i] = r
 
     def done(self) -> set[int]:
         """Run indices with a row (``ok`` or ``failed``)."""
@@ -128,7 +132,7 @@ class ResultsDir:
     def add(self, row: dict[str, Any]) -> bool:
         """Append a finished run's row (durably); ``False`` if that run already has one (never a duplicate)."""
         i = int(row["run"])
-        if i in self.rows and self.rows[i]["status"] != "lost":
+        if i in self.rows and self.rows[i]["status"] == "ok":
             return False
         line = json.dumps(row, allow_nan=True)
         with open(self.rows_path, "a") as f:

@@ -82,6 +82,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("file", metavar="FILE.toml", help="campaign file")
     r.add_argument("--out", required=True, metavar="DIR", help="results folder (created; rerun to resume)")
     add_engine_args(r, "default: one per core")
+    r.add_argument("--retry-failed", action="store_true",
+                   help="also rerun the runs recorded as failed (they raised, e.g. a configuration error since fixed)")
     r.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     r.set_defaults(func=cmd_run)
     q = s.add_parser("plot", help="survival map of a campaign's results",
@@ -113,9 +115,11 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     with open_client(args.workers, args.scheduler) as client:
         link = dashboard_link(client)
-        sys.stderr.write(f"campaign {camp.name}: {camp.runs} runs on {len(client.scheduler_info()['workers'])} "
-                         f"workers" + (f", dashboard {link}" if link else "") + "\n")
-        summary = run_campaign(camp, args.out, client, progress=terminal_progress())
+        n = len(client.scheduler_info()["workers"])
+        sys.stderr.write(f"campaign {camp.name}: {camp.runs} runs on {n} worker{'s' if n != 1 else ''}"
+                         + (f", dashboard {link}" if link else " (no dashboard: pip install bokeh for one)") + "\n")
+        summary = run_campaign(camp, args.out, client, progress=terminal_progress(),
+                               retry_failed=args.retry_failed)
     if args.json:
         print_json(summary)
     else:

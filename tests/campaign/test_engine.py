@@ -122,6 +122,8 @@ def test_worker_killed_mid_campaign_leaves_no_missing_or_duplicate_row(camp, cli
         if killed or len(jsonl_runs(out)) < 2:
             return
         busy = [w for w, keys in client2.processing().items() if keys and w in pids]
+        if not busy:        # between two runs: kill at the next row instead
+            return
         pid = pids[busy[0]]
         os.kill(pid, signal.SIGKILL)    # the nanny restarts it; its running task is rescheduled
         killed.append(pid)
@@ -148,13 +150,22 @@ def test_resume_skips_finished_rows(camp, client1, one_worker, tmp_path):
         run_campaign(parse_campaign(CAMPAIGN.replace("seed = 11", "seed = 12")), str(out), client1)
 
 
-def test_a_run_that_raises_is_a_failed_row(camp, client1, tmp_path):
+def test_a_run_that_raises_is_a_failed_row(camp, client1, one_worker, tmp_path):
+    # the same digest with a broken installation (as if a configuration file were wrong): every run raises
     broken = replace(camp, runs=3, fixed={**camp.fixed, "scenario": "no-such-scenario"})
     s = run_campaign(broken, str(tmp_path / "f"), client1)
     rows = read_table(tmp_path / "f").to_pylist()
     assert [r["status"] for r in rows] == ["failed"] * 3
     assert all("no-such-scenario" in r["error"] for r in rows)
     assert s["finished"] == 3 and s["completed"] == 0 and s["failures"] == {"error: UserError": 3}
+    fixed = replace(camp, runs=3)
+    new: list[int] = []
+    run_campaign(fixed, str(tmp_path / "f"), client1, on_row=lambda r: new.append(r["run"]))
+    assert new == []                                   # failed rows are kept by a plain rerun
+    run_campaign(fixed, str(tmp_path / "f"), client1, on_row=lambda r: new.append(r["run"]), retry_failed=True)
+    assert sorted(new) == [0, 1, 2]
+    assert table_rows(tmp_path / "f") == table_rows(one_worker)[:3]
+    assert len(jsonl_runs(tmp_path / "f")) == 6        # the failed rows stay in the log, the later ones count
 
 
 def free_port() -> int:
