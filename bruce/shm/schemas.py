@@ -354,7 +354,7 @@ HW_HEALTH = Schema("hw_health", 2, "driver", "Hardware driver state and per-devi
     F("imu_garbage_bytes", "i8", doc="IMU bytes skipped"),
     F("imu_stale_cycles", "i8", doc="cycles whose IMU sample was stale"),
     F("imu_age_ms", "f4", unit="ms", doc="age of the newest IMU sample"),
-    F("torque_scale", "f4", doc="factor on the torque limits now (bring-up scale x derating; 1 = full)"),
+    F("torque_scale", "f4", unit="1", doc="factor on the torque limits now (bring-up scale x derating; 1 = full)"),
     F("bringup", "u1", doc="1 = bring-up mode (torque limits scaled down, robot on a stand)"),
     F("power_state", "u1", doc="0 ok, 1 derated (hot or low bus voltage), 2 damped (beyond the damping threshold)"),
     F("temp_max", "f4", unit="degC", doc="hottest actuator winding (NaN: not read yet)"),
