@@ -17,7 +17,7 @@ from bruce.cli.gamepad import mapper_for, open_gamepad
 
 KEYS = """keys: enter walk/stand   space STOP (zero velocity, stand)   w/s vx +-   a/d vy +-   q/e yaw rate +-
       r/f CoM height +-   i/k torso pitch +-   j/l torso roll +-   g next gait (walk run hop1 hop2 dance)
-      0 damping   1 stand mode   x e-stop   Esc/Ctrl-C quit"""
+      0 damping   1 stand mode   x e-stop (latched: `bruce shm estop --reset` releases it)   Esc/Ctrl-C quit"""
 
 STEPS = {"w": ("vx", 0.05), "s": ("vx", -0.05), "a": ("vy", 0.05), "d": ("vy", -0.05), "q": ("yaw_rate", 0.1),
          "e": ("yaw_rate", -0.1), "r": ("dz_com", 0.005), "f": ("dz_com", -0.005), "i": ("pitch", 0.02),
