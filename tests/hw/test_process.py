@@ -61,3 +61,39 @@ def test_process_publishes_applies_commands_and_ends_damped(tmp_path):
     assert out["emulator"]["bear_requests"] > 100 and out["emulator"]["errors"] == []
     left = [n for n in os.listdir("/dev/shm") if ns in n]
     assert left == []
+
+
+def test_estop_latch_damps_the_hardware_driver_whoever_writes_user(tmp_path):
+    """#19: the e-stop latch (`bruce shm estop`), not the user segment, stops a commanded hardware driver."""
+    from bruce.shm import estop
+    from bruce.shm.schemas import USER
+
+    ns = f"hwe{os.getpid()}"
+    summary = tmp_path / "summary.json"
+    cmd_seg = Segment.create("command_joints", COMMAND_JOINTS, namespace=ns)
+    user = Segment.create("user", USER, namespace=ns)  # held by someone (a teleop) that never e-stops
+    proc = subprocess.Popen([sys.executable, "-m", "bruce.hw.process", "--robot", ns, "--emulated", "--no-hil",
+                             "--duration", "5", "--summary-file", str(summary), "--skip-ramp"])
+    try:
+        joints = _attach("joints", JOINTS, ns, 60.0)
+        rec, seq, _ = joints.wait_newer(0, timeout=60.0)
+        q0 = rec["q"].copy()
+        t_end = time.monotonic() + 4.0
+        latched = False
+        while time.monotonic() < t_end:  # fresh commands all along: only the latch can stop the driver
+            cmd_seg.write(COMMAND_JOINTS.record(mode=2, q_ref=q0, kp=np.full(10, 20.0), kd=np.full(10, 0.5)))
+            if not latched and time.monotonic() > t_end - 3.0:
+                estop.trigger(ns, "test", estop.Source.SCRIPT)
+                latched = True
+            time.sleep(0.002)
+        assert proc.wait(timeout=120) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        cmd_seg.close(unlink=True)
+        user.close(unlink=True)
+        for n in os.listdir("/dev/shm"):
+            if n.startswith(f"bruce.{ns}."):
+                os.unlink(f"/dev/shm/{n}")
+    out = json.loads(summary.read_text())
+    assert out["final_state"] == "damped" and "stop" in out["reason"].lower(), out["reason"]
