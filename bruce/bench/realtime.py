@@ -106,7 +106,7 @@ def run(args: argparse.Namespace) -> dict:
             continue
         b = base.get(name, {})
         loops[name] = {k: st.get(k) for k in ("overrun_fraction", "period_p50_us", "period_p99_us", "period_max_us",
-                                              "work_p50_us", "work_p99_us", "longest_late_run", "overruns",
+                                              "work_p50_us", "work_p99_us", "work_max_us", "longest_late_run", "overruns",
                                               "ticks", "policy", "priority", "nominal_period_us")}
         loops[name]["cpus"] = (st.get("hygiene") or {}).get("cpus")
         loops[name]["refused"] = (st.get("hygiene") or {}).get("refused")

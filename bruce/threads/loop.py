@@ -44,6 +44,9 @@ LOOP = Schema("loop", 1, "any process", "One process loop's timing, written ever
     Field("late_in_window", "i4", doc="late ticks among the last window"),
     Field("longest_late_run", "i4", doc="longest run of consecutive late ticks"),
     Field("period_max_us", "f4", unit="us", doc="worst period since start"),
+    Field("period_p50_us", "f4", unit="us", doc="median period since start (updated about once a second)"),
+    Field("period_p99_us", "f4", unit="us", doc="99th percentile period since start (about once a second)"),
+    Field("work_p99_us", "f4", unit="us", doc="99th percentile work time since start (about once a second)"),
     Field("fifo", "u1", doc="1 if the loop runs under SCHED_FIFO"),
     Field("priority", "u1", doc="its SCHED_FIFO priority (0: normal scheduler)"),
     Field("fault", "u1", doc="FaultKind raised by this loop (0 none, 3 overrun, 4 fell)"),
@@ -89,6 +92,7 @@ class LoopHealth:
                  judge: bool = True, fifo: bool = False, priority: int = 0) -> None:
         self.name = name
         self.period_ns = int(round(1e9 / rate_hz))
+        self._pct_every = max(1, int(rate_hz))
         self.rule = OverrunRule(self.period_ns, cfg.late_factor, cfg.window, cfg.late_ticks)
         self.judge = judge              # lockstep: the simulator is the clock, lateness means nothing
         self.period = Histogram()
@@ -133,6 +137,10 @@ class LoopHealth:
         r["ticks"] = self.work.n
         r["late"], r["late_in_window"] = self.late_total, self.rule.n_late
         r["longest_late_run"], r["period_max_us"] = self.longest_late_run, self.period.max_us
+        if self.work.n % self._pct_every == 0:      # ~30 us of numpy once a second, never a file in the loop
+            r["period_p50_us"] = self.period.percentile(50) or 0.0
+            r["period_p99_us"] = self.period.percentile(99) or 0.0
+            r["work_p99_us"] = self.work.percentile(99) or 0.0
         if self.seg is not None:
             self.seg.write(r, t_ns=t_stack_ns)
 
@@ -148,6 +156,7 @@ class LoopHealth:
         n = max(self.work.n, 1)
         return {"ticks": self.work.n, "nominal_period_us": self.period_ns / 1e3,
                 "work_p50_us": self.work.percentile(50), "work_p99_us": self.work.percentile(99),
+                "work_max_us": self.work.max_us,
                 "period_p50_us": self.period.percentile(50), "period_p99_us": self.period.percentile(99),
                 "period_max_us": self.period.max_us, "overruns": self.late_total,
                 "overrun_fraction": self.late_total / n, "longest_late_run": self.longest_late_run,
@@ -259,25 +268,36 @@ class SlowInjection:
 
 
 class RealtimeClock:
-    """Absolute deadlines ``t0 + k * period`` on the monotonic clock: sleep to 200 us before, then spin."""
+    """Absolute deadlines ``t0 + k * period`` on the monotonic clock: sleep to 200 us before, then spin.
+
+    A tick that starts late by less than half a period runs at once (it catches up); later than that, the missed
+    deadlines are skipped and the loop sleeps to the next one. A late SCHED_FIFO loop never runs back to back:
+    measured, loops that did so on an overloaded core held it past the kernel's real-time budget
+    (``sched_rt_runtime_us``, 95 %) and every real-time loop of that core was throttled for 50 ms.
+    """
 
     def __init__(self, rate_hz: float) -> None:
         self.period_ns = int(round(1e9 / rate_hz))
         self.t_next = time.monotonic_ns()
+        self.skipped = 0
 
     def start(self) -> None:
         self.t_next = time.monotonic_ns()
 
     def wait(self) -> None:
-        """Return at the next deadline (at once, re-anchored, if more than a period late: no burst)."""
+        """Return at the next deadline."""
         self.t_next += self.period_ns
         now = time.monotonic_ns()
-        left = self.t_next - now
+        late = now - self.t_next
+        if late > self.period_ns // 2:
+            n = -(-late // self.period_ns)          # ceil: the deadlines already missed
+            self.t_next += n * self.period_ns
+            self.skipped += n
+        elif late >= 0:
+            return
+        left = self.t_next - time.monotonic_ns()
         if left > 300_000:
             time.sleep((left - 200_000) * 1e-9)
-        elif -left > self.period_ns:
-            self.t_next = now
-            return
         while time.monotonic_ns() < self.t_next:
             pass
 

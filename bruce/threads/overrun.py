@@ -3,8 +3,9 @@
 Overrun (``config/runtime.toml [overrun]``): a tick of a loop with nominal period P is *late* when its period (start
 to start) exceeds ``late_factor`` x P or its work time (start of the step to the end of the publication) exceeds P.
 The fault ``overrun`` is raised when ``late_ticks`` of the last ``window`` ticks were late (10 of 50 at 500 Hz: a
-loop that is late 20 % of the time over 100 ms, or one that stops for 15 ticks, is overloaded; an isolated late
-tick, e.g. a page fault, is not). The rule latches: once raised it stays raised until the loop restarts.
+loop that is late 20 % of the time over 100 ms, or one that stops for 10 periods (20 ms: a period of n nominal
+periods counts as n late ticks, the deadlines it missed), is overloaded; an isolated late tick, e.g. a page fault,
+is not). The rule latches: once raised it stays raised until the loop restarts.
 
 Fall (``[fall]``): the estimated torso tilts more than ``tilt_deg`` from upright, or the estimated CoM drops below
 ``com_height_fraction`` of its nominal height, for ``confirm_ticks`` consecutive ticks of a converged estimate.
@@ -75,17 +76,29 @@ class OverrunRule:
         """Whether one tick is late (``period_ns`` None for the first tick: no period yet)."""
         return work_ns > self.period_ns or (period_ns is not None and period_ns > self.late_factor * self.period_ns)
 
+    def missed(self, period_ns: int | None, work_ns: int) -> int:
+        """How many late ticks one tick stands for: 0 on time, 1 late, and a period of n nominal periods also the
+        n - 1 ticks that never ran (a loop that stopped for 100 ms missed 50 deadlines, not one)."""
+        if not self.is_late(period_ns, work_ns):
+            return 0
+        return max(1, int(period_ns // self.period_ns)) if period_ns is not None else 1
+
     def tick(self, period_ns: int | None, work_ns: int) -> bool:
         """Account one tick; True on the tick that raises the fault (once)."""
-        late = self.is_late(period_ns, work_ns)
-        if len(self._late) == self.window and self._late[0]:
-            self.n_late -= 1
-        self._late.append(late)
-        self.n_late += late
+        for _ in range(min(self.missed(period_ns, work_ns), self.window)):
+            self._push(True)
+        if not self.is_late(period_ns, work_ns):
+            self._push(False)
         if not self.fired and self.n_late >= self.late_ticks:
             self.fired = True
             return True
         return False
+
+    def _push(self, late: bool) -> None:
+        if len(self._late) == self.window and self._late[0]:
+            self.n_late -= 1
+        self._late.append(late)
+        self.n_late += late
 
 
 @dataclass

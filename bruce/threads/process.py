@@ -233,10 +233,12 @@ def _dump(path: str, health: LoopHealth, hyg) -> None:
 
 
 class _Dumper:
-    """The loop's figures to ``--stats`` about once a second (the supervisor copies p50/p99 into its segment)."""
+    """The loop's figures to ``--stats`` in lockstep, about once a second (in real time the loop writes no file:
+    a file write under I/O load blocked a SCHED_FIFO loop for 100 ms; the supervisor reads ``loop_<name>``)."""
 
-    def __init__(self, path: str | None, health: LoopHealth) -> None:
-        self.path, self.health = path, health
+    def __init__(self, path: str | None, health: LoopHealth, realtime: bool) -> None:
+        self.path = None if realtime else path
+        self.health = health
         self.next = time.monotonic() + 1.0
 
     def __call__(self) -> None:
@@ -265,7 +267,7 @@ def drive(comp, outs, ins, args, health: LoopHealth, gate: Gate, stop) -> dict[s
     lock = LockstepClock(cmd_seg, stop)
     clock = RealtimeClock(1.0 / comp.settings.control_dt)
     slow = SlowInjection(args.slow)
-    dump = _Dumper(args.stats, health)
+    dump = _Dumper(args.stats, health, args.runner == "realtime")
 
     def faulted() -> bool:
         """The supervisor saw a control process die or stop: stop waiting for commands."""
@@ -337,7 +339,7 @@ def control(comp, outs, ins, args, health: LoopHealth, gate: Gate, stop) -> None
     lock = LockstepClock(trig, stop)
     clock = RealtimeClock(comp.rate_hz)
     slow = SlowInjection(args.slow)
-    dump = _Dumper(args.stats, health)
+    dump = _Dumper(args.stats, health, args.runner == "realtime")
     last = -1
     clock.start()
     while not stop():

@@ -58,6 +58,17 @@ def child_argv(module: str, *args: str) -> list[str]:
     return [sys.executable, "-I", "-m", module, *args]
 
 
+SINGLE_THREADED_MATH = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+                        "NUMBA_NUM_THREADS": "1"}
+"""Every child does its linear algebra in its own thread: a BLAS worker thread would run under the normal scheduler
+(created at import, before the loop asks for SCHED_FIFO) and the SCHED_FIFO loop would wait for it behind every
+CPU hog of the machine (measured: 100-300 ms stalls of the high and low level beside two hogs)."""
+
+
+def child_env() -> dict[str, str]:
+    return {**os.environ, **SINGLE_THREADED_MATH}
+
+
 @dataclass(frozen=True)
 class StackSpec:
     """What to run. ``driver``: "sim" (MuJoCo), "hil" (MuJoCo behind the emulated hardware and the real serial
@@ -126,6 +137,7 @@ class Child:
     fault: str = ""
     fault_code: int = 0
     loop: Segment | None = None
+    loop_rec: Any = None
 
 
 @dataclass
@@ -169,23 +181,17 @@ class Supervisor:
             r["fault_text"][i] = c.fault.encode()[:48]
             if rc is None:
                 r["heartbeat_ns"][i] = c.loop.last_write_ns() if c.loop is not None else r["t_ns"]
-            st = self._live_stats(c)
-            if st:
-                r["period_p50_us"][i] = st.get("period_p50_us") or 0.0
-                r["period_p99_us"][i] = st.get("period_p99_us") or 0.0
-                r["overruns"][i] = st.get("overruns") or 0
+            lp = c.loop_rec
+            if lp is not None:          # the loop's own figures (its loop_<name> segment), no file read
+                r["period_p50_us"][i] = float(lp["period_p50_us"])
+                r["period_p99_us"][i] = float(lp["period_p99_us"])
+                r["overruns"][i] = int(lp["late"])
         self.seg.write(r)
-
-    def _live_stats(self, c: Child) -> dict | None:
-        try:
-            return json.loads(Path(c.stats_path).read_text())
-        except (OSError, ValueError):
-            return None
 
     def _spawn(self, name: str, argv: list[str], keep_channel: bool = False, stdout=None) -> Child:
         rfd, wfd = os.pipe()
         stats = os.path.join(self.workdir, f"{name}.stats.json")
-        proc = subprocess.Popen([*argv, "--ready-fd", str(wfd)], pass_fds=(wfd,), cwd="/",
+        proc = subprocess.Popen([*argv, "--ready-fd", str(wfd)], pass_fds=(wfd,), cwd="/", env=child_env(),
                                 stdin=subprocess.PIPE if keep_channel else subprocess.DEVNULL,
                                 stdout=stdout, text=True if keep_channel else None)
         os.close(wfd)
@@ -233,7 +239,7 @@ class Supervisor:
                 c.loop = Segment.attach(loop_segment_name(c.name), LOOP, namespace=self.namespace)
             except ShmError:
                 return
-        rec = c.loop.read()[0]
+        rec = c.loop_rec = c.loop.read()[0]
         if c.name == "driver":
             self.t_stack_ns = int(rec["t_ns"])
         kind = int(rec["fault"])
@@ -447,7 +453,7 @@ def _run(spec: StackSpec) -> RunResult:
         t_start = time.perf_counter()
         chan = driver.ready_fd if by_time else None
         buf = b""
-        poll_s = 0.01 if spec.runner == "realtime" else 0.05
+        poll_s = 0.02 if spec.runner == "realtime" else 0.05   # overrun seen within 20 ms of its rule
         try:
             while driver.proc.poll() is None:
                 if user is not None:

@@ -33,17 +33,28 @@ def test_sustained_overrun_fires_once_after_late_ticks_of_the_window():
     r = _rule()
     for _ in range(100):
         assert not r.tick(P, P // 4)
-    fired = [r.tick(int(2.5 * P), int(2.4 * P)) for _ in range(3 * r.window)]   # --slow: 3 ms per 2 ms tick
+    fired = [r.tick(int(1.6 * P), int(1.2 * P)) for _ in range(3 * r.window)]   # late, but no deadline skipped
     assert fired.index(True) == r.late_ticks - 1 and sum(fired) == 1     # the 10th late tick, latched
     assert r.fired
 
 
-def test_a_stopped_loop_counts_one_late_tick_per_missed_period_only_when_it_resumes():
+def test_missed_deadlines_count_as_late_ticks():
+    r = _rule()
+    for _ in range(100):
+        r.tick(P, P // 4)
+    fired = [r.tick(int(2.5 * P), int(2.4 * P)) for _ in range(3 * r.window)]   # --slow 3 ms: 2 periods a tick
+    assert fired.index(True) == -(-r.late_ticks // 2) - 1
+
+
+def test_a_loop_that_stops_for_late_ticks_periods_is_an_overrun():
     r = _rule()
     for _ in range(60):
         r.tick(P, P // 4)
-    assert not r.tick(100 * P, P // 4)        # one very late tick is one late tick
-    assert r.n_late == 1
+    assert not r.tick((r.late_ticks - 1) * P, P // 4)      # 9 periods without a tick: not yet
+    r2 = _rule()
+    for _ in range(60):
+        r2.tick(P, P // 4)
+    assert r2.tick(100 * P, P // 4)                           # 200 ms without a tick
 
 
 def test_actions():
