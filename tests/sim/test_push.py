@@ -40,7 +40,8 @@ def test_driver_applies_the_push_at_the_link_com_only(robot, body):
         ref.step()
     f = drv.data.xfrc_applied[:, :3]
     R = drv.data.xmat[drv._base].reshape(3, 3)
-    yaw = np.arctan2(R[1, 0], R[0, 0])                        # the damped robot turns a little as it sags (force set before the last substep)
+    # the damped robot turns a little as it sags (the force was set before the last substep)
+    yaw = np.arctan2(R[1, 0], R[0, 0])
     assert np.allclose(f[k], [-20.0 * np.sin(yaw), 20.0 * np.cos(yaw), 0.0], atol=0.05) and f[k, 1] > 19.0
     assert np.allclose(np.delete(f, k, axis=0), 0.0)
     dy = drv.data.xipos[k, 1] - ref.data.xipos[k, 1]

@@ -33,7 +33,8 @@ def test_imu_noise_quantization_and_bias_walk_follow_the_parameters():
     acc = np.array([0.0, 0.0, 9.81])
     s = np.array([r.imu(acc, np.zeros(3), dt) for _ in range(n)])       # (n, 2, 3)
     a, g = s[:, 0], s[:, 1]
-    assert np.allclose(np.round(a / p.accel_lsb) * p.accel_lsb, a) and np.allclose(np.round(g / p.gyro_lsb) * p.gyro_lsb, g)
+    assert np.allclose(np.round(a / p.accel_lsb) * p.accel_lsb, a)
+    assert np.allclose(np.round(g / p.gyro_lsb) * p.gyro_lsb, g)
     # per-sample noise: the datasheet density over the bandwidth, after the firmware's average (std of differences
     # removes the slow bias walk)
     assert np.std(np.diff(a[:, 0])) / np.sqrt(2) == pytest.approx(p.accel_std, rel=0.05)
