@@ -317,8 +317,10 @@ class Recorder:
                     return
                 try:
                     cid = self._channel(seg)
-                    self._attached.add(name)
                     rec, seq, t_ns = seg.read()
+                    # ready only after the first read: a write that follows start_recorder() is then newer than
+                    # what this thread has seen, never silently replaced before it looked
+                    self._attached.add(name)
                     prev = -1
                     fresh = seq > 0  # seq 0: nothing written yet
                     while True:
