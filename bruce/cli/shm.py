@@ -1,6 +1,6 @@
 """``bruce shm``: inspect and drive the shared-memory blackboard (ls, show, watch, set, reset).
 
-Extensions: a module ``bruce/cli/shm_<name>.py``, or ``bruce/shm/record.py``, defining
+Extensions: a module ``bruce/cli/shm_<name>.py`` (e.g. :mod:`bruce.cli.shm_record`) defining
 ``register_shm(subparsers, parent)`` adds its own subcommand (``parent`` is the parser holding ``--robot``; pass it
 as ``parents=[parent]``). The recording issue adds ``record`` this way.
 """
@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import os
 import pkgutil
 import sys
 import time
@@ -38,17 +37,12 @@ def _nonneg_int(text: str) -> int:
 
 
 def _extensions() -> list[Any]:
-    """Modules that add shm subcommands: bruce.cli.shm_* and bruce.shm.record, when present."""
+    """Modules that add shm subcommands: every bruce.cli.shm_<name> module with a ``register_shm`` hook."""
     import bruce.cli
 
-    mods = []
-    for info in sorted(pkgutil.iter_modules(bruce.cli.__path__), key=lambda m: m.name):
-        if info.name.startswith("shm_"):
-            mods.append(importlib.import_module(f"bruce.cli.{info.name}"))
-    shm_dir = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "shm")
-    if "bruce.shm.record" in sys.modules or any(
-            os.path.exists(os.path.join(shm_dir, f)) for f in ("record.py", "record")):
-        mods.append(importlib.import_module("bruce.shm.record"))  # only imported if present: keeps --help fast
+    mods = [importlib.import_module(f"bruce.cli.{info.name}")
+            for info in sorted(pkgutil.iter_modules(bruce.cli.__path__), key=lambda m: m.name)
+            if info.name.startswith("shm_")]
     return [m for m in mods if hasattr(m, "register_shm")]
 
 

@@ -1,4 +1,4 @@
-"""Recordings of the blackboard: the MCAP file format written by :mod:`bruce.shm.record`, and readers.
+"""Recordings of the blackboard: the MCAP file format written by :mod:`bruce.log.recorder`, and readers.
 
 * :mod:`bruce.log.format` - encoding names and the self-describing schema record (dtype, hash, units, docs).
 * :mod:`bruce.log.reader` - :func:`~bruce.log.reader.read_log`: every segment of a recording as numpy arrays,

@@ -397,7 +397,7 @@ def _run(spec: StackSpec) -> RunResult:
     ns = spec.namespace
     recorder = None
     if spec.record:
-        from bruce.shm.record import start_recorder
+        from bruce.log.recorder import start_recorder
 
         recorder = start_recorder(ns, spec.record)   # before any segment exists: it records them from their creation
     sup = Supervisor(ns, spec.runner, keep_run_dir=spec.keep_run_dir)

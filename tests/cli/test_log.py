@@ -15,7 +15,7 @@ import pytest
 
 from bruce.shm.admin import reset
 from bruce.shm.names import list_segments
-from tests.shm.test_record import Writer, wait_attached
+from tests.log.test_recorder import Writer, wait_attached
 
 
 @pytest.fixture(scope="module")
@@ -175,7 +175,7 @@ def test_corrupt_chunk_is_skipped_and_shows_as_gaps(tmp_path):
 
     from bruce.log.info import info
     from bruce.log.reader import read_log
-    from bruce.shm.record import Recorder
+    from bruce.log.recorder import Recorder
 
     ns = f"log{uuid.uuid4().hex[:8]}"
     path = str(tmp_path / "small.mcap")

@@ -253,23 +253,15 @@ def test_default_robot_namespace_comes_from_config(capsys, robot):
     assert rc == 0 and json.loads(out)["namespace"] == robot.name
 
 
-def test_extension_hook_registers_subcommands(monkeypatch, capsys):
-    """A module bruce.shm.record with register_shm(subparsers, parent) gets its subcommand (the record issue)."""
-    import types
-
+def test_extension_hook_registers_subcommands(capsys):
+    """Every bruce.cli.shm_<name> module with register_shm(subparsers, parent) adds its subcommand: `shm record`
+    comes from bruce.cli.shm_record, and `bruce shm --help` lists it."""
     import bruce.cli.shm as cli_shm
+    import bruce.cli.shm_record as shm_record
 
-    mod = types.ModuleType("bruce.shm.record")
-
-    def register_shm(sub, parent):
-        p = sub.add_parser("record", parents=[parent], help="record segments")
-        p.set_defaults(func=lambda a: print("recording", a.robot) or 0)
-
-    mod.register_shm = register_shm  # type: ignore[attr-defined]
-    monkeypatch.setitem(sys.modules, "bruce.shm.record", mod)
-    assert mod in cli_shm._extensions()
-    rc, out, _ = run(capsys, "shm", "record", "--robot", "x")
-    assert rc == 0 and out.strip() == "recording x"
+    assert shm_record in cli_shm._extensions()
+    rc, out, _ = run(capsys, "shm", "record", "--help")
+    assert rc == 0 and "MCAP" in out
 
 
 # ------------------------------------------------------------------------------------------- issue 19: corrupt

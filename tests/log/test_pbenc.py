@@ -104,7 +104,7 @@ def test_recording_decoded_by_mcap_protobuf_support_equals_the_raw_records(tmp_p
 
     from bruce.log import format as fmt
     from bruce.shm import Segment
-    from bruce.shm.record import Recorder
+    from bruce.log.recorder import Recorder
 
     ns = f"tpb{int(time.time_ns() % 10**9)}"
     segs = {s.name: Segment.create(s.name, s, namespace=ns) for s in (STATE, SUPERVISOR)}

@@ -177,7 +177,7 @@ def test_view_update_moves_scene_and_status(robot, server):
 
 def test_replay_of_a_recording(robot, server, tmp_path):
     """A recording made by bruce's recorder plays back in the view: seek, play to the end, pause."""
-    from bruce.shm.record import start_recorder
+    from bruce.log.recorder import start_recorder
     from bruce.viz.fields import parse_field
     from bruce.viz.source import ReplaySource
     from bruce.viz.view import ViewApp, run_replay

@@ -1,4 +1,4 @@
-"""The recorder (bruce.shm.record): every write recorded or counted as a gap, schemas embedded, crash safety.
+"""The recorder (bruce.log.recorder): every write recorded or counted as a gap, schemas embedded, crash safety.
 
 The segments are driven by a small writer subprocess (no robot stack): it writes each listed segment of the stack's
 schemas at a given rate, setting ``tick`` = k on its k-th write (so write k has sequence 2k + 2), and prints how
@@ -142,7 +142,7 @@ def check_file(path: str, stats: dict, writes: dict[str, int] | None = None) -> 
 
 def test_full_rate_every_write_accounted(ns, tmp_path):
     """4 control segments at 500 Hz for 0.6 s: recorded + gaps == writes; the file says the same."""
-    from bruce.shm.record import start_recorder
+    from bruce.log.recorder import start_recorder
 
     w = Writer(ns, 500.0, 300)
     path = str(tmp_path / "run.mcap")
@@ -168,7 +168,7 @@ def test_mcap_reader_and_embedded_schema(ns, tmp_path):
 
     from bruce.log.format import MESSAGE_ENCODING, SCHEMA_ENCODING, parse_schema
     from bruce.shm import layout as L
-    from bruce.shm.record import start_recorder
+    from bruce.log.recorder import start_recorder
     from bruce.shm.schemas import SCHEMAS
 
     w = Writer(ns, 200.0, 40, ("sense", "state"))
@@ -203,7 +203,7 @@ def test_gaps_counted_exactly_when_recorder_is_frozen(ns, tmp_path, history, exp
     missed (one gap event: the recorder copies the latest); a ring of 4 gives back the last 3 before the latest;
     the stack's ring (64) gives back every record (#19: a late recorder catches up)."""
     from bruce.shm import Segment
-    from bruce.shm.record import start_recorder
+    from bruce.log.recorder import start_recorder
     from bruce.shm.schemas import SENSE
 
     seg = Segment.create("sense", SENSE, namespace=ns, history=history)
@@ -247,7 +247,7 @@ def test_sigkill_leaves_a_readable_file(ns, tmp_path):
     from mcap.reader import NonSeekingReader
 
     from bruce.log.reader import read_log
-    from bruce.shm.record import start_recorder
+    from bruce.log.recorder import start_recorder
 
     w = Writer(ns, 500.0, 600, ("sense", "joints"))
     path = str(tmp_path / "k.mcap")
@@ -289,7 +289,7 @@ def test_sigkill_leaves_a_readable_file(ns, tmp_path):
 def test_late_segments_restarts_and_filter(ns, tmp_path):
     """Segments created after the recorder started are picked up; a re-created segment counts as a restart
     (not a gap); --segments keeps only the named ones."""
-    from bruce.shm.record import start_recorder
+    from bruce.log.recorder import start_recorder
 
     path = str(tmp_path / "late.mcap")
     only = str(tmp_path / "only.mcap")
@@ -336,7 +336,7 @@ def test_recorder_stops_when_its_parent_dies(ns, tmp_path):
     from bruce.shm.proc import is_alive
 
     path = str(tmp_path / "orphan.mcap")
-    code = ("import sys, time\nfrom bruce.shm.record import start_recorder\n"
+    code = ("import sys, time\nfrom bruce.log.recorder import start_recorder\n"
             f"h = start_recorder({ns!r}, {path!r})\nprint(h.pid, flush=True)\ntime.sleep(60)\n")
     parent = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
     rec_pid = int(parent.stdout.readline())
@@ -354,7 +354,7 @@ def test_ad_hoc_dtype_segment_is_recorded_without_units(ns, tmp_path):
     """A segment of a dtype that is no registered schema is still recorded and decodable (no units)."""
     from bruce.log.reader import read_log
     from bruce.shm import Segment
-    from bruce.shm.record import start_recorder
+    from bruce.log.recorder import start_recorder
 
     dt = np.dtype([("k", "<i8"), ("v", "<f4", (2, 3))], align=True)
     seg = Segment.create("custom", dt, namespace=ns)
@@ -389,7 +389,7 @@ def test_recorder_failing_mid_run_is_reported_and_the_summary_kept(ns, tmp_path)
     code = textwrap.dedent(f"""
         import json, resource, time
         from bruce.shm import Segment
-        from bruce.shm.record import start_recorder
+        from bruce.log.recorder import start_recorder
         from bruce.shm.schemas import STATE
         seg = Segment.create("state", STATE, namespace={ns!r})
         resource.setrlimit(resource.RLIMIT_FSIZE, (64_000, 64_000))  # inherited by the recorder child

@@ -1,6 +1,6 @@
 """Record every segment of a blackboard namespace to MCAP, at the full rate of each writer.
 
->>> from bruce.shm.record import start_recorder
+>>> from bruce.log.recorder import start_recorder
 >>> rec = start_recorder("bruce", "run.mcap")          # a recorder subprocess; returns once it is attached
 >>> ...                                                 # run the stack
 >>> stats = rec.stop()  # {"messages": 15000, "gaps": 0, "segments": {"sense": {"messages":..., "gaps": 0,...}}}
@@ -160,7 +160,7 @@ class Recorder:
         # data CRCs: the DataEnd record carries the CRC-32 of the data section (readers can check the whole file)
         self._writer = Writer(self._file, chunk_size=self.chunk_size, compression=comp[self.compression],
                               enable_data_crcs=True)
-        self._writer.start(profile=fmt.PROFILE, library="bruce.shm.record")
+        self._writer.start(profile=fmt.PROFILE, library="bruce.log.recorder")
         self.started_ns = time.time_ns()
         meta = {"namespace": self.namespace, "host": socket.gethostname(), "pid": str(os.getpid()),
                 "start_unix_ns": str(self.started_ns), "format": f"{fmt.SCHEMA_ENCODING}/{fmt.FORMAT_VERSION}",
@@ -395,7 +395,7 @@ class Recorder:
 
 # ---------------------------------------------------------------------------------------------------- handles
 class RecorderProcess:
-    """A recorder running in a child process (``python -m bruce.shm.record``); see :func:`start_recorder`."""
+    """A recorder running in a child process (``python -m bruce.log.recorder``); see :func:`start_recorder`."""
 
     def __init__(self, proc: subprocess.Popen, path: str) -> None:
         self.proc = proc
@@ -506,7 +506,7 @@ def start_recorder(namespace: str | None, path: str, segments: Sequence[str] | N
                        metadata=metadata, encoding=encoding).start()
         h: RecorderProcess | RecorderThread = RecorderThread(rec)
     else:
-        cmd = [sys.executable, "-m", "bruce.shm.record", "--robot", ns, path, "--parent", str(os.getpid()),
+        cmd = [sys.executable, "-m", "bruce.log.recorder", "--robot", ns, path, "--parent", str(os.getpid()),
                "--compression", compression, "--flush-interval", repr(flush_interval), "--priority", priority,
                "--encoding", encoding]
         if segments is not None:
@@ -527,60 +527,10 @@ def start_recorder(namespace: str | None, path: str, segments: Sequence[str] | N
     return h
 
 
-# ---------------------------------------------------------------------------------------------------- CLI
-def _segments_arg(text: str) -> list[str]:
-    from bruce.shm.errors import ShmError
-    from bruce.shm.names import check_part
-
-    names = [s.strip() for s in text.split(",") if s.strip()]
-    if not names:
-        raise argparse.ArgumentTypeError("expected comma-separated segment names")
-    try:
-        return [check_part("segment", n) for n in names]
-    except ShmError as e:
-        raise argparse.ArgumentTypeError(str(e)) from None
-
-
-def _add_record_arguments(p: argparse.ArgumentParser) -> None:
-    from bruce.cli.common import positive_float
-
-    p.add_argument("file", metavar="FILE", help="MCAP file to write (overwritten)")
-    p.add_argument("--duration", type=positive_float, metavar="S", help="stop after S seconds (default: Ctrl-C)")
-    p.add_argument("--segments", type=_segments_arg, metavar="A,B", help="only these segments (default: all, "
-                   "including segments created while recording)")
-    p.add_argument("--compression", choices=("zstd", "lz4", "none"), default="zstd",
-                   help="chunk compression (default zstd)")
-    p.add_argument("--encoding", choices=("both", "raw", "protobuf"), default="both",
-                   help="both (default): each segment as raw records (bruce.numpy, read by `bruce log`) and as "
-                   "protobuf (plotted by Foxglove, Lichtblick, PlotJuggler; exact too); raw or protobuf: only one "
-                   "(docs/recording.md)")
-    p.add_argument("--priority", choices=("rt", "normal"), default="rt",
-                   help="rt (default): the recorder's threads run SCHED_FIFO at priority 1, the lowest real-time "
-                   "priority, so that a loaded machine does not make it miss writes (falls back to normal "
-                   "without the permission); normal: ordinary scheduling")
-    p.add_argument("--flush-interval", type=positive_float, default=1.0, metavar="S",
-                   help="write a partial chunk after S seconds: at most this much is lost if the recorder is "
-                   "killed (default 1)")
-
-
-def register_shm(sub: argparse._SubParsersAction, parent: argparse.ArgumentParser) -> None:
-    """The ``bruce shm record`` subcommand (hook of :mod:`bruce.cli.shm`)."""
-    from bruce.cli.common import add_json_flag
-
-    p = sub.add_parser("record", parents=[parent], help="record every segment of the namespace to MCAP",
-                       description="Record every write of every segment of the namespace to an MCAP file, each "
-                       "segment's schema (dtype, hash, units) embedded, sequence gaps counted. Ctrl-C (or "
-                       "--duration) stops cleanly; a killed recorder leaves a file readable up to its last chunk. "
-                       "Read it with `bruce log info|plot|export`.")
-    _add_record_arguments(p)
-    add_json_flag(p)
-    p.set_defaults(func=_cmd_record)
-
-
+# ---------------------------------------------------------------------------------------------------- running
 def _status_line(s: dict[str, Any]) -> str:
     return (f"recording {s['namespace']} -> {s['path']}  {s['duration_s']:6.1f} s  {len(s['segments'])} segments  "
             f"{s['messages']} msgs  {s['bytes'] / 1e6:.1f} MB raw  gaps {s['gaps']}")
-
 
 def set_priority(priority: str) -> str:
     """Scheduling of the calling thread (and of threads it starts later): "rt" = SCHED_FIFO at the lowest real-time
@@ -593,7 +543,6 @@ def set_priority(priority: str) -> str:
             return "normal"
     return "normal"
 
-
 def _install_signals(child: bool) -> None:
     """SIGTERM stops cleanly; SIGINT too, except in a child of start_recorder (the parent decides when to stop,
     so that a Ctrl-C meant for the stack still records its safe stop)."""
@@ -604,8 +553,7 @@ def _install_signals(child: bool) -> None:
     signal.signal(signal.SIGTERM, _term)
     signal.signal(signal.SIGINT, signal.SIG_IGN if child else signal.default_int_handler)
 
-
-def _run(rec: Recorder, duration: float | None, status: bool, parent: int = 0, on_ready: Any = None,
+def run_recorder(rec: Recorder, duration: float | None, status: bool, parent: int = 0, on_ready: Any = None,
          priority: str = "rt") -> dict[str, Any]:
     """Record until ``duration``, Ctrl-C/SIGTERM, or the death of ``parent``; returns the stats."""
     import gc
@@ -644,35 +592,28 @@ def _run(rec: Recorder, duration: float | None, status: bool, parent: int = 0, o
     return res
 
 
-def _cmd_record(args: argparse.Namespace) -> int:
-    from bruce.cli.common import print_json
 
-    rec = Recorder(args.robot, args.file, args.segments, compression=args.compression,
-                   flush_interval=args.flush_interval, encoding=args.encoding)
-    res = _run(rec, args.duration, status=True, priority=args.priority)
-    if args.json:
-        print_json(res)
-    else:
-        print(f"{res['path']}: {res['messages']} messages from {len(res['segments'])} segments in "
-              f"{res['duration_s']:.1f} s, {res['gaps']} gaps")
-        if res.get("failed"):
-            print(f"RECORDING FAILED: {res['failed']}")
-        for name, s in res["segments"].items():
-            print(f"  {name:16s} {s['messages']:8d} msgs  gaps {s['gaps']}"
-                  + (f"  restarts {s['restarts']}" if s["restarts"] else ""))
-    return 0
+def _child_arguments(p: argparse.ArgumentParser) -> None:
+    """Arguments of the recorder child (written by :func:`start_recorder`; ``bruce shm record`` has the user's)."""
+    p.add_argument("file")
+    p.add_argument("--duration", type=float, default=None)
+    p.add_argument("--segments", type=lambda t: [x for x in t.split(",") if x], default=None)
+    p.add_argument("--compression", default="zstd")
+    p.add_argument("--encoding", default="both")
+    p.add_argument("--priority", default="rt")
+    p.add_argument("--flush-interval", type=float, default=1.0)
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m bruce.shm.record``: the child of :func:`start_recorder`. Prints one JSON line when its segments
+    """``python -m bruce.log.recorder``: the child of :func:`start_recorder`. Prints one JSON line when its segments
     are attached (``{"ready": true}``) and one with the stats when it stops (SIGINT/SIGTERM/parent death)."""
     from bruce.errors import UserError
 
-    p = argparse.ArgumentParser(prog="python -m bruce.shm.record")
+    p = argparse.ArgumentParser(prog="python -m bruce.log.recorder")
     p.add_argument("--robot", default=None)
     p.add_argument("--parent", type=int, default=0, help="stop when this process is no longer the parent")
     p.add_argument("--meta", action="append", default=[], metavar="K=V")
-    _add_record_arguments(p)
+    _child_arguments(p)
     args = p.parse_args(argv)
     meta = dict(m.partition("=")[::2] for m in args.meta)
     try:
@@ -682,7 +623,7 @@ def main(argv: list[str] | None = None) -> int:
         def ready(ok: bool) -> None:
             print(json.dumps({"ready": ok, "pid": os.getpid(), "segments": sorted(rec._attached)}), flush=True)
 
-        res = _run(rec, args.duration, status=False, parent=args.parent, on_ready=ready, priority=args.priority)
+        res = run_recorder(rec, args.duration, status=False, parent=args.parent, on_ready=ready, priority=args.priority)
     except UserError as e:
         sys.stderr.write(f"bruce shm record: error: {e}\n")
         return 2
