@@ -12,7 +12,7 @@ import sys
 import time
 from typing import Any
 
-from bruce.cli.common import print_json
+from bruce.jsonout import print_json
 
 
 def _robot(args: argparse.Namespace) -> Any:

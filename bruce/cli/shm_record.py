@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-from typing import Any
 
 from bruce.cli.common import add_json_flag, positive_float, print_json
 from bruce.log.recorder import Recorder, run_recorder

@@ -19,7 +19,7 @@ import math
 from dataclasses import dataclass, field
 from enum import IntEnum
 
-from bruce.control.gaits import Gait
+from bruce.enums import Gait
 from functools import cached_property
 from typing import Any, Mapping
 

@@ -85,7 +85,7 @@ def load_record(path: str | Path) -> dict:
 
 def save_fit(path: str | Path, params: np.ndarray, bodies: list[str], report: dict, force: bool = False) -> None:
     """Fit result JSON: the 110 parameters (pinocchio order), the fitted body names and the report."""
-    from bruce.cli.common import to_jsonable
+    from bruce.jsonout import to_jsonable
 
     p = Path(path)
     _check_new(p, force)
