@@ -248,8 +248,12 @@ class FootstepQP:
         return x, st, it
 
     def warm_start(self, x: np.ndarray) -> None:
-        if np.all(np.isfinite(x)):
-            self.solver.warm_start(x=x, y=np.zeros(self.m))
+        if all_finite(np.asarray(x, dtype=float)):
+            y = np.zeros(self.m)
+            if self._ext is not None:                    # what OSQP.warm_start does, without the wrapper
+                self._ext.warm_start(x, y)
+            else:
+                self.solver.warm_start(x=x, y=y)
 
 
 @dataclass
@@ -289,6 +293,7 @@ class FootstepPlanner:
         self._cmd_key: tuple[float, ...] | None = None
         self._nom: NominalGait | None = None
         self._yaw_key: float | None = None
+        self._nom_cache: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
         self._QL: list[np.ndarray] = []
         self._QB: list[np.ndarray] = []
         self._R: list[np.ndarray] = []
@@ -373,18 +378,28 @@ class FootstepPlanner:
 
     def _nominal_plan(self, st: _StepState, tau: float, status: str) -> StepPlan:
         nom = self.nominal(self._cmd[0], self._cmd[1])
-        legs = self._legs(st.leg)
         N = self.N
+        # R_k L^nom and R_k b^nom depend only on the stance leg, the rotations and the command: reused while those
+        # keys hold (a step switch would otherwise spend ~6 tiny BLAS products, the planner's slowest tick)
+        key = (st.leg, self._yaw_key, self._cmd_key)
+        cached = self._nom_cache.get(key)
+        if cached is None:
+            legs = self._legs(st.leg)
+            Ln0 = np.empty((N, 2))
+            bn0 = np.empty((N, 2))
+            for k in range(N):
+                R = self._R[k]
+                Ln0[k] = R @ nom.L[legs[k]]
+                bn0[k] = R @ (nom.b[legs[k + 1]] + self._b_off)
+            if len(self._nom_cache) > 8:
+                self._nom_cache.clear()
+            cached = self._nom_cache[key] = (Ln0, bn0)
+        Ln, bn = cached[0].copy(), cached[1].copy()
         foot = np.empty((N, 2))
-        bn = np.empty((N, 2))
-        Ln = np.empty((N, 2))
         p = st.p0.copy()
         for k in range(N):
-            R = self._R[k]
-            Ln[k] = R @ nom.L[legs[k]]
             p = p + Ln[k]
             foot[k] = p
-            bn[k] = R @ (nom.b[legs[k + 1]] + self._b_off)
         return self._make_plan(st, tau, foot, bn.copy(), bn, Ln, status, 0, 0)
 
     def _make_plan(self, st: _StepState, tau: float, foot: np.ndarray, b: np.ndarray, bn: np.ndarray,
