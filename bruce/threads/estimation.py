@@ -7,7 +7,7 @@ from typing import Mapping
 import numpy as np
 
 from bruce.config import RobotConfig
-from bruce.control.estimator import Estimator, load_estimator_params
+from bruce.control.kalman import make_estimator
 from bruce.control.sensor_health import SensorHealth
 from bruce.shm.schemas import STATE
 from bruce.threads.component import Component
@@ -21,7 +21,7 @@ class EstimationComponent(Component):
     trigger = "sense"
 
     def __init__(self, robot: RobotConfig) -> None:
-        self.est = Estimator(robot, load_estimator_params())
+        self.est = make_estimator(robot)           # config/estimator.toml kind: complementary (default) or kalman
         self.health = SensorHealth()
         self._zero3 = np.zeros(3)
         self.rec = STATE.zeros()
