@@ -73,14 +73,17 @@ def flatten(prefix: str, x: Any, out: dict[str, Any]) -> None:
 
 def push_phase(log: dict[str, np.ndarray], t_push: float) -> tuple[float | None, int | None]:
     """Gait phase at a push from the driver's log: ``(fraction of the current step elapsed [0, 1], stance leg)``
-    (stance -1 double support, 0 right, 1 left); ``(None, None)`` if the run ended before the push."""
+    (stance -1 double support, 0 right, 1 left); ``(None, None)`` if the run ended before the push, fraction
+    ``None`` before the first step began."""
     t = log["t"]
     if not len(t) or t_push > t[-1]:
         return None, None
     k = int(np.searchsorted(t, t_push))
     steps = log["steps_plan"]
     starts = np.flatnonzero(np.diff(steps[: k + 1]) != 0)
-    t0 = t[starts[-1] + 1] if len(starts) else t[0]
+    if not len(starts):         # no step has started yet (standing, or the first step): no phase
+        return None, int(log["stance_plan"][k])
+    t0 = t[starts[-1] + 1]
     T = float(log["T_step_plan"][k])
     frac = float(np.clip((t_push - t0) / T, 0.0, 1.0)) if T > 0 else 0.0
     return frac, int(log["stance_plan"][k])

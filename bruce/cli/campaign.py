@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import signal
 import sys
 from collections.abc import Callable, Iterator
 from typing import Any
@@ -106,6 +107,10 @@ def human_summary(s: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from bruce.campaign.spec import load_campaign
 
@@ -113,6 +118,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     _require_dask("bruce campaign run")
     from bruce.campaign.engine import dashboard_link, open_client, run_campaign, terminal_progress
 
+    # SIGTERM (a batch system's stop, kill) ends the campaign like Ctrl-C: the table and summary are written, the
+    # local cluster is shut down; rows.jsonl already holds every finished run
+    signal.signal(signal.SIGTERM, _interrupt)
     with open_client(args.workers, args.scheduler) as client:
         link = dashboard_link(client)
         n = len(client.scheduler_info()["workers"])
