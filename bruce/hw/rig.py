@@ -70,7 +70,12 @@ class EmulatedRig:
         self.backend_kind = backend or settings.bear.backend
         jm = JointMap()
         if physics is None:
-            physics = RigidRotors(10, p0=jm.actuator_pos(np.concatenate([robot.joints.straight] * 2)), inertia=0.02)
+            # The emulated time advances at most two bus periods per exchange: the driver's host PD (ramp/hold,
+            # ramp_kp on these light rotors) is a sampled-data loop that is unstable at periods of ~10 ms, so a
+            # client delayed by a loaded machine would otherwise see its rotors swing past the joint limits
+            # (JOINT_LIMIT, as a real BEAR would); a late client slows the emulated time down instead.
+            physics = RigidRotors(10, p0=jm.actuator_pos(np.concatenate([robot.joints.straight] * 2)), inertia=0.02,
+                                  max_gap_s=2.0 / settings.driver.rate_hz)
         self.physics = physics
         self.faults = faults if faults is not None else Faults()
         self.imu_faults = imu_faults if imu_faults is not None else Faults(seed=1)

@@ -30,8 +30,10 @@ def cmd(mode, tau=None, q=None, kp=0.0, kd=0.0):
 
 
 def step_now(d, c, **kw):
-    """One cycle with ``c`` written to the blackboard just now (monotonic clock, as on the robot)."""
-    return d.step(c, time.monotonic_ns(), **kw)
+    """One cycle with ``c`` written to the blackboard just now (monotonic clock, as on the robot); received at the
+    same instant (a preemption between the write and the cycle on a loaded machine must not age it)."""
+    t = time.monotonic_ns()
+    return d.step(c, t, now_ns=t, **kw)
 
 
 def test_ramp_to_stand_then_commands(robot, hw):
@@ -44,9 +46,12 @@ def test_ramp_to_stand_then_commands(robot, hw):
         t_end = time.monotonic() + 20
         while d.state != DriverState.HOLD and time.monotonic() < t_end:
             out = d.step(None)
-        t_end = time.monotonic() + 2.0
-        while time.monotonic() < t_end:  # settle in HOLD (no command yet: holds the pose, no damping)
+        # settle in HOLD (no command yet: holds the pose, no damping): 2 s and at least 500 cycles (the emulated
+        # rotors advance at most two bus periods per cycle: a slow client slows their time); 120 s hang guard
+        t0, n, t_guard = time.monotonic(), 0, time.monotonic() + 120
+        while (time.monotonic() < t0 + 2.0 or n < 500) and time.monotonic() < t_guard:
             out = d.step(None)
+            n += 1
         assert d.state == DriverState.HOLD and not out.damping, d.reason
         assert np.abs(d.q - d.stand).max() < 0.05
         # records carry the blackboard field names and fit the schemas
