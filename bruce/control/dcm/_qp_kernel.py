@@ -173,3 +173,22 @@ def plan_outputs(N: int, G: np.ndarray, h: np.ndarray, z: np.ndarray, px: float,
         foot[k, 0] = z[2 * k] + px
         foot[k, 1] = z[2 * k + 1] + py
     offsets(N, G, h, z, b)
+
+
+@nb.njit(cache=True)
+def shifted_start(x: np.ndarray, shift: np.ndarray, N: int, eta_nom: float, T_f: float, xs: np.ndarray) -> None:
+    """Warm start of a new step from the previous solution ``x``: footholds moved one step forward and re-expressed
+    relative to the new stance foot (``+ shift``), the last one extrapolated (``2 p_{N-1} - p_{N-2}``, ``2 p_1`` for
+    N = 2, 0 for N = 1), then ``eta_nom`` and ``T_f`` (elementwise, the operations of the numpy form it replaces)."""
+    for k in range(N - 1):
+        for i in range(2):
+            xs[2 * k + i] = x[2 * (k + 1) + i] + shift[i]
+    for i in range(2):
+        if N > 2:
+            xs[2 * (N - 1) + i] = 2.0 * xs[2 * (N - 2) + i] - xs[2 * (N - 3) + i]
+        elif N > 1:
+            xs[2 * (N - 1) + i] = 2.0 * xs[2 * (N - 2) + i] - 0.0
+        else:
+            xs[2 * (N - 1) + i] = 0.0
+    xs[2 * N] = eta_nom
+    xs[2 * N + 1] = T_f

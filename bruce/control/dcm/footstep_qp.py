@@ -61,7 +61,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from bruce.control.dcm._qp_kernel import all_finite, assemble, offsets, plan_outputs, valid_push
+from bruce.control.dcm._qp_kernel import all_finite, assemble, offsets, plan_outputs, shifted_start, valid_push
 from bruce.control.dcm.nominal import NominalGait, nominal_gait
 from bruce.control.dcm.params import GaitParams
 
@@ -350,6 +350,7 @@ class FootstepPlanner:
                  qp.idx_rot, qp.idx_rotm, G, h, H, Px, Ax, q, l, u, self._Ln, self._bn)
         offsets(self.N, G, h, q, self._bn.copy())
         plan_outputs(self.N, G, h, q, 0.0, 0.0, np.empty((self.N, 2)), np.empty((self.N, 2)))
+        shifted_start(q, np.zeros(2), self.N, 1.0, 0.0, q.copy())
         valid_push(Px, Ax, q, l, u)
 
     def _legs(self, leg: str) -> list[str]:
@@ -417,7 +418,7 @@ class FootstepPlanner:
         if stance_leg not in OTHER:
             raise ValueError(f"stance_leg must be 'l' or 'r', got {stance_leg!r}")
         p0 = np.array(p_stance, dtype=float).reshape(2)
-        if not np.all(np.isfinite(p0)):
+        if not all_finite(p0):
             raise ValueError(f"p_stance must be finite, got {p_stance!r}")
         prev = self._step
         P = self.params
@@ -427,15 +428,8 @@ class FootstepPlanner:
             self._rotations(self._yaw, self._cmd[2])
         if prev is not None and prev.x_rel is not None:
             x = prev.x_rel
-            N = self.N
             xs = np.empty_like(x)
-            shift = prev.p0 - p0
-            for k in range(N - 1):
-                xs[2 * k:2 * k + 2] = x[2 * (k + 1):2 * (k + 1) + 2] + shift
-            xs[2 * (N - 1):2 * N] = (2.0 * xs[2 * (N - 2):2 * (N - 1)] - (xs[2 * (N - 3):2 * (N - 2)] if N > 2
-                                     else 0.0)) if N > 1 else 0.0
-            xs[2 * N] = self.eta_nom
-            xs[2 * N + 1] = P.T_f
+            shifted_start(x, prev.p0 - p0, self.N, self.eta_nom, P.T_f, xs)
             self.qp.warm_start(xs)
         self._step = st
         st.plan = self._nominal_plan(st, 0.0, "nominal")
