@@ -5,7 +5,8 @@ Each run is one closed-loop inline run (``bruce.threads.inline.run_inline``) of 
 records the stack's estimation reads (after each driver step, before the next tick) and are compared with the
 MuJoCo state at that instant: base velocity (world), orientation (full angle and tilt), and base position drift per
 flight phase (the change of the position error from the last tick with a foot on the ground to the first one with a
-foot on the ground again, true contacts). Flight phases shorter than 2 ticks are ignored.
+foot on the ground again, true contacts; ``drift_landed``: to 0.1 s after that touchdown, the landing transient
+included). Flight phases shorter than 2 ticks are ignored. The first second (standing up) is left out.
 
     python docs/dev/issue-23-estimation-compare.py [--duration 10] [--realism] [--control complementary|kalman]
 """
@@ -58,7 +59,8 @@ def metrics(sh: Shadow, T: dict, skip: int) -> dict:
     zt = Rt[:, :, 2]                                   # body z in world: tilt error = angle between the two
     tilt = np.arccos(np.clip(np.einsum("ni,ni->n", zt, R[:, :, 2]), -1, 1))
     ep = p - pt
-    drifts, dz = [], []
+    drifts, dz, landed = [], [], []
+    land = 50                                          # ticks (0.1 s) after touchdown: the landing transient
     k = 0
     n = len(air)
     while k < n:
@@ -70,6 +72,7 @@ def metrics(sh: Shadow, T: dict, skip: int) -> dict:
                 d = ep[k] - ep[a - 1]
                 drifts.append(float(np.linalg.norm(d)))
                 dz.append(float(abs(d[2])))
+                landed.append(float(np.linalg.norm(ep[min(k + land, n - 1)] - ep[a - 1])))
         else:
             k += 1
     return {"rms_v": float(np.sqrt(np.mean(np.sum(ev ** 2, 1)))),
@@ -80,7 +83,8 @@ def metrics(sh: Shadow, T: dict, skip: int) -> dict:
             "flights": len(drifts),
             "drift_mean_cm": 100 * float(np.mean(drifts)) if drifts else None,
             "drift_max_cm": 100 * float(np.max(drifts)) if drifts else None,
-            "drift_z_mean_cm": 100 * float(np.mean(dz)) if dz else None}
+            "drift_z_mean_cm": 100 * float(np.mean(dz)) if dz else None,
+            "drift_landed_mean_cm": 100 * float(np.mean(landed)) if landed else None}
 
 
 def run(name: str, duration: float, realism: bool, control: str) -> dict:
