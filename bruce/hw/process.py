@@ -63,6 +63,13 @@ def emulated_settings(s: HardwareSettings) -> HardwareSettings:
                    driver={"joint_deadline_s": max(s.driver.joint_deadline_s, 1.0)})
 
 
+def emulated_startup_settings(s: HardwareSettings) -> HardwareSettings:
+    """The start-up transactions (ping, configuration read-back, enable) of an emulated run: not real-time, so
+    their per-transaction deadline is a hang guard of 1 s (a reply that arrives after a short deadline is flushed
+    by the next transaction: a Python emulator descheduled for tens of ms on a loaded machine failed the start)."""
+    return s.with_(bear={"timeout_margin_s": max(s.bear.timeout_margin_s, 1.0)})
+
+
 def start_emulator(hil: bool, inject: list[str], workdir: str, ns: str | None = None
                    ) -> tuple[subprocess.Popen, dict, str]:
     pf = os.path.join(workdir, "ports.json")
@@ -108,7 +115,8 @@ def run(ns: str | None = None, emulated: bool = False, hil: bool = True, inject:
         ports = None
     if ports is not None:
         settings = emulated_settings(settings)
-        drv = HardwareDriver(robot, settings, make_bear_backend(robot, settings, ports["bear"]),
+        drv = HardwareDriver(robot, settings, make_bear_backend(robot, emulated_startup_settings(settings),
+                                                                ports["bear"]),
                              ImuBoard(SerialLink(ports["imu"], settings.imu.baud), settings.imu))
     else:
         drv = open_devices(robot, settings)
@@ -126,6 +134,8 @@ def run(ns: str | None = None, emulated: bool = False, hil: bool = True, inject:
         gc.collect()
         gc.freeze()  # before enabling: a full collection must not stall the first cycles (actuator watchdog)
         summary["start"] = drv.start(skip_ramp=skip_ramp)
+        if ports is not None:  # the bus cycles from now on: the emulated run's deadline again
+            drv.act.bus.margin_ns = int(settings.bear.timeout_margin_s * 1e9)
         if ready_fd is not None:  # the runtime's start-up handshake: devices configured, segments exist
             os.write(ready_fd, f"ready driver {os.getpid()}\n".encode())
             os.close(ready_fd)

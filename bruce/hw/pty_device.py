@@ -67,16 +67,24 @@ class PtyDevice:
     # ------------------------------------------------------------------ I/O
     def send(self, data: bytes) -> None:
         """Write to the host side; bytes that do not fit in the pty buffer are dropped (counted), as a UART would."""
+        # the log entry exists before the bytes leave (a client that has read the reply sees it counted, however
+        # late this thread runs again); its time is set right after the write
+        log = self.tx_log
+        if log is not None:
+            log.append(0)
+            k = len(log) - 1
         try:
             n = os.write(self._master, data)
         except BlockingIOError:
             n = 0
         except OSError as e:
             if e.errno in (errno.EIO, errno.EBADF):
+                if log is not None:  # nothing left: not logged
+                    del log[k]
                 return
             raise
-        if self.tx_log is not None:
-            self.tx_log.append(time.monotonic_ns())
+        if log is not None:
+            log[k] = time.monotonic_ns()
         if n < len(data):
             self.tx_dropped += len(data) - n
 
