@@ -24,8 +24,8 @@ def _outcome(r: dict[str, Any]) -> str:
     return "survived" if r.get("survived") else "fell"
 
 
-def plot_campaign(table: Any, path: str) -> None:
-    """Write the survival map of a results table (pyarrow) to ``path``."""
+def plot_campaign(table: Any, path: str, name: str = "") -> None:
+    """Write the survival map of a results table (pyarrow) to ``path`` (``name``: the campaign's, for the title)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -44,8 +44,8 @@ def plot_campaign(table: Any, path: str) -> None:
     fig = plt.figure(figsize=(5.2 * n, 5.0))
     ok = [r for r in rows if r.get("status") == "ok"]
     surv = sum(1 for r in ok if r.get("survived"))
-    name = rows[0].get("sim.scenario", "")
-    fig.suptitle(f"campaign ({name}): {len(rows)} runs, survived {surv}/{len(ok)}")
+    scen = rows[0].get("sim.scenario", "")
+    fig.suptitle(f"campaign {name} (scenario {scen}): {len(rows)} runs, survived {surv}/{len(ok)} completed")
 
     ax = fig.add_subplot(1, n, 1, projection="polar")
     if pushed:
@@ -75,7 +75,7 @@ def plot_campaign(table: Any, path: str) -> None:
             bx.text(0.5 * (lo + hi), 1.02, f"{100 * rate:.0f} %", transform=bx.get_xaxis_transform(),
                     ha="center", fontsize=8)
     bx.set_xlim(0, 1)
-    bx.set_xlabel("gait phase at the push (fraction of the step; o right, s left stance, ^ double)")
+    bx.set_xlabel("gait phase at the push [step fraction]\n(o right stance, s left stance, ^ double support)")
     bx.set_ylabel("push angle [deg]")
     bx.set_title("survival by gait phase (rate per bin above)", fontsize=10, pad=16)
 

@@ -14,9 +14,11 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import json
 import signal
 import sys
 from collections.abc import Callable, Iterator
+from pathlib import Path
 from typing import Any
 
 from bruce.cli.common import print_json
@@ -140,6 +142,13 @@ def cmd_plot(args: argparse.Namespace) -> int:
     from bruce.campaign.results import read_table
 
     table = read_table(args.dir)
-    plot_campaign(table, args.out)
+    try:
+        name = json.loads((Path(args.dir) / "campaign.json").read_text()).get("name", "")
+    except (OSError, ValueError):
+        name = ""
+    try:
+        plot_campaign(table, args.out, name)
+    except (OSError, ValueError) as e:
+        raise UserError(f"cannot write {args.out}: {e}") from None
     print(f"survival map written to {args.out}")
     return 0
