@@ -207,3 +207,13 @@ def test_scheduler_and_worker_subprocesses(camp, one_worker, tmp_path):
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait()
+
+
+def test_loops_on_the_cluster(client1):
+    """The other loops' ``map_fn`` is the engine's: the design optimizer's objects travel to a real worker."""
+    from bruce.analysis import biped5 as B
+    from bruce.campaign.engine import client_map
+
+    serial = B.optimize("ma", "xy", "2", 1, levels=2, de_maxiter=1, progress=None)
+    mapped = B.optimize("ma", "xy", "2", 1, levels=2, de_maxiter=1, progress=None, map_fn=client_map(client1))
+    assert mapped.stage_best["grid"] == serial.stage_best["grid"] and mapped.objective >= mapped.stage_best["grid"]
