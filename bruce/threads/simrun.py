@@ -41,6 +41,15 @@ def build_scenario(args: argparse.Namespace):
                           terrain_seed=getattr(args, "terrain_seed", None))
 
 
+def safe_after(faults: list[dict[str, Any]], damping_events: list[float]) -> dict[str, Any] | None:
+    """How the stack ended up safe: the driver's first entry into damping at or after the first detected fault."""
+    ts = [f["t"] for f in faults if f.get("t") is not None]
+    if not ts:
+        return None
+    damp = [t for t in damping_events if t >= min(ts) - 1e-9]
+    return {"first_fault_t": min(ts), "damping_t": damp[0] if damp else None}
+
+
 def summarize(driver, scenario, wall_s: float, timing_extra: dict | None = None,
               faults: list[dict[str, Any]] | None = None) -> dict[str, Any]:
     """The JSON summary of a finished run (``driver``: the :class:`SimDriverComponent`; ``faults``: what the stack
@@ -58,6 +67,7 @@ def summarize(driver, scenario, wall_s: float, timing_extra: dict | None = None,
            "steps": steps, "pushes": s["pushes"], "terrain": scenario.terrain,
            "flight_fraction": s.get("flight_fraction", 0.0),
            "controller": driver.controller_counters, "faults": list(faults or []),
+           "safe": safe_after(list(faults or []), driver.damping_events),
            "timing": {"wall_s": wall_s, "realtime_factor": t_sim / wall_s if wall_s > 0 else None,
                       **(timing_extra or {})}}
     return out
@@ -77,6 +87,7 @@ def summary_from_result(scenario, result: dict, wall_s: float, stats: dict, tota
             "steps": int(result["steps"]), "pushes": m["pushes"], "terrain": scenario.terrain,
             "flight_fraction": m.get("flight_fraction", 0.0),
             "controller": result.get("controller", {}), "faults": found,
+            "safe": safe_after(found, result.get("damping_events", [])),
             "timing": {"wall_s": wall_s, "realtime_factor": t_sim / wall_s if wall_s > 0 else None,
                        "total_wall_s": total_wall_s, "driver_stalls": result["stalls"], "processes": stats}}
 
