@@ -1,7 +1,7 @@
 """The pure gain-monitor component: BRUCE's estimated pose -> horizontal gain matrices and norms per stance leg.
 
 No I/O, no clocks: :class:`GainMonitor` owns preallocated buffers and one :class:`BruceGains`; a process
-(:mod:`bruce.analysis.monitor_process`) or a test steps it. Inputs are the base orientation (world <- base
+(:mod:`bruce.threads.gain_monitor`) or a test steps it. Inputs are the base orientation (world <- base
 quaternion, x y z w) and the 10 DH joint angles; the base position does not change any gain.
 """
 

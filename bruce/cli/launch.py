@@ -16,7 +16,7 @@ from bruce.errors import UserError
 ROBOT_DOC = """``bruce launch robot [--emulated]``: the full stack on the hardware driver (registered by ``bruce launch``).
 
 - ``--emulated`` (default runner lockstep): estimation, high level and low level as usual, and as the driver
-  :mod:`bruce.hw.hil_process`: MuJoCo world, BEAR chain and IMU board emulated byte-exactly on pseudo-terminals,
+  ``python -m bruce.threads.process driver --driver hil``: MuJoCo world, BEAR chain and IMU board emulated byte-exactly on pseudo-terminals,
   the real driver code in between (``--inject KIND:RATE`` faults). Prints the ``bruce sim`` summary plus
   ``hw_faults`` (driver state and per-device counters, faults injected).
 - without ``--emulated``: the real robot, real time only: the control processes and :mod:`bruce.hw.process` on the
@@ -75,7 +75,7 @@ def _tools(args: argparse.Namespace, ns: str) -> list[tuple[str, list[str]]]:
     """Extra processes requested on the command line (the Zenoh bridge, the gain monitor)."""
     tools: list[tuple[str, list[str]]] = []
     if getattr(args, "gains", False):
-        tools.append(("gains", [sys.executable, "-I", "-m", "bruce.analysis.monitor_process", "--robot", ns,
+        tools.append(("gains", [sys.executable, "-I", "-m", "bruce.threads.gain_monitor", "--robot", ns,
                                 "--parent", str(os.getpid())]))
     if args.bridge is None:
         if args.bridge_allow_commands:

@@ -1,5 +1,5 @@
 """The hardware driver as a component of the driver contract (the same shape as
-:class:`bruce.threads.sim_driver.SimDriverComponent` and :class:`bruce.hw.hil_component.HilDriverComponent`).
+:class:`bruce.threads.sim_driver.SimDriverComponent` and :class:`bruce.threads.hil_driver.HilDriverComponent`).
 
 ``inputs`` ``command_joints`` and ``user`` (its ``estop``), ``outputs`` ``sense`` and ``joints``; the component is
 the clock of its process (``trigger = None``, ``rate_hz`` = ``config/hardware.toml`` ``driver.rate_hz``).

@@ -206,7 +206,7 @@ def run(ns: str | None = None, emulated: bool = False, hil: bool = True, inject:
                 if emu_summary and os.path.exists(emu_summary):
                     summary["emulator"] = json.loads(Path(emu_summary).read_text())
             if summary_file:
-                from bruce.cli.common import to_jsonable
+                from bruce.jsonout import to_jsonable
 
                 Path(summary_file).write_text(json.dumps(to_jsonable(summary)))
     return summary

@@ -74,7 +74,7 @@ def _build(args: argparse.Namespace, robot: RobotConfig):
 
         sc = scenario_from_json(open(args.scenario).read()) if args.scenario else None
         if args.driver == "hil":
-            from bruce.hw.hil_component import HilDriverComponent
+            from bruce.threads.hil_driver import HilDriverComponent
 
             return HilDriverComponent(robot, load_sim_settings(), sc, inject=tuple(args.inject), seed=args.seed)
         from bruce.threads.sim_driver import SimDriverComponent

@@ -60,7 +60,7 @@ def seesaw_profile(p: dict, t: float) -> float:
 
 class SimDriverComponent(Component):
     """The MuJoCo driver as a component (the driver contract, shared with
-    :class:`bruce.hw.driver_component.HardwareDriverComponent` and :class:`bruce.hw.hil_component.HilDriverComponent`):
+    :class:`bruce.hw.driver_component.HardwareDriverComponent` and :class:`bruce.threads.hil_driver.HilDriverComponent`):
 
     - ``start() -> records`` of tick 0; ``t`` the simulated time [s]; the component is the stack's clock
       (``trigger = None``);

@@ -23,7 +23,7 @@ def _state_joints(robot, pose="crouch", rpy=(0.1, -0.05, 0.3)):
 
 
 def test_component_step_inline(robot):
-    from bruce.analysis.monitor_process import GainMonitorComponent
+    from bruce.threads.gain_monitor import GainMonitorComponent
 
     comp = GainMonitorComponent(robot)
     comp.warmup()
@@ -52,7 +52,7 @@ def test_monitor_process_publishes_gains(robot):
     st, jt, q = _state_joints(robot)
     ws = Segment.create("state", STATE, namespace=ns)
     wj = Segment.create("joints", JOINTS, namespace=ns)
-    proc = subprocess.Popen([sys.executable, "-m", "bruce.analysis.monitor_process", "--robot", ns,
+    proc = subprocess.Popen([sys.executable, "-m", "bruce.threads.gain_monitor", "--robot", ns,
                              "--duration", "60", "--max-age", "30"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
     try:

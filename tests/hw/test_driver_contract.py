@@ -12,7 +12,7 @@ import pytest
 
 from bruce.control.joint_command import MODE_DAMPING, MODE_PD, MODE_TORQUE, Reason
 from bruce.hw.driver_component import HardwareDriverComponent
-from bruce.hw.hil_component import HilDriverComponent
+from bruce.threads.hil_driver import HilDriverComponent
 from bruce.hw.joint_map import JointMap
 from bruce.hw.rig import EmulatedRig, actuator_ids
 from bruce.hw.settings import load_hardware

@@ -10,7 +10,7 @@ process loop (:mod:`bruce.threads.loop`: absolute deadlines, a missed period ski
 ``valid = 0`` is published while an input is missing, never written, older than ``--max-age`` seconds, not yet
 converged (``state.valid = 0``) or not finite.
 
-Run: ``python -m bruce.analysis.monitor_process [--robot NAME] [--rate 50] [--duration S]``; watch it with
+Run: ``python -m bruce.threads.gain_monitor [--robot NAME] [--rate 50] [--duration S]``; watch it with
 ``bruce shm watch gains``.
 """
 
@@ -141,7 +141,7 @@ def run(namespace: str | None = None, rate_hz: float = 50.0, duration: float | N
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m bruce.analysis.monitor_process", description=__doc__)
+    p = argparse.ArgumentParser(prog="python -m bruce.threads.gain_monitor", description=__doc__)
     p.add_argument("--robot", default=None, help="blackboard namespace (default: the robot's name)")
     p.add_argument("--rate", type=float, default=50.0, help="publish rate [Hz] (default 50)")
     p.add_argument("--duration", type=float, default=None, help="stop after this many seconds (default: run)")
