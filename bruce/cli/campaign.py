@@ -76,7 +76,7 @@ def engine_map(args: argparse.Namespace) -> Iterator[Callable[[Callable[[Any], A
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("campaign", help="Monte-Carlo / grid campaigns of simulation runs on Dask (results table, "
-                       "survival map)", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+                       "survival map)", description=__doc__.split("\n\nAlso here:")[0])
     p.set_defaults(_parser=p)
     s = p.add_subparsers(dest="campaign_cmd", metavar="<subcommand>", parser_class=type(p))
     r = s.add_parser("run", help="run (or resume) a campaign file",
