@@ -94,7 +94,9 @@ def test_dropped_and_corrupted_packets(bus):
     assert COMM_RX_CORRUPT in res or COMM_RX_TIMEOUT in res
     assert emu.faults.injected["corrupt"] > 0
     emu.faults.corrupt = 0.0
-    assert ph.ping(port, 11)[1] == COMM_SUCCESS
+    # the servo answers again: a few attempts, since the library's own ~34 ms wait can expire while the emulator
+    # thread is descheduled on a loaded machine (a timeout is not what this checks)
+    assert any(ph.ping(port, 11)[1] == COMM_SUCCESS for _ in range(5))
     # an instruction with a bad CRC: the servo answers "CRC error" (result code 3)
     bad = bytearray(dp.encode_read(11, A["present_position"], 4))
     bad[-2] ^= 0xFF
