@@ -21,7 +21,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-from bruce.cli.common import print_json
+from bruce.cli.common import output_file, print_json
 from bruce.errors import UserError
 
 
@@ -93,7 +93,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                      description="Survival map: push angle vs force (polar), survival by gait phase at the push, and "
                      "velocity tracking when velocities were sampled.")
     q.add_argument("dir", metavar="DIR", help="results folder of bruce campaign run")
-    q.add_argument("--out", required=True, metavar="FILE.png", help="figure to write (PNG/PDF/SVG by extension)")
+    q.add_argument("--out", type=output_file, required=True, metavar="FILE.png", help="figure to write (PNG/PDF/SVG by extension)")
     q.set_defaults(func=cmd_plot)
 
 

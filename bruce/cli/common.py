@@ -129,6 +129,31 @@ def gait_name_arg(text: str) -> str:
     return name
 
 
+def output_file(text: str) -> str:
+    """argparse ``type=`` for a file a command will write: its folder must exist and be writable, checked when the
+    arguments are parsed (a plot path with a typo must not cost a whole simulation before it fails)."""
+    import os
+
+    d = os.path.dirname(os.path.abspath(text)) or "."
+    if not text or text.endswith(os.sep) or os.path.isdir(text):
+        raise argparse.ArgumentTypeError(f"{text!r} is a folder, expected a file name")
+    if not os.path.isdir(d):
+        raise argparse.ArgumentTypeError(f"{text}: folder {d} does not exist")
+    if not os.access(d, os.W_OK):
+        raise argparse.ArgumentTypeError(f"{text}: folder {d} is not writable")
+    return text
+
+
+def run_duration(text: str) -> float:
+    """argparse ``type=`` for a simulated duration [s]: > 0 and at most ``[run] duration_max`` of config/sim.toml."""
+    from bruce.sim.scenario import duration_max
+
+    v = positive_float(text)
+    if v > duration_max():
+        raise argparse.ArgumentTypeError(f"must be at most {duration_max():g} s (config/sim.toml [run]): {text!r}")
+    return v
+
+
 def positive_float(text: str) -> float:
     """argparse ``type=`` for one finite float > 0."""
     v = finite_float(text)

@@ -7,7 +7,7 @@ import argparse
 import sys
 
 from bruce.cli.campaign import add_engine_args, engine_map
-from bruce.cli.common import add_json_flag, floats, print_json, require
+from bruce.cli.common import add_json_flag, floats, output_file, print_json, require
 from bruce.errors import UserError
 
 GAINS = ("va", "wa", "ma", "oa")
@@ -49,7 +49,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     pl = s.add_parser("plot", help="gain ellipses through a swing phase (the paper's figure 4)")
     _add_params(pl, required=True)
-    pl.add_argument("--out", required=True, help="output image file (e.g. gains.png)")
+    pl.add_argument("--out", type=output_file, required=True, help="output image file (e.g. gains.png)")
     pl.add_argument("--poses", type=int, default=5, help="number of poses through the swing phase (default 5)")
     pl.set_defaults(func=_cmd_plot)
 

@@ -40,7 +40,7 @@ def _fault(kind: str):
             raise argparse.ArgumentTypeError(f"{text!r}: T must be >= 0 and finite")
         return (proc, kind, tf)
 
-    conv.__name__ = f"PROC@T"
+    conv.__name__ = "PROC@T"
     return conv
 
 
@@ -187,7 +187,25 @@ def run_robot(args: argparse.Namespace) -> int:
         raise UserError("--push/--terrain exist only in simulation: use --emulated")
     if args.emulated:
         return _run(args, sc, runner, args.robot or f"hil{os.getpid()}", "hil")
+    _check_hardware_present()
     return _run(args, sc, "realtime", args.robot or robot.name, "hardware")
+
+
+def _check_hardware_present() -> None:
+    """Before any process starts: the robot's device nodes (config/hardware.toml) exist, else one line that says
+    which and how to go on (`bruce hw scan` checks them in depth; `--emulated` runs without hardware)."""
+    from bruce.hw.settings import load_hardware
+
+    hw = load_hardware()
+    ports = [("BEAR chain", hw.bear.port)] if hw.bear.backend == "bear" else []
+    ports.append(("IMU/contact board", hw.imu.port))
+    missing = [f"{what} {port}" for what, port in ports if not os.path.exists(port)]
+    if hw.bear.backend != "bear" and hw.can.interface == "socketcan" \
+            and not os.path.exists(f"/sys/class/net/{hw.can.channel}"):
+        missing.append(f"CAN interface {hw.can.channel}")
+    if missing:
+        raise UserError(f"no robot hardware: {', '.join(missing)} not found (ports: config/hardware.toml; check "
+                        "with `bruce hw scan`, or run the same stack against emulators: bruce launch robot --emulated)")
 
 
 def _run(args, sc, runner: str, ns: str, driver: str) -> int:

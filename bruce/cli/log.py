@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from bruce.cli.common import Parser, add_json_flag, print_json
+from bruce.cli.common import add_json_flag, output_file, Parser, print_json
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -29,7 +29,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     pl.add_argument("file", metavar="FILE")
     pl.add_argument("--field", "-f", action="append", required=True, metavar="SEG.FIELD",
                     help="field to plot (repeatable), e.g. state.p_wb[2] or joints.q")
-    pl.add_argument("--out", "-o", required=True, metavar="PNG", help="output image")
+    pl.add_argument("--out", "-o", type=output_file, required=True, metavar="PNG", help="output image")
     pl.add_argument("--time", choices=("stamp", "log"), default="stamp",
                     help="x axis: the writer's time stamps (default; simulated time in a lockstep run) or the "
                     "recorder's clock")
@@ -50,7 +50,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                      description="Copy every readable record of FILE (all completed, CRC-valid chunks) into a new "
                      "complete MCAP with summary and index, so that seeking readers and MCAP tools open it.")
     r.add_argument("file", metavar="FILE")
-    r.add_argument("--out", "-o", required=True, metavar="FIXED", help="output MCAP (not FILE itself)")
+    r.add_argument("--out", "-o", type=output_file, required=True, metavar="FIXED",
+                   help="output MCAP (not FILE itself)")
     add_json_flag(r)
     r.set_defaults(func=_cmd_repair)
 

@@ -55,7 +55,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         rc = func(args)
     except UserError as e:
-        sys.stderr.write(f"bruce {args.command}: error: {e}\n")
+        sys.stderr.write(f"{_command_parser(parser, argv).prog}: error: {e}\n")
         return 2
     except KeyboardInterrupt:
         sys.stderr.write("interrupted\n")

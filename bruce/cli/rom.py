@@ -15,7 +15,7 @@ import sys
 from typing import Any
 
 from bruce.cli.campaign import add_engine_args, engine_map
-from bruce.cli.common import add_json_flag, finite_float, positive_float, print_json
+from bruce.cli.common import add_json_flag, finite_float, output_file, positive_float, print_json
 from bruce.cli.plan import add_gait_args, gait_from_args
 from bruce.errors import UserError
 
@@ -48,7 +48,8 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--dt", type=positive_float, default=None, help="re-planning period [s] (default 0.002)")
     p.add_argument("--duration", type=positive_float, default=None, help="simulated time [s]")
     add_json_flag(p)
-    p.add_argument("--plot", default=None, metavar="FILE", help="write a figure (PNG/PDF/SVG by extension)")
+    p.add_argument("--plot", type=output_file, default=None, metavar="FILE",
+                   help="write a figure (PNG/PDF/SVG by extension)")
 
 
 def register(sub: argparse._SubParsersAction) -> None:

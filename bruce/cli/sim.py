@@ -8,7 +8,7 @@ import os
 
 import numpy as np
 
-from bruce.cli.common import Parser, finite_float, gait_name_arg, positive_float
+from bruce.cli.common import finite_float, gait_name_arg, output_file, run_duration
 from bruce.errors import UserError
 
 RUNNERS = ("inline", "lockstep", "realtime")
@@ -53,7 +53,7 @@ def add_scenario_arguments(p: argparse.ArgumentParser, default_runner: str) -> N
     p.add_argument("--scenario", metavar="NAME",
                    help="named scenario: " + "; ".join(f"{k}: {v.description}" for k, v in SCENARIOS.items())
                    + " (default: demo; with a --gait other than walk: march)")
-    p.add_argument("--duration", type=positive_float, metavar="S", help="simulated seconds (default: the scenario's)")
+    p.add_argument("--duration", type=run_duration, metavar="S", help="simulated seconds (default: the scenario's)")
     p.add_argument("--vx", type=finite_float, metavar="V", help="forward velocity command [m/s] while walking")
     p.add_argument("--vy", type=finite_float, metavar="V", help="lateral velocity command [m/s] (left positive)")
     p.add_argument("--yaw-rate", type=finite_float, metavar="W", help="yaw rate command [rad/s] (CCW positive)")
@@ -76,12 +76,14 @@ def add_scenario_arguments(p: argparse.ArgumentParser, default_runner: str) -> N
     p.add_argument("--robot", metavar="NAME", help="robot name = shared-memory namespace (default: from config, "
                    "with a per-run suffix for sim)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
-    p.add_argument("--plot", metavar="FILE", help="write a plot like dissertation fig. 4.4 (PNG)")
-    p.add_argument("--cycle-plot", metavar="FILE", help="write a plot of two gait cycles from the middle of the run "
+    p.add_argument("--plot", type=output_file, metavar="FILE", help="write a plot like dissertation fig. 4.4 (PNG)")
+    p.add_argument("--cycle-plot", type=output_file, metavar="FILE",
+                   help="write a plot of two gait cycles from the middle of the run "
                    "(CoM height, foot contacts and flight, planned stance duration; PNG)")
-    p.add_argument("--video", metavar="FILE", help="render an offscreen MP4 (needs an OpenGL backend: EGL or OSMesa)")
+    p.add_argument("--video", type=output_file, metavar="FILE",
+                   help="render an offscreen MP4 (needs an OpenGL backend: EGL or OSMesa)")
     p.add_argument("--viewer", action="store_true", help="open the interactive MuJoCo viewer (needs a display)")
-    p.add_argument("--record", metavar="FILE", help="record every blackboard segment to MCAP")
+    p.add_argument("--record", type=output_file, metavar="FILE", help="record every blackboard segment to MCAP")
     p.add_argument("--sensor-fault", action="append", default=[], metavar="SPEC",
                    help="simulated sensor failure: imu_stop@T[:DUR] or switch_stuck@T:POINT[:DUR] (POINT toe_r, "
                         "heel_r, toe_l, heel_l); repeatable")

@@ -9,7 +9,7 @@ import argparse
 import sys
 
 from bruce.cli.campaign import add_engine_args, engine_map
-from bruce.cli.common import add_json_flag, positive_float, print_json
+from bruce.cli.common import add_json_flag, output_file, positive_float, print_json
 from bruce.errors import UserError
 
 
@@ -26,7 +26,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                      description="Finite Fourier series per joint minimizing the condition number of the "
                      "identifiable regressor within the limits of config/robot.toml and config/sysid.toml; also a "
                      "random feasible validation trajectory. Writes TOML.")
-    c.add_argument("--out", required=True, help="plan file to write (TOML)")
+    c.add_argument("--out", type=output_file, required=True, help="plan file to write (TOML)")
     c.add_argument("--iters", type=int, default=40, help="L-BFGS-B iterations per start (default 40)")
     c.add_argument("--starts", type=int, default=2, help="random starts (default 2)")
     c.add_argument("--seed", type=int, default=0)
@@ -73,7 +73,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "friction (non-negative; hung records)")
     c.add_argument("--no-wrench", action="store_true", help="ignore the hanger load-cell wrench even if recorded "
                    "(joint torques only: the torso is then not fitted)")
-    c.add_argument("--out", help="save the identified parameters for 'bruce sysid apply' (JSON)")
+    c.add_argument("--out", type=output_file, help="save the identified parameters for 'bruce sysid apply' (JSON)")
     c.add_argument("--force", action="store_true", help="replace an existing --out")
     add_json_flag(c)
     c.set_defaults(func=_fit)
@@ -84,7 +84,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                      "without --force and never touches robot.toml itself. Load it with "
                      "bruce.config.load_robot(path).")
     c.add_argument("fit", help="fit result from 'bruce sysid fit --out'")
-    c.add_argument("--out", help="output path (default: robot.identified.toml next to robot.toml)")
+    c.add_argument("--out", type=output_file, help="output path (default: robot.identified.toml next to robot.toml)")
     c.add_argument("--force", action="store_true", help="replace an existing output file")
     add_json_flag(c)
     c.set_defaults(func=_apply)

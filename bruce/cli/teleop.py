@@ -47,6 +47,14 @@ def apply_key(key: str, cur: dict) -> dict:
     return new
 
 
+def _keys_arg(text: str) -> str:
+    """``--keys``: backslash escapes as in Python strings (``\\r`` is enter); a broken escape is one line."""
+    try:
+        return text.encode().decode("unicode_escape")
+    except UnicodeDecodeError as e:
+        raise argparse.ArgumentTypeError(f"bad escape in {text!r} ({e.reason}); use e.g. 'ww\\r'") from None
+
+
 def gait_label(gid: int) -> str:
     from bruce.control.gaits import gait_name
 
@@ -59,7 +67,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                        "segment's limits, CoM height and torso offsets, an always-available stop (space) and "
                        "e-stop (x). Shows state and loop health.\n\n" + KEYS)
     p.add_argument("--robot", metavar="NAME", help="namespace of the running stack (default: config robot name)")
-    p.add_argument("--keys", metavar="KEYS", help="non-interactive: apply these keys in order and exit (scripts, "
+    p.add_argument("--keys", type=_keys_arg, metavar="KEYS", help="non-interactive: apply these keys in order and exit (scripts, "
                    "tests), e.g. --keys 'ww\\r'")
     p.add_argument("--gamepad", nargs="?", const="", metavar="DEVICE",
                    help="also (or, without a terminal, only) take commands from a gamepad over evdev: left stick "
@@ -162,7 +170,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         if not interactive:
             msg = ""
-            for key in args.keys.encode().decode("unicode_escape"):
+            for key in args.keys:
                 fields, msg = send(apply_key(key, fields))
                 if msg != "ok":
                     print(msg, file=sys.stderr)

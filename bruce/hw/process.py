@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from bruce.config import load_robot
+from bruce.errors import UserError
 from bruce.hw.driver import HardwareDriver
 from bruce.hw.health import HW_HEALTH, health_record
 from bruce.hw.settings import HardwareSettings, load_hardware
@@ -239,8 +240,12 @@ def main(argv: list[str] | None = None) -> int:
                     stop.set()
 
         threading.Thread(target=watch_parent, daemon=True).start()
-    out = run(a.robot, a.emulated, not a.no_hil, a.inject, a.ports_file, a.duration, a.summary_file, a.skip_ramp,
-              stop=stop, ready_fd=a.ready_fd, bringup=a.bringup)
+    try:
+        out = run(a.robot, a.emulated, not a.no_hil, a.inject, a.ports_file, a.duration, a.summary_file, a.skip_ramp,
+                  stop=stop, ready_fd=a.ready_fd, bringup=a.bringup)
+    except UserError as e:  # a device that cannot be opened, a bad config: one line, as every bruce command
+        sys.stderr.write(f"bruce hardware driver: error: {e}\n")
+        return 2
     if a.stats:
         Path(a.stats).write_text(json.dumps({"period_p99_us": None, "work_p50_us": out.get("cycle_p50_us"),
                                              "work_p99_us": out.get("cycle_p99_us"), "overruns": out.get("overruns"),

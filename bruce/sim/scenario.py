@@ -129,9 +129,24 @@ def parse_push(text: str) -> Push:
         raise UserError(f"--push {text!r}: values must be finite")
     t, f, a = vals[:3]
     dur = vals[3] if len(vals) == 4 else 0.1
+    lim = push_limits()
     if t < 0 or f < 0 or dur <= 0:
         raise UserError(f"--push {text!r}: need T >= 0, F >= 0, DUR > 0")
+    if f > lim["force_max"] or dur > lim["duration_max"]:
+        raise UserError(f"--push {text!r}: F must be at most {lim['force_max']:g} N and DUR at most "
+                        f"{lim['duration_max']:g} s (config/sim.toml [pushes])")
     return Push(t, f, a, dur, body)
+
+
+def push_limits() -> dict[str, float]:
+    """Largest push force [N] and duration [s] accepted anywhere (``[pushes]`` of config/sim.toml)."""
+    cfg = load_toml("sim")["pushes"]
+    return {"force_max": float(cfg["force_max"]), "duration_max": float(cfg["duration_max"])}
+
+
+def duration_max() -> float:
+    """Longest simulated run accepted [s] (``[run] duration_max`` of config/sim.toml)."""
+    return float(load_toml("sim")["run"]["duration_max"])
 
 
 @dataclass(frozen=True)
@@ -157,6 +172,10 @@ def parse_random_pushes(text: str) -> RandomPushes:
         raise UserError(usage) from None
     if len(parts) != 3 or n < 1 or not (0 <= f0 <= f1 < float("inf")) or not (0 < d0 <= d1 < float("inf")):
         raise UserError(usage)
+    lim = push_limits()
+    if f1 > lim["force_max"] or d1 > lim["duration_max"] or n > 10_000:
+        raise UserError(f"--random-pushes {text!r}: at most 10000 pushes, FMAX <= {lim['force_max']:g} N and "
+                        f"DURMAX <= {lim['duration_max']:g} s (config/sim.toml [pushes])")
     return RandomPushes(n, f0, f1, d0, d1)
 
 
@@ -186,14 +205,20 @@ def parse_sensor_fault(text: str) -> SensorFault:
     """``imu_stop@T[:DUR]`` or ``switch_stuck@T:POINT[:DUR]`` -> :class:`SensorFault`."""
     kind, sep, rest = text.partition("@")
     parts = rest.split(":")
+    fault = None
     try:
         if kind == "imu_stop" and sep and len(parts) in (1, 2):
-            return SensorFault(kind, float(parts[0]), "", float(parts[1]) if len(parts) == 2 else 1e9)
+            fault = SensorFault(kind, float(parts[0]), "", float(parts[1]) if len(parts) == 2 else 1e9)
         if kind == "switch_stuck" and sep and len(parts) in (2, 3) and parts[1] in ("toe_r", "heel_r", "toe_l",
                                                                                   "heel_l"):
-            return SensorFault(kind, float(parts[0]), parts[1], float(parts[2]) if len(parts) == 3 else 1e9)
+            fault = SensorFault(kind, float(parts[0]), parts[1], float(parts[2]) if len(parts) == 3 else 1e9)
     except ValueError:
         pass
+    if fault is not None:
+        t, dur = fault.t, fault.duration  # T >= 0 and DUR > 0, finite (a NaN time is never reached: a silent no-op)
+        if 0.0 <= t < float("inf") and 0.0 < dur < float("inf"):
+            return fault
+        raise UserError(f"--sensor-fault {text!r}: T must be a finite time >= 0 and DUR a finite duration > 0")
     raise UserError(f"--sensor-fault {text!r}: expected imu_stop@T[:DUR] or switch_stuck@T:POINT[:DUR] with POINT "
                     "one of toe_r, heel_r, toe_l, heel_l")
 

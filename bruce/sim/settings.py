@@ -40,7 +40,7 @@ def load_sim_settings(path: str | None = None, **overrides: Any) -> SimSettings:
     """Parse ``config/sim.toml`` (or ``path``); keyword overrides replace single fields."""
     d = load_toml(path or "sim")
     # typed and range-checked, unknown keys refused (#19): the bounds are sanity bounds, not tuning
-    check_keys(d, ("physics", "driver", "imu", "terrain", "pushes", "realism"), "sim.toml")
+    check_keys(d, ("physics", "driver", "imu", "terrain", "pushes", "realism", "run"), "sim.toml")
     for sec, keys in (("physics", ("timestep", "control_rate_hz", "contact_solref", "start_height_margin")),
                       ("driver", ("command_deadline_s", "damping_kd")),
                       ("imu", ("accel_noise_std", "gyro_noise_std", "accel_bias", "gyro_bias", "seed"))):

@@ -224,8 +224,12 @@ class Supervisor:
                 data = os.read(fd, 256)
                 if not c.keep_channel:
                     os.close(fd)
-                if not data.startswith(b"ready"):
-                    raise RuntimeError(f"process {c.name} exited during start-up (exit code {c.proc.poll()})")
+                if not data.startswith(b"ready"):  # EOF: it exited (its own message is on stderr above)
+                    try:
+                        code = c.proc.wait(timeout=5.0)
+                    except subprocess.TimeoutExpired:
+                        code = None
+                    raise RuntimeError(f"process {c.name} exited during start-up (exit code {code})")
                 c.ready = True
             for c in self.children:
                 if c.proc.poll() is not None and not c.ready:
