@@ -20,6 +20,7 @@ import argparse
 import gc
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -206,6 +207,8 @@ def run(ns: str | None = None, emulated: bool = False, hil: bool = True, inject:
                     emu_proc.kill()
                 if emu_summary and os.path.exists(emu_summary):
                     summary["emulator"] = json.loads(Path(emu_summary).read_text())
+            if tmpdir is not None:  # the emulator's ports and summary files: read, not left in /tmp
+                shutil.rmtree(tmpdir, ignore_errors=True)
             if summary_file:
                 from bruce.jsonout import to_jsonable
 
