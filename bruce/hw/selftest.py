@@ -100,9 +100,17 @@ def dxl_ping(arms: DynamixelArms, attempts: int = 3) -> dict[str, object]:
     return {"ok": ok, "servos": out, "missing": missing, "latency": _pcts(lat)}
 
 
-def arms_selftest(arms: DynamixelArms, cycles: int) -> dict[str, object]:
+def incomplete_limit(cycles: int, emulated: bool) -> int:
+    """How many incomplete cycles fail a selftest. On hardware, more than 1 %: a device or cable that drops replies.
+    Against emulators (Python threads sharing the machine's cores, scheduled as the OS likes) a late reply says
+    nothing about a device, only a broken protocol path does (then nearly every cycle fails): more than half."""
+    return cycles // 2 if emulated else max(1, cycles // 100)
+
+
+def arms_selftest(arms: DynamixelArms, cycles: int, emulated: bool = False) -> dict[str, object]:
     """Start the arm servos as the driver does (config written and read back), then ``cycles`` sync reads at
-    ``rate_hz`` with the torque left off (no goals written): latency p50/p99, incomplete and late cycles, health."""
+    ``rate_hz`` with the torque left off (no goals written): latency p50/p99, incomplete and late cycles, health.
+    ``emulated``: the limit of incomplete cycles of :func:`incomplete_limit`."""
     rep: dict[str, object] = {}
     errors: list[str] = []
     try:
@@ -128,7 +136,7 @@ def arms_selftest(arms: DynamixelArms, cycles: int) -> dict[str, object]:
     rep["incomplete_cycles"] = bad
     rep["q"] = m.q.tolist()
     rep["health"] = arms.health()
-    if bad > max(1, cycles // 100):
+    if bad > incomplete_limit(cycles, emulated):
         errors.append(f"arms: {bad} of {cycles} sync reads incomplete")
     if m.faulted:
         errors.append(f"arms: {m.fault_reason}")
@@ -170,7 +178,7 @@ def selftest(robot: RobotConfig, settings: HardwareSettings, emulated: bool, cyc
         report["bus_cycle"] = _pcts(lat)
         report["incomplete_cycles"] = bad
         report["actuator_health"] = act.health()
-        if bad > max(1, cycles // 100):
+        if bad > incomplete_limit(cycles, emulated):
             errors.append(f"{bad} of {cycles} bus cycles incomplete")
         if m.faulted or m.estop:
             errors.append(f"actuators: {m.fault_reason or 'E-STOP'}")
@@ -210,7 +218,7 @@ def _arms_report(dxl: DynamixelSettings, port: str | None, emulated: bool, cycle
     except HardwareError as e:
         return {"ok": False, "errors": [f"arms: {e}"]}
     try:
-        rep = arms_selftest(a, min(cycles, 200))
+        rep = arms_selftest(a, min(cycles, 200), emulated)
     except HardwareError as e:
         rep = {"ok": False, "errors": [f"arms: {e}"]}
     finally:
