@@ -81,10 +81,13 @@ def summary_from_result(scenario, result: dict, wall_s: float, stats: dict, tota
     found = sorted([*found, *(faults or [])], key=lambda f: f["t"] if f.get("t") is not None else float("inf"))
     m = result["metrics"]
     t_sim = float(result["t"])
-    return {"scenario": scenario.name, "sensor_faults": describe(int(result.get("sensor_faults", 0))), "fell": m["fell"], "t_fell": m["t_fell"],
+    # an operator-driven stack (bruce launch sim without a scenario) has no scenario: it is "interactive"
+    name, terrain = (scenario.name, scenario.terrain) if scenario is not None else ("interactive", "flat")
+    return {"scenario": name, "sensor_faults": describe(int(result.get("sensor_faults", 0))),
+            "fell": m["fell"], "t_fell": m["t_fell"],
             "failure": m.get("failure"), "duration_s": round(t_sim, 6),
             "distance_m": m["distance_m"], "mean_velocity": m["mean_velocity"], "max_tilt_deg": m["max_tilt_deg"],
-            "steps": int(result["steps"]), "pushes": m["pushes"], "terrain": scenario.terrain,
+            "steps": int(result["steps"]), "pushes": m["pushes"], "terrain": terrain,
             "flight_fraction": m.get("flight_fraction", 0.0),
             "controller": result.get("controller", {}), "faults": found,
             "safe": safe_after(found, result.get("damping_events", [])),
