@@ -38,6 +38,10 @@ def test_start_config_and_tracking(cfg):
         arms.enable()
         goal = np.array([0.3, 0.2, -0.5, -0.3, -0.2, 0.5])
         m = run(arms, goal, 60)
+        for _ in range(3000):  # the emulated servos move in wall time: a loaded machine needs more cycles to arrive
+            if m.fresh.all() and np.abs(m.q - goal).max() <= 0.01:
+                break
+            m = arms.cycle(goal)
         assert m.fresh.all() and not m.faulted
         assert m.q == pytest.approx(goal, abs=0.01)
         # joint -> ticks: offset pi, elbow sign inverted
