@@ -55,7 +55,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                            "until Ctrl-C and takes operator commands from the 'user' segment (bruce teleop, "
                            "bruce shm set user ...); watch it with bruce shm ls/watch --robot NAME. With a scenario "
                            "or --duration it runs that and prints the bruce sim summary.")
-    add_scenario_arguments(s, default_runner="realtime")
+    add_scenario_arguments(s, default_runner="realtime", runners=("realtime", "lockstep"), video=False)
     s.set_defaults(scenario=None)
     s.add_argument("--kill", action="append", default=[], type=_fault("kill"), metavar="PROC@T",
                    help="SIGKILL process PROC at simulated time T (fault injection; repeatable)")
@@ -93,10 +93,6 @@ def run_sim(args: argparse.Namespace) -> int:
     from bruce.threads.simrun import build_scenario, default_scenario
     from bruce.threads.supervisor import StackSpec, Supervisor
 
-    if args.runner == "inline":
-        raise UserError("bruce launch runs processes: --runner must be lockstep or realtime (use bruce sim for inline)")
-    if args.video or args.viewer:
-        raise UserError("--video/--viewer: not available in this build (headless runs only)")
     scripted = any(v is not None for v in (args.scenario, args.duration, args.vx, args.vy, args.yaw_rate)) \
         or args.push or args.terrain
     faults = [*args.kill, *args.stop]
@@ -144,7 +140,7 @@ def register_robot(targets: argparse._SubParsersAction) -> None:
     r = targets.add_parser("robot", help="the stack on the hardware driver (real robot, or --emulated HIL)",
                            description=ROBOT_DOC.split("\n\n")[0] + " The real robot and --emulated use the same "
                            "control processes; only the driver changes.")
-    add_scenario_arguments(r, default_runner="auto")
+    add_scenario_arguments(r, default_runner="auto", runners=("auto", "realtime", "lockstep"), video=False)
     r.set_defaults(scenario=None)
     r.add_argument("--emulated", action="store_true",
                    help="emulated BEARs and IMU board on pseudo-terminals, backed by MuJoCo (hardware in the loop)")
@@ -162,14 +158,12 @@ def run_robot(args: argparse.Namespace) -> int:
     runner = args.runner
     if runner == "auto":
         runner = "lockstep" if args.emulated else "realtime"
-    if runner == "inline":
-        raise UserError("bruce launch runs processes: --runner must be lockstep or realtime")
     if runner == "lockstep" and not args.emulated:
         raise UserError("the real robot runs in real time: --runner lockstep needs --emulated")
     if args.inject and not args.emulated:
         raise UserError("--inject needs --emulated (faults are injected by the emulators)")
-    if args.video or args.viewer or args.record:
-        raise UserError("--video/--viewer/--record: not available for launch robot")
+    if args.record:
+        raise UserError("--record: not available for launch robot")
     try:
         Faults.parse(args.inject)
     except ValueError as e:

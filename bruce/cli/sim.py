@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 
 import numpy as np
 
@@ -45,8 +46,10 @@ def slow_spec(text: str) -> tuple[str, float, float]:
     return proc, vals[0], vals[1]
 
 
-def add_scenario_arguments(p: argparse.ArgumentParser, default_runner: str) -> None:
-    """Options shared by ``bruce sim`` and ``bruce launch sim``."""
+def add_scenario_arguments(p: argparse.ArgumentParser, default_runner: str, runners: tuple[str, ...] = RUNNERS,
+                           video: bool = True) -> None:
+    """Options shared by ``bruce sim`` and ``bruce launch sim|robot``. ``runners``: the runners the command can run
+    (only those are offered); ``video``: whether ``--video`` exists (an offscreen render of a simulated run)."""
     from bruce.sim.scenario import SCENARIOS
     from bruce.sim.terrain import TERRAINS
 
@@ -70,9 +73,11 @@ def add_scenario_arguments(p: argparse.ArgumentParser, default_runner: str) -> N
                    "default: config/sim.toml)")
     p.add_argument("--gait", metavar="G", type=gait_name_arg,
                    help="gait: walk, run, hop1, hop2 or dance (parameter sets of config/gait.toml; default: walk)")
-    p.add_argument("--runner", choices=RUNNERS, default=default_runner,
-                   help=f"inline: one process; lockstep: one process per component, the simulator is the clock "
-                        f"(deterministic); realtime: processes paced by the wall clock (default: {default_runner})")
+    what = {"inline": "inline: one process", "lockstep": "lockstep: one process per component, the simulator is "
+            "the clock (deterministic)", "realtime": "realtime: processes paced by the wall clock",
+            "auto": "auto: lockstep with --emulated, realtime on the robot"}
+    p.add_argument("--runner", choices=runners, default=default_runner,
+                   help="; ".join(what[r] for r in runners) + f" (default: {default_runner})")
     p.add_argument("--robot", metavar="NAME", help="robot name = shared-memory namespace (default: from config, "
                    "with a per-run suffix for sim)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
@@ -80,9 +85,9 @@ def add_scenario_arguments(p: argparse.ArgumentParser, default_runner: str) -> N
     p.add_argument("--cycle-plot", type=output_file, metavar="FILE",
                    help="write a plot of two gait cycles from the middle of the run "
                    "(CoM height, foot contacts and flight, planned stance duration; PNG)")
-    p.add_argument("--video", type=output_file, metavar="FILE",
-                   help="render an offscreen MP4 (needs an OpenGL backend: EGL or OSMesa)")
-    p.add_argument("--viewer", action="store_true", help="open the interactive MuJoCo viewer (needs a display)")
+    if video:
+        p.add_argument("--video", type=output_file, metavar="FILE",
+                       help="render an offscreen MP4 (needs an OpenGL backend: EGL or OSMesa)")
     p.add_argument("--record", type=output_file, metavar="FILE", help="record every blackboard segment to MCAP")
     p.add_argument("--sensor-fault", action="append", default=[], metavar="SPEC",
                    help="simulated sensor failure: imu_stop@T[:DUR] or switch_stuck@T:POINT[:DUR] (POINT toe_r, "
@@ -202,15 +207,20 @@ def run(args: argparse.Namespace) -> int:
     from bruce.threads.simrun import build_scenario, run_inline_scenario
 
     scenario = build_scenario(args)
-    if args.viewer:
-        raise UserError("--viewer: the interactive viewer is not available in this build (use --video FILE.mp4)")
     if args.record and args.runner == "inline":
         raise UserError("--record records the blackboard: use --runner lockstep or realtime (inline has none)")
     robot = load_robot()
     gait = args.gait or "walk"
     corrupt = corrupt_windows(args)
     slow = slow_faults(args)
-    if args.runner == "inline" or scenario.extra.get("pipeline"):   # the demos run inline only
+    inline = args.runner == "inline" or bool(scenario.extra.get("pipeline"))   # the demos run inline only
+    ns = None if inline else (args.robot or f"sim{os.getpid()}")
+    # say what is about to happen (the first run on a fresh install compiles numba kernels for about a minute)
+    sys.stderr.write(f"bruce sim: scenario {scenario.name}, {scenario.duration:g} s simulated, gait {gait}, runner "
+                     f"{'inline' if inline else args.runner}"
+                     + (f", namespace {ns} (bruce shm ls --robot {ns})" if ns else "") + "\n")
+    sys.stderr.flush()
+    if inline:
         if slow:
             raise UserError("--slow adds work to a process's ticks: use --runner realtime (or lockstep)")
         drv, summary = run_inline_scenario(robot, scenario, gait=gait, corrupt=corrupt)
@@ -218,7 +228,7 @@ def run(args: argparse.Namespace) -> int:
     else:
         from bruce.threads.supervisor import StackSpec, Supervisor
 
-        res = Supervisor.run(StackSpec(args.robot or f"sim{os.getpid()}", scenario, args.runner, "sim", gait,
+        res = Supervisor.run(StackSpec(ns, scenario, args.runner, "sim", gait,
                                        corrupt=corrupt, slow=slow, record=args.record,
                                        keep_run_dir=args.keep_run_dir))
         summary, log = res.summary, res.log
