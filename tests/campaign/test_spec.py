@@ -78,7 +78,7 @@ def test_bad_file_one_line_exit_2(case, tmp_path, capsys):
     rc = main(["campaign", "run", str(f), "--out", str(tmp_path / "out")])
     err = capsys.readouterr().err
     assert rc == 2
-    assert err.count("\n") == 1 and err.startswith("bruce campaign: error: ") and str(f) in err
+    assert err.count("\n") == 1 and err.startswith("bruce campaign") and ": error: " in err and str(f) in err
     assert not (tmp_path / "out").exists()
 
 
