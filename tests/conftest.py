@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 
@@ -29,3 +30,15 @@ def run_cli(*args: str, timeout: float = 300, env: dict | None = None) -> subpro
 @pytest.fixture
 def cli():
     return run_cli
+
+
+@pytest.fixture(autouse=True)
+def _signal_dispositions_restored():
+    """Every test leaves SIGINT/SIGTERM as it found them. Commands run in-process (``main([...])``) install their
+    own handlers, and a handler left at SIG_IGN is inherited by every later subprocess: Python then never installs
+    its KeyboardInterrupt handler there, and a later test's Ctrl-C of ``bruce shm watch`` went unheard."""
+    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    yield
+    for sig, handler in saved.items():
+        if signal.getsignal(sig) is not handler:
+            signal.signal(sig, handler)

@@ -150,6 +150,12 @@ class Supervisor:
     keep_run_dir: bool = False
 
     def __post_init__(self) -> None:
+        # first the janitor (bruce.threads.janitor): if this process is killed before its first child exists,
+        # someone must still remove what it is about to create
+        self._janitor = subprocess.Popen(
+            child_argv("bruce.threads.janitor", "--parent", str(os.getpid()), "--robot", self.namespace,
+                       *([] if self.keep_run_dir else ["--workdir", self.workdir])),
+            cwd="/", env=child_env(), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
         self.seg = Segment.create("supervisor", SCHEMAS["supervisor"], namespace=self.namespace)
         self.rec = SCHEMAS["supervisor"].zeros()
         self.t_stack_ns = 0
@@ -318,6 +324,8 @@ class Supervisor:
             self.final_stats = self.stats()      # the children wrote them on their way out
             if not self.keep_run_dir:
                 shutil.rmtree(self.workdir, ignore_errors=True)
+            self._janitor.terminate()   # cleaned up: the janitor has nothing to do
+            self._janitor.wait()
             normal_scheduling()
             return left
         finally:

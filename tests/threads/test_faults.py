@@ -52,7 +52,7 @@ def test_killing_the_supervisor_stops_everything_and_restart_is_clean(tmp_path):
         assert line or p.poll() is None, "launch exited before the stack ran"
     assert "stack running" in line
     children = subprocess.run(["pgrep", "-P", str(p.pid)], capture_output=True, text=True).stdout.split()
-    assert len(children) == 4
+    assert len(children) == 5  # driver, estimation, high level, low level, and the janitor (bruce.threads.janitor)
     os.kill(p.pid, signal.SIGKILL)
     p.wait()
     deadline = time.monotonic() + 30
