@@ -21,18 +21,8 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-from bruce.cli.common import output_file, print_json
+from bruce.cli.common import output_file, positive_int, print_json
 from bruce.errors import UserError
-
-
-def _posint(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
-    return v
 
 
 def _address(text: str) -> str:
@@ -44,7 +34,7 @@ def _address(text: str) -> str:
 def add_engine_args(p: argparse.ArgumentParser, default_doc: str) -> None:
     """``--workers N | --scheduler tcp://HOST:PORT`` (mutually exclusive)."""
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--workers", type=_posint, metavar="N",
+    g.add_argument("--workers", type=positive_int, metavar="N",
                    help=f"evaluate on an embedded Dask cluster of N worker processes ({default_doc})")
     g.add_argument("--scheduler", type=_address, metavar="tcp://HOST:PORT",
                    help="evaluate on the workers of a running Dask scheduler")

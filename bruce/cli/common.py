@@ -154,6 +154,17 @@ def run_duration(text: str) -> float:
     return v
 
 
+def positive_int(text: str) -> int:
+    """argparse ``type=`` for one integer >= 1."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
+    return v
+
+
 def positive_float(text: str) -> float:
     """argparse ``type=`` for one finite float > 0."""
     v = finite_float(text)

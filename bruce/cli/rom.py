@@ -15,7 +15,7 @@ import sys
 from typing import Any
 
 from bruce.cli.campaign import add_engine_args, engine_map
-from bruce.cli.common import add_json_flag, finite_float, output_file, positive_float, print_json
+from bruce.cli.common import add_json_flag, finite_float, output_file, positive_float, positive_int, print_json
 from bruce.cli.plan import add_gait_args, gait_from_args
 from bruce.errors import UserError
 
@@ -27,19 +27,9 @@ def _nonneg(text: str) -> float:
     return v
 
 
-def _posint(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
-    return v
-
-
 def _common(p: argparse.ArgumentParser) -> None:
     add_gait_args(p, "rom")
-    p.add_argument("--preview", type=_posint, default=None, help="preview steps N (default from the gait set)")
+    p.add_argument("--preview", type=positive_int, default=None, help="preview steps N (default from the gait set)")
     p.add_argument("--fixed-timing", action="store_true", help="do not optimize the stance/flight durations")
     p.add_argument("--vx", type=finite_float, default=None, help="nominal forward velocity [m/s]")
     p.add_argument("--vy", type=finite_float, default=None, help="nominal lateral velocity [m/s]")
@@ -66,7 +56,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     r = s.add_parser("region", help="largest survived force per direction vs theory (figure 3.6)",
                      description="For K push directions, the largest survived force (bisection) and the theoretical "
                      "boundary from (3.109)-(3.110) and the viability kernel.")
-    r.add_argument("--angles", type=_posint, default=16, help="number of evenly spaced directions (default 16)")
+    r.add_argument("--angles", type=positive_int, default=16, help="number of evenly spaced directions (default 16)")
     r.add_argument("--tol", type=positive_float, default=1.0, help="bisection tolerance [N] (default 1)")
     add_engine_args(r, "the directions in parallel; default: in this process")
     _common(r)
