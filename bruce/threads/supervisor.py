@@ -502,6 +502,10 @@ def _run(spec: StackSpec) -> RunResult:
         if spec.driver == "hardware":
             hw = os.path.join(sup.workdir, "hw-summary.json")
             result = json.loads(Path(hw).read_text()) if os.path.exists(hw) else {}
+        elif not interrupted and driver.proc.returncode == 0 and not os.path.exists(result_path):
+            # a Ctrl-C to the process group reached the driver first (it stopped cleanly, without a result) and
+            # this process's KeyboardInterrupt has not come yet: an interrupted run, not a failed driver
+            interrupted = True
         elif not interrupted:
             if driver.proc.returncode != 0 or not os.path.exists(result_path):
                 raise RuntimeError(f"the driver process failed (exit code {driver.proc.returncode})")
