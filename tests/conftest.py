@@ -38,7 +38,10 @@ def _signal_dispositions_restored():
     own handlers, and a handler left at SIG_IGN is inherited by every later subprocess: Python then never installs
     its KeyboardInterrupt handler there, and a later test's Ctrl-C of ``bruce shm watch`` went unheard."""
     saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, set())
     yield
+    if signal.pthread_sigmask(signal.SIG_BLOCK, set()) != mask:  # a blocked SIGINT is inherited across exec too
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
     for sig, handler in saved.items():
         if signal.getsignal(sig) is not handler:
             signal.signal(sig, handler)

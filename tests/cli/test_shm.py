@@ -122,11 +122,20 @@ def test_reset_all_refuses_live_writers_unless_forced(capsys, ns):
     w.close(unlink=True)
 
 
+def _as_from_a_terminal() -> None:
+    """The child gets SIGINT as a shell gives it: default disposition, not blocked. The test process's own state
+    must not leak into it (a library of an earlier test in this process can leave SIGINT ignored or blocked in the
+    main thread, both inherited across exec: the Ctrl-C under test was then never delivered)."""
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT, signal.SIGTERM})
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_watch_exits_cleanly_on_ctrl_c(ns):
     w = Segment.create("demo", DEMO_DTYPE, namespace=ns)
     w.write({"counter": 1})
     p = subprocess.Popen([sys.executable, "-m", "bruce.cli.main", "shm", "watch", "demo", "--robot", ns,
-                          "--hz", "20"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                          "--hz", "20"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         preexec_fn=_as_from_a_terminal)
     try:
         assert "counter" in p.stdout.readline() + p.stdout.readline()
         time.sleep(0.2)
