@@ -236,7 +236,12 @@ class DynamixelArms:
             raise HardwareError(f"Dynamixel servos {missing} do not answer on {self.port_name}")
         bad = {}
         for i in self.ids:
-            r = self.read(i, "hardware_error_status")
+            # as many attempts as a ping gets: one dropped or late reply at start-up is not a broken servo
+            r = None
+            for _ in range(self.s.ping_attempts):
+                r = self.read(i, "hardware_error_status")
+                if r is not None:
+                    break
             if r is None:
                 raise HardwareError(f"Dynamixel {i}: hardware error status not readable")
             if r[0]:
