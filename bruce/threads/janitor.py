@@ -28,7 +28,9 @@ def clean_after(parent: int, namespace: str, workdir: str | None) -> list[str]:
     gone = []
     for e in scan(namespace):
         st = e.status
-        if st is not None and int(getattr(st, "writer_pid", 0) or 0) == parent:
+        # the dead parent's segments, and those no live process writes (``user`` is created and closed by the
+        # supervisor before any child exists): never a live writer's
+        if st is not None and (int(getattr(st, "writer_pid", 0) or 0) == parent or e.state != "live"):
             try:
                 remove(namespace, e.name)
                 gone.append(e.name)
