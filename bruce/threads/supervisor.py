@@ -168,7 +168,13 @@ class Supervisor:
         """Run the stack ``spec`` describes to its end (or Ctrl-C), then stop and clean up everything."""
         spec.check()
         _refuse_live_writer(spec.namespace)
-        return _run(spec)
+        ctrl_c = _OneInterrupt()
+        old = signal.signal(signal.SIGINT, ctrl_c) if _main_thread() else None
+        try:
+            return _run(spec, ctrl_c)
+        finally:
+            if old is not None:
+                signal.signal(signal.SIGINT, old)
 
     # ------------------------------------------------------------------ process table
     def _publish(self, state: ProcState) -> None:
@@ -405,7 +411,24 @@ def _driver_argv(spec: StackSpec, sup: Supervisor, duration: float, scen_path: s
     return argv
 
 
-def _run(spec: StackSpec) -> RunResult:
+class _OneInterrupt:
+    """SIGINT handler for one run: the first Ctrl-C raises :class:`KeyboardInterrupt` (the run stops and cleans
+    up), every later one is only counted. A terminal sends Ctrl-C to the whole process group, so the driver may
+    end on it before this process sees it, and an impatient operator presses it twice: neither may cut the
+    clean-up short or turn an interrupted run into an error."""
+
+    def __init__(self) -> None:
+        self.count = 0
+        self.armed = True     # False once the run is ending anyway: a Ctrl-C then only marks it interrupted
+
+    def __call__(self, signum: int, frame: Any) -> None:
+        self.count += 1
+        if self.count == 1 and self.armed:
+            self.armed = False
+            raise KeyboardInterrupt
+
+
+def _run(spec: StackSpec, ctrl_c: _OneInterrupt) -> RunResult:
     ns = spec.namespace
     recorder = None
     if spec.record:
@@ -496,6 +519,8 @@ def _run(spec: StackSpec) -> RunResult:
                 sup.poll()
         except KeyboardInterrupt:
             interrupted = True
+        ctrl_c.armed = False
+        interrupted = interrupted or ctrl_c.count > 0
         sup.poll()
         wall = time.perf_counter() - t_start
         result_path = os.path.join(sup.workdir, "result.json")
@@ -504,14 +529,18 @@ def _run(spec: StackSpec) -> RunResult:
             result = json.loads(Path(hw).read_text()) if os.path.exists(hw) else {}
         elif not interrupted and driver.proc.returncode == 0 and not os.path.exists(result_path):
             # a Ctrl-C to the process group reached the driver first (it stopped cleanly, without a result) and
-            # this process's KeyboardInterrupt has not come yet: an interrupted run, not a failed driver
+            # this process's own SIGINT has not come yet: an interrupted run, not a failed driver (the handler
+            # is disarmed: that SIGINT, when it comes, is only counted)
             interrupted = True
         elif not interrupted:
             if driver.proc.returncode != 0 or not os.path.exists(result_path):
                 raise RuntimeError(f"the driver process failed (exit code {driver.proc.returncode})")
             result = json.loads(Path(result_path).read_text())
             log = dict(np.load(result_path + ".npz"))
+    except KeyboardInterrupt:     # during start-up (spawning, warm-up, the announcement): stop as from the loop
+        interrupted = True
     finally:
+        ctrl_c.armed = False
         try:
             left = sup.stop()
         finally:
