@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 
 import numpy as np
 import pytest
@@ -46,11 +45,12 @@ def test_stale_is_reported_never_republished():
         b = ImuBoard(SerialLink(emu.port, 115200), SET)
         b.start()
         f.dead = True
-        time.sleep(0.05)
-        b.poll()
-        seq = b.sample.seq
+        # frames already in the pty when the board died may still arrive: the claim is about what follows stale
         assert wait_until(lambda: b.poll().stale, 5.0)
-        assert b.poll().seq == seq  # no new sequence number without a new frame
+        seq = b.sample.seq
+        for _ in range(20):          # stale stays stale, with no new sequence number without a new frame
+            s = b.poll()
+            assert s.stale and s.seq == seq
         f.dead = False
         assert wait_until(lambda: not b.poll().stale, 5.0)
         b.close()
