@@ -134,3 +134,95 @@ def test_a_bad_config_is_one_line_exit_2_on_the_command_line(tmp_path):
                        env={**os.environ, "BRUCE_CONFIG_DIR": str(d)}, timeout=120)
     assert r.returncode == 2 and "links.body.mass" in r.stderr and "Traceback" not in r.stderr, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+# ---------------------------------------------------------------- the controllers' files (gait, wbc, estimator, walking)
+def _with_line(tmp_path, name: str, section: str | None, line: str):
+    """A copy of config/<name>.toml with ``line`` added at the top level (``section`` None) or at the end of
+    ``[section]``."""
+    if section is not None:
+        return edited(tmp_path, name, section, "", None, add=line)
+    text = (config_dir() / f"{name}.toml").read_text()
+    head = re.search(r"(?m)^\[", text)
+    cut = head.start() if head else len(text)
+    p = tmp_path / f"{name}.toml"
+    p.write_text(text[:cut].rstrip("\n") + "\n" + line + "\n\n" + text[cut:])
+    return p
+
+
+def _load(name: str, path) -> None:
+    from bruce.control.dcm.params import load_gait
+    from bruce.control.estimator import load_estimator_params
+    from bruce.control.wbc.params import load_wbc_params
+    from bruce.threads.high_level import load_walking_params
+
+    {"gait": lambda p: load_gait("bruce.walk", p), "wbc": load_wbc_params, "estimator": load_estimator_params,
+     "walking": load_walking_params}[name](str(path))
+
+
+@pytest.mark.parametrize("name,section,line,words", [
+    ("walking", None, "vx_mxa = 0.3", ("walking.toml", "unknown key", "vx_mxa")),
+    ("gait", "bruce.walk", "T_ss = 0.3", ("gait.toml", "bruce.walk", "T_ss")),
+    ("gait", "bruce.walk", "stlye = { kind = \"walk\" }", ("gait.toml", "stlye")),
+    ("wbc", None, "gian = 1", ("wbc.toml", "unknown key", "gian")),
+    ("wbc", "qp", "eps_abss = 1e-3", ("wbc.toml [qp]", "unknown key", "eps_abss")),
+    ("wbc", "phase.double", "torso_x = { w = [1.0, 1.0, 1.0] }", ("wbc.toml [phase.double]", "torso_x")),
+    ("estimator", "imu", "gyro_bais = [0.0, 0.0, 0.0]", ("estimator.toml [imu]", "unknown key", "gyro_bais")),
+    ("estimator", "kalman", "foot_slipp = 0.01", ("estimator.toml [kalman]", "unknown key", "foot_slipp")),
+    ("estimator", None, "[imus]", ("estimator.toml", "unknown key", "imus")),
+])
+def test_controller_files_unknown_keys_are_errors(tmp_path, name, section, line, words):
+    """Attack: a typo in a controller's file (the IMU-at-the-origin kind of mistake) left a parameter at its
+    default silently; now it is one line naming the file and the key."""
+    p = _with_line(tmp_path, name, section, line)
+    with pytest.raises(ConfigError) as e:
+        _load(name, p)
+    one_line(e, *words)
+
+
+@pytest.mark.parametrize("name,section,key,value,words", [
+    ("walking", None, "vx_max", "1e9", ("walking.toml.vx_max", "out of range")),
+    ("walking", None, "shift_time", '"slow"', ("walking.toml.shift_time", "number")),
+    ("walking", None, "first_stance", '"x"', ("walking.toml.first_stance", "'x'")),
+    ("wbc", "qp", "fz_max", "nan", ("wbc.toml [qp].fz_max", "finite")),
+    ("wbc", "qp", "max_iter", "0", ("wbc.toml [qp].max_iter", "out of range")),
+    ("wbc", "safety", "tilt_time_s", "-1.0", ("wbc.toml [safety].tilt_time_s", "out of range")),
+    ("estimator", "limits", "dt_max", "inf", ("estimator.toml [limits].dt_max", "finite")),
+    ("estimator", "kalman", "foot_slip", "0.0", ("estimator.toml [kalman].foot_slip", "out of range")),
+    ("estimator", "imu", "alpha_gyro", "2.0", ("estimator.toml [imu].alpha_gyro", "out of range")),
+])
+def test_controller_files_values_are_typed_and_ranged(tmp_path, name, section, key, value, words):
+    text = (config_dir() / f"{name}.toml").read_text()
+    if section is None:
+        new, n = re.subn(rf"(?m)^{re.escape(key)}\s*=.*$", f"{key} = {value}", text, count=1)
+        assert n == 1
+        p = tmp_path / f"{name}.toml"
+        p.write_text(new)
+    else:
+        p = edited(tmp_path, name, section, key, value)
+    with pytest.raises(ConfigError) as e:
+        _load(name, p)
+    one_line(e, *words)
+
+
+def test_the_shipped_controller_files_pass():
+    for name in ("gait", "wbc", "estimator", "walking"):
+        _load(name, config_dir() / f"{name}.toml")
+
+
+@pytest.mark.parametrize("name,section,line,key", [
+    ("walking", None, "vx_mxa = 0.3", "vx_mxa"),
+    ("wbc", "qp", "eps_abss = 1e-3", "eps_abss"),
+    ("estimator", "imu", "gyro_bais = [0.0, 0.0, 0.0]", "gyro_bais"),
+    ("gait", "bruce.walk", "T_ss = 0.3", "T_ss"),
+])
+def test_a_typo_in_a_controller_file_is_one_line_exit_2_on_the_command_line(tmp_path, name, section, line, key):
+    d = tmp_path / "config"
+    shutil.copytree(config_dir(), d)
+    shutil.copy(_with_line(tmp_path, name, section, line), d / f"{name}.toml")
+    r = subprocess.run([sys.executable, "-m", "bruce.cli.main", "sim", "--runner", "inline", "--scenario", "stand",
+                        "--duration", "0.01", "--json"], capture_output=True, text=True,
+                       env={**os.environ, "BRUCE_CONFIG_DIR": str(d)}, timeout=300)
+    errors = [ln for ln in r.stderr.splitlines() if "error" in ln]   # bruce sim says first what it runs
+    assert r.returncode == 2 and "Traceback" not in r.stderr and len(errors) == 1, r.stderr[-2000:]
+    assert f"{name}.toml" in errors[0] and key in errors[0], errors

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from bruce.config import RobotConfig, load_toml
+from bruce.config import RobotConfig, check_keys, load_toml, number
 from bruce.control import estimator_kernels as K
 from bruce.control.contact import Phase, stance_legs
 from bruce.errors import ConfigError
@@ -57,7 +57,8 @@ class EstimatorParams:
     dt_max: float = 0.02
 
     @staticmethod
-    def from_dict(d: dict[str, Any]) -> "EstimatorParams":
+    def from_dict(d: dict[str, Any], where: str = "estimator.toml") -> "EstimatorParams":
+        check_estimator_table(d, where)
         try:
             imu, jt, ori, pos, con = d["imu"], d["joints"], d["orientation"], d["position"], d["contact"]
             p = EstimatorParams(
@@ -85,6 +86,45 @@ class EstimatorParams:
             raise ConfigError("estimator: tilt_gate must be >= 0")
         if self.lip_height <= 0 or self.gravity <= 0 or self.dt_max <= 0:
             raise ConfigError("estimator: lip_height, gravity and dt_max must be > 0")
+
+
+ESTIMATOR_TABLES: dict[str, dict[str, tuple[float, float] | None]] = {
+    "imu": {"gyro_bias": None, "accel_bias": None, "alpha_gyro": (0.0, 1.0), "alpha_accel": (0.0, 1.0),
+            "gravity": (1.0, 20.0)},
+    "joints": {"alpha_velocity": (0.0, 1.0)},
+    "orientation": {"alpha_tilt": (0.0, 1.0), "tilt_gate": (0.0, 10.0)},
+    "position": {"alpha_position": (0.0, 1.0), "alpha_velocity": (0.0, 1.0)},
+    "contact": {"debounce_ticks": (0, 1000), "use_phase_hint": None},
+    "dcm": {"lip_height": (0.01, 2.0)},
+    "limits": {"dt_max": (1e-4, 1.0)},
+    "kalman": {k: (0.0, 1e6) for k in ("accel_noise", "gyro_noise", "accel_bias_walk", "gyro_bias_walk",
+                                       "foot_slip", "kin_position_std", "kin_velocity_std", "gravity_std",
+                                       "init_velocity_std", "init_tilt_std", "init_accel_bias_std",
+                                       "init_gyro_bias_std")},
+}
+"""Every table and key of ``config/estimator.toml`` with its accepted range (None: checked by its reader: the
+bias vectors, the flag). The ``[kalman]`` table is checked even when the complementary filter runs: a typo there
+must not wait for the day someone switches ``kind``."""
+
+
+def check_estimator_table(d: Any, where: str = "estimator.toml") -> None:
+    """Unknown tables/keys and out-of-range numbers of ``config/estimator.toml``: ConfigError naming the file and
+    the key, one line (#19)."""
+    check_keys(d, ("kind", *ESTIMATOR_TABLES), where)
+    for table, keys in ESTIMATOR_TABLES.items():
+        if table not in d:
+            continue
+        t = check_keys(d[table], tuple(keys), f"{where} [{table}]")
+        for k, rng in keys.items():
+            if rng is not None and k in t:
+                number(t, k, f"{where} [{table}]", lo=rng[0], hi=rng[1], integer=isinstance(rng[0], int),
+                       lo_open=table == "kalman")
+    bias = [np.asarray(d["imu"].get(k, [0.0] * 3)) for k in ("gyro_bias", "accel_bias")] if "imu" in d else []
+    for b in bias:
+        if b.dtype.kind not in "if" or not np.all(np.isfinite(b)):
+            raise ConfigError(f"{where} [imu]: biases must be 3 finite numbers, got {b.tolist()!r}")
+    if "contact" in d and not isinstance(d["contact"].get("use_phase_hint", True), bool):
+        raise ConfigError(f"{where} [contact].use_phase_hint: must be true or false")
 
 
 def load_estimator_params(path: str | None = None) -> EstimatorParams:

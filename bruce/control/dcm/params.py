@@ -94,15 +94,23 @@ def _pair(d: Mapping[str, Any], k: str, where: str) -> tuple[float, float]:
     return (a, b)
 
 
-def parse_gait(d: Mapping[str, Any], name: str = "") -> GaitParams:
+GAIT_SUBTABLES = ("style", "experiment")
+"""Sub-tables a gait set may hold: its gait style (:func:`bruce.control.gaits.parse_style`) and the reduced-order
+push experiment (:func:`experiment_table`)."""
+
+
+def parse_gait(d: Mapping[str, Any], name: str = "", source: str = "") -> GaitParams:
     """Validate a mapping of gait keys (sub-tables are ignored) into :class:`GaitParams`.
 
     Raises :class:`~bruce.errors.ConfigError` (a ``UserError``: one line, exit 2 in the CLI) on a missing, unknown or
     out-of-range value: non-positive height or durations, a min above its max, a nominal outside its limits.
     """
     where = f"gait '{name}'" if name else "gait"
+    if source:      # the file too (#19: a typo names the file and the key)
+        where = f"{source} [{name}]" if name else source
     known = {f.name for f in fields(GaitParams)}
-    unknown = sorted(k for k, v in d.items() if k not in known and k != "base" and not isinstance(v, Mapping))
+    unknown = sorted(k for k, v in d.items() if k not in known and k != "base"
+                     and not (isinstance(v, Mapping) and k in GAIT_SUBTABLES))
     if unknown:
         raise ConfigError(f"{where}: unknown key(s) {', '.join(unknown)}")
     kw: dict[str, Any] = {}
@@ -166,7 +174,7 @@ def load_gait(set_name: str = "bruce.walk", path: str | os.PathLike[str] | None 
     """
     table = load_gait_table(path)
     d = resolve_set(table, set_name, depth=0)
-    g = parse_gait(d, set_name)
+    g = parse_gait(d, set_name, source=os.path.basename(path) if path is not None else "gait.toml")
     return g.with_overrides(**overrides)
 
 

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from bruce.config import RobotConfig, load_toml
+from bruce.config import RobotConfig, check_keys, load_toml, number
 from bruce.control.contact import Phase, stance_legs
 from bruce.errors import ConfigError
 
@@ -143,7 +143,48 @@ def _gait_tables(d: dict[str, Any], mu: float, mu_single: float, fz_min: float,
     return out
 
 
+WBC_TABLES: dict[str, dict[str, tuple[float, float] | None]] = {
+    "qp": {"friction_mu": (0.0, 5.0), "friction_mu_single": (0.0, 5.0), "fz_min": (0.0, 1000.0),
+           "fz_max": (0.0, 1000.0), "w_qdd": (0.0, 1e6), "w_f": (0.0, 1e6), "eps_abs": (0.0, 1.0),
+           "eps_rel": (0.0, 1.0), "max_iter": (1, 1_000_000), "adaptive_rho_interval": (0, 1_000_000),
+           "scaling": (0, 100), "check_termination": (0, 1_000_000), "gate_contacts": None,
+           "residual_check": (0.0, 1e6)},
+    "transition": {"ramp_s": (0.0, 1.0)},
+    "output": {"torque_margin": (0.0, 100.0), "max_solver_fail_hold": (0, 100_000), "fallback_kd": (0.0, 100.0),
+               "swing_ik": None},
+    "safety": {"tilt_max_deg": (0.0, 180.0), "tilt_time_s": (0.0, 10.0), "no_contact_time_s": (0.0, 10.0)},
+    "pd": {"stance_kp": None, "stance_kd": None, "swing_kp": None, "swing_kd": None},
+}
+"""The flat tables of ``config/wbc.toml`` with each key's accepted range (None: checked where it is read: the
+5-vectors, the flags). ``[phase.*]`` and ``[gait.*]`` are checked by their own parsers (tasks, w/kp/kd)."""
+
+
+def check_wbc_table(d: Any, where: str = "wbc.toml") -> None:
+    """Unknown tables/keys and out-of-range numbers of ``config/wbc.toml``: ConfigError naming the file and the
+    key, one line (#19)."""
+    check_keys(d, (*WBC_TABLES, "phase", "gait"), where)
+    for table, keys in WBC_TABLES.items():
+        if table not in d:
+            continue
+        t = check_keys(d[table], tuple(keys), f"{where} [{table}]")
+        for k, rng in keys.items():
+            if rng is not None and k in t:
+                number(t, k, f"{where} [{table}]", lo=rng[0], hi=rng[1], integer=isinstance(rng[0], int))
+        for k in ("gate_contacts", "swing_ik"):
+            if k in keys and not isinstance(t.get(k, False), bool):
+                raise ConfigError(f"{where} [{table}].{k}: must be true or false, got {t[k]!r}")
+    phases = check_keys(d.get("phase", {}), tuple(PHASE_KEYS.values()), f"{where} [phase]")
+    for key, tasks in phases.items():
+        for task, t in check_keys(tasks, tuple(ROWS), f"{where} [phase.{key}]").items():
+            check_keys(t, ("w", "kp", "kd"), f"{where} [phase.{key}].{task}")
+    for name, g in dict(d.get("gait", {})).items():
+        for key, over in dict(dict(g).get("phase", {})).items():
+            for task, t in dict(over).items():
+                check_keys(t, ("w", "kp", "kd"), f"{where} [gait.{name}.phase.{key}].{task}")
+
+
 def parse_wbc_params(d: dict[str, Any]) -> WbcParams:
+    check_wbc_table(d)
     try:
         qp, tr, out, saf, pd = d["qp"], d["transition"], d["output"], d["safety"], d["pd"]
         mu, fz_min, fz_max = float(qp["friction_mu"]), float(qp["fz_min"]), float(qp["fz_max"])
