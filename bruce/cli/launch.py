@@ -148,6 +148,9 @@ def register_robot(targets: argparse._SubParsersAction) -> None:
                    help="with --emulated: fault injection into both emulators: corrupt (per byte), drop, delay, "
                         "wrong_id, garbage (per packet), e.g. --inject corrupt:0.005 --inject drop:0.01")
     r.add_argument("--seed", type=int, default=0, help="fault injection seed (default 0)")
+    r.add_argument("--bringup", action="store_true",
+                   help="bring-up mode (robot on a stand): every joint torque limit x config/hardware.toml [health] "
+                        "bringup_torque_scale (0.2); shown in bruce shm ls; never a config default (docs/safety.md)")
     r.set_defaults(func=run_robot)
 
 
@@ -209,12 +212,14 @@ def _run(args, sc, runner: str, ns: str, driver: str) -> int:
     def announce(ns: str) -> None:
         if sc is None:
             what = "emulated robot" if driver == "hil" else "robot stack"
+            if args.bringup:
+                what += " in BRING-UP MODE (torque limits scaled down)"
             print(f"{what} running in namespace {ns!r} ({runner}). Inspect: bruce shm ls --robot {ns}; drive: "
                   f"bruce teleop --robot {ns}; stop: Ctrl-C (ends in damping)", file=sys.stderr, flush=True)
 
     res = Supervisor.run(StackSpec(ns, sc, runner, driver, args.gait or "walk", inject=tuple(args.inject),
                                    seed=args.seed, slow=slow_faults(args), keep_run_dir=args.keep_run_dir,
-                                   on_running=announce))
+                                   on_running=announce, bringup=args.bringup))
     summary = res.summary
     if res.interrupted:
         left = summary.get("segments_left")

@@ -25,10 +25,15 @@ import numpy as np
 
 from bruce.config import RobotConfig
 from bruce.hw.faults import Faults
+from bruce.hw.health import health_record
 from bruce.hw.hil import MujocoHil
 from bruce.hw.rig import EmulatedRig
 from bruce.hw.settings import HardwareSettings, load_hardware
 from bruce.threads.sim_driver import SimDriverComponent
+
+
+HEALTH_EVERY = 50
+"""Ticks between two ``hw_health`` records (0.1 s at 500 Hz; the driver's health is not read by the control)."""
 
 
 def hil_settings(s: HardwareSettings) -> HardwareSettings:
@@ -40,7 +45,7 @@ def hil_settings(s: HardwareSettings) -> HardwareSettings:
 
 class HilDriverComponent(SimDriverComponent):
     def __init__(self, robot: RobotConfig, settings, scenario, hw: HardwareSettings | None = None,
-                 inject: tuple[str, ...] = (), seed: int = 0) -> None:
+                 inject: tuple[str, ...] = (), seed: int = 0, bringup: bool = False) -> None:
         super().__init__(robot, settings, scenario)
         self.hw_settings = hil_settings(hw or load_hardware())
         self.hil = MujocoHil(robot, sim=self.drv, lockstep=True)
@@ -49,6 +54,10 @@ class HilDriverComponent(SimDriverComponent):
         self.rig = EmulatedRig(robot, self.hw_settings, faults=self.faults, imu_faults=self.imu_faults,
                                physics=self.hil, imu_source=self.hil.imu_source, imu_rate_hz=200.0).__enter__()
         self.hwd = self.rig.driver
+        # bring-up mode (#19), explicit only (`bruce launch robot --emulated --bringup`): the torque limits x
+        # [health] bringup_torque_scale, published in hw_health as the hardware process does (`bruce shm ls`)
+        self.hwd.power.bringup = bool(bringup)
+        self.outputs = (*self.outputs, "hw_health")
         self._out = None
         self._damping = True
         self._closed = False
@@ -70,6 +79,8 @@ class HilDriverComponent(SimDriverComponent):
             for k, v in self._out.sense.items():
                 if k not in ("t_ns", "t_sample_ns"):
                     s[k] = v
+        if tick % HEALTH_EVERY == 0:   # the hardware process's cadence (every 100 bus cycles at 1 kHz)
+            out["hw_health"] = health_record(self.hwd)
         return out
 
     def step(self, tick: int, t: float, inputs: Mapping[str, np.void], *, written_ns: Mapping[str, int],

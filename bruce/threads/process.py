@@ -76,7 +76,8 @@ def _build(args: argparse.Namespace, robot: RobotConfig):
         if args.driver == "hil":
             from bruce.threads.hil_driver import HilDriverComponent
 
-            return HilDriverComponent(robot, load_sim_settings(), sc, inject=tuple(args.inject), seed=args.seed)
+            return HilDriverComponent(robot, load_sim_settings(), sc, inject=tuple(args.inject), seed=args.seed,
+                                      bringup=args.bringup)
         from bruce.threads.sim_driver import SimDriverComponent
 
         return SimDriverComponent(robot, load_sim_settings(), sc)
@@ -258,7 +259,7 @@ def _publish(outs: dict[str, Segment], records: dict[str, np.void], tick: int, t
 def drive(comp, outs, ins, args, health: LoopHealth, gate: Gate, stop) -> dict[str, Any]:
     """The driver's loop, the stack's clock: lockstep (wait for each command) or real time (absolute deadlines)."""
     n_ticks = int(round(args.duration / comp.settings.control_dt))
-    order = [n for n in ("user", "joints", "sense") if n in outs]
+    order = [n for n in ("user", "joints", "sense", "hw_health") if n in outs]
     outs = {n: outs[n] for n in order}
     recs = comp.start()
     _publish(outs, recs, 0, 0)
@@ -383,6 +384,8 @@ def main(argv: list[str] | None = None) -> int:
                    "(fault injection)")
     p.add_argument("--inject", action="append", default=[], metavar="KIND:RATE", help="HIL driver: device faults")
     p.add_argument("--seed", type=int, default=0, help="HIL driver: fault injection seed")
+    p.add_argument("--bringup", action="store_true", help="HIL driver: bring-up mode (torque limits x hardware.toml "
+                   "[health] bringup_torque_scale, shown in `bruce shm ls`)")
     p.add_argument("--pause-at", default="", help="driver: comma-separated simulated times at which to hold the "
                    "clock and ask the supervisor (on --ready-fd, answer on stdin) to inject its faults")
     p.add_argument("--stall-timeout", type=float, default=60.0,

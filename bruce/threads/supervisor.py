@@ -78,6 +78,7 @@ class StackSpec:
     clock); ``corrupt``: per process, ``(t, duration)`` windows of NaN outputs; ``slow``: per process, ``(t, ms)``:
     ms of extra work per tick from t; ``inject``/``seed``: HIL device faults; ``tools``: ``(name, argv)`` of extra
     processes (the Zenoh bridge, the gain monitor) started once the stack runs; ``record``: MCAP file;
+    ``bringup``: the hardware or HIL driver in bring-up mode (torque limits x ``[health] bringup_torque_scale``);
     ``on_running(namespace)``: called once every process is ready; ``policy``: "fifo" or "other" instead of the
     scheduling policy of ``config/runtime.toml`` (benchmarks compare both)."""
 
@@ -98,6 +99,7 @@ class StackSpec:
     keep_run_dir: bool = False
     on_running: Callable[[str], None] | None = None
     policy: str | None = None       # override config/runtime.toml's scheduling policy ("fifo", "other")
+    bringup: bool = False
 
     def check(self) -> None:
         if self.runner not in ("lockstep", "realtime"):
@@ -106,6 +108,8 @@ class StackSpec:
             raise UserError(f"unknown driver {self.driver!r} ({', '.join(DRIVERS)})")
         if self.policy not in (None, "fifo", "other"):
             raise UserError(f"unknown scheduling policy {self.policy!r} (fifo or other)")
+        if self.bringup and self.driver not in ("hil", "hardware"):
+            raise UserError("bring-up mode is a hardware driver mode: launch robot [--emulated] --bringup")
         if self.driver == "hardware" and self.runner != "realtime":
             raise UserError("the real robot runs in real time: --runner lockstep needs --emulated")
         for name in (*self.corrupt, *self.slow, *(f[0] for f in self.faults)):
@@ -392,6 +396,8 @@ def _driver_argv(spec: StackSpec, sup: Supervisor, duration: float, scen_path: s
                           "--parent", str(os.getpid()))
         if spec.scenario is not None:
             argv += ["--duration", repr(duration)]
+        if spec.bringup:
+            argv += ["--bringup"]
         return argv
     argv = child_argv("bruce.threads.process", "driver", "--robot", spec.namespace, "--runner", spec.runner,
                       "--driver", spec.driver, "--gait", spec.gait, "--duration", repr(duration), "--result", result,
@@ -400,6 +406,8 @@ def _driver_argv(spec: StackSpec, sup: Supervisor, duration: float, scen_path: s
         argv += ["--sched-policy", spec.policy]
     for x in spec.inject:
         argv += ["--inject", x]
+    if spec.bringup:
+        argv += ["--bringup"]
     if scen_path is not None:
         argv += ["--scenario", scen_path]
     if pauses:

@@ -114,3 +114,54 @@ def test_supervisor_killed_at_any_point_of_start_up_leaves_nothing(delay_s):
     while _ns_files(ns) and time.monotonic() < end:
         time.sleep(0.05)
     assert _ns_files(ns) == []
+
+
+def _wait_line(p: subprocess.Popen, text: str, guard_s: float = 300.0) -> str:
+    """Read the child's stderr until a line holding ``text`` (hang guard only)."""
+    end = time.monotonic() + guard_s
+    line = ""
+    while text not in line and time.monotonic() < end:
+        line = p.stderr.readline()
+        assert line or p.poll() is None, f"exited before {text!r}"
+    return line
+
+
+def _ls(ns: str) -> dict:
+    r = subprocess.run([BRUCE, "shm", "ls", "--robot", ns, "--json"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    return json.loads(r.stdout)
+
+
+def test_launch_robot_emulated_bringup_reaches_the_driver_and_shows_in_shm_ls():
+    """#19 bring-up mode: `bruce launch robot --bringup` reaches the (here HIL) hardware driver, whose torque limits
+    are scaled by [health] bringup_torque_scale, and `bruce shm ls` says so while it runs."""
+    ns = f"bring{os.getpid()}"
+    p = subprocess.Popen([BRUCE, "launch", "robot", "--emulated", "--bringup", "--robot", ns],
+                         stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True, start_new_session=True, cwd="/")
+    try:
+        assert "BRING-UP MODE" in _wait_line(p, "running in namespace")
+        end = time.monotonic() + 60.0      # hang guard: the driver's first hw_health record follows its first tick
+        ls = _ls(ns)
+        while not (ls.get("hardware") or {}).get("torque_scale") and time.monotonic() < end:
+            time.sleep(0.2)
+            ls = _ls(ns)
+        human = subprocess.run([BRUCE, "shm", "ls", "--robot", ns], capture_output=True, text=True, timeout=120)
+        os.killpg(p.pid, signal.SIGINT)
+        rest = p.stderr.read()
+        p.wait(timeout=120)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+    hw = ls.get("hardware")
+    assert hw is not None and hw["bringup"] and hw["torque_scale"] == pytest.approx(0.2), ls
+    assert "BRING-UP MODE: torque limits x0.20" in human.stdout, human.stdout
+    assert "Traceback" not in rest, rest[-2000:]
+    assert _ns_files(ns) == [] and _wait_gone(ns) == []
+
+
+def test_bringup_is_a_hardware_driver_mode_only():
+    from bruce.errors import UserError
+    from bruce.threads.supervisor import StackSpec
+
+    with pytest.raises(UserError, match="bring-up"):
+        StackSpec("x", driver="sim", bringup=True).check()
