@@ -17,9 +17,9 @@ from typing import Any
 
 import numpy as np
 
+from bruce.enums import LEGS
 from bruce.errors import ConfigError
 
-LEGS = ("r", "l")
 """Leg suffixes, right first (see the package docstring)."""
 
 LINK_NAMES = ("hip_yaw", "hip_roll", "hip_pitch", "knee", "ankle")

@@ -21,7 +21,8 @@ import numpy as np
 
 from bruce.analysis import kernels as K
 from bruce.analysis.gains import GAIN_NAMES
-from bruce.config import LEGS, RobotConfig, load_toml
+from bruce.config import RobotConfig, load_toml
+from bruce.enums import LEGS
 from bruce.errors import UserError
 
 NA = 10

@@ -10,7 +10,8 @@ from __future__ import annotations
 import numpy as np
 
 from bruce.analysis.bruce_gains import NA, BruceGains, LegGains
-from bruce.config import LEGS, RobotConfig
+from bruce.config import RobotConfig
+from bruce.enums import LEGS
 
 
 class GainMonitor:

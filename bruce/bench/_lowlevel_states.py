@@ -39,9 +39,9 @@ def _smooth(s: float) -> float:
 
 def record(robot, seconds: float = 25.0) -> list[Tick]:
     """Run the scenario for ``seconds`` of simulated time; one :class:`Tick` per 2 ms control tick."""
-    from bruce.control.contact import Phase
     from bruce.control.estimator import Estimator
     from bruce.control.wbc import WbcReferences, WholeBodyController
+    from bruce.enums import Phase
     from bruce.sim.driver import MujocoDriver, Push
     from bruce.sim.settings import load_sim_settings
 

@@ -99,7 +99,8 @@ class CommandGate:
 
     def _decide(self, raw: bytes, base: np.void | None, now_wall_ns: int, now_mono_ns: int,
                 identity: str | None) -> Verdict:
-        from bruce.shm.schemas import Source, validate_user_update
+        from bruce.enums import Source
+        from bruce.shm.schemas import validate_user_update
 
         try:
             cmd = wire.decode_command(raw)
@@ -140,7 +141,8 @@ class CommandGate:
 
     def reset_estop(self, base: np.void | None, now_mono_ns: int) -> np.void:
         """A local reset: clears the latch and returns the record to write (estop = 0, zero velocity, standing)."""
-        from bruce.shm.schemas import Source, validate_user_update
+        from bruce.enums import Source
+        from bruce.shm.schemas import validate_user_update
 
         self.estop_latched = False
         self.active = False
@@ -151,7 +153,8 @@ class CommandGate:
 
     def check_timeout(self, base: np.void | None, now_mono_ns: int) -> np.void | None:
         """The zero-velocity record to write if the remote sender went silent for the deadline, else None."""
-        from bruce.shm.schemas import Source, validate_user_update
+        from bruce.enums import Source
+        from bruce.shm.schemas import validate_user_update
 
         if not self.active or now_mono_ns - self.last_accept_mono_ns <= self.deadline_ns:
             return None

@@ -170,7 +170,8 @@ def _cmd_bruce(args) -> int:
     import numpy as np
 
     from bruce.analysis.bruce_gains import BruceGains, configuration, named_poses
-    from bruce.config import LEGS, load_robot
+    from bruce.config import load_robot
+    from bruce.enums import LEGS
 
     robot = load_robot()
     poses = named_poses(robot)

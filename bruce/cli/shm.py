@@ -191,7 +191,8 @@ def _cmd_ls(args: argparse.Namespace) -> int:
 def _stack_status(ns: str, entries: list) -> dict[str, Any]:
     """The supervisor's verdict (issue 18): stack state and each process's fault (overrun, fell, exited, stopped)."""
     from bruce.shm import Segment, ShmError
-    from bruce.shm.schemas import SCHEMAS, ProcState
+    from bruce.shm.schemas import SCHEMAS
+    from bruce.enums import ProcState
     from bruce.threads.overrun import FaultKind
 
     if "supervisor" not in {e.name for e in entries if e.status is not None}:
@@ -330,7 +331,8 @@ def _parse_assignments(items: list[str]) -> dict[str, str]:
 def _cmd_set(args: argparse.Namespace) -> int:
     from bruce.shm import Segment, SegmentNotFound, ShmError
     from bruce.shm.display import record_json
-    from bruce.shm.schemas import Source, get_schema, validate_update
+    from bruce.shm.schemas import get_schema, validate_update
+    from bruce.enums import Source
 
     from bruce.shm.estop import require_stack
     from bruce.shm.schemas import sanitize_record

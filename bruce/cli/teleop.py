@@ -118,10 +118,11 @@ def stack_gone(ns: str, w) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from bruce.config import load_robot
+    from bruce.enums import Source
     from bruce.errors import UserError
     from bruce.shm import Segment, ShmError
     from bruce.shm import estop as estop_latch
-    from bruce.shm.schemas import USER, Source, sanitize_record, validate_user_update
+    from bruce.shm.schemas import USER, sanitize_record, validate_user_update
 
     ns = args.robot or load_robot().name
     interactive = args.keys is None

@@ -2,15 +2,7 @@
 
 from __future__ import annotations
 
-from enum import IntEnum
-
-class Phase(IntEnum):
-    """Gait phase as the planner publishes it (vendor numbering 0..2, plus flight)."""
-
-    DOUBLE = 0
-    RIGHT_STANCE = 1
-    LEFT_STANCE = 2
-    FLIGHT = 3
+from bruce.enums import Phase
 
 
 def stance_legs(phase: int) -> tuple[bool, bool]:

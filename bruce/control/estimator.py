@@ -32,7 +32,8 @@ import pinocchio as pin
 
 from bruce.config import RobotConfig, check_keys, load_toml, number
 from bruce.control import estimator_kernels as K
-from bruce.control.contact import Phase, stance_legs
+from bruce.control.contact import stance_legs
+from bruce.enums import Phase
 from bruce.errors import ConfigError
 from bruce.model.pin_model import NQ, NV, build_model
 

@@ -14,14 +14,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from bruce.control.contact import Phase
 from bruce.control.dcm.footstep_qp import StepPlan
 from bruce.control.gait_fsm import Event, WalkState
+from bruce.enums import LEGS, Leg, Phase
 
 if TYPE_CHECKING:
     from bruce.control.walking import WalkingController
 
-LEG_INDEX = {"r": 0, "l": 1}
+LEG_INDEX = {name: int(Leg[name.upper()]) for name in LEGS}
 OTHER = {"r": "l", "l": "r"}
 
 

@@ -43,8 +43,9 @@ import pinocchio as pin
 
 from bruce.config import RobotConfig, load_toml
 from bruce.control import estimator_kernels as K
-from bruce.control.contact import Phase, stance_legs
+from bruce.control.contact import stance_legs
 from bruce.control.estimator import Estimator, EstimatorOutput, EstimatorParams
+from bruce.enums import Phase
 from bruce.errors import ConfigError
 from bruce.model.kinematics import kin_params, leg_fk_jac
 from bruce.model.pin_model import NQ, NV, build_model

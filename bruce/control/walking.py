@@ -44,12 +44,10 @@ stance tables, so foot placement (the planner), not the CoM task, keeps the robo
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from enum import IntEnum
 from typing import Mapping
 
 import numpy as np
 
-from bruce.control.contact import Phase
 from bruce.control.dcm.footstep_qp import FootstepPlanner, StepPlan
 from bruce.control.dcm.params import GaitParams
 from bruce.control.gait_fsm import FLIGHT_STATES, Event, WalkState, next_state
@@ -58,15 +56,7 @@ from bruce.control.gaits import GAIT_NAMES, GaitStyle, gait_id, gait_name
 from bruce.control.rotations import rot_x, rot_y, rot_z, yaw_of
 from bruce.control.swing import SwingTrajectory, quintic_coeffs, quintic_eval
 from bruce.control.wbc.references import WbcReferences
-
-LEGS = ("r", "l")
-
-
-class WalkMode(IntEnum):
-    DAMPING = 0
-    BALANCE = 1
-    SHIFT = 2
-    WALK = 3
+from bruce.enums import LEGS, Phase, UserMode, WalkMode
 
 
 @dataclass(frozen=True)
@@ -95,7 +85,7 @@ class OperatorCommand:
     """What the operator asks (the ``user`` segment, validated upstream). ``gait``: gait id
     (:func:`bruce.control.gaits.gait_id`, 0 = the gait the controller was built with)."""
 
-    mode: int = 1          # 0 damping, 1 stand/walk
+    mode: int = int(UserMode.STAND)
     walk: bool = False
     vx: float = 0.0
     vy: float = 0.0
@@ -280,7 +270,7 @@ class WalkingController:
         self._want = self._requested(cmd)
         if self.mode in (WalkMode.BALANCE, WalkMode.DAMPING) and self._want != self.gait_name:
             self._use(self._want)
-        damp = cmd.estop or cmd.mode == 0
+        damp = cmd.estop or cmd.mode == UserMode.DAMPING
         if damp and self.mode != WalkMode.DAMPING:
             self._set_mode(WalkMode.DAMPING, t, est)
         elif not damp and self.mode == WalkMode.DAMPING:

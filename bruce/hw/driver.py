@@ -37,7 +37,7 @@ from bruce.hw.health import PowerGuard, PowerState
 from bruce.hw.imu_driver import ImuBoard
 from bruce.hw.joint_map import JointMap
 from bruce.hw.settings import HardwareSettings
-from bruce.shm.schemas import CommandMode
+from bruce.enums import CommandMode
 
 
 class DriverState(IntEnum):

@@ -31,9 +31,10 @@ def _walking_from_user(ns: str):
     state = {"seg": None, "next": 0.0}
 
     def walking() -> bool:
+        from bruce.enums import UserMode
         from bruce.shm import Segment
         from bruce.shm.errors import ShmError
-        from bruce.shm.schemas import USER, UserMode
+        from bruce.shm.schemas import USER
 
         if state["seg"] is None:
             now = time.monotonic()

@@ -27,7 +27,8 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from bruce.config import LEGS, RobotConfig
+from bruce.config import RobotConfig
+from bruce.enums import LEGS
 from bruce.model.pin_model import NQ, NV, build_model
 from bruce.model.kinematics import POINT_INDEX
 from bruce.model.structure import CONTACT_POINTS

@@ -35,7 +35,7 @@ from bruce.config import RobotConfig
 from bruce.errors import UserError
 from bruce.model.kinematics import _hy, _rotation, kin_params, leg_index, point_fk, point_offsets
 from bruce.model.limits import JOINT_NAMES, LegLimits, limit_params, violation
-from bruce.model.structure import FOOT_POINTS
+from bruce.enums import FOOT_POINTS
 
 OK = 0
 BAD_INPUT = 1          # non-finite position or direction

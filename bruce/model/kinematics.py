@@ -30,8 +30,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from bruce.config import LEGS, RobotConfig
-from bruce.model.structure import FOOT_POINTS
+from bruce.config import RobotConfig
+from bruce.enums import FOOT_POINTS, LEGS
 
 N_POINTS = 4
 POINT_INDEX = {name: i for i, name in enumerate(FOOT_POINTS)}

@@ -12,10 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bruce.config import LEGS, LINK_NAMES, LinkInertia, RobotConfig
-
-FOOT_POINTS = ("toe", "mid", "heel", "ankle")
-"""Named foot points (see the package docstring)."""
+from bruce.config import LINK_NAMES, LinkInertia, RobotConfig
+from bruce.enums import FOOT_POINTS, LEGS
 
 CONTACT_POINTS = (("toe", "r"), ("heel", "r"), ("toe", "l"), ("heel", "l"))
 """The four contact points of the whole-body controller, in its force ordering."""

@@ -18,9 +18,10 @@ import time
 
 import numpy as np
 
+from bruce.enums import Source
 from bruce.shm.errors import SegmentNotFound, ShmError, WriterExists
 from bruce.shm.names import list_segments, resolve_namespace
-from bruce.shm.schemas import ESTOP, SCHEMAS, Source
+from bruce.shm.schemas import ESTOP, SCHEMAS
 from bruce.shm.segment import Segment
 
 TAKE_S = 1.0            # how long trigger/release retry while another tool holds the latch's writer (microseconds)

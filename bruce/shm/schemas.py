@@ -19,7 +19,7 @@ import math
 from dataclasses import dataclass, field
 from enum import IntEnum
 
-from bruce.enums import Gait
+from bruce.enums import CommandMode, Gait, Phase, ProcState, Source, UserMode, WalkMode
 from functools import cached_property
 from typing import Any, Mapping
 
@@ -29,56 +29,9 @@ from bruce.errors import UserError
 from bruce.shm.errors import NotWritable, ShmError
 
 N_JOINTS = 10  # 5 per leg, right leg first (a shape, not a robot parameter: the DH chain of the package)
-LEGS = ("r", "l")
-FOOT_POINTS = ("toe", "heel", "mid", "ankle")
-CONTACTS = ("toe_r", "heel_r", "toe_l", "heel_l")
 N_PROC_SLOTS = 8  # supervisor: processes tracked
 HISTORY = 64      # records kept in each stack segment's history ring (128 ms at 500 Hz): a recorder or bridge that
                   # wakes late drains what it missed (Segment.read_since) instead of losing it
-
-
-class CommandMode(IntEnum):
-    """Mode of ``command_joints``. 0 is the safe default: a zero record (or a stale one) means damping."""
-
-    DAMPING = 0    # tau = -kd_damp * dq (driver's own damping gains); ignores the references
-    TORQUE = 1     # tau = tau_ff
-    PD_TORQUE = 2  # tau = tau_ff + kp (q_ref - q) + kd (dq_ref - dq)
-
-
-class UserMode(IntEnum):
-    """Operator's requested mode in ``user``."""
-
-    DAMPING = 0  # joints damped, no balance
-    STAND = 1    # stand and balance (walks while ``walk`` = 1)
-
-
-class Phase(IntEnum):
-    """Gait phase (``state.phase``, ``plan.phase``)."""
-
-    DOUBLE = 0    # double support
-    STANCE_R = 1  # right foot stance, left swing
-    STANCE_L = 2  # left foot stance, right swing
-    FLIGHT = 3    # no foot in contact (running, hopping)
-
-
-class ProcState(IntEnum):
-    """State of a supervised process (``supervisor.state``)."""
-
-    EMPTY = 0     # slot unused
-    STARTING = 1
-    RUNNING = 2
-    STOPPED = 3
-    FAULT = 4
-
-
-class Source(IntEnum):
-    """Who wrote a ``user`` record."""
-
-    UNKNOWN = 0
-    CLI = 1      # bruce shm set
-    TELEOP = 2   # bruce teleop
-    BRIDGE = 3   # network bridge
-    SCRIPT = 4
 
 
 @dataclass(frozen=True)
@@ -264,7 +217,7 @@ PLAN = Schema("plan", 4, "high_level", "Gait plan: phase and timing, footholds, 
     F("torso_rpy_ref", "f8", 3, "rad", "torso orientation reference as roll, pitch, yaw (Z-Y-X), world"),
     F("foot_pitch_ref", "f8", unit="rad", doc="swing sole pitch reference (0 = level)"),
     F("yaw_rate_target", "f8", unit="rad/s", doc="swing foot yaw rate reference"),
-    F("mode", "u1", doc="planner mode: 0 damping, 1 balance (standing), 2 walking"),
+    F("mode", "u1", doc="planner mode", enum=WalkMode),
     F("T_flight", "f8", unit="s", doc="planned flight duration after the current stance"),
     F("qp_failures", "i8", doc="footstep QP solves that failed (last valid plan kept)"),
     F("gait", "u1", doc="active gait id"),

@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from bruce.enums import WalkMode
+
 
 def cycle_window(log: dict[str, np.ndarray], t_from: float, n_cycles: int = 2) -> tuple[float, float]:
     """``(t0, t1)`` spanning ``n_cycles`` gait cycles after ``t_from``: from one lift-off of the right foot (its
@@ -44,7 +46,7 @@ def plot_gait_cycles(logs: dict[str, dict[str, np.ndarray]], path: str, t_from: 
         air = ~L["contact"][m].any(axis=1)
         b.fill_between(t, -0.2, -0.2 + 0.15 * air, step="post", color="tab:blue", alpha=0.6, label="flight")
         st = L["stance_plan"][m]
-        c.plot(t, np.where(L["mode_plan"][m] == 3, L["T_step_plan"][m], np.nan), "k", label="planned T_s")
+        c.plot(t, np.where(L["mode_plan"][m] == WalkMode.WALK, L["T_step_plan"][m], np.nan), "k", label="planned T_s")
         c.set_xlabel("t in window [s]")
         if j == 0:
             a.set_ylabel("CoM height [m]")

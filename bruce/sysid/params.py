@@ -13,7 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from bruce.config import LEGS, LINK_NAMES, LinkInertia, RobotConfig
+from bruce.config import LINK_NAMES, LinkInertia, RobotConfig
+from bruce.enums import LEGS
 
 N_PARAMS = 10
 BODY_NAMES: tuple[str, ...] = ("body",) + tuple(f"{n}_{leg}" for leg in LEGS for n in LINK_NAMES)

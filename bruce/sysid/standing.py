@@ -21,7 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bruce.config import LEGS, RobotConfig
+from bruce.config import RobotConfig
+from bruce.enums import LEGS
 
 
 @dataclass(frozen=True)

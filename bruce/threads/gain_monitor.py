@@ -26,7 +26,8 @@ from typing import Mapping
 import numpy as np
 
 from bruce.analysis.monitor import GainMonitor
-from bruce.config import LEGS, RobotConfig, load_robot, load_runtime
+from bruce.config import RobotConfig, load_robot, load_runtime
+from bruce.enums import LEGS
 from bruce.shm import Segment
 from bruce.shm.errors import SegmentNotFound
 from bruce.shm.schemas import GAINS, JOINTS, STATE

@@ -10,6 +10,7 @@ import numpy as np
 
 from bruce.config import LEGS, RobotConfig, check_keys, load_toml, number
 from bruce.control.walking import OperatorCommand, WalkingController, WalkingParams
+from bruce.enums import UserMode
 from bruce.errors import ConfigError
 from bruce.shm.schemas import PLAN, USER, RecordGuard
 from bruce.threads.component import Component
@@ -60,7 +61,7 @@ class HighLevelComponent(Component):
         if int(rec["sensor_faults"]):
             self.cmd.walk = False          # a sensor fault: stop walking, balance (bruce.control.sensor_health)
         if int(rec["imu_lost"]):
-            self.cmd.mode = 0              # orientation unknown: damp
+            self.cmd.mode = int(UserMode.DAMPING)  # orientation unknown: damp
         w = self.walk.step(t, st, self.cmd)
         walking_to_plan(w, self.rec)
         self.rec["input_faults"] = self.user_guard.faults

@@ -27,10 +27,11 @@ import numpy as np
 
 from bruce.config import RuntimeConfig, load_runtime
 from bruce.control.dcm.params import load_gait
+from bruce.enums import ProcState
 from bruce.shm import Segment
 from bruce.shm.errors import SegmentNotFound, ShmError
 from bruce.shm.estop import EstopMonitor
-from bruce.shm.schemas import SCHEMAS, Field, ProcState, Schema
+from bruce.shm.schemas import SCHEMAS, Field, Schema
 from bruce.threads.overrun import Action, FallRule, FaultKind, OverrunRule, safe_action
 
 LOOP = Schema("loop", 1, "any process", "One process loop's timing, written every tick (bruce.threads.loop).", (

@@ -9,6 +9,7 @@ import numpy as np
 from bruce.config import RobotConfig
 from bruce.control.wbc import WbcReferences, WholeBodyController
 from bruce.control.wbc.command import MODE_DAMPING
+from bruce.enums import WalkMode
 from bruce.shm.schemas import COMMAND_JOINTS
 from bruce.threads.component import Component
 from bruce.threads.records import StateView, command_to_record, plan_to_references
@@ -33,7 +34,7 @@ class LowLevelComponent(Component):
         plan_to_references(plan, st, self.ref)
         c = self.wbc.step(t, st, self.ref)
         command_to_record(c, self.rec, int(t * 1e9) + self.deadline_ns)
-        if int(plan["mode"]) == 0:          # operator asked for damping / e-stop
+        if int(plan["mode"]) == WalkMode.DAMPING:   # operator asked for damping / e-stop
             self.rec["mode"] = MODE_DAMPING
         return {"command_joints": self.rec}
 

@@ -39,7 +39,8 @@ import numpy as np
 from bruce.config import RobotConfig, load_robot, load_runtime
 from bruce.shm import Segment
 from bruce.shm.errors import ShmError
-from bruce.shm.schemas import SCHEMAS, ProcState
+from bruce.shm.schemas import SCHEMAS
+from bruce.enums import ProcState
 from bruce.threads.inline import stamp
 from bruce.threads.loop import (Gate, LockstepClock, LoopHealth, RealtimeClock, SlowInjection, attach_inputs,
                                 driver_step, fall_rule, fell_fault, parent_alive, stack_running)

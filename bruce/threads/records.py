@@ -9,11 +9,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from bruce.control.contact import Phase
 from bruce.control.estimator import EstimatorOutput
 from bruce.control.rotations import rot_x, rot_y, rot_z, yaw_of
 from bruce.control.walking import OperatorCommand, WalkingOutput
 from bruce.control.wbc import WbcCommand, WbcReferences
+from bruce.enums import Phase
 from bruce.shm.schemas import COMMAND_JOINTS, PLAN, STATE, USER
 
 _POINT = {"toe": 0, "heel": 1, "mid": 2, "ankle": 3}

@@ -18,8 +18,10 @@ import numpy as np
 from bruce.config import RobotConfig
 from bruce.control.dcm.params import load_gait
 from bruce.control.gaits import gait_id
+from bruce.enums import Source, UserMode
 from bruce.model.structure import CONTACT_POINTS
-from bruce.shm.schemas import JOINTS, SENSE, USER, Source, UserMode
+from bruce.shm.schemas import ARMS, JOINTS, SENSE, USER
+from bruce.sim.arm_servos import goals_from_command
 from bruce.sim.driver import MujocoDriver
 from bruce.sim.metrics import Metrics
 from bruce.sim.scenario import Scenario
@@ -90,6 +92,9 @@ class SimDriverComponent(Component):
         self.joints = JOINTS.zeros()
         self.sense = SENSE.zeros()
         self.user = USER.zeros()
+        self.arms = ARMS.zeros()
+        if self.drv.arms is not None:   # arm bodies (issue 25): their state is published; goals from the
+            self.outputs = (*self.outputs, "arms")   # `arms_command` record when one is among the inputs
         gait = load_gait("bruce.walk")
         self.metrics = Metrics(gait.com_height, scenario.pushes if scenario else (), self.drv.ground_height)
         self.log = TrajectoryLog()
@@ -129,6 +134,12 @@ class SimDriverComponent(Component):
         s["tick"], s["t_ns"], s["t_sample_ns"] = tick, t_ns, t_imu
         s["accel"], s["gyro"], s["contacts"], s["imu_fresh"] = acc, gyr, con, fresh
         out = {"joints": j, "sense": s}
+        if d.arms is not None:
+            a = self.arms
+            a["tick"], a["t_ns"], a["torque_on"] = tick, t_ns, 1
+            a["q"], a["dq"], a["current"], a["tau"] = d.arms.read(d.data)
+            a["q_goal"] = d.arms.goal
+            out["arms"] = a
         if self.scenario is not None:
             c = self.scenario.command_at(d.t)
             u = self.user
@@ -163,6 +174,8 @@ class SimDriverComponent(Component):
             a = seesaw_profile(tilt, d.t)
             d.seesaw_target = a
             d.data.mocap_quat[0] = (np.cos(0.5 * a), 0.0, np.sin(0.5 * a), 0.0)   # pitch about world y
+        if d.arms is not None:
+            d.arms.set_goal(goals_from_command(inputs.get("arms_command"), d.arms.arms.hold))
         d.step()
         damping = d.damping_since is not None
         if damping and not self._was_damping:

@@ -35,11 +35,12 @@ from typing import Any, Callable
 import numpy as np
 
 from bruce.config import load_runtime
+from bruce.enums import ProcState, Source, UserMode
 from bruce.errors import UserError
 from bruce.shm import Segment
 from bruce.shm.errors import ShmError
 from bruce.shm.names import list_segments
-from bruce.shm.schemas import SCHEMAS, ProcState, Source, UserMode
+from bruce.shm.schemas import SCHEMAS
 from bruce.threads.loop import LOOP, loop_segment_name
 from bruce.threads.overrun import FaultKind
 from bruce.threads.rt import apply_realtime, normal_scheduling

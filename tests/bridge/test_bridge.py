@@ -22,10 +22,11 @@ from bruce.bridge.bridge import BridgeOptions, ZenohBridge, fifo_permitted
 from bruce.bridge.commands import CommandSender
 from bruce.bridge.remote import RemoteRobot
 from bruce.bridge.session import SessionSpec
+from bruce.enums import Source
 from bruce.errors import UserError
 from bruce.shm import SchemaMismatch, Segment
 from bruce.shm.names import list_segments
-from bruce.shm.schemas import STATE, USER, Source
+from bruce.shm.schemas import STATE, USER
 
 pytest.importorskip("zenoh")
 

@@ -254,7 +254,8 @@ def test_remote_estop_latches_the_blackboard_estop_until_the_local_reset(ns, cli
     cannot clear it; ``bruce shm estop --reset`` (local) releases it and the bridge then writes estop = 0."""
     from bruce.bridge.remote import RemoteRobot
     from bruce.shm import estop
-    from bruce.shm.schemas import STATE, Source
+    from bruce.shm.schemas import STATE
+    from bruce.enums import Source
 
     stack = Segment.create("state", STATE, namespace=ns)  # a live writer of a stack segment: a "running stack"
     stack.write(STATE.zeros())

@@ -13,7 +13,8 @@ from bruce.bridge.commands import CommandGate
 from bruce.bridge.session import SessionSpec, bridge_spec, normalize_endpoint, remote_spec
 from bruce.errors import UserError
 from bruce.shm import layout as L
-from bruce.shm.schemas import STATE, USER, Source
+from bruce.shm.schemas import STATE, USER
+from bruce.enums import Source
 
 SEC = 1_000_000_000
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bruce.control.contact import Phase
 from bruce.control.estimator import Estimator, EstimatorParams, load_estimator_params
 from bruce.control.rotations import exp3, log3, quat_xyzw, tilt_correction
+from bruce.enums import Phase
 from bruce.errors import ConfigError
 
 G = 9.81

@@ -13,7 +13,8 @@ from bruce.control.dcm.params import load_gait
 from bruce.control.gait_fsm import FLIGHT_STATES, TRANSITIONS, Event, WalkState, next_state
 from bruce.control.gait_kinds import GAIT_KINDS
 from bruce.control.gaits import KINDS, load_style
-from bruce.control.walking import OperatorCommand, WalkingController, WalkMode
+from bruce.control.walking import OperatorCommand, WalkingController
+from bruce.enums import WalkMode
 
 S = WalkState
 DT = 0.002

@@ -9,11 +9,12 @@ import numpy as np
 import pytest
 
 from bruce.control.joint_command import JointCommand
+from bruce.enums import CommandMode
 from bruce.hw.driver import DriverState
 from bruce.hw.joint_map import JointMap
 from bruce.hw.rig import EmulatedRig, actuator_ids
 from bruce.hw.settings import load_hardware
-from bruce.shm.schemas import COMMAND_JOINTS, JOINTS, SENSE, CommandMode
+from bruce.shm.schemas import COMMAND_JOINTS, JOINTS, SENSE
 
 
 @pytest.fixture(scope="module")

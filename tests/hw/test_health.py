@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 
 from bruce.control.joint_command import JointCommand
+from bruce.enums import CommandMode
 from bruce.hw.backend import ActuatorCommand, ActuatorMeasurement
 from bruce.hw.driver import DriverState, HardwareDriver
 from bruce.hw.health import PowerGuard, PowerState, health_record
 from bruce.hw.settings import HealthSettings, load_hardware
-from bruce.shm.schemas import CommandMode
 
 S = HealthSettings(confirm_cycles=3)
 

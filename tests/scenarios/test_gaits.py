@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bruce.control.contact import Phase
 from bruce.control.dcm.params import load_gait
 from bruce.control.gaits import GAIT_NAMES, gait_id, gait_name, load_style, parse_style
 from bruce.control.walking import WalkingController, WalkingOutput
+from bruce.enums import Phase
 from bruce.errors import ConfigError
 from bruce.shm.schemas import PLAN
 from bruce.sim.metrics import Metrics

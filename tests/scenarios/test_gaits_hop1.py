@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from bruce.config import load_toml
-from bruce.control.contact import Phase
+from bruce.enums import Phase
 from bruce.control.dcm.params import load_gait
 from bruce.control.gaits import gait_id, load_style, parse_style
 from bruce.control.wbc.params import ROWS, load_wbc_params, parse_wbc_params

@@ -9,7 +9,8 @@ import pytest
 from bruce.shm import Segment, ShmError
 from bruce.shm import estop
 from bruce.shm.names import shm_path
-from bruce.shm.schemas import SCHEMAS, SENSE, Source
+from bruce.shm.schemas import SCHEMAS, SENSE
+from bruce.enums import Source
 from tests.shm.test_helpers import leftovers, ns  # noqa: F401 (fixture)
 
 

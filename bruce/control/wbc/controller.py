@@ -22,7 +22,8 @@ import math
 import numpy as np
 
 from bruce.config import RobotConfig
-from bruce.control.contact import Phase, stance_legs
+from bruce.control.contact import stance_legs
+from bruce.enums import Phase
 from bruce.control.rotations import rot_y, rot_z
 from bruce.control.wbc.kernels import (all_finite, any_true, assemble_tasks, blend_tables, clamp_actuator_torques, fill_qp,
                                        joint_torques, pd_references)

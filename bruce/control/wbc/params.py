@@ -12,7 +12,8 @@ from typing import Any
 import numpy as np
 
 from bruce.config import RobotConfig, check_keys, load_toml, number
-from bruce.control.contact import Phase, stance_legs
+from bruce.control.contact import stance_legs
+from bruce.enums import Phase
 from bruce.errors import ConfigError
 
 ROWS: dict[str, slice] = {

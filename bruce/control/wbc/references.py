@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bruce.control.contact import Phase
+from bruce.enums import Phase
 
 
 @dataclass

@@ -18,7 +18,8 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
-from bruce.config import LEGS, RobotConfig
+from bruce.config import RobotConfig
+from bruce.enums import LEGS
 from bruce.model.ik import OK as _IK_OK
 from bruce.model.ik import leg_ik
 from bruce.model.kinematics import POINT_INDEX, kin_params, leg_fk_jac

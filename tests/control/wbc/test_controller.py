@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bruce.control.contact import Phase
+from bruce.enums import Phase
 from bruce.control.estimator import Estimator
 from bruce.control.wbc import MODE_DAMPING, MODE_PD, WbcReferences, WholeBodyController, load_wbc_params
 from bruce.control.wbc import command as wbc_command

@@ -10,8 +10,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from bruce.control.contact import Phase
 from bruce.control.rotations import log3
+from bruce.enums import Phase
 from tests.mj_harness import Loop
 
 T0, TS, H = 1.6, 0.3, 0.02
