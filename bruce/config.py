@@ -138,6 +138,8 @@ class RobotConfig:
     imu_position: np.ndarray
     geometry: dict[str, Any] = field(default_factory=dict)
     source: str = ""
+    arms: dict[str, Any] = field(default_factory=dict)
+    """The ``[arms]`` table as read; parsed and validated by :func:`bruce.model.arms.load_arms` (issue 25)."""
 
     @property
     def mass_total(self) -> float:
@@ -237,7 +239,7 @@ def _float(d: dict[str, Any], key: str, where: str, positive: bool = False) -> f
 def parse_robot(d: dict[str, Any], source: str = "") -> RobotConfig:
     """Validate a parsed ``robot.toml`` dictionary (every table's keys checked: unknown keys are errors)."""
     where = source or "robot.toml"
-    check_keys(d, ("name", "kinematics", "foot", "joints", "actuators", "links", "imu", "geometry"), where)
+    check_keys(d, ("name", "kinematics", "foot", "joints", "actuators", "links", "imu", "geometry", "arms"), where)
     try:
         check_keys(d["kinematics"], ("hx", "hy", "hz", "d2", "a3", "a4", "a5", "a_toe", "a_heel", "design_a3",
                                      "design_a4"), "kinematics")
@@ -287,7 +289,7 @@ def parse_robot(d: dict[str, Any], source: str = "") -> RobotConfig:
     except KeyError as e:
         raise ConfigError(f"{source or 'robot config'}: missing section or key {e}") from None
     return RobotConfig(str(d.get("name", "bruce")), kin, foot, joints, act, body, links, imu,
-                       dict(d.get("geometry", {})), source)
+                       dict(d.get("geometry", {})), source, dict(d.get("arms", {})))
 
 
 @lru_cache(maxsize=8)

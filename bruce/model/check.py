@@ -14,6 +14,13 @@ At ``n`` random states (joint angles uniform within the limits, random base pose
 - ``mass``: total mass of pinocchio and MuJoCo vs the config [kg];
 - ``ik_roundtrip_rad``: IK of FK for every foot point (knee theta_4 <= 0: the IK branch), max angle error [rad];
 - ``actuator_roundtrip``: position, velocity and torque maps composed with their inverses;
+- arms (issue 25, whatever ``arms.model`` says; skipped for a robot file without ``[arms]``): the 16-joint models
+  (:func:`bruce.model.pin_model.build_full_model`, the MuJoCo model with arms) at random states with random arm
+  angles: ``arms_fk_pinocchio_m``/``arms_fk_mujoco_m`` closed-form arm joint frames
+  (:func:`bruce.model.arms.arm_frames`) vs pinocchio and MuJoCo (position [m] and rotation entries),
+  ``arms_H_rel``/``arms_Cv_G_rel`` pinocchio vs MuJoCo as above (22 DoF), ``arms_mass_kg`` both totals vs the
+  config; ``arms_lumped_rel``: the full model with the arms locked at ``lumped_at`` vs the lumped model (H, C v + G,
+  CoM; max abs error / max abs entry): the torso correction keeps the real robot's mass, COM and inertia;
 - ``stand``: the configured ``joints.stand`` (within limits; CoM over the mid-feet and at the gait's
   ``com_height`` above the soles, feet flat: reported with tolerances, see :mod:`bruce.model.stand`).
 
@@ -40,6 +47,12 @@ TOLERANCES = {
     "mass_kg": 1e-9,
     "ik_roundtrip_rad": 1e-9,
     "actuator_roundtrip": 1e-12,
+    "arms_fk_pinocchio_m": 1e-9,
+    "arms_fk_mujoco_m": 1e-9,
+    "arms_H_rel": 1e-6,
+    "arms_Cv_G_rel": 1e-6,
+    "arms_mass_kg": 1e-9,
+    "arms_lumped_rel": 1e-9,
     "stand_com_offset_m": 0.005,
     "stand_com_height_m": 0.005,
     "stand_foot_tilt_rad": 1e-3,
@@ -56,6 +69,78 @@ def _random_theta(robot: RobotConfig, rng: np.random.Generator, knee_nonpositive
     lo, hi = L.ankle_range(th[3])
     th[4] = rng.uniform(lo, hi)
     return th
+
+
+def _free_T(R_wb: np.ndarray, nv: int) -> np.ndarray:
+    T = np.eye(nv)
+    T[:3, :3] = R_wb
+    return T
+
+
+def arm_errors(robot: RobotConfig, n: int, rng: np.random.Generator) -> dict[str, float]:
+    """The ``arms_*`` figures of :func:`run_check` (see the module docstring) at ``n`` random states."""
+    import dataclasses
+
+    import mujoco
+    import pinocchio as pin
+
+    from bruce.model.arms import arm_frames, load_arms
+    from bruce.model.mjcf import build_mujoco_model
+    from bruce.model.pin_model import NQ, build_full_model, build_model, locked_arms_model
+
+    arms = load_arms(robot)
+    full = build_full_model(robot)
+    fd = full.createData()
+    lumped = build_model(dataclasses.replace(robot, arms={**robot.arms, "model": "lumped"}))
+    locked = locked_arms_model(robot, arms.lumped_at)
+    ld, kd = lumped.createData(), locked.createData()
+    mm = build_mujoco_model(robot, arms=True)
+    md = mujoco.MjData(mm)
+    M = np.zeros((mm.nv, mm.nv))
+    jids = [full.getJointId(js.name) for js in arms.joints]
+    bids = [mujoco.mj_name2id(mm, mujoco.mjtObj.mjOBJ_BODY, js.name) for js in arms.joints]
+    err = dict.fromkeys(("arms_fk_pinocchio_m", "arms_fk_mujoco_m", "arms_H_rel", "arms_Cv_G_rel",
+                         "arms_lumped_rel"), 0.0)
+    for _ in range(n):
+        th = np.r_[_random_theta(robot, rng), _random_theta(robot, rng)]
+        qa = rng.uniform(arms.lower, arms.upper)
+        quat = rng.normal(size=4)
+        quat /= np.linalg.norm(quat)
+        p_wb = rng.normal(scale=0.5, size=3)
+        q = np.r_[p_wb, quat[1:], quat[0], th, qa]           # pinocchio: quaternion x, y, z, w
+        v = rng.normal(size=full.nv)
+        pin.forwardKinematics(full, fd, q)
+        H = pin.crba(full, fd, q)
+        H = np.triu(H) + np.triu(H, 1).T
+        nle = pin.nle(full, fd, q, v)
+        R_wb = fd.oMi[1].rotation
+        md.qpos[:] = np.r_[p_wb, quat, th, qa]
+        md.qvel[:3] = R_wb @ v[:3]
+        md.qvel[3:] = v[3:]
+        mujoco.mj_forward(mm, md)
+        mujoco.mj_fullM(mm, md, M)
+        for k, (R, p) in enumerate(arm_frames(arms, qa)):
+            Rw, pw = R_wb @ R, p_wb + R_wb @ p
+            o = fd.oMi[jids[k]]
+            err["arms_fk_pinocchio_m"] = max(err["arms_fk_pinocchio_m"], np.abs(o.translation - pw).max(),
+                                             np.abs(o.rotation - Rw).max())
+            err["arms_fk_mujoco_m"] = max(err["arms_fk_mujoco_m"], np.abs(md.xpos[bids[k]] - pw).max(),
+                                          np.abs(md.xmat[bids[k]].reshape(3, 3) - Rw).max())
+        T = _free_T(R_wb, full.nv)
+        err["arms_H_rel"] = max(err["arms_H_rel"], np.abs(T.T @ M @ T - H).max() / np.abs(H).max())
+        tdv = np.zeros(full.nv)
+        tdv[:3] = R_wb @ np.cross(v[3:6], v[:3])
+        bias = T.T @ (md.qfrc_bias + M @ tdv)
+        err["arms_Cv_G_rel"] = max(err["arms_Cv_G_rel"], np.abs(bias - nle).max() / np.abs(nle).max())
+        # locked at lumped_at vs lumped: the same rigid-body system
+        ql, vl = q[:NQ], v[:16]
+        for a, b in ((pin.crba(lumped, ld, ql), pin.crba(locked, kd, ql)),
+                     (pin.nle(lumped, ld, ql, vl), pin.nle(locked, kd, ql, vl)),
+                     (pin.centerOfMass(lumped, ld, ql), pin.centerOfMass(locked, kd, ql))):
+            err["arms_lumped_rel"] = max(err["arms_lumped_rel"], np.abs(a - b).max() / np.abs(a).max())
+    err["arms_mass_kg"] = max(abs(pin.computeTotalMass(full) - robot.mass_total),
+                              abs(mm.body_mass.sum() - robot.mass_total))
+    return err
 
 
 def run_check(robot: RobotConfig, n: int = 100, seed: int = 0) -> dict[str, Any]:
@@ -75,7 +160,7 @@ def run_check(robot: RobotConfig, n: int = 100, seed: int = 0) -> dict[str, Any]
     kin = kin_params(robot)
     dyn = RobotDynamics(robot)
     pm, pd = dyn.model, dyn.data
-    mm = build_mujoco_model(robot)
+    mm = build_mujoco_model(robot, arms=False)   # the controllers' 16-DoF system (arms lumped or locked at hold)
     md = mujoco.MjData(mm)
     wb = WholeBodyKinematics(robot)
     M = np.zeros((mm.nv, mm.nv))
@@ -164,6 +249,10 @@ def run_check(robot: RobotConfig, n: int = 100, seed: int = 0) -> dict[str, Any]
             err["actuator_roundtrip"] = max(err["actuator_roundtrip"], np.abs(z - x).max())
     import pinocchio as pin
 
+    if robot.arms:
+        err.update(arm_errors(robot, n, rng))
+    else:
+        err = {k: v for k, v in err.items() if not k.startswith("arms_")}
     err["mass_kg"] = max(abs(pin.computeTotalMass(pm) - robot.mass_total), abs(mm.body_mass.sum() - robot.mass_total))
     checks = {k: {"value": float(v), "tol": TOLERANCES[k], "ok": bool(v <= TOLERANCES[k])} for k, v in err.items()}
     # standing pose

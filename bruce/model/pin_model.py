@@ -4,6 +4,12 @@ Configuration ``q`` (17): ``[p_wb (3), quat_wb (x, y, z, w), theta_r (5), theta_
 ``[v_b (3, base frame), w_bb (3, base frame), thetadot_r (5), thetadot_l (5)]`` (pinocchio free-flyer, LOCAL).
 Frames named ``toe_r``, ``mid_r``, ``heel_r``, ``ankle_r`` (and ``_l``) are attached to the ankle links, ``imu``
 to the base.
+
+Arms (issue 25, ``[arms]`` of ``config/robot.toml``): :func:`build_full_model` adds the six arm joints after the legs
+(``q`` 23, ``v`` 22: ``[..., theta_arm (6)]``, right arm first) on the torso of :func:`bruce.model.arms.torso_inertia`.
+:func:`build_model` is the controllers' model: with ``arms.model = "bodies"`` it is the full model with the arms
+locked at ``arms.hold`` (position-controlled known motion: their mass and inertia at the held posture enter every
+model term, their joints are not in ``q``/``v``), otherwise the lumped model; either way ``NQ`` 17 and ``NV`` 16.
 """
 
 from __future__ import annotations
@@ -12,10 +18,13 @@ import numpy as np
 import pinocchio as pin
 
 from bruce.config import LEGS, RobotConfig
+from bruce.model.arms import N_ARM_JOINTS, load_arms, torso_inertia
 from bruce.model.structure import foot_points, leg_joints
 
 NQ = 17
 NV = 16
+NQ_FULL = NQ + N_ARM_JOINTS
+NV_FULL = NV + N_ARM_JOINTS
 
 
 def _pin_inertia(li) -> pin.Inertia:
@@ -24,11 +33,50 @@ def _pin_inertia(li) -> pin.Inertia:
 
 def build_model(robot: RobotConfig) -> pin.Model:
     """Free-flyer base + 10 revolute leg joints (DH angles), link inertias about their COM, joint armature
-    (reflected rotor inertia, config ``actuators.joint_armature``), foot frames."""
+    (reflected rotor inertia, config ``actuators.joint_armature``), foot frames. With ``arms.model = "bodies"``:
+    :func:`build_full_model` with the arm joints locked at ``arms.hold`` (same ``q``/``v`` layout)."""
+    if robot.arms and load_arms(robot).bodies:
+        return locked_arms_model(robot)
+    return _legs_model(robot, robot.body)
+
+
+def build_full_model(robot: RobotConfig) -> pin.Model:
+    """The 16-joint model: :func:`build_model`'s legs on the torso of :func:`bruce.model.arms.torso_inertia`, plus
+    the six arm joints (``shoulder_pitch_r`` ... ``elbow_l``, revolute about local z, no armature: the Dynamixels'
+    reflected inertia is not in the robot data) after the legs, whatever ``arms.model`` says."""
+    arms = load_arms(robot)
+    model = _legs_model(robot, torso_inertia(robot, arms))
+    ids = {}
+    for js in arms.joints:
+        parent = 1 if js.index == 0 else ids[js.index - 1]
+        jid = model.addJoint(parent, pin.JointModelRZ(), pin.SE3(js.R_parent, js.p_parent), js.name,
+                             np.array([arms.servo.stall_torque]), np.array([arms.servo.no_load_speed]),
+                             np.array([js.lower]), np.array([js.upper]))
+        model.appendBodyToJoint(jid, _pin_inertia(js.inertia), pin.SE3.Identity())
+        model.addJointFrame(jid)   # pinocchio's buildReducedModel locks a joint through its joint frame
+        ids[js.index] = jid
+    return model
+
+
+def locked_arms_model(robot: RobotConfig, q_arms: np.ndarray | None = None) -> pin.Model:
+    """:func:`build_full_model` with the arm joints locked at ``q_arms`` (6 rad, default ``arms.hold``): the arm
+    links become part of the base body; ``q`` 17 / ``v`` 16 as :func:`build_model`; the leg armature kept."""
+    arms = load_arms(robot)
+    full = build_full_model(robot)
+    q_ref = pin.neutral(full)
+    q_ref[NQ:] = arms.hold if q_arms is None else np.asarray(q_arms, float)
+    locked = [full.getJointId(js.name) for js in arms.joints]
+    model = pin.buildReducedModel(full, locked, q_ref)
+    model.name = robot.name
+    model.armature[6:] = np.tile(robot.actuators.joint_armature, 2)
+    return model
+
+
+def _legs_model(robot: RobotConfig, base_inertia) -> pin.Model:
     model = pin.Model()
     model.name = robot.name
     base = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "root")
-    model.appendBodyToJoint(base, _pin_inertia(robot.body), pin.SE3.Identity())
+    model.appendBodyToJoint(base, _pin_inertia(base_inertia), pin.SE3.Identity())
     model.addBodyFrame("base", base, pin.SE3.Identity(), 0)
     model.addFrame(pin.Frame("imu", base, 0, pin.SE3(np.eye(3), np.asarray(robot.imu_position, float)),
                              pin.FrameType.OP_FRAME))

@@ -326,8 +326,34 @@ ESTOP = Schema("estop", 1, "any local tool", "E-stop latch: damp every joint unt
     F("reason", "S48", doc="why, one line"),
 ))
 
+# The arms (issue 25): six Dynamixel servos, right arm first, per arm shoulder pitch, shoulder roll, elbow (DXL IDs
+# 11-13 right, 14-16 left); angles in the arm joint convention of bruce/model/arms.py (= the vendor URDF's).
+N_ARM_JOINTS = 6
+ARM_JOINTS = ("r_shoulder_pitch", "r_shoulder_roll", "r_elbow", "l_shoulder_pitch", "l_shoulder_roll", "l_elbow")
+
+ARMS = Schema("arms", 1, "driver", "Measured arm joints (Dynamixel servos, position mode), right arm first.", (
+    *_hdr(),
+    F("q", "f8", N_ARM_JOINTS, "rad", "joint angles: r shoulder pitch, r shoulder roll, r elbow, then the left arm"),
+    F("dq", "f8", N_ARM_JOINTS, "rad/s", "joint velocities"),
+    F("current", "f8", N_ARM_JOINTS, "A", "motor currents"),
+    F("tau", "f8", N_ARM_JOINTS, "N m", "joint torques (from the current)"),
+    F("q_goal", "f8", N_ARM_JOINTS, "rad", "goal positions the servos track now (clamped into the joint limits)"),
+    F("torque_on", "u1", doc="1 while the servos hold their goals"),
+), defaults={"tick": -1})
+
+# Operator arm goals: one scalar per joint so that `bruce shm set arms_command r_elbow=0.8 active=1` works; the
+# ranges are interface bounds, the servos clamp further into the joint limits (config/robot.toml [arms]).
+ARMS_COMMAND = Schema("arms_command", 1, "command", "Operator arm goals; active 0 = hold the configured posture.", (
+    F("t_ns", "i8", unit="ns", doc="time the command was issued"),
+    F("source", "u1", doc="who wrote it (set by the writing tool)", enum=Source, fixed=True),
+    F("active", "u1", doc="1 = track the goals below; 0 = hold the configured posture (robot.toml arms.hold)",
+      lo=0, hi=1),
+    *(F(n, "f8", unit="rad", doc=f"goal position of {n.replace('_', ' ')}", lo=-math.pi, hi=math.pi)
+      for n in ARM_JOINTS),
+), operator_writable=True)
+
 SCHEMAS: dict[str, Schema] = {s.name: s for s in (SENSE, JOINTS, COMMAND_JOINTS, STATE, PLAN, USER, SUPERVISOR,
-                                                  GAINS, MODEL, HW_HEALTH, ESTOP)}
+                                                  GAINS, MODEL, HW_HEALTH, ESTOP, ARMS, ARMS_COMMAND)}
 
 
 def get_schema(name: str) -> Schema:

@@ -31,6 +31,7 @@ from bruce.control.joint_command import (MODE_DAMPING, MODE_PD, MODE_TORQUE, Act
                                          CommandInterpreter, CommandRules, JointCommand, Reason)
 from bruce.model.mjcf import build_mjcf
 from bruce.model.structure import CONTACT_POINTS
+from bruce.sim.arm_servos import ArmServos
 from bruce.sim.push import PUSH_BODIES, Push, push_bodies, push_forces  # Push re-exported: bruce.sim.driver.Push
 from bruce.sim.realism import Realism, load_realism
 from bruce.sim.settings import SimSettings
@@ -83,6 +84,7 @@ class MujocoDriver:
         self.diverged: tuple[float, str] | None = None   # (sim time, MuJoCo's message) once the physics diverged
         self.seesaw_target = 0.0
         self.realism = Realism(load_realism())   # sensor noise, quantization, latency ([realism]; off: unchanged)
+        self.arms = ArmServos.attach(self.model, robot)   # the arm servos (issue 25); None with lumped arms
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -100,6 +102,8 @@ class MujocoDriver:
         d.qpos[3:7] = [1.0, 0.0, 0.0, 0.0]
         d.qpos[7:12] = legs
         d.qpos[12:17] = legs
+        if self.arms is not None:
+            self.arms.reset(d)
         d.qpos[2] = 0.0
         mujoco.mj_kinematics(m, d)
         z_sole = min(d.site(f"{p}_{leg}").xpos[2] for p, leg in CONTACT_POINTS)
@@ -155,6 +159,8 @@ class MujocoDriver:
             if m.nu > 10:
                 d.ctrl[10] = self.seesaw_target
             d.xfrc_applied[self._push_ids, :3] = self._push_force(d.time)
+            if self.arms is not None:
+                self.arms.apply(d)
             mujoco.mj_step(m, d)
             self.check_divergence(t_before)
 

@@ -260,7 +260,7 @@ def _publish(outs: dict[str, Segment], records: dict[str, np.void], tick: int, t
 def drive(comp, outs, ins, args, health: LoopHealth, gate: Gate, stop) -> dict[str, Any]:
     """The driver's loop, the stack's clock: lockstep (wait for each command) or real time (absolute deadlines)."""
     n_ticks = int(round(args.duration / comp.settings.control_dt))
-    order = [n for n in ("user", "joints", "sense", "hw_health") if n in outs]
+    order = [n for n in ("user", "arms", "joints", "sense", "hw_health") if n in outs]   # arms: #25
     outs = {n: outs[n] for n in order}
     recs = comp.start()
     _publish(outs, recs, 0, 0)

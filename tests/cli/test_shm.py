@@ -315,8 +315,9 @@ def test_reset_never_removes_another_users_file(capsys, ns):
 # ------------------------------------------------------------------------------------------- issue 19: e-stop
 def test_set_to_a_namespace_without_a_live_stack_is_refused_and_leaves_nothing(capsys, ns):
     """Attack: `bruce shm set user estop=1 --robot TYPO` printed `seq 2: estop=1`, exited 0 and left a segment."""
+    valid = {"user": "estop=1", "arms_command": "active=1"}   # a valid assignment per operator-writable segment
     for seg in [s.name for s in schemas.SCHEMAS.values() if s.operator_writable]:
-        assert_error(capsys, "shm", "set", seg, "estop=1", "--robot", ns, match="no running stack")
+        assert_error(capsys, "shm", "set", seg, valid[seg], "--robot", ns, match="no running stack")
     assert_error(capsys, "shm", "estop", "--robot", ns, match="no running stack")
     assert_error(capsys, "shm", "estop", "--reset", "--robot", ns, match="no running stack")
     assert leftovers(ns) == []

@@ -48,7 +48,7 @@ def test_safe_defaults():
 
 
 def test_only_user_is_operator_writable_and_its_ranges_hold_the_defaults():
-    assert [s.name for s in S.SCHEMAS.values() if s.operator_writable] == ["user"]
+    assert [s.name for s in S.SCHEMAS.values() if s.operator_writable] == ["user", "arms_command"]  # #25: arm goals
     zero = S.USER.zeros()
     settable = [f for f in S.USER.fields if f.settable]
     assert {f.name for f in settable} >= {"mode", "walk", "vx", "vy", "yaw_rate", "dz_com", "roll", "pitch", "yaw",

@@ -1,0 +1,126 @@
+"""The arms' position servos in MuJoCo (issue 25): hold, track, limits, and the `arms` blackboard segments."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+
+import mujoco
+import numpy as np
+import pytest
+
+from bruce.model.mjcf import build_mjcf
+from bruce.shm import Segment
+from bruce.shm.schemas import ARM_JOINTS, ARMS, ARMS_COMMAND, validate_update
+from bruce.sim.arm_servos import ArmServos, goals_from_command
+from bruce.sim.settings import load_sim_settings
+from bruce.threads.sim_driver import SimDriverComponent
+
+
+@pytest.fixture(scope="module")
+def bodies(robot):
+    return dataclasses.replace(robot, arms={**robot.arms, "model": "bodies"})
+
+
+@pytest.fixture
+def fixed(bodies):
+    """The robot with arm bodies, its base welded to the world (no free joint), servos attached and at rest."""
+    xml = build_mjcf(bodies, floor=False).replace('<freejoint name="root"/>', "")
+    m = mujoco.MjModel.from_xml_string(xml)
+    d = mujoco.MjData(m)
+    s = ArmServos.attach(m, bodies)
+    assert s is not None
+    s.reset(d)
+    mujoco.mj_forward(m, d)
+    return m, d, s
+
+
+def _run(m, d, s, seconds):
+    for _ in range(int(round(seconds / m.opt.timestep))):
+        s.apply(d)
+        mujoco.mj_step(m, d)
+
+
+def test_no_servos_with_lumped_arms(robot):
+    m = mujoco.MjModel.from_xml_string(build_mjcf(robot))
+    assert ArmServos.attach(m, robot) is None
+
+
+def test_the_servo_constants_follow_the_dynamixel_gain_and_motor(fixed):
+    _m, _d, s = fixed
+    # P 800 / 128 PWM units per tick, 885 units = 3.0 N m, 2 pi / 4096 rad per tick
+    assert s.stiffness == pytest.approx(3.0 * 800 / 128 / 885 / 0.00153398078, rel=1e-9)
+    assert s.damping == pytest.approx(3.0 / (77 * 2 * np.pi / 60), rel=1e-6)
+
+
+def test_the_servos_hold_the_posture_against_gravity(fixed):
+    m, d, s = fixed
+    _run(m, d, s, 0.5)
+    q, dq, current, tau = s.read(d)
+    err = q - s.goal
+    assert np.abs(err).max() < 2e-3          # 13.8 N m/rad against <= 0.01 N m of arm weight
+    assert np.abs(err).max() > 0             # a P servo sags a little
+    assert np.abs(dq).max() < 1e-6
+    # at rest the servo torque carries the arm's weight: MuJoCo's gravity torque on the arm joints
+    assert tau == pytest.approx(d.qfrc_bias[s.dadr], abs=1e-6)
+    assert current == pytest.approx(tau / (3.0 / 2.3), abs=1e-12)
+
+
+def test_the_servos_track_a_new_posture_within_the_speed_and_torque_limits(fixed):
+    m, d, s = fixed
+    target = s.goal + np.array([0.6, -0.3, 0.4, 0.6, 0.3, -0.4])
+    s.set_goal(target)
+    speed = torque = 0.0
+    for _ in range(60):                       # 0.3 s
+        _run(m, d, s, 0.005)
+        _q, dq, _i, tau = s.read(d)
+        speed, torque = max(speed, np.abs(dq).max()), max(torque, np.abs(s.tau_drive).max())
+    assert np.abs(s.read(d)[0] - target).max() < 0.01
+    assert speed < 1.1 * 8.063                # about the no-load speed (gravity adds a little)
+    assert torque <= 3.0 + 1e-12              # the drive torque saturates at the stall torque
+    s.set_goal(s.goal + np.array([3.0, 0, 0, 0, 0, 0]))   # beyond the limit: clamped to +pi
+    assert s.goal[0] == pytest.approx(np.pi)
+    before = s.goal.copy()
+    s.set_goal(np.full(6, np.nan))
+    assert np.array_equal(s.goal, before)
+
+
+def test_goals_come_from_an_active_valid_command_else_the_held_posture(bodies):
+    hold = np.arange(6.0) * 0.1
+    assert goals_from_command(None, hold) is hold
+    rec = validate_update(ARMS_COMMAND, {"r_elbow": 0.8, "l_shoulder_pitch": -0.4})
+    assert goals_from_command(rec, hold) is hold                 # active 0
+    rec = validate_update(ARMS_COMMAND, {"active": 1}, rec)
+    assert goals_from_command(rec, hold).tolist() == [0.0, 0.0, 0.8, -0.4, 0.0, 0.0]
+    rec["r_elbow"] = np.nan                                       # written around the validator
+    assert goals_from_command(rec, hold) is hold
+
+
+def test_the_sim_driver_publishes_the_arm_state_and_follows_the_arms_command(bodies):
+    comp = SimDriverComponent(bodies, load_sim_settings(), None)
+    assert "arms" in comp.outputs
+    out = comp.start()
+    a = out["arms"]
+    hold = np.asarray(bodies.arms["hold"])
+    assert np.abs(a["q"] - hold).max() < 1e-12 and a["torque_on"] == 1
+    cmd = validate_update(ARMS_COMMAND, {"active": 1, **dict(zip(ARM_JOINTS, hold + 0.3))})
+    inputs = {"command_joints": None, "state": None, "plan": None, "arms_command": cmd}
+    t_ns = 0
+    for k in range(1, 101):                                       # 0.2 s (legs damped: the robot sags, arms track)
+        t_ns = int(round(comp.t * 1e9))
+        out = comp.step(k, comp.t, inputs, written_ns={"command_joints": 0}, now_ns=t_ns)
+    a = out["arms"]
+    assert np.array_equal(a["q_goal"], np.clip(hold + 0.3, comp.drv.arms.lower, comp.drv.arms.upper))
+    assert np.abs(a["q"] - a["q_goal"]).max() < 0.03
+    assert a["tick"] == 100
+    # the record through a real blackboard segment
+    ns = f"armstest{os.getpid()}"
+    seg = Segment.create("arms", ARMS, namespace=ns)
+    try:
+        seg.write(a, t_ns=t_ns)
+        reader = Segment.attach("arms", ARMS, namespace=ns)
+        rec, seq, _ = reader.read()
+        reader.close()
+        assert seq > 0 and np.array_equal(rec["q"], a["q"]) and np.array_equal(rec["current"], a["current"])
+    finally:
+        seg.close(unlink=True)
