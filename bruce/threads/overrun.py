@@ -32,6 +32,8 @@ class FaultKind(IntEnum):
     STOPPED = 2     # SIGSTOP
     OVERRUN = 3     # sustained overrun (OverrunRule)
     FELL = 4        # the robot fell (FallRule)
+    RECORDER = 5    # the stack's recorder stopped by itself (disk full, write error, died): reported, not acted on
+    SEGMENT = 6     # a segment of the stack was replaced, truncated, or its owner/mode changed (Segment.verify)
 
 
 class Action(IntEnum):
@@ -51,7 +53,9 @@ def safe_action(faults: list[tuple[str, FaultKind]]) -> Action:
     process is handled by the receivers' freshness rule: its outputs go stale)."""
     act = Action.RUN
     for proc, kind in faults:
-        if kind == FaultKind.FELL or (kind == FaultKind.OVERRUN and proc in TORQUE_PATH):
+        # a segment that is no longer the stack's own (replaced, chmod-ed, truncated): nothing read through the
+        # blackboard can be trusted any more, whoever noticed it
+        if kind in (FaultKind.FELL, FaultKind.SEGMENT) or (kind == FaultKind.OVERRUN and proc in TORQUE_PATH):
             return Action.DAMP
         if kind == FaultKind.OVERRUN:
             act = Action.STOP_WALKING

@@ -38,6 +38,7 @@ from bruce.config import load_runtime
 from bruce.enums import ProcState, Source, UserMode
 from bruce.errors import UserError
 from bruce.shm import Segment
+from bruce.shm.admin import remove, scan
 from bruce.shm.errors import ShmError
 from bruce.shm.names import list_segments
 from bruce.shm.schemas import SCHEMAS
@@ -153,6 +154,9 @@ class Supervisor:
     children: list[Child] = field(default_factory=list)
     faults: list[dict[str, Any]] = field(default_factory=list)
     keep_run_dir: bool = False
+    recorder: Any = None       # the stack's recorder handle (bruce.log.recorder.start_recorder), polled by poll()
+    recorder_fault: str = ""   # why it stopped by itself ("" while it records)
+    started: bool = False      # every process got ready once: the namespace is this stack's (stop() removes it all)
 
     def __post_init__(self) -> None:
         # first the janitor (bruce.threads.janitor): if this process is killed before its first child exists,
@@ -185,8 +189,19 @@ class Supervisor:
     def _publish(self, state: ProcState) -> None:
         r = self.rec
         r["t_ns"] = time.monotonic_ns()
-        r["n_proc"] = len(self.children)
+        r["n_proc"] = len(self.children) + (self.recorder is not None)
         r["stack_state"] = int(state)
+        if self.recorder is not None:       # the last slot: the recorder's own health (#19)
+            i = min(len(self.children), len(r["pid"]) - 1)
+            r["name"][i] = b"recorder"
+            r["pid"][i] = self.recorder.pid
+            r["state"][i] = int(ProcState.FAULT if self.recorder_fault else state)
+            r["fault_code"][i] = int(FaultKind.RECORDER) if self.recorder_fault else 0
+            path = f"{getattr(self.recorder, 'path', '')}: "   # the row has 48 bytes: the reason, not the path
+            why = self.recorder_fault
+            r["fault_text"][i] = (why[len(path):] if why.startswith(path) else why).encode()[:48]
+            if not self.recorder_fault:
+                r["heartbeat_ns"][i] = r["t_ns"]
         for i, c in enumerate(self.children[: len(r["pid"])]):
             r["name"][i] = c.name.encode()[:16]
             r["pid"][i] = c.proc.pid
@@ -271,8 +286,21 @@ class Supervisor:
                 self.faults.append({"process": c.name, "kind": "overrun", "t": int(rec["fault_t_ns"]) * 1e-9,
                                     "reason": c.fault, "t_wall": time.monotonic()})
 
+    def _poll_recorder(self) -> None:
+        """A recorder that stopped by itself (the disk filled up, it died) is a named fault of the stack, live
+        (#19). It is reported, not acted on: the robot keeps its control (damping a walking robot because a log
+        cannot be written would be the worse fault), so it does not make the stack state FAULT either."""
+        if self.recorder is None or self.recorder_fault:
+            return
+        why = self.recorder.failure()
+        if why:
+            self.recorder_fault = why
+            self.faults.append({"process": "recorder", "kind": "recorder", "reason": why,
+                                "t": self.t_stack_ns * 1e-9, "t_wall": time.monotonic()})
+
     def poll(self) -> None:
         """Record processes that ended, were stopped or raised a fault since the last poll."""
+        self._poll_recorder()
         for c in self.children:
             rc = c.proc.poll()
             if rc is None:
@@ -290,8 +318,8 @@ class Supervisor:
                     c.fault, c.fault_code = f"{c.name} {why}", int(FaultKind.EXITED)
                     self.faults.append({"process": c.name, "kind": "exited", "reason": why,
                                         "t": self.t_stack_ns * 1e-9, "t_wall": time.monotonic()})
-        self._publish(ProcState.FAULT if any(c.fault_code for c in self.children) or self.faults
-                      else ProcState.RUNNING)
+        self._publish(ProcState.FAULT if any(c.fault_code for c in self.children)
+                      or any(f["kind"] != "recorder" for f in self.faults) else ProcState.RUNNING)
 
     def stop(self, grace: float = 5.0) -> list[str]:
         """Terminate every child (SIGTERM, SIGCONT for stopped ones, SIGKILL after ``grace``), remove every segment
@@ -330,8 +358,11 @@ class Supervisor:
             except Exception:  # noqa: BLE001
                 pass
             self.seg.close(unlink=True)
-            remove_namespace(self.namespace)
-            left = list_segments(self.namespace)
+            if self.started:
+                remove_namespace(self.namespace)
+                left = list_segments(self.namespace)
+            else:   # a failed launch: only what this stack created, never another live writer's (#19)
+                left = self._remove_own()
             self.final_stats = self.stats()      # the children wrote them on their way out
             if not self.keep_run_dir:
                 shutil.rmtree(self.workdir, ignore_errors=True)
@@ -342,6 +373,22 @@ class Supervisor:
         finally:
             if old is not None:
                 signal.signal(signal.SIGINT, old)
+
+    def _remove_own(self) -> list[str]:
+        """Unlink the namespace's segments written by this process, its children or its recorder (alive or not);
+        returns those that could not be removed. Another process's segment (a second stack's child, a
+        ``bruce shm set`` or teleop writer of ``user``) is left alone, live or stale: it is not ours to judge."""
+        ours = {os.getpid(), *(c.proc.pid for c in self.children)}
+        if self.recorder is not None:
+            ours.add(self.recorder.pid)
+        left = []
+        for e in scan(self.namespace):
+            if e.status is not None and int(e.status.writer_pid) in ours:
+                try:
+                    remove(self.namespace, e.name)
+                except ShmError:
+                    left.append(e.name)
+        return left
 
     def stats(self) -> dict[str, Any]:
         """Every child's loop statistics (after :meth:`stop`: as they were when the run folder was removed)."""
@@ -444,7 +491,7 @@ def _run(spec: StackSpec, ctrl_c: _OneInterrupt) -> RunResult:
         from bruce.log.recorder import start_recorder
 
         recorder = start_recorder(ns, spec.record)   # before any segment exists: it records them from their creation
-    sup = Supervisor(ns, spec.runner, keep_run_dir=spec.keep_run_dir)
+    sup = Supervisor(ns, spec.runner, keep_run_dir=spec.keep_run_dir, recorder=recorder)
     cfg = load_runtime()
     if spec.policy is not None:
         cfg = replace(cfg, policy=spec.policy)
@@ -460,12 +507,6 @@ def _run(spec: StackSpec, ctrl_c: _OneInterrupt) -> RunResult:
 
             scen_path = os.path.join(sup.workdir, "scenario.json")
             Path(scen_path).write_text(scenario_to_json(spec.scenario))
-        else:                        # the launcher is the operator, on the wall clock
-            user = Segment.create("user", SCHEMAS["user"], namespace=ns)
-            user.write(SCHEMAS["user"].record(mode=int(UserMode.STAND), source=int(Source.SCRIPT),
-                                              t_ns=time.monotonic_ns()))
-    else:
-        _create_user_segment(ns)
     duration = 1e9 if duration is None else duration
     by_time: dict[float, list[tuple[str, str]]] = {}
     for proc_name, kind, t_f in spec.faults:
@@ -478,6 +519,13 @@ def _run(spec: StackSpec, ctrl_c: _OneInterrupt) -> RunResult:
     log: dict[str, np.ndarray] = {}
     left: list[str] = []
     try:
+        # inside the try: a user segment held by another writer fails the launch through stop() like any other
+        if spec.scenario is None:
+            _create_user_segment(ns)
+        elif spec.driver == "hardware":      # the launcher is the operator, on the wall clock
+            user = Segment.create("user", SCHEMAS["user"], namespace=ns)
+            user.write(SCHEMAS["user"].record(mode=int(UserMode.STAND), source=int(Source.SCRIPT),
+                                              t_ns=time.monotonic_ns()))
         for name in spec.components:
             extra = ["--gait", spec.gait, *(["--sched-policy", spec.policy] if spec.policy else [])]
             if spec.corrupt.get(name):
@@ -488,6 +536,7 @@ def _run(spec: StackSpec, ctrl_c: _OneInterrupt) -> RunResult:
         driver = sup._spawn("driver", _driver_argv(spec, sup, duration, scen_path, sorted(by_time)),
                             keep_channel=bool(by_time))
         sup.wait_ready(timeout=300.0 if spec.driver == "hardware" else 180.0)
+        sup.started = True
         for name, argv in spec.tools:
             sup.spawn_cmd(name, list(argv))
         if spec.tools:
@@ -575,7 +624,8 @@ def _run(spec: StackSpec, ctrl_c: _OneInterrupt) -> RunResult:
         summary["segments_left"] = left
     if rec_stats is not None:
         summary["record"] = {"file": os.path.abspath(spec.record), "messages": rec_stats["messages"],
-                             "gaps": rec_stats["gaps"], "bytes": rec_stats["bytes"]}
+                             "gaps": rec_stats["gaps"], "bytes": rec_stats["bytes"],
+                             "failed": rec_stats.get("failed") or None}
     if spec.faults and result is not None and "damping_events" in result:
         t_fault = min(f["t"] for f in fault_log) if fault_log else None
         damp = [t for t in result["damping_events"] if t_fault is not None and t >= t_fault - 1e-9]

@@ -19,6 +19,8 @@ from pathlib import Path
 
 import pytest
 
+from bruce.errors import UserError
+
 BRUCE = shutil.which("bruce") or str(Path(sys.executable).parent / "bruce")
 
 
@@ -165,3 +167,106 @@ def test_bringup_is_a_hardware_driver_mode_only():
 
     with pytest.raises(UserError, match="bring-up"):
         StackSpec("x", driver="sim", bringup=True).check()
+
+
+def _pid_of(*words: str) -> int | None:
+    """A live process whose command line holds every one of ``words``."""
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                cmd = Path(f"/proc/{d}/cmdline").read_bytes().decode(errors="replace")
+            except OSError:
+                continue
+            if all(w in cmd for w in words):
+                return int(d)
+    return None
+
+
+def test_a_recorder_failing_mid_run_is_a_named_live_fault_of_the_stack(tmp_path):
+    """Attack (#19): the disk fills up under a recording stack. Here the recorder's own file size limit
+    (RLIMIT_FSIZE, set on the running recorder process with prlimit) makes its next write fail with EFBIG, as a full
+    disk fails it with ENOSPC. The supervisor names the fault live (supervisor segment, `bruce shm ls`), the stack
+    keeps running, and the run summary lists it in `faults` and `record.failed`."""
+    import resource
+    import threading
+
+    from bruce.sim.scenario import scenario, with_overrides
+    from bruce.threads.supervisor import StackSpec, Supervisor
+
+    ns = f"recf{os.getpid()}"
+    path = tmp_path / "run.mcap"
+    seen: dict = {}
+
+    def attack(ns: str) -> None:
+        def go() -> None:
+            try:
+                pid = _pid_of("bruce.log.recorder", ns)
+                seen["pid"] = pid
+                size = path.stat().st_size
+                resource.prlimit(pid, resource.RLIMIT_FSIZE, (size, size))
+                end = time.monotonic() + 120.0          # hang guard only
+                while time.monotonic() < end:
+                    ls = _ls(ns)
+                    if any(f["process"] == "recorder" for f in ls.get("stack", {}).get("faults", [])):
+                        seen["ls"] = ls
+                        seen["text"] = subprocess.run([BRUCE, "shm", "ls", "--robot", ns], capture_output=True,
+                                                      text=True, timeout=120).stdout
+                        break
+                    time.sleep(0.2)
+            finally:
+                os.kill(os.getpid(), signal.SIGINT)   # the operator's Ctrl-C ends the run
+
+        threading.Thread(target=go, daemon=True).start()
+
+    res = Supervisor.run(StackSpec(ns, with_overrides(scenario("stand"), duration=600.0), "lockstep",
+                                   record=str(path), on_running=attack))
+    assert seen.get("pid"), "no recorder process found"
+    assert "ls" in seen, "bruce shm ls never showed the recorder fault"
+    stack = seen["ls"]["stack"]
+    assert stack["state"] == "running"                    # reported, not acted on: the robot keeps its control
+    f = next(f for f in stack["faults"] if f["process"] == "recorder")
+    assert f["kind"] == "recorder" and "too large" in f["text"], f
+    assert "FAULT recorder: recorder" in seen["text"], seen["text"]
+    assert res.interrupted
+    faults = [f for f in res.summary["faults"] if f["process"] == "recorder"]
+    assert len(faults) == 1 and "File too large" in faults[0]["reason"], res.summary["faults"]
+    assert "File too large" in res.summary["record"]["failed"]
+    assert _ns_files(ns) == []
+
+
+@pytest.mark.parametrize("held", ["state", "user"])
+def test_a_failed_launch_removes_only_its_own_segments(held):
+    """Attack (#19): a launch into a namespace where another live process writes a segment the stack needs (a
+    second stack's estimation writing ``state``; a ``bruce shm set``/teleop writer holding ``user``) fails, and its
+    clean-up used to unlink every segment of the namespace, the other writer's included (its readers then read a
+    dead file). Now the failed launch removes what it created and nothing else: the other writer's segment is still
+    its, on the blackboard, and written."""
+    from bruce.sim.scenario import scenario, with_overrides
+    from bruce.threads.supervisor import StackSpec, Supervisor
+
+    ns = f"own{held}{os.getpid()}"
+    code = ("import sys\nfrom bruce.shm import Segment\nfrom bruce.shm.schemas import SCHEMAS\n"
+            f"seg = Segment.create({held!r}, SCHEMAS[{held!r}], namespace={ns!r})\n"
+            "seg.write(SCHEMAS[seg.name].zeros())\nprint('ready', flush=True)\n"
+            "for line in sys.stdin:\n"
+            "    seg.verify()\n    print('written', seg.write(SCHEMAS[seg.name].zeros()), flush=True)\n")
+    other = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                             text=True, cwd="/")
+    try:
+        assert other.stdout.readline().strip() == "ready"
+        ino = os.stat(f"/dev/shm/bruce.{ns}.{held}").st_ino
+        spec = StackSpec(ns, with_overrides(scenario("stand"), duration=0.5) if held == "state" else None,
+                         "lockstep")
+        with pytest.raises((RuntimeError, UserError)) as e:
+            Supervisor.run(spec)
+        assert held in str(e.value) or "start-up" in str(e.value), e.value
+        assert _ns_files(ns) == [f"bruce.{ns}.{held}"]        # the launch's own segments are gone, not the other's
+        assert os.stat(f"/dev/shm/bruce.{ns}.{held}").st_ino == ino
+        other.stdin.write("write\n")
+        other.stdin.flush()
+        assert other.stdout.readline().startswith("written"), "the other writer lost its segment"
+    finally:
+        other.kill()
+        other.wait()
+        subprocess.run([BRUCE, "shm", "reset", "--robot", ns], capture_output=True, timeout=60)
+    assert _wait_gone(ns) == []
