@@ -142,16 +142,31 @@ class Action:
     tau_max: float
     age_ns: int = -1
 
-    def torque(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+    def torque(self, q: np.ndarray, dq: np.ndarray, out: np.ndarray | None = None,
+               tmp: np.ndarray | None = None) -> np.ndarray:
         """Joint torque [N m] for measured ``q`` [rad], ``dq`` [rad/s], clamped to ``+-tau_max``: the law the
-        actuators run (the MuJoCo driver evaluates it every physics step, the hardware driver every bus cycle)."""
+        actuators run (the MuJoCo driver evaluates it every physics step, the hardware driver every bus cycle).
+        ``out``/``tmp``: preallocated (10,) buffers (the result is written into ``out``); new arrays when ``None``.
+
+        The in-place ufuncs are the operations of ``tau_ff + kp (q_ref - q) + kd (dq_ref - dq)`` in the same order,
+        and ``minimum(maximum(tau, -tau_max), tau_max)`` equals ``np.clip`` for ``tau_max > 0`` (NaN propagates in
+        both): the torques are bit-identical to the expression, without its ~6 temporaries and ``np.clip``'s
+        Python wrapper (~5 us) per physics step."""
+        out = np.empty(np.shape(dq)) if out is None else out
         if self.damping:
-            tau = -self.damping_kd * dq
+            np.multiply(-self.damping_kd, dq, out=out)
         elif self.mode == MODE_PD:
-            tau = self.tau_ff + self.kp * (self.q_ref - q) + self.kd * (self.dq_ref - dq)
+            tmp = np.empty(np.shape(dq)) if tmp is None else tmp
+            np.subtract(self.q_ref, q, out=tmp)
+            np.multiply(self.kp, tmp, out=tmp)
+            np.add(self.tau_ff, tmp, out=out)
+            np.subtract(self.dq_ref, dq, out=tmp)
+            np.multiply(self.kd, tmp, out=tmp)
+            np.add(out, tmp, out=out)
         else:
-            tau = self.tau_ff
-        return np.clip(tau, -self.tau_max, self.tau_max)
+            out[:] = self.tau_ff
+        np.maximum(out, -self.tau_max, out=out)
+        return np.minimum(out, self.tau_max, out=out)
 
     def key(self) -> tuple:
         """A comparable summary (tests: two drivers given the same records and clock take the same actions)."""

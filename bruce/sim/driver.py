@@ -31,7 +31,6 @@ from bruce.control.joint_command import (MODE_DAMPING, MODE_PD, MODE_TORQUE, Act
                                          CommandInterpreter, CommandRules, JointCommand, Reason)
 from bruce.model.mjcf import build_mjcf
 from bruce.model.structure import CONTACT_POINTS
-from bruce.sim.arm_servos import ArmServos
 from bruce.sim.push import PUSH_BODIES, Push, push_bodies, push_forces  # Push re-exported: bruce.sim.driver.Push
 from bruce.sim.realism import Realism, load_realism
 from bruce.sim.settings import SimSettings
@@ -69,6 +68,7 @@ class MujocoDriver:
                                    for b in self._push_targets])
         self._foot_geoms = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{p}_{leg}")
                                      for p, leg in CONTACT_POINTS])
+        self._foot_index = {int(g): k for k, g in enumerate(self._foot_geoms)}   # geom id -> contact point
         self._switch_N = np.array([robot.foot.toe_switch_N if p == "toe" else robot.foot.heel_switch_N
                                    for p, _ in CONTACT_POINTS])
         acc = m.sensor("imu_acc")
@@ -79,12 +79,28 @@ class MujocoDriver:
         self.action: Action = self.commands.decide(0)   # nothing received yet: damping
         self._f6 = np.zeros(6)
         self.tau_applied = np.zeros(10)
+        # per physics step: views into MuJoCo's buffers (stable for the life of ``data``; mj_resetData keeps them)
+        # and scratch, so that a step allocates nothing and reads no attribute twice (each MjData attribute read
+        # builds a new array object, ~0.5-2 us)
+        d = self.data
+        self._q, self._dq, self._ctrl = d.qpos[7:17], d.qvel[6:16], d.ctrl[:10]
+        self._tau_tmp = np.zeros(10)
+        self._acc, self._gyr = d.sensordata[self._acc_adr], d.sensordata[self._gyr_adr]
+        self._p_wb, self._R_wb = d.qpos[:3], d.xmat[self._base].reshape(3, 3)
+        self._v_wb, self._w_bb, self._com = d.qvel[:3], d.qvel[3:6], d.subtree_com[self._base]
+        self._control_dt = settings.control_dt
+        self._warnings = d.warning.number
+        self._substeps = int(settings.substeps)
+        self._seesaw = m.nu > 10
+        self._push_windows = tuple((p.t, p.t + p.duration) for p in self.pushes)
+        self._push_zero = np.zeros((len(self._push_ids), 3))
+        self._push_written = True         # False while the push forces last written are zeros (nothing to rewrite)
+        self._contacts: np.ndarray | None = None   # contact_forces() of the current physics state (None: not yet)
         self.stale_ticks = 0
         self.damping_since: float | None = None   # sim time the driver entered damping (None while commanded)
         self.diverged: tuple[float, str] | None = None   # (sim time, MuJoCo's message) once the physics diverged
         self.seesaw_target = 0.0
         self.realism = Realism(load_realism())   # sensor noise, quantization, latency ([realism]; off: unchanged)
-        self.arms = ArmServos.attach(self.model, robot)   # the arm servos (issue 25); None with lumped arms
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -102,13 +118,13 @@ class MujocoDriver:
         d.qpos[3:7] = [1.0, 0.0, 0.0, 0.0]
         d.qpos[7:12] = legs
         d.qpos[12:17] = legs
-        if self.arms is not None:
-            self.arms.reset(d)
         d.qpos[2] = 0.0
         mujoco.mj_kinematics(m, d)
         z_sole = min(d.site(f"{p}_{leg}").xpos[2] for p, leg in CONTACT_POINTS)
         d.qpos[2] = self.ground_height - z_sole + self.settings.start_height_margin
         mujoco.mj_forward(m, d)
+        self._contacts = None
+        self._push_written = True
         self.commands = CommandInterpreter(self.commands.rules)
         self.action = self.commands.decide(0)
         self.damping_since = 0.0
@@ -135,32 +151,36 @@ class MujocoDriver:
             self.damping_since = None
         return action
 
-    def _torque(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
-        return self.action.torque(q, dq)
-
     def _push_force(self, t: float) -> np.ndarray:
         """Forces [N] on the push targets' COMs (rows of ``_push_ids``), horizontal in the base's heading frame."""
         R = self.data.xmat[self._base].reshape(3, 3)
         return push_forces(self.pushes, self._push_targets, t, float(np.arctan2(R[1, 0], R[0, 0])))
 
+    def _apply_pushes(self, t: float) -> None:
+        """Write the push forces at ``t`` [s] into ``xfrc_applied``. Outside every push window they are zeros
+        (:func:`bruce.sim.push.push_forces` with no push active, the same test), written once: MuJoCo never
+        changes ``xfrc_applied``, so rewriting zeros each step only costs the heading and the array."""
+        if any(t0 <= t < t1 for t0, t1 in self._push_windows):
+            self.data.xfrc_applied[self._push_ids, :3] = self._push_force(t)
+            self._push_written = True
+        elif self._push_written:
+            self.data.xfrc_applied[self._push_ids, :3] = self._push_zero
+            self._push_written = False
+
     def step(self) -> None:
         """Advance one control period, evaluating the latched action at every physics step. After a divergence the
         physics no longer advances (its state was reset by MuJoCo and is meaningless)."""
         m, d = self.model, self.data
-        for _ in range(self.settings.substeps):
+        tau, ctrl = self.tau_applied, self._ctrl
+        for _ in range(self._substeps):
             if self.diverged is not None:
                 return
             t_before = d.time
-            q = d.qpos[7:17]
-            dq = d.qvel[6:16]
-            tau = self._torque(q, dq)
-            d.ctrl[:10] = tau
-            self.tau_applied[:] = tau
-            if m.nu > 10:
+            self.action.torque(self._q, self._dq, out=tau, tmp=self._tau_tmp)   # tau_applied: the applied torque
+            ctrl[:] = tau
+            if self._seesaw:
                 d.ctrl[10] = self.seesaw_target
-            d.xfrc_applied[self._push_ids, :3] = self._push_force(d.time)
-            if self.arms is not None:
-                self.arms.apply(d)
+            self._apply_pushes(t_before)
             mujoco.mj_step(m, d)
             self.check_divergence(t_before)
 
@@ -168,8 +188,10 @@ class MujocoDriver:
         """After a physics step that began at ``t_before`` [s]: record MuJoCo's divergence (its warnings, or a
         rewound clock) in :attr:`diverged` and keep the clock from running backwards. Also used by the HIL physics."""
         d = self.data
+        self._contacts = None          # the physics state changed
+        wn = self._warnings
         for w, what in _DIVERGED.items():
-            if d.warning[w].number:
+            if wn[w]:
                 self.diverged = (float(t_before), f"MuJoCo diverged at t = {t_before:.4f} s: Nan, Inf or huge value "
                                  f"in {what} at DOF {int(d.warning[w].lastinfo)} (MuJoCo reset the state)")
                 break
@@ -181,45 +203,57 @@ class MujocoDriver:
 
     # ------------------------------------------------------------------ readings
     def contact_forces(self) -> np.ndarray:
-        """Normal force [N] on each contact geom (toe_r, heel_r, toe_l, heel_l)."""
-        m, d = self.model, self.data
-        out = np.zeros(4)
-        for i in range(d.ncon):
-            c = d.contact[i]
-            for k, g in enumerate(self._foot_geoms):
-                if c.geom1 == g or c.geom2 == g:
-                    mujoco.mj_contactForce(m, d, i, self._f6)
-                    out[k] += abs(self._f6[0])
-        return out
+        """Normal force [N] on each contact geom (toe_r, heel_r, toe_l, heel_l), read-only: computed once per
+        physics state (the sensors, the metrics and the log read it each tick; every MuJoCo step clears it).
+
+        The contacts' geom pairs are read from MuJoCo's ``contact.geom`` array in one call (the loop over
+        ``data.contact[i]`` objects cost ~100 us a tick); each contact touching a foot geom is still decoded by
+        ``mj_contactForce`` and added in contact order, so the sums are the ones of the per-contact loop."""
+        if self._contacts is None:
+            out = np.zeros(4)
+            if self.data.ncon:
+                m, d, f6, foot = self.model, self.data, self._f6, self._foot_index
+                for i, (g1, g2) in enumerate(d.contact.geom.tolist()):
+                    k1, k2 = foot.get(g1), foot.get(g2)
+                    if k1 is None and k2 is None:
+                        continue
+                    mujoco.mj_contactForce(m, d, i, f6)
+                    f = abs(f6[0])
+                    if k1 is not None:
+                        out[k1] += f
+                    if k2 is not None and k2 != k1:
+                        out[k2] += f
+            out.flags.writeable = False
+            self._contacts = out
+        return self._contacts
 
     def read_sense(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(accel [m/s^2], gyro [rad/s], contacts[4] bool)``: IMU specific force and rate in the IMU (= base) frame
         with configured noise and bias, and the foot switches (toe_r, heel_r, toe_l, heel_l)."""
         s = self.settings
-        acc = self.data.sensordata[self._acc_adr] + s.accel_bias
-        gyr = self.data.sensordata[self._gyr_adr] + s.gyro_bias
+        acc = self._acc + s.accel_bias          # new arrays: the caller owns them (no copy needed below)
+        gyr = self._gyr + s.gyro_bias
         if s.accel_noise_std > 0:
             acc = acc + self._rng.normal(0.0, s.accel_noise_std, 3)
         if s.gyro_noise_std > 0:
             gyr = gyr + self._rng.normal(0.0, s.gyro_noise_std, 3)
-        acc, gyr = self.realism.imu(acc, gyr, self.settings.control_dt)
-        return acc.copy(), gyr.copy(), self.contact_forces() >= self._switch_N
+        acc, gyr = self.realism.imu(acc, gyr, self._control_dt)
+        return acc, gyr, self.contact_forces() >= self._switch_N
 
     def read_joints(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(q, dq, tau)`` of the ten leg joints (DH joint space; tau is the torque applied in the last step)."""
-        d = self.data
-        q, dq = self.realism.encoders(d.qpos[7:17].copy(), d.qvel[6:16].copy())
+        q, dq = self.realism.encoders(self._q.copy(), self._dq.copy())
         return q, dq, self.tau_applied.copy()
 
     # ------------------------------------------------------------------ ground truth (for summaries and tests)
     def base_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """``(p_wb, R_wb)``: true base position and orientation."""
-        return self.data.qpos[:3].copy(), self.data.xmat[self._base].reshape(3, 3).copy()
+        return self._p_wb.copy(), self._R_wb.copy()
 
     def base_twist(self) -> tuple[np.ndarray, np.ndarray]:
         """``(v_wb world, w_bb base)``."""
-        return self.data.qvel[:3].copy(), self.data.qvel[3:6].copy()
+        return self._v_wb.copy(), self._w_bb.copy()
 
     def com(self) -> np.ndarray:
         """True whole-body CoM in world [m]."""
-        return self.data.subtree_com[self._base].copy()
+        return self._com.copy()

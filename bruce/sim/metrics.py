@@ -52,12 +52,13 @@ class Metrics:
         optionally the contact state of the foot points (any truthy = touching)."""
         if contacts is not None:
             self._n_ticks += 1
-            self._n_flight += int(not np.any(contacts))
+            self._n_flight += int(not contacts.any()) if isinstance(contacts, np.ndarray) else int(not np.any(contacts))
         if self._p0 is None:
             self._p0 = p_wcom.copy()
         self._p_last = p_wcom.copy()
         self._t_last = t
-        tilt = float(np.degrees(np.arccos(np.clip(R_wb[2, 2], -1.0, 1.0))))
+        # min/max of the float: np.clip's value (NaN included) without its ~5 us wrapper on a scalar
+        tilt = float(np.degrees(np.arccos(min(max(float(R_wb[2, 2]), -1.0), 1.0))))
         self.max_tilt_deg = max(self.max_tilt_deg, tilt)
         h = p_wcom[2] - self.ground_height
         if not self.fell and (h < FALL_HEIGHT_FRACTION * self.nominal_com_height or tilt > FALL_TILT_DEG):
