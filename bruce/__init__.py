@@ -6,7 +6,7 @@ Units
     SI everywhere: metres, kilograms, seconds, radians, newtons, newton-metres, amperes.
     Time stamps on the blackboard are integer nanoseconds of ``time.monotonic_ns()`` (or simulated time).
 Frames
-    ``w`` world (inertial): z up, x forward at start, gravity ``-9.81 z``.
+    ``w`` world (inertial): z up, x forward at start, gravity ``-GRAVITY z`` (:data:`GRAVITY`).
     ``b`` base (torso body frame, same as the IMU frame): x forward, y left, z up.
     ``h`` heading frame: world frame rotated by the base yaw only.
     ``f`` foot frame of dissertation eq. 2.10 (``bR_f`` of eq. 2.26).
@@ -27,3 +27,9 @@ Robot parameters
 """
 
 __version__ = "0.1.0"
+
+GRAVITY = 9.81
+"""m/s^2: magnitude of the world's gravity (along -z of ``w``) in every model, simulator and controller."""
+
+G0 = 9.80665
+"""m/s^2: standard gravity, the unit ``g`` of sensor datasheets (accelerometer ranges, noise densities)."""

@@ -22,6 +22,8 @@ from typing import Any
 
 import numpy as np
 
+from bruce import GRAVITY
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--gait", default="bruce.walk", help="gait set (default bruce.walk)")
@@ -42,7 +44,7 @@ def _record(params: Any, N: int, fixed: bool) -> list[tuple]:
                 calls.append(tuple(np.array(x, copy=True) if isinstance(x, np.ndarray) else x for x in a))
             return plan
 
-    f = 0.3 * 9.81 * params.mass
+    f = 0.3 * GRAVITY * params.mass
     pl = Rec(params, preview=N, fixed_timing=fixed)
     simulate(params, (0.1, 0.0), Push(np.array([0.0, f]), 1.0, 0.1), 4.0, 0.002, planner=pl)
     return calls

@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from bruce import GRAVITY
 from bruce.config import RobotConfig, check_keys, load_toml, number
 from bruce.control import estimator_kernels as K
 from bruce.control.contact import stance_legs
@@ -46,7 +47,7 @@ class EstimatorParams:
     accel_bias: np.ndarray = field(default_factory=lambda: np.zeros(3))
     alpha_gyro: float = 0.1
     alpha_accel: float = 0.1
-    gravity: float = 9.81
+    gravity: float = GRAVITY
     alpha_joint_velocity: float = 0.1
     alpha_tilt: float = 0.001
     tilt_gate: float = 0.5

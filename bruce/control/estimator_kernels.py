@@ -13,6 +13,7 @@ import math
 import numpy as np
 from numba import njit
 
+from bruce import GRAVITY
 from bruce.model.kinematics import leg_fk_jac
 
 # parameter vector
@@ -369,11 +370,11 @@ def warm_up() -> None:
     estimator uses."""
     z3, z10 = np.zeros(3), np.zeros(10)
     prm = np.zeros(N_PARAMS)
-    prm[P_G] = 9.81
+    prm[P_G] = GRAVITY
     prm[P_DEBOUNCE] = 1.0
     kin = np.array([0.03, 0.075, 0.04, 0.0, 0.2, 0.2, 0.024, 0.05, 0.035])
     q = np.tile(np.array([-np.pi / 2, np.pi / 2, 0.5, -1.0, 0.5]), 2)
-    cf_step(0.0, np.array([0.0, 0.0, 9.81]), z3.copy(), q, z10.copy(), np.ones(4, dtype=np.bool_),
+    cf_step(0.0, np.array([0.0, 0.0, GRAVITY]), z3.copy(), q, z10.copy(), np.ones(4, dtype=np.bool_),
             np.ones(2, dtype=np.bool_), prm, kin, np.zeros(N_MISC), z3.copy(), np.zeros(4, dtype=np.int64),
             np.zeros((2, 4, 3)), np.zeros((2, 3, 3)), np.zeros((2, 4, 3, 5)), np.zeros((2, 3, 5)),
             np.zeros((2, 4, 3)), np.eye(3), z3.copy(), z3.copy(), z3.copy(), z3.copy(), z10.copy(),

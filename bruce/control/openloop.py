@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from bruce import GRAVITY
 from bruce.config import RobotConfig
 from bruce.control.lip_pattern import LipPattern, _ds, _lip, lip_pattern
 from bruce.control.rotations import rot_z
@@ -81,7 +82,7 @@ class OpenLoopWalker:
         q[7:] = q_joints
         c_b = pin.centerOfMass(model, data, q)                      # CoM, base frame (base upright)
         h = float(c_b[2] - mid[2]) if p.com_height is None else p.com_height
-        self._omega = math.sqrt(9.81 / h)
+        self._omega = math.sqrt(GRAVITY / h)
         self._c_off = c_b - mid                                     # CoM above the feet midpoint (base axes)
         self._base_from_com = -c_b                                  # base origin relative to the CoM (base axes)
         d = float(feet[1]["mid"][1] - feet[0]["mid"][1])

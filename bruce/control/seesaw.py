@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from bruce import GRAVITY
 from bruce.config import RobotConfig
 from bruce.control.rotations import exp3, log3, rot_z, yaw_of
 
@@ -116,7 +117,7 @@ class SeesawBalancer:
 
         if not hasattr(self, "_lk"):
             self._lk = [LegKinematics(self.robot, leg) for leg in "rl"]
-        f = np.asarray(R_wb, float).T @ np.array([0.0, 0.0, 0.5 * 9.81 * self.robot.mass_total])
+        f = np.asarray(R_wb, float).T @ np.array([0.0, 0.0, 0.5 * GRAVITY * self.robot.mass_total])
         tau = np.zeros(10)
         for i in range(2):
             lk = self._lk[i]

@@ -48,6 +48,7 @@ from typing import Mapping
 
 import numpy as np
 
+from bruce import GRAVITY
 from bruce.control.dcm.footstep_qp import FootstepPlanner, StepPlan
 from bruce.control.dcm.params import GaitParams
 from bruce.control.gait_fsm import FLIGHT_STATES, Event, WalkState, next_state
@@ -486,7 +487,7 @@ class WalkingController:
         (starting at the touchdown height and velocity) to the nominal height with the lift-off velocity
         ``min(liftoff_speed, g T_f / 2)`` at the planned end of stance (a ballistic flight of the planned ``T_f``)."""
         z_nom = self._stance_z + self.gait.com_height
-        v_lo = min(self.style.liftoff_speed, 0.5 * 9.81 * plan.T_f)
+        v_lo = min(self.style.liftoff_speed, 0.5 * GRAVITY * plan.T_f)
         c = self._zc
         if c is None:                                # first stance tick of the cycle
             c = self._zc = quintic_coeffs(self._z_td[0], self._z_td[1], 0.0, z_nom, v_lo, 0.0,
@@ -542,7 +543,7 @@ class WalkingController:
         r.p_com[:] = np.asarray(est.p_com, float)
         r.v_com[:] = np.asarray(est.v_com, float)
         r.a_com[:] = 0.0
-        r.a_com[2] = -9.81
+        r.a_com[2] = -GRAVITY
         self._outputs(plan, tf, yaw_next)
 
     def _hop_flight_relative(self, tf: float, est, foothold: np.ndarray, T_land: float
@@ -561,7 +562,7 @@ class WalkingController:
         d_xy = foothold - (c[:2] + vc[:2] * rem)
         z_land = g.swing_z_land + self.a5 - g.com_height
         d, dv, da = self._hop_rel.update(tf, d_xy, T_land, z_land + g.swing_apex, z_land)
-        return c + d, vc + dv, da + np.array([0.0, 0.0, -9.81])
+        return c + d, vc + dv, da + np.array([0.0, 0.0, -GRAVITY])
 
     def _calibrate(self, t: float, est, vel: tuple[float, float, float]) -> None:
         """Velocity calibration (dissertation 4.5.1 notes one is needed): integrate, per step, the difference between

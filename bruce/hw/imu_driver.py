@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from bruce import G0
 from bruce.hw import imu_protocol as ip
 from bruce.hw.backend import HardwareError
 from bruce.hw.link import LinkError, SerialLink
@@ -32,7 +33,7 @@ class ImuSample:
     stale: bool = True
 
 
-ACC_LIMIT = 4 * 9.80665 * 1.25  # m/s^2: the ISM330DHCX runs at +-4 g [HP 7.5]; 25 % slack
+ACC_LIMIT = 4 * G0 * 1.25  # m/s^2: the ISM330DHCX runs at +-4 g [HP 7.5]; 25 % slack
 GYRO_LIMIT = 500 * 3.14159265 / 180 * 1.25  # rad/s: +-500 dps [HP 7.5]; 25 % slack
 
 

@@ -13,6 +13,7 @@ import time
 
 import numpy as np
 
+from bruce import G0
 from bruce.hw import imu_protocol as ip
 from bruce.hw.faults import Faults
 from bruce.hw.physics import ImuSource, static_imu
@@ -138,7 +139,7 @@ class ImuBoardEmulator(PtyDevice):
             self._cal_gyro += gyro
             self._cal_n += 1
             if self._cal_n >= self.cal_samples:
-                self.acc_bias = self._cal_acc / self._cal_n - np.array([0.0, 0.0, 9.80665])  # z up: g removed
+                self.acc_bias = self._cal_acc / self._cal_n - np.array([0.0, 0.0, G0])  # z up: g removed
                 self.gyro_bias = self._cal_gyro / self._cal_n
                 self._cal_step = _CAL_WAIT_SAVE
                 self._cal_deadline = t_ns + self.cal_timeout_ns

@@ -19,6 +19,8 @@ from typing import Callable, Protocol
 
 import numpy as np
 
+from bruce import G0
+
 
 @dataclass
 class MotorDrive:
@@ -91,7 +93,7 @@ class RigidRotors:
 ImuSource = Callable[[int], tuple[np.ndarray, np.ndarray, np.ndarray]]
 
 
-def static_imu(gravity: float = 9.80665, contacts: tuple[bool, ...] = (True, True, True, True)) -> ImuSource:
+def static_imu(gravity: float = G0, contacts: tuple[bool, ...] = (True, True, True, True)) -> ImuSource:
     """An IMU at rest, z up (specific force +g on z), with the given foot switches."""
     acc = np.array([0.0, 0.0, gravity])
     c = np.array(contacts, dtype=bool)

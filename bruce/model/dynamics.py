@@ -27,6 +27,7 @@ import numpy as np
 import pinocchio as pin
 from numba import njit
 
+from bruce import GRAVITY
 from bruce.config import RobotConfig
 from bruce.enums import LEGS
 from bruce.model.pin_model import NQ, NV, build_model
@@ -99,7 +100,7 @@ class RobotDynamics:
         self.model = build_model(robot)
         self.data = self.model.createData()
         self.mass = float(pin.computeTotalMass(self.model))
-        self.gravity = 9.81
+        self.gravity = GRAVITY
         self.contact_names = tuple(f"{p}_{leg}" for p, leg in CONTACT_POINTS)
         self._c_rows = [(LEGS.index(leg), POINT_INDEX[p]) for p, leg in CONTACT_POINTS]
         self._wb = WholeBodyKinematics(robot)

@@ -29,10 +29,10 @@ from typing import Any, Generic, TypeVar
 
 import numpy as np
 
+from bruce import G0
 from bruce.config import load_toml
 from bruce.errors import ConfigError
 
-G0 = 9.80665
 T = TypeVar("T")
 
 

@@ -11,10 +11,11 @@ import os
 from dataclasses import dataclass, fields
 from typing import Any, Mapping
 
+from bruce import GRAVITY
 from bruce.errors import ConfigError
 
-G = 9.81
-"""Gravitational acceleration [m/s^2] (dissertation eq. 3.1)."""
+G = GRAVITY
+"""Gravitational acceleration [m/s^2] (dissertation eq. 3.1): :data:`bruce.GRAVITY`."""
 
 
 @dataclass(frozen=True)
