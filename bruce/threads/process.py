@@ -332,7 +332,8 @@ def drive(comp, outs, ins, args, health: LoopHealth, gate: Gate, stop) -> dict[s
         flags |= int(f)
     return {"metrics": m, "t": comp.t, "wall_s": wall, "stalls": stalls, "sensor_faults": flags,
             "controller": comp.controller_counters, "fell_fault": fell_fault(gate),
-            "damping_events": comp.damping_events, "steps": int(max(comp.log.steps_plan, default=0))}
+            "damping_events": comp.damping_events, "steps": int(max(comp.log.steps_plan, default=0)),
+            "arms": comp.arms_summary()}
 
 
 def control(comp, outs, ins, args, health: LoopHealth, gate: Gate, stop) -> None:

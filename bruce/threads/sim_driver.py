@@ -93,6 +93,7 @@ class SimDriverComponent(Component):
         self.sense = SENSE.zeros()
         self.user = USER.zeros()
         self.arms = ARMS.zeros()
+        self.arm_tracking_max = 0.0   # max |q - q_goal| of any arm joint over the published ticks [rad]
         if self.drv.arms is not None:   # arm bodies (issue 25): their state is published; goals from the
             self.outputs = (*self.outputs, "arms")   # `arms_command` record when one is among the inputs
         gait = load_gait("bruce.walk")
@@ -140,6 +141,7 @@ class SimDriverComponent(Component):
             a["q"], a["dq"], a["current"], a["tau"] = d.arms.read(d.data)
             a["q_goal"] = d.arms.goal
             out["arms"] = a
+            self.arm_tracking_max = max(self.arm_tracking_max, float(np.abs(a["q"] - a["q_goal"]).max()))
         if self.scenario is not None:
             c = self.scenario.command_at(d.t)
             u = self.user
@@ -188,6 +190,10 @@ class SimDriverComponent(Component):
         if d.diverged is not None:
             self.metrics.diverge(*d.diverged)
         return self._publish(tick)
+
+    def arms_summary(self) -> dict[str, float] | None:
+        """``{"max_tracking_error_rad"}`` of the run's arm servos (None with lumped arms), for the run summary."""
+        return None if self.drv.arms is None else {"max_tracking_error_rad": self.arm_tracking_max}
 
     def command_counters(self) -> dict[str, object]:
         """What the command interpretation saw (received, accepted, rejected per cause, stale/damping cycles)."""

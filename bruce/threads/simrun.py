@@ -66,6 +66,7 @@ def summarize(driver, scenario, wall_s: float, timing_extra: dict | None = None,
            "distance_m": s["distance_m"], "mean_velocity": s["mean_velocity"], "max_tilt_deg": s["max_tilt_deg"],
            "steps": steps, "pushes": s["pushes"], "terrain": scenario.terrain,
            "flight_fraction": s.get("flight_fraction", 0.0),
+           **({"arms": driver.arms_summary()} if driver.arms_summary() is not None else {}),   # #25
            "controller": driver.controller_counters, "faults": list(faults or []),
            "safe": safe_after(list(faults or []), driver.damping_events),
            "timing": {"wall_s": wall_s, "realtime_factor": t_sim / wall_s if wall_s > 0 else None,
@@ -89,6 +90,7 @@ def summary_from_result(scenario, result: dict, wall_s: float, stats: dict, tota
             "distance_m": m["distance_m"], "mean_velocity": m["mean_velocity"], "max_tilt_deg": m["max_tilt_deg"],
             "steps": int(result["steps"]), "pushes": m["pushes"], "terrain": terrain,
             "flight_fraction": m.get("flight_fraction", 0.0),
+            **({"arms": result["arms"]} if result.get("arms") is not None else {}),   # #25
             "controller": result.get("controller", {}), "faults": found,
             "safe": safe_after(found, result.get("damping_events", [])),
             "timing": {"wall_s": wall_s, "realtime_factor": t_sim / wall_s if wall_s > 0 else None,

@@ -124,3 +124,14 @@ def test_the_sim_driver_publishes_the_arm_state_and_follows_the_arms_command(bod
         assert seq > 0 and np.array_equal(rec["q"], a["q"]) and np.array_equal(rec["current"], a["current"])
     finally:
         seg.close(unlink=True)
+
+
+def test_the_run_summary_reports_the_arm_tracking_error_only_with_arm_bodies(robot, bodies):
+    from bruce.sim.scenario import scenario, with_overrides
+    from bruce.threads.simrun import run_inline_scenario
+
+    assert SimDriverComponent(robot, load_sim_settings(), None).arms_summary() is None   # lumped: no "arms" key
+    drv, s = run_inline_scenario(bodies, with_overrides(scenario("stand"), duration=1.0))
+    assert not s["fell"]
+    err = s["arms"]["max_tracking_error_rad"]
+    assert 0 < err < 0.05 and err == drv.arm_tracking_max
