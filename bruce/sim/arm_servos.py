@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from bruce.config import RobotConfig, load_toml, number
 from bruce.errors import ConfigError
@@ -41,6 +42,18 @@ def load_servo_gain(path: str = "hardware") -> tuple[float, float]:
         raise ConfigError("hardware.toml: no [dynamixel] table (the arm servos' P gain)")
     return (float(number(d, "position_p_gain", "dynamixel", lo=0.0)),
             float(number(d, "rad_per_tick", "dynamixel", lo=0.0, lo_open=True)))
+
+
+@njit(cache=True)
+def _drive(goal, q, kpp, pwm_limit, pwm_to_tau, pwm, tau, ctrl):
+    """pwm = clip(kpp (goal - q), +-pwm_limit); tau = ctrl = pwm_to_tau pwm (one call per physics step: the numpy
+    version cost ~6 ufunc dispatches a step)."""
+    for i in range(goal.shape[0]):
+        u = (goal[i] - q[i]) * kpp
+        u = min(max(u, -pwm_limit), pwm_limit)
+        pwm[i] = u
+        tau[i] = u * pwm_to_tau
+        ctrl[i] = tau[i]
 
 
 class ArmServos:
@@ -65,6 +78,22 @@ class ArmServos:
         self.goal = arms.hold.copy()
         self.pwm = np.zeros(N_ARM_JOINTS)
         self.tau_drive = np.zeros(N_ARM_JOINTS)
+        self._pwm_to_tau = s.stall_torque / s.pwm_limit
+        self._pwm_limit = float(s.pwm_limit)
+        self._data: mujoco.MjData | None = None   # the data whose buffers the views below look into
+        self._q: np.ndarray | None = None
+        self._ctrl: np.ndarray | None = None
+
+    def _bind(self, data: mujoco.MjData) -> None:
+        """Views into ``data``'s buffers (stable for its life) when the arm joints and motors are consecutive, as in
+        the generated model (they come last): apply() runs every physics step, and fancy indexing there cost
+        ~40 us a call on the shared machine, more than the physics step. Otherwise None (indexed each step)."""
+        def view(buf: np.ndarray, idx: np.ndarray) -> np.ndarray | None:
+            ok = np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx)))
+            return buf[int(idx[0]):int(idx[0]) + len(idx)] if ok else None
+
+        self._data = data
+        self._q, self._ctrl = view(data.qpos, self.qadr), view(data.ctrl, self.aid)
 
     @classmethod
     def attach(cls, model: mujoco.MjModel, robot: RobotConfig) -> ArmServos | None:
@@ -87,11 +116,16 @@ class ArmServos:
 
     def apply(self, data: mujoco.MjData) -> None:
         """Write the motors' drive torque for the next physics step (the back-EMF is the joints' damping)."""
-        s = self.arms.servo
-        e = self.goal - data.qpos[self.qadr]
-        np.clip(self.kpp * e, -s.pwm_limit, s.pwm_limit, out=self.pwm)
-        np.multiply(self.pwm, s.stall_torque / s.pwm_limit, out=self.tau_drive)
-        data.ctrl[self.aid] = self.tau_drive
+        if data is not self._data:
+            self._bind(data)
+        if self._q is None or self._ctrl is None:   # not consecutive (a hand-written model): indexed copies
+            ctrl = np.zeros(N_ARM_JOINTS)
+            _drive(self.goal, data.qpos[self.qadr], self.kpp, self._pwm_limit, self._pwm_to_tau, self.pwm,
+                   self.tau_drive, ctrl)
+            data.ctrl[self.aid] = ctrl
+        else:
+            _drive(self.goal, self._q, self.kpp, self._pwm_limit, self._pwm_to_tau, self.pwm, self.tau_drive,
+                   self._ctrl)
 
     def read(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(q [rad], dq [rad/s], current [A], torque [N m])`` per joint: the torque the motor delivers (drive
