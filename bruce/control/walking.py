@@ -50,10 +50,10 @@ import numpy as np
 
 from bruce import GRAVITY
 from bruce.control.dcm.footstep_qp import FootstepPlanner, StepPlan
-from bruce.control.dcm.params import GaitParams
+from bruce.control.dcm.params import GaitParams, gait_set_names, load_gait, load_gait_table
 from bruce.control.gait_fsm import FLIGHT_STATES, Event, WalkState, next_state
 from bruce.control.gait_kinds import GAIT_KINDS, LEG_INDEX, OTHER, GaitKind, _smooth
-from bruce.control.gaits import GAIT_NAMES, GaitStyle, gait_id, gait_name
+from bruce.control.gaits import GAIT_NAMES, GaitStyle, gait_id, gait_name, load_style
 from bruce.control.rotations import rot_x, rot_y, rot_z, yaw_of
 from bruce.control.swing import SwingTrajectory, quintic_coeffs, quintic_eval
 from bruce.control.wbc.references import WbcReferences
@@ -141,7 +141,7 @@ class WalkingController:
     ``gait`` (with ``style``, default biped) is the launch gait named ``name``; ``gaits`` optionally maps further gait
     names to ``(GaitParams, GaitStyle)`` the operator may switch to (:meth:`from_config` loads every known set)."""
 
-    def __init__(self, gait: GaitParams, params: WalkingParams | None = None, a5: float = 0.024,
+    def __init__(self, gait: GaitParams, params: WalkingParams | None = None, *, a5: float,
                  style: GaitStyle | None = None, name: str = "walk",
                  gaits: Mapping[str, tuple[GaitParams, GaitStyle]] | None = None) -> None:
         self.params = params or WalkingParams()
@@ -190,21 +190,17 @@ class WalkingController:
         self._hop_rel = SwingTrajectory(self.gait.swing_t_apex)  # hop1: hop ankle relative to the CoM in flight
 
     @classmethod
-    def from_config(cls, gait: str = "walk", params: WalkingParams | None = None,
-                    a5: float = 0.024) -> "WalkingController":
-        """The controller with launch gait ``gait`` and every gait of :data:`GAIT_NAMES` found in config/gait.toml."""
-        from bruce.control.dcm.params import load_gait
-        from bruce.control.gaits import load_style
-
+    def from_config(cls, gait: str = "walk", params: WalkingParams | None = None, *,
+                    a5: float) -> "WalkingController":
+        """The controller with launch gait ``gait`` and every gait of :data:`GAIT_NAMES` found in config/gait.toml
+        (``a5`` [m]: ankle axis above the sole, ``RobotConfig.kin.a5``)."""
         name = gait.removeprefix("bruce.")
-        others = {}
-        for n in GAIT_NAMES:
-            if n != name:
-                try:
-                    others[n] = (load_gait(f"bruce.{n}"), load_style(f"bruce.{n}"))
-                except Exception:      # a set missing from a custom gait file: not switchable
-                    continue
-        return cls(load_gait(f"bruce.{name}"), params, a5, load_style(f"bruce.{name}"), name, others)
+        have = set(gait_set_names(load_gait_table()))
+        # a set missing from a custom gait file is not switchable; a set that is there but wrong is an error
+        others = {n: (load_gait(f"bruce.{n}"), load_style(f"bruce.{n}")) for n in GAIT_NAMES
+                  if n != name and f"bruce.{n}" in have}
+        return cls(load_gait(f"bruce.{name}"), params, a5=a5, style=load_style(f"bruce.{name}"), name=name,
+                   gaits=others)
 
     # ------------------------------------------------------------------ helpers
     def _use(self, name: str) -> None:

@@ -9,6 +9,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import pytest
 
+from bruce.config import load_robot
 from bruce.control.dcm.params import load_gait
 from bruce.control.gait_fsm import FLIGHT_STATES, TRANSITIONS, Event, WalkState, next_state
 from bruce.control.gait_kinds import GAIT_KINDS
@@ -40,7 +41,8 @@ def set_feet(est: Est, right: bool, left: bool) -> None:
 
 def controller(name: str, **style) -> WalkingController:
     s = load_style(f"bruce.{name}")
-    return WalkingController(load_gait(f"bruce.{name}"), style=replace(s, **style), name=name)
+    return WalkingController(load_gait(f"bruce.{name}"), a5=load_robot().kin.a5, style=replace(s, **style),
+                             name=name)
 
 
 def run(w: WalkingController, t_end: float, walk_until: float, flight_time: float = 0.04,
