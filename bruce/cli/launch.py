@@ -125,6 +125,10 @@ def run_sim(args: argparse.Namespace) -> int:
                                                   "every segment was removed")
               + (f"; run folder kept: {res.run_dir}" if res.run_dir else ""), file=sys.stderr)
         return 0
+    if "fell" not in summary:    # the driver stopped on a fault it named (#19): no trajectory to summarise
+        print(json.dumps(to_jsonable(summary)) if args.json else "stopped on a fault: " + "; ".join(
+            f"{f['process']}: {f['reason']}" for f in summary["faults"]))
+        return 1
     if args.plot:
         plot_run(res.log, summary, args.plot)
     if args.json:
@@ -240,4 +244,4 @@ def _run(args, sc, runner: str, ns: str, driver: str) -> int:
               f"{bus.get('checksum_errors', 0)}; injected {h.get('injected', {})}")
     if driver == "hardware":
         return 0 if summary.get("final_state") == "damped" else 1
-    return 1 if summary["fell"] else 0
+    return 1 if summary.get("fell", True) else 0   # no "fell": the driver stopped on a fault it named

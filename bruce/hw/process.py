@@ -37,6 +37,7 @@ from bruce.errors import UserError
 from bruce.hw.driver import HardwareDriver
 from bruce.hw.health import HW_HEALTH, health_record
 from bruce.hw.settings import HardwareSettings, load_hardware
+from bruce.shm.errors import ShmError, segment_fault_text
 from bruce.shm.estop import EstopMonitor
 
 
@@ -129,6 +130,7 @@ def run(ns: str | None = None, emulated: bool = False, hil: bool = True, inject:
     cmd_seg = user_seg = None
     latch = EstopMonitor(ns)  # the e-stop any local tool latches (bruce shm estop), whoever writes `user` (#19)
     period_ns = int(1e9 / settings.driver.rate_hz)
+    verify_every = max(1, int(settings.driver.rate_hz) // 2)   # Segment.verify costs two syscalls: every 0.5 s
     durations: deque[int] = deque(maxlen=2000)
     overruns = 0
     summary: dict = {}
@@ -164,6 +166,14 @@ def run(ns: str | None = None, emulated: bool = False, hil: bool = True, inject:
                 urec, useq, _ = user_seg.read()
                 estop = bool(useq and urec["estop"])
             estop = latch.active() or estop  # polled every cycle: latches the driver's hardware damping
+            if k % verify_every == 0:   # the blackboard still the stack's: not replaced, chmod-ed, truncated (#19)
+                for seg in (*segs, cmd_seg, user_seg):
+                    try:
+                        if seg is not None:
+                            seg.verify()
+                    except ShmError as e:
+                        drv.estop(segment_fault_text(seg.name, e))   # latched hardware damping, with the reason
+                        break
             out = drv.step(cmd, written, user_estop=estop)
             sense_seg.write(SENSE.record(**out.sense))
             joints_seg.write(JOINTS.record(**out.joints))

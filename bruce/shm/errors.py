@@ -36,3 +36,11 @@ class ForeignSegment(ShmError):
 class SegmentCorrupt(ShmError):
     """A segment whose file was shrunk under its mapping, whose header is not a valid bruce header, or whose
     sequence went backwards: its records cannot be trusted."""
+
+
+def segment_fault_text(name: str, e: BaseException) -> str:
+    """One line (it fits the 48 bytes of a fault text) naming segment ``name`` and what :meth:`Segment.verify` or an
+    access found: its owner/mode changed, it was replaced/removed, or truncated/corrupt (#19)."""
+    why = ("owner/mode changed" if isinstance(e, ForeignSegment) else
+           "replaced/removed" if "replaced" in str(e) else "truncated/corrupt")
+    return f"segment {name} {why}"

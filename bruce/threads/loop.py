@@ -29,7 +29,7 @@ from bruce.config import RuntimeConfig, load_runtime
 from bruce.control.dcm.params import load_gait
 from bruce.enums import ProcState
 from bruce.shm import Segment
-from bruce.shm.errors import SegmentNotFound, ShmError
+from bruce.shm.errors import SegmentNotFound, ShmError, segment_fault_text
 from bruce.shm.estop import EstopMonitor
 from bruce.shm.schemas import SCHEMAS, Field, Schema
 from bruce.threads.overrun import Action, FallRule, FaultKind, OverrunRule, safe_action
@@ -55,6 +55,10 @@ LOOP = Schema("loop", 1, "any process", "One process loop's timing, written ever
     Field("fault_text", "S48", doc="the fault, one line"),
 ))
 """Segment ``loop_<process>``: written by that process, read by the supervisor and ``bruce shm ls``."""
+
+VERIFY_EVERY_NS = 500_000_000
+"""Stack time [ns] between two checks of a loop's segments (:meth:`LoopHealth.watch`): an fstat and a stat per
+segment, so not every tick; on the loop's own clock, so at the same ticks in every lockstep run (#19)."""
 
 _BIN_US = 10.0          # histogram bin [us]
 _N_BINS = 20_000        # up to 200 ms; longer lands in the last bin (the maximum is kept exactly)
@@ -111,6 +115,24 @@ class LoopHealth:
         self.seg = Segment.create(loop_segment_name(name), LOOP, namespace=namespace) if namespace else None
         if self.seg is not None:
             self.seg.write(self.rec, t_ns=0)
+        self._watched: tuple[Segment, ...] = ()
+        self._next_verify_ns = 0
+
+    def watch(self, segments) -> None:
+        """Check ``segments`` (the loop's inputs and outputs) every :data:`VERIFY_EVERY_NS` of stack time with
+        :meth:`Segment.verify`: one replaced, truncated, or whose owner/mode changed raises the SEGMENT fault
+        (the supervisor's verdict: damping) instead of being used on (#19)."""
+        self._watched = tuple(segments)
+
+    def _verify(self, t_stack_ns: int) -> None:
+        self._next_verify_ns = t_stack_ns + VERIFY_EVERY_NS
+        for seg in self._watched:
+            try:
+                seg.verify()
+            except ShmError as e:
+                self._watched = ()
+                self.raise_fault(FaultKind.SEGMENT, t_stack_ns, segment_fault_text(seg.name, e))
+                return
 
     def account(self, t0_ns: int, t1_ns: int, tick: int, t_stack_ns: int) -> None:
         """One tick that started at ``t0_ns`` and ended at ``t1_ns`` (monotonic) for stack tick ``tick``."""
@@ -144,6 +166,8 @@ class LoopHealth:
             r["work_p99_us"] = self.work.percentile(99) or 0.0
         if self.seg is not None:
             self.seg.write(r, t_ns=t_stack_ns)
+        if self._watched and t_stack_ns >= self._next_verify_ns and self.fault != FaultKind.SEGMENT:
+            self._verify(t_stack_ns)
 
     def raise_fault(self, kind: FaultKind, t_stack_ns: int, text: str) -> None:
         self.fault, self.fault_t_ns, self.fault_text = kind, t_stack_ns, text
@@ -198,11 +222,14 @@ class Gate:
         rec = self.sup.read()[0]
         n = int(rec["n_proc"])
         return safe_action([(rec["name"][i].decode(), FaultKind(int(rec["fault_code"][i])))
-                            for i in range(min(n, len(rec["name"]))) if int(rec["fault_code"][i]) == FaultKind.OVERRUN])
+                            for i in range(min(n, len(rec["name"])))
+                            if int(rec["fault_code"][i]) in (FaultKind.OVERRUN, FaultKind.SEGMENT)])
 
     def apply(self, inputs: dict) -> bool:
         """Filter one tick's inputs in place; returns ``force_damping`` for a driver (the verdict, or a fall)."""
         act = self._verdict()
+        if self.health is not None and self.health.fault == FaultKind.SEGMENT:
+            act = Action.DAMP           # this loop's own segment check failed: at once, not a poll later
         if act > self.action:
             self.action = act           # latched: the stack stays safe until it is restarted
         st = inputs.get("state")

@@ -38,12 +38,13 @@ import numpy as np
 
 from bruce.config import RobotConfig, load_robot, load_runtime
 from bruce.shm import Segment
-from bruce.shm.errors import ShmError
+from bruce.shm.errors import ShmError, segment_fault_text
 from bruce.shm.schemas import SCHEMAS
 from bruce.enums import ProcState
 from bruce.threads.inline import stamp
 from bruce.threads.loop import (Gate, LockstepClock, LoopHealth, RealtimeClock, SlowInjection, attach_inputs,
                                 driver_step, fall_rule, fell_fault, parent_alive, stack_running)
+from bruce.threads.overrun import FaultKind
 from bruce.threads.rt import apply_realtime, freeze_gc, thaw_gc
 
 _STOP = {"flag": False}
@@ -111,6 +112,7 @@ def run(args: argparse.Namespace) -> int:
     outs: dict[str, Segment] = {}
     ins: dict[str, Segment] = {}
     health = gate = None
+    seg_fault = False
     try:
         comp = _build(args, robot)
         if realtime and args.name != "driver":   # the clock will not wait for a slow first tick
@@ -126,6 +128,7 @@ def run(args: argparse.Namespace) -> int:
         health = LoopHealth(args.name, comp.rate_hz, cfg, ns, judge=realtime,
                             fifo=hyg is not None and hyg.policy == "fifo", priority=hyg.priority if hyg else 0)
         gate = Gate(ns, fall_rule() if args.name == "driver" else None, health)
+        health.watch([*outs.values(), *ins.values()])   # Segment.verify every 0.5 s of stack time (#19)
         if args.ready_fd is not None:
             os.write(args.ready_fd, f"ready {args.name} {os.getpid()}\n".encode())
             if not args.pause_at:
@@ -150,6 +153,14 @@ def run(args: argparse.Namespace) -> int:
             thaw_gc()
         if args.stats:
             _dump(args.stats, health, hyg)
+    except ShmError as e:
+        # a segment changed under the loop (its owner/mode, truncated; the read/write path's own check): a named
+        # fault the supervisor reads, one line, and out through the clean-up (outputs stale: the stack damps) (#19)
+        if health is not None and _STOP.get("looping") and health.fault == FaultKind.NONE:
+            health.raise_fault(FaultKind.SEGMENT, int(health.rec["t_ns"]), _segment_of(e, ins, outs))
+        seg_fault = True
+        print(f"{args.name}: {e}", file=sys.stderr, flush=True)
+        return 3
     finally:
         for n, seg in outs.items():
             try:
@@ -158,7 +169,9 @@ def run(args: argparse.Namespace) -> int:
                     seg.write(last)
             except Exception:  # noqa: BLE001 - best effort on the way out
                 pass
-            seg.close(unlink=True)
+            # after a segment fault the outputs stay linked (closed, stale: their readers damp) so that no reader
+            # takes their removal for a second attack; the supervisor removes the namespace when it stops
+            seg.close(unlink=not seg_fault)
         for seg in ins.values():
             seg.close()
         if health is not None:
@@ -169,6 +182,12 @@ def run(args: argparse.Namespace) -> int:
             comp.close()               # the HIL driver ends in damping
         _clean_after_supervisor(ns, parent)
     return 0
+
+
+def _segment_of(e: ShmError, ins: dict[str, Segment], outs: dict[str, Segment]) -> str:
+    """The SEGMENT fault's text for an error raised by one of the loop's segments (named by its file)."""
+    name = next((n for n in (*outs, *ins) if f".{n} " in f"{e} " or f".{n}:" in str(e)), "?")
+    return segment_fault_text(name, e)
 
 
 def _clean_after_supervisor(ns: str, parent: int) -> None:

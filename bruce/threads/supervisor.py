@@ -266,6 +266,9 @@ class Supervisor:
             for c in self.children:
                 if c.proc.poll() is not None and not c.ready:
                     raise RuntimeError(f"process {c.name} exited during start-up (exit code {c.proc.returncode})")
+        for c in self.children:     # before RUNNING: a fault a loop names in its first tick is read, even on exit
+            if c.loop is None:
+                self._watch_loop(c)
         self._publish(ProcState.RUNNING)
 
     def _watch_loop(self, c: Child) -> None:
@@ -282,9 +285,10 @@ class Supervisor:
         if kind and not c.fault_code:
             c.fault_code = kind
             c.fault = rec["fault_text"].decode()
-            if kind == FaultKind.OVERRUN:     # a fall is in the driver's result (deterministic)
-                self.faults.append({"process": c.name, "kind": "overrun", "t": int(rec["fault_t_ns"]) * 1e-9,
-                                    "reason": c.fault, "t_wall": time.monotonic()})
+            if kind in (FaultKind.OVERRUN, FaultKind.SEGMENT):   # a fall is in the driver's result (deterministic)
+                self.faults.append({"process": c.name, "kind": FaultKind(kind).name.lower(),
+                                    "t": int(rec["fault_t_ns"]) * 1e-9, "reason": c.fault,
+                                    "t_wall": time.monotonic()})
 
     def _poll_recorder(self) -> None:
         """A recorder that stopped by itself (the disk filled up, it died) is a named fault of the stack, live
@@ -313,9 +317,12 @@ class Supervisor:
                 continue
             if rc is not None and not c.exit_reported:
                 c.exit_reported = True
+                if c.loop is not None:
+                    self._watch_loop(c)     # its loop's last word: a fault it named on its way out (#19)
                 if rc != 0:
                     why = f"killed by {signal.Signals(-rc).name}" if rc < 0 else f"exit code {rc}"
-                    c.fault, c.fault_code = f"{c.name} {why}", int(FaultKind.EXITED)
+                    if c.fault_code != FaultKind.SEGMENT:    # the named cause stays in its row
+                        c.fault, c.fault_code = f"{c.name} {why}", int(FaultKind.EXITED)
                     self.faults.append({"process": c.name, "kind": "exited", "reason": why,
                                         "t": self.t_stack_ns * 1e-9, "t_wall": time.monotonic()})
         self._publish(ProcState.FAULT if any(c.fault_code for c in self.children)
@@ -590,9 +597,10 @@ def _run(spec: StackSpec, ctrl_c: _OneInterrupt) -> RunResult:
             # this process's own SIGINT has not come yet: an interrupted run, not a failed driver (the handler
             # is disarmed: that SIGINT, when it comes, is only counted)
             interrupted = True
-        elif not interrupted:
-            if driver.proc.returncode != 0 or not os.path.exists(result_path):
+        elif not interrupted and (driver.proc.returncode != 0 or not os.path.exists(result_path)):
+            if driver.fault_code != FaultKind.SEGMENT:  # a segment fault it named: the summary's faults say it
                 raise RuntimeError(f"the driver process failed (exit code {driver.proc.returncode})")
+        elif not interrupted:
             result = json.loads(Path(result_path).read_text())
             log = dict(np.load(result_path + ".npz"))
     except KeyboardInterrupt:     # during start-up (spawning, warm-up, the announcement): stop as from the loop

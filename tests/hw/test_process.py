@@ -97,3 +97,40 @@ def test_estop_latch_damps_the_hardware_driver_whoever_writes_user(tmp_path):
                 os.unlink(f"/dev/shm/{n}")
     out = json.loads(summary.read_text())
     assert out["final_state"] == "damped" and "stop" in out["reason"].lower(), out["reason"]
+
+
+def test_a_segment_replaced_under_the_hardware_process_latches_damping_with_the_reason(tmp_path):
+    """Attack (#19): a process of the same uid unlinks the hardware driver's ``joints`` segment and publishes its
+    own under that name (the control stack would read the impostor's joint states). The driver's periodic
+    Segment.verify (every 0.5 s) sees it and latches hardware damping, naming the segment."""
+    import posix_ipc
+
+    ns = f"hwr{os.getpid()}"
+    summary = tmp_path / "summary.json"
+    cmd_seg = Segment.create("command_joints", COMMAND_JOINTS, namespace=ns)
+    proc = subprocess.Popen([sys.executable, "-m", "bruce.hw.process", "--robot", ns, "--emulated", "--no-hil",
+                             "--duration", "4", "--summary-file", str(summary), "--skip-ramp"])
+    impostor = None
+    try:
+        joints = _attach("joints", JOINTS, ns, 60.0)
+        rec, seq, _ = joints.wait_newer(0, timeout=60.0)
+        q0 = rec["q"].copy()
+        replaced = False
+        while proc.poll() is None:           # fresh PD commands all along: the damping is not the stale rule's
+            cmd_seg.write(COMMAND_JOINTS.record(mode=2, q_ref=q0, kp=np.full(10, 20.0), kd=np.full(10, 0.5)))
+            if not replaced and joints.read()[1] > seq + 500:
+                posix_ipc.unlink_shared_memory(f"/bruce.{ns}.joints")
+                impostor = Segment.create("joints", JOINTS, namespace=ns)
+                impostor.write(JOINTS.zeros())
+                replaced = True
+            time.sleep(0.002)
+        assert proc.wait(timeout=120) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        cmd_seg.close(unlink=True)
+        if impostor is not None:
+            impostor.close(unlink=True)
+    assert replaced
+    out = json.loads(summary.read_text())
+    assert out["final_state"] == "damped" and out["reason"] == "segment joints replaced/removed", out["reason"]

@@ -270,3 +270,107 @@ def test_a_failed_launch_removes_only_its_own_segments(held):
         other.wait()
         subprocess.run([BRUCE, "shm", "reset", "--robot", ns], capture_output=True, timeout=60)
     assert _wait_gone(ns) == []
+
+
+def test_loop_health_verifies_its_segments_on_the_stack_clock(tmp_path):
+    """The loops' segment check runs every VERIFY_EVERY_NS of stack time (the same ticks in every lockstep run), not
+    every tick: a segment replaced under the loop is the SEGMENT fault at the first check after it."""
+    import posix_ipc
+
+    from bruce.config import load_runtime
+    from bruce.shm import Segment
+    from bruce.shm.schemas import SCHEMAS
+    from bruce.threads.loop import VERIFY_EVERY_NS, LoopHealth
+    from bruce.threads.overrun import FaultKind
+
+    ns = f"lhv{os.getpid()}"
+    seg = Segment.create("state", SCHEMAS["state"], namespace=ns)
+    health = LoopHealth("estimation", 500.0, load_runtime(), ns, judge=False)
+    impostor = None
+    try:
+        health.watch([seg])
+        dt = 2_000_000
+        t_replace = VERIFY_EVERY_NS + 10 * dt          # between two checks
+        fault_tick = None
+        for k in range(int(3 * VERIFY_EVERY_NS / dt)):
+            t = k * dt
+            if t == t_replace:
+                posix_ipc.unlink_shared_memory(f"/bruce.{ns}.state")
+                impostor = Segment.create("state", SCHEMAS["state"], namespace=ns)   # same uid, same schema
+            health.account(0, 1000, k, t)
+            if health.fault != FaultKind.NONE and fault_tick is None:
+                fault_tick = k
+        assert health.fault == FaultKind.SEGMENT and health.fault_text == "segment state replaced/removed"
+        assert fault_tick * dt == 2 * VERIFY_EVERY_NS and health.fault_t_ns == 2 * VERIFY_EVERY_NS
+    finally:
+        health.close()
+        seg.close()
+        if impostor is not None:
+            impostor.close(unlink=True)
+    assert _ns_files(ns) == []
+
+
+def test_a_segment_replaced_under_a_running_stack_is_a_named_fault_and_the_stack_damps():
+    """Attack (#19): a process of the same uid unlinks ``command_joints`` and creates its own (same schema, a
+    well-formed record): the low level and the driver keep their old mapping and nobody noticed. Now the loops'
+    periodic Segment.verify names it (the SEGMENT fault) and the driver damps."""
+    import posix_ipc
+
+    from bruce.shm import Segment
+    from bruce.shm.schemas import SCHEMAS
+    from bruce.sim.scenario import scenario, with_overrides
+    from bruce.threads.supervisor import StackSpec, Supervisor
+
+    ns = f"repl{os.getpid()}"
+    held: list = []
+
+    def replace(ns: str) -> None:
+        posix_ipc.unlink_shared_memory(f"/bruce.{ns}.command_joints")
+        imp = Segment.create("command_joints", SCHEMAS["command_joints"], namespace=ns)
+        imp.write(SCHEMAS["command_joints"].zeros())
+        held.append(imp)
+
+    try:
+        res = Supervisor.run(StackSpec(ns, with_overrides(scenario("stand"), duration=1.5), "lockstep",
+                                       on_running=replace))
+    finally:
+        for s in held:
+            s.close()
+    s = res.summary
+    seg = [f for f in s["faults"] if f["kind"] == "segment"]
+    assert seg and all(f["reason"] == "segment command_joints replaced/removed" for f in seg), s["faults"]
+    assert {f["process"] for f in seg} <= {"low_level", "driver"}
+    assert s["safe"] is not None and s["safe"]["damping_t"] is not None, s["safe"]
+    assert s["safe"]["damping_t"] <= min(f["t"] for f in seg) + 0.6      # at the next check or the verdict
+    assert _ns_files(ns) == []
+
+
+def test_a_chmod_of_a_live_segment_is_a_named_fault_in_shm_ls():
+    """Attack (#19): ``chmod 0644`` of the stack's ``user`` segment (now readable by every user) under a running
+    stack. The reader's check names it: `bruce shm ls` shows the SEGMENT fault of the high level, the stack is in
+    FAULT (the verdict: damping), and Ctrl-C still stops everything cleanly."""
+    ns = f"chm{os.getpid()}"
+    p = subprocess.Popen([BRUCE, "launch", "sim", "--runner", "lockstep", "--robot", ns], stderr=subprocess.PIPE,
+                         stdout=subprocess.DEVNULL, text=True, start_new_session=True, cwd="/")
+    try:
+        _wait_line(p, "stack running")
+        os.chmod(f"/dev/shm/bruce.{ns}.user", 0o644)
+        end = time.monotonic() + 60.0       # hang guard only
+        stack: dict = {}
+        while time.monotonic() < end and not any(f["kind"] == "segment" for f in stack.get("faults", [])):
+            time.sleep(0.2)
+            stack = _ls(ns).get("stack", {})
+        human = subprocess.run([BRUCE, "shm", "ls", "--robot", ns], capture_output=True, text=True, timeout=120)
+        os.killpg(p.pid, signal.SIGINT)
+        rest = p.stderr.read()
+        p.wait(timeout=120)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+    f = next((f for f in stack.get("faults", []) if f["kind"] == "segment"), None)
+    assert f is not None and f["process"] == "high_level" and f["text"] == "segment user owner/mode changed", \
+        (stack, rest[-3000:])
+    assert stack["state"] == "fault"
+    assert "segment user owner/mode changed" in human.stdout, human.stdout
+    assert "Traceback" not in rest, rest[-2000:]
+    assert _ns_files(ns) == [] and _wait_gone(ns) == []
