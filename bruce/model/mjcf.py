@@ -5,6 +5,12 @@ contact capsule lying along the foot's lateral axis whose lowest line is at the 
 the toe/heel offsets. Bodies carry explicit ``<inertial>`` elements copied from the config, so MuJoCo's dynamics equal
 pinocchio's (``tests/test_model_consistency.py``). Joint angles are DH angles, as everywhere in the package.
 
+Arms (issue 25): with ``[arms] model = "bodies"`` the base carries the torso of :func:`bruce.model.arms.torso_inertia`
+and the six arm joints follow the legs (``qpos[17:23]``, ``qvel[16:22]``, right arm first), with visual capsules,
+the servo's back-EMF as joint damping (``stall_torque / no_load_speed``, integrated implicitly) and one motor each,
+after every other actuator (found by name: :mod:`bruce.sim.arm_servos`). ``arms=True``/``False`` overrides the
+config (``bruce model check`` builds both).
+
 MuJoCo conventions (differ from pinocchio): free-joint ``qpos = [p_wb, quat_wb (w, x, y, z), theta]``,
 ``qvel = [v_wb (world), w_bb (base), thetadot]``.
 """
@@ -15,6 +21,7 @@ import numpy as np
 
 from bruce import GRAVITY
 from bruce.config import LEGS, RobotConfig
+from bruce.model.arms import ArmsConfig, load_arms, torso_inertia
 from bruce.model.structure import foot_points, leg_joints
 
 TIMESTEP = 0.0005
@@ -43,12 +50,17 @@ def _inertial(li) -> str:
 
 def build_mjcf(robot: RobotConfig, timestep: float = TIMESTEP, floor: bool = True, extra_world: str = "",
                contact_solref: str = "0.005 1", extra_actuator: str = "", extra_asset: str = "",
-               extra_world_end: str = "") -> str:
+               extra_world_end: str = "", arms: bool | None = None) -> str:
     """MJCF XML text of BRUCE standing on a floor (when ``floor``), with ``extra_world`` inserted in the worldbody
     (terrain), ``extra_actuator`` appended after the ten leg motors (so ``ctrl[:10]`` are always the legs, in the
     package's joint order) and foot contact parameters ``contact_solref``. Terrain with more parts: ``extra_asset``
     (an ``<asset>`` section, e.g. a height field) and ``extra_world_end`` (world bodies after the robot: free bodies
     there keep the robot's free joint first in ``qpos``). Both empty: the text is what it was without them."""
+    arm_cfg = load_arms(robot) if robot.arms else None
+    if arms is None:
+        arms = arm_cfg is not None and arm_cfg.bodies
+    arms_xml, arm_motors = _arms_xml(robot, arm_cfg) if arms and arm_cfg is not None else ("", "")
+    torso = torso_inertia(robot, arm_cfg) if arms and arm_cfg is not None else robot.body
     g = robot.geometry
     box_half = g.get("torso_box_half", [0.05, 0.07, 0.09])
     box_c = g.get("torso_box_center", [0.02, 0.0, 0.08])
@@ -130,17 +142,17 @@ def build_mjcf(robot: RobotConfig, timestep: float = TIMESTEP, floor: bool = Tru
     {extra_world}
     <body name="base" pos="0 0 0.5">
       <freejoint name="root"/>
-      {_inertial(robot.body)}
+      {_inertial(torso)}
       <geom name="torso" type="box" size="{_f(box_half)}" pos="{_f(box_c)}" mass="0"
             rgba="0.85 0.5 0.2 1"/>
       <site name="imu" pos="{_f(robot.imu_position)}" size="0.005"/>
       {legs_xml[0]}
-      {legs_xml[1]}
+      {legs_xml[1]}{arms_xml}
     </body>{extra_world_end}
   </worldbody>
   <actuator>
     {"".join(f'<motor name="{js.name}" joint="{js.name}"/>' for leg in LEGS for js in leg_joints(robot, leg))}
-    {extra_actuator}
+    {extra_actuator}{arm_motors}
   </actuator>
   <sensor>
     <accelerometer name="imu_acc" site="imu"/>
@@ -148,6 +160,29 @@ def build_mjcf(robot: RobotConfig, timestep: float = TIMESTEP, floor: bool = Tru
   </sensor>
 </mujoco>
 """
+
+
+def _arms_xml(robot: RobotConfig, arms: ArmsConfig) -> tuple[str, str]:
+    """The two arm chains (bodies nested in the base, after the legs) and their motors."""
+    r = float(robot.geometry.get("limb_radius", 0.015)) * 0.6
+    length = {"shoulder_roll": arms.joints[2].p_parent[0], "elbow": 2 * arms.joints[2].inertia.com[0]}
+    xml = []
+    for side in ("r", "l"):
+        chain = [js for js in arms.joints if js.side == side]
+        for js in chain:
+            tags = [f'<body name="{js.name}" pos="{_f(js.p_parent)}" quat="{_f(_quat_wxyz(js.R_parent))}">',
+                    f'<joint name="{js.name}" type="hinge" pos="0 0 0" axis="0 0 1" '
+                    f'range="{js.lower:.17g} {js.upper:.17g}" limited="false" '
+                    f'damping="{arms.servo.back_emf_damping:.17g}"/>', _inertial(js.inertia)]
+            seg = length.get(js.name[:-2])
+            if seg:   # visual link along +x of the link frame (upper arm to the elbow; forearm to twice its COM)
+                tags.append(f'<geom name="{js.name}_limb" type="capsule" size="{r:.17g}" '
+                            f'fromto="0 0 0 {float(seg):.17g} 0 0" contype="0" conaffinity="0" mass="0" group="1" '
+                            f'rgba="0.6 0.6 0.65 1"/>')
+            xml.append("\n".join(tags))
+        xml.append("</body>\n" * len(chain))
+    motors = "".join(f'<motor name="{js.name}" joint="{js.name}"/>' for js in arms.joints)
+    return "\n" + "\n".join(xml), motors
 
 
 def build_mujoco_model(robot: RobotConfig, **kw):

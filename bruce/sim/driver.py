@@ -31,6 +31,7 @@ from bruce.control.joint_command import (MODE_DAMPING, MODE_PD, MODE_TORQUE, Act
                                          CommandInterpreter, CommandRules, JointCommand, Reason)
 from bruce.model.mjcf import build_mjcf
 from bruce.model.structure import CONTACT_POINTS
+from bruce.sim.arm_servos import ArmServos
 from bruce.sim.push import PUSH_BODIES, Push, push_bodies, push_forces  # Push re-exported: bruce.sim.driver.Push
 from bruce.sim.realism import Realism, load_realism
 from bruce.sim.settings import SimSettings
@@ -101,6 +102,7 @@ class MujocoDriver:
         self.diverged: tuple[float, str] | None = None   # (sim time, MuJoCo's message) once the physics diverged
         self.seesaw_target = 0.0
         self.realism = Realism(load_realism())   # sensor noise, quantization, latency ([realism]; off: unchanged)
+        self.arms = ArmServos.attach(self.model, robot)   # the arm servos (issue 25); None with lumped arms
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -118,6 +120,8 @@ class MujocoDriver:
         d.qpos[3:7] = [1.0, 0.0, 0.0, 0.0]
         d.qpos[7:12] = legs
         d.qpos[12:17] = legs
+        if self.arms is not None:
+            self.arms.reset(d)
         d.qpos[2] = 0.0
         mujoco.mj_kinematics(m, d)
         z_sole = min(d.site(f"{p}_{leg}").xpos[2] for p, leg in CONTACT_POINTS)
@@ -181,6 +185,8 @@ class MujocoDriver:
             if self._seesaw:
                 d.ctrl[10] = self.seesaw_target
             self._apply_pushes(t_before)
+            if self.arms is not None:
+                self.arms.apply(d)
             mujoco.mj_step(m, d)
             self.check_divergence(t_before)
 
