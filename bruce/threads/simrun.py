@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import argparse
 import time
-from typing import Any
+from typing import Any, Callable
 
 from bruce.control.sensor_health import describe
 
@@ -98,9 +98,11 @@ def summary_from_result(scenario, result: dict, wall_s: float, stats: dict, tota
 
 
 def run_inline_scenario(robot, scenario, settings=None, gait: str = "walk",
-                        corrupt: dict[str, list[tuple[float, float]]] | None = None) -> tuple[Any, dict]:
+                        corrupt: dict[str, list[tuple[float, float]]] | None = None,
+                        wrap: Callable[[Any], Any] | None = None) -> tuple[Any, dict]:
     """Run a scenario with the inline runner; returns ``(driver_component, summary)``. ``corrupt``: per component,
-    windows ``(t, duration)`` in which its outputs are NaN (fault injection)."""
+    windows ``(t, duration)`` in which its outputs are NaN (fault injection). ``wrap``: called on the driver and on
+    each component, the runner steps what it returns (``bruce bench sim`` times each step this way)."""
     from bruce.sim.settings import load_sim_settings
     from bruce.threads.inline import run_inline
     from bruce.threads.loop import Gate, fall_rule, fell_fault
@@ -116,8 +118,9 @@ def run_inline_scenario(robot, scenario, settings=None, gait: str = "walk",
         comps = make_demo_components(scenario.extra["pipeline"], robot)
     n = int(round(scenario.duration / settings.control_dt))
     gate = Gate(None, fall_rule())          # the process driver's gate: a fall damps at the same tick
+    stepped = (drv, comps) if wrap is None else (wrap(drv), [wrap(c) for c in comps])
     t0 = time.perf_counter()
-    run_inline(drv, comps, n, gate=gate)
+    run_inline(*stepped, n, gate=gate)
     wall = time.perf_counter() - t0
     fell = fell_fault(gate)
     return drv, summarize(drv, scenario, wall, faults=[fell] if fell else [])

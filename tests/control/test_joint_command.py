@@ -116,3 +116,32 @@ def test_joint_command_round_trip_and_views():
     a = ci.step(c, written_ns=7, now_ns=7)
     c.tau_ff[:] = 99.0                               # the sender's buffer changes: the accepted copy does not
     assert a.tau_ff[3] == 3.0
+
+
+@pytest.mark.parametrize("mode", [MODE_PD, MODE_TORQUE, MODE_DAMPING])
+def test_torque_into_buffers_equals_the_expression_bit_for_bit(mode):
+    """The law evaluated into preallocated buffers (the MuJoCo driver, every physics step) gives the torques of
+    ``clip(tau_ff + kp (q_ref - q) + kd (dq_ref - dq), -tau_max, tau_max)`` (``-damping_kd dq`` when damping) bit
+    for bit, saturated and non-finite entries included."""
+    rng = np.random.default_rng(7)
+    ci = CommandInterpreter(RULES)
+    out, tmp = np.zeros(10), np.zeros(10)
+    for i in range(200):
+        r = rec(mode, t_ns=i)
+        for k in ("tau_ff", "q_ref", "dq_ref"):
+            r[k] = rng.normal(0.0, 8.0, 10)
+        r["kp"], r["kd"] = rng.uniform(0.0, 60.0, 10), rng.uniform(0.0, 2.0, 10)
+        a = ci.step(r, written_ns=i, now_ns=i)
+        assert a.damping == (mode == MODE_DAMPING)
+        q, dq = rng.normal(0.0, 1.0, 10), rng.normal(0.0, 30.0, 10)
+        q[i % 10] = (np.nan, np.inf, -np.inf, 0.0, -0.0)[i % 5]
+        if a.damping:
+            want = np.clip(-a.damping_kd * dq, -a.tau_max, a.tau_max)
+        elif a.mode == MODE_PD:
+            want = np.clip(a.tau_ff + a.kp * (a.q_ref - q) + a.kd * (a.dq_ref - dq), -a.tau_max, a.tau_max)
+        else:
+            want = np.clip(a.tau_ff, -a.tau_max, a.tau_max)
+        got = a.torque(q, dq, out=out, tmp=tmp)
+        assert got is out
+        for x in (got, a.torque(q, dq)):
+            assert np.array_equal(x, want, equal_nan=True) and np.array_equal(np.signbit(x), np.signbit(want))
