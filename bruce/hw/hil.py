@@ -81,6 +81,8 @@ class MujocoHil:
             if m.nu > 10:
                 d.ctrl[10] = self.sim.seesaw_target
             d.xfrc_applied[self.sim._base, :3] = self.sim._push_force(d.time)
+            if self.sim.arms is not None:      # arm bodies (#25): the simulated servos hold them here too
+                self.sim.arms.apply(d)
             self._mj.mj_step(m, d)
             self.sim.check_divergence(t_before)
         self.steps += n

@@ -135,3 +135,12 @@ def test_the_run_summary_reports_the_arm_tracking_error_only_with_arm_bodies(rob
     assert not s["fell"]
     err = s["arms"]["max_tracking_error_rad"]
     assert 0 < err < 0.05 and err == drv.arm_tracking_max
+
+
+def test_the_hil_physics_holds_the_arms_too(bodies):
+    from bruce.hw.hil import MujocoHil
+
+    hil = MujocoHil(bodies)
+    hil.advance(0.2)
+    q = hil.sim.arms.read(hil.sim.data)[0]
+    assert np.abs(q - hil.sim.arms.goal).max() < 0.01
