@@ -145,9 +145,11 @@ def cmd_nominal(args: argparse.Namespace) -> int:
     if args.json:
         print_json(out)
     else:
-        print(f"omega = {g.omega:.6g} 1/s, T_s = {ts:g} s, T_f = {tf:g} s")
+        print(f"nominal gait {args.gait}: omega {g.omega:.4f} 1/s (CoM height {h:g} m), stance T_s {ts:g} s, "
+              f"flight T_f {tf:g} s, at vx {args.vx:+g} m/s, vy {args.vy:+g} m/s")
         for leg in ("left", "right"):
-            print(f"{leg:>5} cycle: L = {out['L'][leg]}, b = {out['b'][leg]}, cdot = {out['cdot'][leg]}")
+            print(f"  {leg:>5} stance: step L {_xy(out['L'][leg])} m, DCM offset b {_xy(out['b'][leg])} m, "
+                  f"lift-off CoM velocity {_xy(out['cdot'][leg])} m/s")
     return 0
 
 
@@ -209,6 +211,15 @@ def cmd_step(args: argparse.Namespace) -> int:
     if args.json:
         print_json(out)
     else:
-        for k, v in out.items():
-            print(f"{k}: {v}")
+        print(f"step plan from tau {args.tau:g} s on the {args.stance} foot: {plan.status} (OSQP "
+              f"{plan.osqp_status}, {plan.iterations} iterations); stance T_s {plan.T_s:.3f} s, flight T_f "
+              f"{plan.T_f:.3f} s, remaining {plan.T_remaining:.3f} s")
+        for k, (p, b_, bn) in enumerate(zip(plan.footholds, plan.dcm_offsets, plan.dcm_offsets_nom)):
+            print(f"  step {k + 1}: foothold {_xy(p)} m, DCM offset {_xy(b_)} m (nominal {_xy(bn)} m)")
+        print("  largest constraint violations: " + ", ".join(f"{k} {v:.1e}" for k, v in res.items()))
     return 0 if plan.status == "solved" else 1
+
+
+def _xy(v: Any) -> str:
+    """A planar vector for a person: ``(+0.000, -0.130)``."""
+    return "(" + ", ".join(f"{float(x):+.3f}" for x in v) + ")"

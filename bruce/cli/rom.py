@@ -105,9 +105,29 @@ def cmd_push(args: argparse.Namespace) -> int:
     if args.json:
         print_json(out)
     else:
-        for k, v in out.items():
-            print(f"{k}: {v}")
+        print(push_summary(out))
     return 0
+
+
+def _opt(v: float | None, fmt: str, unit: str, none: str = "-") -> str:
+    return none if v is None else f"{v:{fmt}} {unit}"
+
+
+def push_summary(o: dict[str, Any]) -> str:
+    """The result of ``bruce rom push`` for a person (the style of ``bruce sim``'s summary; ``--json`` has it all)."""
+    timing = "fixed timing" if o["fixed_timing"] else "optimized timing"
+    verdict = "survived" if o["survived"] else f"FELL at t = {o['t_fell']:.2f} s"
+    fx, fy = o["fall_threshold"]
+    lines = [f"push {o['force']:g} N at {o['angle_deg']:g} deg on gait {o['gait']} (preview N = {o['preview']}, "
+             f"{timing}): {verdict}",
+             f"  steps after the push {o['steps']}, max DCM offset {o['max_dcm_offset']:.3f} m "
+             f"(fall threshold x {fx:.3f} m, y {fy:.3f} m), recovery "
+             + _opt(o["recovery_time"], ".2f", "s", "not within the run"),
+             f"  shortest stance {_opt(o['min_T_s'], '.3f', 's')}, shortest flight after the push "
+             f"{_opt(o['min_T_f_after_push'], '.3f', 's')}; QP solves {o['qp_solves']}, failures {o['qp_failures']}"]
+    if "plot" in o:
+        lines.append(f"  plot: {o['plot']}")
+    return "\n".join(lines)
 
 
 def cmd_region(args: argparse.Namespace) -> int:
