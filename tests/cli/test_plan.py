@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 
 import pytest
 
@@ -57,3 +58,12 @@ def test_bad_input_exits_2_with_one_line(cli, args):
     assert len(lines) == 1, r.stderr
     assert "error" in lines[0]
     assert r.stdout == ""
+
+
+@pytest.mark.parametrize("argv", [("plan", "nominal", "--vx", "0.3"), ("plan", "step"),
+                                  ("rom", "push", "--force", "10", "--duration", "3")])
+def test_human_output_has_units_and_no_python_reprs(cli, argv):
+    r = cli(*argv)
+    assert r.returncode == 0, r.stderr
+    assert not re.search(r"\b(True|False|None)\b|\d\.\d{7,}|\{'|\[\[", r.stdout), r.stdout
+    assert " m" in r.stdout and " s" in r.stdout
