@@ -197,7 +197,7 @@ def _clean_after_supervisor(ns: str, parent: int) -> None:
         return
     import posix_ipc
 
-    for n in ("supervisor", "user"):
+    for n in ("supervisor", "user", "arms_command"):
         try:
             posix_ipc.unlink_shared_memory(f"/bruce.{ns}.{n}")
         except posix_ipc.ExistentialError:
@@ -276,6 +276,15 @@ def _publish(outs: dict[str, Segment], records: dict[str, np.void], tick: int, t
             outs[n].write(rec, t_ns=t_ns)
 
 
+def _attach_if_there(name: str, ns: str) -> Segment | None:
+    """An optional input: the segment if it exists now (the supervisor creates ``arms_command`` before it spawns
+    the driver, only for an operator-driven stack with arm bodies), else None (never waited for)."""
+    try:
+        return Segment.attach(name, SCHEMAS[name], namespace=ns)
+    except ShmError:
+        return None
+
+
 def drive(comp, outs, ins, args, health: LoopHealth, gate: Gate, stop) -> dict[str, Any]:
     """The driver's loop, the stack's clock: lockstep (wait for each command) or real time (absolute deadlines)."""
     n_ticks = int(round(args.duration / comp.settings.control_dt))
@@ -285,6 +294,7 @@ def drive(comp, outs, ins, args, health: LoopHealth, gate: Gate, stop) -> dict[s
     _publish(outs, recs, 0, 0)
     cmd_seg = ins["command_joints"]
     sup = Segment.attach("supervisor", SCHEMAS["supervisor"], namespace=args.robot, timeout=5.0)
+    arms_seg = _attach_if_there("arms_command", args.robot) if "arms" in outs else None   # operator arm goals
     lock = LockstepClock(cmd_seg, stop)
     clock = RealtimeClock(1.0 / comp.settings.control_dt)
     slow = SlowInjection(args.slow)
@@ -328,6 +338,9 @@ def drive(comp, outs, ins, args, health: LoopHealth, gate: Gate, stop) -> dict[s
         else:
             inputs = {"command_joints": rec, "state": ins["state"].read()[0], "plan": ins["plan"].read()[0]}
         written.update({"state": written["command_joints"], "plan": written["command_joints"]})
+        if arms_seg is not None:
+            a_rec, a_seq, _ = arms_seg.read()
+            inputs["arms_command"] = a_rec if a_seq > 0 else None
         damp = gate.apply(inputs)
         recs = gate.filter_outputs(driver_step(comp, k + 1, comp.t, inputs, written, now, damp))
         slow(comp.t)
@@ -345,6 +358,8 @@ def drive(comp, outs, ins, args, health: LoopHealth, gate: Gate, stop) -> dict[s
             clock.wait()
     wall = time.monotonic() - t_wall0
     sup.close()
+    if arms_seg is not None:
+        arms_seg.close()
     m = comp.metrics.summary()
     flags = 0
     for f in comp.log.sensor_faults:

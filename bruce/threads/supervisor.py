@@ -34,14 +34,15 @@ from typing import Any, Callable
 
 import numpy as np
 
-from bruce.config import load_runtime
+from bruce.config import load_robot, load_runtime
 from bruce.enums import ProcState, Source, UserMode
 from bruce.errors import UserError
+from bruce.model.arms import load_arms
 from bruce.shm import Segment
 from bruce.shm.admin import remove, scan
 from bruce.shm.errors import ShmError
 from bruce.shm.names import list_segments
-from bruce.shm.schemas import SCHEMAS
+from bruce.shm.schemas import ARM_JOINTS, SCHEMAS
 from bruce.threads.loop import LOOP, loop_segment_name
 from bruce.threads.overrun import FaultKind
 from bruce.threads.rt import apply_realtime, normal_scheduling
@@ -529,6 +530,10 @@ def _run(spec: StackSpec, ctrl_c: _OneInterrupt) -> RunResult:
         # inside the try: a user segment held by another writer fails the launch through stop() like any other
         if spec.scenario is None:
             _create_user_segment(ns)
+            robot = load_robot()
+            arms = load_arms(robot) if robot.arms else None
+            if arms is not None and arms.bodies:   # the operator's arm goals (#25): `bruce shm set arms_command`
+                _create_arms_command_segment(ns, arms.hold)
         elif spec.driver == "hardware":      # the launcher is the operator, on the wall clock
             user = Segment.create("user", SCHEMAS["user"], namespace=ns)
             user.write(SCHEMAS["user"].record(mode=int(UserMode.STAND), source=int(Source.SCRIPT),
@@ -699,6 +704,19 @@ def _create_user_segment(ns: str) -> None:
     rec["t_ns"] = time.monotonic_ns()
     u.write(rec)
     u.close(unlink=False)
+
+
+def _create_arms_command_segment(ns: str, hold: np.ndarray) -> None:
+    """Create the operator's ``arms_command`` segment (``active`` 0: the arms hold the configured posture; the goal
+    fields hold it too, so that `bruce shm set arms_command active=1 r_elbow=1.2` moves one joint) and release it,
+    as :func:`_create_user_segment` does for ``user``; the driver reads it (issue 25)."""
+    a = Segment.create("arms_command", SCHEMAS["arms_command"], namespace=ns, unlink_on_exit=False)
+    rec = SCHEMAS["arms_command"].zeros()
+    for name, q in zip(ARM_JOINTS, hold):
+        rec[name] = q
+    rec["t_ns"] = time.monotonic_ns()
+    a.write(rec)
+    a.close(unlink=False)
 
 
 def check_runner(runner: str) -> None:

@@ -144,3 +144,49 @@ def test_the_hil_physics_holds_the_arms_too(bodies):
     hil.advance(0.2)
     q = hil.sim.arms.read(hil.sim.data)[0]
     assert np.abs(q - hil.sim.arms.goal).max() < 0.01
+
+
+def test_an_operator_moves_the_simulated_arms_with_shm_set(tmp_path):
+    """`bruce launch sim` (operator-driven, arm bodies): the supervisor creates `arms_command`, `bruce shm set
+    arms_command active=1 r_elbow=1.2` reaches the driver's servos, and `arms` shows the elbow there."""
+    import shutil
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    from bruce.config import config_dir
+
+    cfg = tmp_path / "config"
+    shutil.copytree(config_dir(), cfg)
+    text = (cfg / "robot.toml").read_text()
+    (cfg / "robot.toml").write_text(text.replace('\nmodel = "lumped"', '\nmodel = "bodies"', 1))
+    env = {**os.environ, "BRUCE_CONFIG_DIR": str(cfg)}
+    bruce = shutil.which("bruce") or str(Path(sys.executable).parent / "bruce")
+    ns = f"armsop{os.getpid()}"
+    p = subprocess.Popen([bruce, "launch", "sim", "--runner", "lockstep", "--robot", ns], env=env,
+                         stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True, start_new_session=True)
+    try:
+        end = time.monotonic() + 300                     # hang guards only
+        line = ""
+        while "stack running" not in line and time.monotonic() < end:
+            line = p.stderr.readline()
+            assert line or p.poll() is None, "launch exited before the stack ran"
+        r = subprocess.run([bruce, "shm", "set", "arms_command", "active=1", "r_elbow=1.2", "--robot", ns],
+                           env=env, capture_output=True, text=True, timeout=120)
+        assert r.returncode == 0, r.stderr
+        seg = Segment.attach("arms", ARMS, namespace=ns)
+        try:
+            rec = seg.read()[0]
+            while not (rec["q_goal"][2] == 1.2 and abs(rec["q"][2] - 1.2) < 0.01) and time.monotonic() < end:
+                time.sleep(0.05)
+                rec = seg.read()[0]
+        finally:
+            seg.close()
+        assert rec["q_goal"][2] == 1.2 and abs(rec["q"][2] - 1.2) < 0.01, rec
+        assert rec["q_goal"][5] == pytest.approx(-0.5)   # the others stay at the held posture
+    finally:
+        os.killpg(p.pid, signal.SIGINT)
+        p.wait(timeout=120)
+    assert [f for f in os.listdir("/dev/shm") if f.startswith(f"bruce.{ns}.")] == []
