@@ -18,7 +18,7 @@ import numpy as np
 import pinocchio as pin
 
 from bruce.config import LEGS, RobotConfig
-from bruce.model.arms import N_ARM_JOINTS, load_arms, torso_inertia
+from bruce.model.arms import N_ARM_JOINTS, arm_links_in_base, composite, load_arms, torso_inertia
 from bruce.model.structure import foot_points, leg_joints
 
 NQ = 17
@@ -70,6 +70,16 @@ def locked_arms_model(robot: RobotConfig, q_arms: np.ndarray | None = None) -> p
     model.name = robot.name
     model.armature[6:] = np.tile(robot.actuators.joint_armature, 2)
     return model
+
+
+def set_arm_posture(model: pin.Model, robot: RobotConfig, q_arms: np.ndarray) -> None:
+    """Move the locked arms of ``model`` (:func:`locked_arms_model` / :func:`build_model` with arm bodies) to
+    ``q_arms`` (6 rad) in place: the base body's inertia becomes torso + arms at ``q_arms`` (about 50 us, no
+    rebuild), as :func:`locked_arms_model` would build it. Quasi-static: the arms' own velocity is not in the
+    model. For a controller that follows the measured arm posture (issue 25; not wired into the stack yet)."""
+    arms = load_arms(robot)
+    whole = composite([torso_inertia(robot, arms), *arm_links_in_base(arms, np.asarray(q_arms, float))])
+    model.inertias[1] = _pin_inertia(whole)
 
 
 def _legs_model(robot: RobotConfig, base_inertia) -> pin.Model:

@@ -105,3 +105,20 @@ def test_model_check_covers_the_arms(robot):
 def test_a_bad_arms_table_is_one_config_error(robot, change, match):
     with pytest.raises(ConfigError, match=match):
         load_arms(_with_arms(robot, **change))
+
+
+def test_moving_the_locked_arms_in_place_equals_locking_them_there(robot):
+    from bruce.model.pin_model import locked_arms_model, set_arm_posture
+
+    bodies = _with_arms(robot, model="bodies")
+    q_arms = np.array([0.8, 1.2, 1.0, -0.3, -1.0, -1.4])
+    moved = build_model(bodies)
+    set_arm_posture(moved, bodies, q_arms)
+    there = locked_arms_model(bodies, q_arms)
+    q = neutral_q(robot, 0.4)
+    v = np.random.default_rng(3).normal(size=NV)
+    dm, dt = moved.createData(), there.createData()
+    assert np.abs(pin.crba(moved, dm, q) - pin.crba(there, dt, q)).max() < 1e-12
+    assert np.abs(pin.nle(moved, dm, q, v) - pin.nle(there, dt, q, v)).max() < 1e-12
+    held = build_model(bodies)
+    assert np.abs(pin.centerOfMass(moved, dm, q) - pin.centerOfMass(held, held.createData(), q)).max() > 1e-3
