@@ -403,13 +403,24 @@ class RecordGuard:
         self.last = schema.zeros()
         self.faults = 0
         self.last_error = ""
+        # the bytes of the checked fields: the verdict of check_record is a function of them alone, so a record whose
+        # checked bytes are those of the last valid one is valid without the per-field checks (~30 us for ``user``,
+        # re-sent every tick with a new stamp and the same command)
+        dt = schema.dtype
+        self._checked = np.concatenate([np.arange(dt.fields[n][1], dt.fields[n][1] + dt.fields[n][0].itemsize)
+                                        for _, n, _ in schema.checks] or [np.zeros(0, int)])
+        self._valid_key: bytes | None = None
 
     def accept(self, rec: np.void) -> np.void:
-        err = check_record(self.schema, rec)
-        if err:
-            self.faults += 1
-            self.last_error = err
-            return self.last
+        key = np.frombuffer(rec, np.uint8)[self._checked].tobytes() \
+            if isinstance(rec, np.void) and rec.dtype == self.schema.dtype else None
+        if key is None or key != self._valid_key:
+            err = check_record(self.schema, rec)
+            if err:
+                self.faults += 1
+                self.last_error = err
+                return self.last
+            self._valid_key = key
         self.last = np.array(rec, dtype=self.schema.dtype)[()]  # a copy: the caller may reuse its buffer
         return rec
 

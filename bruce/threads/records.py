@@ -52,10 +52,22 @@ class StateView:
     use). Call :meth:`load` with each new record."""
 
     def __init__(self) -> None:
+        self._rec: np.void | None = None
         z = STATE.zeros()
         self.load(z)
 
     def load(self, rec: np.void) -> "StateView":
+        if rec is self._rec:
+            # the same record object as last time (the inline runner passes the estimator's own record, rewritten
+            # in place): the array attributes are views of it and already hold the new values; refresh the copies
+            self.t = 0.0
+            pf, vf = self._foot
+            self.p_wc = pf[:, :2].reshape(4, 3)
+            self.v_wc = vf[:, :2].reshape(4, 3)
+            self.contacts = rec["contact"].astype(bool)
+            self.omega = float(rec["omega"])
+            return self
+        self._rec = rec
         self.t = 0.0
         self.p_wb = rec["p_wb"]
         self.R_wb = rec["R_wb"]
@@ -64,7 +76,7 @@ class StateView:
         self.p_com = rec["p_wcom"]
         self.v_com = rec["v_wcom"]
         self.dcm = rec["dcm"]
-        pf, vf = rec["p_w_foot"], rec["v_w_foot"]
+        pf, vf = self._foot = rec["p_w_foot"], rec["v_w_foot"]
         self.p_wm = pf[:, _POINT["mid"]]
         self.v_wm = vf[:, _POINT["mid"]]
         self.p_wa = pf[:, _POINT["ankle"]]
@@ -81,15 +93,21 @@ class StateView:
         return self
 
 
+_USER_AT = {name: i for i, name in enumerate(USER.dtype.names)}   # field -> position in ``rec.item()``
+
+
 def user_to_command(rec: np.void, out: OperatorCommand) -> OperatorCommand:
-    """Read a ``user`` record (already validated by whoever wrote it) into an :class:`OperatorCommand`."""
-    out.mode = int(rec["mode"])
-    out.walk = bool(rec["walk"])
-    out.vx, out.vy, out.yaw_rate = float(rec["vx"]), float(rec["vy"]), float(rec["yaw_rate"])
-    out.dz_com = float(rec["dz_com"])
-    out.roll, out.pitch, out.yaw = float(rec["roll"]), float(rec["pitch"]), float(rec["yaw"])
-    out.estop = bool(rec["estop"])
-    out.gait = int(rec["gait"])
+    """Read a ``user`` record (already validated by whoever wrote it) into an :class:`OperatorCommand`. The fields
+    come from one ``rec.item()`` (Python ints and floats, the values ``int()``/``float()`` of each field give) instead
+    of a dozen field lookups."""
+    v, at = rec.item(), _USER_AT
+    out.mode = int(v[at["mode"]])
+    out.walk = bool(v[at["walk"]])
+    out.vx, out.vy, out.yaw_rate = float(v[at["vx"]]), float(v[at["vy"]]), float(v[at["yaw_rate"]])
+    out.dz_com = float(v[at["dz_com"]])
+    out.roll, out.pitch, out.yaw = float(v[at["roll"]]), float(v[at["pitch"]]), float(v[at["yaw"]])
+    out.estop = bool(v[at["estop"]])
+    out.gait = int(v[at["gait"]])
     return out
 
 

@@ -162,3 +162,26 @@ def test_validate_update_never_keeps_an_invalid_base_field():
     assert bad == ["mode", "pitch"] and check_record(USER, clean) == ""
     new = validate_user_update({"vy": 0.1}, base=base)
     assert check_record(USER, new) == "" and float(new["vx"]) == 0.1 and float(new["pitch"]) == 0.0
+
+
+def test_record_guard_verdicts_equal_check_record_when_it_skips_repeats():
+    """The guard skips the per-field checks for a record whose checked fields are those of the last valid one (the
+    ``user`` record re-sent every tick with a new stamp): its verdicts stay those of ``check_record``, and the last
+    valid record it falls back to is the newest one accepted."""
+    from bruce.shm.schemas import USER, RecordGuard, check_record
+
+    g = RecordGuard(USER)
+    seq = []
+    for t_ns, mode, vx, pitch in ((1, 1, 0.2, 0.0), (2, 1, 0.2, 0.0), (3, 1, 0.2, np.nan), (4, 1, 0.2, 0.0),
+                                  (5, 99, 0.2, 0.0), (6, 1, 0.2, 0.0), (7, 1, 0.25, 0.0), (8, 1, 0.25, 0.0)):
+        r = USER.record(t_ns=t_ns, mode=mode, vx=vx)
+        r["pitch"] = pitch
+        seq.append(r)
+    faults = 0
+    for r in seq:
+        ok = check_record(USER, r) == ""
+        got = g.accept(r)
+        faults += not ok
+        assert (got is r) == ok and g.faults == faults
+        assert int(g.last["t_ns"]) == (int(r["t_ns"]) if ok else int(got["t_ns"]))
+    assert faults == 2 and int(g.last["t_ns"]) == 8
