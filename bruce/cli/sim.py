@@ -7,10 +7,10 @@ import argparse
 import os
 import sys
 
-import numpy as np
 
 from bruce.cli.common import finite_float, gait_name_arg, output_file, run_duration
 from bruce.errors import UserError
+from bruce.sim.run_plot import plot_run
 
 RUNNERS = ("inline", "lockstep", "realtime")
 
@@ -112,51 +112,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_scenario_arguments(p, default_runner="lockstep")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of --random-pushes (default 0)")
     p.set_defaults(func=run)
-
-
-def plot_run(log: dict[str, np.ndarray], summary: dict, path: str) -> None:
-    """Figure in the style of dissertation fig. 4.4: (a) CoM, DCM and feet in the plane, (b) planned step duration
-    over time with stance shading and push markers."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, (a, b) = plt.subplots(2, 1, figsize=(9, 7.5), gridspec_kw={"height_ratios": [1.3, 1]})
-    com, dcm, feet = log["com"], log["dcm_est"], log["feet"]
-    a.plot(com[:, 0], com[:, 1], label="CoM (truth)", lw=1.5)
-    a.plot(dcm[:, 0], dcm[:, 1], label="DCM (estimated)", lw=1.0, alpha=0.8)
-    for leg, (name, col) in enumerate((("right foot", "tab:green"), ("left foot", "tab:orange"))):
-        on = log["contact"][:, leg]
-        a.plot(feet[on, leg, 0], feet[on, leg, 1], ".", ms=2, color=col, label=name)
-    for p in summary["pushes"]:
-        k = int(np.searchsorted(log["t"], p["t"]))
-        if k < len(com):
-            ang = np.deg2rad(p["angle"])
-            a.annotate("", xy=(com[k, 0], com[k, 1]),
-                       xytext=(com[k, 0] - 0.08 * np.cos(ang), com[k, 1] - 0.08 * np.sin(ang)),
-                       arrowprops=dict(arrowstyle="->", color="red"))
-    a.set_xlabel("x [m]")
-    a.set_ylabel("y [m]")
-    a.set_aspect("equal", adjustable="datalim")
-    a.legend(loc="upper left", fontsize=8)
-    a.set_title(f"{summary['scenario']}: fell={summary['fell']}, steps={summary['steps']}, "
-                f"v={summary['mean_velocity'][0]:.2f} m/s")
-    t = log["t"]
-    st = log["stance_plan"]
-    T = np.where(st >= 0, log["T_step_plan"], np.nan)
-    b.plot(t, T, color="k", lw=1.2, label="planned step duration T_s")
-    for leg, col in ((0, "tab:green"), (1, "tab:orange")):
-        b.fill_between(t, 0, 1, where=st == leg, color=col, alpha=0.25, transform=b.get_xaxis_transform(),
-                       label=("right" if leg == 0 else "left") + " stance")
-    for p in summary["pushes"]:
-        b.axvspan(p["t"], p["t"] + p["duration"], color="gray", alpha=0.5)
-    b.set_xlabel("t [s]")
-    b.set_ylabel("T_s [s]")
-    b.legend(loc="upper right", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def corrupt_windows(args: argparse.Namespace) -> dict[str, list[tuple[float, float]]]:

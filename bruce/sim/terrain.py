@@ -70,18 +70,34 @@ def with_seed(name: str, seed: int | None) -> str:
     return name.partition("@")[0] if seed is None else f"{name.partition('@')[0]}@{int(seed)}"
 
 
-def slats_xml(p: dict[str, Any]) -> str:
-    """Random boxes of fixed height across the walking direction (dissertation fig. 4.7a)."""
+def slat_boxes(p: dict[str, Any]) -> list[tuple[float, float, float, float]]:
+    """The slats as ``(x_start, length, width, height)`` [m], world frame, centred on y = 0 (from ``p["seed"]``)."""
     rng = np.random.default_rng(int(p.get("seed", 1)))
     h = float(p["height"])
     x = float(p["start_x"])
-    parts = []
-    for i in range(int(p["count"])):
+    out = []
+    for _ in range(int(p["count"])):
         length = rng.uniform(*p["length_range"])
-        parts.append(f'<geom name="slat{i}" type="box" size="{length / 2:.5f} {p["width"] / 2:.5f} {h / 2:.5f}" '
-                     f'pos="{x + length / 2:.5f} 0 {h / 2:.5f}" rgba="0.6 0.45 0.3 1" contype="0" conaffinity="1" friction="1.0 0.02 0.001"/>')
+        out.append((x, float(length), float(p["width"]), h))
         x += length + rng.uniform(*p["gap_range"])
-    return "\n".join(parts)
+    return out
+
+
+def slats_xml(p: dict[str, Any]) -> str:
+    """Random boxes of fixed height across the walking direction (dissertation fig. 4.7a)."""
+    return "\n".join(
+        f'<geom name="slat{i}" type="box" size="{length / 2:.5f} {w / 2:.5f} {h / 2:.5f}" '
+        f'pos="{x + length / 2:.5f} 0 {h / 2:.5f}" rgba="0.6 0.45 0.3 1" contype="0" conaffinity="1" '
+        'friction="1.0 0.02 0.001"/>' for i, (x, length, w, h) in enumerate(slat_boxes(p)))
+
+
+def slats_of(spec: str, params: dict[str, Any]) -> list[tuple[float, float, float, float]]:
+    """:func:`slat_boxes` of a terrain spec ``NAME[@SEED]`` (empty unless the terrain is ``slats``)."""
+    name, seed = parse_spec(spec)
+    if name != "slats":
+        return []
+    p = params.get(name, {})
+    return slat_boxes(dict(p, seed=int(p.get("seed", 1)) if seed is None else seed))
 
 
 def seesaw_xml(p: dict[str, Any]) -> tuple[str, str]:
