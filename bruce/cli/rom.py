@@ -96,7 +96,7 @@ def cmd_push(args: argparse.Namespace) -> int:
     out.update({"force": args.force, "angle_deg": args.angle, "preview": args.preview or g.preview,
                 "fixed_timing": args.fixed_timing, "gait": g.name})
     if args.plot:
-        from bruce.control.rom.plot import plot_push
+        from bruce.analysis.rom_plot import plot_push
 
         mode = "fixed timing" if args.fixed_timing else "optimized timing"
         plot_push(res, args.plot, f"push {args.force:g} N at {args.angle:g} deg, N = {out['preview']}, {mode}: "
@@ -155,7 +155,7 @@ def cmd_region(args: argparse.Namespace) -> int:
                 "preview": args.preview or g.preview, "fixed_timing": args.fixed_timing, "tol": args.tol,
                 "gait": g.name})
     if args.plot:
-        from bruce.control.rom.plot import plot_region
+        from bruce.analysis.rom_plot import plot_region
 
         label = f"N={out['preview']}, {'fixed' if args.fixed_timing else 'optimized'} timing"
         plot_region(out["angles_deg"], {label: (out["max_force_sim"], out["max_force_theory"])}, args.plot)

@@ -1,4 +1,5 @@
-"""Figures of the reduced-order experiments (matplotlib, Agg backend, written to a file; never shown).
+"""Figures of the reduced-order experiments (matplotlib, Agg backend, written to a file; never shown). They live
+here, not in :mod:`bruce.control.rom`, so that the controllers' package stays pure (no files written).
 
 ``plot_push``: figure 3.7 style, CoM/DCM/feet in the plane, lateral positions over time with stance shading (amber
 left, green right, darker in stance than in flight; gray = push), lateral velocity, solved T_s* and T_f* over time.
