@@ -20,7 +20,8 @@ from __future__ import annotations
 import numpy as np
 
 from bruce import GRAVITY
-from bruce.config import LEGS, RobotConfig
+from bruce.config import RobotConfig
+from bruce.enums import LEGS
 from bruce.model.arms import ArmsConfig, load_arms, torso_inertia
 from bruce.model.structure import foot_points, leg_joints
 

@@ -17,7 +17,8 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from bruce.config import LEGS, RobotConfig
+from bruce.config import RobotConfig
+from bruce.enums import LEGS
 from bruce.model.arms import N_ARM_JOINTS, arm_links_in_base, composite, load_arms, torso_inertia
 from bruce.model.structure import foot_points, leg_joints
 
