@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from bruce.shm.schemas import CommandMode  # the one numbering of command modes (shm < control)
+from bruce.enums import CommandMode  # the one numbering of command modes
 
 N_JOINTS = 10
 MODE_DAMPING = int(CommandMode.DAMPING)

@@ -8,14 +8,13 @@ from typing import Mapping
 
 import numpy as np
 
-from bruce.config import LEGS, RobotConfig, check_keys, load_toml, number
+from bruce.config import RobotConfig, check_keys, load_toml, number
 from bruce.control.walking import OperatorCommand, WalkingController, WalkingParams
-from bruce.enums import UserMode
+from bruce.enums import LEGS, UserMode
 from bruce.errors import ConfigError
 from bruce.shm.schemas import PLAN, USER, RecordGuard
 from bruce.threads.component import Component
 from bruce.threads.records import StateView, user_to_command, walking_to_plan
-
 
 WALKING_RANGES: dict[str, tuple[float, float]] = {
     "shift_time": (0.0, 5.0), "shift_fraction": (0.0, 1.0), "settle_time": (0.0, 5.0), "vx_max": (0.0, 2.0),
