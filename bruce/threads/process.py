@@ -158,7 +158,7 @@ def run(args: argparse.Namespace) -> int:
         # fault the supervisor reads, one line, and out through the clean-up (outputs stale: the stack damps) (#19)
         if health is not None and _STOP.get("looping") and health.fault == FaultKind.NONE:
             health.raise_fault(FaultKind.SEGMENT, int(health.rec["t_ns"]), _segment_of(e, ins, outs))
-        seg_fault = True
+        seg_fault = bool(_STOP.get("looping"))   # at start-up (a name refused) the outputs go as usual
         print(f"{args.name}: {e}", file=sys.stderr, flush=True)
         return 3
     finally:

@@ -40,8 +40,8 @@ from bruce.errors import UserError
 from bruce.model.arms import load_arms
 from bruce.shm import Segment
 from bruce.shm.admin import remove, scan
-from bruce.shm.errors import ShmError
-from bruce.shm.names import list_segments
+from bruce.shm.errors import ForeignSegment, ShmError, WriterExists
+from bruce.shm.names import list_segments, shm_path
 from bruce.shm.schemas import ARM_JOINTS, SCHEMAS
 from bruce.threads.loop import LOOP, loop_segment_name
 from bruce.threads.overrun import FaultKind
@@ -166,6 +166,7 @@ class Supervisor:
             child_argv("bruce.threads.janitor", "--parent", str(os.getpid()), "--robot", self.namespace,
                        *([] if self.keep_run_dir else ["--workdir", self.workdir])),
             cwd="/", env=child_env(), stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
+        self._before = _segment_files(self.namespace)   # what a failed launch must leave: not its own
         self.seg = Segment.create("supervisor", SCHEMAS["supervisor"], namespace=self.namespace)
         self.rec = SCHEMAS["supervisor"].zeros()
         self.t_stack_ns = 0
@@ -178,6 +179,7 @@ class Supervisor:
         """Run the stack ``spec`` describes to its end (or Ctrl-C), then stop and clean up everything."""
         spec.check()
         _refuse_live_writer(spec.namespace)
+        _refuse_held_names(spec.namespace)
         ctrl_c = _OneInterrupt()
         old = signal.signal(signal.SIGINT, ctrl_c) if _main_thread() else None
         try:
@@ -383,19 +385,25 @@ class Supervisor:
                 signal.signal(signal.SIGINT, old)
 
     def _remove_own(self) -> list[str]:
-        """Unlink the namespace's segments written by this process, its children or its recorder (alive or not);
-        returns those that could not be removed. Another process's segment (a second stack's child, a
-        ``bruce shm set`` or teleop writer of ``user``) is left alone, live or stale: it is not ours to judge."""
+        """Unlink the namespace's segments this launch created (files that were not there when it started, closed
+        ones included: a closed writer leaves no pid) or that its processes write; returns those that could not be
+        removed. Another process's segment (a second stack's child, a ``bruce shm set`` or teleop writer of
+        ``user``, a file of another user) is left alone: it is not ours to judge."""
         ours = {os.getpid(), *(c.proc.pid for c in self.children)}
         if self.recorder is not None:
             ours.add(self.recorder.pid)
+        now = _segment_files(self.namespace)
         left = []
         for e in scan(self.namespace):
-            if e.status is not None and int(e.status.writer_pid) in ours:
-                try:
-                    remove(self.namespace, e.name)
-                except ShmError:
-                    left.append(e.name)
+            writer = int(e.status.writer_pid) if e.status is not None else 0
+            other_live = e.state == "live" and writer not in ours
+            created = e.name in now and self._before.get(e.name) != now[e.name]
+            if e.foreign or other_live or not (created or writer in ours):
+                continue
+            try:
+                remove(self.namespace, e.name)
+            except ShmError:
+                left.append(e.name)
         return left
 
     def stats(self) -> dict[str, Any]:
@@ -679,6 +687,31 @@ def _inject(sup: Supervisor, proc_name: str, kind: str) -> None:
         deadline = time.monotonic() + 5.0
         while not _is_stopped(c.proc.pid) and time.monotonic() < deadline:
             time.sleep(0.001)
+
+
+def _segment_files(ns: str) -> dict[str, int]:
+    """The namespace's segment files: name -> inode."""
+    out = {}
+    prefix = f"bruce.{ns}."
+    for f in os.listdir("/dev/shm"):
+        if f.startswith(prefix):
+            try:
+                out[f[len(prefix):]] = os.stat(f"/dev/shm/{f}").st_ino
+            except FileNotFoundError:
+                pass
+    return out
+
+
+def _refuse_held_names(ns: str) -> None:
+    """Before anything is created: a segment name of the namespace that another user holds, or that a live process
+    writes, makes the launch fail in one line naming the file and its owner or writer (#19), instead of a child
+    failing its start-up on it. The e-stop latch is written by any tool for an instant: not a holder."""
+    for e in scan(ns):
+        if e.foreign:
+            raise ForeignSegment(e.error)
+        if e.state == "live" and e.name != "estop" and e.status is not None:
+            raise WriterExists(f"{shm_path(ns, e.name)} is written by live pid {e.status.writer_pid}, not by a stack "
+                               f"of this namespace: stop it or choose another --robot")
 
 
 def _refuse_live_writer(ns: str) -> None:

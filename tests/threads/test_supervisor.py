@@ -374,3 +374,59 @@ def test_a_chmod_of_a_live_segment_is_a_named_fault_in_shm_ls():
     assert "segment user owner/mode changed" in human.stdout, human.stdout
     assert "Traceback" not in rest, rest[-2000:]
     assert _ns_files(ns) == [] and _wait_gone(ns) == []
+
+
+def test_the_clean_up_of_a_failed_launch_removes_what_it_created_and_keeps_another_writers():
+    """The clean-up path itself (a writer that appears during the start-up is not refused up front): a launch that
+    never ran removes the segments it created, also those it closed (``user``: a closed writer leaves no pid), and
+    keeps the segment another live process created meanwhile, and a stale file that was there before it."""
+    from bruce.threads.supervisor import Supervisor, _create_user_segment
+
+    ns = f"cln{os.getpid()}"
+    code = ("import sys\nfrom bruce.shm import Segment\nfrom bruce.shm.schemas import SCHEMAS\n"
+            f"seg = Segment.create('plan', SCHEMAS['plan'], namespace={ns!r})\n"
+            "seg.write(SCHEMAS['plan'].zeros())\nprint('ready', flush=True)\nsys.stdin.readline()\n")
+    from bruce.shm import Segment
+    from bruce.shm.schemas import SCHEMAS
+
+    old = Segment.create("gains", SCHEMAS["gains"], namespace=ns, unlink_on_exit=False)
+    old.close(unlink=False)                                 # there before the launch: not the launch's to remove
+    sup = Supervisor(ns, "lockstep")
+    other = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                             text=True, cwd="/")
+    try:
+        assert other.stdout.readline().strip() == "ready"
+        _create_user_segment(ns)
+        assert sorted(_ns_files(ns)) == sorted(f"bruce.{ns}.{n}" for n in ("gains", "plan", "supervisor", "user"))
+        left = sup.stop()
+        assert left == []
+        assert sorted(_ns_files(ns)) == [f"bruce.{ns}.gains", f"bruce.{ns}.plan"]
+    finally:
+        other.kill()
+        other.wait()
+        subprocess.run([BRUCE, "shm", "reset", "--robot", ns], capture_output=True, timeout=60)
+    assert _ns_files(ns) == []
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason="needs root to give a segment file to another uid (chown)")
+def test_a_name_held_by_another_user_refuses_the_launch_in_one_line():
+    """Attack (#19): another uid pre-created one of the stack's segment names (here ``state``). The launch is refused
+    before it creates anything, in one line naming the file and its owner (it was a child's start-up failure and a
+    RuntimeError traceback, and the children's segments were left)."""
+    from bruce.shm import Segment
+    from bruce.shm.schemas import SCHEMAS
+
+    ns = f"fgn{os.getpid()}"
+    s = Segment.create("state", SCHEMAS["state"], namespace=ns, unlink_on_exit=False)
+    s.close(unlink=False)
+    path = f"/dev/shm/bruce.{ns}.state"
+    os.chown(path, 65534, -1)
+    try:
+        r = subprocess.run([BRUCE, "launch", "sim", "--runner", "lockstep", "--duration", "0.2", "--robot", ns],
+                           capture_output=True, text=True, timeout=300, cwd="/")
+        assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr[-2000:]
+        lines = r.stderr.strip().splitlines()
+        assert len(lines) == 1 and path in lines[0] and "uid 65534" in lines[0], lines
+        assert _ns_files(ns) == [f"bruce.{ns}.state"]
+    finally:
+        os.unlink(path)
