@@ -8,6 +8,13 @@ Per loop: ``overrun_fraction`` (late ticks by the overrun rule: period > late_fa
 and as the baseline measured in the same run, ``work_inline_p99_us``: the same component's step timed in one
 process on an idle stack before the hogs start (a ratio to it is what compares across machines: this machine is
 shared with other work, and its absolute figures move with that load).
+
+``host`` (``machine`` is the harness's: versions): what the stack cannot control, measured over the run: CPUs, load average before/after, whether it runs
+in a virtual machine, the **steal time** per CPU (``/proc/stat``: time the hypervisor ran something else while this
+CPU wanted to run; a SCHED_FIFO priority does not reach below the guest kernel, so a 20 ms steal is a 20 ms stall
+of every loop on that CPU), and the SCHED_FIFO/RR tasks of other programs that ran beside the stack (another
+real-time stack on the same CPUs preempts this one). ``period_max_us`` is the worst period of each loop and
+``longest_late_run`` its longest run of consecutive late ticks (the soak's two figures).
 """
 
 from __future__ import annotations
@@ -74,6 +81,65 @@ def _baseline(robot, vx: float, seconds: float) -> dict[str, dict]:
     return out
 
 
+def _steal_ms() -> list[float]:
+    """Steal time per CPU since boot [ms] (``/proc/stat`` cpuN field 8, in USER_HZ ticks)."""
+    hz = os.sysconf("SC_CLK_TCK")
+    out = []
+    with open("/proc/stat") as fh:
+        for line in fh:
+            f = line.split()
+            if f[0].startswith("cpu") and f[0] != "cpu" and len(f) > 8:
+                out.append(int(f[8]) * 1e3 / hz)
+    return out
+
+
+def _foreign_realtime(exclude: set[int]) -> list[str]:
+    """User-space SCHED_FIFO/RR processes now running that are not ``exclude`` (this benchmark and its stack)."""
+    found = []
+    for d in os.listdir("/proc"):
+        if not d.isdigit() or int(d) in exclude:
+            continue
+        try:
+            with open(f"/proc/{d}/stat") as fh:
+                st = fh.read()
+            with open(f"/proc/{d}/cmdline", "rb") as fh:
+                cmd = fh.read().replace(b"\0", b" ").decode(errors="replace").strip()
+        except OSError:
+            continue
+        fields = st[st.rindex(")") + 2:].split()
+        # fields from 3 (state) on: policy is field 41, ppid field 4; kernel threads have no command line
+        if cmd and int(fields[41 - 3]) in (1, 2) and int(fields[4 - 3]) not in exclude:
+            found.append(f"{d} {cmd[:80]}")
+    return found
+
+
+def _ours() -> set[int]:
+    """This process and every process below it."""
+    kids: dict[int, list[int]] = {}
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                with open(f"/proc/{d}/stat") as fh:
+                    st = fh.read()
+            except OSError:
+                continue
+            kids.setdefault(int(st[st.rindex(")") + 2:].split()[1]), []).append(int(d))
+    out, todo = set(), [os.getpid()]
+    while todo:
+        p = todo.pop()
+        out.add(p)
+        todo.extend(kids.get(p, []))
+    return out
+
+
+def _in_vm() -> bool:
+    try:
+        with open("/proc/cpuinfo") as fh:
+            return " hypervisor" in fh.read()
+    except OSError:
+        return False
+
+
 def run(args: argparse.Namespace) -> dict:
     from bruce.config import load_robot
     from bruce.sim.scenario import scenario, with_overrides
@@ -87,13 +153,20 @@ def run(args: argparse.Namespace) -> dict:
     hogs: list[subprocess.Popen] = []
     load0 = os.getloadavg()
 
+    seen: dict[str, set[str]] = {"foreign": set()}
+    steal0: list[float] = []
+
     def start_hogs(ns: str) -> None:   # noqa: ARG001 - when every process is ready and the clock starts
+        seen["foreign"].update(_foreign_realtime(_ours()))
+        steal0[:] = _steal_ms()
         for _ in range(args.hogs):
             hogs.append(subprocess.Popen([sys.executable, "-I", "-c", _HOG], cwd="/"))
 
     try:
         res = Supervisor.run(StackSpec(f"bench{os.getpid()}", sc, "realtime", "sim", on_running=start_hogs,
                                        policy=args.policy))
+        steal1 = _steal_ms()
+        seen["foreign"].update(_foreign_realtime(_ours()))
     finally:
         for h in hogs:
             h.kill()
@@ -118,4 +191,8 @@ def run(args: argparse.Namespace) -> dict:
             "hogs": args.hogs, "vx": args.vx, "duration_s": s["duration_s"], "distance_m": s["distance_m"],
             "realtime_factor": s["timing"]["realtime_factor"], "load_average_before": list(load0),
             "load_average_after": list(os.getloadavg()),
+            "host": {"cpus": os.cpu_count(), "virtual_machine": _in_vm(), "load_average_before": list(load0),
+                        "load_average_after": list(os.getloadavg()),
+                        "steal_ms_per_cpu": [b - a for a, b in zip(steal0, steal1)] if steal0 else None,
+                        "other_realtime_processes": sorted(seen["foreign"])},
             "note": "measured on a machine shared with other work: absolute figures move with its load"}

@@ -45,9 +45,11 @@ from bruce.threads.inline import stamp
 from bruce.threads.loop import (Gate, LockstepClock, LoopHealth, RealtimeClock, SlowInjection, attach_inputs,
                                 driver_step, fall_rule, fell_fault, parent_alive, stack_running)
 from bruce.threads.overrun import FaultKind
-from bruce.threads.rt import apply_realtime, freeze_gc, thaw_gc
+from bruce.threads.rt import apply_realtime, freeze_gc, normal_scheduling, thaw_gc
 
 _STOP = {"flag": False}
+_INITIAL_SEQ = 2
+"""Sequence number of a segment holding only the initial record its creator writes (one write: +2)."""
 
 
 def _on_signal(signum, frame) -> None:  # noqa: ARG001
@@ -129,16 +131,23 @@ def run(args: argparse.Namespace) -> int:
                             fifo=hyg is not None and hyg.policy == "fifo", priority=hyg.priority if hyg else 0)
         gate = Gate(ns, fall_rule() if args.name == "driver" else None, health)
         health.watch([*outs.values(), *ins.values()])   # Segment.verify every 0.5 s of stack time (#19)
+        if realtime:
+            # before `ready`, not after RUNNING: collecting the warmed-up heap takes 30-100 ms, and after RUNNING
+            # the driver's clock already runs (measured: the high level's first tick came 94 ms after the driver's
+            # first, BRUCE was damped for want of a command through its first 0.1 s and fell at its first steps)
+            freeze_gc(cfg)
         if args.ready_fd is not None:
             os.write(args.ready_fd, f"ready {args.name} {os.getpid()}\n".encode())
             if not args.pause_at:
                 os.close(args.ready_fd)
         stack_running(ns, stop)
         _STOP["looping"] = True      # from here a stop request ends the loop after its tick
-        if realtime:
-            freeze_gc(cfg)
         if args.name == "driver":
             result = drive(comp, outs, ins, args, health, gate, stop)
+            # the clock has stopped: the result (the log: ~100 ms of work) is written under the normal scheduler, not
+            # at the driver's priority above the low level that shares its CPU until the supervisor stops it
+            # (measured: a 100 ms low_level stall and an "overrun" fault at the end of every real-time run)
+            normal_scheduling()
             thaw_gc()
             result["loop"] = health.summary()
             if hyg is not None:
@@ -386,7 +395,12 @@ def control(comp, outs, ins, args, health: LoopHealth, gate: Gate, stop) -> None
                 continue
         else:
             clock.wait()
-            rec = trig.read()[0]
+            rec, seq, _ = trig.read()
+            if seq <= _INITIAL_SEQ:
+                # only its producer's initial record (zeros): nothing measured yet. The loops start together at
+                # RUNNING, so the first ticks of estimation can come before the driver's first publication: a state
+                # estimated from zero sensors once tripped the fall rule at t = 8 ms
+                continue
         t0 = time.monotonic_ns()
         k = int(rec["tick"])
         t_ns = int(rec["t_ns"])
