@@ -70,6 +70,7 @@ class MujocoDriver:
         self._foot_geoms = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"{p}_{leg}")
                                      for p, leg in CONTACT_POINTS])
         self._foot_index = {int(g): k for k, g in enumerate(self._foot_geoms)}   # geom id -> contact point
+        self._pyramidal = m.opt.cone == mujoco.mjtCone.mjCONE_PYRAMIDAL
         self._switch_N = np.array([robot.foot.toe_switch_N if p == "toe" else robot.foot.heel_switch_N
                                    for p, _ in CONTACT_POINTS])
         acc = m.sensor("imu_acc")
@@ -212,25 +213,37 @@ class MujocoDriver:
         """Normal force [N] on each contact geom (toe_r, heel_r, toe_l, heel_l), read-only: computed once per
         physics state (the sensors, the metrics and the log read it each tick; every MuJoCo step clears it).
 
-        The contacts' geom pairs are read from MuJoCo's ``contact.geom`` array in one call (the loop over
-        ``data.contact[i]`` objects cost ~100 us a tick); each contact touching a foot geom is still decoded by
-        ``mj_contactForce`` and added in contact order, so the sums are the ones of the per-contact loop."""
+        A contact's normal force is what ``mj_contactForce`` decodes: with the pyramidal cone and condim 3 (every
+        geom of the generated model) the sum of its four facet forces in ``efc_force``, added in the order of
+        ``mju_decodePyramid`` (its leading ``0 +`` changes at most the sign of a zero, which ``abs`` removes), so the
+        values are bit for bit those of the call (``tests/sim/test_driver.py`` compares them at every tick); any
+        other contact goes through ``mj_contactForce`` itself. The forces are
+        added per foot geom in contact order, as the former loop over ``data.contact[i]`` did (~100 us a tick)."""
         if self._contacts is None:
-            out = np.zeros(4)
+            out = [0.0, 0.0, 0.0, 0.0]
             if self.data.ncon:
-                m, d, f6, foot = self.model, self.data, self._f6, self._foot_index
-                for i, (g1, g2) in enumerate(d.contact.geom.tolist()):
+                # Python lists and floats (the same IEEE additions): for a handful of contacts, cheaper than numpy's
+                # small-array indexing and than one mj_contactForce call per contact
+                m, d, foot = self.model, self.data, self._foot_index
+                con = d.contact
+                efc = d.efc_force.tolist()
+                for i, ((g1, g2), adr, dim) in enumerate(zip(con.geom.tolist(), con.efc_address.tolist(),
+                                                             con.dim.tolist())):
                     k1, k2 = foot.get(g1), foot.get(g2)
                     if k1 is None and k2 is None:
                         continue
-                    mujoco.mj_contactForce(m, d, i, f6)
-                    f = abs(f6[0])
+                    if self._pyramidal and dim == 3 and adr >= 0:
+                        f = abs(((efc[adr] + efc[adr + 1]) + efc[adr + 2]) + efc[adr + 3])
+                    else:
+                        mujoco.mj_contactForce(m, d, i, self._f6)
+                        f = abs(float(self._f6[0]))
                     if k1 is not None:
                         out[k1] += f
                     if k2 is not None and k2 != k1:
                         out[k2] += f
-            out.flags.writeable = False
-            self._contacts = out
+            forces = np.array(out)
+            forces.flags.writeable = False
+            self._contacts = forces
         return self._contacts
 
     def read_sense(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
