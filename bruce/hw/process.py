@@ -127,7 +127,8 @@ def run(ns: str | None = None, emulated: bool = False, hil: bool = True, inject:
     segs = [Segment.create("sense", SENSE, namespace=ns), Segment.create("joints", JOINTS, namespace=ns),
             Segment.create("hw_health", HW_HEALTH, namespace=ns)]
     sense_seg, joints_seg, health_seg = segs
-    cmd_seg = user_seg = None
+    cmd_seg = user_seg = sup_seg = None
+    sup_damped = False
     latch = EstopMonitor(ns)  # the e-stop any local tool latches (bruce shm estop), whoever writes `user` (#19)
     period_ns = int(1e9 / settings.driver.rate_hz)
     verify_every = max(1, int(settings.driver.rate_hz) // 2)   # Segment.verify costs two syscalls: every 0.5 s
@@ -153,6 +154,16 @@ def run(ns: str | None = None, emulated: bool = False, hil: bool = True, inject:
                 cmd_seg = _try_attach("command_joints", ns)
             if user_seg is None and k % 100 == 50:
                 user_seg = _try_attach("user", ns)
+            if sup_seg is None and k % 100 == 25:
+                sup_seg = _try_attach("supervisor", ns)
+            if sup_seg is not None and k % 10 == 5:   # the supervisor's verdict gates this actuator path too (#19)
+                srec, sseq, _ = sup_seg.read()
+                if sseq and srec["damp"] and not sup_damped:
+                    n = int(srec["n_proc"])
+                    why = next((srec["fault_text"][i].decode(errors="replace") for i in range(n)
+                                if srec["fault_code"][i]), "fault")
+                    drv.estop(f"supervisor: {why}")   # latched hardware damping, as the e-stop
+                    sup_damped = True
             cmd = written = None
             if cmd_seg is not None:
                 rec, seq, _ = cmd_seg.read()
@@ -167,7 +178,7 @@ def run(ns: str | None = None, emulated: bool = False, hil: bool = True, inject:
                 estop = bool(useq and urec["estop"])
             estop = latch.active() or estop  # polled every cycle: latches the driver's hardware damping
             if k % verify_every == 0:   # the blackboard still the stack's: not replaced, chmod-ed, truncated (#19)
-                for seg in (*segs, cmd_seg, user_seg):
+                for seg in (*segs, cmd_seg, user_seg, sup_seg):
                     try:
                         if seg is not None:
                             seg.verify()
@@ -205,7 +216,7 @@ def run(ns: str | None = None, emulated: bool = False, hil: bool = True, inject:
             summary["reason"] = drv.reason
             for s in segs:
                 s.close(unlink=True)
-            for seg in (cmd_seg, user_seg):
+            for seg in (cmd_seg, user_seg, sup_seg):
                 if seg is not None:
                     seg.close()
             latch.close()

@@ -248,7 +248,7 @@ USER = Schema("user", 1, "command", "Operator command: mode, walking velocity, p
     F("estop", "u1", doc="1 = software e-stop: damp all joints", lo=0, hi=1),
 ), operator_writable=True)
 
-SUPERVISOR = Schema("supervisor", 1, "supervisor", f"Health of up to {N_PROC_SLOTS} supervised processes.", (
+SUPERVISOR = Schema("supervisor", 2, "supervisor", f"Health of up to {N_PROC_SLOTS} supervised processes.", (
     F("t_ns", "i8", unit="ns", doc="time of this report"),
     F("n_proc", "u1", doc="slots in use"),
     F("stack_state", "u1", doc="overall state (worst of the processes)", enum=ProcState),
@@ -261,6 +261,8 @@ SUPERVISOR = Schema("supervisor", 1, "supervisor", f"Health of up to {N_PROC_SLO
     F("overruns", "i8", N_PROC_SLOTS, doc="deadline misses since start"),
     F("fault_code", "i4", N_PROC_SLOTS, doc="0 = no fault"),
     F("fault_text", "S48", N_PROC_SLOTS, doc="last fault, one line"),
+    F("damp", "u1", doc="1 = the stack's verdict is damping (latched; bruce.threads.overrun.safe_action): every "
+      "actuator path applies it, the hardware driver process too (#19)"),
 ))
 
 GAINS = Schema("gains", 1, "analysis", "Balance gain monitor (bruce.analysis.monitor), per stance leg.", (

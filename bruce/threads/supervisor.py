@@ -44,7 +44,7 @@ from bruce.shm.errors import ForeignSegment, ShmError, WriterExists
 from bruce.shm.names import list_segments, shm_path
 from bruce.shm.schemas import ARM_JOINTS, SCHEMAS
 from bruce.threads.loop import LOOP, loop_segment_name
-from bruce.threads.overrun import FaultKind
+from bruce.threads.overrun import Action, FaultKind, safe_action
 from bruce.threads.rt import apply_realtime, normal_scheduling
 from bruce.threads.simrun import summary_from_result
 from bruce.threads.stack import PIPELINE
@@ -328,6 +328,9 @@ class Supervisor:
                         c.fault, c.fault_code = f"{c.name} {why}", int(FaultKind.EXITED)
                     self.faults.append({"process": c.name, "kind": "exited", "reason": why,
                                         "t": self.t_stack_ns * 1e-9, "t_wall": time.monotonic()})
+        if safe_action([(c.name, FaultKind(c.fault_code)) for c in self.children
+                        if c.fault_code in FaultKind._value2member_map_]) >= Action.DAMP:
+            self.rec["damp"] = 1      # latched: the hardware driver reads it (the runners' gates compute it too)
         self._publish(ProcState.FAULT if any(c.fault_code for c in self.children)
                       or any(f["kind"] != "recorder" for f in self.faults) else ProcState.RUNNING)
 

@@ -134,3 +134,43 @@ def test_a_segment_replaced_under_the_hardware_process_latches_damping_with_the_
     assert replaced
     out = json.loads(summary.read_text())
     assert out["final_state"] == "damped" and out["reason"] == "segment joints replaced/removed", out["reason"]
+
+
+def test_the_supervisors_damping_verdict_damps_the_hardware_driver(tmp_path):
+    """Attack (#19): the supervisor's verdict (here: the low level's overrun, damping) reached the runners' gates but
+    not the hardware driver process, which kept applying a fresh (late) command stream. Now it reads the verdict
+    (``supervisor.damp``) and latches hardware damping with the supervisor's reason."""
+    from bruce.shm.schemas import SCHEMAS
+
+    ns = f"hwv{os.getpid()}"
+    summary = tmp_path / "summary.json"
+    cmd_seg = Segment.create("command_joints", COMMAND_JOINTS, namespace=ns)
+    sup = Segment.create("supervisor", SCHEMAS["supervisor"], namespace=ns)
+    sup.write(SCHEMAS["supervisor"].zeros())
+    proc = subprocess.Popen([sys.executable, "-m", "bruce.hw.process", "--robot", ns, "--emulated", "--no-hil",
+                             "--duration", "4", "--summary-file", str(summary), "--skip-ramp"])
+    try:
+        joints = _attach("joints", JOINTS, ns, 60.0)
+        rec, seq, _ = joints.wait_newer(0, timeout=60.0)
+        q0 = rec["q"].copy()
+        sent = False
+        while proc.poll() is None:           # fresh PD commands all along: the damping is not the stale rule's
+            cmd_seg.write(COMMAND_JOINTS.record(mode=2, q_ref=q0, kp=np.full(10, 20.0), kd=np.full(10, 0.5)))
+            if not sent and joints.read()[1] > seq + 500:
+                r = SCHEMAS["supervisor"].zeros()
+                r["n_proc"], r["stack_state"], r["damp"] = 1, 4, 1
+                r["name"][0], r["fault_code"][0] = b"low_level", 3
+                r["fault_text"][0] = b"overrun: 10 of 50 ticks late"
+                sup.write(r)
+                sent = True
+            time.sleep(0.002)
+        assert proc.wait(timeout=120) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        cmd_seg.close(unlink=True)
+        sup.close(unlink=True)
+    assert sent
+    out = json.loads(summary.read_text())
+    assert out["final_state"] == "damped" and out["reason"] == "supervisor: overrun: 10 of 50 ticks late", \
+        out["reason"]

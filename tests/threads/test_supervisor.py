@@ -349,6 +349,9 @@ def test_a_chmod_of_a_live_segment_is_a_named_fault_in_shm_ls():
     """Attack (#19): ``chmod 0644`` of the stack's ``user`` segment (now readable by every user) under a running
     stack. The reader's check names it: `bruce shm ls` shows the SEGMENT fault of the high level, the stack is in
     FAULT (the verdict: damping), and Ctrl-C still stops everything cleanly."""
+    from bruce.shm import Segment
+    from bruce.shm.schemas import SCHEMAS
+
     ns = f"chm{os.getpid()}"
     p = subprocess.Popen([BRUCE, "launch", "sim", "--runner", "lockstep", "--robot", ns], stderr=subprocess.PIPE,
                          stdout=subprocess.DEVNULL, text=True, start_new_session=True, cwd="/")
@@ -361,12 +364,16 @@ def test_a_chmod_of_a_live_segment_is_a_named_fault_in_shm_ls():
             time.sleep(0.2)
             stack = _ls(ns).get("stack", {})
         human = subprocess.run([BRUCE, "shm", "ls", "--robot", ns], capture_output=True, text=True, timeout=120)
+        sup = Segment.attach("supervisor", SCHEMAS["supervisor"], namespace=ns)
+        damp = int(sup.read()[0]["damp"])      # the verdict every actuator path reads (the hardware driver too)
+        sup.close()
         os.killpg(p.pid, signal.SIGINT)
         rest = p.stderr.read()
         p.wait(timeout=120)
     finally:
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGKILL)
+    assert damp == 1
     f = next((f for f in stack.get("faults", []) if f["kind"] == "segment"), None)
     assert f is not None and f["process"] == "high_level" and f["text"] == "segment user owner/mode changed", \
         (stack, rest[-3000:])
