@@ -28,15 +28,14 @@ def state_to_record(o: EstimatorOutput, rec: np.void, phase: int) -> None:
     rec["p_wcom"] = o.p_com
     rec["v_wcom"] = o.v_com
     rec["dcm"] = o.dcm
+    # the (2 legs, 4 points, 3) blocks, written through views of the record: the contact points (toe, heel per leg;
+    # p_wc is toe_r, heel_r, toe_l, heel_l) in one copy each, then mid and ankle
     pf = rec["p_w_foot"]
     vf = rec["v_w_foot"]
-    for leg in range(2):
-        pf[leg, 0], pf[leg, 1] = o.p_wc[2 * leg], o.p_wc[2 * leg + 1]
-        vf[leg, 0], vf[leg, 1] = o.v_wc[2 * leg], o.v_wc[2 * leg + 1]
-        pf[leg, 2], vf[leg, 2] = o.p_wm[leg], o.v_wm[leg]
-        pf[leg, 3], vf[leg, 3] = o.p_wa[leg], o.v_wa[leg]
-    rec["p_w_foot"] = pf
-    rec["v_w_foot"] = vf
+    pf[:, :2] = o.p_wc.reshape(2, 2, 3)
+    vf[:, :2] = o.v_wc.reshape(2, 2, 3)
+    pf[:, 2], vf[:, 2] = o.p_wm, o.v_wm
+    pf[:, 3], vf[:, 3] = o.p_wa, o.v_wa
     rec["R_wf"] = o.R_wf
     rec["contact"] = o.contacts
     rec["phase"] = phase
