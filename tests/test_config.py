@@ -226,3 +226,28 @@ def test_a_typo_in_a_controller_file_is_one_line_exit_2_on_the_command_line(tmp_
     errors = [ln for ln in r.stderr.splitlines() if "error" in ln]   # bruce sim says first what it runs
     assert r.returncode == 2 and "Traceback" not in r.stderr and len(errors) == 1, r.stderr[-2000:]
     assert f"{name}.toml" in errors[0] and key in errors[0], errors
+
+
+@pytest.mark.parametrize("section,line,words", [
+    ("terrain.slats", "heigth = 0.01", ("sim.toml [terrain.slats]", "unknown key", "heigth")),
+    (None, "[terrain.slat]\nheight = 0.01", ("sim.toml [terrain]", "unknown key", "slat")),
+    ("pushes", "force_mx = 100.0", ("sim.toml [pushes]", "unknown key", "force_mx")),
+    ("run", "duration = 10.0", ("sim.toml [run]", "unknown key", "duration")),
+])
+def test_sim_terrain_pushes_run_unknown_keys_are_errors(tmp_path, section, line, words):
+    p = _with_line(tmp_path, "sim", section, line)
+    with pytest.raises(ConfigError) as e:
+        load_sim_settings(str(p))
+    one_line(e, *words)
+
+
+@pytest.mark.parametrize("section,key,value,words", [
+    ("pushes", "force_max", "-1.0", ("sim.toml [pushes].force_max", "out of range")),
+    ("pushes", "duration_max", "nan", ("sim.toml [pushes].duration_max", "finite")),
+    ("run", "duration_max", "0.0", ("sim.toml [run].duration_max", "out of range")),
+])
+def test_sim_pushes_run_values_are_ranged(tmp_path, section, key, value, words):
+    p = edited(tmp_path, "sim", section, key, value)
+    with pytest.raises(ConfigError) as e:
+        load_sim_settings(str(p))
+    one_line(e, *words)

@@ -36,6 +36,17 @@ class SimSettings:
         return self.substeps * self.timestep
 
 
+TERRAIN_KEYS: dict[str, tuple[str, ...]] = {
+    "slats": ("height", "count", "length_range", "gap_range", "start_x", "width", "seed"),
+    "seesaw": ("length", "width", "thickness", "pivot_height"),
+    "rough": ("amplitude", "level", "spacing", "correlation", "x_range", "y_range", "flat_radius", "blend", "seed"),
+    "soft": ("thickness", "size", "solref", "solimp"),
+    "sliding": ("count", "length", "width", "thickness", "mass", "start_x", "gap_range", "floor_friction", "seed"),
+}
+"""The ``[terrain.<name>]`` tables of ``config/sim.toml`` and their keys (read by :mod:`bruce.sim.terrain`): a typo
+is an error at load, not a terrain silently built from another value (#19)."""
+
+
 def load_sim_settings(path: str | None = None, **overrides: Any) -> SimSettings:
     """Parse ``config/sim.toml`` (or ``path``); keyword overrides replace single fields."""
     d = load_toml(path or "sim")
@@ -45,6 +56,17 @@ def load_sim_settings(path: str | None = None, **overrides: Any) -> SimSettings:
                       ("driver", ("command_deadline_s", "damping_kd")),
                       ("imu", ("accel_noise_std", "gyro_noise_std", "accel_bias", "gyro_bias", "seed"))):
         check_keys(d.get(sec, {}), keys, f"sim.toml [{sec}]")
+    for name, t in check_keys(d.get("terrain", {}), tuple(TERRAIN_KEYS), "sim.toml [terrain]").items():
+        check_keys(t, TERRAIN_KEYS[name], f"sim.toml [terrain.{name}]")
+    pu = check_keys(d.get("pushes", {}), ("random_t_start", "random_end_margin", "force_max", "duration_max"),
+                    "sim.toml [pushes]")
+    for k, lo, hi in (("random_t_start", 0.0, 1e5), ("random_end_margin", 0.0, 1e5), ("force_max", 0.0, 1e4),
+                      ("duration_max", 0.0, 1e3)):
+        if k in pu:
+            number(pu, k, "sim.toml [pushes]", lo=lo, hi=hi, lo_open=k in ("force_max", "duration_max"))
+    run = check_keys(d.get("run", {}), ("duration_max",), "sim.toml [run]")
+    if "duration_max" in run:
+        number(run, "duration_max", "sim.toml [run]", lo=0.0, lo_open=True, hi=1e7, unit="s")
     ph, dr, imu = d.get("physics", {}), d.get("driver", {}), d.get("imu", {})
     number(ph, "timestep", "sim.toml physics", lo=0.0, lo_open=True, hi=0.01, unit="s")
     number(ph, "control_rate_hz", "sim.toml physics", lo=1.0, hi=10_000.0, unit="Hz")
