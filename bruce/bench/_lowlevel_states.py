@@ -18,6 +18,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from bruce.enums import Phase
+from bruce.sim.scenario import scenario, with_overrides
+from bruce.sim.settings import load_sim_settings
+from bruce.threads.stack import PIPELINE, make_component
+
 
 @dataclass
 class Tick:
@@ -41,9 +46,7 @@ def record(robot, seconds: float = 25.0) -> list[Tick]:
     """Run the scenario for ``seconds`` of simulated time; one :class:`Tick` per 2 ms control tick."""
     from bruce.control.estimator import Estimator
     from bruce.control.wbc import WbcReferences, WholeBodyController
-    from bruce.enums import Phase
     from bruce.sim.driver import MujocoDriver, Push
-    from bruce.sim.settings import load_sim_settings
 
     pushes = tuple(Push(t=2.05 + 5.0 * k, force=5.0, angle_deg=90.0 * k, duration=0.1) for k in range(int(seconds / 5)))
     drv = MujocoDriver(robot, load_sim_settings(), pushes=pushes)
@@ -97,11 +100,8 @@ def record(robot, seconds: float = 25.0) -> list[Tick]:
 
 def record_walking(robot, seconds: float = 25.0) -> list[Tick]:
     """Walking states from the full inline stack (see the module docstring)."""
-    from bruce.sim.scenario import scenario, with_overrides
-    from bruce.sim.settings import load_sim_settings
     from bruce.threads.inline import run_inline
     from bruce.threads.sim_driver import SimDriverComponent
-    from bruce.threads.stack import PIPELINE, make_component
 
     settings = load_sim_settings()
     sc = with_overrides(scenario("walk"), duration=seconds)

@@ -26,6 +26,10 @@ from typing import Any
 import numpy as np
 
 from bruce.bench.harness import percentiles_us
+from bruce.bridge.bridge import fifo_permitted
+from bruce.bridge.remote import RemoteRobot
+from bruce.shm import Segment
+from bruce.shm.schemas import STATE
 
 WRITER = r"""
 import sys, time
@@ -81,10 +85,6 @@ def _stop_bridge(p: subprocess.Popen) -> dict[str, Any]:
 
 
 def _latency(ns: str, port: int, n: int, period_s: float, rt: int) -> dict[str, Any]:
-    from bruce.bridge.remote import RemoteRobot
-    from bruce.shm import Segment
-    from bruce.shm.schemas import STATE
-
     w = Segment.create("state", STATE, namespace=ns)
     br = None
     try:
@@ -129,9 +129,6 @@ def _latency(ns: str, port: int, n: int, period_s: float, rt: int) -> dict[str, 
 
 
 def _gaps(ns: str, port: int, seconds: float, rt: int) -> dict[str, Any]:
-    from bruce.bridge.remote import RemoteRobot
-    from bruce.shm.schemas import STATE
-
     wp = subprocess.Popen([sys.executable, "-c", WRITER, ns, str(seconds), "500"], stdin=subprocess.PIPE,
                           stdout=subprocess.PIPE, text=True)
     br = None
@@ -163,7 +160,6 @@ def _gaps(ns: str, port: int, seconds: float, rt: int) -> dict[str, Any]:
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
     ns = f"benchbr{os.getpid()}"
-    from bruce.bridge.bridge import fifo_permitted
 
     rt_ok = fifo_permitted(1)
     out: dict[str, Any] = {"load_1min": os.getloadavg()[0], "rt_permitted": rt_ok}

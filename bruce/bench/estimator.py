@@ -19,10 +19,12 @@ import argparse
 import gc
 from typing import Any
 
+from bruce.bench._lowlevel_states import add_state_arguments, describe, record_states
+from bruce.bench.harness import time_pair
+from bruce.config import load_robot
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from bruce.bench._lowlevel_states import add_state_arguments
-
     add_state_arguments(p)
 
 
@@ -30,9 +32,6 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     import numpy as np
     import pinocchio as pin
 
-    from bruce.bench._lowlevel_states import describe, record_states
-    from bruce.bench.harness import time_pair
-    from bruce.config import load_robot
     from bruce.control.estimator import Estimator
 
     robot = load_robot()

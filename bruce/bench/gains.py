@@ -6,6 +6,9 @@ import argparse
 
 import numpy as np
 
+from bruce.bench.harness import time_case
+from bruce.config import load_robot
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--grid-runs", type=int, default=15, help="timed runs of biped5_grid5 (default 15)")
@@ -15,8 +18,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args) -> dict:
     from bruce.analysis import biped5 as B
     from bruce.analysis.monitor import GainMonitor
-    from bruce.bench.harness import time_case
-    from bruce.config import load_robot
 
     cfg = B.load_biped5()
     p = B.baseline_params()

@@ -28,6 +28,17 @@ import time
 import numpy as np
 import serial
 
+from bruce.bench.harness import percentiles_us, time_case
+from bruce.config import load_robot
+from bruce.hw import bear_protocol as bp
+from bruce.hw.backend import ActuatorCommand
+from bruce.hw.bear_driver import READ_FAST, WRITE_TORQUE, BearBus
+from bruce.hw.dynamixel_emulator import DynamixelChainEmulator
+from bruce.hw.emulator_process import EmulatorProcess
+from bruce.hw.link import SerialLink
+from bruce.hw.pty_device import PtyDevice
+from bruce.hw.settings import load_hardware
+
 
 def add_arguments(p) -> None:
     p.add_argument("--n", type=int, default=5000, help="timed cycles per case (default 5000)")
@@ -146,14 +157,7 @@ class PyBearStyleClient:
 
 
 def run(args) -> dict:
-    from bruce.bench.harness import percentiles_us, time_case
-    from bruce.config import load_robot
-    from bruce.hw import bear_protocol as bp
-    from bruce.hw.backend import ActuatorCommand
-    from bruce.hw.bear_driver import READ_FAST, WRITE_TORQUE
-    from bruce.hw.emulator_process import EmulatorProcess
     from bruce.hw.rig import actuator_ids, make_bear_backend
-    from bruce.hw.settings import load_hardware
 
     n = int(args.n)
     robot = load_robot()
@@ -208,7 +212,6 @@ def run(args) -> dict:
 def _dxl_child(conn, ids, rt_priority) -> None:
     import gc
 
-    from bruce.hw.dynamixel_emulator import DynamixelChainEmulator
 
     gc.disable()
     emu = DynamixelChainEmulator(ids, rt_priority=rt_priority).start()
@@ -222,7 +225,6 @@ def _dxl_child(conn, ids, rt_priority) -> None:
 
 def dynamixel_cycle(n: int, rt_priority: int) -> dict:
     """Arm cycle wall time [us] against the emulated servos in a child process."""
-    from bruce.bench.harness import percentiles_us
     from bruce.hw.dynamixel_driver import DynamixelArms, load_dynamixel
 
     s = load_dynamixel()
@@ -268,9 +270,6 @@ def _hog() -> None:
 
 def pybear_style(ids: tuple[int, ...], kt: float, n: int, rt_priority: int) -> dict:
     """Round trips [us] and PyBEAR-rule failures against the emulator process (see the module docstring)."""
-    from bruce.bench.harness import percentiles_us
-    from bruce.hw.emulator_process import EmulatorProcess
-
     ids = list(ids)
     res: dict = {"what": "PyBEAR-style client (independent packer), emulator in its own process; the machine is "
                  "shared with other work, figures as measured", "n": n}
@@ -302,8 +301,6 @@ def pybear_style(ids: tuple[int, ...], kt: float, n: int, rt_priority: int) -> d
 def _firmware_turnaround(rx_ns: list[int], tx_ns: list[int]) -> dict:
     """The emulator's own turnaround [us]: from reading a request off the pty to writing its reply (each reply
     paired with the last read before it), the part a real BEAR's firmware takes."""
-    from bruce.bench.harness import percentiles_us
-
     rx, tx = np.asarray(rx_ns, np.int64), np.asarray(tx_ns, np.int64)
     k = np.searchsorted(rx, tx, side="right") - 1
     d = tx[k >= 0] - rx[k[k >= 0]]
@@ -314,8 +311,6 @@ def _firmware_turnaround(rx_ns: list[int], tx_ns: list[int]) -> dict:
 def _turnaround(sent_ns: list[int], tx_ns: list[int]) -> dict:
     """Emulator turnaround [us]: from the client's write of each request to the emulator's write of its reply
     (both CLOCK_MONOTONIC; the first reply written after the request; requests with no reply are left out)."""
-    from bruce.bench.harness import percentiles_us
-
     sent, tx = np.asarray(sent_ns, np.int64), np.asarray(tx_ns, np.int64)
     k = np.searchsorted(tx, sent)
     ok = k < tx.size
@@ -330,8 +325,6 @@ def _turnaround(sent_ns: list[int], tx_ns: list[int]) -> dict:
 
 def _pybear_round_trips(port: str, ids: list[int], n: int) -> tuple[dict, dict]:
     """Each sub-case's figures, and its window ``(t0, t1, request send times)`` in CLOCK_MONOTONIC ns."""
-    from bruce.bench.harness import percentiles_us
-
     out: dict = {}
     windows: dict = {}
     read3 = bytes((0x09, 0x08, 0x07))  # present position, velocity, iq
@@ -366,12 +359,6 @@ def _pybear_round_trips(port: str, ids: list[int], n: int) -> tuple[dict, dict]:
 
 def _bus_timeout(n: int) -> dict:
     """Wall time [us] of calls to a silent bus (p50/p99 over ``n`` rounds) and each call's budget."""
-    from bruce.bench.harness import percentiles_us
-    from bruce.hw import bear_protocol as bp
-    from bruce.hw.bear_driver import READ_FAST, BearBus
-    from bruce.hw.link import SerialLink
-    from bruce.hw.pty_device import PtyDevice
-
     class Silent(PtyDevice):
         def on_bytes(self, data, t_ns):
             pass

@@ -29,6 +29,9 @@ import os
 
 import numpy as np
 
+from bruce.bench.harness import time_case, time_pair
+from bruce.config import load_robot
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--n", type=int, default=20000, help="timed calls per case (default 20000)")
@@ -38,8 +41,6 @@ def run(args) -> dict:
     import pinocchio as pin
 
     import bruce.model.warmup  # noqa: F401  (loads every kernel before timing)
-    from bruce.bench.harness import time_case, time_pair
-    from bruce.config import load_robot
     from bruce.model import actuator as act
     from bruce.model.dynamics import RobotDynamics
     from bruce.model.ik import LegIK

@@ -23,6 +23,8 @@ from typing import Any
 import numpy as np
 
 from bruce import GRAVITY
+from bruce.bench.harness import time_pair
+from bruce.control.dcm.params import load_gait
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -51,9 +53,7 @@ def _record(params: Any, N: int, fixed: bool) -> list[tuple]:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    from bruce.bench.harness import time_pair
     from bruce.control.dcm.footstep_qp import FootstepPlanner, FootstepQP
-    from bruce.control.dcm.params import load_gait
 
     params = load_gait(getattr(args, "gait", "bruce.walk"))
     n = int(getattr(args, "n", 5000))

@@ -22,6 +22,8 @@ from typing import Any
 import numpy as np
 
 from bruce.bench.harness import percentiles_us, time_case
+from bruce.shm import Segment
+from bruce.shm.backend import backend_name
 
 SIZES = {"256": 256, "8k": 8192, "64k": 65536}
 
@@ -41,8 +43,6 @@ def _namespace() -> str:
 
 
 def _rw_cases(n: int) -> dict[str, Any]:
-    from bruce.shm import Segment
-
     out: dict[str, Any] = {}
     ns = _namespace()
     for label, nbytes in SIZES.items():
@@ -77,8 +77,6 @@ def _baseline_cases(n: int) -> dict[str, Any]:
 
 
 def _futex_reader(ns: str, name: str, n: int, ready: Any, q: Any) -> None:
-    from bruce.shm import Segment
-
     r = Segment.attach(name, _dtype(8192), namespace=ns, timeout=5.0)
     lat = np.empty(n, np.int64)
     ready.set()
@@ -95,8 +93,6 @@ def _futex_reader(ns: str, name: str, n: int, ready: Any, q: Any) -> None:
 
 
 def _ponger(ns: str, n: int, ready: Any) -> None:
-    from bruce.shm import Segment
-
     dt = _dtype(8192)
     ping = Segment.attach("ping", dt, namespace=ns, timeout=5.0)
     pong = Segment.create("pong", dt, namespace=ns)
@@ -110,8 +106,6 @@ def _ponger(ns: str, n: int, ready: Any) -> None:
 
 
 def _roundtrip_case(n: int) -> dict[str, Any]:
-    from bruce.shm import Segment
-
     ctx = mp.get_context("spawn")
     ns, dt, warm = _namespace(), _dtype(8192), 100
     ping = Segment.create("ping", dt, namespace=ns)
@@ -166,8 +160,6 @@ def _sem_reader(sem_name: str, shm_name: str, n: int, ready: Any, q: Any) -> Non
 
 
 def _latency_samples(n: int, period_s: float, readers: int) -> tuple[np.ndarray, int]:
-    from bruce.shm import Segment
-
     ctx = mp.get_context("spawn")
     ns, name = _namespace(), f"lat{readers}"
     dt = _dtype(8192)
@@ -259,8 +251,6 @@ def _latency_cases(n: int, period_s: float, rounds: int = 4) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
-    from bruce.shm.backend import backend_name
-
     n = getattr(args, "n", 20000)
     nl = getattr(args, "n_latency", 2000)
     period = getattr(args, "period_ms", 1.0) / 1e3

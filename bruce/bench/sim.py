@@ -18,6 +18,9 @@ from typing import Any
 import numpy as np
 
 from bruce.bench.harness import percentiles_us
+from bruce.config import load_robot
+from bruce.sim.scenario import scenario, with_overrides
+from bruce.threads.simrun import run_inline_scenario
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -57,8 +60,6 @@ class TimedStep:
 
 def run_inline_timed(robot: Any, sc: Any) -> dict[str, Any]:
     """The inline run of ``sc`` with every step timed (see the module docstring)."""
-    from bruce.threads.simrun import run_inline_scenario
-
     timed: dict[str, TimedStep] = {}
 
     def wrap(comp: Any) -> TimedStep:
@@ -82,8 +83,6 @@ def run_inline_timed(robot: Any, sc: Any) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> dict:
-    from bruce.config import load_robot
-    from bruce.sim.scenario import scenario, with_overrides
     from bruce.threads.supervisor import run_process_scenario
 
     robot = load_robot()

@@ -19,6 +19,9 @@ import threading
 import time
 from typing import Any
 
+from bruce.config import load_robot
+from bruce.sim.scenario import scenario, with_overrides
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scenario", default="demo", help="scenario to time (default: demo, the lockstep default)")
@@ -139,8 +142,6 @@ class _Attached:
 def run(args: argparse.Namespace) -> dict:
     import numpy as np
 
-    from bruce.config import load_robot
-    from bruce.sim.scenario import scenario, with_overrides
     from bruce.threads.supervisor import run_process_scenario
 
     robot = load_robot()

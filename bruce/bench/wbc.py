@@ -22,19 +22,18 @@ from typing import Any
 
 import numpy as np
 
+from bruce.bench._lowlevel_states import add_state_arguments, describe, record_states
+from bruce.bench.harness import time_case, time_pair
+from bruce.config import load_robot
+
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from bruce.bench._lowlevel_states import add_state_arguments
-
     add_state_arguments(p)
 
 
 def run(args: argparse.Namespace) -> dict[str, Any]:
     import pinocchio as pin
 
-    from bruce.bench._lowlevel_states import describe, record_states
-    from bruce.bench.harness import time_case, time_pair
-    from bruce.config import load_robot
     from bruce.control.wbc import WholeBodyController
     from bruce.control.wbc.qp import WbcQP
 

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from bruce.bridge.record import remote_record as _rr
+
 __all__ = ["remote_record"]
 
 
@@ -21,6 +23,4 @@ def remote_record(endpoint: str, path: str, **kwargs: Any) -> dict[str, Any]:
     """Record a remote robot's published segments to MCAP file ``path``.
 
     Keywords and summary: :func:`bruce.bridge.record.remote_record`."""
-    from bruce.bridge.record import remote_record as _rr
-
     return _rr(endpoint, path, **kwargs)

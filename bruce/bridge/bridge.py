@@ -26,8 +26,19 @@ from typing import Any
 
 from bruce.bridge import wire
 from bruce.bridge.commands import CommandGate
-from bruce.bridge.session import SessionSpec, authentication_gaps, bridge_spec, callback, open_session
+from bruce.bridge.session import (
+    SessionSpec,
+    authentication_gaps,
+    bridge_spec,
+    callback,
+    open_session,
+)
 from bruce.errors import UserError
+from bruce.shm import Segment, ShmError, estop
+from bruce.shm import layout as L
+from bruce.shm.admin import scan
+from bruce.shm.estop import EstopMonitor
+from bruce.shm.schemas import SCHEMAS
 
 ATTACH_RETRY_S = 0.5  # a segment that does not exist yet is looked for again this often
 WAIT_S = 0.25          # wait_newer timeout: how quickly a pump notices stop / a replaced segment
@@ -66,8 +77,6 @@ class ZenohBridge:
     """Run with :meth:`start` / :meth:`stop` (or as a context manager); :meth:`stats` reports counters."""
 
     def __init__(self, opts: BridgeOptions) -> None:
-        from bruce.shm.schemas import SCHEMAS
-
         self.opts = opts
         wire.data_key(opts.robot, "user")  # validates the robot name
         segs = tuple(SCHEMAS) if opts.segments is None else opts.segments
@@ -220,9 +229,6 @@ class ZenohBridge:
 
     def _attach(self, seg: str) -> Any:
         """Attach to ``seg`` (retrying until it exists or stop); put its schema once; None if stopped."""
-        from bruce.shm import Segment, ShmError
-        from bruce.shm import layout as L
-
         while not self._stop.is_set():
             try:
                 reader = Segment.attach(seg, None, namespace=self.opts.robot)
@@ -251,9 +257,6 @@ class ZenohBridge:
         Zenoh is called only by the sender thread, so that this thread never waits on Zenoh's internal locks
         (held by its normally scheduled I/O threads) and is back in wait_newer within microseconds.
         """
-        from bruce.shm import ShmError
-        from bruce.shm import layout as L
-
         if self.opts.rt_priority > 0:
             _set_fifo(self.opts.rt_priority)
         out: "queue.SimpleQueue[tuple[bytes, bytes] | None]" = queue.SimpleQueue()
@@ -331,9 +334,6 @@ class ZenohBridge:
 
     def _on_record_query(self, seg: str, query: Any) -> None:
         """A ``get`` on ``bruce/<robot>/<seg>``: reply with the current record (same format as a sample)."""
-        from bruce.shm import ShmError
-        from bruce.shm import layout as L
-
         with self._lock:
             reader = self._current.get(seg)
             if reader is None:
@@ -353,8 +353,6 @@ class ZenohBridge:
             query.reply(wire.schema_key(self.opts.robot, seg), doc, encoding=wire.ENCODING_JSON)
 
     def _on_ls_query(self, query: Any) -> None:
-        from bruce.shm.admin import scan
-
         entries = [e.to_json() for e in scan(self.opts.robot, window=0.0)]
         published = set(self.segments)
         for e in entries:
@@ -454,8 +452,6 @@ class ZenohBridge:
     def _latch_blackboard_estop(self, who: str) -> None:
         """A remote e-stop also latches the blackboard's e-stop (drivers damp every joint until ``bruce shm estop
         --reset``, a local reset). Without a running stack there is no latch to set: the gate's latch alone holds."""
-        from bruce.shm import ShmError, estop
-
         try:
             estop.trigger(self.opts.robot, reason=f"remote e-stop via bridge ({who})"[:48],
                           source=estop.Source.BRIDGE)
@@ -466,8 +462,6 @@ class ZenohBridge:
 
     def _estop_released_locally(self) -> bool:
         """Whether the blackboard latch this bridge set has since been released (``bruce shm estop --reset``)."""
-        from bruce.shm.estop import EstopMonitor
-
         if not self._estop_shm:
             return False
         if self._estop_monitor is None:
@@ -519,8 +513,6 @@ class ZenohBridge:
         (and releases the blackboard latch if this bridge set it and it is still set). Called when ``bruce shm
         estop --reset`` released the blackboard latch, or on SIGUSR1 to ``bruce bridge zenoh``. Returns the user
         seq written (None without --allow-commands)."""
-        from bruce.shm import ShmError, estop
-
         if self._user is None:
             return None
         if self._estop_shm:

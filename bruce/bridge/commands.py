@@ -32,7 +32,9 @@ import numpy as np
 
 from bruce.bridge import wire
 from bruce.bridge.session import callback
+from bruce.enums import Source
 from bruce.errors import UserError
+from bruce.shm.schemas import validate_user_update
 
 ZERO_VELOCITY = {"vx": 0.0, "vy": 0.0, "yaw_rate": 0.0, "walk": 0}
 MAX_SENDERS = 1024  # distinct (identity, sender) pairs in the replay memory at once; more: new ones rejected
@@ -99,9 +101,6 @@ class CommandGate:
 
     def _decide(self, raw: bytes, base: np.void | None, now_wall_ns: int, now_mono_ns: int,
                 identity: str | None) -> Verdict:
-        from bruce.enums import Source
-        from bruce.shm.schemas import validate_user_update
-
         try:
             cmd = wire.decode_command(raw)
         except wire.WireError as e:
@@ -141,9 +140,6 @@ class CommandGate:
 
     def reset_estop(self, base: np.void | None, now_mono_ns: int) -> np.void:
         """A local reset: clears the latch and returns the record to write (estop = 0, zero velocity, standing)."""
-        from bruce.enums import Source
-        from bruce.shm.schemas import validate_user_update
-
         self.estop_latched = False
         self.active = False
         rec = validate_user_update({**ZERO_VELOCITY, "estop": 0}, base)
@@ -153,9 +149,6 @@ class CommandGate:
 
     def check_timeout(self, base: np.void | None, now_mono_ns: int) -> np.void | None:
         """The zero-velocity record to write if the remote sender went silent for the deadline, else None."""
-        from bruce.enums import Source
-        from bruce.shm.schemas import validate_user_update
-
         if not self.active or now_mono_ns - self.last_accept_mono_ns <= self.deadline_ns:
             return None
         self.active = False

@@ -14,7 +14,10 @@ import threading
 import time
 from typing import Any
 
+from bruce.bridge.remote import Received, RemoteRobot
 from bruce.errors import UserError
+from bruce.log import format as fmt
+
 
 def remote_record(endpoint: str, path: str, *, robot: str | None = None, segments: tuple[str, ...] | None = None,
                   duration: float | None = None, stop: threading.Event | None = None, session: Any = None,
@@ -29,8 +32,6 @@ def remote_record(endpoint: str, path: str, *, robot: str | None = None, segment
 
     from mcap.writer import CompressionType, Writer
 
-    from bruce.bridge.remote import Received, RemoteRobot
-    from bruce.log import format as fmt
 
     with RemoteRobot(endpoint, robot, session=session, timeout=timeout, config_file=config_file) as rr:
         info = rr.ls(timeout=timeout)[0]

@@ -27,21 +27,20 @@ from bruce.bridge import wire
 from bruce.bridge.session import callback as zcallback
 from bruce.bridge.session import open_session, remote_spec
 from bruce.errors import UserError
+from bruce.shm import layout as L
 from bruce.shm.errors import SchemaMismatch
+from bruce.shm.segment import _split_schema
 
 
 def _expected_dtype(expected: Any) -> tuple[np.dtype, str, int] | None:
     if expected is None:
         return None
-    from bruce.shm.segment import _split_schema
 
     return _split_schema(expected)
 
 
 def check_schema(remote: wire.RemoteSchema, expected: Any) -> None:
     """SchemaMismatch if ``remote`` is not the ``expected`` schema/dtype (None: accept anything)."""
-    from bruce.shm import layout as L
-
     exp = _expected_dtype(expected)
     if exp is None:
         return

@@ -12,12 +12,13 @@ import sys
 import time
 from typing import Any
 
+from bruce.bridge.record import remote_record
+from bruce.bridge.remote import RecordView, RemoteRobot
 from bruce.jsonout import print_json
+from bruce.shm.display import check_fields, format_record, record_json
 
 
 def _robot(args: argparse.Namespace) -> Any:
-    from bruce.bridge.remote import RemoteRobot
-
     return RemoteRobot(args.remote, getattr(args, "robot", None))
 
 
@@ -50,15 +51,10 @@ def remote_ls(args: argparse.Namespace) -> int:
 
 
 def _names(view: Any, fields: list[str] | None) -> list[str]:
-    from bruce.shm.display import check_fields
-
     return check_fields(view, fields)
 
 
 def remote_show(args: argparse.Namespace) -> int:
-    from bruce.bridge.remote import RecordView
-    from bruce.shm.display import format_record, record_json
-
     with _robot(args) as rr:
         sch = rr.schema(args.segment)
         got = rr.get(args.segment)
@@ -76,9 +72,6 @@ def remote_show(args: argparse.Namespace) -> int:
 
 
 def remote_watch(args: argparse.Namespace) -> int:
-    from bruce.bridge.remote import RecordView
-    from bruce.shm.display import format_record
-
     tty = sys.stdout.isatty()
     with _robot(args) as rr:
         sub = rr.subscribe(args.segment, maxlen=1)
@@ -105,7 +98,13 @@ def remote_watch(args: argparse.Namespace) -> int:
                              *format_record(view, got.record, names)]
                     if st["mismatched"]:
                         block.append(f"! {st['mismatched']} samples of another schema dropped: {st['errors'][-1]}")
-                if tty:
+                if getattr(args, "json", False):
+                    print_json({"segment": args.segment, "namespace": sub.schema.robot, "remote": args.remote,
+                                "schema": sub.schema.name, "schema_version": sub.schema.version,
+                                "seq": None if got is None else got.seq, "t_ns": None if got is None else got.t_ns,
+                                "received": st["received"], "gaps": st["gaps"], "mismatched": st["mismatched"],
+                                "record": None if got is None else record_json(got.record, names)})
+                elif tty:
                     sys.stdout.write("\x1b[H\x1b[J" + "\n".join(block) + "\n")
                 else:
                     sys.stdout.write("\n".join(block) + "\n\n")
@@ -121,8 +120,6 @@ def remote_watch(args: argparse.Namespace) -> int:
 def remote_record_cmd(args: argparse.Namespace) -> int:
     """For a ``bruce shm record FILE --remote ENDPOINT`` subcommand (arguments ``file``, optional ``segments``,
     ``duration``, ``json``)."""
-    from bruce.bridge.record import remote_record
-
     segs = getattr(args, "segments", None)
     if isinstance(segs, str):
         segs = tuple(s for s in segs.split(",") if s)

@@ -28,6 +28,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from bruce.shm import layout as L
+from bruce.shm.schemas import SCHEMAS
 
 PREFIX = "bruce"
 ENCODING_RECORD = "application/x-bruce-record"
@@ -134,8 +135,6 @@ class RemoteSchema:
 def schema_json(robot: str, segment: str, dtype: np.dtype, name: str, version: int,
                 rate_hz: float | None) -> bytes:
     """The JSON published on ``bruce/<robot>/<segment>/schema`` (fields with units when the schema is registered)."""
-    from bruce.shm.schemas import SCHEMAS
-
     reg = SCHEMAS.get(name)
     fields: list[dict[str, Any]] = []
     if reg is not None and L.dtype_hash(reg.dtype) == L.dtype_hash(dtype):

@@ -4,6 +4,7 @@ the gain-ellipse figure, and BRUCE's gains in a pose."""
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from bruce.cli.campaign import add_engine_args, engine_map
@@ -51,6 +52,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     _add_params(pl, required=True)
     pl.add_argument("--out", type=output_file, required=True, help="output image file (e.g. gains.png)")
     pl.add_argument("--poses", type=int, default=5, help="number of poses through the swing phase (default 5)")
+    add_json_flag(pl)
     pl.set_defaults(func=_cmd_plot)
 
     r = s.add_parser("bruce", help="BRUCE's gains in a pose, each stance foot as the passive contact",
@@ -162,7 +164,10 @@ def _cmd_plot(args) -> int:
         plot_gain_ellipses(p, args.out, args.poses, cfg)
     except (OSError, ValueError) as e:
         raise UserError(f"cannot write {args.out}: {e}") from None
-    print(args.out)
+    if args.json:
+        print_json({"plot": os.path.abspath(args.out), "poses": args.poses, "params": args.params})
+    else:
+        print(args.out)
     return 0
 
 

@@ -117,7 +117,8 @@ def run_sim(args: argparse.Namespace) -> int:
     res = Supervisor.run(StackSpec(ns, sc, args.runner, "sim", args.gait or "walk", faults=tuple(faults),
                                    corrupt=corrupt_windows(args), slow=slow, record=args.record,
                                    tools=tuple((n, tuple(a)) for n, a in _tools(args, ns)),
-                                   keep_run_dir=args.keep_run_dir, on_running=announce))
+                                   keep_run_dir=args.keep_run_dir, on_running=announce,
+                                   on_starting=_starting(args.runner)))
     summary = res.summary
     if res.interrupted or sc is None:
         left = summary.get("segments_left")
@@ -209,6 +210,14 @@ def _check_hardware_present() -> None:
                         "with `bruce hw scan`, or run the same stack against emulators: bruce launch robot --emulated)")
 
 
+def _starting(runner: str):
+    """The line before a start-up that takes seconds (processes, warm-up; the first run compiles the kernels)."""
+    def say(ns: str) -> None:
+        print(f"starting the stack in namespace {ns!r} ({runner}): processes and warm-up, up to a minute on a "
+              "first run...", file=sys.stderr, flush=True)
+    return say
+
+
 def _run(args, sc, runner: str, ns: str, driver: str) -> int:
     """The stack through the one orchestrator (:meth:`bruce.threads.supervisor.Supervisor.run`)."""
     from bruce.threads.supervisor import StackSpec, Supervisor
@@ -223,7 +232,7 @@ def _run(args, sc, runner: str, ns: str, driver: str) -> int:
 
     res = Supervisor.run(StackSpec(ns, sc, runner, driver, args.gait or "walk", inject=tuple(args.inject),
                                    seed=args.seed, slow=slow_faults(args), keep_run_dir=args.keep_run_dir,
-                                   on_running=announce, bringup=args.bringup))
+                                   on_running=announce, bringup=args.bringup, on_starting=_starting(runner)))
     summary = res.summary
     if res.interrupted:
         left = summary.get("segments_left")

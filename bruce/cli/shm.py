@@ -77,6 +77,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     watch.add_argument("--field", "-f", action="append", metavar="F", help="only field F (repeatable)")
     watch.add_argument("--hz", type=positive_float, default=10.0, help="refresh rate (default 10)")
     watch.add_argument("--count", type=_nonneg_int, default=0, help="stop after N refreshes (default 0: never)")
+    watch.add_argument("--json", action="store_true",
+                       help="one JSON object per refresh (JSON Lines; the object of `bruce shm show --json`)")
     _add_remote(watch)
     watch.set_defaults(func=_cmd_watch)
 
@@ -258,23 +260,29 @@ def _header_line(seg, seq: int, t_ns: int) -> str:
             f"age {'-' if age is None else f'{age:.1f} ms'}")
 
 
+def _record_object(seg, rec, seq: int, t_ns: int, names: list[str]) -> dict:
+    """One read of a segment as ``shm show --json`` / ``shm watch --json`` print it."""
+    from bruce.shm.display import record_json
+
+    st = seg.status()
+    return {"segment": seg.name, "namespace": seg.namespace, "schema": st.schema,
+            "schema_version": st.schema_version, "writer_pid": st.writer_pid, "writer_state": st.writer_state,
+            "seq": seq, "t_ns": t_ns, "age_ms": st.age_ms(), "record": record_json(rec, names)}
+
+
 def _cmd_show(args: argparse.Namespace) -> int:
     if getattr(args, "remote", None):
         from bruce.bridge.tools import remote_show
 
         return remote_show(args)
-    from bruce.shm.display import check_fields, format_record, record_json
+    from bruce.shm.display import check_fields, format_record
 
     seg = _open(args)
     try:
         names = check_fields(seg, args.field)
         rec, seq, t_ns = seg.read()
         if args.json:
-            st = seg.status()
-            print_json({"segment": seg.name, "namespace": seg.namespace, "schema": st.schema,
-                        "schema_version": st.schema_version, "writer_pid": st.writer_pid,
-                        "writer_state": st.writer_state, "seq": seq, "t_ns": t_ns, "age_ms": st.age_ms(),
-                        "record": record_json(rec, names)})
+            print_json(_record_object(seg, rec, seq, t_ns, names))
         else:
             print(_header_line(seg, seq, t_ns))
             print("\n".join(format_record(seg, rec, names)))
@@ -300,7 +308,9 @@ def _cmd_watch(args: argparse.Namespace) -> int:
         while args.count == 0 or n < args.count:
             rec, seq, t_ns = seg.read()
             block = [_header_line(seg, seq, t_ns), *format_record(seg, rec, names)]
-            if tty:
+            if args.json:
+                print_json(_record_object(seg, rec, seq, t_ns, names))
+            elif tty:
                 sys.stdout.write("\x1b[H\x1b[J" + "\n".join(block) + "\n")
             else:
                 sys.stdout.write("\n".join(block) + "\n\n")
@@ -329,13 +339,11 @@ def _parse_assignments(items: list[str]) -> dict[str, str]:
 
 
 def _cmd_set(args: argparse.Namespace) -> int:
+    from bruce.enums import Source
     from bruce.shm import Segment, SegmentNotFound, ShmError
     from bruce.shm.display import record_json
-    from bruce.shm.schemas import get_schema, validate_update
-    from bruce.enums import Source
-
     from bruce.shm.estop import require_stack
-    from bruce.shm.schemas import sanitize_record
+    from bruce.shm.schemas import get_schema, sanitize_record, validate_update
 
     ns = _namespace(args)
     schema = get_schema(args.segment)

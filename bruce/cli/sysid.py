@@ -111,6 +111,9 @@ def _plan(args) -> int:
     s = ExcitationSettings.from_dict(cfg["excitation"])
     if args.base_frequency is not None:
         s = dataclasses.replace(s, f0=args.base_frequency)
+    # the optimization takes tens of seconds (finite-difference L-BFGS-B per start): say so before it starts
+    print(f"sysid plan: optimizing the excitation ({args.starts} starts x {args.iters} iterations, seed "
+          f"{args.seed}); this takes a while...", file=sys.stderr, flush=True)
     with engine_map(args) as map_fn:
         exc, cond, feasible = optimize_excitation(robot, s, seed=args.seed, iterations=args.iters,
                                                   starts=args.starts, map_fn=map_fn)

@@ -36,6 +36,8 @@ from bruce.control import estimator_kernels as K
 from bruce.control.contact import stance_legs
 from bruce.enums import Phase
 from bruce.errors import ConfigError
+from bruce.model.actuator import joint_from_actuator_pos, joint_from_actuator_vel
+from bruce.model.kinematics import kin_params
 from bruce.model.pin_model import NQ, NV, build_model
 
 
@@ -179,8 +181,6 @@ class Estimator:
     kernel (:func:`bruce.control.estimator_kernels.cf_step`); the CoM comes from pinocchio."""
 
     def __init__(self, robot: RobotConfig, params: EstimatorParams | None = None):
-        from bruce.model.kinematics import kin_params
-
         self.robot = robot
         self.params = p = params or load_estimator_params()
         self.model = build_model(robot)
@@ -231,8 +231,6 @@ class Estimator:
         """:meth:`step` from BEAR motor angles ``phi`` [rad] and velocities ``phidot`` [rad/s] (10, actuator space):
         converted to DH joint space by eqs. 2.114-2.117 (:mod:`bruce.model.actuator`). The map is linear, so
         filtering the joint velocities (in :meth:`step`) equals filtering the motor velocities (4.5) and mapping."""
-        from bruce.model.actuator import joint_from_actuator_pos, joint_from_actuator_vel
-
         self._th[:] = 0.0
         joint_from_actuator_pos(np.ascontiguousarray(phi, dtype=float), self._th)
         joint_from_actuator_vel(np.ascontiguousarray(phidot, dtype=float), self._thd)

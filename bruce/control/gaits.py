@@ -42,6 +42,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Mapping
 
+from bruce.control.dcm.params import load_gait_table, resolve_set
 from bruce.enums import GAIT_NAMES, Gait, gait_id, gait_name  # noqa: F401 (this module's vocabulary)
 from bruce.errors import ConfigError
 
@@ -85,7 +86,5 @@ def parse_style(d: Mapping[str, Any] | None, where: str = "") -> GaitStyle:
 
 def load_style(set_name: str) -> GaitStyle:
     """The style of gait set ``set_name`` (e.g. ``"bruce.hop1"``), following ``base`` like the gait parameters."""
-    from bruce.control.dcm.params import load_gait_table, resolve_set
-
     d = resolve_set(load_gait_table(), set_name, depth=0)
     return parse_style(d.get("style"), set_name)

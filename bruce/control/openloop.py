@@ -25,6 +25,7 @@ from bruce import GRAVITY
 from bruce.config import RobotConfig
 from bruce.control.lip_pattern import LipPattern, _ds, _lip, lip_pattern
 from bruce.control.rotations import rot_z
+from bruce.model.pin_model import build_model
 
 
 @dataclass(frozen=True)
@@ -66,10 +67,9 @@ class OpenLoopWalker:
         return self._segs[-1][1] if self._segs else 0.0
 
     def reset(self, t: float, q_joints: np.ndarray) -> None:
-        from bruce.model.kinematics import fk
-        from bruce.model.pin_model import build_model
-
         import pinocchio as pin
+
+        from bruce.model.kinematics import fk
 
         p = self.params
         q_joints = np.asarray(q_joints, float)

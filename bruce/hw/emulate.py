@@ -20,10 +20,14 @@ import time
 from pathlib import Path
 
 from bruce.config import load_robot
+from bruce.enums import UserMode
 from bruce.hw.bear_emulator import BearChainEmulator
 from bruce.hw.faults import Faults
 from bruce.hw.imu_emulator import ImuBoardEmulator
 from bruce.hw.rig import actuator_ids
+from bruce.shm import Segment
+from bruce.shm.errors import ShmError
+from bruce.shm.schemas import USER
 
 
 def _walking_from_user(ns: str):
@@ -31,11 +35,6 @@ def _walking_from_user(ns: str):
     state = {"seg": None, "next": 0.0}
 
     def walking() -> bool:
-        from bruce.enums import UserMode
-        from bruce.shm import Segment
-        from bruce.shm.errors import ShmError
-        from bruce.shm.schemas import USER
-
         if state["seg"] is None:
             now = time.monotonic()
             if now < state["next"]:

@@ -7,11 +7,12 @@ from __future__ import annotations
 
 import multiprocessing as mp
 
+from bruce.hw.bear_emulator import BearChainEmulator
+
 
 def _child(conn, ids, kt, rt_priority) -> None:
     import gc
 
-    from bruce.hw.bear_emulator import BearChainEmulator
 
     gc.disable()  # no collection pauses in the device thread (it makes no reference cycles worth collecting)
 

@@ -26,8 +26,11 @@ import threading
 import numpy as np
 
 from bruce.config import RobotConfig
+from bruce.control.dcm.params import load_gait
 from bruce.hw.joint_map import JointMap
 from bruce.hw.physics import MotorDrive, MotorState
+from bruce.sim.metrics import Metrics
+from bruce.sim.settings import load_sim_settings
 
 
 class MujocoHil:
@@ -37,7 +40,6 @@ class MujocoHil:
         import mujoco
 
         from bruce.sim.driver import MujocoDriver
-        from bruce.sim.settings import load_sim_settings
 
         self._mj = mujoco
         self.sim = sim if sim is not None else MujocoDriver(robot, sim_settings or load_sim_settings(),
@@ -54,8 +56,6 @@ class MujocoHil:
         self._kappa = np.zeros(10)
         self.hold_until_enabled = hold_until_enabled
         self.released = False
-        from bruce.control.dcm.params import load_gait
-        from bruce.sim.metrics import Metrics
 
         self.metrics = Metrics(load_gait("bruce.walk").com_height, tuple(pushes), self.sim.ground_height)
         self.walking = lambda: False  # set by the owner (e.g. from the operator's ``user`` segment)

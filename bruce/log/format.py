@@ -35,6 +35,10 @@ from typing import Any
 
 import numpy as np
 
+from bruce.log import pbenc
+from bruce.shm import layout as L
+from bruce.shm.schemas import SCHEMAS
+
 SCHEMA_ENCODING = "bruce.numpy"   # schema data: the JSON below
 MESSAGE_ENCODING = "bruce.numpy"  # message data: raw record bytes of the schema's dtype
 FORMAT_VERSION = 1
@@ -78,9 +82,6 @@ class SchemaInfo:
 
 def schema_json(segment: str, dtype: np.dtype, schema_name: str, schema_version: int) -> bytes:
     """The schema record's data for ``segment`` holding ``dtype`` (units/docs if it is a registered schema)."""
-    from bruce.shm import layout as L
-    from bruce.shm.schemas import SCHEMAS
-
     reg = SCHEMAS.get(schema_name or segment)
     if reg is not None and L.dtype_hash(reg.dtype) != L.dtype_hash(dtype):
         reg = None  # an ad-hoc dtype under a known name: no units rather than wrong ones
@@ -106,8 +107,6 @@ def schema_json(segment: str, dtype: np.dtype, schema_name: str, schema_version:
 
 def parse_schema(data: bytes) -> SchemaInfo:
     """Inverse of :func:`schema_json`. Raises ValueError on data that is not a bruce schema."""
-    from bruce.shm import layout as L
-
     try:
         d: dict[str, Any] = json.loads(bytes(data).decode())
         dt = L.dtype_from_text(json.dumps(d["dtype"]))
@@ -133,9 +132,6 @@ def register_channels(writer: Any, encoding: str, namespace: str, segment: str, 
     """Register the schema(s) and channel(s) of one segment on an ``mcap.writer.Writer``; returns the channel id
     records are queued under. ``encoders`` / ``also`` are filled for the writer: channel id -> protobuf encoder of
     its own messages, and channel id -> further ``(channel id, encoder)`` each record also goes to."""
-    from bruce.log import pbenc
-    from bruce.shm import layout as L
-
     h = L.dtype_hash(dtype).hex()
     base = {"namespace": namespace, "segment": segment, "schema_hash": h,
             "sequence": "segment seq (+2 per write) mod 2^32", "publish_time": "writer stamp t_ns", **(meta or {})}

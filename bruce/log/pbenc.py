@@ -36,6 +36,8 @@ from typing import Any
 
 import numpy as np
 
+from bruce.shm import layout as L
+
 SCHEMA_ENCODING = "protobuf"
 MESSAGE_ENCODING = "protobuf"
 PACKAGE = "bruce"
@@ -126,8 +128,6 @@ def message_name(schema: str) -> str:
 
 def descriptor_set(dtype: np.dtype, schema: str) -> bytes:
     """The serialized FileDescriptorSet of ``bruce.<schema>`` for ``dtype`` (the MCAP schema data)."""
-    from bruce.shm import layout as L
-
     dtype = np.dtype(dtype)
     fields = _fields(dtype)
     body = _ld(1, message_name(schema).encode())

@@ -39,6 +39,13 @@ import time
 from dataclasses import asdict, dataclass
 from typing import Any, Sequence
 
+from bruce.errors import UserError
+from bruce.log import format as fmt
+from bruce.shm import Segment
+from bruce.shm import layout as L
+from bruce.shm.errors import ShmError, StaleWriter
+from bruce.shm.names import check_part, list_segments, resolve_namespace
+
 SWITCH_INTERVAL_S = 0.0002  # GIL hand-over latency in a recorder process (CPython default: 5 ms > a 2 ms tick)
 WAIT_S = 0.1                # a segment thread wakes at least this often to check for stop / a replaced segment
 SCAN_S = 0.05               # how often the namespace is scanned for new segments
@@ -105,10 +112,6 @@ class Recorder:
     def __init__(self, namespace: str | None, path: str, segments: Sequence[str] | None = None, *,
                  compression: str = "zstd", chunk_size: int = 1 << 20, flush_interval: float = 1.0,
                  metadata: dict[str, str] | None = None, encoding: str = "both") -> None:
-        from bruce.errors import UserError
-        from bruce.log import format as fmt
-        from bruce.shm.names import check_part, resolve_namespace
-
         self.namespace = resolve_namespace(namespace)
         self.path = path
         self.wanted = None if segments is None else [check_part("segment", s) for s in segments]
@@ -146,8 +149,6 @@ class Recorder:
         """Open the file, write the MCAP header and metadata, attach to the segments present and start recording."""
         from mcap.writer import CompressionType, Writer
 
-        from bruce.errors import UserError
-        from bruce.log import format as fmt
 
         d = os.path.dirname(os.path.abspath(self.path))
         if not os.path.isdir(d):
@@ -196,7 +197,6 @@ class Recorder:
         for t in list(self._threads.values()):
             t.join(timeout=2 * WAIT_S + 1.0)
         self.stopped_ns = time.time_ns()
-        from bruce.log import format as fmt
 
         with self._lock:
             if self._writer is not None:
@@ -240,8 +240,6 @@ class Recorder:
 
     # ------------------------------------------------------------------ segment threads
     def _scan(self) -> list[str]:
-        from bruce.shm.names import list_segments
-
         present = list_segments(self.namespace)
         names = present if self.wanted is None else [n for n in self.wanted if n in present]
         for n in names:
@@ -254,9 +252,6 @@ class Recorder:
 
     def _channel(self, seg: Any) -> int:
         """The MCAP channel of ``seg`` (its name and dtype), registering schema and channel on first use."""
-        from bruce.log import format as fmt
-        from bruce.shm import layout as L
-
         key = (seg.name, L.dtype_hash(seg.dtype).hex())
         with self._lock:
             cid = self._channels.get(key)
@@ -268,9 +263,6 @@ class Recorder:
         return cid
 
     def _attach(self, name: str) -> Any:
-        from bruce.shm import Segment
-        from bruce.shm.errors import ShmError
-
         while not self._stop.is_set():
             try:
                 return Segment.attach(name, None, namespace=self.namespace)
@@ -307,8 +299,6 @@ class Recorder:
         return prev
 
     def _segment_loop(self, name: str) -> None:
-        from bruce.shm.errors import StaleWriter
-
         st = self.stats[name]
         try:
             while not self._stop.is_set():
@@ -438,7 +428,6 @@ class RecorderProcess:
             if "segments" in d:
                 self._result = d
                 return d
-        from bruce.errors import UserError
 
         tail = (err or "").strip().splitlines()
         raise UserError(f"recorder pid {self.proc.pid} exited with code {self.proc.returncode} without stats"
@@ -494,9 +483,6 @@ def start_recorder(namespace: str | None, path: str, segments: Sequence[str] | N
     ``timeout`` seconds. Stats: ``{"messages", "gaps", "bytes", "duration_s", "segments": {name: {"messages",
     "gaps", "gap_events", "restarts", "first_seq", "last_seq", "bytes"}}}``.
     """
-    from bruce.errors import UserError
-    from bruce.shm.names import resolve_namespace
-
     ns = resolve_namespace(namespace)
     d = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(d):
@@ -607,8 +593,6 @@ def _child_arguments(p: argparse.ArgumentParser) -> None:
 def main(argv: list[str] | None = None) -> int:
     """``python -m bruce.log.recorder``: the child of :func:`start_recorder`. Prints one JSON line when its segments
     are attached (``{"ready": true}``) and one with the stats when it stops (SIGINT/SIGTERM/parent death)."""
-    from bruce.errors import UserError
-
     p = argparse.ArgumentParser(prog="python -m bruce.log.recorder")
     p.add_argument("--robot", default=None)
     p.add_argument("--parent", type=int, default=0, help="stop when this process is no longer the parent")

@@ -34,6 +34,9 @@ from typing import Any
 import numpy as np
 
 from bruce.config import RobotConfig
+from bruce.model.arms import arm_frames, load_arms
+from bruce.model.mjcf import build_mujoco_model
+from bruce.model.structure import CONTACT_POINTS
 
 TOLERANCES = {
     "fk_pinocchio_m": 1e-9,
@@ -84,9 +87,12 @@ def arm_errors(robot: RobotConfig, n: int, rng: np.random.Generator) -> dict[str
     import mujoco
     import pinocchio as pin
 
-    from bruce.model.arms import arm_frames, load_arms
-    from bruce.model.mjcf import build_mujoco_model
-    from bruce.model.pin_model import NQ, build_full_model, build_model, locked_arms_model
+    from bruce.model.pin_model import (
+        NQ,
+        build_full_model,
+        build_model,
+        locked_arms_model,
+    )
 
     arms = load_arms(robot)
     full = build_full_model(robot)
@@ -149,11 +155,15 @@ def run_check(robot: RobotConfig, n: int = 100, seed: int = 0) -> dict[str, Any]
     from bruce.model import actuator as act
     from bruce.model.dynamics import RobotDynamics, q_from_mujoco
     from bruce.model.ik import LegIK
-    from bruce.model.kinematics import FOOT_POINTS, kin_params, leg_fk, leg_fk_jac, leg_fk_jac_dot
+    from bruce.model.kinematics import (
+        FOOT_POINTS,
+        kin_params,
+        leg_fk,
+        leg_fk_jac,
+        leg_fk_jac_dot,
+    )
     from bruce.model.limits import LegLimits
-    from bruce.model.mjcf import build_mujoco_model
     from bruce.model.stand import gait_com_height, stand_metrics
-    from bruce.model.structure import CONTACT_POINTS
     from bruce.model.wholebody import WholeBodyKinematics
 
     rng = np.random.default_rng(seed)

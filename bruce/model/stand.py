@@ -15,7 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from bruce.config import RobotConfig
+from bruce.config import RobotConfig, load_toml
+from bruce.errors import ConfigError
 from bruce.model.ik import ik
 from bruce.model.kinematics import fk
 
@@ -23,9 +24,6 @@ from bruce.model.kinematics import fk
 def gait_com_height() -> float | None:
     """The nominal CoM height above the stance foot [m] of ``config/gait.toml`` (``bruce.walk.com_height``), or
     ``None`` if that file or key is absent."""
-    from bruce.config import load_toml
-    from bruce.errors import ConfigError
-
     try:
         return float(load_toml("gait")["bruce"]["walk"]["com_height"])
     except (ConfigError, KeyError, TypeError, ValueError):

@@ -10,6 +10,7 @@ import os
 import platform
 from types import ModuleType
 
+from bruce.shm import _pyseqlock
 from bruce.shm import layout as L
 
 TSO_MACHINES = ("x86_64", "amd64", "i686", "i386")
@@ -55,6 +56,5 @@ def seqlock_class() -> type:
             f"bruce.shm: the compiled seqlock helper (bruce/shm/_seqlock.c) is not built and this CPU ({machine}) "
             "has a weak memory model, where the pure-Python seqlock can return torn records. Install a C compiler "
             "and the Python headers, then `pip install -e .` again (or set BRUCE_SHM_ALLOW_UNSAFE=1).")
-    from bruce.shm import _pyseqlock
 
     return _pyseqlock.Seqlock

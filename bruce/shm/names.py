@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import re
 
+from bruce.config import load_robot
 from bruce.shm.errors import ShmError
 
 PREFIX = "bruce"
@@ -21,8 +22,6 @@ def check_part(kind: str, text: str) -> str:
 
 def default_namespace() -> str:
     """The robot name of config/robot.toml (``load_robot().name``)."""
-    from bruce.config import load_robot
-
     return load_robot().name
 
 

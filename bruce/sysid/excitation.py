@@ -23,7 +23,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bruce.config import RobotConfig
-from bruce.sysid.regressor import FixedBaseRegressor, body_columns, identifiable_basis, identified_bodies, param_scale
+from bruce.errors import UserError
+from bruce.sysid.params import robot_params
+from bruce.sysid.regressor import (
+    FixedBaseRegressor,
+    body_columns,
+    identifiable_basis,
+    identified_bodies,
+    param_scale,
+)
 
 
 @dataclass(frozen=True)
@@ -57,8 +65,6 @@ class FourierTrajectory:
 
     @classmethod
     def from_dict(cls, d: dict) -> "FourierTrajectory":
-        from bruce.errors import UserError
-
         try:
             f0 = float(d["base_frequency_hz"])
             off = np.asarray(d["offset"], float)
@@ -163,8 +169,6 @@ def _log_cond_sq(Y: np.ndarray) -> float:
 
 
 def _nominal(robot: RobotConfig) -> np.ndarray:
-    from bruce.sysid.params import robot_params
-
     return robot_params(robot)
 
 

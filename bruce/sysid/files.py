@@ -16,6 +16,7 @@ import numpy as np
 
 from bruce.config import RobotConfig, parse_robot
 from bruce.errors import UserError
+from bruce.jsonout import to_jsonable
 from bruce.sysid.excitation import FourierTrajectory
 from bruce.sysid.params import BODY_NAMES, N_PARAMS, params_to_link
 
@@ -85,8 +86,6 @@ def load_record(path: str | Path) -> dict:
 
 def save_fit(path: str | Path, params: np.ndarray, bodies: list[str], report: dict, force: bool = False) -> None:
     """Fit result JSON: the 110 parameters (pinocchio order), the fitted body names and the report."""
-    from bruce.jsonout import to_jsonable
-
     p = Path(path)
     _check_new(p, force)
     p.write_text(json.dumps(to_jsonable({"format": "bruce-sysid-fit-1", "bodies": bodies, "params": params,

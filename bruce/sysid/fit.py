@@ -27,9 +27,21 @@ import numpy as np
 
 from bruce.config import RobotConfig
 from bruce.errors import UserError
-from bruce.sysid.params import BODY_NAMES, N_PARAMS, params_to_link, pseudo_inertia, robot_params
-from bruce.sysid.regressor import (FixedBaseRegressor, body_columns, identifiable_basis, identified_bodies,
-                                   param_scale)
+from bruce.sysid.params import (
+    BODY_NAMES,
+    N_PARAMS,
+    params_to_link,
+    pseudo_inertia,
+    robot_params,
+)
+from bruce.sysid.regressor import (
+    FixedBaseRegressor,
+    body_columns,
+    identifiable_basis,
+    identified_bodies,
+    param_scale,
+)
+from bruce.sysid.standing import condition_standing, projected_rows
 
 
 @dataclass(frozen=True)
@@ -300,8 +312,6 @@ def _fit_standing(robot: RobotConfig, rec: dict, s: FitSettings, holdout: dict |
     """Standing record (:mod:`bruce.sysid.standing`): contact-projected rows; the RMS figures are of the projected
     residual ``N^T (Y pi - S^T tau + armature a)`` [N m] (the contact forces, hence the joint torques, are not
     predictable without a contact model)."""
-    from bruce.sysid.standing import condition_standing, projected_rows
-
     args = (s.sample_hz, s.filter_cutoff_hz, s.filter_order)
     Yf, yf = projected_rows(robot, condition_standing(rec, *args, 1))
     res = solve_regularized(robot, identified_bodies(robot, legs_only=False), Yf, yf, s.reg_weight)
@@ -342,8 +352,6 @@ def fit_records(robot: RobotConfig, recs: list[dict], s: FitSettings,
     """One fit from several records (e.g. hung for the legs + standing for the torso and total mass): their fit
     rows are stacked; the RMS figures are over all validation rows (joint torques of hung records, projected
     residuals of standing ones). Simulated records must simulate the same robot."""
-    from bruce.sysid.standing import condition_standing, projected_rows
-
     truths = [np.asarray(r["true_params"], float) for r in recs if "true_params" in r]
     if any(not np.array_equal(t, truths[0]) for t in truths):
         raise UserError("the records simulate different robots (different --perturb seeds)")

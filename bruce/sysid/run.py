@@ -23,7 +23,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from bruce.config import RobotConfig
+from bruce.model.mjcf import TIMESTEP, build_mjcf
+from bruce.model.structure import all_joints
 from bruce.sysid.excitation import FourierTrajectory
+from bruce.sysid.params import robot_params
+from bruce.sysid.regressor import FixedBaseRegressor
 
 
 @dataclass(frozen=True)
@@ -65,8 +69,6 @@ def hung_mjcf(robot: RobotConfig, height: float, timestep: float | None = None,
     """MJCF of ``robot`` with the torso welded to the world (no free joint, no floor) at ``height`` [m], and a
     6-axis force/torque sensor at the hanging point (torso frame origin): sensors ``hang_force``, ``hang_torque``
     give the wrench the world exerts on the torso in the torso frame (= pinocchio's free-flyer rows of rnea)."""
-    from bruce.model.mjcf import TIMESTEP, build_mjcf
-
     xml = build_mjcf(robot, timestep=TIMESTEP if timestep is None else timestep, floor=False)
     for old, new in (('<freejoint name="root"/>', '<site name="hang" pos="0 0 0" size="0.005"/>'),
                      ('<body name="base" pos="0 0 0.5">', f'<body name="base" pos="0 0 {height:.17g}">'),
@@ -131,9 +133,6 @@ def simulate(true_robot: RobotConfig, nominal: RobotConfig, excitation: FourierT
     gives the simulated joints armature, viscous damping and dry friction (recorded as ``true_joint``, 30)."""
     import mujoco
 
-    from bruce.model.structure import all_joints
-    from bruce.sysid.regressor import FixedBaseRegressor
-    from bruce.sysid.params import robot_params
 
     m = mujoco.MjModel.from_xml_string(hung_mjcf(true_robot, s.hang_height, timestep, true_joints))
     d = mujoco.MjData(m)

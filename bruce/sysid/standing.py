@@ -23,6 +23,10 @@ import numpy as np
 
 from bruce.config import RobotConfig
 from bruce.enums import LEGS
+from bruce.errors import UserError
+from bruce.model.mjcf import build_mujoco_model
+from bruce.model.structure import all_joints
+from bruce.sysid.params import robot_params
 
 
 @dataclass(frozen=True)
@@ -92,9 +96,6 @@ def simulate_standing(true_robot: RobotConfig, nominal: RobotConfig, s: StandSet
     import mujoco
 
     from bruce.model.kinematics import fk
-    from bruce.model.mjcf import build_mujoco_model
-    from bruce.model.structure import all_joints
-    from bruce.sysid.params import robot_params
 
     m = build_mujoco_model(true_robot)
     d = mujoco.MjData(m)
@@ -171,7 +172,6 @@ class StandSignals:
 def condition_standing(rec: dict, sample_hz: float, cutoff_hz: float, order: int, segment: int) -> StandSignals:
     from scipy.signal import butter, filtfilt
 
-    from bruce.errors import UserError
 
     dt = float(rec["dt_record"])
     v = np.hstack([np.asarray(rec["v_base"], float), np.asarray(rec["dq"], float)])

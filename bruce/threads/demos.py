@@ -14,9 +14,12 @@ from typing import Mapping
 import numpy as np
 
 from bruce.config import RobotConfig
+from bruce.control.openloop import OpenLoopWalker
+from bruce.control.seesaw import SeesawBalancer
 from bruce.control.wbc.command import MODE_PD
 from bruce.shm.schemas import COMMAND_JOINTS
 from bruce.threads.component import Component
+from bruce.threads.stack import make_component
 
 DEMO_PIPELINES = ("seesaw", "openloop")
 
@@ -53,8 +56,6 @@ class SeesawComponent(_IKComponent):
     name = "seesaw"
 
     def __init__(self, robot: RobotConfig) -> None:
-        from bruce.control.seesaw import SeesawBalancer
-
         super().__init__()
         self.bal = SeesawBalancer(robot)
 
@@ -73,8 +74,6 @@ class OpenLoopComponent(_IKComponent):
     name = "openloop"
 
     def __init__(self, robot: RobotConfig) -> None:
-        from bruce.control.openloop import OpenLoopWalker
-
         super().__init__()
         self.walker = OpenLoopWalker(robot)
 
@@ -88,7 +87,5 @@ class OpenLoopComponent(_IKComponent):
 
 def make_demo_components(pipeline: str, robot: RobotConfig) -> list[Component]:
     """``[estimation, demo]`` for a demo pipeline name."""
-    from bruce.threads.stack import make_component
-
     demo = {"seesaw": SeesawComponent, "openloop": OpenLoopComponent}[pipeline]
     return [make_component("estimation", robot), demo(robot)]

@@ -12,6 +12,15 @@ import time
 from typing import Any, Callable
 
 from bruce.control.sensor_health import describe
+from bruce.sim.scenario import (
+    parse_push,
+    parse_random_pushes,
+    parse_sensor_fault,
+    scenario,
+    with_overrides,
+)
+from bruce.sim.settings import load_sim_settings
+from bruce.threads.stack import PIPELINE, make_component
 
 
 def default_scenario(args: argparse.Namespace, moving: str = "demo", still: str = "demo") -> str:
@@ -28,10 +37,6 @@ def default_scenario(args: argparse.Namespace, moving: str = "demo", still: str 
 def build_scenario(args: argparse.Namespace):
     """The scenario named by ``--scenario`` (:func:`default_scenario` when not given) with the command-line
     overrides applied."""
-    from bruce.sim.scenario import parse_push, parse_random_pushes, scenario, with_overrides
-
-    from bruce.sim.scenario import parse_sensor_fault
-
     pushes = [parse_push(p) for p in (args.push or [])]
     rnd = parse_random_pushes(args.random_pushes) if getattr(args, "random_pushes", None) else None
     faults = [parse_sensor_fault(f) for f in (getattr(args, "sensor_fault", None) or [])]
@@ -103,11 +108,9 @@ def run_inline_scenario(robot, scenario, settings=None, gait: str = "walk",
     """Run a scenario with the inline runner; returns ``(driver_component, summary)``. ``corrupt``: per component,
     windows ``(t, duration)`` in which its outputs are NaN (fault injection). ``wrap``: called on the driver and on
     each component, the runner steps what it returns (``bruce bench sim`` times each step this way)."""
-    from bruce.sim.settings import load_sim_settings
     from bruce.threads.inline import run_inline
     from bruce.threads.loop import Gate, fall_rule, fell_fault
     from bruce.threads.sim_driver import SimDriverComponent
-    from bruce.threads.stack import PIPELINE, make_component
 
     settings = settings or load_sim_settings()
     drv = SimDriverComponent(robot, settings, scenario)

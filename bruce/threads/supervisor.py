@@ -84,6 +84,7 @@ class StackSpec:
     ``bringup``: the hardware or HIL driver in bring-up mode (torque limits x ``[health] bringup_torque_scale``);
     ``on_running(namespace)``: called once every process is ready; ``policy``: "fifo" or "other" instead of the
     scheduling policy of ``config/runtime.toml`` (benchmarks compare both)."""
+    ``on_starting(namespace)``: called once the launch is past its refusals, before the processes start;
 
     namespace: str
     scenario: Any = None
@@ -103,6 +104,7 @@ class StackSpec:
     on_running: Callable[[str], None] | None = None
     policy: str | None = None       # override config/runtime.toml's scheduling policy ("fifo", "other")
     bringup: bool = False
+    on_starting: Callable[[str], None] | None = None
 
     def check(self) -> None:
         if self.runner not in ("lockstep", "realtime"):
@@ -525,6 +527,8 @@ def _run(spec: StackSpec, ctrl_c: _OneInterrupt) -> RunResult:
             from bruce.sim.scenario import scenario_to_json
 
             scen_path = os.path.join(sup.workdir, "scenario.json")
+    if spec.on_starting is not None:    # past every refusal: what follows (spawning, warm-up) takes seconds
+        spec.on_starting(ns)
             Path(scen_path).write_text(scenario_to_json(spec.scenario))
     duration = 1e9 if duration is None else duration
     by_time: dict[float, list[tuple[str, str]]] = {}

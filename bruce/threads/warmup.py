@@ -15,17 +15,17 @@ from __future__ import annotations
 import time
 
 from bruce.config import RobotConfig
+from bruce.sim.scenario import scenario, with_overrides
+from bruce.sim.settings import load_sim_settings
+from bruce.threads.stack import PIPELINE, make_component
 
 
 def warm_up_controllers(robot: RobotConfig, gait: str = "walk", duration_s: float = 1.4) -> float:
     """Run the estimation, high-level and low-level components on ``duration_s`` simulated seconds of ``gait`` in
     place (long enough for the first lift-offs of every gait: the hop1 shift takes 0.8 s). Returns the wall time
     [s] it took."""
-    from bruce.sim.scenario import scenario, with_overrides
-    from bruce.sim.settings import load_sim_settings
     from bruce.threads.inline import run_inline
     from bruce.threads.sim_driver import SimDriverComponent
-    from bruce.threads.stack import PIPELINE, make_component
 
     t0 = time.perf_counter()
     settings = load_sim_settings()

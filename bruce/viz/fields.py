@@ -7,6 +7,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from bruce.errors import UserError
+from bruce.shm.errors import ShmError
+from bruce.shm.schemas import get_schema
 
 _RE = re.compile(r"^([a-z_]+)\.([A-Za-z_][A-Za-z0-9_]*)(?:\[([0-9, ]+)\])?$")
 
@@ -37,9 +39,6 @@ class FieldRef:
 
 def parse_field(text: str) -> FieldRef:
     """Parse and check ``segment.field[i,...]`` against :mod:`bruce.shm.schemas`; UserError on a bad name/index."""
-    from bruce.shm.errors import ShmError
-    from bruce.shm.schemas import get_schema
-
     m = _RE.match(text.strip())
     if not m:
         raise UserError(f"bad field {text!r}: expected SEGMENT.FIELD or SEGMENT.FIELD[i] (e.g. state.p_wcom[2])")

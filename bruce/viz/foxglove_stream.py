@@ -36,6 +36,8 @@ from typing import Any
 import numpy as np
 
 from bruce.config import RobotConfig
+from bruce.shm import Segment, ShmError
+from bruce.shm.schemas import get_schema
 from bruce.viz.foxglove_client import SUBPROTOCOL as SDK_SUBPROTOCOL
 from bruce.viz.foxglove_client import V1_SUBPROTOCOL
 from bruce.viz.geometry import RobotPoser, quat_wxyz, support_polygon
@@ -208,9 +210,12 @@ class FoxgloveStreamer:
     def __init__(self, robot: RobotConfig, namespace: str, host: str = "127.0.0.1", port: int = 8765,
                  tf_rate_hz: float = 60.0, attach_timeout: float = 3600.0):
         import foxglove
-        from foxglove.channels import FrameTransformsChannel, JointStatesChannel, SceneUpdateChannel
+        from foxglove.channels import (
+            FrameTransformsChannel,
+            JointStatesChannel,
+            SceneUpdateChannel,
+        )
 
-        from bruce.shm.schemas import get_schema
 
         self.namespace = namespace
         self.poser = RobotPoser(robot)
@@ -285,8 +290,6 @@ class FoxgloveStreamer:
 
     # ---------------------------------------------------------------- readers
     def _reader(self, seg: str) -> None:
-        from bruce.shm import Segment, ShmError
-
         schema = self.schemas[seg]
         while not self._stop.is_set():
             if not self._wanted[seg].wait(0.2):
@@ -301,8 +304,6 @@ class FoxgloveStreamer:
                 s.close()
 
     def _follow(self, seg: str, s: Any, schema: Any) -> None:
-        from bruce.shm import ShmError
-
         seq = 0
         while not self._stop.is_set() and self._wanted[seg].is_set():
             try:
@@ -348,7 +349,12 @@ class FoxgloveStreamer:
 
     def frame_transforms(self, st: Any, now: int) -> Any:
         """``foxglove.FrameTransforms`` of :meth:`link_transforms`, stamped ``now`` (Unix ns)."""
-        from foxglove.messages import FrameTransform, FrameTransforms, Quaternion, Vector3
+        from foxglove.messages import (
+            FrameTransform,
+            FrameTransforms,
+            Quaternion,
+            Vector3,
+        )
 
         msgs = []
         for parent, child, p, R in self.link_transforms(st):
@@ -370,8 +376,18 @@ class FoxgloveStreamer:
     def scene_update(self, st: Any, now: int) -> Any:
         """``foxglove.SceneUpdate`` with one entity ``bruce`` in ``world``: CoM, DCM, feet, support polygon (and the
         last plan's foothold and swing reference when a plan has been seen by the plan reader)."""
-        from foxglove.messages import (Color, LinePrimitive, LinePrimitiveLineType, Point3, Pose, Quaternion,
-                                       SceneEntity, SceneUpdate, SpherePrimitive, Vector3)
+        from foxglove.messages import (
+            Color,
+            LinePrimitive,
+            LinePrimitiveLineType,
+            Point3,
+            Pose,
+            Quaternion,
+            SceneEntity,
+            SceneUpdate,
+            SpherePrimitive,
+            Vector3,
+        )
 
         def sphere(p: Any, d: float, rgba: tuple[float, float, float, float]) -> Any:
             return SpherePrimitive(pose=Pose(position=Vector3(x=float(p[0]), y=float(p[1]), z=float(p[2])),

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bruce.config import RobotConfig
+from bruce.model.mjcf import build_mujoco_model
 
 BASE_LINK = "base"
 
@@ -56,7 +57,6 @@ def primitives(robot: RobotConfig) -> list[Primitive]:
     """The simulator's visual and contact primitives of the robot (no floor), in the MJCF's order."""
     import mujoco
 
-    from bruce.model.mjcf import build_mujoco_model
 
     m = build_mujoco_model(robot, floor=False)
     out = []

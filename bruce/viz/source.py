@@ -13,6 +13,10 @@ from typing import Any
 
 import numpy as np
 
+from bruce.errors import UserError
+from bruce.log.reader import read_log
+from bruce.shm import Segment, ShmError
+
 VIEW_SEGMENTS = ("state", "plan", "joints", "supervisor", "sense", "command_joints", "user", "gains")
 """Segments the view reads (the scene uses ``state`` and ``plan``; any scalar of these can be plotted). ``model``
 (3 KB of matrices) is left out."""
@@ -33,8 +37,6 @@ class LiveSource:
         self.seqs: dict[str, int] = {}
 
     def _attach(self, name: str) -> Any:
-        from bruce.shm import Segment, ShmError
-
         now = time.monotonic()
         if now < self._next_try.get(name, 0.0):
             return None
@@ -48,8 +50,6 @@ class LiveSource:
 
     def poll(self) -> Snapshot:
         """The latest record of every available segment (a segment whose writer left is dropped and re-attached)."""
-        from bruce.shm import ShmError
-
         snap: Snapshot = {}
         for name in self.segments:
             seg = self._segs.get(name) or self._attach(name)
@@ -84,9 +84,6 @@ class ReplaySource:
     logs). A log spanning a restart (time going back) is not supported: play its parts separately."""
 
     def __init__(self, path: str, segments: tuple[str, ...] = VIEW_SEGMENTS):
-        from bruce.errors import UserError
-        from bruce.log.reader import read_log
-
         log = read_log(path)
         self.path = path
         self.channels = {k: v for k, v in log.channels.items() if k in segments and len(v) > 0}

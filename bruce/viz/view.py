@@ -21,7 +21,8 @@ from typing import Any
 import numpy as np
 
 from bruce.config import RobotConfig
-from bruce.viz.fields import FieldRef
+from bruce.errors import UserError
+from bruce.viz.fields import FieldRef, parse_field
 from bruce.viz.geometry import RobotPoser, quat_wxyz, support_polygon
 
 PHASES = {0: "double", 1: "stance_r", 2: "stance_l", 3: "flight"}
@@ -130,9 +131,6 @@ class ViewApp:
         self.plots = self.plots + [(ref, handle, deque(), deque())]   # swapped whole: the update thread iterates
 
     def _add_from_gui(self) -> None:
-        from bruce.errors import UserError
-        from bruce.viz.fields import parse_field
-
         try:
             ref = parse_field(self.new_field.value)
         except UserError as e:
@@ -251,16 +249,19 @@ def run_replay(app: ViewApp, source: Any, rate_hz: float, stop: threading.Event)
     while not stop.is_set():
         now = time.monotonic()
         dt, tick = now - tick, now
+        ended = False
         if abs(float(ctl["time"].value) - t) > 1e-9 and shown is not None:
             t = float(ctl["time"].value)       # the user moved the slider
         elif ctl["play"].value:
             t += dt * float(ctl["speed"].value)
             if t > source.duration:
                 t = source.duration
-                ctl["play"].value = False
+                ended = True
             ctl["time"].value = t
             t = float(ctl["time"].value)       # the slider's own rounding
         if t != shown:
             app.update(source.at(t), t)
             shown = t
+        if ended:   # after the last frame is shown: "paused at the end" means the end is on screen
+            ctl["play"].value = False
         stop.wait(period)

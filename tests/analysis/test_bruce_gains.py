@@ -137,6 +137,7 @@ def test_cli_optimize_and_bruce_and_plot(cli, tmp_path):
     assert set(d["stance"]) == {"r", "l"}
     assert np.asarray(d["stance"]["r"]["ma"]).shape == (2, 10)
     out = tmp_path / "fig4.png"
-    r = cli("gains", "plot", "--params", "baseline", "--out", str(out), "--poses", "3")
+    r = cli("gains", "plot", "--params", "baseline", "--out", str(out), "--poses", "3", "--json")
     assert r.returncode == 0, r.stderr
     assert out.stat().st_size > 10_000
+    assert json.loads(r.stdout) == {"plot": str(out.resolve()), "poses": 3, "params": "baseline"}

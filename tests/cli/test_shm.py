@@ -94,6 +94,11 @@ def test_ls_show_set_watch_reset(capsys, ns):
     rec.close()
     rc, out, _ = run(capsys, "shm", "watch", "sense", "--robot", ns, "--count", "2", "--hz", "50", "-f", "gyro")
     assert rc == 0 and out.count("gyro") == 2
+    rc, out, _ = run(capsys, "shm", "watch", "sense", "--robot", ns, "--count", "2", "--hz", "50", "-f", "accel",
+                     "--json")
+    lines = [json.loads(x) for x in out.splitlines()]          # JSON Lines: one object per refresh
+    assert rc == 0 and len(lines) == 2 and lines[0]["record"] == {"accel": [0.0, 0.0, 9.81]}
+    assert lines[1]["segment"] == "sense" and lines[1]["writer_state"] == "live"
     rc, out, _ = run(capsys, "shm", "reset", "--robot", ns, "--json")
     assert rc == 0 and json.loads(out)["removed"] == [{"name": "user", "state": "closed"}]
     assert leftovers(ns) == [f"bruce.{ns}.sense"]

@@ -12,6 +12,7 @@ from dataclasses import dataclass, fields
 from typing import Any, Mapping
 
 from bruce import GRAVITY
+from bruce.config import load_toml
 from bruce.errors import ConfigError
 
 G = GRAVITY
@@ -162,8 +163,6 @@ def _validate(g: GaitParams, where: str) -> None:
 
 def load_gait_table(path: str | os.PathLike[str] | None = None) -> dict[str, Any]:
     """The parsed gait TOML (``config/gait.toml`` by default, or the given file)."""
-    from bruce.config import load_toml
-
     return load_toml(path if path is not None else "gait")
 
 

@@ -17,6 +17,7 @@ from bruce.control.dcm.nominal import nominal_gait
 from bruce.control.dcm.params import GaitParams
 from bruce.control.dcm.viability import viability_kernel
 from bruce.control.rom.sim import Push, RomResult, simulate
+from bruce.errors import ConfigError, UserError
 
 
 @dataclass(frozen=True)
@@ -33,8 +34,6 @@ class Experiment:
 
     @staticmethod
     def from_table(d: dict[str, Any]) -> "Experiment":
-        from bruce.errors import ConfigError
-
         e = Experiment()
         kw: dict[str, Any] = {}
         for k, v in d.items():
@@ -46,8 +45,6 @@ class Experiment:
         return out
 
     def validate(self) -> None:
-        from bruce.errors import UserError
-
         if not (self.dt > 0 and self.duration > 0 and self.push_duration >= 0 and self.push_time >= 0):
             raise UserError("experiment: dt and duration must be > 0, push time and duration >= 0")
         if not (self.fall_factor > 1 and self.recovery_tol > 0):

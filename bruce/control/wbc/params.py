@@ -13,6 +13,7 @@ import numpy as np
 
 from bruce.config import RobotConfig, check_keys, load_toml, number
 from bruce.control.contact import stance_legs
+from bruce.control.gaits import GAIT_NAMES, gait_id
 from bruce.enums import Phase
 from bruce.errors import ConfigError
 
@@ -120,8 +121,6 @@ def _gait_tables(d: dict[str, Any], mu: float, mu_single: float, fz_min: float,
                  fz_max: float) -> dict[int, dict[int, PhaseTable]]:
     """``[gait.<name>.phase.<phase>]``: for that gait only, the keys given there (``w``, ``kp``, ``kd`` of a task)
     replace the base phase table's; everything else is the base table."""
-    from bruce.control.gaits import GAIT_NAMES, gait_id
-
     keys = {v: k for k, v in PHASE_KEYS.items()}
     out: dict[int, dict[int, PhaseTable]] = {}
     for name, g in dict(d.get("gait", {})).items():

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from bruce.control.rotations import rot_z, yaw_of
 from bruce.enums import Phase
 
 
@@ -54,8 +55,6 @@ class WbcReferences:
         """Double-stance references that hold the current posture: CoM over the feet midpoint (at the current CoM
         height unless ``com_height`` [m] above the feet is given), torso level at its current heading, feet where
         they are. ``state`` is an :class:`bruce.control.estimator.EstimatorOutput`."""
-        from bruce.control.rotations import rot_z, yaw_of
-
         r = WbcReferences()
         mid = state.p_wm.mean(axis=0)
         r.p_com[:2] = mid[:2]

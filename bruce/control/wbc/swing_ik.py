@@ -20,8 +20,8 @@ from numba import njit
 
 from bruce.config import RobotConfig
 from bruce.enums import LEGS
+from bruce.model.ik import OK, LegIK, leg_ik
 from bruce.model.ik import OK as _IK_OK
-from bruce.model.ik import leg_ik
 from bruce.model.kinematics import POINT_INDEX, kin_params, leg_fk_jac
 from bruce.model.limits import limit_params
 from bruce.model.pin_model import NQ, build_model
@@ -120,7 +120,6 @@ class ClosedFormSwingIK:
     degenerate target returns False."""
 
     def __init__(self, robot: RobotConfig, damping: float = 1e-6):
-        from bruce.model.ik import OK, LegIK
         from bruce.model.kinematics import POINT_INDEX, LegKinematics
 
         self._ok = OK
