@@ -251,6 +251,12 @@ def _run(args, sc, runner: str, ns: str, driver: str) -> int:
         print(f"  hardware: {h.get('state')} ({h.get('reason') or 'ok'}); bus cycles {bus.get('cycles', 0)}, "
               f"timeouts {bus.get('timeouts', 0)}, retries {bus.get('retries', 0)}, checksum errors "
               f"{bus.get('checksum_errors', 0)}; injected {h.get('injected', {})}")
+        arms = h.get("arms")
+        if arms:    # the arms process (#25)
+            abus = arms["health"]["bus"]
+            print(f"  arms: {arms['fault'] or 'ok'}; cycles {arms['cycles']}, incomplete {arms['incomplete_cycles']}, "
+                  f"timeouts {abus.get('timeouts', 0)}, corrupt {abus.get('corrupt', 0)}; "
+                  f"max tracking error {arms['max_tracking_error_rad']:.4f} rad")
     if driver == "hardware":
         return 0 if summary.get("final_state") == "damped" else 1
     return 1 if summary.get("fell", True) else 0   # no "fell": the driver stopped on a fault it named

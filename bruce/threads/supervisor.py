@@ -82,9 +82,9 @@ class StackSpec:
     ms of extra work per tick from t; ``inject``/``seed``: HIL device faults; ``tools``: ``(name, argv)`` of extra
     processes (the Zenoh bridge, the gain monitor) started once the stack runs; ``record``: MCAP file;
     ``bringup``: the hardware or HIL driver in bring-up mode (torque limits x ``[health] bringup_torque_scale``);
+    ``on_starting(namespace)``: called once the launch is past its refusals, before the processes start;
     ``on_running(namespace)``: called once every process is ready; ``policy``: "fifo" or "other" instead of the
     scheduling policy of ``config/runtime.toml`` (benchmarks compare both)."""
-    ``on_starting(namespace)``: called once the launch is past its refusals, before the processes start;
 
     namespace: str
     scenario: Any = None
