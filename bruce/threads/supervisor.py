@@ -102,9 +102,9 @@ class StackSpec:
     tools: tuple[tuple[str, tuple[str, ...]], ...] = ()
     keep_run_dir: bool = False
     on_running: Callable[[str], None] | None = None
+    on_starting: Callable[[str], None] | None = None
     policy: str | None = None       # override config/runtime.toml's scheduling policy ("fifo", "other")
     bringup: bool = False
-    on_starting: Callable[[str], None] | None = None
 
     def check(self) -> None:
         if self.runner not in ("lockstep", "realtime"):
@@ -513,6 +513,8 @@ def _run(spec: StackSpec, ctrl_c: _OneInterrupt) -> RunResult:
 
         recorder = start_recorder(ns, spec.record)   # before any segment exists: it records them from their creation
     sup = Supervisor(ns, spec.runner, keep_run_dir=spec.keep_run_dir, recorder=recorder)
+    if spec.on_starting is not None:    # past every refusal: what follows (spawning, warm-up) takes seconds
+        spec.on_starting(ns)
     cfg = load_runtime()
     if spec.policy is not None:
         cfg = replace(cfg, policy=spec.policy)
@@ -527,8 +529,6 @@ def _run(spec: StackSpec, ctrl_c: _OneInterrupt) -> RunResult:
             from bruce.sim.scenario import scenario_to_json
 
             scen_path = os.path.join(sup.workdir, "scenario.json")
-    if spec.on_starting is not None:    # past every refusal: what follows (spawning, warm-up) takes seconds
-        spec.on_starting(ns)
             Path(scen_path).write_text(scenario_to_json(spec.scenario))
     duration = 1e9 if duration is None else duration
     by_time: dict[float, list[tuple[str, str]]] = {}
