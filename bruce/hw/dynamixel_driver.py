@@ -10,7 +10,7 @@ What the library does not give, added here:
   default latency timer) + 2 ms`` = ~34 ms; :class:`BoundedPortHandler` uses the configured latency timer (1 ms
   once ``latency_timer`` is set, as BRUCE-OP does at boot) and margin instead, so a silent servo costs one
   deadline, not a stalled arm loop. The library measures that deadline with ``time.time()`` and polls the port with
-  ``timeout=0`` reads (it spins; a cycle is well under a millisecond of that at 2 Mbaud);
+  ``timeout=0`` reads (it spins: :meth:`BoundedPortHandler.readPort` waits in ``select`` instead);
 - **the error byte of every status**: ``GroupSyncRead`` drops it (and its ``readRx`` discards a reply of another
   ID while waiting, so one silent servo also loses the next one's reply), so the sync read is the library's own
   ``syncReadTx`` + ``rxPacket``, replies matched by ID, each servo's ERR byte kept; an alert bit (0x80) means a hardware
@@ -27,6 +27,7 @@ What the library does not give, added here:
 
 from __future__ import annotations
 
+import select
 import time
 from collections import Counter
 from dataclasses import dataclass, fields
@@ -34,17 +35,19 @@ from dataclasses import dataclass, fields
 import dynamixel_sdk as sdk
 import numpy as np
 
-from bruce.config import load_toml
+from bruce.config import RobotConfig, load_robot, load_toml
 from bruce.errors import ConfigError
 from bruce.hw import dynamixel_protocol as dp
 from bruce.hw.backend import HardwareError
+from bruce.model.arms import load_arms
 
 T = dp.TABLE
 
 
 @dataclass(frozen=True)
 class DynamixelSettings:
-    """``config/hardware.toml [dynamixel]`` (see the file for each key's meaning and source)."""
+    """``config/hardware.toml [dynamixel]`` (see the file for each key's meaning and source), and the joint limits
+    of ``config/robot.toml [arms]`` (``lower_rad``/``upper_rad``, servo order: the one copy of the arm limits)."""
 
     port: str
     baud: int
@@ -62,20 +65,31 @@ class DynamixelSettings:
     rad_per_tick: float
     rad_s_per_unit: float
     amp_per_unit: float
+    goal_speed_rad_s: float
     offsets_rad: tuple[float, ...]
     signs: tuple[float, ...]
     lower_rad: tuple[float, ...]
     upper_rad: tuple[float, ...]
 
 
-def load_dynamixel(path: str = "hardware") -> DynamixelSettings:
-    """Parse the ``[dynamixel]`` section of ``config/hardware.toml`` (every key required)."""
+_FROM_ROBOT = ("lower_rad", "upper_rad")
+"""Fields taken from ``config/robot.toml [arms]`` (the joint limits), not from hardware.toml."""
+
+
+def load_dynamixel(path: str = "hardware", robot: RobotConfig | None = None) -> DynamixelSettings:
+    """Parse the ``[dynamixel]`` section of ``config/hardware.toml`` (every key required) and take the joint limits
+    from ``robot`` (default: ``config/robot.toml``) ``[arms]``, whose joint order is the servo order."""
     d = dict(load_toml(path).get("dynamixel", {}))
-    names = {f.name for f in fields(DynamixelSettings)}
+    names = {f.name for f in fields(DynamixelSettings)} - set(_FROM_ROBOT)
     if set(d) != names:
         missing, unknown = sorted(names - set(d)), sorted(set(d) - names)
         raise ConfigError(f"hardware.toml [dynamixel]: missing keys {missing}, unknown keys {unknown}")
     d = {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
+    arms = load_arms(robot if robot is not None else load_robot())
+    if tuple(d["names"]) != tuple(j.name.rsplit("_", 1)[1] + "_" + j.name.rsplit("_", 1)[0] for j in arms.joints):
+        raise ConfigError(f"hardware.toml [dynamixel] names {list(d['names'])}: not the joint order of robot.toml "
+                          "[arms] (right arm first: shoulder pitch, shoulder roll, elbow)")
+    d["lower_rad"], d["upper_rad"] = tuple(float(x) for x in arms.lower), tuple(float(x) for x in arms.upper)
     n = len(d["ids"])
     for k in ("names", "offsets_rad", "signs", "lower_rad", "upper_rad"):
         if len(d[k]) != n:
@@ -94,6 +108,17 @@ class BoundedPortHandler(sdk.PortHandler):
     def setPacketTimeout(self, packet_length):  # noqa: N802 - the library's name
         self.packet_start_time = self.getCurrentTime()
         self.packet_timeout = self.tx_time_per_byte * packet_length + self.extra_ms
+
+    def readPort(self, length):  # noqa: N802 - the library's name
+        """Wait in ``select`` for the first byte, up to the transaction's deadline, then read what is there. The
+        library opens the port with ``timeout=0`` and calls this in a loop until the packet or the deadline: a spin
+        that took a whole core for every reply wait (measured: 7.8 ms of CPU per 10 ms arm cycle against the
+        emulator at load 11, and the HIL driver's BEAR start-up timed out beside it)."""
+        if length > 0:
+            left_ms = self.packet_timeout - (self.getCurrentTime() - self.packet_start_time)
+            if left_ms > 0:
+                select.select([self.ser.fileno()], [], [], left_ms * 1e-3)
+        return self.ser.read(length)
 
 
 @dataclass

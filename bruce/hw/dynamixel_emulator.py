@@ -22,13 +22,27 @@ answers as the protocol 2.0 manual describes:
 
 Faults (:class:`bruce.hw.faults.Faults`): ``drop`` (a status packet not sent), ``corrupt`` (bit flips in sent bytes),
 ``missing`` servos, ``dead`` chain, ``delay``.
+
+As a process of its own (the arms process of ``bruce launch robot --emulated`` starts it, :mod:`bruce.hw.arm_process`):
+
+    python -m bruce.hw.dynamixel_emulator --ports-file F --ids 11,12,13,14,15,16 [--inject drop:0.01 ...]
+
+writes ``{"dynamixel": "/dev/pts/N", "pid": PID}`` to F once the chain answers; SIGUSR1 injects an overload into servo
+``--fault-id`` (a stalled arm: the hardware error a real servo raises), SIGUSR2 an overheating; SIGTERM, or the end of
+the process that started it, stops it.
 """
 
 from __future__ import annotations
 
+import argparse
+import json
 import math
+import os
+import signal
 import struct
+import threading
 import time
+from pathlib import Path
 
 from bruce.hw import dynamixel_protocol as dp
 from bruce.hw.faults import Faults
@@ -286,3 +300,37 @@ class DynamixelChainEmulator(PtyDevice):
             s._publish()
         else:
             self._status(s, dp.Result.INSTRUCTION)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m bruce.hw.dynamixel_emulator", description=__doc__.splitlines()[0])
+    ap.add_argument("--ports-file", required=True, help="where to write the JSON with the pty name")
+    ap.add_argument("--ids", required=True, help="servo IDs, comma-separated (config/hardware.toml [dynamixel] ids)")
+    ap.add_argument("--positions", help="start angles [rad, raw servo angle 0..2 pi], comma-separated (default pi)")
+    ap.add_argument("--inject", action="append", default=[], metavar="KIND:RATE", help="fault injection")
+    ap.add_argument("--fault-id", type=int, help="servo that SIGUSR1 (overload) / SIGUSR2 (overheating) hit "
+                    "(default: the third ID, the right elbow)")
+    a = ap.parse_args(argv)
+    ids = [int(x) for x in a.ids.split(",")]
+    pos = [float(x) for x in a.positions.split(",")] if a.positions else None
+    emu = DynamixelChainEmulator(ids, Faults.parse(a.inject), positions_rad=pos).start()
+    target = a.fault_id if a.fault_id is not None else ids[min(2, len(ids) - 1)]
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    signal.signal(signal.SIGUSR1, lambda *_: emu.inject_hw_error(target, dp.HwError.OVERLOAD))
+    signal.signal(signal.SIGUSR2, lambda *_: emu.inject_hw_error(target, dp.HwError.OVERHEATING))
+    try:
+        tmp = Path(a.ports_file).with_suffix(".tmp")
+        tmp.write_text(json.dumps({"dynamixel": emu.port, "pid": os.getpid()}))
+        os.replace(tmp, a.ports_file)
+        parent = os.getppid()
+        while not stop.is_set() and os.getppid() == parent:   # a killed parent re-parents us: its chain goes too
+            stop.wait(0.1)
+    finally:
+        emu.stop()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

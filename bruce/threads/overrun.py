@@ -34,6 +34,7 @@ class FaultKind(IntEnum):
     FELL = 4        # the robot fell (FallRule)
     RECORDER = 5    # the stack's recorder stopped by itself (disk full, write error, died): reported, not acted on
     SEGMENT = 6     # a segment of the stack was replaced, truncated, or its owner/mode changed (Segment.verify)
+    DEVICE = 7      # a device driver's own latched fault (an arm servo's hardware error: its torque is off): reported
 
 
 class Action(IntEnum):

@@ -53,6 +53,8 @@ START_ORDER = (*PIPELINE, "driver")
 """Control processes first (they attach to the driver's segments with a timeout), the clock last."""
 
 DRIVERS = ("sim", "hil", "hardware")
+ARM_DRIVERS = ("hil", "hardware")
+"""Drivers whose stack has the arms process (bruce.threads.arms): the robot's Dynamixel chain, or an emulated one."""
 
 
 def child_argv(module: str, *args: str) -> list[str]:
@@ -290,10 +292,10 @@ class Supervisor:
         if kind and not c.fault_code:
             c.fault_code = kind
             c.fault = rec["fault_text"].decode()
-            if kind in (FaultKind.OVERRUN, FaultKind.SEGMENT):   # a fall is in the driver's result (deterministic)
+            if kind in (FaultKind.OVERRUN, FaultKind.SEGMENT, FaultKind.DEVICE):   # a fall: in the driver's result
+                t_f = self.t_stack_ns if kind == FaultKind.DEVICE else int(rec["fault_t_ns"])  # arms: own wall clock
                 self.faults.append({"process": c.name, "kind": FaultKind(kind).name.lower(),
-                                    "t": int(rec["fault_t_ns"]) * 1e-9, "reason": c.fault,
-                                    "t_wall": time.monotonic()})
+                                    "t": t_f * 1e-9, "reason": c.fault, "t_wall": time.monotonic()})
 
     def _poll_recorder(self) -> None:
         """A recorder that stopped by itself (the disk filled up, it died) is a named fault of the stack, live
@@ -455,6 +457,18 @@ def remove_namespace(ns: str) -> int:
     return n
 
 
+def _arms_argv(spec: StackSpec, sup: Supervisor) -> list[str]:
+    """The arms process (bruce.threads.arms): ``--emulated`` behind the HIL driver; its stats file carries its
+    summary (``arms``: health, faults), read before the run folder goes."""
+    argv = child_argv("bruce.threads.arms", "--robot", spec.namespace, "--stats",
+                      os.path.join(sup.workdir, "arms.stats.json"), "--parent", str(os.getpid()))
+    if spec.driver == "hil":
+        argv.append("--emulated")
+    if spec.policy:
+        argv += ["--sched-policy", spec.policy]
+    return argv
+
+
 def _driver_argv(spec: StackSpec, sup: Supervisor, duration: float, scen_path: str | None,
                  pauses: list[float]) -> list[str]:
     result = os.path.join(sup.workdir, "result.json")
@@ -547,7 +561,7 @@ def _run(spec: StackSpec, ctrl_c: _OneInterrupt) -> RunResult:
             _create_user_segment(ns)
             robot = load_robot()
             arms = load_arms(robot) if robot.arms else None
-            if arms is not None and arms.bodies:   # the operator's arm goals (#25): `bruce shm set arms_command`
+            if arms is not None and (arms.bodies or spec.driver in ARM_DRIVERS):   # the operator's arm goals (#25)
                 _create_arms_command_segment(ns, arms.hold)
         elif spec.driver == "hardware":      # the launcher is the operator, on the wall clock
             user = Segment.create("user", SCHEMAS["user"], namespace=ns)
@@ -560,6 +574,8 @@ def _run(spec: StackSpec, ctrl_c: _OneInterrupt) -> RunResult:
             if name in spec.slow:
                 extra += ["--slow", "%r:%r" % spec.slow[name]]
             sup.spawn(name, extra)
+        if spec.driver in ARM_DRIVERS:    # the arms' Dynamixel process (#25): the robot's servos or an emulated chain
+            sup._spawn("arms", _arms_argv(spec, sup))
         driver = sup._spawn("driver", _driver_argv(spec, sup, duration, scen_path, sorted(by_time)),
                             keep_channel=bool(by_time))
         sup.wait_ready(timeout=300.0 if spec.driver == "hardware" else 180.0)
@@ -634,6 +650,7 @@ def _run(spec: StackSpec, ctrl_c: _OneInterrupt) -> RunResult:
             if user is not None:
                 user.close(unlink=True)
     stats = sup.stats()
+    arms_run = (stats.get("arms") or {}).pop("arms", None)   # the arms process's health and faults (#25)
     faults = [{k: f[k] for k in ("process", "kind", "t", "reason") if k in f} for f in sup.faults]
     if spec.driver == "hardware" or result is None:
         summary: dict[str, Any] = {"scenario": spec.scenario.name if spec.scenario else None, "faults": faults,
@@ -648,6 +665,8 @@ def _run(spec: StackSpec, ctrl_c: _OneInterrupt) -> RunResult:
         if spec.driver == "hil":
             summary["hw_faults"] = result.get("hw_faults", {})
             summary["emulated"] = True
+    if arms_run is not None:
+        summary["hw_faults"] = {**(summary.get("hw_faults") or {}), "arms": arms_run}
     if left:
         summary["segments_left"] = left
     if rec_stats is not None:

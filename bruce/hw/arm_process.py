@@ -1,0 +1,189 @@
+"""The arms' process component (issue 25): the Dynamixel driver between the ``arms_command`` and ``arms`` segments.
+
+One cycle (``[dynamixel] rate_hz``, 100 Hz) of :class:`ArmsComponent`: the goals the operator's ``arms_command``
+asks for (``active`` 0, nothing written, or an invalid record: ``robot.toml [arms] hold``), moved toward at most
+``goal_speed_rad_s`` (the arms leave where they hung at enable, and an operator's jump is a slew, not a step), written
+with one SYNC_WRITE, then one SYNC_READ of position, velocity and current (:meth:`DynamixelArms.cycle`), published
+as an ``arms`` record in the units and joint order of the simulator's (:mod:`bruce.sim.arm_servos`): right arm first,
+shoulder pitch, shoulder roll, elbow; q [rad], dq [rad/s], current [A], tau [N m] = current x stall torque / stall
+current (``[arms.servo]``), q_goal [rad], torque_on. Nothing above the driver knows which of the two wrote it.
+
+A hardware error status (overload, overheating, ...), or a servo silent ``max_consecutive_misses`` cycles, switches
+the torque of every arm servo off in the driver; :attr:`ArmsComponent.fault` then names it (the loop raises it as
+the process's fault, :mod:`bruce.threads.arms`) and it stays latched: the servos need a REBOOT, i.e. a restart.
+
+:func:`open_arms` opens the robot's port (``[dynamixel] port``) or, ``emulated``, starts the emulated chain in a
+process of its own (``python -m bruce.hw.dynamixel_emulator``, on a pty) and opens that: the same driver code.
+This module knows only the hardware; the loop is :mod:`bruce.threads.arms` (layers import downwards).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from bruce.config import RobotConfig, load_robot
+from bruce.hw.backend import HardwareError
+from bruce.hw.dynamixel_driver import DynamixelArms, DynamixelSettings, load_dynamixel
+from bruce.model.arms import ArmsConfig, load_arms
+from bruce.shm.schemas import ARM_JOINTS, ARMS, ARMS_COMMAND, check_record
+
+
+def emulated_dynamixel(s: DynamixelSettings) -> DynamixelSettings:
+    """An emulated chain is a Python process sharing 2 cores with the whole stack (replies late by tens of ms were
+    seen at load 10): a 50 ms reply deadline and 20 silent cycles before a servo is declared dead. The fault
+    reactions themselves are tested with the real settings (tests/hw/test_dynamixel_driver.py)."""
+    return dataclasses.replace(s, timeout_margin_s=max(s.timeout_margin_s, 0.05),
+                               max_consecutive_misses=max(s.max_consecutive_misses, 20))
+
+
+def goals_from_command(rec: np.void | None, hold: np.ndarray) -> np.ndarray:
+    """The arm goals [rad] (6) an ``arms_command`` record asks for: its six goal fields when ``active`` and valid
+    (in range, finite), else ``hold`` (the simulator's rule, :func:`bruce.sim.arm_servos.goals_from_command`, which
+    this process does not import: it would load MuJoCo and numba for three lines)."""
+    if rec is None or not int(rec["active"]) or check_record(ARMS_COMMAND, rec):
+        return hold
+    return np.array([float(rec[n]) for n in ARM_JOINTS])
+
+
+@dataclass
+class ArmSetup:
+    """The opened arm driver and the emulator process it talks to (None on the robot)."""
+
+    arms: DynamixelArms
+    emulated: bool
+    emu_proc: subprocess.Popen | None = None
+    tmpdir: str | None = None
+
+    @property
+    def emulator_pid(self) -> int | None:
+        return None if self.emu_proc is None else self.emu_proc.pid
+
+    def close(self) -> None:
+        """Torque off and close the port, then stop the emulator and remove its folder."""
+        try:
+            if self.arms is not None:
+                self.arms.close()
+        except HardwareError:
+            pass
+        finally:
+            if self.emu_proc is not None:
+                self.emu_proc.send_signal(signal.SIGTERM)
+                try:
+                    self.emu_proc.wait(10)
+                except subprocess.TimeoutExpired:
+                    self.emu_proc.kill()
+                    self.emu_proc.wait()
+                self.emu_proc = None
+            if self.tmpdir is not None:
+                shutil.rmtree(self.tmpdir, ignore_errors=True)
+                self.tmpdir = None
+
+
+def start_dynamixel_emulator(s: DynamixelSettings, workdir: str, inject: list[str] | tuple[str, ...] = ()
+                             ) -> tuple[subprocess.Popen, str]:
+    """``python -m bruce.hw.dynamixel_emulator`` for the configured IDs; returns the process and its pty. The
+    servos start at raw angle pi (joint angle 0 with the configured offsets): the driver then ramps to the hold."""
+    pf = os.path.join(workdir, "dynamixel-port.json")
+    cmd = [sys.executable, "-I", "-m", "bruce.hw.dynamixel_emulator", "--ports-file", pf,
+           "--ids", ",".join(str(i) for i in s.ids), *(x for f in inject for x in ("--inject", f))]
+    proc = subprocess.Popen(cmd, cwd="/", stdin=subprocess.DEVNULL)
+    t_end = time.monotonic() + 30.0
+    while not os.path.exists(pf):
+        if proc.poll() is not None or time.monotonic() > t_end:
+            proc.kill()
+            proc.wait()
+            raise HardwareError("the Dynamixel emulator process did not start")
+        time.sleep(0.02)
+    return proc, json.loads(Path(pf).read_text())["dynamixel"]
+
+
+def open_arms(emulated: bool = False, port: str | None = None, inject: tuple[str, ...] = (),
+              robot: RobotConfig | None = None) -> ArmSetup:
+    """The arm driver on the robot's port (``port`` or config), or on an emulated chain it starts; opened, not
+    started. Raises HardwareError when the port cannot be opened (nothing left behind)."""
+    robot = robot if robot is not None else load_robot()
+    s = load_dynamixel(robot=robot)
+    proc = tmpdir = None
+    try:
+        if emulated:
+            tmpdir = tempfile.mkdtemp(prefix="bruce-arms-")
+            proc, port = start_dynamixel_emulator(s, tmpdir, inject)
+            s = emulated_dynamixel(s)
+        arms = DynamixelArms(s, port).open()
+    except BaseException:
+        ArmSetup(None, emulated, proc, tmpdir).close()  # type: ignore[arg-type]
+        raise
+    return ArmSetup(arms, emulated, proc, tmpdir)
+
+
+class ArmsComponent:
+    """The arm cycle between ``arms_command`` and ``arms`` (module docstring). :meth:`start` once (ping, configure,
+    torque on holding where the arms are), then :meth:`step` every cycle, :meth:`stop` at the end (torque off)."""
+
+    def __init__(self, arms: DynamixelArms, cfg: ArmsConfig) -> None:
+        self.arms = arms
+        self.cfg = cfg
+        self.hold = cfg.hold.copy()
+        self.rate_hz = float(arms.s.rate_hz)
+        self.max_step = float(arms.s.goal_speed_rad_s) / self.rate_hz      # rad per cycle
+        self.nm_per_amp = cfg.servo.stall_torque / cfg.servo.stall_current
+        self.goal = self.hold.copy()
+        self.rec = ARMS.zeros()
+        self.report: dict[str, object] = {}
+        self.cycles = 0
+        self.incomplete = 0
+        self.tracking_max = 0.0
+        self.fault = ""
+
+    def start(self) -> dict[str, object]:
+        self.report = self.arms.start()
+        self.arms.enable()
+        m = self.arms.cycle(None)
+        self.goal = np.clip(m.q, self.arms.lower, self.arms.upper)
+        self.report["q_enable"] = m.q.tolist()
+        return self.report
+
+    def step(self, cmd: np.void | None) -> np.void:
+        """One cycle: goals from ``cmd`` (an ``arms_command`` record or None), rate-limited, written; the state read
+        back as the ``arms`` record (``tick`` -1: real time; ``t_ns`` the monotonic time of the reading)."""
+        target = np.clip(goals_from_command(cmd, self.hold), self.arms.lower, self.arms.upper)
+        self.goal = self.goal + np.clip(target - self.goal, -self.max_step, self.max_step)
+        m = self.arms.cycle(self.goal)
+        self.cycles += 1
+        if not m.fresh.all():
+            self.incomplete += 1
+        if m.faulted and not self.fault:
+            self.fault = m.fault_reason
+        r = self.rec
+        r["tick"], r["t_ns"] = -1, m.t_ns
+        r["q"], r["dq"], r["current"] = m.q, m.dq, m.current
+        r["tau"] = m.current * self.nm_per_amp
+        r["q_goal"] = self.goal
+        r["torque_on"] = int(self.arms.enabled)
+        if self.arms.enabled and m.fresh.all() and self.cycles > self.rate_hz:   # after the first second's ramp
+            self.tracking_max = max(self.tracking_max, float(np.max(np.abs(m.q - self.goal))))
+        return r
+
+    def stop(self) -> None:
+        self.arms.torque_off()
+
+    def summary(self) -> dict[str, object]:
+        """The process's part of the run summary: start report, health (bus counters, misses, hardware errors,
+        temperatures, fault), cycles, incomplete cycles, the largest |q - q_goal| after the first second."""
+        return {"start": self.report, "health": self.arms.health(), "cycles": self.cycles,
+                "incomplete_cycles": self.incomplete, "fault": self.fault or None,
+                "max_tracking_error_rad": self.tracking_max if self.cycles else math.nan}
+
