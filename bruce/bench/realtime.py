@@ -9,12 +9,15 @@ and as the baseline measured in the same run, ``work_inline_p99_us``: the same c
 process on an idle stack before the hogs start (a ratio to it is what compares across machines: this machine is
 shared with other work, and its absolute figures move with that load).
 
-``host`` (``machine`` is the harness's: versions): what the stack cannot control, measured over the run: CPUs, load average before/after, whether it runs
-in a virtual machine, the **steal time** per CPU (``/proc/stat``: time the hypervisor ran something else while this
-CPU wanted to run; a SCHED_FIFO priority does not reach below the guest kernel, so a 20 ms steal is a 20 ms stall
-of every loop on that CPU), and the SCHED_FIFO/RR tasks of other programs that ran beside the stack (another
-real-time stack on the same CPUs preempts this one). ``period_max_us`` is the worst period of each loop and
-``longest_late_run`` its longest run of consecutive late ticks (the soak's two figures).
+``host`` (``machine`` is the harness's: versions): what the stack cannot control, measured over the run: CPUs, load
+average before/after, whether it runs in a virtual machine, the **steal time** per CPU (``/proc/stat``: time the
+hypervisor ran something else while this CPU wanted to run; no SCHED_FIFO priority reaches below the guest kernel,
+so a 20 ms steal is a 20 ms stall of every loop on that CPU), and the SCHED_FIFO/RR programs outside the stack that
+ran beside it (another real-time stack on the same CPUs preempts this one).
+
+The soak's figures per loop: ``period_max_us``, the worst period; ``longest_late_run``, the longest run of
+consecutive late ticks; ``longest_missed_run``, the longest run of consecutive missed deadlines (a stall of n
+periods misses n - 1 deadlines within one tick).
 """
 
 from __future__ import annotations
@@ -179,8 +182,9 @@ def run(args: argparse.Namespace) -> dict:
             continue
         b = base.get(name, {})
         loops[name] = {k: st.get(k) for k in ("overrun_fraction", "period_p50_us", "period_p99_us", "period_max_us",
-                                              "work_p50_us", "work_p99_us", "work_max_us", "longest_late_run", "overruns",
-                                              "ticks", "policy", "priority", "nominal_period_us")}
+                                              "work_p50_us", "work_p99_us", "work_max_us", "longest_late_run",
+                                              "longest_missed_run", "overruns", "ticks", "policy", "priority",
+                                              "nominal_period_us")}
         loops[name]["cpus"] = (st.get("hygiene") or {}).get("cpus")
         loops[name]["refused"] = (st.get("hygiene") or {}).get("refused")
         loops[name]["work_inline_p99_us"] = b.get("p99_us", b.get("mean_us"))

@@ -1,10 +1,10 @@
-"""The hardware driver process: :class:`bruce.hw.driver.HardwareDriver` looped over the blackboard.
+"""The hardware driver's devices: opening them (the robot's ports, or emulators), the run summary, and the
+documented command ``python -m bruce.hw.process``.
 
-Writes ``sense``, ``joints`` (every cycle) and ``hw_health`` (every ``health_every`` cycles); reads
-``command_joints`` (the newest record; stale when its publication, the segment's monotonic write time, is older
-than ``command_deadline_s``: :mod:`bruce.control.joint_command`) and ``user.estop``. Those two segments may appear later (attached lazily). Paced at
-``driver.rate_hz`` by sleeping to each deadline. Always ends in damping (SIGTERM, SIGINT, an exception, the end of
-``--duration``), then removes its segments.
+The process loop itself is the stack's one loop (:mod:`bruce.threads.hardware`: real-time clock, loop health and
+overrun rule, the scheduling of ``config/runtime.toml``, segment checks); this module only knows the hardware, and
+``bruce.hw`` does not import ``bruce.threads`` (layers import downwards), so this command hands over to that
+program with ``exec`` (same pid: ``--parent`` and ``--ready-fd`` keep working).
 
     python -m bruce.hw.process [--robot NS] [--emulated [--no-hil] [--inject KIND:RATE ...]]
                                [--ports-file F] [--duration S] [--summary-file F]
@@ -17,7 +17,6 @@ running; neither: the real ports of config/hardware.toml.
 from __future__ import annotations
 
 import argparse
-import gc
 import json
 import os
 import shutil
@@ -25,36 +24,16 @@ import signal
 import subprocess
 import sys
 import tempfile
-import threading
 import time
-from collections import deque
+from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
 from bruce.config import load_robot
-from bruce.errors import UserError
 from bruce.hw.driver import HardwareDriver
-from bruce.hw.health import HW_HEALTH, health_record
+from bruce.hw.imu_driver import ImuBoard
+from bruce.hw.link import SerialLink
+from bruce.hw.rig import make_bear_backend, open_devices
 from bruce.hw.settings import HardwareSettings, load_hardware
-from bruce.shm.errors import ShmError, segment_fault_text
-from bruce.shm.estop import EstopMonitor
-
-
-def _try_attach(name: str, ns: str):
-    from bruce.shm import Segment
-    from bruce.shm.errors import ShmError
-
-    try:
-        return Segment.attach(name, None if name == "hw_health" else _schema(name), namespace=ns)
-    except ShmError:
-        return None
-
-
-def _schema(name: str):
-    from bruce.shm.schemas import get_schema
-
-    return get_schema(name)
 
 
 def emulated_settings(s: HardwareSettings) -> HardwareSettings:
@@ -94,147 +73,86 @@ def start_emulator(hil: bool, inject: list[str], workdir: str, ns: str | None = 
     return proc, json.loads(Path(pf).read_text()), sf
 
 
-def run(ns: str | None = None, emulated: bool = False, hil: bool = True, inject: list[str] | None = None,
-        ports_file: str | None = None, duration: float | None = None, summary_file: str | None = None,
-        skip_ramp: bool = False, health_every: int = 100, stop: threading.Event | None = None,
-        ready_fd: int | None = None, bringup: bool = False) -> dict:
-    from bruce.hw.imu_driver import ImuBoard
-    from bruce.hw.link import SerialLink
-    from bruce.hw.rig import make_bear_backend, open_devices
-    from bruce.shm import Segment
-    from bruce.shm.schemas import JOINTS, SENSE
 
+@dataclass
+class HardwareSetup:
+    """The opened devices of one hardware driver process, and the emulator it started (if any).
+    ``emulated``: the devices are emulators (``--emulated`` or ``--ports-file``): Python threads on a shared
+    machine, run with :func:`emulated_settings`."""
+
+    driver: HardwareDriver
+    settings: HardwareSettings
+    emulated: bool
+    emu_proc: subprocess.Popen | None = None
+    emu_summary: str | None = None
+    tmpdir: str | None = None
+
+    def after_start(self) -> None:
+        """The devices are configured: the emulated bus cycles get the emulated run's deadline again."""
+        if self.emulated:
+            self.driver.act.bus.margin_ns = int(self.settings.bear.timeout_margin_s * 1e9)
+
+    def close(self) -> dict | None:
+        """Stop the emulator this process started and return its summary (None without one); the temporary
+        folder (ports and summary files) is removed, not left in /tmp."""
+        out = None
+        if self.emu_proc is not None:
+            self.emu_proc.send_signal(signal.SIGTERM)
+            try:
+                self.emu_proc.wait(10)
+            except subprocess.TimeoutExpired:
+                self.emu_proc.kill()
+                self.emu_proc.wait()
+            if self.emu_summary and os.path.exists(self.emu_summary):
+                out = json.loads(Path(self.emu_summary).read_text())
+            self.emu_proc = None
+        if self.tmpdir is not None:
+            shutil.rmtree(self.tmpdir, ignore_errors=True)
+            self.tmpdir = None
+        return out
+
+
+def open_hardware(ns: str, emulated: bool = False, hil: bool = True, inject: list[str] | None = None,
+                  ports_file: str | None = None, bringup: bool = False) -> HardwareSetup:
+    """The hardware driver over the robot's ports (config/hardware.toml), over emulators it starts
+    (``emulated``), or over running emulators (``ports_file``). Not started yet (:meth:`HardwareDriver.start`)."""
     robot = load_robot()
-    ns = ns or robot.name
     settings = load_hardware()
-    stop = stop or threading.Event()
-    emu_proc, emu_summary, tmpdir = None, None, None
-    if emulated:
-        tmpdir = tempfile.mkdtemp(prefix="bruce-hw-")
-        emu_proc, ports, emu_summary = start_emulator(hil, inject or [], tmpdir, ns)
-    elif ports_file:
-        ports = json.loads(Path(ports_file).read_text())
-    else:
-        ports = None
-    if ports is not None:
-        settings = emulated_settings(settings)
-        drv = HardwareDriver(robot, settings, make_bear_backend(robot, emulated_startup_settings(settings),
-                                                                ports["bear"]),
-                             ImuBoard(SerialLink(ports["imu"], settings.imu.baud), settings.imu))
-    else:
-        drv = open_devices(robot, settings)
-    drv.power.bringup = bool(bringup)  # explicit only: torque limits x [health] bringup_torque_scale (#19)
-    segs = [Segment.create("sense", SENSE, namespace=ns), Segment.create("joints", JOINTS, namespace=ns),
-            Segment.create("hw_health", HW_HEALTH, namespace=ns)]
-    sense_seg, joints_seg, health_seg = segs
-    cmd_seg = user_seg = sup_seg = None
-    sup_damped = False
-    latch = EstopMonitor(ns)  # the e-stop any local tool latches (bruce shm estop), whoever writes `user` (#19)
-    period_ns = int(1e9 / settings.driver.rate_hz)
-    verify_every = max(1, int(settings.driver.rate_hz) // 2)   # Segment.verify costs two syscalls: every 0.5 s
-    durations: deque[int] = deque(maxlen=2000)
-    overruns = 0
-    summary: dict = {}
+    setup = None
+    tmpdir = emu_proc = emu_summary = None
     try:
-        gc.collect()
-        gc.freeze()  # before enabling: a full collection must not stall the first cycles (actuator watchdog)
-        summary["start"] = drv.start(skip_ramp=skip_ramp)
-        if ports is not None:  # the bus cycles from now on: the emulated run's deadline again
-            drv.act.bus.margin_ns = int(settings.bear.timeout_margin_s * 1e9)
-        if ready_fd is not None:  # the runtime's start-up handshake: devices configured, segments exist
-            os.write(ready_fd, f"ready driver {os.getpid()}\n".encode())
-            os.close(ready_fd)
-        t_end = time.monotonic() + duration if duration else None
-        next_t = time.monotonic_ns()
-        k = 0
-        last_cmd_seq = -1
-        while not stop.is_set() and (t_end is None or time.monotonic() < t_end):
-            t0 = time.monotonic_ns()
-            if cmd_seg is None and k % 100 == 0:
-                cmd_seg = _try_attach("command_joints", ns)
-            if user_seg is None and k % 100 == 50:
-                user_seg = _try_attach("user", ns)
-            if sup_seg is None and k % 100 == 25:
-                sup_seg = _try_attach("supervisor", ns)
-            if sup_seg is not None and k % 10 == 5:   # the supervisor's verdict gates this actuator path too (#19)
-                srec, sseq, _ = sup_seg.read()
-                if sseq and srec["damp"] and not sup_damped:
-                    n = int(srec["n_proc"])
-                    why = next((srec["fault_text"][i].decode(errors="replace") for i in range(n)
-                                if srec["fault_code"][i]), "fault")
-                    drv.estop(f"supervisor: {why}")   # latched hardware damping, as the e-stop
-                    sup_damped = True
-            cmd = written = None
-            if cmd_seg is not None:
-                rec, seq, _ = cmd_seg.read()
-                if seq and seq != last_cmd_seq:
-                    # judged by the driver's one command interpretation: age = now minus the monotonic write time
-                    # the segment header recorded (never a stamp inside the record)
-                    cmd, written = rec, cmd_seg.last_write_ns()
-                    last_cmd_seq = seq
-            estop = False
-            if user_seg is not None:
-                urec, useq, _ = user_seg.read()
-                estop = bool(useq and urec["estop"])
-            estop = latch.active() or estop  # polled every cycle: latches the driver's hardware damping
-            if k % verify_every == 0:   # the blackboard still the stack's: not replaced, chmod-ed, truncated (#19)
-                for seg in (*segs, cmd_seg, user_seg, sup_seg):
-                    try:
-                        if seg is not None:
-                            seg.verify()
-                    except ShmError as e:
-                        drv.estop(segment_fault_text(seg.name, e))   # latched hardware damping, with the reason
-                        break
-            out = drv.step(cmd, written, user_estop=estop)
-            sense_seg.write(SENSE.record(**out.sense))
-            joints_seg.write(JOINTS.record(**out.joints))
-            dur = time.monotonic_ns() - t0
-            durations.append(dur)
-            if k % health_every == 0:
-                d = np.asarray(durations, float) / 1e3
-                health_seg.write(health_record(drv, float(np.percentile(d, 50)), float(np.percentile(d, 99)),
-                                               overruns))
-            k += 1
-            next_t += period_ns
-            now = time.monotonic_ns()
-            if now > next_t:
-                overruns += 1
-                next_t = now
-            else:
-                time.sleep((next_t - now) / 1e9)
+        if emulated:
+            tmpdir = tempfile.mkdtemp(prefix="bruce-hw-")
+            emu_proc, ports, emu_summary = start_emulator(hil, inject or [], tmpdir, ns)
+        elif ports_file:
+            ports = json.loads(Path(ports_file).read_text())
+        else:
+            ports = None
+        if ports is not None:
+            settings = emulated_settings(settings)
+            drv = HardwareDriver(robot, settings, make_bear_backend(robot, emulated_startup_settings(settings),
+                                                                    ports["bear"]),
+                                 ImuBoard(SerialLink(ports["imu"], settings.imu.baud), settings.imu))
+        else:
+            drv = open_devices(robot, settings)
+        drv.power.bringup = bool(bringup)  # explicit only: torque limits x [health] bringup_torque_scale (#19)
+        setup = HardwareSetup(drv, settings, ports is not None, emu_proc, emu_summary, tmpdir)
+        return setup
     finally:
-        try:
-            drv.stop()
-        finally:
-            gc.unfreeze()
-            d = np.asarray(durations, float) / 1e3 if durations else np.array([np.nan])
-            summary["hw_faults"] = drv.health()
-            summary["cycle_p50_us"] = float(np.percentile(d, 50))
-            summary["cycle_p99_us"] = float(np.percentile(d, 99))
-            summary["overruns"] = overruns
-            summary["final_state"] = drv.state.name.lower()
-            summary["reason"] = drv.reason
-            for s in segs:
-                s.close(unlink=True)
-            for seg in (cmd_seg, user_seg, sup_seg):
-                if seg is not None:
-                    seg.close()
-            latch.close()
-            if emu_proc is not None:
-                emu_proc.send_signal(signal.SIGTERM)
-                try:
-                    emu_proc.wait(10)
-                except subprocess.TimeoutExpired:
-                    emu_proc.kill()
-                if emu_summary and os.path.exists(emu_summary):
-                    summary["emulator"] = json.loads(Path(emu_summary).read_text())
-            if tmpdir is not None:  # the emulator's ports and summary files: read, not left in /tmp
-                shutil.rmtree(tmpdir, ignore_errors=True)
-            if summary_file:
-                from bruce.jsonout import to_jsonable
+        if setup is None:          # the devices could not be opened: nothing left behind
+            HardwareSetup(None, settings, True, emu_proc, emu_summary, tmpdir).close()  # type: ignore[arg-type]
 
-                Path(summary_file).write_text(json.dumps(to_jsonable(summary)))
-    return summary
+
+def hardware_summary(setup: HardwareSetup, start_report: dict, work_p50_us: float | None,
+                     work_p99_us: float | None, overruns: int) -> dict:
+    """The hardware process's JSON summary (``--summary-file``): start-up report, hardware faults and counters,
+    bus cycle time p50/p99 [us], overruns (late cycles by the overrun rule), final state and its reason."""
+    drv = setup.driver
+    nan = float("nan")
+    return {"start": start_report, "hw_faults": drv.health(),
+            "cycle_p50_us": nan if work_p50_us is None else float(work_p50_us),
+            "cycle_p99_us": nan if work_p99_us is None else float(work_p99_us), "overruns": int(overruns),
+            "final_state": drv.state.name.lower(), "reason": drv.reason}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -254,27 +172,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--parent", type=int, help="the supervisor's pid: stop (in damping) when it is gone")
     ap.add_argument("--stats", help="loop statistics JSON file, written at exit (the supervisor's run summary)")
     a = ap.parse_args(argv)
-    stop = threading.Event()
-    for sig in (signal.SIGTERM, signal.SIGINT):
-        signal.signal(sig, lambda *_: stop.set())
-    if a.parent is not None:      # a dead supervisor (SIGKILL) must not leave the robot running: check every 0.2 s
-        def watch_parent() -> None:
-            while not stop.wait(0.2):
-                if os.getppid() != a.parent:
-                    stop.set()
-
-        threading.Thread(target=watch_parent, daemon=True).start()
-    try:
-        out = run(a.robot, a.emulated, not a.no_hil, a.inject, a.ports_file, a.duration, a.summary_file, a.skip_ramp,
-                  stop=stop, ready_fd=a.ready_fd, bringup=a.bringup)
-    except UserError as e:  # a device that cannot be opened, a bad config: one line, as every bruce command
-        sys.stderr.write(f"bruce hardware driver: error: {e}\n")
-        return 2
-    if a.stats:
-        Path(a.stats).write_text(json.dumps({"period_p99_us": None, "work_p50_us": out.get("cycle_p50_us"),
-                                             "work_p99_us": out.get("cycle_p99_us"), "overruns": out.get("overruns"),
-                                             "policy": "other"}))
-    return 0 if out.get("final_state") == "damped" else 1
+    cmd = [sys.executable, "-I", "-m", "bruce.threads.hardware", "--robot", a.robot or load_robot().name]
+    for flag, on in (("--emulated", a.emulated), ("--no-hil", a.no_hil), ("--skip-ramp", a.skip_ramp),
+                     ("--bringup", a.bringup)):
+        if on:
+            cmd.append(flag)
+    for opt, val in (("--ports-file", a.ports_file), ("--duration", a.duration), ("--summary-file", a.summary_file),
+                     ("--ready-fd", a.ready_fd), ("--parent", a.parent), ("--stats", a.stats)):
+        if val is not None:
+            cmd += [opt, str(val) if not isinstance(val, float) else repr(val)]
+    for x in a.inject:
+        cmd += ["--inject", x]
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os.execv(sys.executable, cmd)    # the one loop (bruce.threads.hardware); does not return
 
 
 if __name__ == "__main__":

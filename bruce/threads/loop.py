@@ -105,6 +105,8 @@ class LoopHealth:
         self.late_total = 0
         self._run = 0
         self.longest_late_run = 0
+        self._missed = 0
+        self.longest_missed_run = 0     # deadlines missed in a row: a stall of n periods is n - 1 of them
         self._last_start: int | None = None
         self.fault = FaultKind.NONE
         self.fault_t_ns = 0
@@ -151,8 +153,11 @@ class LoopHealth:
             self.late_total += 1
             self._run += 1
             self.longest_late_run = max(self.longest_late_run, self._run)
+            self._missed += max(1, (p or 0) // self.period_ns - 1)
+            self.longest_missed_run = max(self.longest_missed_run, self._missed)
         else:
             self._run = 0
+            self._missed = 0
         r = self.rec
         r["tick"], r["t_ns"] = tick, t_stack_ns
         r["period_us"] = 0.0 if p is None else p / 1e3
@@ -185,6 +190,7 @@ class LoopHealth:
                 "period_p50_us": self.period.percentile(50), "period_p99_us": self.period.percentile(99),
                 "period_max_us": self.period.max_us, "overruns": self.late_total,
                 "overrun_fraction": self.late_total / n, "longest_late_run": self.longest_late_run,
+                "longest_missed_run": self.longest_missed_run,
                 "policy": "fifo" if int(self.rec["fifo"]) else "other", "priority": int(self.rec["priority"]),
                 "fault": self.fault.name.lower() if self.fault else None}
 

@@ -11,8 +11,9 @@ import time
 import numpy as np
 
 from bruce.shm import Segment
-from bruce.shm.schemas import COMMAND_JOINTS, JOINTS, SENSE
 from bruce.shm.errors import ShmError
+from bruce.shm.schemas import COMMAND_JOINTS, JOINTS, SENSE
+from bruce.threads.loop import LOOP
 
 
 def _attach(name, schema, ns, timeout):
@@ -27,14 +28,19 @@ def _attach(name, schema, ns, timeout):
 
 
 def test_process_publishes_applies_commands_and_ends_damped(tmp_path):
+    """Also: it runs on the stack's one loop (bruce.threads.hardware): its ``loop_driver`` segment is there for the
+    supervisor to watch, and its statistics are the loop's (period and work histograms, the policy it got)."""
     ns = f"hwt{os.getpid()}"
     summary = tmp_path / "summary.json"
+    stats = tmp_path / "stats.json"
     cmd_seg = Segment.create("command_joints", COMMAND_JOINTS, namespace=ns)
     proc = subprocess.Popen([sys.executable, "-m", "bruce.hw.process", "--robot", ns, "--emulated", "--no-hil",
-                             "--duration", "6", "--summary-file", str(summary), "--skip-ramp"])
+                             "--duration", "6", "--summary-file", str(summary), "--skip-ramp",
+                             "--stats", str(stats)])
     try:
         joints = _attach("joints", JOINTS, ns, 60.0)
         sense = _attach("sense", SENSE, ns, 10.0)
+        loop = _attach("loop_driver", LOOP, ns, 10.0)
         rec, seq, _ = joints.wait_newer(0, timeout=60.0)
         assert seq > 0 and np.all(np.isfinite(rec["q"]))
         q0 = rec["q"].copy()
@@ -46,12 +52,18 @@ def test_process_publishes_applies_commands_and_ends_damped(tmp_path):
         assert seq2 > seq
         srec, sseq, _ = sense.read()
         assert sseq > 0 and abs(srec["accel"][2] - 9.80665) < 1e-4 and srec["contacts"].all()
+        lrec = loop.read()[0]
+        assert lrec["ticks"] > 100 and lrec["nominal_period_us"] > 0.0
+        loop.close()
         # then the commands stop: the driver damps (stale), and latches after stale_latch_s
         assert proc.wait(timeout=120) == 0
     finally:
         if proc.poll() is None:
             proc.kill()
         cmd_seg.close(unlink=True)
+    st = json.loads(stats.read_text())
+    assert st["ticks"] > 100 and st["period_p99_us"] > 0.0 and st["policy"] in ("fifo", "other")
+    assert st["hygiene"]["policy"] == st["policy"]
     out = json.loads(summary.read_text())
     assert out["final_state"] == "damped"
     h = out["hw_faults"]
@@ -76,7 +88,7 @@ def test_estop_latch_damps_the_hardware_driver_whoever_writes_user(tmp_path):
                              "--duration", "5", "--summary-file", str(summary), "--skip-ramp"])
     try:
         joints = _attach("joints", JOINTS, ns, 60.0)
-        rec, seq, _ = joints.wait_newer(0, timeout=60.0)
+        rec, _, _ = joints.wait_newer(0, timeout=60.0)
         q0 = rec["q"].copy()
         t_end = time.monotonic() + 4.0
         latched = False

@@ -43,6 +43,20 @@ def test_loop_health_publishes_the_overrun_with_its_stack_time():
     assert not [f for f in os.listdir("/dev/shm") if f.startswith(f"bruce.{ns}.")]
 
 
+def test_loop_health_counts_the_deadlines_a_stall_missed_in_a_row():
+    """The soak's figures: one 20 ms stall of a 2 ms loop is one late tick but 9 deadlines missed in a row; the
+    worst period is kept exactly (statistics only: no segment, no judging)."""
+    h = LoopHealth("high_level", 500.0, load_runtime(), None, judge=False)
+    t = 0
+    for k, period in enumerate([2_000_000] * 10 + [20_000_000] + [2_000_000] * 10 + [3_500_000] * 3):
+        h.account(t, t + 300_000, k, t)
+        t += period
+    h.account(t, t + 300_000, 24, t)
+    s = h.summary()
+    assert s["period_max_us"] == 20_000.0 and s["longest_late_run"] == 3 and s["longest_missed_run"] == 9
+    assert s["overruns"] == 4 and s["fault"] is None
+
+
 def _verdict(sup: Segment, faults: dict[str, int]) -> None:
     """Publish a supervisor record with these fault codes."""
     r = SCHEMAS["supervisor"].zeros()
