@@ -196,11 +196,13 @@ def run_robot(args: argparse.Namespace) -> int:
 def _check_hardware_present() -> None:
     """Before any process starts: the robot's device nodes (config/hardware.toml) exist, else one line that says
     which and how to go on (`bruce hw scan` checks them in depth; `--emulated` runs without hardware)."""
+    from bruce.hw.dynamixel_driver import load_dynamixel
     from bruce.hw.settings import load_hardware
 
     hw = load_hardware()
     ports = [("BEAR chain", hw.bear.port)] if hw.bear.backend == "bear" else []
     ports.append(("IMU/contact board", hw.imu.port))
+    ports.append(("Dynamixel arm port", load_dynamixel().port))   # the arms process (#25)
     missing = [f"{what} {port}" for what, port in ports if not os.path.exists(port)]
     if hw.bear.backend != "bear" and hw.can.interface == "socketcan" \
             and not os.path.exists(f"/sys/class/net/{hw.can.channel}"):
