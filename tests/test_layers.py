@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import ast
 import pathlib
+import subprocess
+import sys
 
 ROOT = pathlib.Path(__file__).resolve().parents[1] / "bruce"
 LAYER = {"errors": 0, "config": 0, "enums": 0, "jsonout": 0, "model": 1, "shm": 1, "control": 2, "analysis": 2, "sysid": 2,
@@ -113,3 +115,12 @@ if __name__ == "__main__":
         print(v)
     for c in module_cycles():
         print("cycle:", " -> ".join(c))
+
+
+def test_import_linter_contracts_are_kept():
+    """The same rule as import-linter contracts (``[tool.importlinter]`` of pyproject.toml), run by the tool itself:
+    it also sees indirect chains and imports inside functions."""
+    tool = pathlib.Path(sys.executable).parent / "lint-imports"      # the console script of the installed package
+    r = subprocess.run([str(tool), "--config", "pyproject.toml", "--no-cache"], cwd=ROOT.parent, capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0 and "0 broken" in r.stdout, r.stdout[-3000:] + r.stderr[-2000:]
