@@ -279,24 +279,43 @@ class DynamixelArms:
                 "position_p_gain": self.s.position_p_gain}
         for i in self.ids:
             for name, v in want.items():
-                r = self.read(i, name)
+                r = self._read_retry(i, name)
                 if r is None or r[0] != v:
-                    self.write(i, name, v)
-                    r = self.read(i, name)
+                    self.write(i, name, v)      # a lost status is no failure: the read-back decides
+                    r = self._read_retry(i, name)
                 if r is None or r[0] != v:
                     raise HardwareError(f"Dynamixel {i}: {name} reads {r and r[0]!r}, want {v}")
         self.fault = ""
         return {"ids": list(self.ids), "models": {str(i): m for i, m in models.items()}, "config_verified": True,
                 "port": self.port_name}
 
+    def _read_retry(self, ident: int, name: str) -> tuple[int, int] | None:
+        """:meth:`read` up to ``ping_attempts`` times (start-up: one lost or corrupted reply is not a fault)."""
+        for _ in range(max(1, self.s.ping_attempts)):
+            r = self.read(ident, name)
+            if r is not None:
+                return r
+        return None
+
     def enable(self) -> None:
-        """Hold where the arms are (goal = present position), then torque on."""
-        m = self.cycle(None)
-        if not m.fresh.all():
+        """Hold where the arms are (goal = present position), then torque on. Up to ``ping_attempts`` sync reads
+        to hear every servo, and as many writes of each torque enable to get its status (a lost reply at start-up
+        is not a broken servo; a refused enable is)."""
+        held = np.zeros(self.n, bool)
+        for _ in range(max(1, self.s.ping_attempts)):
+            m = self.cycle(None)
+            held |= m.fresh
+            if held.all():
+                break
+        if not held.all():
             raise HardwareError("Dynamixel: cannot read every arm position before enabling")
-        self._write_goals(m.q)
+        self._write_goals(self._q)
         for i in self.ids:
-            err = self.write(i, "torque_enable", 1)
+            err = None
+            for _ in range(max(1, self.s.ping_attempts)):
+                err = self.write(i, "torque_enable", 1)
+                if err is not None:
+                    break
             if err is None or err & 0x7F:
                 self.torque_off()
                 raise HardwareError(f"Dynamixel {i}: torque enable refused ({err!r})")

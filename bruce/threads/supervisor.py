@@ -464,6 +464,8 @@ def _arms_argv(spec: StackSpec, sup: Supervisor) -> list[str]:
                       os.path.join(sup.workdir, "arms.stats.json"), "--parent", str(os.getpid()))
     if spec.driver == "hil":
         argv.append("--emulated")
+        for x in spec.inject:    # --inject reaches every emulator: the arm chain drops/corrupts/delays too
+            argv += ["--inject", x]
     if spec.policy:
         argv += ["--sched-policy", spec.policy]
     return argv
