@@ -22,6 +22,7 @@ from bruce.hw import dynamixel_protocol as dp
 from bruce.hw.arm_process import ArmsComponent, goals_from_command
 from bruce.hw.dynamixel_driver import DynamixelArms, load_dynamixel
 from bruce.hw.dynamixel_emulator import DynamixelChainEmulator
+from bruce.hw.faults import Faults
 from bruce.model.arms import load_arms
 from bruce.shm import Segment
 from bruce.shm.errors import ShmError
@@ -107,6 +108,21 @@ def test_the_component_slews_to_the_goals_publishes_the_sim_units_and_faults_on_
         comp.stop()
         comp.arms.close()
         assert emu.error is None
+
+
+def test_the_start_up_survives_lost_and_corrupted_replies(robot):
+    """With replies dropped and corrupted (as --inject does in the emulated stack) the servos are still configured
+    and enabled: a lost reply at start-up is retried, not a broken servo."""
+    s = dataclasses.replace(load_dynamixel(robot=robot), timeout_margin_s=0.05, max_consecutive_misses=50)
+    with DynamixelChainEmulator(s.ids, Faults(drop=0.05, corrupt=0.002, seed=3)) as emu:
+        comp = ArmsComponent(DynamixelArms(s, emu.port), load_arms(robot))
+        rep = comp.start()
+        assert rep["config_verified"] and comp.arms.enabled
+        for _ in range(50):
+            rec = comp.step(None)
+        assert rec["torque_on"] == 1 and not comp.fault
+        assert emu.faults.injected["drop"] > 0 and comp.arms.counters["timeouts"] > 0
+        comp.arms.close()
 
 
 def _child_pids(pid: int) -> list[int]:
