@@ -159,6 +159,10 @@ def run(args: argparse.Namespace) -> int:
                     json.dump(_jsonable(result), fh)
         else:
             control(comp, outs, ins, args, health, gate, stop)
+            # stopped: the clean-up (the collector's first full pass over the heap) under the normal scheduler, not
+            # at this loop's priority above a loop on its CPU that has not seen its SIGTERM yet (a 240-290 ms
+            # high_level period at the end of every run, behind the estimation's clean-up)
+            normal_scheduling()
             thaw_gc()
         if args.stats:
             _dump(args.stats, health, hyg)
