@@ -13,7 +13,8 @@ shared with other work, and its absolute figures move with that load).
 average before/after, whether it runs in a virtual machine, the **steal time** per CPU (``/proc/stat``: time the
 hypervisor ran something else while this CPU wanted to run; no SCHED_FIFO priority reaches below the guest kernel,
 so a 20 ms steal is a 20 ms stall of every loop on that CPU), and the SCHED_FIFO/RR programs outside the stack that
-ran beside it (another real-time stack on the same CPUs preempts this one).
+ran beside it (another real-time stack on the same CPUs preempts this one), and the longest garbage collection of
+the supervisor (this process, above every loop).
 
 The soak's figures per loop: ``period_max_us``, the worst period; ``longest_late_run``, the longest run of
 consecutive late ticks; ``longest_missed_run``, the longest run of consecutive missed deadlines (a stall of n
@@ -23,6 +24,7 @@ periods misses n - 1 deadlines within one tick).
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import subprocess
 import sys
@@ -152,6 +154,17 @@ def run(args: argparse.Namespace) -> dict:
         raise UserError("--hogs must be >= 0 and --duration > 0")
     robot = load_robot()
     base = _baseline(robot, args.vx, args.baseline_s)
+    # this process becomes the stack's supervisor (SCHED_FIFO 85, both CPUs): the baseline's heap (a MuJoCo run)
+    # is frozen out of the collector, and every collection it still makes during the run is timed
+    gc.collect()
+    gc.freeze()
+    gc_ns = {"max": 0, "t0": 0}
+
+    def gc_timer(phase: str, info: dict) -> None:
+        if phase == "start":
+            gc_ns["t0"] = time.perf_counter_ns()
+        else:
+            gc_ns["max"] = max(gc_ns["max"], time.perf_counter_ns() - gc_ns["t0"])
     sc = with_overrides(scenario("walk"), duration=args.duration, vx=args.vx)
     hogs: list[subprocess.Popen] = []
     load0 = os.getloadavg()
@@ -165,10 +178,12 @@ def run(args: argparse.Namespace) -> dict:
         for _ in range(args.hogs):
             hogs.append(subprocess.Popen([sys.executable, "-I", "-c", _HOG], cwd="/"))
 
+    gc.callbacks.append(gc_timer)
     try:
         res = Supervisor.run(StackSpec(f"bench{os.getpid()}", sc, "realtime", "sim", on_running=start_hogs,
                                        policy=args.policy))
         steal1 = _steal_ms()
+        gc.callbacks.remove(gc_timer)
         seen["foreign"].update(_foreign_realtime(_ours()))
     finally:
         for h in hogs:
@@ -198,5 +213,6 @@ def run(args: argparse.Namespace) -> dict:
             "host": {"cpus": os.cpu_count(), "virtual_machine": _in_vm(), "load_average_before": list(load0),
                         "load_average_after": list(os.getloadavg()),
                         "steal_ms_per_cpu": [b - a for a, b in zip(steal0, steal1)] if steal0 else None,
-                        "other_realtime_processes": sorted(seen["foreign"])},
+                        "other_realtime_processes": sorted(seen["foreign"]),
+                        "supervisor_gc_max_ms": gc_ns["max"] / 1e6},
             "note": "measured on a machine shared with other work: absolute figures move with its load"}
