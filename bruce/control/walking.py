@@ -73,12 +73,15 @@ class WalkingParams:
     yaw_rate_max: float = 1.0        # rad/s
     early_touchdown: float = 0.02    # s, a swing-foot contact counts as touchdown from T_s* - this (and >= T_s_min)
     velocity_ki: float = 0.3         # per step: integral gain of the velocity calibration (0 disables it)
-    velocity_corr_max: float = 0.3   # m/s, bound of the calibration term
+    velocity_corr_max: float = 0.45  # m/s, bound of the calibration term
     velocity_err_gate: float = 0.1   # m/s, per-step velocity error is clipped to this before integration
     flight_timeout: float = 0.05     # s past the planned flight: a landing-foot contact counts even if never seen open
     dcm_filter_tc: float = 0.02      # s, gaits with flight: low-pass time constant of the CoM velocity in the DCM
     landing_blank: float = 0.04      # s after a touchdown in gaits with flight: no re-planning (impact transient in
                                      # the estimated CoM velocity, ~0.15 m/s for ~30 ms in MuJoCo)
+    landing_predict: float = 0.04    # s after a touchdown in gaits without flight: the planner's DCM is the LIP
+                                     # prediction from the touchdown DCM (0 disables it; see _landing_dcm) ...
+    landing_predict_speed: float = 0.6  # m/s: ... when the landing foot's estimated speed at touchdown is this or more
 
 
 @dataclass
@@ -187,6 +190,8 @@ class WalkingController:
         self._v_int = np.zeros(2)            # integral of the estimated CoM velocity since the last touchdown
         self._t_int = 0.0
         self._dt = 0.0                       # duration of the current tick
+        self._landing = False                # a touchdown started the current stance (gaits without flight)
+        self._xi_land = np.zeros(2)          # DCM minus stance foot (world xy) at the touchdown's first re-plan
         self._hop_rel = SwingTrajectory(self.gait.swing_t_apex)  # hop1: hop ankle relative to the CoM in flight
 
     @classmethod
@@ -254,8 +259,9 @@ class WalkingController:
 
     # ------------------------------------------------------------------ the tick
     def step(self, t: float, est, cmd: OperatorCommand) -> WalkingOutput:
-        """One tick. ``est`` provides (world frame) ``p_wm`` (2, 3) mid-feet, ``p_wa`` (2, 3) ankles, ``R_wf``
-        (2, 3, 3), ``p_com``, ``v_com``, ``dcm``, ``R_wb`` and ``contacts`` (4 bools toe_r, heel_r, toe_l, heel_l)."""
+        """One tick. ``est`` provides (world frame) ``p_wm`` (2, 3) mid-feet and ``v_wm`` their velocities,
+        ``p_wa`` (2, 3) ankles, ``R_wf`` (2, 3, 3), ``p_com``, ``v_com``, ``dcm``, ``R_wb`` and ``contacts`` (4 bools
+        toe_r, heel_r, toe_l, heel_l)."""
         o = self.out
         dt = 0.0 if self._t_prev is None else max(float(t) - self._t_prev, 0.0)
         self._t_prev = float(t)
@@ -348,6 +354,7 @@ class WalkingController:
         self._p_st = p_st
         self._stance_z = float(p_st[2])
         self._com_td = None
+        self._landing = False                # the first stance starts from double support, not a touchdown
         self.state = next_state(self.state, Event.START)
         self._start_vertical(est)
         self._set_mode(WalkMode.WALK, t, est)
@@ -412,8 +419,33 @@ class WalkingController:
         xi, cd = np.asarray(est.dcm, float)[:2], np.asarray(est.v_com, float)[:2]
         if self.gait.T_f_max > 0.0 and self.params.dcm_filter_tc > 0.0:
             xi, cd = self._filtered_dcm(est)
+        elif self._landing and not flight:
+            xi = self._landing_dcm(tau, xi)
         return self.planner.update(tau, self._vleg, self._p_st[:2], xi, float(self._yaw_ref), self._vel_plan(vel),
                                    np.asarray(est.p_com, float)[:2], cd, flight=flight)
+
+    def _landing_dcm(self, tau: float, xi: np.ndarray) -> np.ndarray:
+        """Gaits without flight, the first ``landing_predict`` seconds of a stance that began with a touchdown of a
+        foot whose estimated speed was ``landing_predict_speed`` or more: the DCM the planner sees is the LIP
+        prediction ``p + (xi_0 - p) exp(omega tau)`` from the DCM estimated at the touchdown (``xi_0 - p`` kept
+        relative to the measured stance foot ``p``), not the estimate.
+
+        Why: right after a touchdown the estimated CoM velocity is wrong by 0.1-0.3 m/s for ~60 ms when the landing
+        foot still moves relative to the base (backward walking: the leg odometry of the new stance leg uses joint
+        velocities low-passed over ~20 ms, eq. 4.5, which still hold the swing). The planner turned that error into a
+        10-20 cm forward jump of the next foothold at every step, the swing foot went forward and came back, landed
+        moving, and backward walking reached -0.08 of a -0.2 m/s command (docs/dev/issue-23-backward.md). The
+        landing foot's estimated speed at touchdown (the filtered swing rates the odometry still holds) tells when:
+        0.8-1.1 m/s walking backward, at most 0.28 forward (0.3 m/s) and 0.41 in place. The window is short enough
+        that a push during it is seen at its end (0.06 s lost the 12 N forward push of the push scenario)."""
+        p = self._p_st[:2]
+        if tau <= 0.0:
+            self._xi_land = xi - p
+            return xi
+        if tau >= self.params.landing_predict:
+            self._landing = False
+            return xi
+        return p + self._xi_land * np.exp(self.gait.omega * tau)
 
     def _filtered_dcm(self, est) -> tuple[np.ndarray, np.ndarray]:
         """Gaits with flight: DCM from a first-order low-pass (``dcm_filter_tc``) of the estimated CoM velocity; the
@@ -608,6 +640,9 @@ class WalkingController:
         self._p_st = p_new
         self._stance_z = float(p_new[2])
         self._start_vertical(est)
+        v_land = np.asarray(est.v_wm, float)[LEG_INDEX[new_leg], :2]
+        self._landing = (self.params.landing_predict > 0.0
+                         and float(np.hypot(v_land[0], v_land[1])) >= self.params.landing_predict_speed)
 
     def _start_vertical(self, est) -> None:
         vz = float(np.clip(np.asarray(est.v_com, float)[2], -1.5, 1.0))

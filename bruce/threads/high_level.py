@@ -20,7 +20,8 @@ WALKING_RANGES: dict[str, tuple[float, float]] = {
     "shift_time": (0.0, 5.0), "shift_fraction": (0.0, 1.0), "settle_time": (0.0, 5.0), "vx_max": (0.0, 2.0),
     "vy_max": (0.0, 2.0), "yaw_rate_max": (0.0, 10.0), "early_touchdown": (0.0, 0.5), "velocity_ki": (0.0, 2.0),
     "velocity_corr_max": (0.0, 2.0), "velocity_err_gate": (0.0, 2.0), "flight_timeout": (0.0, 1.0),
-    "dcm_filter_tc": (0.0, 1.0), "landing_blank": (0.0, 1.0)}
+    "dcm_filter_tc": (0.0, 1.0), "landing_blank": (0.0, 1.0), "landing_predict": (0.0, 1.0),
+    "landing_predict_speed": (0.0, 10.0)}
 """Accepted range of each number of ``config/walking.toml`` [s, m/s, rad/s, 1]: what the state machine can run
 with (a negative time or a 1e9 m/s clamp is a typo, not a tuning)."""
 

@@ -30,6 +30,7 @@ class Est:
     R_wf: np.ndarray = field(default_factory=lambda: np.stack([np.eye(3), np.eye(3)]))
     p_com: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 0.365]))
     v_com: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    v_wm: np.ndarray = field(default_factory=lambda: np.zeros((2, 3)))
     dcm: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 0.365]))
     R_wb: np.ndarray = field(default_factory=lambda: np.eye(3))
     contacts: np.ndarray = field(default_factory=lambda: np.ones(4, bool))
