@@ -77,12 +77,14 @@ def test_sliding_board_moves_when_pushed_and_rests_otherwise(robot, settings):
     assert abs(d.xpos[b0, 2] - x0[2]) < 1e-3                      # on the floor, not through it
 
 
-def test_soft_mat_sinks_1_to_2_cm_under_standing_bruce(robot, settings):
+def test_soft_mat_sinks_a_few_mm_under_standing_bruce(robot, settings):
     s = with_overrides(scenario("stand"), duration=1.5, terrain="soft")
     comp, summary = run_inline_scenario(robot, s, settings=settings)
     drv = comp.drv
     z = np.array([drv.data.site(f"{p}_{leg}").xpos[2] for p, leg in CONTACT_POINTS])
     sink = drv.ground_height - z
     assert not summary["fell"]
-    assert 0.008 <= sink.min() and sink.max() <= 0.02 and 0.01 <= sink.mean() <= 0.02, sink
+    # a 6 mm yoga mat sinking 3.7-4.7 mm (issue 23: 1-2 cm was a thick foam pad, BRUCE fell on it; see
+    # config/sim.toml [terrain.soft]); never through the mat
+    assert 0.002 <= sink.min() and sink.max() < settings.terrain["soft"]["thickness"], sink
     assert terrain_model("soft", settings.terrain).ground_height == settings.terrain["soft"]["thickness"]
