@@ -22,7 +22,8 @@ ROBOT_DOC = """``bruce launch robot [--emulated]``: the full stack on the hardwa
 - without ``--emulated``: the real robot, real time only: the control processes, :mod:`bruce.hw.process` (its loop:
   :mod:`bruce.threads.hardware`) and the arms (:mod:`bruce.threads.arms`) on the ports of config/hardware.toml.
   With ``--duration``/``--vx`` the launcher is the operator (writes ``user`` from the scenario on the wall clock);
-  otherwise it runs until Ctrl-C and takes commands from ``bruce teleop`` / ``bruce shm set user``. Every exit path ends in damping (the driver's own stop, and the actuator watchdog)."""
+  otherwise it runs until Ctrl-C and takes commands from ``bruce teleop`` / ``bruce shm set user``. Every exit path
+  ends in damping (the driver's own stop, and the actuator watchdog)."""
 
 PROCESSES = ("estimation", "high_level", "low_level", "driver")
 
