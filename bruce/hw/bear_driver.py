@@ -10,6 +10,7 @@ bounded (bulk: only the motors that did not answer are asked again). Nothing wai
 from __future__ import annotations
 
 import time
+from typing import Any
 from collections import Counter
 from dataclasses import dataclass, field
 
@@ -31,6 +32,7 @@ _DAMPING = int(bp.TorqueEnable.DAMPING)
 _DISABLED = int(bp.TorqueEnable.DISABLED)
 _POS_RANGE = 8 * np.pi + 1.0  # rad: the BEAR's position register range [HP 4.1] plus slack
 _POS_SLACK = 0.05  # rad allowed beyond the velocity-limit bound between two good readings
+_ENABLE_READBACK_ATTEMPTS = 3  # bulk reads of torque_enable after enabling, for motors that did not reply
 
 
 @dataclass
@@ -334,8 +336,16 @@ class BearBackend:
             self.bus.write(ident, [(S["goal_iq"], 0.0), (S["goal_velocity"], 0.0), (S["goal_position"], p)])
         for ident in self.ids:
             self.bus.write(ident, [(S["torque_enable"], int(bp.TorqueEnable.ENABLED))])
-        res = self.bus.bulk(self.ids, (S["torque_enable"],))
-        bad = {i: res.values.get(i, [None])[0] for i in self.ids if res.values.get(i, [None])[0] != 1}
+        got: dict[int, Any] = {}
+        for _ in range(_ENABLE_READBACK_ATTEMPTS):
+            # a read that got no reply (a late bus, an emulator descheduled beside other load) is asked again; a
+            # motor that replies "not enabled" is refused at once
+            ask = [i for i in self.ids if got.get(i) is None]
+            res = self.bus.bulk(ask, (S["torque_enable"],))
+            got.update({i: res.values.get(i, [None])[0] for i in ask})
+            if all(got[i] is not None for i in self.ids):
+                break
+        bad = {i: got[i] for i in self.ids if got[i] != 1}
         if bad:
             self.disable()
             raise HardwareError(f"BEAR enable not confirmed (torque_enable read back): {bad}")
