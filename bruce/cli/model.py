@@ -105,17 +105,29 @@ def _fmt(v) -> str:
 
 
 def _params(args) -> int:
-    from bruce.config import load_robot
+    from bruce.config import LINK_NAMES, load_robot
+    from bruce.enums import LEGS
+    from bruce.model.arms import load_arms
 
     r = load_robot()
     k = r.kin
-    out = {f: getattr(k, f) for f in ("hx", "hy", "hz", "d2", "a3", "a4", "a5", "a_toe", "a_heel")}
+    out: dict = {f: getattr(k, f) for f in ("hx", "hy", "hz", "d2", "a3", "a4", "a5", "a_toe", "a_heel")}
     out["mass_total"] = r.mass_total
+    arms = load_arms(r) if r.arms else None
+    # the robot's actuators: 10 BEAR leg joints and the 6 Dynamixel arm joints, whatever arms model the
+    # controllers use (lumped into the torso, or bodies locked at their posture)
+    out["n_leg_joints"] = len(LEGS) * len(LINK_NAMES)
+    out["n_arm_joints"] = len(arms.names) if arms is not None else 0
+    out["n_actuated"] = out["n_leg_joints"] + out["n_arm_joints"]
+    out["arms_model"] = arms.model if arms is not None else None
     if args.json:
         print_json(out)
     else:
         for key, val in out.items():
-            print(f"{key:10s} {val:.6f} {'kg' if key == 'mass_total' else 'm'}")
+            if isinstance(val, float):
+                print(f"{key:12s} {val:.6f} {'kg' if key == 'mass_total' else 'm'}")
+            else:
+                print(f"{key:12s} {val}")
     return 0
 
 

@@ -33,6 +33,9 @@ def test_params(capsys, robot):
     for key in ("hx", "hy", "hz", "d2", "a3", "a4", "a5", "a_toe", "a_heel"):
         assert out[key] == getattr(k, key)
     assert out["hy"] > 0 and out["mass_total"] == pytest.approx(robot.mass_total)
+    # the robot's 16 actuators (10 BEAR legs, 6 Dynamixel arms) whatever the arms model
+    assert (out["n_leg_joints"], out["n_arm_joints"], out["n_actuated"]) == (10, 6, 16)
+    assert out["arms_model"] in ("lumped", "bodies")
 
 
 def test_fk_format(capsys, robot):
