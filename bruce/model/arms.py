@@ -20,6 +20,7 @@ import numpy as np
 
 from bruce.config import LinkInertia, RobotConfig, check_keys, number
 from bruce.errors import ConfigError
+from bruce.model.structure import JointSpec
 
 ARM_SIDES = ("r", "l")
 """Arm suffixes, right first (as the legs)."""
@@ -56,21 +57,6 @@ def rot_z(a: float) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class ArmJointSpec:
-    """One arm joint: rotation about local z; ``R_parent``/``p_parent`` its frame in the parent frame at zero angle
-    (parent: the base for ``index`` 0, else the previous joint of the same arm); ``inertia`` the link it moves."""
-
-    name: str          # e.g. "shoulder_roll_r"
-    side: str          # "r" or "l"
-    index: int         # 0..2 within the arm
-    R_parent: np.ndarray
-    p_parent: np.ndarray
-    inertia: LinkInertia
-    lower: float
-    upper: float
-
-
-@dataclass(frozen=True)
 class ServoParams:
     """Dynamixel motor constants of ``[arms.servo]`` (XM430-W210 assumed)."""
 
@@ -96,7 +82,7 @@ class ArmsConfig:
     """The parsed ``[arms]`` table."""
 
     model: str                          # "lumped" | "bodies"
-    joints: tuple[ArmJointSpec, ...]    # 6, right arm first
+    joints: tuple[JointSpec, ...]    # 6, right arm first (``leg`` = the arm's side, ``index`` 0..2 within it)
     hold: np.ndarray                    # (6,) rad
     lumped_at: np.ndarray               # (6,) rad
     servo: ServoParams
@@ -178,7 +164,7 @@ def load_arms(robot: RobotConfig) -> ArmsConfig:
             key = f"{name}_{side}"
             if key not in links:
                 raise ConfigError(f"arms.links: missing table '{key}'")
-            joints.append(ArmJointSpec(key, side, i, R, p, _link(links[key], f"arms.links.{key}"),
+            joints.append(JointSpec(key, side, i, R, p, _link(links[key], f"arms.links.{key}"),
                                        float(lo[i]), float(hi[i])))
     hold, lumped_at = _vec(d, "hold", N_ARM_JOINTS, "arms"), _vec(d, "lumped_at", N_ARM_JOINTS, "arms")
     lower, upper = np.array([j.lower for j in joints]), np.array([j.upper for j in joints])

@@ -169,7 +169,7 @@ def _arms_xml(robot: RobotConfig, arms: ArmsConfig) -> tuple[str, str]:
     length = {"shoulder_roll": arms.joints[2].p_parent[0], "elbow": 2 * arms.joints[2].inertia.com[0]}
     xml = []
     for side in ("r", "l"):
-        chain = [js for js in arms.joints if js.side == side]
+        chain = [js for js in arms.joints if js.leg == side]
         for js in chain:
             tags = [f'<body name="{js.name}" pos="{_f(js.p_parent)}" quat="{_f(_quat_wxyz(js.R_parent))}">',
                     f'<joint name="{js.name}" type="hinge" pos="0 0 0" axis="0 0 1" '
