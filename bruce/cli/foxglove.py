@@ -14,9 +14,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("foxglove", help="stream the blackboard to Foxglove (WebSocket, well-known schemas, URDF)",
                        description="Serve the blackboard of a running stack to the Foxglove app: open Foxglove, "
                        "'Open connection' -> Foxglove WebSocket -> ws://HOST:PORT. Topics: /state /plan /joints "
-                       "/supervisor /user (JSON, every record), /tf, /joint_states, /markers (foxglove schemas), "
-                       "/robot_description (URDF from config; add a URDF layer in the 3D panel with source "
-                       "'topic' or URL package://bruce/robot.urdf). Read only.")
+                       "/supervisor /user /arms (JSON, every record), /tf, /joint_states, /markers (foxglove schemas), "
+                       "/robot_description (URDF from config, legs and arms; add a URDF layer in the 3D panel with "
+                       "source 'topic' or URL package://bruce/robot.urdf). The arms move with the arms segment "
+                       "when the stack has arm servos, else they are shown at the held posture. Read only.")
     # nice 0: forwarding every record needs prompt wake-ups; at nice 10 on a busy 2-core machine the state topic
     # carried ~22 % of a 500 Hz segment's records, at nice 0 ~87 % (see docs/dev/issue-13.md)
     add_viz_arguments(p, 8765, default_nice=0)

@@ -26,7 +26,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("view", help="web view of the robot (live blackboard or --replay FILE.mcap)",
                        description="Serve a local web page (viser) showing BRUCE at the estimated pose with feet, "
                        "CoM, DCM, planned footholds, swing targets, contacts, the support polygon and live plots. "
-                       "It only reads the blackboard. Open the printed URL in a browser.")
+                       "The arms move with the arms segment when the stack has arm servos, else they are shown at "
+                       "the held posture. It only reads the blackboard. Open the printed URL in a browser.")
     add_viz_arguments(p, 8080)
     p.add_argument("--replay", default=None, metavar="FILE.mcap",
                    help="show a recording (bruce shm record) instead of the live blackboard: play/pause/seek")

@@ -3,11 +3,14 @@
 Topics (all read only from the blackboard; timestamps in the messages are the wall clock at reading, Unix ns, so
 Foxglove's live clock lines up; each JSON record also carries the writer's own ``t_ns``):
 
-* ``/state``, ``/plan``, ``/joints``, ``/supervisor``, ``/user``: every record of the segment (its own rate), JSON,
-  with a JSON Schema generated from :mod:`bruce.shm.schemas` (arrays as nested lists, text fields as strings).
+* ``/state``, ``/plan``, ``/joints``, ``/supervisor``, ``/user``, ``/arms``: every record of the segment (its own
+  rate), JSON, with a JSON Schema generated from :mod:`bruce.shm.schemas` (arrays as nested lists, text fields as
+  strings). ``/arms`` carries records only when the stack has arm servos (arm bodies in the simulator, hardware).
 * ``/tf`` (``foxglove.FrameTransforms``): ``world -> base`` from the state, and each URDF link in its parent from
-  the DH angles in ``state.q_model`` (what robot_state_publisher would send), at ``tf_rate_hz``.
-* ``/joint_states`` (``foxglove.JointStates``): the ten joints (URDF joint names) from ``joints``, at ``tf_rate_hz``.
+  the DH angles in ``state.q_model`` and the arm angles of the latest ``arms`` record (the held posture
+  ``[arms] hold`` without one), what robot_state_publisher would send, at ``tf_rate_hz``.
+* ``/joint_states`` (``foxglove.JointStates``): the ten leg joints (URDF joint names) from ``joints``, then the six
+  arm joints from the latest ``arms`` record when there is one, at ``tf_rate_hz``.
 * ``/markers`` (``foxglove.SceneUpdate``): CoM, DCM, planned foothold, swing reference, foot points coloured by
   contact and the support polygon, in ``world``, at ``tf_rate_hz``.
 * ``/robot_description``: the URDF generated from config (JSON ``{"data": urdf}``, std_msgs/String's shape), sent
@@ -40,11 +43,11 @@ from bruce.shm import Segment, ShmError
 from bruce.shm.schemas import get_schema
 from bruce.viz.foxglove_client import SUBPROTOCOL as SDK_SUBPROTOCOL
 from bruce.viz.foxglove_client import V1_SUBPROTOCOL
-from bruce.viz.geometry import RobotPoser, quat_wxyz, support_polygon
+from bruce.viz.geometry import N_LEG, RobotPoser, quat_wxyz, support_polygon
 from bruce.viz.urdf import URDF_PATH, build_urdf
 
-RECORD_TOPICS = ("state", "plan", "joints", "supervisor", "user")
-DERIVED = {"/tf": ("state",), "/joint_states": ("joints",), "/markers": ("state", "plan")}
+RECORD_TOPICS = ("state", "plan", "joints", "supervisor", "user", "arms")
+DERIVED = {"/tf": ("state", "arms"), "/joint_states": ("joints", "arms"), "/markers": ("state", "plan")}
 """Derived topics and the segments that feed them."""
 
 
@@ -240,6 +243,7 @@ class FoxgloveStreamer:
             "type": "object", "properties": {"data": {"type": "string", "description": "URDF XML"}}})
         self._last_derived: dict[str, float] = {}
         self._last_plan: Any = None
+        self._last_arms: Any = None    # the latest arms record (None: no arm servos, the arms at the held posture)
         streamer = self
 
         class Listener(foxglove.ServerListener):
@@ -302,6 +306,8 @@ class FoxgloveStreamer:
                 self._follow(seg, s, schema)
             finally:
                 s.close()
+                if seg == "arms":
+                    self._last_arms = None
 
     def _follow(self, seg: str, s: Any, schema: Any) -> None:
         seq = 0
@@ -322,6 +328,8 @@ class FoxgloveStreamer:
                 self._derived_from_state(rec, now)
             elif seg == "plan":
                 self._last_plan = rec
+            elif seg == "arms":
+                self._last_arms = rec
             elif seg == "joints" and self._due("/joint_states") and self._has("/joint_states"):
                 self._send_joint_states(rec, now)
 
@@ -335,19 +343,21 @@ class FoxgloveStreamer:
     # ---------------------------------------------------------------- derived messages
     def _derived_from_state(self, st: Any, now: int) -> None:
         if self._has("/tf") and self._due("/tf"):
-            self.tf.log(self.frame_transforms(st, now), log_time=now)
+            self.tf.log(self.frame_transforms(st, now, self._last_arms), log_time=now)
         if self._has("/markers") and self._due("/markers"):
             self.markers.log(self.scene_update(st, now), log_time=now)
 
-    def link_transforms(self, st: Any) -> list[tuple[str, str, np.ndarray, np.ndarray]]:
-        """``(parent, child, p, R)``: world -> base from the state, then every link in its parent link."""
+    def link_transforms(self, st: Any, arms: Any = None) -> list[tuple[str, str, np.ndarray, np.ndarray]]:
+        """``(parent, child, p, R)``: world -> base from the state, then every link in its parent link (the arm links
+        at ``arms.q`` of an ``arms`` record, at the held posture when ``arms`` is None)."""
         parents = {ln.name: ln.parent for ln in self.poser.links}
         out = [("world", "base", np.asarray(st["p_wb"], float), np.asarray(st["R_wb"], float))]
-        for name, (p, R) in self.poser.local_transforms(st["q_model"][7:17]).items():
+        q_arms = None if arms is None else arms["q"]
+        for name, (p, R) in self.poser.local_transforms(st["q_model"][7:17], q_arms).items():
             out.append((parents[name], name, p, R))
         return out
 
-    def frame_transforms(self, st: Any, now: int) -> Any:
+    def frame_transforms(self, st: Any, now: int, arms: Any = None) -> Any:
         """``foxglove.FrameTransforms`` of :meth:`link_transforms`, stamped ``now`` (Unix ns)."""
         from foxglove.messages import (
             FrameTransform,
@@ -357,7 +367,7 @@ class FoxgloveStreamer:
         )
 
         msgs = []
-        for parent, child, p, R in self.link_transforms(st):
+        for parent, child, p, R in self.link_transforms(st, arms):
             q = quat_wxyz(R)
             msgs.append(FrameTransform(timestamp=_ts(now), parent_frame_id=parent, child_frame_id=child,
                                        translation=Vector3(x=float(p[0]), y=float(p[1]), z=float(p[2])),
@@ -366,12 +376,25 @@ class FoxgloveStreamer:
         return FrameTransforms(transforms=msgs)
 
     def _send_joint_states(self, jr: Any, now: int) -> None:
+        self.joint_states.log(self.joint_state_message(jr, now, self._last_arms), log_time=now)
+
+    def joint_values(self, jr: Any, arms: Any = None) -> list[tuple[str, float, float, float]]:
+        """``(URDF joint name, position [rad], velocity [rad/s], effort [N m])``: the ten leg joints of a ``joints``
+        record, then the six arm joints of an ``arms`` record (when not None)."""
+        legs = sorted((ln for ln in self.poser.links if 0 <= ln.q_index < N_LEG), key=lambda ln: ln.q_index)
+        out = [(f"{ln.name}_joint", float(jr["q"][ln.q_index]), float(jr["dq"][ln.q_index]),
+                float(jr["tau"][ln.q_index])) for ln in legs]
+        if arms is not None:
+            out += [(f"{ln.name}_joint", float(arms["q"][ln.q_index - N_LEG]), float(arms["dq"][ln.q_index - N_LEG]),
+                     float(arms["tau"][ln.q_index - N_LEG])) for ln in self.poser.arm_links]
+        return out
+
+    def joint_state_message(self, jr: Any, now: int, arms: Any = None) -> Any:
+        """``foxglove.JointStates`` of :meth:`joint_values`, stamped ``now`` (Unix ns)."""
         from foxglove.messages import JointState, JointStates
 
-        names = [ln.name for ln in self.poser.links if ln.parent is not None]
-        joints = [JointState(name=f"{names[i]}_joint", position=float(jr["q"][i]), velocity=float(jr["dq"][i]),
-                             effort=float(jr["tau"][i])) for i in range(len(names))]
-        self.joint_states.log(JointStates(timestamp=_ts(now), joints=joints), log_time=now)
+        joints = [JointState(name=n, position=p, velocity=v, effort=e) for n, p, v, e in self.joint_values(jr, arms)]
+        return JointStates(timestamp=_ts(now), joints=joints)
 
     def scene_update(self, st: Any, now: int) -> Any:
         """``foxglove.SceneUpdate`` with one entity ``bruce`` in ``world``: CoM, DCM, feet, support polygon (and the

@@ -1,11 +1,18 @@
 """BRUCE's visual geometry for the web view and Foxglove: the simulator's own primitives, posed by pinocchio FK.
 
 The primitives are read from the generated MJCF (:func:`bruce.model.mjcf.build_mujoco_model`, itself built from
-config/robot.toml): the torso box, thigh/shank capsules, the sole boxes and the toe/heel contact capsules. Each is
-attached to a *link*: the frame of a pinocchio joint of :func:`bruce.model.pin_model.build_model` (``base`` for the
-free-flyer, else the joint's name, e.g. ``knee_r``). A MuJoCo body frame equals the frame of the pinocchio joint of
-the same name (both are the DH frame after the joint's rotation), so a geom's MuJoCo pose in its body is its pose in
-that link; ``tests/test_view_geometry.py`` checks the two models agree.
+config/robot.toml): the torso box, thigh/shank capsules, the sole boxes and the toe/heel contact capsules, and the
+upper-arm and forearm capsules. Each is attached to a *link*: the frame of a pinocchio joint of
+:func:`bruce.model.pin_model.build_model` (``base`` for the free-flyer, else the joint's name, e.g. ``knee_r``), or
+an arm joint of :mod:`bruce.model.arms` (``shoulder_pitch_r`` ... ``elbow_l``). A MuJoCo body frame equals the frame
+of the pinocchio joint of the same name (both are the DH frame after the joint's rotation), so a geom's MuJoCo pose
+in its body is its pose in that link; ``tests/viz/test_view.py`` checks the two models agree.
+
+The arms (issue 25) are always drawn, whatever ``[arms] model`` says: at the angles of the ``arms`` segment when the
+viewer has one (simulated arm bodies, the hardware's Dynamixels), else at the configured held posture
+``arms.hold``, which is also where the lumped model (``model = "lumped"``) takes the arms to be (``lumped_at``).
+The joint vector of a pose is the 10 leg DH angles (right leg first) followed by the 6 arm angles (right arm first,
+shoulder pitch, shoulder roll, elbow; the ``arms`` segment's order).
 
 Poses are ``(p, R)``: position [m] and rotation matrix (columns: the child's axes) in the parent frame (world for
 :meth:`RobotPoser.link_poses`). Capsules and cylinders lie along their local z axis, boxes are given by half sizes.
@@ -18,9 +25,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from bruce.config import RobotConfig
+from bruce.model.arms import load_arms
 from bruce.model.mjcf import build_mujoco_model
-
 BASE_LINK = "base"
+N_LEG = 10
+"""Leg joints: ``q_index`` 0..9 of a link; the arm joints follow (10..15)."""
 
 
 @dataclass(frozen=True)
@@ -46,7 +55,7 @@ class Link:
     parent: str | None
     p: np.ndarray
     R: np.ndarray
-    q_index: int  # index of the joint angle in the 10-vector of DH angles (-1 for the base)
+    q_index: int  # index of the joint angle: 0..9 the leg DH angles, 10..15 the arm angles (-1 for the base)
 
 
 def _link_of(body: str) -> str:
@@ -54,11 +63,11 @@ def _link_of(body: str) -> str:
 
 
 def primitives(robot: RobotConfig) -> list[Primitive]:
-    """The simulator's visual and contact primitives of the robot (no floor), in the MJCF's order."""
+    """The simulator's visual and contact primitives of the robot (no floor), in the MJCF's order, with the arm
+    capsules whatever ``[arms] model`` says (the MJCF of arm bodies)."""
     import mujoco
 
-
-    m = build_mujoco_model(robot, floor=False)
+    m = build_mujoco_model(robot, floor=False, arms=bool(robot.arms))
     out = []
     for i in range(m.ngeom):
         t = int(m.geom_type[i])
@@ -77,8 +86,9 @@ def primitives(robot: RobotConfig) -> list[Primitive]:
 
 
 def links(robot: RobotConfig) -> list[Link]:
-    """The kinematic tree (base, then each leg's five joints, right leg first) from the pinocchio model."""
-    from bruce.model.pin_model import build_model
+    """The kinematic tree: base, each leg's five joints (right leg first) from the pinocchio model, then each arm's
+    three joints (right arm first) from ``[arms]`` (none for a robot file without an ``[arms]`` table)."""
+    from bruce.model.pin_model import build_model   # pinocchio: heavy, only when a view is built
 
     model = build_model(robot)
     out = [Link(BASE_LINK, None, np.zeros(3), np.eye(3), -1)]
@@ -88,6 +98,12 @@ def links(robot: RobotConfig) -> list[Link]:
         pl = model.jointPlacements[jid]
         out.append(Link(names[jid], BASE_LINK if parent == 1 else names[parent], np.array(pl.translation),
                         np.array(pl.rotation), jid - 2))
+    if robot.arms:
+        joints = load_arms(robot).joints
+        for k, js in enumerate(joints):
+            parent = BASE_LINK if js.index == 0 else joints[k - 1].name
+            out.append(Link(js.name, parent, np.asarray(js.p_parent, float), np.asarray(js.R_parent, float),
+                            N_LEG + k))
     return out
 
 
@@ -97,26 +113,42 @@ def rot_z(a: float) -> np.ndarray:
 
 
 class RobotPoser:
-    """World poses of the links and primitives from the base pose and the 10 DH joint angles (pure, no I/O)."""
+    """World poses of the links and primitives from the base pose, the 10 leg DH angles and the 6 arm angles (pure,
+    no I/O). ``q_arms=None``: the arms at the configured held posture ``arms.hold``."""
 
     def __init__(self, robot: RobotConfig):
         self.links = links(robot)
         self.primitives = primitives(robot)
+        self.hold = np.asarray(load_arms(robot).hold, float) if robot.arms else np.zeros(0)
+        self.arm_links = [ln for ln in self.links if ln.q_index >= N_LEG]
 
-    def link_poses(self, p_wb: np.ndarray, R_wb: np.ndarray, q: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-        """``{link: (p_wl, R_wl)}`` in world; ``q``: 10 DH angles [rad], right leg first."""
+    def angles(self, q: np.ndarray, q_arms: np.ndarray | None = None) -> np.ndarray:
+        """The joint vector of :class:`Link` ``q_index``: ``q`` (10 leg DH angles [rad]) then ``q_arms`` (6 [rad], the
+        ``arms`` segment's order; None or not finite: ``arms.hold``)."""
+        arms = self.hold if q_arms is None else np.asarray(q_arms, float)
+        if arms.shape != self.hold.shape or not np.all(np.isfinite(arms)):
+            arms = self.hold
+        return np.concatenate([np.asarray(q, float)[:N_LEG], arms])
+
+    def link_poses(self, p_wb: np.ndarray, R_wb: np.ndarray, q: np.ndarray,
+                   q_arms: np.ndarray | None = None) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """``{link: (p_wl, R_wl)}`` in world; ``q``: 10 DH angles [rad], right leg first; ``q_arms``: see
+        :meth:`angles`."""
+        qq = self.angles(q, q_arms)
         poses: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         for ln in self.links:
             if ln.parent is None:
                 poses[ln.name] = (np.asarray(p_wb, float), np.asarray(R_wb, float))
                 continue
             p_par, R_par = poses[ln.parent]
-            poses[ln.name] = (p_par + R_par @ ln.p, R_par @ ln.R @ rot_z(float(q[ln.q_index])))
+            poses[ln.name] = (p_par + R_par @ ln.p, R_par @ ln.R @ rot_z(float(qq[ln.q_index])))
         return poses
 
-    def local_transforms(self, q: np.ndarray) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    def local_transforms(self, q: np.ndarray,
+                         q_arms: np.ndarray | None = None) -> dict[str, tuple[np.ndarray, np.ndarray]]:
         """``{link: (p, R)}`` of each non-base link in its parent link (joint placement, then joint rotation)."""
-        return {ln.name: (ln.p, ln.R @ rot_z(float(q[ln.q_index]))) for ln in self.links if ln.parent is not None}
+        qq = self.angles(q, q_arms)
+        return {ln.name: (ln.p, ln.R @ rot_z(float(qq[ln.q_index]))) for ln in self.links if ln.parent is not None}
 
 
 def quat_wxyz(R: np.ndarray) -> np.ndarray:

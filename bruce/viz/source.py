@@ -17,9 +17,11 @@ from bruce.errors import UserError
 from bruce.log.reader import read_log
 from bruce.shm import Segment, ShmError
 
-VIEW_SEGMENTS = ("state", "plan", "joints", "supervisor", "sense", "command_joints", "user", "gains")
-"""Segments the view reads (the scene uses ``state`` and ``plan``; any scalar of these can be plotted). ``model``
-(3 KB of matrices) is left out."""
+VIEW_SEGMENTS = ("state", "plan", "joints", "supervisor", "sense", "command_joints", "user", "gains", "arms",
+                 "arms_command")
+"""Segments the view reads (the scene uses ``state``, ``plan`` and ``arms`` when there is one; any scalar of these can
+be plotted). ``model`` (3 KB of matrices) is left out. ``arms``/``arms_command`` exist only with arm servos (arm bodies
+in the simulator, or the hardware's Dynamixels): without them the arms are drawn at the held posture."""
 
 Snapshot = dict[str, Any]
 

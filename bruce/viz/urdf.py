@@ -1,9 +1,12 @@
 """URDF of BRUCE generated from config/robot.toml (for Foxglove), with the simulator's primitives as visuals.
 
 Links: ``base`` and one link per leg joint, named like the joints (``hip_yaw_r`` ... ``ankle_l``): the link frame is
-the DH frame of that joint after its rotation, exactly pinocchio's joint frame (:mod:`bruce.viz.geometry`). Joints
-are ``revolute`` about their local z axis, named ``<link>_joint`` (URDF forbids a joint and link sharing a name in
-some tools), with the config's limits. URDF has no capsule, so a capsule is drawn as a cylinder and two spheres.
+the DH frame of that joint after its rotation, exactly pinocchio's joint frame (:mod:`bruce.viz.geometry`); then one
+link per arm joint (``shoulder_pitch_r``, ``shoulder_roll_r``, ``elbow_r``, then the left arm), the vendor URDF's
+joint origins of ``config/robot.toml [arms]``, whatever ``[arms] model`` says (issue 25: a lumped model shows them at
+the held posture). Joints are ``revolute`` about their local z axis, named ``<link>_joint`` (URDF forbids a joint and
+link sharing a name in some tools), with the config's limits (arms: ``[arms]`` limits, the servo's stall torque and
+no-load speed). URDF has no capsule, so a capsule is drawn as a cylinder and two spheres.
 No inertias: this URDF is for display only (the dynamics live in pinocchio/MuJoCo built from the same config).
 """
 
@@ -14,6 +17,7 @@ from xml.sax.saxutils import escape
 import numpy as np
 
 from bruce.config import RobotConfig
+from bruce.model.arms import load_arms
 from bruce.viz.geometry import Primitive, RobotPoser
 
 URDF_PATH = "robot.urdf"
@@ -64,6 +68,13 @@ def build_urdf(robot: RobotConfig, poser: RobotPoser | None = None) -> str:
     poser = poser or RobotPoser(robot)
     lower = np.tile(robot.joints.lower, 2) if np.size(robot.joints.lower) == 5 else np.asarray(robot.joints.lower)
     upper = np.tile(robot.joints.upper, 2) if np.size(robot.joints.upper) == 5 else np.asarray(robot.joints.upper)
+    effort = np.full(len(lower), float(robot.actuators.torque_max))
+    velocity = np.full(len(lower), 100.0)
+    if robot.arms:
+        arms = load_arms(robot)
+        lower, upper = np.r_[lower, arms.lower], np.r_[upper, arms.upper]
+        effort = np.r_[effort, np.full(len(arms.joints), arms.servo.stall_torque)]
+        velocity = np.r_[velocity, np.full(len(arms.joints), arms.servo.no_load_speed)]
     parts = [f'<?xml version="1.0"?>', f'<robot name="{escape(robot.name)}">']
     for ln in poser.links:
         vis = [v for pr in poser.primitives if pr.link == ln.name for v in _visuals(pr)]
@@ -75,6 +86,6 @@ def build_urdf(robot: RobotConfig, poser: RobotPoser | None = None) -> str:
         parts.append(f'<joint name="{ln.name}_joint" type="revolute"><parent link="{ln.parent}"/>'
                      f'<child link="{ln.name}"/>{_origin(ln.p, ln.R)}<axis xyz="0 0 1"/>'
                      f'<limit lower="{float(lower[i]):.9g}" upper="{float(upper[i]):.9g}" '
-                     f'effort="{float(robot.actuators.torque_max):.9g}" velocity="100"/></joint>')
+                     f'effort="{float(effort[i]):.9g}" velocity="{float(velocity[i]):.9g}"/></joint>')
     parts.append("</robot>")
     return "\n".join(parts) + "\n"

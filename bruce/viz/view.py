@@ -1,11 +1,12 @@
 """``bruce view``: a viser web page showing the robot from the blackboard (live) or from a recording (replay).
 
 Scene (world frame, z up, metres): BRUCE's primitives at the estimated pose (``state.p_wb``, ``state.R_wb`` and the
-DH angles in ``state.q_model``), the CoM (orange) and its ground projection, the DCM (blue), the toe and heel contact
-points (green in contact, grey not), the planned foothold ``plan.p_w_target`` (red), the swing reference
-``plan.p_w_swing_ref`` (magenta) and the support polygon of the contacts in contact (green lines). With *follow*
-the world is shifted so the base stays above the origin of the view. The side panel shows a status text
-(``CoM height: 0.xxxx m`` and friends) and uPlot plots of chosen scalar fields over a sliding window; in replay,
+DH angles in ``state.q_model``) with the arms at the measured angles ``arms.q`` (at the held posture ``[arms] hold``
+while there is no ``arms`` segment, e.g. with lumped arms), the CoM (orange) and its ground projection, the DCM
+(blue), the toe and heel contact points (green in contact, grey not), the planned foothold ``plan.p_w_target``
+(red), the swing reference ``plan.p_w_swing_ref`` (magenta) and the support polygon of the contacts in contact
+(green lines). With *follow* the world is shifted so the base stays above the origin of the view. The side panel
+shows a status text (``CoM height: 0.xxxx m``, the arms' torque and tracking error, and friends) and uPlot plots of chosen scalar fields over a sliding window; in replay,
 play/pause, a time slider and a speed factor.
 
 The page only reads: nothing is ever written to the blackboard.
@@ -51,7 +52,16 @@ def status_text(snap: dict[str, Any], t: float | None) -> str:
     if pl is not None:
         lines += [f"phase: {PHASES.get(int(pl['phase']), int(pl['phase']))}, steps: {int(pl['step_count'])}",
                   f"target: {pl['p_w_target'][0]:+.3f} {pl['p_w_target'][1]:+.3f} m"]
+    lines.append(arms_text(snap.get("arms")))
     return "\n\n".join(lines)
+
+
+def arms_text(arms: Any) -> str:
+    """The status line of the arms: held posture (no ``arms`` record) or the servos' torque and tracking error."""
+    if arms is None:
+        return "arms: held posture (no arms segment)"
+    err = float(np.max(np.abs(np.asarray(arms["q"], float) - np.asarray(arms["q_goal"], float))))
+    return f"arms: torque {'on' if int(arms['torque_on']) else 'OFF'}, max tracking error {err:.3f} rad"
 
 
 class ViewApp:
@@ -158,7 +168,8 @@ class ViewApp:
             return
         pl = snap.get("plan")
         p_wb = np.asarray(st["p_wb"], float)
-        poses = self.poser.link_poses(p_wb, st["R_wb"], st["q_model"][7:17])
+        arms = snap.get("arms")
+        poses = self.poser.link_poses(p_wb, st["R_wb"], st["q_model"][7:17], None if arms is None else arms["q"])
         shift = np.array([-p_wb[0], -p_wb[1], 0.0]) if self.follow.value else np.zeros(3)
         contact = np.asarray(st["contact"], bool)
         feet = np.asarray(st["p_w_foot"], float)

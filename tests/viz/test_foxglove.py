@@ -93,7 +93,7 @@ def test_channels_schemas_and_state_rate(stream):
     with FoxgloveClient(url) as c:
         assert c.server_info is None or c.server_info["op"] == "serverInfo"
         ch = c.wait_channels(["/state", "/plan", "/joints", "/tf", "/joint_states", "/markers",
-                              "/robot_description"])
+                              "/robot_description", "/arms"])
         # every channel comes with its schema: JSON Schema for records, protobuf descriptors for foxglove types
         st = ch["/state"]
         assert st["encoding"] == "json" and st["schemaEncoding"] == "jsonschema"
@@ -152,7 +152,8 @@ def test_channels_schemas_and_state_rate(stream):
 
 
 def test_frame_transforms_are_the_kinematics(robot):
-    """/tf composes to the same link poses as the view's forward kinematics (which equals MuJoCo's)."""
+    """/tf composes to the same link poses as the view's forward kinematics (which equals MuJoCo's), the arms at
+    the held posture without an arms record and at its angles with one; /joint_states names all 16 joints."""
     from bruce.viz.foxglove_stream import FoxgloveStreamer as FS
     from bruce.viz.geometry import RobotPoser
 
@@ -169,10 +170,27 @@ def test_frame_transforms_are_the_kinematics(robot):
         p0, R0 = frames[parent]
         frames[child] = (p0 + R0 @ p, R0 @ R)
     want = fs.poser.link_poses(st["p_wb"], st["R_wb"], st["q_model"][7:])
-    assert set(want) <= set(frames)
+    assert set(want) <= set(frames) and "elbow_l" in want
     for name, (p, R) in want.items():
         np.testing.assert_allclose(frames[name][0], p, atol=1e-12)
         np.testing.assert_allclose(frames[name][1], R, atol=1e-12)
+    arms = schemas.ARMS.record(q=[0.4, 1.0, 1.1, -0.4, -1.0, -1.1], dq=np.arange(6.0), tau=0.1 * np.arange(6.0))
+    frames = {"world": (np.zeros(3), np.eye(3))}
+    for parent, child, p, R in fs.link_transforms(st, arms):
+        p0, R0 = frames[parent]
+        frames[child] = (p0 + R0 @ p, R0 @ R)
+    want = fs.poser.link_poses(st["p_wb"], st["R_wb"], st["q_model"][7:], arms["q"])
+    for name, (p, R) in want.items():
+        np.testing.assert_allclose(frames[name][0], p, atol=1e-12)
+        np.testing.assert_allclose(frames[name][1], R, atol=1e-12)
+    jr = schemas.JOINTS.record(q=st["q_model"][7:])
+    legs = fs.joint_values(jr)
+    js = fs.joint_values(jr, arms)
+    assert legs == js[:10] and len(legs) == 10 and legs[3][0] == "knee_r_joint"
+    assert [j[0] for j in js[10:]] == [f"{n}_{s}_joint" for s in "rl" for n in ("shoulder_pitch", "shoulder_roll",
+                                                                                 "elbow")]
+    assert [j[1] for j in js[10:]] == list(arms["q"]) and js[15][3] == pytest.approx(0.5)
+    assert len(fs.joint_state_message(jr, 0, arms).encode()) > len(fs.joint_state_message(jr, 0).encode())
 
 
 def test_json_records_follow_the_schema():
@@ -192,6 +210,6 @@ def test_cli_serves_and_writes_urdf(cli, tmp_path):
             "--urdf-out", str(out), timeout=120)
     assert r.returncode == 0, r.stderr
     assert "ws://127.0.0.1:" in r.stdout
-    assert out.read_text().count("<link ") == 11
+    assert out.read_text().count("<link ") == 1 + 10 + 6    # base, legs, arms
     bad = cli("foxglove", "--port", "70000", timeout=120)
     assert bad.returncode == 2 and "--port" in bad.stderr

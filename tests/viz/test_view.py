@@ -23,21 +23,27 @@ def _random_state(rng) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def test_primitives_posed_like_mujoco(robot):
-    """Every link and primitive of the view sits where MuJoCo (the simulator) puts it, at random poses."""
+    """Every link and primitive of the view sits where MuJoCo (the simulator with arm bodies) puts it, at random
+    poses of the legs and the arms; without arm angles the arms are at the held posture (the lumped default)."""
     import mujoco
 
+    from bruce.model.arms import load_arms
     from bruce.model.mjcf import build_mujoco_model
 
     poser = RobotPoser(robot)
-    m = build_mujoco_model(robot, floor=False)
+    m = build_mujoco_model(robot, floor=False, arms=True)
     d = mujoco.MjData(m)
     assert {p.name for p in poser.primitives} == {m.geom(i).name for i in range(m.ngeom)}
+    assert {"shoulder_roll_r_limb", "elbow_l_limb"} <= {p.name for p in poser.primitives}
+    hold = load_arms(robot).hold
     rng = np.random.default_rng(1)
-    for _ in range(5):
+    for k in range(5):
         p, R, q = _random_state(rng)
-        d.qpos[:3], d.qpos[3:7], d.qpos[7:] = p, quat_wxyz(R), q
+        q_arms = None if k == 0 else rng.uniform(-1.5, 1.5, 6)
+        d.qpos[:3], d.qpos[3:7], d.qpos[7:17] = p, quat_wxyz(R), q
+        d.qpos[17:23] = hold if q_arms is None else q_arms
         mujoco.mj_kinematics(m, d)
-        poses = poser.link_poses(p, R, q)
+        poses = poser.link_poses(p, R, q, q_arms)
         for pr in poser.primitives:
             g = m.geom(pr.name).id
             pl, Rl = poses[pr.link]
@@ -69,7 +75,7 @@ def test_urdf_composes_to_the_kinematics(robot):
 
     poser = RobotPoser(robot)
     root = ET.fromstring(build_urdf(robot).split("\n", 1)[1])
-    assert len(root.findall("link")) == 1 + 10 and len(root.findall("joint")) == 10
+    assert len(root.findall("link")) == 1 + 10 + 6 and len(root.findall("joint")) == 10 + 6
 
     def rpy_R(r, pch, y):
         cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(pch), np.sin(pch), np.cos(y), np.sin(y)
@@ -78,7 +84,10 @@ def test_urdf_composes_to_the_kinematics(robot):
         Rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
         return Rz @ Ry @ Rx
 
-    p, R, q = _random_state(np.random.default_rng(3))
+    rng = np.random.default_rng(3)
+    p, R, q = _random_state(rng)
+    q_arms = rng.uniform(-1.5, 1.5, 6)
+    qq = np.r_[q, q_arms]
     index = {ln.name: ln.q_index for ln in poser.links}
     frames = {"base": (p, R)}
     for j in root.findall("joint"):
@@ -88,10 +97,12 @@ def test_urdf_composes_to_the_kinematics(robot):
         assert j.find("axis").get("xyz") == "0 0 1" and j.get("type") == "revolute"
         parent, child = j.find("parent").get("link"), j.find("child").get("link")
         pp, Rp = frames[parent]
-        frames[child] = (pp + Rp @ xyz, Rp @ Ro @ rot_z(q[index[child]]))
-    for name, (pw, Rw) in poser.link_poses(p, R, q).items():
+        frames[child] = (pp + Rp @ xyz, Rp @ Ro @ rot_z(qq[index[child]]))
+    for name, (pw, Rw) in poser.link_poses(p, R, q, q_arms).items():
         np.testing.assert_allclose(frames[name][0], pw, atol=1e-7)
         np.testing.assert_allclose(frames[name][1], Rw, atol=1e-7)
+    elbow = root.find("joint[@name='elbow_r_joint']/limit")
+    assert (float(elbow.get("lower")), float(elbow.get("upper"))) == (-2.3, 2.3)   # [arms] lower_r / upper_r
     torso = [v for v in root.iter("visual") if v.get("name") == "torso"][0]
     np.testing.assert_allclose([float(x) for x in torso.find("geometry/box").get("size").split()],
                                2 * np.asarray(robot.geometry.get("torso_box_half", [0.05, 0.07, 0.09])))
@@ -163,6 +174,16 @@ def test_view_update_moves_scene_and_status(robot, server):
     on, off = app.feet[2]            # toe_l: not in contact
     assert not on.visible and off.visible
     assert app.support.visible
+    assert "arms: held posture" in app.status.content
+    arms = schemas.ARMS.record(q=[0.3, 1.2, 0.8, -0.3, -1.2, -0.8], q_goal=[0.3, 1.2, 0.8, -0.3, -1.2, -0.7],
+                               torque_on=1)
+    app.update({"state": st, "arms": arms})     # the arms follow the arms segment
+    poses = app.poser.link_poses(st["p_wb"], st["R_wb"], st["q_model"][7:], arms["q"])
+    held = app.poser.link_poses(st["p_wb"], st["R_wb"], st["q_model"][7:])
+    np.testing.assert_allclose(app.links["elbow_l"].position, poses["elbow_l"][0], atol=1e-6)
+    np.testing.assert_allclose(app.links["elbow_l"].wxyz, quat_wxyz(poses["elbow_l"][1]), atol=1e-6)
+    assert np.linalg.norm(poses["elbow_l"][0] - held["elbow_l"][0]) > 0.01
+    assert "arms: torque on, max tracking error 0.100 rad" in app.status.content
     app.follow.value = False
     app.update({"state": _walking_state(101)})
     np.testing.assert_allclose(app.world.position, [0, 0, 0])
@@ -176,7 +197,8 @@ def test_view_update_moves_scene_and_status(robot, server):
 
 
 def test_replay_of_a_recording(robot, server, tmp_path):
-    """A recording made by bruce's recorder plays back in the view: seek, play to the end, pause."""
+    """A recording made by bruce's recorder plays back in the view: seek, play to the end, pause; the recorded arm
+    angles move the arms."""
     from bruce.log.recorder import start_recorder
     from bruce.viz.fields import parse_field
     from bruce.viz.source import ReplaySource
@@ -185,26 +207,39 @@ def test_replay_of_a_recording(robot, server, tmp_path):
     ns = f"tviewrep{os.getpid()}"
     path = str(tmp_path / "walk.mcap")
     seg = Segment.create("state", schemas.STATE, namespace=ns)
+    arms = Segment.create("arms", schemas.ARMS, namespace=ns)
+
+    def arm_rec(k: int) -> np.void:      # the elbows bend with k (100 Hz, as the arms process)
+        return schemas.ARMS.record(tick=k, t_ns=k * 2_000_000, q=[0, 1.57, 0.005 * k, 0, -1.57, -0.005 * k])
+
     try:
         seg.write(_walking_state(0), t_ns=0)
-        rec = start_recorder(ns, path, ["state"], process=False)
+        arms.write(arm_rec(0), t_ns=0)
+        rec = start_recorder(ns, path, ["state", "arms"], process=False)
         stats = rec.recorder.stats["state"]
+        arm_stats = rec.recorder.stats["arms"]
         for k in range(1, 301):           # 0.6 s of simulated time at 500 Hz
             seg.write(_walking_state(k), t_ns=k * 2_000_000)
+            if k % 5 == 0:
+                arms.write(arm_rec(k), t_ns=k * 2_000_000)
             # the writer is paced by the recorder (the blackboard keeps the latest record only): each record is
             # recorded before the next is written, however slowly the recorder thread is scheduled. The deadline
             # only guards against a hang; it is not a timing assertion.
             deadline = time.monotonic() + 30
-            while stats.last_seq < seg.seq() and time.monotonic() < deadline:
+            while ((stats.last_seq < seg.seq() or arm_stats.last_seq < arms.seq())
+                   and time.monotonic() < deadline):
                 time.sleep(0.0002)
         rec.stop()
         assert stats.gaps == 0 and stats.messages == 301
+        assert arm_stats.gaps == 0 and arm_stats.messages == 61
     finally:
         seg.close(unlink=True)
+        arms.close(unlink=True)
     src = ReplaySource(path)
     assert src.duration == pytest.approx(0.6, abs=0.01)
     assert int(src.at(0.3)["state"]["tick"]) == pytest.approx(150, abs=2)
     assert int(src.at(99.0)["state"]["tick"]) == 300
+    assert float(src.at(0.3)["arms"]["q"][2]) == pytest.approx(0.75)      # the arms record of tick 150
     app = ViewApp(robot, server, [parse_field("state.p_wcom[2]")], replay_duration=src.duration)
     ctl = app.replay
     ctl["speed"].value = 4.0
@@ -223,6 +258,12 @@ def test_replay_of_a_recording(robot, server, tmp_path):
         while "t: 0.100" not in app.status.content and time.monotonic() < deadline:
             time.sleep(0.05)
         assert "t: 0.100" in app.status.content
+        snap = src.at(0.1)    # the scene shows the recorded elbow angle (tick 50: 0.25 rad)
+        want = app.poser.link_poses(snap["state"]["p_wb"], snap["state"]["R_wb"], snap["state"]["q_model"][7:],
+                                    snap["arms"]["q"])
+        app.follow.value = False
+        app.update(snap, 0.1)
+        np.testing.assert_allclose(app.links["elbow_r"].wxyz, quat_wxyz(want["elbow_r"][1]), atol=1e-6)
     finally:
         stop.set()
         th.join(5)
