@@ -414,3 +414,61 @@ def test_recorder_failing_mid_run_is_reported_and_the_summary_kept(ns, tmp_path)
     assert "File too large" in out["stats"]["failed"] and out["stats"]["messages"] > 0
     log = read_log(str(path))
     assert log.truncated and len(log.channels["state"]) > 0
+
+
+def test_arm_segments_are_recorded_and_shown(ns, tmp_path, capsys):
+    """Issue 25: the arms' state (``arms``, written by the arm driver) and the operator's ``arms_command`` (created
+    and released as the supervisor does, then written as ``bruce shm set`` does) are recorded with their units, and
+    ``bruce log info`` / ``export`` show them."""
+    import csv
+
+    from bruce.cli.main import main
+    from bruce.log.reader import read_log
+    from bruce.log.recorder import start_recorder
+    from bruce.shm import Segment
+    from bruce.shm.schemas import ARMS, ARMS_COMMAND, validate_update
+
+    path = str(tmp_path / "arms.mcap")
+    rec = start_recorder(ns, path, process=False)   # empty namespace: every segment created later is recorded
+    cmd = Segment.create("arms_command", ARMS_COMMAND, namespace=ns, unlink_on_exit=False)
+    cmd.write(ARMS_COMMAND.record(active=0))
+    cmd.close(unlink=False)                          # released, as the supervisor leaves it
+    arms = Segment.create("arms", ARMS, namespace=ns)
+    try:
+        wait_attached(ns, {"arms": 1})
+        stats = rec.recorder.stats["arms"]
+        for k in range(20):
+            arms.write(ARMS.record(tick=k, q=0.01 * k * np.arange(1, 7), q_goal=np.full(6, 0.1), torque_on=1))
+            deadline = time.monotonic() + 30       # paced by the recorder (latest record only); a hang guard
+            while stats.last_seq < arms.seq() and time.monotonic() < deadline:
+                time.sleep(0.0002)
+        w = Segment.create("arms_command", ARMS_COMMAND, namespace=ns, unlink_on_exit=False)
+        w.write(validate_update(ARMS_COMMAND, {"active": 1, "r_elbow": 1.2}))
+        w.close(unlink=False)
+        deadline = time.monotonic() + 30
+        while rec.recorder.stats["arms_command"].messages < 2 and time.monotonic() < deadline:
+            time.sleep(0.005)
+        summary = rec.stop()
+    finally:
+        arms.close(unlink=True)
+    assert summary["segments"]["arms"]["messages"] == 20 and summary["segments"]["arms"]["gaps"] == 0
+    log = read_log(path)
+    ch = log.channels["arms"]
+    np.testing.assert_array_equal(ch.records["q"][-1], 0.19 * np.arange(1, 7))
+    assert ch.schema.field("q").unit == "rad" and ch.schema.field("tau").unit == "N m"
+    c = log.channels["arms_command"].records
+    assert len(c) == 2 and int(c["active"][-1]) == 1 and float(c["r_elbow"][-1]) == 1.2
+
+    assert main(["log", "info", path, "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["segments"]["arms"]["messages"] == 20 and d["segments"]["arms_command"]["messages"] == 2
+    assert main(["log", "info", path]) == 0
+    assert {"arms", "arms_command"} <= {ln.split()[0] for ln in capsys.readouterr().out.splitlines()[1:]}
+    out = tmp_path / "csv"
+    assert main(["log", "export", path, "--csv", str(out)]) == 0
+    with open(out / "arms.csv") as f:
+        rows = list(csv.reader(f))
+    assert len(rows) == 21 and "q[5]" in rows[0] and "q_goal[0]" in rows[0]
+    assert float(rows[-1][rows[0].index("q[5]")]) == pytest.approx(1.14)
+    units = json.loads((out / "schemas.json").read_text())["arms_command"]["fields"]
+    assert {f["name"]: f["unit"] for f in units}["l_elbow"] == "rad"
