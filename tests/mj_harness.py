@@ -12,8 +12,8 @@ from typing import Callable
 import mujoco
 import numpy as np
 
-from bruce.control.estimator import Estimator, EstimatorOutput
-from bruce.control.wbc import JointCommand, WbcReferences, WholeBodyController
+from bruce.control.estimator import Estimator, EstimatorOutput, load_estimator_params
+from bruce.control.wbc import JointCommand, WbcReferences, WholeBodyController, load_wbc_params
 from bruce.sim.driver import MujocoDriver, Push
 from bruce.sim.settings import load_sim_settings
 
@@ -75,8 +75,8 @@ class Loop:
                  use_truth: bool = False, **sim_overrides):
         self.robot = robot
         self.drv = MujocoDriver(robot, load_sim_settings(**sim_overrides), pushes=pushes)
-        self.est = estimator or Estimator(robot)
-        self.wbc = controller or WholeBodyController(robot)
+        self.est = estimator or Estimator(robot, load_estimator_params())
+        self.wbc = controller or WholeBodyController(robot, load_wbc_params())
         self.ref_fn = ref_fn
         self.ref: WbcReferences | None = None
         self.ref0: WbcReferences | None = None

@@ -154,7 +154,7 @@ def _load(name: str, path) -> None:
     from bruce.control.dcm.params import load_gait
     from bruce.control.estimator import load_estimator_params
     from bruce.control.wbc.params import load_wbc_params
-    from bruce.threads.high_level import load_walking_params
+    from bruce.control.walking_params import load_walking_params
 
     {"gait": lambda p: load_gait("bruce.walk", p), "wbc": load_wbc_params, "estimator": load_estimator_params,
      "walking": load_walking_params}[name](str(path))

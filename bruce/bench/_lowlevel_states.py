@@ -44,13 +44,13 @@ def _smooth(s: float) -> float:
 
 def record(robot, seconds: float = 25.0) -> list[Tick]:
     """Run the scenario for ``seconds`` of simulated time; one :class:`Tick` per 2 ms control tick."""
-    from bruce.control.estimator import Estimator
-    from bruce.control.wbc import WbcReferences, WholeBodyController
+    from bruce.control.estimator import Estimator, load_estimator_params
+    from bruce.control.wbc import WbcReferences, WholeBodyController, load_wbc_params
     from bruce.sim.driver import MujocoDriver, Push
 
     pushes = tuple(Push(t=2.05 + 5.0 * k, force=5.0, angle_deg=90.0 * k, duration=0.1) for k in range(int(seconds / 5)))
     drv = MujocoDriver(robot, load_sim_settings(), pushes=pushes)
-    est, wbc = Estimator(robot), WholeBodyController(robot)
+    est, wbc = Estimator(robot, load_estimator_params()), WholeBodyController(robot, load_wbc_params())
     ticks: list[Tick] = []
     ref = ref0 = None
     cycle = 2.5                       # s per step in place: shift 0.8, settle 0.4, single stance 0.25, back 0.55,

@@ -32,12 +32,12 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     import numpy as np
     import pinocchio as pin
 
-    from bruce.control.estimator import Estimator
+    from bruce.control.estimator import Estimator, load_estimator_params
 
     robot = load_robot()
     ticks, source = record_states(robot, float(getattr(args, "seconds", 25.0)), getattr(args, "states", "walk"))
     n = len(ticks)
-    est = Estimator(robot)
+    est = Estimator(robot, load_estimator_params())
     cur = {"i": 0}
 
     def setup(i: int) -> None:

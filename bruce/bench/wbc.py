@@ -34,13 +34,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> dict[str, Any]:
     import pinocchio as pin
 
-    from bruce.control.wbc import WholeBodyController
+    from bruce.control.wbc import WholeBodyController, load_wbc_params
     from bruce.control.wbc.qp import WbcQP
 
     robot = load_robot()
     ticks, source = record_states(robot, float(getattr(args, "seconds", 25.0)), getattr(args, "states", "walk"))
     n = len(ticks)
-    wbc = WholeBodyController(robot)
+    wbc = WholeBodyController(robot, load_wbc_params())
     cur = {"i": 0}
     iters: list[int] = []
 
@@ -53,7 +53,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         iters.append(c.status.solver_iterations)
 
     # the QP data each tick pushes (one untimed pass of a separate controller), for the library-calls baseline
-    rec = WholeBodyController(robot)
+    rec = WholeBodyController(robot, load_wbc_params())
     qps: list[tuple[np.ndarray, ...]] = []
     for k in ticks:
         rec.step(k.t, k.est, k.ref)
@@ -91,7 +91,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
         out["wbc_model_terms"] = time_case(model_terms, n=n, warmup=200, setup=setup)
         # QP alone: re-assemble each recorded problem outside the timed region, then time update + solve
-        ctl = WholeBodyController(robot)
+        ctl = WholeBodyController(robot, load_wbc_params())
 
         def qp_setup(i: int) -> None:
             k = ticks[i % n]

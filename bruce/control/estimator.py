@@ -34,6 +34,7 @@ from bruce import GRAVITY
 from bruce.config import RobotConfig, check_keys, load_toml, number
 from bruce.control import estimator_kernels as K
 from bruce.control.contact import stance_legs
+from bruce.control.dcm.params import load_gait
 from bruce.enums import Phase
 from bruce.errors import ConfigError
 from bruce.model.actuator import joint_from_actuator_pos, joint_from_actuator_vel
@@ -43,36 +44,40 @@ from bruce.model.pin_model import NQ, NV, build_model
 
 @dataclass(frozen=True)
 class EstimatorParams:
-    """Parameters of :class:`Estimator` (``config/estimator.toml``; defaults of dissertation section 4.3)."""
+    """Parameters of :class:`Estimator`: ``config/estimator.toml`` (the dissertation's section 4.3 values), plus two
+    values that have their one source elsewhere: ``gravity`` (:data:`bruce.GRAVITY`) and ``lip_height`` (the
+    ``com_height`` of the gait in ``config/gait.toml``, so that the estimated DCM uses the planner's omega).
+    No field has a code default: :func:`load_estimator_params` builds it."""
 
-    gyro_bias: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    accel_bias: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    alpha_gyro: float = 0.1
-    alpha_accel: float = 0.1
-    gravity: float = GRAVITY
-    alpha_joint_velocity: float = 0.1
-    alpha_tilt: float = 0.001
-    tilt_gate: float = 0.5
-    alpha_position: float = 0.1
-    alpha_velocity: float = 0.1
-    debounce_ticks: int = 2
-    use_phase_hint: bool = True
-    lip_height: float = 0.365
-    dt_max: float = 0.02
+    gyro_bias: np.ndarray
+    accel_bias: np.ndarray
+    alpha_gyro: float
+    alpha_accel: float
+    gravity: float                 # m/s^2, bruce.GRAVITY (the loader's; not a table of estimator.toml)
+    alpha_joint_velocity: float
+    alpha_tilt: float
+    tilt_gate: float
+    alpha_position: float
+    alpha_velocity: float
+    debounce_ticks: int
+    use_phase_hint: bool
+    lip_height: float              # m, the CoM height of the gait the stack runs (gait.toml com_height)
+    dt_max: float
 
     @staticmethod
-    def from_dict(d: dict[str, Any], where: str = "estimator.toml") -> "EstimatorParams":
+    def from_dict(d: dict[str, Any], lip_height: float, where: str = "estimator.toml") -> "EstimatorParams":
+        """``d``: the estimator table; ``lip_height`` [m]: the gait's CoM height (:func:`gait_lip_height`)."""
         check_estimator_table(d, where)
         try:
             imu, jt, ori, pos, con = d["imu"], d["joints"], d["orientation"], d["position"], d["contact"]
             p = EstimatorParams(
                 gyro_bias=np.asarray(imu["gyro_bias"], float), accel_bias=np.asarray(imu["accel_bias"], float),
                 alpha_gyro=float(imu["alpha_gyro"]), alpha_accel=float(imu["alpha_accel"]),
-                gravity=float(imu["gravity"]), alpha_joint_velocity=float(jt["alpha_velocity"]),
+                gravity=GRAVITY, alpha_joint_velocity=float(jt["alpha_velocity"]),
                 alpha_tilt=float(ori["alpha_tilt"]), tilt_gate=float(ori["tilt_gate"]), alpha_position=float(pos["alpha_position"]),
                 alpha_velocity=float(pos["alpha_velocity"]),
                 debounce_ticks=int(con["debounce_ticks"]), use_phase_hint=bool(con["use_phase_hint"]),
-                lip_height=float(d["dcm"]["lip_height"]), dt_max=float(d["limits"]["dt_max"]))
+                lip_height=float(lip_height), dt_max=float(d["limits"]["dt_max"]))
         except (KeyError, TypeError, ValueError) as e:
             raise ConfigError(f"estimator.toml: bad or missing entry: {e}") from None
         p.validate()
@@ -93,13 +98,11 @@ class EstimatorParams:
 
 
 ESTIMATOR_TABLES: dict[str, dict[str, tuple[float, float] | None]] = {
-    "imu": {"gyro_bias": None, "accel_bias": None, "alpha_gyro": (0.0, 1.0), "alpha_accel": (0.0, 1.0),
-            "gravity": (1.0, 20.0)},
+    "imu": {"gyro_bias": None, "accel_bias": None, "alpha_gyro": (0.0, 1.0), "alpha_accel": (0.0, 1.0)},
     "joints": {"alpha_velocity": (0.0, 1.0)},
     "orientation": {"alpha_tilt": (0.0, 1.0), "tilt_gate": (0.0, 10.0)},
     "position": {"alpha_position": (0.0, 1.0), "alpha_velocity": (0.0, 1.0)},
     "contact": {"debounce_ticks": (0, 1000), "use_phase_hint": None},
-    "dcm": {"lip_height": (0.01, 2.0)},
     "limits": {"dt_max": (1e-4, 1.0)},
     "kalman": {k: (0.0, 1e6) for k in ("accel_noise", "gyro_noise", "accel_bias_walk", "gyro_bias_walk",
                                        "foot_slip", "kin_position_std", "kin_velocity_std", "gravity_std",
@@ -131,9 +134,15 @@ def check_estimator_table(d: Any, where: str = "estimator.toml") -> None:
         raise ConfigError(f"{where} [contact].use_phase_hint: must be true or false")
 
 
-def load_estimator_params(path: str | None = None) -> EstimatorParams:
-    """Parse ``config/estimator.toml`` (or ``path``)."""
-    return EstimatorParams.from_dict(load_toml(path or "estimator"))
+def gait_lip_height(gait: str = "walk") -> float:
+    """The LIP height of gait ``gait`` (``walk``, ``bruce.hop1``, ...): its ``com_height`` in ``config/gait.toml``
+    [m], the parameter's one source (the planner's omega = sqrt(g / com_height) uses the same number)."""
+    return load_gait(f"bruce.{gait.removeprefix('bruce.')}").com_height
+
+
+def load_estimator_params(path: str | None = None, gait: str = "walk") -> EstimatorParams:
+    """Parse ``config/estimator.toml`` (or ``path``) for a stack that runs gait ``gait``."""
+    return EstimatorParams.from_dict(load_toml(path or "estimator"), gait_lip_height(gait))
 
 
 @dataclass
@@ -180,9 +189,9 @@ class Estimator:
     :class:`EstimatorOutput` object every tick (overwritten in place). The per-tick arithmetic runs in one numba
     kernel (:func:`bruce.control.estimator_kernels.cf_step`); the CoM comes from pinocchio."""
 
-    def __init__(self, robot: RobotConfig, params: EstimatorParams | None = None):
+    def __init__(self, robot: RobotConfig, params: EstimatorParams):
         self.robot = robot
-        self.params = p = params or load_estimator_params()
+        self.params = p = params
         self.model = build_model(robot)
         self.data = self.model.createData()
         self.out = EstimatorOutput()

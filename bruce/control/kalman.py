@@ -44,7 +44,7 @@ import pinocchio as pin
 from bruce.config import RobotConfig, load_toml
 from bruce.control import estimator_kernels as K
 from bruce.control.contact import stance_legs
-from bruce.control.estimator import Estimator, EstimatorOutput, EstimatorParams
+from bruce.control.estimator import Estimator, EstimatorOutput, EstimatorParams, gait_lip_height
 from bruce.enums import Phase
 from bruce.errors import ConfigError
 from bruce.model.kinematics import kin_params, leg_fk_jac
@@ -97,10 +97,11 @@ def estimator_kind(d: dict[str, Any] | None = None) -> str:
     return str(kind)
 
 
-def load_kalman_params(path: str | None = None) -> tuple[EstimatorParams, KalmanParams]:
-    """The shared estimator parameters and the ``[kalman]`` table of ``config/estimator.toml`` (or ``path``)."""
+def load_kalman_params(path: str | None = None, gait: str = "walk") -> tuple[EstimatorParams, KalmanParams]:
+    """The shared estimator parameters and the ``[kalman]`` table of ``config/estimator.toml`` (or ``path``), for a
+    stack that runs gait ``gait`` (its CoM height is the LIP height)."""
     d = load_toml(path or "estimator")
-    return EstimatorParams.from_dict(d), KalmanParams.from_dict(d)
+    return EstimatorParams.from_dict(d, gait_lip_height(gait)), KalmanParams.from_dict(d)
 
 
 def _skew(a: np.ndarray) -> np.ndarray:
@@ -117,11 +118,7 @@ class KalmanEstimator:
     """Error-state EKF of the base (module docstring). ``step`` returns the same :class:`EstimatorOutput` object every
     tick (overwritten in place); ``P`` is the error-state covariance (21x21), ``b_a``/``b_g`` the estimated biases."""
 
-    def __init__(self, robot: RobotConfig, params: EstimatorParams | None = None,
-                 kparams: KalmanParams | None = None):
-        if params is None or kparams is None:
-            p0, k0 = load_kalman_params()
-            params, kparams = params or p0, kparams or k0
+    def __init__(self, robot: RobotConfig, params: EstimatorParams, kparams: KalmanParams):
         self.robot = robot
         self.params, self.kp = params, kparams
         self.model = build_model(robot)
@@ -371,13 +368,14 @@ class KalmanEstimator:
                       o.dcm)
 
 
-def make_estimator(robot: RobotConfig, path: str | None = None):
-    """The estimator ``config/estimator.toml`` selects (``kind``): :class:`bruce.control.estimator.Estimator` or
-    :class:`KalmanEstimator`."""
+def make_estimator(robot: RobotConfig, gait: str = "walk", path: str | None = None) -> Estimator | KalmanEstimator:
+    """The estimator ``config/estimator.toml`` (or ``path``) selects (``kind``):
+    :class:`bruce.control.estimator.Estimator` or :class:`KalmanEstimator`, for a stack that runs gait ``gait``."""
     d = load_toml(path or "estimator")
+    p = EstimatorParams.from_dict(d, gait_lip_height(gait))
     if estimator_kind(d) == "kalman":
-        return KalmanEstimator(robot, EstimatorParams.from_dict(d), KalmanParams.from_dict(d))
-    return Estimator(robot, EstimatorParams.from_dict(d))
+        return KalmanEstimator(robot, p, KalmanParams.from_dict(d))
+    return Estimator(robot, p)
 
 
 __all__ = ["ESTIMATOR_KINDS", "KalmanEstimator", "KalmanParams", "estimator_kind", "load_kalman_params",

@@ -56,32 +56,9 @@ from bruce.control.gait_kinds import GAIT_KINDS, LEG_INDEX, OTHER, GaitKind, _sm
 from bruce.control.gaits import GAIT_NAMES, GaitStyle, gait_id, gait_name, load_style
 from bruce.control.rotations import rot_x, rot_y, rot_z, yaw_of
 from bruce.control.swing import SwingTrajectory, quintic_coeffs, quintic_eval
+from bruce.control.walking_params import WalkingParams
 from bruce.control.wbc.references import WbcReferences
 from bruce.enums import LEGS, Phase, UserMode, WalkMode
-
-
-@dataclass(frozen=True)
-class WalkingParams:
-    """Parameters of the state machine that are not gait parameters (``[walking]`` of config/gait.toml)."""
-
-    shift_time: float = 0.4          # s, CoM shift toward the first stance foot before walking
-    shift_fraction: float = 0.6      # of the way from the feet midpoint to the stance foot
-    first_stance: str = "l"          # first stance leg when walking straight or turning (lateral command decides)
-    settle_time: float = 0.3         # s, after stopping, the CoM moves back over the feet midpoint in this time
-    vx_max: float = 0.4              # m/s, clamp of the operator's command (the gait's step limits bound it further)
-    vy_max: float = 0.2
-    yaw_rate_max: float = 1.0        # rad/s
-    early_touchdown: float = 0.02    # s, a swing-foot contact counts as touchdown from T_s* - this (and >= T_s_min)
-    velocity_ki: float = 0.3         # per step: integral gain of the velocity calibration (0 disables it)
-    velocity_corr_max: float = 0.45  # m/s, bound of the calibration term
-    velocity_err_gate: float = 0.1   # m/s, per-step velocity error is clipped to this before integration
-    flight_timeout: float = 0.05     # s past the planned flight: a landing-foot contact counts even if never seen open
-    dcm_filter_tc: float = 0.02      # s, gaits with flight: low-pass time constant of the CoM velocity in the DCM
-    landing_blank: float = 0.04      # s after a touchdown in gaits with flight: no re-planning (impact transient in
-                                     # the estimated CoM velocity, ~0.15 m/s for ~30 ms in MuJoCo)
-    landing_predict: float = 0.04    # s after a touchdown in gaits without flight: the planner's DCM is the LIP
-                                     # prediction from the touchdown DCM (0 disables it; see _landing_dcm) ...
-    landing_predict_speed: float = 0.6  # m/s: ... when the landing foot's estimated speed at touchdown is this or more
 
 
 @dataclass
@@ -144,10 +121,10 @@ class WalkingController:
     ``gait`` (with ``style``, default biped) is the launch gait named ``name``; ``gaits`` optionally maps further gait
     names to ``(GaitParams, GaitStyle)`` the operator may switch to (:meth:`from_config` loads every known set)."""
 
-    def __init__(self, gait: GaitParams, params: WalkingParams | None = None, *, a5: float,
+    def __init__(self, gait: GaitParams, params: WalkingParams, *, a5: float,
                  style: GaitStyle | None = None, name: str = "walk",
                  gaits: Mapping[str, tuple[GaitParams, GaitStyle]] | None = None) -> None:
-        self.params = params or WalkingParams()
+        self.params = params
         self.a5 = float(a5)           # ankle axis above the sole [m] (config/robot.toml kinematics.a5)
         self._gaits: dict[str, _Gait] = {name: _gait_entry(name, gait, style or GaitStyle())}
         for n, (gp, gs) in (gaits or {}).items():
@@ -195,8 +172,7 @@ class WalkingController:
         self._hop_rel = SwingTrajectory(self.gait.swing_t_apex)  # hop1: hop ankle relative to the CoM in flight
 
     @classmethod
-    def from_config(cls, gait: str = "walk", params: WalkingParams | None = None, *,
-                    a5: float) -> "WalkingController":
+    def from_config(cls, gait: str, params: WalkingParams, *, a5: float) -> "WalkingController":
         """The controller with launch gait ``gait`` and every gait of :data:`GAIT_NAMES` found in config/gait.toml
         (``a5`` [m]: ankle axis above the sole, ``RobotConfig.kin.a5``)."""
         name = gait.removeprefix("bruce.")
@@ -206,6 +182,14 @@ class WalkingController:
                   if n != name and f"bruce.{n}" in have}
         return cls(load_gait(f"bruce.{name}"), params, a5=a5, style=load_style(f"bruce.{name}"), name=name,
                    gaits=others)
+
+    def set_preview(self, n: int) -> None:
+        """Plan ``n`` preview steps in every gait (``bruce sim --preview``, fig. 4.5): fresh planners, so call it
+        before the first tick."""
+        for g in self._gaits.values():
+            g.params = g.params.with_overrides(preview=int(n))
+            g.planner = FootstepPlanner(g.params)
+        self._use(self.gait_name)
 
     # ------------------------------------------------------------------ helpers
     def _use(self, name: str) -> None:

@@ -20,8 +20,9 @@ class EstimationComponent(Component):
     outputs = ("state",)
     trigger = "sense"
 
-    def __init__(self, robot: RobotConfig) -> None:
-        self.est = make_estimator(robot)           # config/estimator.toml kind: complementary (default) or kalman
+    def __init__(self, robot: RobotConfig, gait: str) -> None:
+        # config/estimator.toml kind: complementary (default) or kalman; the gait gives the DCM's LIP height
+        self.est = make_estimator(robot, gait)
         self.health = SensorHealth()
         self._zero3 = np.zeros(3)
         self.rec = STATE.zeros()

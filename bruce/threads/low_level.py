@@ -7,7 +7,7 @@ from typing import Mapping
 import numpy as np
 
 from bruce.config import RobotConfig
-from bruce.control.wbc import WbcReferences, WholeBodyController
+from bruce.control.wbc import WbcReferences, WholeBodyController, load_wbc_params
 from bruce.control.wbc.command import MODE_DAMPING
 from bruce.enums import WalkMode
 from bruce.shm.schemas import COMMAND_JOINTS
@@ -22,7 +22,7 @@ class LowLevelComponent(Component):
     trigger = "plan"
 
     def __init__(self, robot: RobotConfig, deadline_s: float = 0.010) -> None:
-        self.wbc = WholeBodyController(robot)
+        self.wbc = WholeBodyController(robot, load_wbc_params())
         self.view = StateView()
         self.ref = WbcReferences()
         self.rec = COMMAND_JOINTS.zeros()

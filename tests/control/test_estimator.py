@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
-from bruce.control.estimator import Estimator, EstimatorParams, load_estimator_params
+from bruce import GRAVITY
+from bruce.control.dcm.params import load_gait
+from bruce.control.estimator import Estimator, check_estimator_table, load_estimator_params
 from bruce.control.rotations import exp3, log3, quat_xyzw, tilt_correction
 from bruce.enums import Phase
 from bruce.errors import ConfigError
@@ -22,11 +26,25 @@ def test_config_loads_and_validates():
     p = load_estimator_params()
     assert p.alpha_tilt == pytest.approx(0.001)
     with pytest.raises(ConfigError):
-        EstimatorParams(alpha_gyro=1.5).validate()
+        dataclasses.replace(load_estimator_params(), alpha_gyro=1.5).validate()
+
+
+def test_the_lip_height_and_gravity_have_one_source_each():
+    """The DCM's LIP height is the running gait's com_height (gait.toml), gravity is bruce.GRAVITY: estimator.toml
+    repeats neither, and a file that still carries them is refused (one line)."""
+    for gait in ("walk", "hop1"):
+        p = load_estimator_params(gait=gait)
+        assert p.lip_height == load_gait(f"bruce.{gait}").com_height
+        assert p.gravity == GRAVITY
+    assert load_estimator_params(gait="hop1").lip_height != load_estimator_params().lip_height   # 0.345 vs 0.365
+    with pytest.raises(ConfigError, match="dcm"):
+        check_estimator_table({"dcm": {"lip_height": 0.365}})
+    with pytest.raises(ConfigError, match="gravity"):
+        check_estimator_table({"imu": {"gravity": 9.81}})
 
 
 def test_static_robot_stays_put(robot):
-    est = Estimator(robot)
+    est = Estimator(robot, load_estimator_params())
     acc, gyr, q, dq, con = _static_inputs(robot)
     for k in range(500):
         o = est.step(0.002 * k, acc, gyr, q, dq, con)
@@ -44,7 +62,7 @@ def test_static_robot_stays_put(robot):
 @pytest.mark.parametrize("rate_hz", [250.0, 500.0, 1000.0])
 def test_yaw_integration_uses_timestamps(robot, rate_hz):
     """A constant yaw rate integrates to rate * T whatever the tick rate (dt from the stamps, not a constant)."""
-    p = EstimatorParams(alpha_gyro=1.0, alpha_accel=1.0, alpha_joint_velocity=1.0)
+    p = dataclasses.replace(load_estimator_params(), alpha_gyro=1.0, alpha_accel=1.0, alpha_joint_velocity=1.0)
     est = Estimator(robot, p)
     acc, _, q, dq, con = _static_inputs(robot)
     wz = 0.5
@@ -57,7 +75,7 @@ def test_yaw_integration_uses_timestamps(robot, rate_hz):
 
 def test_tilt_correction_converges(robot):
     """Start with the estimate tilted 5 deg: the accelerometer pulls it back at the rate alpha_tilt per tick."""
-    p = EstimatorParams(alpha_tilt=0.01)
+    p = dataclasses.replace(load_estimator_params(), alpha_tilt=0.01)
     est = Estimator(robot, p)
     acc, gyr, q, dq, con = _static_inputs(robot)
     est.step(0.0, acc, gyr, q, dq, con)
@@ -83,7 +101,7 @@ def test_tilt_correction_rotation():
 def test_base_velocity_from_leg_odometry(robot):
     """Joints moving while the feet are in contact: the base must move opposite to the feet's base-frame velocity;
     a finite-difference of the estimated position agrees with the estimated velocity."""
-    p = EstimatorParams(alpha_joint_velocity=1.0, alpha_velocity=1.0, alpha_position=1.0)
+    p = dataclasses.replace(load_estimator_params(), alpha_joint_velocity=1.0, alpha_velocity=1.0, alpha_position=1.0)
     est = Estimator(robot, p)
     acc, gyr, q0, _, con = _static_inputs(robot)
     dt = 0.002
@@ -104,7 +122,7 @@ def test_base_velocity_from_leg_odometry(robot):
 
 
 def test_phase_hint_gates_odometry(robot):
-    est = Estimator(robot)
+    est = Estimator(robot, load_estimator_params())
     acc, gyr, q, dq, con = _static_inputs(robot)
     o = est.step(0.0, acc, gyr, q, dq, con, phase_hint=int(Phase.RIGHT_STANCE))
     assert list(o.stance) == [True, False]
@@ -113,7 +131,7 @@ def test_phase_hint_gates_odometry(robot):
 
 
 def test_bad_input_holds_estimate(robot):
-    est = Estimator(robot)
+    est = Estimator(robot, load_estimator_params())
     acc, gyr, q, dq, con = _static_inputs(robot)
     o = est.step(0.0, acc, gyr, q, dq, con)
     p0 = o.p_wb.copy()
@@ -125,7 +143,7 @@ def test_bad_input_holds_estimate(robot):
 
 def test_contact_debouncing(robot):
     """A switch must read its new state debounce_ticks (2) consecutive ticks to flip; a one-tick glitch does not."""
-    est = Estimator(robot)
+    est = Estimator(robot, load_estimator_params())
     acc, gyr, q, dq, con = _static_inputs(robot)
     o = est.step(0.0, acc, gyr, q, dq, con)
     assert o.contacts.all()
@@ -155,7 +173,7 @@ def test_kernel_tilt_matches_reference():
 def test_actuator_space_input_equals_joint_space(robot):
     from bruce.model.actuator import actuator_from_joint_pos, actuator_from_joint_vel
 
-    a, b = Estimator(robot), Estimator(robot)
+    a, b = Estimator(robot, load_estimator_params()), Estimator(robot, load_estimator_params())
     acc, gyr, q, _, con = _static_inputs(robot)
     rng = np.random.default_rng(5)
     for k in range(20):

@@ -141,6 +141,6 @@ def test_bad_input_is_held(robot):
 def test_kalman_keeps_bruce_walking_in_mujoco(robot, monkeypatch):
     """A short closed-loop inline MuJoCo walk (3 s at 0.3 m/s) with the Kalman filter in the loop (selected as
     ``kind = "kalman"`` would): BRUCE stays up."""
-    monkeypatch.setattr(est_mod, "make_estimator", lambda r: KalmanEstimator(r, *load_kalman_params()))
+    monkeypatch.setattr(est_mod, "make_estimator", lambda r, gait: KalmanEstimator(r, *load_kalman_params(gait=gait)))
     _, summary = run_inline_scenario(robot, with_overrides(scenario("walk"), duration=3.0))
     assert not summary["fell"]

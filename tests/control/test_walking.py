@@ -15,6 +15,7 @@ from bruce.control.gait_fsm import FLIGHT_STATES, TRANSITIONS, Event, WalkState,
 from bruce.control.gait_kinds import GAIT_KINDS
 from bruce.control.gaits import KINDS, load_style
 from bruce.control.walking import OperatorCommand, WalkingController
+from bruce.control.walking_params import load_walking_params
 from bruce.enums import WalkMode
 
 S = WalkState
@@ -42,8 +43,8 @@ def set_feet(est: Est, right: bool, left: bool) -> None:
 
 def controller(name: str, **style) -> WalkingController:
     s = load_style(f"bruce.{name}")
-    return WalkingController(load_gait(f"bruce.{name}"), a5=load_robot().kin.a5, style=replace(s, **style),
-                             name=name)
+    return WalkingController(load_gait(f"bruce.{name}"), load_walking_params(), a5=load_robot().kin.a5,
+                             style=replace(s, **style), name=name)
 
 
 def run(w: WalkingController, t_end: float, walk_until: float, flight_time: float = 0.04,

@@ -9,6 +9,7 @@ import pytest
 from bruce.control.dcm.params import load_gait
 from bruce.control.gaits import GAIT_NAMES, gait_id, gait_name, load_style, parse_style
 from bruce.control.walking import WalkingController, WalkingOutput
+from bruce.control.walking_params import load_walking_params
 from bruce.enums import Phase
 from bruce.errors import ConfigError
 from bruce.shm.schemas import PLAN
@@ -46,7 +47,7 @@ def test_walk_set_unchanged():
 
 
 def test_controller_from_config_knows_every_gait(robot):
-    w = WalkingController.from_config("run", a5=robot.kin.a5)
+    w = WalkingController.from_config("run", load_walking_params(), a5=robot.kin.a5)
     assert w.gait_name == "run" and w.default_gait == "run"
     assert set(w._gaits) == set(GAIT_NAMES)
 

@@ -28,7 +28,7 @@ from bruce.control.rotations import rot_y, rot_z
 from bruce.control.wbc.kernels import (all_finite, any_true, assemble_tasks, blend_tables, clamp_actuator_torques, fill_qp,
                                        joint_torques, pd_references)
 from bruce.control.wbc.command import MODE_DAMPING, MODE_PD, WbcCommand
-from bruce.control.wbc.params import N_ROWS, ROWS, WbcParams, load_wbc_params, torque_limit
+from bruce.control.wbc.params import N_ROWS, ROWS, WbcParams, torque_limit
 from bruce.control.wbc.qp import NQDD, WbcQP
 from bruce.control.wbc.references import WbcReferences
 from bruce.control.wbc.swing_ik import ClosedFormSwingIK, SwingLegIK
@@ -41,9 +41,11 @@ _FLIGHT = int(Phase.FLIGHT)
 class WholeBodyController:
     """Weighted-QP whole-body controller. ``step`` returns the same :class:`WbcCommand` object every tick."""
 
-    def __init__(self, robot: RobotConfig, params: WbcParams | None = None, ik: SwingLegIK | None = None):
+    def __init__(self, robot: RobotConfig, params: WbcParams, ik: SwingLegIK | None = None):
+        """``params``: :func:`bruce.control.wbc.params.load_wbc_params` (config/wbc.toml); ``ik``: the swing-leg IK
+        (default the closed form of the robot's legs)."""
         self.robot = robot
-        self.params = p = params or load_wbc_params()
+        self.params = p = params
         self.dyn = RobotDynamics(robot, points="closed_form")
         self.qp = WbcQP(p.mu, p.osqp, p.residual_check)
         self.ik: SwingLegIK = ik or ClosedFormSwingIK(robot)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from bruce.enums import Phase
-from bruce.control.estimator import Estimator
+from bruce.control.estimator import Estimator, load_estimator_params
 from bruce.control.wbc import MODE_DAMPING, MODE_PD, WbcReferences, WholeBodyController, load_wbc_params
 from bruce.control.wbc import command as wbc_command
 from bruce.control.wbc.params import parse_wbc_params, torque_limit
@@ -21,7 +21,7 @@ G = 9.81
 def _state(robot, legs=None, contacts=True, t=0.0, est=None):
     """An EstimatorOutput for a static robot with both legs at ``legs`` (default: the standing pose)."""
     legs = robot.joints.stand if legs is None else np.asarray(legs, float)
-    est = est or Estimator(robot)
+    est = est or Estimator(robot, load_estimator_params())
     return est.step(t, np.array([0.0, 0.0, G]), np.zeros(3), np.tile(legs, 2), np.zeros(10),
                     np.full(4, contacts, dtype=bool))
 
@@ -59,7 +59,7 @@ def test_config_table_4_1(robot):
 
 def test_static_standing_solution(robot):
     """Standing still: forces carry the weight, inside the pyramids, and the torques are consistent with (4.23)."""
-    wbc = WholeBodyController(robot)
+    wbc = WholeBodyController(robot, load_wbc_params())
     o = _state(robot)
     ref = WbcReferences.hold(o)
     for k in range(5):
@@ -100,7 +100,7 @@ def test_solver_failure_falls_back(robot):
     """Every solve fails: last good torque for a few ticks, then gravity compensation + damping."""
     from bruce.control.wbc.qp import QPResult
 
-    wbc = WholeBodyController(robot)
+    wbc = WholeBodyController(robot, load_wbc_params())
     o = _state(robot)
     ref = WbcReferences.hold(o)
     good = wbc.step(0.0, o, ref).tau_ff.copy()
@@ -124,8 +124,8 @@ def test_solver_failure_falls_back(robot):
 def test_both_feet_off_the_ground_gives_damping(robot):
     """Phase says double stance but no foot switch closes (robot lifted): after no_contact_time_s the controller
     latches a damping command; before that it returns finite commands. reset() clears the latch."""
-    wbc = WholeBodyController(robot)
-    est = Estimator(robot)
+    wbc = WholeBodyController(robot, load_wbc_params())
+    est = Estimator(robot, load_estimator_params())
     o = _state(robot, contacts=False, est=est)
     ref = WbcReferences.hold(o)
     n = int(wbc.params.no_contact_time_s / 0.002) + 5
@@ -147,7 +147,7 @@ def test_single_stance_friction_coefficient(robot):
     p = load_wbc_params()
     assert p.phases[int(Phase.RIGHT_STANCE)].mu == p.phases[int(Phase.LEFT_STANCE)].mu == p.mu_single
     assert p.phases[int(Phase.DOUBLE)].mu == p.phases[int(Phase.FLIGHT)].mu == p.mu != p.mu_single
-    wbc = WholeBodyController(robot)
+    wbc = WholeBodyController(robot, load_wbc_params())
     o = _state(robot)
     ref = WbcReferences.hold(o)
     wbc.step(0.0, o, ref)
@@ -167,7 +167,7 @@ def test_single_stance_friction_coefficient(robot):
 
 def test_flight_phase_is_a_valid_qp(robot):
     """Flight: no contact forces allowed, the QP is still feasible (free fall), the swing tasks drive both legs."""
-    wbc = WholeBodyController(robot)
+    wbc = WholeBodyController(robot, load_wbc_params())
     o = _state(robot, contacts=False)
     ref = WbcReferences.hold(o)
     ref.phase = int(Phase.FLIGHT)
@@ -181,7 +181,7 @@ def test_flight_phase_is_a_valid_qp(robot):
 
 def test_singular_straight_legs(robot):
     """Straight knees (a kinematic singularity of the legs): finite, limited command, no exception."""
-    wbc = WholeBodyController(robot)
+    wbc = WholeBodyController(robot, load_wbc_params())
     o = _state(robot, legs=robot.joints.straight)
     ref = WbcReferences.hold(o)
     ref.p_com[2] += 0.05                                   # ask for an unreachable height
@@ -197,7 +197,7 @@ def test_singular_straight_legs(robot):
 
 
 def test_nan_state_gives_damping(robot):
-    wbc = WholeBodyController(robot)
+    wbc = WholeBodyController(robot, load_wbc_params())
     o = _state(robot)
     ref = WbcReferences.hold(o)
     o.v[3] = np.nan
@@ -208,7 +208,7 @@ def test_nan_state_gives_damping(robot):
 def test_torque_saturation_is_counted(robot):
     """Huge swing-foot accelerations in flight saturate the actuators: torques are clamped in actuator space and
     counted."""
-    wbc = WholeBodyController(robot)
+    wbc = WholeBodyController(robot, load_wbc_params())
     o = _state(robot, contacts=False)
     ref = WbcReferences.hold(o)
     ref.phase = int(Phase.FLIGHT)
