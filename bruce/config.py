@@ -323,6 +323,8 @@ class RuntimeConfig:
     tilt_deg: float
     com_height_fraction: float
     confirm_ticks: int
+    state_rate_hz: int                # [rates] state_hz: estimation and the high level [Hz]
+    wbc_rates_hz: tuple[int, ...]     # [rates] wbc_hz: the low level's rates --wbc-rate accepts [Hz]
 
 
 def _keys(d: dict[str, Any], allowed: tuple[str, ...], where: str) -> None:
@@ -340,8 +342,15 @@ def _int(d: dict[str, Any], key: str, where: str, lo: int, hi: int) -> int:
 
 def parse_runtime(d: dict[str, Any], source: str = "runtime.toml") -> RuntimeConfig:
     """Validate a parsed ``runtime.toml`` (every key typed and range-checked, unknown keys refused)."""
-    _keys(d, ("scheduling", "overrun", "fall"), source)
+    _keys(d, ("scheduling", "overrun", "fall", "rates"), source)
     s, o, f = d.get("scheduling", {}), d.get("overrun", {}), d.get("fall", {})
+    r = d.get("rates", {})
+    _keys(r, ("state_hz", "wbc_hz"), f"{source} rates")
+    state_hz = _int(r, "state_hz", f"{source} rates", 1, 10_000)
+    wbc = r.get("wbc_hz")
+    if not isinstance(wbc, list) or not wbc or not all(isinstance(x, int) and not isinstance(x, bool)
+                                                       and x > 0 and x % state_hz == 0 for x in wbc):
+        raise ConfigError(f"{source} rates.wbc_hz: must be a non-empty list of multiples of state_hz, got {wbc!r}")
     _keys(s, ("policy", "mlockall", "gc_freeze", "priority", "cpus"), f"{source} scheduling")
     _keys(o, ("late_factor", "window", "late_ticks"), f"{source} overrun")
     _keys(f, ("tilt_deg", "com_height_fraction", "confirm_ticks"), f"{source} fall")
@@ -366,7 +375,7 @@ def parse_runtime(d: dict[str, Any], source: str = "runtime.toml") -> RuntimeCon
         raise ConfigError(f"{source} fall: tilt_deg must be < 180 and com_height_fraction < 1")
     return RuntimeConfig(s["policy"], s["mlockall"], s["gc_freeze"], prio, cpus, late_factor, window,
                          _int(o, "late_ticks", f"{source} overrun", 1, window), tilt, frac,
-                         _int(f, "confirm_ticks", f"{source} fall", 1, 100_000))
+                         _int(f, "confirm_ticks", f"{source} fall", 1, 100_000), state_hz, tuple(wbc))
 
 
 @lru_cache(maxsize=4)

@@ -47,6 +47,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="override config/runtime.toml's scheduling policy (other: the normal scheduler, to compare)")
     p.add_argument("--baseline-s", type=float, default=2.0,
                    help="simulated seconds of the inline baseline (per-component work, idle machine; default 2)")
+    p.add_argument("--wbc-rate", type=int, default=None, metavar="HZ",
+                   help="the low level's rate, one of config/runtime.toml [rates] wbc_hz (default: the estimation's "
+                   "rate); the simulated driver ticks at it, estimation and the high level keep theirs")
 
 
 class _Timed:
@@ -55,6 +58,7 @@ class _Timed:
     def __init__(self, inner) -> None:
         self.inner = inner
         self.name, self.inputs, self.outputs = inner.name, inner.inputs, inner.outputs
+        self.every = inner.every        # the inline schedule of --wbc-rate (bruce.threads.stack.apply_rates)
         self.ns: list[int] = []
 
     def step(self, tick: int, t: float, inputs: Mapping[str, Any]):
@@ -64,24 +68,24 @@ class _Timed:
         return out
 
 
-def _baseline(robot, vx: float, seconds: float) -> dict[str, dict]:
-    """Per-component step time [us] in one process (inline runner), walking, nothing else of ours running."""
+def _baseline(robot, vx: float, seconds: float, rates) -> dict[str, dict]:
+    """Per-component step time [us] in one process (inline runner), walking, nothing else of ours running, at the
+    stack's ``rates`` (:class:`bruce.threads.stack.Rates`)."""
     from bruce.sim.scenario import scenario, with_overrides
-    from bruce.sim.settings import load_sim_settings
     from bruce.threads.inline import run_inline
     from bruce.threads.sim_driver import SimDriverComponent
-    from bruce.threads.stack import PIPELINE, make_component
+    from bruce.threads.stack import PIPELINE, driver_settings, make_component
 
-    settings = load_sim_settings()
+    settings = driver_settings(rates)
     sc = with_overrides(scenario("walk"), duration=seconds, vx=vx)
     drv = SimDriverComponent(robot, settings, sc)
-    comps = [_Timed(make_component(n, robot)) for n in PIPELINE]
+    comps = [_Timed(make_component(n, robot, rates=rates)) for n in PIPELINE]
     n = int(round(seconds / settings.control_dt))
     t0 = time.perf_counter_ns()
     run_inline(drv, comps, n)
     total = time.perf_counter_ns() - t0
     out = {c.name: percentiles_us(np.asarray(c.ns[n // 4:])) for c in comps}   # after the first steps' warm-up
-    per_tick = total / n - sum(np.mean(c.ns) for c in comps)
+    per_tick = total / n - sum(np.sum(c.ns) for c in comps) / n
     out["driver"] = {"mean_us": float(per_tick / 1e3), "n": n}
     return out
 
@@ -148,12 +152,14 @@ def _in_vm() -> bool:
 def run(args: argparse.Namespace) -> dict:
     from bruce.config import load_robot
     from bruce.sim.scenario import scenario, with_overrides
+    from bruce.threads.stack import stack_rates
     from bruce.threads.supervisor import StackSpec, Supervisor
 
     if args.hogs < 0 or not args.duration > 0:
         raise UserError("--hogs must be >= 0 and --duration > 0")
+    rates = stack_rates(args.wbc_rate)
     robot = load_robot()
-    base = _baseline(robot, args.vx, args.baseline_s)
+    base = _baseline(robot, args.vx, args.baseline_s, rates)
     # this process becomes the stack's supervisor (SCHED_FIFO 85, both CPUs): the baseline's heap (a MuJoCo run)
     # is frozen out of the collector, and every collection it still makes during the run is timed
     gc.collect()
@@ -181,7 +187,7 @@ def run(args: argparse.Namespace) -> dict:
     gc.callbacks.append(gc_timer)
     try:
         res = Supervisor.run(StackSpec(f"bench{os.getpid()}", sc, "realtime", "sim", on_running=start_hogs,
-                                       policy=args.policy))
+                                       policy=args.policy, wbc_rate=args.wbc_rate))
         steal1 = _steal_ms()
         gc.callbacks.remove(gc_timer)
         seen["foreign"].update(_foreign_realtime(_ours()))
@@ -208,6 +214,7 @@ def run(args: argparse.Namespace) -> dict:
             else None
     return {"fell": s["fell"], "t_fell": s["t_fell"], "faults": s.get("faults", []), "loops": loops,
             "hogs": args.hogs, "vx": args.vx, "duration_s": s["duration_s"], "distance_m": s["distance_m"],
+            "wbc_rate_hz": rates.wbc_hz or rates.state_hz, "state_rate_hz": rates.state_hz,
             "realtime_factor": s["timing"]["realtime_factor"], "load_average_before": list(load0),
             "load_average_after": list(os.getloadavg()),
             "host": {"cpus": os.cpu_count(), "virtual_machine": _in_vm(), "load_average_before": list(load0),

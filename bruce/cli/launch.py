@@ -12,6 +12,7 @@ from bruce.cli.common import Parser, to_jsonable
 from bruce.cli.sim import add_scenario_arguments, corrupt_windows, human_summary, plot_run, slow_faults
 from bruce.config import load_runtime
 from bruce.errors import UserError
+from bruce.threads.stack import stack_rates
 
 ROBOT_DOC = """``bruce launch robot [--emulated]``: the full stack on the hardware driver (registered by ``bruce launch``).
 
@@ -68,8 +69,16 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="let the bridge write the user segment from remote commands (validated)")
     s.add_argument("--gains", action="store_true",
                    help="also run the balance-gain monitor (writes the 'gains' segment at 50 Hz: bruce shm watch gains)")
+    _wbc_rate_argument(s)
     s.set_defaults(func=run_sim)
     register_robot(targets)
+
+
+def _wbc_rate_argument(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--wbc-rate", type=int, default=None, metavar="HZ",
+                   help="the low level's (whole-body QP's) rate, one of config/runtime.toml [rates] wbc_hz (default: "
+                   "the estimation's rate). Above it the low level steps on the latest state; the simulated driver "
+                   "ticks at this rate (the robot's driver runs its 1 kHz bus cycle in any case)")
 
 
 def _tools(args: argparse.Namespace, ns: str) -> list[tuple[str, list[str]]]:
@@ -96,6 +105,7 @@ def run_sim(args: argparse.Namespace) -> int:
 
     scripted = any(v is not None for v in (args.scenario, args.duration, args.vx, args.vy, args.yaw_rate)) \
         or args.push or args.terrain
+    stack_rates(args.wbc_rate)      # a rate the stack does not support: one line, exit 2
     faults = [*args.kill, *args.stop]
     slow = slow_faults(args)
     if not scripted and faults:
@@ -119,7 +129,7 @@ def run_sim(args: argparse.Namespace) -> int:
                                    corrupt=corrupt_windows(args), slow=slow, record=args.record,
                                    tools=tuple((n, tuple(a)) for n, a in _tools(args, ns)),
                                    keep_run_dir=args.keep_run_dir, on_running=announce,
-                                   on_starting=_starting(args.runner)))
+                                   on_starting=_starting(args.runner), wbc_rate=args.wbc_rate))
     summary = res.summary
     if res.interrupted or sc is None:
         left = summary.get("segments_left")
@@ -157,6 +167,7 @@ def register_robot(targets: argparse._SubParsersAction) -> None:
     r.add_argument("--bringup", action="store_true",
                    help="bring-up mode (robot on a stand): every joint torque limit x config/hardware.toml [health] "
                         "bringup_torque_scale (0.2); shown in bruce shm ls; never a config default (docs/safety.md)")
+    _wbc_rate_argument(r)
     r.set_defaults(func=run_robot)
 
 
@@ -164,6 +175,7 @@ def run_robot(args: argparse.Namespace) -> int:
     from bruce.config import load_robot
     from bruce.hw.faults import Faults
 
+    stack_rates(args.wbc_rate)      # a rate the stack does not support: one line, before any hardware check
     runner = args.runner
     if runner == "auto":
         runner = "lockstep" if args.emulated else "realtime"
@@ -235,7 +247,8 @@ def _run(args, sc, runner: str, ns: str, driver: str) -> int:
 
     res = Supervisor.run(StackSpec(ns, sc, runner, driver, args.gait or "walk", inject=tuple(args.inject),
                                    seed=args.seed, slow=slow_faults(args), keep_run_dir=args.keep_run_dir,
-                                   on_running=announce, bringup=args.bringup, on_starting=_starting(runner)))
+                                   on_running=announce, bringup=args.bringup, on_starting=_starting(runner),
+                                   wbc_rate=args.wbc_rate))
     summary = res.summary
     if res.interrupted:
         left = summary.get("segments_left")

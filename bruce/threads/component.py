@@ -21,6 +21,10 @@ class Component:
     outputs: tuple[str, ...] = ()
     trigger: str | None = None     # input whose new record starts a step (None: the component is the clock)
     rate_hz: float = 500.0
+    # lockstep and inline schedule on the driver's ticks (issue 22's --wbc-rate, bruce.threads.stack.apply_rates):
+    # step at ticks k % every == 0; sync (input, n): at tick k also wait for that input of tick k - k % n
+    every: int = 1
+    sync: tuple[str, int] | None = None
 
     def warmup(self) -> None:
         """Component-specific priming before the first real tick (default: nothing). Controller processes of the

@@ -19,6 +19,7 @@ class OutputCorruptor(Component):
         self.windows = list(windows)
         self.name, self.inputs, self.outputs = inner.name, inner.inputs, inner.outputs
         self.trigger, self.rate_hz = inner.trigger, inner.rate_hz
+        self.every, self.sync = inner.every, inner.sync
         self.corrupted_ticks = 0
 
     def warmup(self) -> None:

@@ -32,10 +32,15 @@ def run_inline(driver, components: Sequence[Component], n_ticks: int,
     bb: dict[str, np.void] = {name: s.zeros() for name, s in SCHEMAS.items()}
     bb.update(driver.start())
     written = {name: 0 for name in bb}   # the blackboard layer's write time of each record (stack tick time, ns)
+    # a component steps at the ticks k % every == 0 (Component.every; a wrapper without it: every tick), as the
+    # lockstep process loop does
+    every = [int(getattr(c, "every", 1)) for c in components]
     for k in range(n_ticks):
         t_ns = int(round(driver.t * 1e9))
         t = t_ns * 1e-9              # exactly what a process reads from a record stamp: inline == lockstep
-        for c in components:
+        for c, e in zip(components, every):
+            if k % e:
+                continue
             out = c.step(k, t, {name: bb[name] for name in c.inputs})
             for name, rec in out.items():
                 stamp(rec, k, t_ns)

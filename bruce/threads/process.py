@@ -72,23 +72,25 @@ def set_parent_death_signal(sig: int = signal.SIGTERM) -> None:
 
 
 def _build(args: argparse.Namespace, robot: RobotConfig):
+    from bruce.threads.stack import driver_settings, make_component, stack_rates
+
+    rates = stack_rates(args.wbc_rate)
     if args.name == "driver":
         from bruce.sim.scenario import scenario_from_json
-        from bruce.sim.settings import load_sim_settings
 
         sc = scenario_from_json(open(args.scenario).read()) if args.scenario else None
+        settings = driver_settings(rates)   # --wbc-rate: the simulated driver ticks at the WBC rate
         if args.driver == "hil":
             from bruce.threads.hil_driver import HilDriverComponent
 
-            return HilDriverComponent(robot, load_sim_settings(), sc, inject=tuple(args.inject), seed=args.seed,
+            return HilDriverComponent(robot, settings, sc, inject=tuple(args.inject), seed=args.seed,
                                       bringup=args.bringup)
         from bruce.threads.sim_driver import SimDriverComponent
 
-        return SimDriverComponent(robot, load_sim_settings(), sc)
-    from bruce.threads.stack import make_component
+        return SimDriverComponent(robot, settings, sc)
 
     windows = [tuple(float(x) for x in w.split(":")) for w in args.corrupt.split(",")] if args.corrupt else None
-    return make_component(args.name, robot, args.gait, corrupt=windows)
+    return make_component(args.name, robot, args.gait, corrupt=windows, rates=rates)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -387,6 +389,9 @@ def control(comp, outs, ins, args, health: LoopHealth, gate: Gate, stop) -> None
     """A control component's loop: lockstep (each new trigger record) or real time (absolute deadlines, latest)."""
     trig = ins[comp.trigger]
     lock = LockstepClock(trig, stop)
+    every = comp.every              # lockstep: step at the driver's ticks k % every == 0 (bruce.threads.stack)
+    sync = (ins[comp.sync[0]], comp.sync[1]) if comp.sync is not None else None
+    sync_lock = LockstepClock(sync[0], stop) if sync is not None else None
     clock = RealtimeClock(comp.rate_hz)
     slow = SlowInjection(args.slow)
     dump = _Dumper(args.stats, health, args.runner == "realtime")
@@ -394,13 +399,18 @@ def control(comp, outs, ins, args, health: LoopHealth, gate: Gate, stop) -> None
     clock.start()
     while not stop():
         if args.runner == "lockstep":
-            rec = lock.wait_tick(last + 1, 0.5)
+            nxt = last + 1
+            rec = lock.wait_tick(nxt + (-nxt) % every, 0.5)
             if rec is None:
                 continue
+            if sync_lock is not None:   # the plan of this state tick (the trigger is the driver's every tick)
+                k = int(rec["tick"])
+                if sync_lock.wait_tick(k - k % sync[1], 0.5) is None:
+                    continue
         else:
             clock.wait()
             rec, seq, _ = trig.read()
-            if seq <= _INITIAL_SEQ:
+            if seq <= _INITIAL_SEQ or (sync is not None and sync[0].seq() <= _INITIAL_SEQ):
                 # only its producer's initial record (zeros): nothing measured yet. The loops start together at
                 # RUNNING, so the first ticks of estimation can come before the driver's first publication: a state
                 # estimated from zero sensors once tripped the fall rule at t = 8 ms
@@ -426,6 +436,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--driver", choices=("sim", "hil"), default="sim", help="driver: MuJoCo, or MuJoCo behind the "
                    "emulated hardware (hardware in the loop)")
     p.add_argument("--gait", default="walk")
+    p.add_argument("--wbc-rate", type=int, default=None, help="the low level's rate [Hz] (config/runtime.toml "
+                   "[rates] wbc_hz; default: the stack's one rate)")
     p.add_argument("--scenario", help="scenario JSON file (driver)")
     p.add_argument("--duration", type=float, default=10.0, help="simulated seconds (driver)")
     p.add_argument("--result", help="result JSON file (driver)")

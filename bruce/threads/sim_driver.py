@@ -85,6 +85,7 @@ class SimDriverComponent(Component):
         self.robot = robot
         self.settings = settings
         self.scenario = scenario
+        self.rate_hz = float(round(1.0 / settings.control_dt))   # its loop's rate: the physics' control rate [Hz]
         self.drv = MujocoDriver(robot, settings, terrain=scenario.terrain if scenario else "flat",
                                 pushes=scenario.pushes if scenario else ())
         if scenario is None:

@@ -20,7 +20,7 @@ from bruce.sim.scenario import (
     with_overrides,
 )
 from bruce.sim.settings import load_sim_settings
-from bruce.threads.stack import PIPELINE, make_component
+from bruce.threads.stack import PIPELINE, driver_settings, make_component
 
 
 def default_scenario(args: argparse.Namespace, moving: str = "demo", still: str = "demo") -> str:
@@ -104,17 +104,21 @@ def summary_from_result(scenario, result: dict, wall_s: float, stats: dict, tota
 
 def run_inline_scenario(robot, scenario, settings=None, gait: str = "walk",
                         corrupt: dict[str, list[tuple[float, float]]] | None = None,
-                        wrap: Callable[[Any], Any] | None = None) -> tuple[Any, dict]:
+                        wrap: Callable[[Any], Any] | None = None, rates=None) -> tuple[Any, dict]:
     """Run a scenario with the inline runner; returns ``(driver_component, summary)``. ``corrupt``: per component,
     windows ``(t, duration)`` in which its outputs are NaN (fault injection). ``wrap``: called on the driver and on
-    each component, the runner steps what it returns (``bruce bench sim`` times each step this way)."""
+    each component, the runner steps what it returns (``bruce bench sim`` times each step this way). ``rates``: a
+    :class:`bruce.threads.stack.Rates` of ``--wbc-rate`` (None: the default stack; ``settings`` then ticks at the
+    WBC rate, :func:`bruce.threads.stack.apply_rates`)."""
     from bruce.threads.inline import run_inline
     from bruce.threads.loop import Gate, fall_rule, fell_fault
     from bruce.threads.sim_driver import SimDriverComponent
 
     settings = settings or load_sim_settings()
+    if rates is not None:
+        settings = driver_settings(rates, settings)
     drv = SimDriverComponent(robot, settings, scenario)
-    comps = [make_component(n, robot, gait, corrupt=(corrupt or {}).get(n)) for n in PIPELINE]
+    comps = [make_component(n, robot, gait, corrupt=(corrupt or {}).get(n), rates=rates) for n in PIPELINE]
     if scenario.extra.get("pipeline"):          # chapter 2 demos (bruce.threads.demos): estimation + one component
         from bruce.threads.demos import make_demo_components
 

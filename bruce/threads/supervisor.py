@@ -37,6 +37,7 @@ import numpy as np
 from bruce.config import load_robot, load_runtime
 from bruce.enums import ProcState, Source, UserMode
 from bruce.errors import UserError
+from bruce.hw.settings import load_hardware
 from bruce.model.arms import load_arms
 from bruce.shm import Segment
 from bruce.shm.admin import remove, scan
@@ -47,7 +48,7 @@ from bruce.threads.loop import LOOP, loop_segment_name
 from bruce.threads.overrun import Action, FaultKind, safe_action
 from bruce.threads.rt import apply_realtime, normal_scheduling
 from bruce.threads.simrun import summary_from_result
-from bruce.threads.stack import PIPELINE
+from bruce.threads.stack import PIPELINE, driver_settings, stack_rates
 
 START_ORDER = (*PIPELINE, "driver")
 """Control processes first (they attach to the driver's segments with a timeout), the clock last."""
@@ -107,6 +108,7 @@ class StackSpec:
     on_starting: Callable[[str], None] | None = None
     policy: str | None = None       # override config/runtime.toml's scheduling policy ("fifo", "other")
     bringup: bool = False
+    wbc_rate: int | None = None     # --wbc-rate: the low level's rate [Hz] (bruce.threads.stack.stack_rates; #22)
 
     def check(self) -> None:
         if self.runner not in ("lockstep", "realtime"):
@@ -119,6 +121,12 @@ class StackSpec:
             raise UserError("bring-up mode is a hardware driver mode: launch robot [--emulated] --bringup")
         if self.driver == "hardware" and self.runner != "realtime":
             raise UserError("the real robot runs in real time: --runner lockstep needs --emulated")
+        rates = stack_rates(self.wbc_rate)
+        if self.driver != "hardware":
+            driver_settings(rates)          # the simulated driver ticks at the WBC rate: its timestep must divide it
+        elif rates.wbc_hz is not None and rates.wbc_hz > load_hardware().driver.rate_hz:
+            raise UserError(f"--wbc-rate {rates.wbc_hz}: above the hardware driver's bus cycle "
+                            f"({load_hardware().driver.rate_hz:g} Hz, config/hardware.toml driver.rate_hz)")
         for name in (*self.corrupt, *self.slow, *(f[0] for f in self.faults)):
             if name not in START_ORDER:
                 raise UserError(f"no process named {name!r} (processes: {', '.join(START_ORDER)})")
@@ -486,7 +494,8 @@ def _driver_argv(spec: StackSpec, sup: Supervisor, duration: float, scen_path: s
         return argv
     argv = child_argv("bruce.threads.process", "driver", "--robot", spec.namespace, "--runner", spec.runner,
                       "--driver", spec.driver, "--gait", spec.gait, "--duration", repr(duration), "--result", result,
-                      "--stats", stats, "--parent", str(os.getpid()), "--seed", str(spec.seed))
+                      "--stats", stats, "--parent", str(os.getpid()), "--seed", str(spec.seed),
+                      *stack_rates(spec.wbc_rate).argv())
     if spec.policy:
         argv += ["--sched-policy", spec.policy]
     for x in spec.inject:
@@ -570,7 +579,8 @@ def _run(spec: StackSpec, ctrl_c: _OneInterrupt) -> RunResult:
             user.write(SCHEMAS["user"].record(mode=int(UserMode.STAND), source=int(Source.SCRIPT),
                                               t_ns=time.monotonic_ns()))
         for name in spec.components:
-            extra = ["--gait", spec.gait, *(["--sched-policy", spec.policy] if spec.policy else [])]
+            extra = ["--gait", spec.gait, *(["--sched-policy", spec.policy] if spec.policy else []),
+                     *stack_rates(spec.wbc_rate).argv()]
             if spec.corrupt.get(name):
                 extra += ["--corrupt", ",".join(f"{t!r}:{d!r}" for t, d in spec.corrupt[name])]
             if name in spec.slow:
