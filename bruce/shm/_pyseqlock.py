@@ -44,20 +44,23 @@ class Seqlock:
 
     def __init__(self, mem, payload_off: int, payload_size: int, ring_off: int = 0, ring_n: int = 0,
                  slot_size: int = 0) -> None:
-        self._arr = np.frombuffer(mem, dtype=np.uint8)
+        # The views are declared non-optional: release() drops them (to None) only when the mapping goes, and the
+        # Segment makes no call after that.
+        self._arr: np.ndarray = np.frombuffer(mem, dtype=np.uint8)
         if ring_n and (ring_off < payload_off + payload_size or ring_off % 64 or slot_size < 16 + payload_size
                        or slot_size % 64 or ring_off + ring_n * slot_size > self._arr.size):
             raise ValueError(f"bad history ring {ring_n} x {slot_size} B at {ring_off}")
         self._ring_n = int(ring_n)
-        self._slots = (self._arr[ring_off:ring_off + ring_n * slot_size].reshape(ring_n, slot_size)
-                       if ring_n else None)
+        self._slots: np.ndarray | None = None
+        if ring_n:
+            self._slots = self._arr[ring_off:ring_off + ring_n * slot_size].reshape(ring_n, slot_size)
         if payload_off < L.HEADER_SIZE or payload_off + payload_size > self._arr.size:
             raise ValueError(f"bad payload offset/size {payload_off}/{payload_size}")
-        self._seq = self._arr[L.OFF_SEQ:L.OFF_SEQ + 8].view(np.uint64)
-        self._futex = self._arr[L.OFF_FUTEX:L.OFF_FUTEX + 4].view(np.uint32)
-        self._t = self._arr[L.OFF_T_STAMP:L.OFF_T_STAMP + 32].view(np.int64)  # t_stamp, t_mono, count, heartbeat
-        self._waiters = self._arr[L.OFF_WAITERS:L.OFF_WAITERS + 4].view(np.uint32)
-        self._payload = self._arr[payload_off:payload_off + payload_size]
+        self._seq: np.ndarray = self._arr[L.OFF_SEQ:L.OFF_SEQ + 8].view(np.uint64)
+        self._futex: np.ndarray = self._arr[L.OFF_FUTEX:L.OFF_FUTEX + 4].view(np.uint32)
+        self._t: np.ndarray = self._arr[L.OFF_T_STAMP:L.OFF_T_STAMP + 32].view(np.int64)  # t_stamp, t_mono, count, hb
+        self._waiters: np.ndarray = self._arr[L.OFF_WAITERS:L.OFF_WAITERS + 4].view(np.uint32)
+        self._payload: np.ndarray = self._arr[payload_off:payload_off + payload_size]
         self._size = payload_size
         self._lib = _libc()
         self._nr = _SYS_FUTEX.get(os.uname().machine, 202)
@@ -74,7 +77,7 @@ class Seqlock:
             s += 1
         self._seq[0] = s
         self._payload[:] = data
-        if self._ring_n:
+        if self._slots is not None:  # a history ring (ring_n > 0)
             slot = self._slots[((s + 1) // 2 - 1) % self._ring_n]
             head = slot[:16].view(np.int64)
             head[0] = s
@@ -110,7 +113,7 @@ class Seqlock:
                 os.sched_yield()
 
     def read_slot(self, want: int, dst):
-        if not self._ring_n or want < 2 or want % 2:
+        if self._slots is None or want < 2 or want % 2:  # no history ring
             return None
         out = np.frombuffer(dst, dtype=np.uint8)
         if out.size != self._size:

@@ -33,6 +33,8 @@ import hashlib
 import json
 import struct
 
+from typing import Any, Mapping, cast
+
 import numpy as np
 
 MAGIC = b"BRUCESHM"
@@ -70,15 +72,24 @@ FLAG_CLOSED = 1  # the last writer closed it cleanly (pid is then 0)
 _STATIC = struct.Struct("<8sIIII16s32sIIq")  # magic .. created (offsets 0..87)
 
 
+def record_fields(dtype: np.dtype) -> Mapping[str, tuple[np.dtype, int]]:
+    """``dtype.fields`` of a structured dtype: field name -> (field dtype, byte offset). numpy's stubs key it by
+    ``LiteralString`` and allow None; a blackboard record's dtype is always structured."""
+    fields = dtype.fields
+    if fields is None:
+        raise TypeError(f"blackboard records need a structured dtype, got {dtype}")
+    return cast("Mapping[str, tuple[np.dtype, int]]", fields)
+
+
 def dtype_text(dtype: np.dtype) -> str:
     """JSON text of ``dtype`` that :func:`dtype_from_text` turns back into an equal dtype (offsets included)."""
     d = np.dtype(dtype)
-    if d.fields is None:
-        raise TypeError(f"blackboard records need a structured dtype, got {d}")
-    names = list(d.names)
-    spec = {"names": names, "formats": [d.fields[n][0].str if d.fields[n][0].shape == () else
-                                        [d.fields[n][0].base.str, list(d.fields[n][0].shape)] for n in names],
-            "offsets": [d.fields[n][1] for n in names], "itemsize": d.itemsize}
+    fields = record_fields(d)
+    names = list(d.names or ())
+    spec: dict[str, Any] = {
+        "names": names, "formats": [fields[n][0].str if fields[n][0].shape == () else
+                                    [fields[n][0].base.str, list(fields[n][0].shape)] for n in names],
+        "offsets": [fields[n][1] for n in names], "itemsize": d.itemsize}
     return json.dumps(spec, separators=(",", ":"))
 
 

@@ -21,12 +21,13 @@ from enum import IntEnum
 
 from bruce.enums import CommandMode, Gait, Phase, ProcState, Source, UserMode, WalkMode
 from functools import cached_property
-from typing import Any, Mapping
+from typing import Any, Mapping, cast
 
 import numpy as np
 
 from bruce.errors import UserError
 from bruce.shm.errors import NotWritable, ShmError
+from bruce.shm.layout import record_fields
 
 N_JOINTS = 10  # 5 per leg, right leg first (a shape, not a robot parameter: the DH chain of the package)
 N_PROC_SLOTS = 8  # supervisor: processes tracked
@@ -102,7 +103,7 @@ class Schema:
         rec = np.zeros((), self.dtype)
         for k, v in self.defaults.items():
             rec[k] = v
-        return rec[()]
+        return cast(np.void, rec[()])  # a structured 0-d array's item (numpy's stubs say ndarray)
 
     @cached_property
     def checks(self) -> tuple[tuple[str, str, Any], ...]:
@@ -408,8 +409,8 @@ class RecordGuard:
         # the bytes of the checked fields: the verdict of check_record is a function of them alone, so a record whose
         # checked bytes are those of the last valid one is valid without the per-field checks (~30 us for ``user``,
         # re-sent every tick with a new stamp and the same command)
-        dt = schema.dtype
-        self._checked = np.concatenate([np.arange(dt.fields[n][1], dt.fields[n][1] + dt.fields[n][0].itemsize)
+        fields = record_fields(schema.dtype)
+        self._checked = np.concatenate([np.arange(fields[n][1], fields[n][1] + fields[n][0].itemsize)
                                         for _, n, _ in schema.checks] or [np.zeros(0, int)])
         self._valid_key: bytes | None = None
 
@@ -423,7 +424,7 @@ class RecordGuard:
                 self.last_error = err
                 return self.last
             self._valid_key = key
-        self.last = np.array(rec, dtype=self.schema.dtype)[()]  # a copy: the caller may reuse its buffer
+        self.last = cast(np.void, np.array(rec, dtype=self.schema.dtype)[()])  # a copy: the caller may reuse it
         return rec
 
 
@@ -437,7 +438,7 @@ def sanitize_record(schema: Schema, rec: np.void) -> tuple[np.void, list[str]]:
         if _field_problem(schema, kind, name, arg, out[name]):
             out[name] = fresh[name]
             bad.append(name)
-    return out[()], bad
+    return cast(np.void, out[()]), bad
 
 
 def _parse_value(schema: Schema, f: Field, value: Any) -> float | int:
@@ -498,7 +499,7 @@ def validate_update(schema: Schema, fields: Mapping[str, Any], base: np.void | N
     err = check_record(schema, rec[()])
     if err:  # a field no operator sets (e.g. `source`) is invalid: never write such a record
         raise UserError(f"{schema.name}: the record would be invalid ({err})")
-    return rec[()]
+    return cast(np.void, rec[()])
 
 
 def validate_user_update(fields: Mapping[str, Any], base: np.void | None = None) -> np.void:

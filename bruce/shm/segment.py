@@ -33,7 +33,7 @@ import os
 import time
 import weakref
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any, Mapping, cast
 
 import numpy as np
 import posix_ipc
@@ -413,7 +413,7 @@ class Segment:
     # ------------------------------------------------------------------ records
     def zeros(self) -> np.void:
         """A zero record of this segment's dtype (a fresh copy)."""
-        return np.zeros((), self.dtype)[()]
+        return cast(np.void, np.zeros((), self.dtype)[()])  # a structured 0-d array's item (stubs: ndarray)
 
     def write(self, record: Any, t_ns: int | None = None) -> int:
         """Publish ``record`` (structured scalar/0-d or 1-element array of this dtype, or a mapping of fields).
@@ -491,7 +491,7 @@ class Segment:
         """``(record, seq, t_ns)``: a consistent copy, its sequence (0: nothing written yet) and its time stamp."""
         out = np.empty((), self.dtype)
         seq, t = self.read_into(out)
-        return out[()], seq, t
+        return cast(np.void, out[()]), seq, t
 
     def read_into(self, out: np.ndarray) -> tuple[int, int]:
         """Copy the current record into ``out`` (a contiguous 0-d/1-element array of this dtype): ``(seq, t_ns)``."""
