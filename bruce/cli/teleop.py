@@ -1,7 +1,10 @@
 """``bruce teleop``: a keyboard cockpit in the terminal for a running stack.
 
-It writes only the ``user`` segment, through the same validation as ``bruce shm set``
-(:func:`bruce.shm.schemas.validate_user_update`), and shows the robot's state and loop health. The e-stop key also
+It writes the ``user`` segment, through the same validation as ``bruce shm set``
+(:func:`bruce.shm.schemas.validate_user_update`), and shows the robot's state and loop health. The arm keys write
+the operator's ``arms_command`` segment instead (issue 25; it exists when the stack has arm servos: arm bodies in
+the simulator, or the hardware's Dynamixels), validated the same way, opened for each write like ``bruce shm set``
+so that both can be used side by side. The e-stop key also
 latches the stack's e-stop (:mod:`bruce.shm.estop`), which only ``bruce shm estop --reset`` releases. Before every
 write it checks that its stack is still there (a live writer in the namespace, its ``user`` segment not replaced) and
 says so instead of writing into a dead segment.
@@ -10,14 +13,32 @@ says so instead of writing into a dead segment.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
+
+import numpy as np
 
 from bruce.cli.gamepad import mapper_for, open_gamepad
 
 KEYS = """keys: enter walk/stand   space STOP (zero velocity, stand)   w/s vx +-   a/d vy +-   q/e yaw rate +-
       r/f CoM height +-   i/k torso pitch +-   j/l torso roll +-   g next gait (walk run hop1 hop2 dance)
-      0 damping   1 stand mode   x e-stop (latched: `bruce shm estop --reset` releases it)   Esc/Ctrl-C quit"""
+      0 damping   1 stand mode   x e-stop (latched: `bruce shm estop --reset` releases it)   Esc/Ctrl-C quit
+      arms (stacks with arm servos): 7 held posture   8 forward   9 up   [/] shoulders back/forward
+      -/= elbows straighter/more bent"""
+
+ARM_POSES = {"8": ("forward", (math.pi / 2, math.pi / 2, 0.0)), "9": ("up", (0.0, -math.pi / 2, 0.0))}
+"""Preset arm poses: right arm shoulder pitch, shoulder roll, elbow [rad]; the left arm is the mirror image (its
+joint frames are the right's mirrored, config/robot.toml [arms], so each left angle is minus the right one).
+Forward: both upper arms level in front, elbows straight; up: raised sideways to vertical (shoulder roll at its
+limit). Key 7 is the configured held posture ``[arms] hold`` (``active`` 0)."""
+
+ARM_STEPS = {"[": (0, -0.1), "]": (0, 0.1), "-": (2, -0.1), "=": (2, 0.1)}
+"""Nudges: key -> (joint within an arm: 0 shoulder pitch, 2 elbow; step [rad] for the right arm, mirrored left)."""
+
+ARM_KEYS = ("7", *ARM_POSES, *ARM_STEPS)
+MIRROR = np.array([1.0, 1.0, 1.0, -1.0, -1.0, -1.0])
+"""Right arm angles to both arms' (the ``arms`` / ``arms_command`` joint order, right arm first)."""
 
 STEPS = {"w": ("vx", 0.05), "s": ("vx", -0.05), "a": ("vy", 0.05), "d": ("vy", -0.05), "q": ("yaw_rate", 0.1),
          "e": ("yaw_rate", -0.1), "r": ("dz_com", 0.005), "f": ("dz_com", -0.005), "i": ("pitch", 0.02),
@@ -47,6 +68,22 @@ def apply_key(key: str, cur: dict) -> dict:
     return new
 
 
+def apply_arm_key(key: str, goals: np.ndarray, hold: np.ndarray, lower: np.ndarray,
+                  upper: np.ndarray) -> tuple[int, np.ndarray, str]:
+    """``(active, goals [rad] (6), label)`` after pressing arm key ``key`` with the arms at ``goals`` now: the held
+    posture ``hold`` (active 0), a preset of :data:`ARM_POSES` or a nudge of :data:`ARM_STEPS`, clamped into the
+    joint limits ``lower``/``upper`` (no other validation here; the caller validates)."""
+    if key == "7":
+        return 0, np.array(hold, float), "held"
+    if key in ARM_POSES:
+        name, right = ARM_POSES[key]
+        return 1, np.clip(MIRROR * np.tile(right, 2), lower, upper), name
+    joint, step = ARM_STEPS[key]
+    delta = np.zeros(6)
+    delta[[joint, 3 + joint]] = step
+    return 1, np.clip(np.asarray(goals, float) + MIRROR * delta, lower, upper), "moved"
+
+
 def _keys_arg(text: str) -> str:
     """``--keys``: backslash escapes as in Python strings (``\\r`` is enter); a broken escape is one line."""
     try:
@@ -65,7 +102,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("teleop", help="keyboard cockpit for a running stack (writes the user segment)",
                        description="Keyboard cockpit: walk/stop, velocity and yaw-rate steps within the user "
                        "segment's limits, CoM height and torso offsets, an always-available stop (space) and "
-                       "e-stop (x). Shows state and loop health.\n\n" + KEYS)
+                       "e-stop (x), arm poses (the arms_command segment, when the stack has arm servos). Shows "
+                       "state and loop health.\n\n" + KEYS)
     p.add_argument("--robot", metavar="NAME", help="namespace of the running stack (default: config robot name)")
     p.add_argument("--keys", type=_keys_arg, metavar="KEYS", help="non-interactive: apply these keys in order and exit (scripts, "
                    "tests), e.g. --keys 'ww\\r'")
@@ -120,11 +158,15 @@ def run(args: argparse.Namespace) -> int:
     from bruce.config import load_robot
     from bruce.enums import Source
     from bruce.errors import UserError
-    from bruce.shm import Segment, ShmError
+    from bruce.model.arms import load_arms
+    from bruce.shm import Segment, SegmentNotFound, ShmError
     from bruce.shm import estop as estop_latch
-    from bruce.shm.schemas import USER, sanitize_record, validate_user_update
+    from bruce.shm.schemas import (ARM_JOINTS, ARMS_COMMAND, USER, sanitize_record, validate_update,
+                                   validate_user_update)
 
-    ns = args.robot or load_robot().name
+    robot = load_robot()
+    ns = args.robot or robot.name
+    arms_cfg = load_arms(robot) if robot.arms else None
     interactive = args.keys is None
     pad = getattr(args, "gamepad", None)
     keyboard = interactive and sys.stdin.isatty()
@@ -168,11 +210,57 @@ def run(args: argparse.Namespace) -> int:
         rec = upd
         return {k: v for k, v in new.items() if k != "mode"}, "ok"
 
+    arm_label = ["-"]
+
+    def send_arms(key: str) -> str:
+        """Apply arm key ``key`` to the current ``arms_command`` record and write it (read, validated, written and
+        released each time, as ``bruce shm set`` does). Returns the message shown ("ok" or why not)."""
+        if arms_cfg is None:
+            return "rejected: config/robot.toml has no [arms] table"
+        gone = stack_gone(ns, w)
+        if gone:
+            return f"STACK GONE: {gone}"
+        try:
+            cur = Segment.attach("arms_command", ARMS_COMMAND, namespace=ns)
+        except SegmentNotFound:
+            return ("rejected: the stack has no arms_command segment (no arm servos: robot.toml [arms] model = "
+                    "\"lumped\" in simulation)")
+        try:
+            got, seq, _ = cur.read()
+        finally:
+            cur.close()
+        base = sanitize_record(ARMS_COMMAND, got)[0] if seq > 0 else None
+        goals = (np.array([float(base[n]) for n in ARM_JOINTS]) if base is not None and int(base["active"])
+                 else np.array(arms_cfg.hold, float))
+        active, goals, label = apply_arm_key(key, goals, arms_cfg.hold, arms_cfg.lower, arms_cfg.upper)
+        try:
+            upd = validate_update(ARMS_COMMAND, {"active": active, **dict(zip(ARM_JOINTS, goals.tolist()))}, base)
+        except UserError as e:
+            return f"rejected: {e}"
+        upd["t_ns"] = time.monotonic_ns()
+        upd["source"] = int(Source.TELEOP)
+        try:
+            aw = Segment.create("arms_command", ARMS_COMMAND, namespace=ns, unlink_on_exit=False)
+        except ShmError as e:
+            return f"rejected: {e}"
+        try:
+            aw.write(upd, t_ns=int(upd["t_ns"]))
+        finally:
+            aw.close(unlink=False)
+        arm_label[0] = label
+        return "ok"
+
+    def press(key: str, fields: dict) -> tuple[dict, str]:
+        """One key: an arm key writes ``arms_command``, any other the ``user`` segment."""
+        if key in ARM_KEYS:
+            return fields, send_arms(key)
+        return send(apply_key(key, fields))
+
     try:
         if not interactive:
             msg = ""
             for key in args.keys:
-                fields, msg = send(apply_key(key, fields))
+                fields, msg = press(key, fields)
                 if msg != "ok":
                     print(msg, file=sys.stderr)
             return 0 if msg in ("ok", "") else 2
@@ -194,17 +282,17 @@ def run(args: argparse.Namespace) -> int:
                     key = sys.stdin.read(1)
                     if key == "\x1b":
                         break
-                    fields, msg = send(apply_key(key, fields))
+                    fields, msg = press(key, fields)
                 if gamepad is not None and gamepad in r:
                     for ev in gamepad.read():
                         act = mapper.event(ev.type, ev.code, ev.value)
                         if isinstance(act, str):
-                            fields, msg = send(apply_key(act, fields))
+                            fields, msg = press(act, fields)
                         elif act:
                             fields, msg = send({**fields, **act})
                 sys.stdout.write("\r\x1b[2K" + f"walk={fields.get('walk')} vx={fields.get('vx', 0):+.2f} "
                                  f"vy={fields.get('vy', 0):+.2f} wz={fields.get('yaw_rate', 0):+.2f} "
-                                 f"gait={gait_label(fields.get('gait', 0))} {msg} | "
+                                 f"gait={gait_label(fields.get('gait', 0))} arms={arm_label[0]} {msg} | "
                                  + _status_line(ns))
                 sys.stdout.flush()
         except KeyboardInterrupt:
