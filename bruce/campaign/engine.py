@@ -85,9 +85,9 @@ def client_map(client: Client) -> Callable[[Callable[[Any], Any], Sequence[Any]]
     return map_fn
 
 
-def _task(index: int, seed: int, fixed: dict[str, Any], inputs: dict[str, Any]) -> dict[str, Any]:
+def _task(index: int, seed: int, fixed: dict[str, Any], inputs: dict[str, Any], model: str = "full") -> dict[str, Any]:
     """Worker side of one run: its row, plus the worker that ran it."""
-    row = run_one(index, seed, fixed, inputs)
+    row = run_one(index, seed, fixed, inputs, model)
     try:
         w = get_worker()
         row["worker"] = str(w.name if w.name is not None else w.address)
@@ -164,7 +164,7 @@ def run_campaign(camp: Campaign, out: str, client: Client, progress: Callable[[P
     # client collects each key once
     keys = [f"bruce-campaign-{camp.name}-{camp.digest[:12]}-{i}" for i in todo]
     futs = client.map(_task, todo, [seeds[i] for i in todo], [camp.fixed] * len(todo), [inputs[i] for i in todo],
-                      key=keys, pure=False)
+                      [camp.model] * len(todo), key=keys, pure=False)
     index_of = {f.key: i for f, i in zip(futs, todo)}
     last_table = time.monotonic()
     try:

@@ -11,10 +11,12 @@ import importlib.metadata
 import time
 import traceback
 from dataclasses import replace
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
+from bruce.campaign.rom_run import rom_row
 from bruce.config import load_robot
 from bruce.control.gaits import GAIT_NAMES
 from bruce.errors import UserError
@@ -99,30 +101,36 @@ def versions() -> dict[str, str]:
     return out
 
 
-def run_one(index: int, seed: int, fixed: dict[str, Any], inputs: dict[str, Any]) -> dict[str, Any]:
-    """Run ``index`` of a campaign as one row. A run that raises is a row with ``status = "failed"`` and the error
-    (never an exception out of here: the row is the record of the run)."""
+def preview_hook(preview: int | None) -> Callable[[Any], Any] | None:
+    """The ``wrap`` of :func:`bruce.threads.simrun.run_inline_scenario` that makes the walking controller plan
+    ``preview`` steps (``bruce sim --preview``; ``None``: the gait set's)."""
+    if preview is None:
+        return None
+
+    def wrap(comp: Any) -> Any:
+        if getattr(comp, "name", "") == "high_level" and hasattr(comp, "walk"):
+            comp.walk.set_preview(int(preview))
+        return comp
+
+    return wrap
+
+
+def run_one(index: int, seed: int, fixed: dict[str, Any], inputs: dict[str, Any],
+            model: str = "full") -> dict[str, Any]:
+    """Run ``index`` of a campaign as one row, on the full robot (``model`` ``"full"``: the inline runner) or on the
+    reduced-order walker (``"rom"``: :mod:`bruce.campaign.rom_run`). A run that raises is a row with ``status =
+    "failed"`` and the error (never an exception out of here: the row is the record of the run)."""
     row: dict[str, Any] = {"run": index, "seed": seed}
     for k, v in inputs.items():
         row[f"in.{k}"] = v
     t0 = time.perf_counter()
     try:
         scen = build_run_scenario(fixed, inputs)
-        settings = load_sim_settings()
-        if "terrain_seed" in inputs:
-            terr = {k: dict(v) if isinstance(v, dict) else v for k, v in settings.terrain.items()}
-            terr[scen.terrain] = {**terr.get(scen.terrain, {}), "seed": int(inputs["terrain_seed"])}
-            settings = replace(settings, terrain=terr)
-        drv, summary = run_inline_scenario(load_robot(), scen, settings=settings,
-                                           gait=(sim_args(fixed, inputs).gait or "walk"))
-        summary.pop("timing", None)
-        flatten("sim", summary, row)
-        log = drv.log.arrays()
-        for i, p in enumerate(summary["pushes"]):
-            frac, leg = push_phase(log, p["t"])
-            row[f"phase.{i}.fraction"], row[f"phase.{i}.stance"] = frac, leg
-        row["status"], row["error"] = "ok", None
-        row["survived"] = not summary["fell"]
+        if model == "rom":
+            row.update(rom_row(scen, sim_args(fixed, inputs).gait or "walk", fixed.get("preview")))
+            row["status"], row["error"], row["survived"] = "ok", None, not row["sim.fell"]
+        else:
+            _run_full(fixed, inputs, scen, row)
     except Exception as e:        # the run's failure is data: recorded in its row, the campaign goes on
         row["status"], row["error"], row["survived"] = "failed", f"{type(e).__name__}: {e}", None
         row["traceback"] = traceback.format_exc(limit=8)
@@ -130,3 +138,23 @@ def run_one(index: int, seed: int, fixed: dict[str, Any], inputs: dict[str, Any]
     for k, v in versions().items():
         row[f"versions.{k}"] = v
     return row
+
+
+def _run_full(fixed: dict[str, Any], inputs: dict[str, Any], scen: Any, row: dict[str, Any]) -> None:
+    """The full robot's run (the inline runner) into ``row``."""
+    settings = load_sim_settings()
+    if "terrain_seed" in inputs:
+        terr = {k: dict(v) if isinstance(v, dict) else v for k, v in settings.terrain.items()}
+        terr[scen.terrain] = {**terr.get(scen.terrain, {}), "seed": int(inputs["terrain_seed"])}
+        settings = replace(settings, terrain=terr)
+    drv, summary = run_inline_scenario(load_robot(), scen, settings=settings,
+                                       gait=(sim_args(fixed, inputs).gait or "walk"),
+                                       wrap=preview_hook(fixed.get("preview")))
+    summary.pop("timing", None)
+    flatten("sim", summary, row)
+    log = drv.log.arrays()
+    for i, p in enumerate(summary["pushes"]):
+        frac, leg = push_phase(log, p["t"])
+        row[f"phase.{i}.fraction"], row[f"phase.{i}.stance"] = frac, leg
+    row["status"], row["error"] = "ok", None
+    row["survived"] = not summary["fell"]

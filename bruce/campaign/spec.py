@@ -9,6 +9,8 @@ A campaign file is TOML::
     scenario = "walk"         # any bruce sim scenario; bruce sim options may be fixed here
     duration = 6.0
     gait = "walk"
+    model = "full"            # or "rom": the reduced-order walker on the same samples (bruce.campaign.rom_run)
+    preview = 3               # optional: the planner's preview steps N (bruce sim --preview; default the gait set's)
     [sample]                  # uniform ranges [lo, hi]; a fixed value is a one-element list
     push_force = [15.0, 15.0]     # N
     push_angle = [0.0, 360.0]     # deg, heading frame (0 forward, 90 left)
@@ -38,10 +40,11 @@ from typing import Any
 
 import numpy as np
 
-from bruce.campaign.run import build_run_scenario
+from bruce.campaign.rom_run import MODELS, rom_setup
+from bruce.campaign.run import build_run_scenario, sim_args
 from bruce.errors import UserError
 
-FIXED_KEYS = ("scenario", "duration", "gait", "vx", "vy", "yaw_rate", "terrain", "push", "sensor_fault")
+FIXED_KEYS = ("scenario", "duration", "gait", "vx", "vy", "yaw_rate", "terrain", "push", "sensor_fault", "preview")
 """``bruce sim`` options a campaign may fix in ``[campaign]`` (``push``/``sensor_fault``: lists of the CLI specs)."""
 
 FLOAT_SAMPLED = ("push_force", "push_angle", "push_time", "push_duration", "vx", "vy", "yaw_rate", "duration")
@@ -60,7 +63,8 @@ PUSH_DURATION_DEFAULT = 0.1   # s, as bruce sim --push T:F:ANGLE without DUR
 @dataclass(frozen=True)
 class Campaign:
     """A parsed campaign file. ``fixed``: bruce sim options; ``sample``: key -> (lo, hi) (lo == hi: fixed);
-    ``grid``: key -> values; ``digest``: hash of everything that determines the runs' inputs except ``runs``."""
+    ``grid``: key -> values; ``digest``: hash of everything that determines the runs' inputs except ``runs`` (and
+    the ``model``, ``"full"`` or ``"rom"``: a rom campaign's digest differs from the full one's, its samples not)."""
 
     name: str
     seed: int
@@ -71,6 +75,7 @@ class Campaign:
     path: str = ""
     digest: str = ""
     text: str = field(default="", repr=False)
+    model: str = "full"
 
     def grid_points(self) -> list[dict[str, Any]]:
         """Every combination of the ``[grid]`` lists, in file order (one empty point without a grid)."""
@@ -116,6 +121,10 @@ def _check_fixed(path: str, key: str, v: Any) -> Any:
             raise _err(path, f"[campaign] {key}", f"expected a list of strings like bruce sim --{key.replace('_', '-')}, "
                        f"got {v!r}")
         return list(v)
+    if key == "preview":
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise _err(path, "[campaign] preview", f"expected an integer >= 1 (preview steps), got {v!r}")
+        return v
     return _number(path, f"[campaign] {key}", v)
 
 
@@ -135,9 +144,13 @@ def parse_campaign(text: str, path: str = "<campaign>") -> Campaign:
     for name, t in (("sample", sample_t), ("grid", grid_t)):
         if not isinstance(t, dict):
             raise UserError(f"{path}: [{name}] must be a table")
-    bad = sorted(set(c) - {"name", "seed", "runs", *FIXED_KEYS})
+    bad = sorted(set(c) - {"name", "seed", "runs", "model", *FIXED_KEYS})
     if bad:
-        raise _err(path, "[campaign]", f"unknown key {bad[0]!r} (known: name, seed, runs, {', '.join(FIXED_KEYS)})")
+        raise _err(path, "[campaign]", f"unknown key {bad[0]!r} (known: name, seed, runs, model, "
+                   f"{', '.join(FIXED_KEYS)})")
+    model = c.get("model", "full")
+    if model not in MODELS:
+        raise _err(path, "[campaign] model", f"expected one of {', '.join(MODELS)}, got {model!r}")
     name = c.get("name")
     if not isinstance(name, str) or not name or not all(ch.isalnum() or ch in "-_." for ch in name):
         raise _err(path, "[campaign] name", f"expected a non-empty name of letters, digits, - _ . ; got {name!r}")
@@ -195,14 +208,19 @@ def parse_campaign(text: str, path: str = "<campaign>") -> Campaign:
     runs = c.get("runs", n_grid if grid else None)
     if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
         raise _err(path, "[campaign] runs", f"expected an integer >= 1, got {runs!r}")
+    # the model joins the hash only when it is not the full robot: the digests of the files written before it existed
+    # (and of their results folders) stay the same
     canon = json.dumps({"name": name, "seed": seed, "fixed": fixed, "sample": {k: list(v) for k, v in sample.items()},
-                        "grid": grid}, sort_keys=True)
-    camp = Campaign(name, seed, runs, fixed, sample, grid, path, hashlib.sha256(canon.encode()).hexdigest(), text)
+                        "grid": grid, **({"model": model} if model != "full" else {})}, sort_keys=True)
+    camp = Campaign(name, seed, runs, fixed, sample, grid, path, hashlib.sha256(canon.encode()).hexdigest(), text,
+                    model)
     # every grid point must make a valid scenario (unknown scenario/gait/terrain, velocity on a standing scenario):
     # checked here so that a bad file is one line before any worker starts
     for i in range(min(n_grid, runs)):
         try:
-            build_run_scenario(camp.fixed, camp.run_inputs(i))
+            scen = build_run_scenario(camp.fixed, camp.run_inputs(i))
+            if model == "rom":
+                rom_setup(scen, sim_args(camp.fixed, camp.run_inputs(i)).gait or "walk", fixed.get("preview"))
         except UserError as e:
             raise UserError(f"{path}: run {i}: {e}") from None
     return camp

@@ -8,7 +8,7 @@ import os
 import sys
 
 
-from bruce.cli.common import finite_float, gait_name_arg, output_file, run_duration
+from bruce.cli.common import finite_float, gait_name_arg, output_file, positive_int, run_duration
 from bruce.errors import UserError
 from bruce.sim.run_plot import plot_run
 
@@ -111,6 +111,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                        "scenario (inline and lockstep runners).")
     add_scenario_arguments(p, default_runner="lockstep")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of --random-pushes (default 0)")
+    p.add_argument("--preview", type=positive_int, metavar="N", help="the footstep planner plans N preview steps "
+                   "(fig. 4.5: 1, 2, 3; default the gait set's, 3); --runner inline")
     p.set_defaults(func=run)
 
 
@@ -162,6 +164,9 @@ def run(args: argparse.Namespace) -> int:
     from bruce.threads.simrun import build_scenario, run_inline_scenario
 
     scenario = build_scenario(args)
+    preview = getattr(args, "preview", None)
+    if preview is not None and args.runner != "inline":
+        raise UserError("--preview sets the planner of the inline runner: add --runner inline")
     if args.record and args.runner == "inline":
         raise UserError("--record records the blackboard: use --runner lockstep or realtime (inline has none)")
     robot = load_robot()
@@ -176,9 +181,11 @@ def run(args: argparse.Namespace) -> int:
                      + (f", namespace {ns} (bruce shm ls --robot {ns})" if ns else "") + "\n")
     sys.stderr.flush()
     if inline:
+        from bruce.campaign.run import preview_hook
+
         if slow:
             raise UserError("--slow adds work to a process's ticks: use --runner realtime (or lockstep)")
-        drv, summary = run_inline_scenario(robot, scenario, gait=gait, corrupt=corrupt)
+        drv, summary = run_inline_scenario(robot, scenario, gait=gait, corrupt=corrupt, wrap=preview_hook(preview))
         log = drv.log.arrays()
     else:
         from bruce.threads.supervisor import StackSpec, Supervisor
