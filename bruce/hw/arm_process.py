@@ -2,7 +2,9 @@
 
 One cycle (``[dynamixel] rate_hz``, 100 Hz) of :class:`ArmsComponent`: the goals the operator's ``arms_command``
 asks for (``active`` 0, nothing written, or an invalid record: ``robot.toml [arms] hold``), moved toward at most
-``goal_speed_rad_s`` (the arms leave where they hung at enable, and an operator's jump is a slew, not a step), written
+``goal_speed_rad_s`` (the arms leave where they hung at enable, and an operator's jump is a slew, not a step), plus
+the swing offsets from the walking plan and the safe state on the stack's verdict (:mod:`bruce.control.arm_swing`,
+``config/arms.toml``: the simulator's rules, one copy), written
 with one SYNC_WRITE, then one SYNC_READ of position, velocity and current (:meth:`DynamixelArms.cycle`), published
 as an ``arms`` record in the units and joint order of the simulator's (:mod:`bruce.sim.arm_servos`): right arm first,
 shoulder pitch, shoulder roll, elbow; q [rad], dq [rad/s], current [A], tau [N m] = current x stall torque / stall
@@ -35,10 +37,14 @@ from pathlib import Path
 import numpy as np
 
 from bruce.config import RobotConfig, load_robot
+from bruce.control.arm_swing import ArmSafety, ArmSwing, goals_from_command, load_arm_behaviour
 from bruce.hw.backend import HardwareError
 from bruce.hw.dynamixel_driver import DynamixelArms, DynamixelSettings, load_dynamixel
 from bruce.model.arms import ArmsConfig, load_arms
-from bruce.shm.schemas import ARM_JOINTS, ARMS, ARMS_COMMAND, check_record
+from bruce.shm.schemas import ARMS
+
+__all__ = ["ArmSetup", "ArmsComponent", "emulated_dynamixel", "goals_from_command", "open_arms",
+           "start_dynamixel_emulator"]   # goals_from_command: the one rule, bruce.control.arm_swing
 
 
 def emulated_dynamixel(s: DynamixelSettings) -> DynamixelSettings:
@@ -47,15 +53,6 @@ def emulated_dynamixel(s: DynamixelSettings) -> DynamixelSettings:
     reactions themselves are tested with the real settings (tests/hw/test_dynamixel_driver.py)."""
     return dataclasses.replace(s, timeout_margin_s=max(s.timeout_margin_s, 0.05),
                                max_consecutive_misses=max(s.max_consecutive_misses, 20))
-
-
-def goals_from_command(rec: np.void | None, hold: np.ndarray) -> np.ndarray:
-    """The arm goals [rad] (6) an ``arms_command`` record asks for: its six goal fields when ``active`` and valid
-    (in range, finite), else ``hold`` (the simulator's rule, :func:`bruce.sim.arm_servos.goals_from_command`, which
-    this process does not import: it would load MuJoCo and numba for three lines)."""
-    if rec is None or not int(rec["active"]) or check_record(ARMS_COMMAND, rec):
-        return hold
-    return np.array([float(rec[n]) for n in ARM_JOINTS])
 
 
 @dataclass
@@ -147,6 +144,9 @@ class ArmsComponent:
         self.incomplete = 0
         self.tracking_max = 0.0
         self.fault = ""
+        beh = load_arm_behaviour()          # config/arms.toml: the swing and the safe state, the simulator's rules
+        self.swing = ArmSwing(beh.swing, cfg)
+        self.safety = ArmSafety(beh.safe_torque_off)
 
     def start(self) -> dict[str, object]:
         self.report = self.arms.start()
@@ -156,12 +156,21 @@ class ArmsComponent:
         self.report["q_enable"] = m.q.tolist()
         return self.report
 
-    def step(self, cmd: np.void | None) -> np.void:
-        """One cycle: goals from ``cmd`` (an ``arms_command`` record or None), rate-limited, written; the state read
-        back as the ``arms`` record (``tick`` -1: real time; ``t_ns`` the monotonic time of the reading)."""
+    def step(self, cmd: np.void | None, plan: np.void | None = None, verdict: bool = False) -> np.void:
+        """One cycle: goals from ``cmd`` (an ``arms_command`` record or None), rate-limited, plus the swing offsets
+        from ``plan`` (the walking plan or None, :class:`~bruce.control.arm_swing.ArmSwing`; not rate-limited: the
+        swing has its own slew), written; the state read back as the ``arms`` record (``tick`` -1: real time;
+        ``t_ns`` the monotonic time of the reading). ``verdict``: the stack's damping verdict (the supervisor's
+        damp, a latched e-stop): the safe state, latched (:class:`~bruce.control.arm_swing.ArmSafety`: torque off
+        on every arm servo, or the goals frozen where the arms are)."""
         target = np.clip(goals_from_command(cmd, self.hold), self.arms.lower, self.arms.upper)
         self.goal = self.goal + np.clip(target - self.goal, -self.max_step, self.max_step)
-        m = self.arms.cycle(self.goal)
+        wanted = np.clip(self.goal + self.swing.step(plan, 1.0 / self.rate_hz), self.arms.lower, self.arms.upper)
+        if self.safety.update(verdict, self.rec["q"] if self.cycles else self.goal) and not self.safety.torque_on \
+                and self.arms.enabled:
+            self.arms.torque_off()
+        goal = self.safety.goals(wanted)
+        m = self.arms.cycle(goal if self.safety.torque_on else None)
         self.cycles += 1
         if not m.fresh.all():
             self.incomplete += 1
@@ -171,10 +180,10 @@ class ArmsComponent:
         r["tick"], r["t_ns"] = -1, m.t_ns
         r["q"], r["dq"], r["current"] = m.q, m.dq, m.current
         r["tau"] = m.current * self.nm_per_amp
-        r["q_goal"] = self.goal
+        r["q_goal"] = goal
         r["torque_on"] = int(self.arms.enabled)
         if self.arms.enabled and m.fresh.all() and self.cycles > self.rate_hz:   # after the first second's ramp
-            self.tracking_max = max(self.tracking_max, float(np.max(np.abs(m.q - self.goal))))
+            self.tracking_max = max(self.tracking_max, float(np.max(np.abs(m.q - goal))))
         return r
 
     def stop(self) -> None:
@@ -184,6 +193,7 @@ class ArmsComponent:
         """The process's part of the run summary: start report, health (bus counters, misses, hardware errors,
         temperatures, fault), cycles, incomplete cycles, the largest |q - q_goal| after the first second."""
         return {"start": self.report, "health": self.arms.health(), "cycles": self.cycles,
-                "incomplete_cycles": self.incomplete, "fault": self.fault or None,
+                "incomplete_cycles": self.incomplete, "fault": self.fault or None, "swing": self.swing.p.enabled,
+                "swing_max_rad": self.swing.max_abs, "safe": self.safety.safe,
                 "max_tracking_error_rad": self.tracking_max if self.cycles else math.nan}
 

@@ -30,9 +30,12 @@ import numpy as np
 from numba import njit
 
 from bruce.config import RobotConfig, load_toml, number
+from bruce.control.arm_swing import goals_from_command
 from bruce.errors import ConfigError
 from bruce.model.arms import N_ARM_JOINTS, ArmsConfig, load_arms
-from bruce.shm.schemas import ARM_JOINTS, ARMS_COMMAND, check_record
+
+# goals_from_command is the one rule of bruce.control.arm_swing (the arms process uses it too), re-exported
+__all__ = ["ArmServos", "goals_from_command", "load_servo_gain"]
 
 
 def load_servo_gain(path: str = "hardware") -> tuple[float, float]:
@@ -76,6 +79,7 @@ class ArmServos:
         self.damping = s.back_emf_damping                          # N m s/rad
         self.lower, self.upper = arms.lower, arms.upper
         self.goal = arms.hold.copy()
+        self.torque_on = True     # False: no drive (the arms' safe state, bruce.control.arm_swing.ArmSafety)
         self.pwm = np.zeros(N_ARM_JOINTS)
         self.tau_drive = np.zeros(N_ARM_JOINTS)
         self._pwm_to_tau = s.stall_torque / s.pwm_limit
@@ -115,7 +119,13 @@ class ArmServos:
         data.qvel[self.dadr] = 0.0
 
     def apply(self, data: mujoco.MjData) -> None:
-        """Write the motors' drive torque for the next physics step (the back-EMF is the joints' damping)."""
+        """Write the motors' drive torque for the next physics step (the back-EMF is the joints' damping); zero
+        with the torque off (the back-EMF damping stays: not modelled away, see the module)."""
+        if not self.torque_on:
+            self.pwm[:] = 0.0
+            self.tau_drive[:] = 0.0
+            data.ctrl[self.aid] = 0.0
+            return
         if data is not self._data:
             self._bind(data)
         if self._q is None or self._ctrl is None:   # not consecutive (a hand-written model): indexed copies
@@ -134,13 +144,3 @@ class ArmServos:
         dq = data.qvel[self.dadr].copy()
         tau = self.tau_drive - self.damping * dq
         return q, dq, tau / self.arms.servo.torque_constant, tau
-
-
-
-def goals_from_command(rec: np.void | None, hold: np.ndarray) -> np.ndarray:
-    """The arm goals [rad] (6) an ``arms_command`` record asks for: its six goal fields when ``active`` and valid
-    (:func:`bruce.shm.schemas.check_record`: in range, finite), else ``hold`` (nothing written yet, ``active`` 0, or
-    a bad record: the arms keep the configured posture rather than follow a NaN)."""
-    if rec is None or not int(rec["active"]) or check_record(ARMS_COMMAND, rec):
-        return hold
-    return np.array([float(rec[n]) for n in ARM_JOINTS])

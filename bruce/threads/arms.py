@@ -8,7 +8,9 @@ scheduling of ``config/runtime.toml`` (role ``arms``: no entry, so the normal sc
 balance path, their servos hold their goals by themselves).
 
 Writes ``arms`` every cycle; reads ``arms_command`` (the operator's goals, created by the supervisor; attached
-lazily, never waited for: without it the arms hold ``robot.toml [arms] hold``). The driver's own fault (a hardware
+lazily, never waited for: without it the arms hold ``robot.toml [arms] hold``), ``plan`` (the arm swing while
+walking when ``config/arms.toml [swing] enabled``) and the verdict (``supervisor.damp`` or the e-stop latch: the
+arms' safe state, ``[safe]``, the simulator's rule: :mod:`bruce.control.arm_swing`). The driver's own fault (a hardware
 error status: torque off on every arm servo, or a silent servo) is raised as the process's fault, kind ``device``,
 with the driver's one line: ``bruce shm ls`` and the run summary's ``faults`` name it; the legs are not damped for it
 (:func:`bruce.threads.overrun.safe_action` does not act on it). It keeps publishing the arms' state (torque_on 0).
@@ -28,6 +30,8 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
+
 from bruce.config import load_robot, load_runtime
 from bruce.errors import UserError
 from bruce.hw.arm_process import ArmsComponent, open_arms
@@ -36,45 +40,66 @@ from bruce.jsonout import to_jsonable
 from bruce.model.arms import load_arms
 from bruce.shm import Segment
 from bruce.shm.errors import ShmError
-from bruce.shm.schemas import ARMS, ARMS_COMMAND
+from bruce.shm.estop import EstopMonitor
+from bruce.shm.schemas import ARMS, get_schema
 from bruce.threads.loop import LoopHealth, RealtimeClock, parent_alive
 from bruce.threads.overrun import FaultKind
 from bruce.threads.process import set_parent_death_signal
 from bruce.threads.rt import apply_realtime, normal_scheduling
 
-_ATTACH_EVERY = 100     # cycles between attempts to attach arms_command while it does not exist (a syscall each)
+_ATTACH_EVERY = 100     # cycles between attempts to attach an input while it does not exist (a syscall each)
+_INPUTS = ("arms_command", "plan", "supervisor")
+
+
+def _verdict(ins: dict[str, Segment], latch: EstopMonitor) -> bool:
+    """The stack's damping verdict for the arms: the supervisor's latched ``damp`` (a fall, an overrun on the torque
+    path, a foreign segment) or the e-stop latch (the hardware driver's two sources, :mod:`bruce.threads.hardware`)."""
+    sup = ins.get("supervisor")
+    if sup is not None:
+        rec, seq, _ = sup.read()
+        if seq and int(rec["damp"]):
+            return True
+    return latch.active()
 
 
 def drive_arms(comp: ArmsComponent, ns: str, health: LoopHealth, stop, duration: float | None, out: Segment,
                ins: dict[str, Segment]) -> None:
-    """One arm cycle per deadline until ``stop()`` or ``duration`` [s]."""
-    clock = RealtimeClock(comp.rate_hz)
-    t_start = time.monotonic_ns()
-    t_end = None if not duration else t_start + int(duration * 1e9)
-    k = 0
-    clock.start()
-    while not stop():
-        t0 = time.monotonic_ns()
-        if t_end is not None and t0 >= t_end:
-            break
-        if "arms_command" not in ins and k % _ATTACH_EVERY == 0:
-            try:
-                ins["arms_command"] = Segment.attach("arms_command", ARMS_COMMAND, namespace=ns)
-                health.watch([out, *ins.values()])
-            except ShmError:
-                pass
-        cmd = None
-        seg = ins.get("arms_command")
-        if seg is not None:
-            rec, seq, _ = seg.read()
-            cmd = rec if seq else None
-        rec = comp.step(cmd)
-        out.write(rec, t_ns=int(rec["t_ns"]))
-        if comp.fault and health.fault == FaultKind.NONE:
-            health.raise_fault(FaultKind.DEVICE, time.monotonic_ns() - t_start, comp.fault)
-        health.account(t0, time.monotonic_ns(), k, time.monotonic_ns() - t_start)
-        k += 1
-        clock.wait()
+    """One arm cycle per deadline until ``stop()`` or ``duration`` [s]. Inputs attached lazily, never waited for:
+    ``arms_command`` (the operator's goals), ``plan`` (the swing, config/arms.toml), ``supervisor`` and the e-stop
+    latch (the verdict: the arms' safe state)."""
+    latch = EstopMonitor(ns)
+    try:
+        clock = RealtimeClock(comp.rate_hz)
+        t_start = time.monotonic_ns()
+        t_end = None if not duration else t_start + int(duration * 1e9)
+        k = 0
+        clock.start()
+        while not stop():
+            t0 = time.monotonic_ns()
+            if t_end is not None and t0 >= t_end:
+                break
+            for j, name in enumerate(_INPUTS):
+                if name not in ins and k % _ATTACH_EVERY == j:
+                    try:
+                        ins[name] = Segment.attach(name, get_schema(name), namespace=ns)
+                        health.watch([out, *ins.values()])
+                    except ShmError:
+                        pass
+            got: dict[str, np.void | None] = {"arms_command": None, "plan": None}
+            for name in got:
+                seg = ins.get(name)
+                if seg is not None:
+                    rec, seq, _ = seg.read()
+                    got[name] = rec if seq else None
+            rec = comp.step(got["arms_command"], got["plan"], _verdict(ins, latch))
+            out.write(rec, t_ns=int(rec["t_ns"]))
+            if comp.fault and health.fault == FaultKind.NONE:
+                health.raise_fault(FaultKind.DEVICE, time.monotonic_ns() - t_start, comp.fault)
+            health.account(t0, time.monotonic_ns(), k, time.monotonic_ns() - t_start)
+            k += 1
+            clock.wait()
+    finally:
+        latch.close()
 
 
 def run(args: argparse.Namespace) -> int:

@@ -16,12 +16,12 @@ from typing import Mapping
 import numpy as np
 
 from bruce.config import RobotConfig
+from bruce.control.arm_swing import ArmSafety, ArmSwing, goals_from_command, load_arm_behaviour
 from bruce.control.dcm.params import load_gait
 from bruce.control.gaits import gait_id
 from bruce.enums import Source, UserMode
 from bruce.model.structure import CONTACT_POINTS
 from bruce.shm.schemas import ARMS, JOINTS, SENSE, USER
-from bruce.sim.arm_servos import goals_from_command
 from bruce.sim.driver import MujocoDriver
 from bruce.sim.metrics import Metrics
 from bruce.sim.scenario import Scenario
@@ -95,8 +95,12 @@ class SimDriverComponent(Component):
         self.user = USER.zeros()
         self.arms = ARMS.zeros()
         self.arm_tracking_max = 0.0   # max |q - q_goal| of any arm joint over the published ticks [rad]
+        self.arm_swing: ArmSwing | None = None
         if self.drv.arms is not None:   # arm bodies (issue 25): their state is published; goals from the
             self.outputs = (*self.outputs, "arms")   # `arms_command` record when one is among the inputs
+            beh = load_arm_behaviour()   # + the swing from the plan, the safe state on the verdict (config/arms.toml)
+            self.arm_swing = ArmSwing(beh.swing, self.drv.arms.arms)
+            self.arm_safety = ArmSafety(beh.safe_torque_off)
         gait = load_gait("bruce.walk")
         self.metrics = Metrics(gait.com_height, scenario.pushes if scenario else (), self.drv.ground_height)
         self.log = TrajectoryLog()
@@ -138,7 +142,7 @@ class SimDriverComponent(Component):
         out = {"joints": j, "sense": s}
         if d.arms is not None:
             a = self.arms
-            a["tick"], a["t_ns"], a["torque_on"] = tick, t_ns, 1
+            a["tick"], a["t_ns"], a["torque_on"] = tick, t_ns, int(d.arms.torque_on)
             a["q"], a["dq"], a["current"], a["tau"] = d.arms.read(d.data)
             a["q_goal"] = d.arms.goal
             out["arms"] = a
@@ -178,7 +182,11 @@ class SimDriverComponent(Component):
             d.seesaw_target = a
             d.data.mocap_quat[0] = (np.cos(0.5 * a), 0.0, np.sin(0.5 * a), 0.0)   # pitch about world y
         if d.arms is not None:
-            d.arms.set_goal(goals_from_command(inputs.get("arms_command"), d.arms.arms.hold))
+            sw = self.arm_swing.step(inputs.get("plan"), self.settings.control_dt)
+            wanted = goals_from_command(inputs.get("arms_command"), d.arms.arms.hold) + sw
+            self.arm_safety.update(force_damping, d.data.qpos[d.arms.qadr])   # the verdict: safe state, latched
+            d.arms.set_goal(self.arm_safety.goals(wanted))
+            d.arms.torque_on = self.arm_safety.torque_on
         d.step()
         damping = d.damping_since is not None
         if damping and not self._was_damping:
@@ -193,8 +201,13 @@ class SimDriverComponent(Component):
         return self._publish(tick)
 
     def arms_summary(self) -> dict[str, float] | None:
-        """``{"max_tracking_error_rad"}`` of the run's arm servos (None with lumped arms), for the run summary."""
-        return None if self.drv.arms is None else {"max_tracking_error_rad": self.arm_tracking_max}
+        """The run's arm servos for the run summary (None with lumped arms): ``max_tracking_error_rad``, ``swing``
+        (config/arms.toml [swing] enabled), ``swing_max_rad`` (largest swing offset), ``safe`` (the safe state was
+        entered)."""
+        if self.drv.arms is None or self.arm_swing is None:
+            return None
+        return {"max_tracking_error_rad": self.arm_tracking_max, "swing": self.arm_swing.p.enabled,
+                "swing_max_rad": self.arm_swing.max_abs, "safe": self.arm_safety.safe}
 
     def command_counters(self) -> dict[str, object]:
         """What the command interpretation saw (received, accepted, rejected per cause, stale/damping cycles)."""

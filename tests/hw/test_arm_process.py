@@ -110,6 +110,32 @@ def test_the_component_slews_to_the_goals_publishes_the_sim_units_and_faults_on_
         assert emu.error is None
 
 
+def test_the_component_swings_from_the_plan_and_turns_the_torque_off_on_the_verdict(robot):
+    from bruce.control.arm_swing import ArmSwing
+    from bruce.shm.schemas import PLAN
+
+    cfg = load_arms(robot)
+    s = dataclasses.replace(load_dynamixel(robot=robot), timeout_margin_s=0.05, max_consecutive_misses=50)
+    with DynamixelChainEmulator(s.ids) as emu:
+        comp = ArmsComponent(DynamixelArms(s, emu.port), cfg)
+        comp.start()
+        comp.goal = cfg.hold.copy()                         # past the enable ramp
+        comp.swing = ArmSwing(dataclasses.replace(comp.swing.p, enabled=True, rate_limit_rad_s=1e3), cfg)
+        plan = PLAN.zeros()
+        plan["stance_leg"], plan["p_w_stance"][:2], plan["p_w_swing_ref"][:2] = 1, (0.0, 0.08), (0.03, -0.08)
+        rec = comp.step(None, plan)
+        off = rec["q_goal"] - cfg.hold                      # the simulator's rule: right foot ahead, right arm back
+        assert off[0] == pytest.approx(-comp.swing.p.gain_rad_per_m * 0.03) and off[3] == pytest.approx(off[0])
+        assert rec["torque_on"] == 1
+        rec = comp.step(None, plan, verdict=True)
+        assert rec["torque_on"] == 0 and all(emu.servo(i).get("torque_enable") == 0 for i in s.ids)
+        rec = comp.step(None, plan)                         # latched
+        assert rec["torque_on"] == 0 and comp.summary()["safe"] and not comp.fault
+        comp.stop()
+        comp.arms.close()
+        assert emu.error is None
+
+
 def test_the_start_up_survives_lost_and_corrupted_replies(robot):
     """With replies dropped and corrupted (as --inject does in the emulated stack) the servos are still configured
     and enabled: a lost reply at start-up is retried, not a broken servo."""

@@ -126,6 +126,29 @@ def test_the_sim_driver_publishes_the_arm_state_and_follows_the_arms_command(bod
         seg.close(unlink=True)
 
 
+def test_the_sim_driver_swings_the_arms_from_the_plan_and_goes_limp_on_the_verdict(bodies):
+    from bruce.control.arm_swing import ArmSwing, load_arm_behaviour
+    from bruce.shm.schemas import PLAN
+
+    comp = SimDriverComponent(bodies, load_sim_settings(), None)
+    comp.start()
+    swing = dataclasses.replace(load_arm_behaviour().swing, enabled=True, rate_limit_rad_s=1e3)
+    comp.arm_swing = ArmSwing(swing, comp.drv.arms.arms)
+    plan = PLAN.zeros()
+    plan["stance_leg"], plan["p_w_stance"][:2], plan["p_w_swing_ref"][:2] = 1, (0.0, 0.08), (0.03, -0.08)
+    inputs = {"command_joints": None, "state": None, "plan": plan}
+    hold = comp.drv.arms.arms.hold
+    out = comp.step(1, comp.t, inputs, written_ns={"command_joints": 0}, now_ns=int(round(comp.t * 1e9)))
+    off = out["arms"]["q_goal"] - hold
+    assert off[0] == pytest.approx(-swing.gain_rad_per_m * 0.03) and off[3] == pytest.approx(off[0])   # right arm back
+    assert out["arms"]["torque_on"] == 1 and not comp.arms_summary()["safe"]
+    for k in range(2, 12):                                  # the verdict (a fall, damp, e-stop): torque off, latched
+        out = comp.step(k, comp.t, inputs, written_ns={"command_joints": 0}, now_ns=int(round(comp.t * 1e9)),
+                        force_damping=k < 4)
+    assert out["arms"]["torque_on"] == 0 and not comp.drv.data.ctrl[comp.drv.arms.aid].any()
+    assert comp.arms_summary()["safe"] and comp.arms_summary()["swing_max_rad"] == pytest.approx(abs(off[0]))
+
+
 def test_the_run_summary_reports_the_arm_tracking_error_only_with_arm_bodies(robot, bodies):
     from bruce.sim.scenario import scenario, with_overrides
     from bruce.threads.simrun import run_inline_scenario
