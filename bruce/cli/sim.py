@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+from dataclasses import replace
 
 
 from bruce.cli.common import finite_float, gait_name_arg, output_file, positive_int, run_duration
@@ -113,6 +114,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of --random-pushes (default 0)")
     p.add_argument("--preview", type=positive_int, metavar="N", help="the footstep planner plans N preview steps "
                    "(fig. 4.5: 1, 2, 3; default the gait set's, 3); --runner inline")
+    p.add_argument("--realism", choices=("on", "off"), help="the realistic sim (IMU noise and bias drift, encoder "
+                   "quantization, a bus cycle of latency, per-motor torque limits, a perturbed plant: config/sim.toml "
+                   "[realism]) on or off (default: its 'enabled')")
     p.set_defaults(func=run)
 
 
@@ -164,6 +168,8 @@ def run(args: argparse.Namespace) -> int:
     from bruce.threads.simrun import build_scenario, run_inline_scenario
 
     scenario = build_scenario(args)
+    if getattr(args, "realism", None):     # to the driver, in whichever process it runs
+        scenario = replace(scenario, extra={**scenario.extra, "realism": args.realism})
     preview = getattr(args, "preview", None)
     if preview is not None and args.runner != "inline":
         raise UserError("--preview sets the planner of the inline runner: add --runner inline")

@@ -11,7 +11,10 @@ loop:
 - ``MODE_PD``: ``tau = tau_ff + kp (q_ref - q) + kd (dq_ref - dq)`` (BEAR "force" mode)
 - damping (``MODE_DAMPING``, a stale command, none yet, or forced): ``tau = -damping_kd * dq``
 
-clamped to ``robot.actuators.torque_max``. All joint quantities are DH joint space (package docstring).
+clamped to ``robot.actuators.torque_max`` (and, with the realism's ``motor_limits``, per BEAR motor in actuator
+space: :func:`bruce.sim.realism.clip_motor_torques`). With the realism's ``perturbed_plant`` the MuJoCo model is
+built from a perturbed copy of ``robot`` (:func:`bruce.sim.realism.plant`); everything else the driver does (stand
+pose, foot switches, limits) uses the nominal ``robot``. All joint quantities are DH joint space (package docstring).
 Pushes are applied at the centre of mass of their link (torso by default, :mod:`bruce.sim.push`), horizontal in the
 heading frame (0 deg forward, 90 deg left).
 
@@ -33,7 +36,7 @@ from bruce.model.mjcf import build_mjcf
 from bruce.model.structure import CONTACT_POINTS
 from bruce.sim.arm_servos import ArmServos
 from bruce.sim.push import PUSH_BODIES, Push, push_bodies, push_forces  # Push re-exported: bruce.sim.driver.Push
-from bruce.sim.realism import Realism, load_realism
+from bruce.sim.realism import Realism, RealismParams, clip_motor_torques, load_realism, motor_torque_max, plant
 from bruce.sim.settings import SimSettings
 from bruce.sim.terrain import terrain_model
 
@@ -50,14 +53,20 @@ class MujocoDriver:
     """Owns a MuJoCo model and data; produces sensor readings, applies joint commands."""
 
     def __init__(self, robot: RobotConfig, settings: SimSettings, terrain: str = "flat",
-                 pushes: tuple[Push, ...] = ()) -> None:
+                 pushes: tuple[Push, ...] = (), realism: RealismParams | None = None) -> None:
         self.robot = robot
         self.settings = settings
+        # sensor noise, quantization, latency, motor limits, perturbed plant ([realism] unless given; off: unchanged)
+        self.realism = Realism(load_realism() if realism is None else realism)
+        self.plant_robot, plant_joints = plant(robot, self.realism.p)
         tr = terrain_model(terrain, settings.terrain)
         self.ground_height = tr.ground_height
-        self.xml = build_mjcf(robot, timestep=settings.timestep, contact_solref=settings.contact_solref,
+        self.xml = build_mjcf(self.plant_robot, timestep=settings.timestep, contact_solref=settings.contact_solref,
                               **tr.mjcf_kwargs())
         self.model = mujoco.MjModel.from_xml_string(self.xml)
+        if plant_joints is not None:     # the leg joints' dofs are 6..15 (after the free joint), package order
+            for k, v in plant_joints.items():
+                getattr(self.model, f"dof_{k}")[6:16] = v
         self.data = mujoco.MjData(self.model)
         self.terrain = terrain
         self.pushes = tuple(sorted(pushes, key=lambda p: p.t))
@@ -87,6 +96,10 @@ class MujocoDriver:
         d = self.data
         self._q, self._dq, self._ctrl = d.qpos[7:17], d.qvel[6:16], d.ctrl[:10]
         self._tau_tmp = np.zeros(10)
+        self._motor_limits = self.realism.motor_limits
+        self._motor_max = motor_torque_max(robot)
+        self._kappa = np.zeros(10)
+        self.motor_clipped = 0            # physics steps in which a motor limit clipped the applied torques
         self._acc, self._gyr = d.sensordata[self._acc_adr], d.sensordata[self._gyr_adr]
         self._p_wb, self._R_wb = d.qpos[:3], d.xmat[self._base].reshape(3, 3)
         self._v_wb, self._w_bb, self._com = d.qvel[:3], d.qvel[3:6], d.subtree_com[self._base]
@@ -102,7 +115,6 @@ class MujocoDriver:
         self.damping_since: float | None = None   # sim time the driver entered damping (None while commanded)
         self.diverged: tuple[float, str] | None = None   # (sim time, MuJoCo's message) once the physics diverged
         self.seesaw_target = 0.0
-        self.realism = Realism(load_realism())   # sensor noise, quantization, latency ([realism]; off: unchanged)
         self.arms = ArmServos.attach(self.model, robot)   # the arm servos (issue 25); None with lumped arms
         self.reset()
 
@@ -182,6 +194,8 @@ class MujocoDriver:
                 return
             t_before = d.time
             self.action.torque(self._q, self._dq, out=tau, tmp=self._tau_tmp)   # tau_applied: the applied torque
+            if self._motor_limits and clip_motor_torques(tau, self._motor_max, self._kappa):
+                self.motor_clipped += 1
             ctrl[:] = tau
             if self._seesaw:
                 d.ctrl[10] = self.seesaw_target

@@ -16,6 +16,21 @@ Encoders
     the motor-side resolution maps to a comparable joint resolution).
 Command latency
     ``latency_cycles`` driver ticks between a command's arrival and its application (one bus cycle on the robot).
+Per-motor torque limits (``motor_limits``)
+    The BEARs limit their own current, not the joints' torques: the hip roll and pitch are driven together through a
+    differential and the knee and ankle through a linkage (:mod:`bruce.model.actuator`), so a joint torque within
+    ``torque_max`` can need more than a motor gives, and two joints can together ask one motor for too much. Each
+    physics step the applied joint torques are mapped to motor torques (``kappa = V^T tau``), clipped per motor to
+    ``min(torque_max, torque_constant * iq_clamp)`` (the BEAR's peak torque and the host's current clamp,
+    ``robot.toml [actuators]``: what :class:`bruce.hw.bear_driver.BearBackend` sends) and mapped back. The per-joint
+    clamp of the command interpretation stays (the hardware driver has it too).
+Perturbed plant (``perturbed_plant``)
+    The simulated robot is not the controllers' model: the MuJoCo model is generated from
+    :func:`bruce.sysid.perturb.perturb_robot` of ``plant_seed`` (masses x U(1 +- ``plant_mass_frac``), COMs moved
+    ``plant_com_shift`` [m], principal second moments x log-U(``plant_inertia_range``)) and its leg joints get
+    :func:`bruce.sysid.perturb.perturb_joints` of the same seed (armature x U(1 +- ``plant_armature_frac``), viscous
+    damping [N m s/rad] and dry friction [N m] uniform in ``plant_damping_range`` / ``plant_friction_range``; the
+    nominal model has neither). The controllers keep the nominal ``robot.toml``.
 
 Frames: the IMU frame is the base frame; joint quantities are DH joint space. The random numbers come from their own
 generator (``seed``), so a run with realism is deterministic and the ideal run is unchanged.
@@ -28,10 +43,13 @@ from dataclasses import dataclass
 from typing import Any, Generic, TypeVar
 
 import numpy as np
+from numba import njit
 
 from bruce import G0
-from bruce.config import load_toml
-from bruce.errors import ConfigError
+from bruce.config import RobotConfig, load_toml
+from bruce.errors import ConfigError, UserError
+from bruce.model.actuator import actuator_from_joint_torque, joint_from_actuator_torque
+from bruce.sysid.perturb import perturb_joints, perturb_robot
 
 T = TypeVar("T")
 
@@ -42,6 +60,8 @@ class RealismParams:
     imu: bool = True
     encoders: bool = True
     latency: bool = True
+    motor_limits: bool = True
+    perturbed_plant: bool = True
     accel_density: float = 0.0      # ug/sqrt(Hz)
     gyro_density: float = 0.0       # mdps/sqrt(Hz)
     imu_bandwidth_hz: float = 1.0
@@ -54,6 +74,13 @@ class RealismParams:
     encoder_period: float = 0.0005  # s
     latency_cycles: int = 1
     seed: int = 0
+    plant_seed: int = 0
+    plant_mass_frac: float = 0.0
+    plant_com_shift: float = 0.0                       # m
+    plant_inertia_range: tuple[float, float] = (1.0, 1.0)
+    plant_armature_frac: float = 0.0
+    plant_damping_range: tuple[float, float] = (0.0, 0.0)    # N m s/rad
+    plant_friction_range: tuple[float, float] = (0.0, 0.0)   # N m
 
     @property
     def accel_std(self) -> float:
@@ -78,10 +105,19 @@ def parse_realism(d: dict[str, Any], **overrides: Any) -> RealismParams:
     missing = sorted(known - set(d))
     if bad or missing:
         raise ConfigError(f"sim.toml [realism]: unknown keys {bad}, missing keys {missing}")
+    d = {**d, **overrides}
     try:
-        p = RealismParams(**{**d, **overrides})
-    except TypeError as e:
+        for k in ("plant_inertia_range", "plant_damping_range", "plant_friction_range"):
+            lo, hi = (float(x) for x in d[k])
+            if not 0 <= lo <= hi or (k == "plant_inertia_range" and lo <= 0):
+                raise ValueError(f"{k} must be [lo, hi] with 0 <= lo <= hi (inertia: lo > 0), got {d[k]}")
+            d[k] = (lo, hi)
+        p = RealismParams(**d)
+    except (TypeError, ValueError) as e:
         raise ConfigError(f"sim.toml [realism]: {e}") from None
+    if not 0 <= p.plant_mass_frac < 1 or not 0 <= p.plant_armature_frac < 1 or p.plant_com_shift < 0:
+        raise ConfigError("sim.toml [realism]: plant_mass_frac and plant_armature_frac in [0, 1), "
+                          "plant_com_shift >= 0")
     if p.imu_bandwidth_hz <= 0 or p.imu_average < 1 or p.encoder_bits < 1 or p.encoder_period <= 0 \
             or p.latency_cycles < 0 or min(p.accel_density, p.gyro_density, p.accel_lsb, p.gyro_lsb,
                                            p.accel_bias_walk, p.gyro_bias_walk) < 0:
@@ -90,12 +126,61 @@ def parse_realism(d: dict[str, Any], **overrides: Any) -> RealismParams:
     return p
 
 
-def load_realism(path: str | None = None, **overrides: Any) -> RealismParams:
-    """``[realism]`` of config/sim.toml (or ``path``)."""
+def load_realism(path: str | None = None, switch: str | None = None, **overrides: Any) -> RealismParams:
+    """``[realism]`` of config/sim.toml (or ``path``); ``switch`` ``"on"`` / ``"off"`` overrides ``enabled``
+    (``bruce sim --realism``, carried to the driver process in the scenario's ``extra["realism"]``)."""
     d = load_toml(path or "sim")
     if "realism" not in d:
         raise ConfigError("sim.toml: missing [realism] table")
+    if switch is not None:
+        overrides = {**overrides, "enabled": realism_switch(switch)}
     return parse_realism(dict(d["realism"]), **overrides)
+
+
+SWITCH = {"on": True, "off": False}
+
+
+def realism_switch(text: str) -> bool:
+    """``on`` / ``off`` -> ``enabled`` (anything else: a :class:`UserError`)."""
+    if text not in SWITCH:
+        raise UserError(f"--realism: expected on or off, got {text!r}")
+    return SWITCH[text]
+
+
+def motor_torque_max(robot: RobotConfig) -> float:
+    """Per-motor torque limit [N m]: the BEAR's peak torque and the host's current clamp (Kt * iq_clamp)."""
+    a = robot.actuators
+    return min(a.torque_max, a.torque_constant * a.iq_clamp)
+
+
+@njit(cache=True)
+def clip_motor_torques(tau, limit, kappa):
+    """Clip the DH joint torques ``tau`` (10, right leg first) in place so that every motor torque
+    ``kappa = V^T tau`` lies in ``+-limit`` [N m]; ``kappa`` (10) is scratch and ends as the clipped motor torques.
+    Unchanged (bit for bit) when no motor is over its limit."""
+    actuator_from_joint_torque(tau, kappa)
+    over = False
+    for i in range(10):
+        if kappa[i] > limit:
+            kappa[i] = limit
+            over = True
+        elif kappa[i] < -limit:
+            kappa[i] = -limit
+            over = True
+    if over:
+        joint_from_actuator_torque(kappa, tau)
+    return over
+
+
+def plant(robot: RobotConfig, p: RealismParams) -> tuple[RobotConfig, dict[str, np.ndarray] | None]:
+    """The simulated robot's config and leg-joint truth (``armature``, ``damping``, ``frictionloss``; 10 each,
+    package order) for ``p``: the nominal ``robot`` and ``None`` unless the perturbed plant is on."""
+    if not (p.enabled and p.perturbed_plant):
+        return robot, None
+    true = perturb_robot(robot, p.plant_seed, p.plant_mass_frac, p.plant_com_shift, p.plant_inertia_range)
+    joints = perturb_joints(robot, p.plant_seed, p.plant_armature_frac, p.plant_damping_range,
+                            p.plant_friction_range)
+    return true, joints
 
 
 def _quantize(x: np.ndarray, lsb: float) -> np.ndarray:
@@ -129,6 +214,11 @@ class Realism:
     @property
     def on(self) -> bool:
         return self.p.enabled
+
+    @property
+    def motor_limits(self) -> bool:
+        """Whether the driver clips the applied torques per motor (:func:`clip_motor_torques`)."""
+        return self.p.enabled and self.p.motor_limits
 
     def imu(self, acc: np.ndarray, gyr: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
         """The IMU sample ``dt`` [s] after the previous one, from the true specific force [m/s^2] and rate [rad/s]

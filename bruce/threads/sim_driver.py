@@ -24,6 +24,7 @@ from bruce.model.structure import CONTACT_POINTS
 from bruce.shm.schemas import ARMS, JOINTS, SENSE, USER
 from bruce.sim.driver import MujocoDriver
 from bruce.sim.metrics import Metrics
+from bruce.sim.realism import load_realism
 from bruce.sim.scenario import Scenario
 from bruce.sim.settings import SimSettings
 from bruce.threads.component import Component
@@ -87,7 +88,8 @@ class SimDriverComponent(Component):
         self.scenario = scenario
         self.rate_hz = float(round(1.0 / settings.control_dt))   # its loop's rate: the physics' control rate [Hz]
         self.drv = MujocoDriver(robot, settings, terrain=scenario.terrain if scenario else "flat",
-                                pushes=scenario.pushes if scenario else ())
+                                pushes=scenario.pushes if scenario else (),   # extra["realism"]: bruce sim --realism
+                                realism=load_realism(switch=scenario.extra.get("realism") if scenario else None))
         if scenario is None:
             self.outputs = ("joints", "sense")
         self.joints = JOINTS.zeros()
