@@ -164,6 +164,7 @@ def run(args: argparse.Namespace) -> int:
     import json
 
     from bruce.cli.common import to_jsonable
+    from bruce.cli.compiling import install_compile_notice
     from bruce.config import load_robot
     from bruce.threads.simrun import build_scenario, run_inline_scenario
 
@@ -186,6 +187,7 @@ def run(args: argparse.Namespace) -> int:
                      f"{'inline' if inline else args.runner}"
                      + (f", namespace {ns} (bruce shm ls --robot {ns})" if ns else "") + "\n")
     sys.stderr.flush()
+    notice = install_compile_notice("bruce sim")   # a line while the first run compiles (nothing once cached)
     if inline:
         from bruce.campaign.run import preview_hook
 
@@ -206,6 +208,7 @@ def run(args: argparse.Namespace) -> int:
             print(json.dumps(to_jsonable(summary)) if args.json else "interrupted" if res.interrupted else
                   "stopped on a fault: " + "; ".join(f"{f['process']}: {f['reason']}" for f in summary["faults"]))
             return 0 if res.interrupted else 1
+    notice.finish()
     plot = args.plot
     if plot is None and scenario.name == "demo" and not args.json:
         plot = "bruce-sim.png"
