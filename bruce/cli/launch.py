@@ -136,7 +136,8 @@ def run_sim(args: argparse.Namespace) -> int:
         print("stopped: every process ended, " + (f"segments left: {', '.join(left)}" if left else
                                                   "every segment was removed")
               + (f"; run folder kept: {res.run_dir}" if res.run_dir else ""), file=sys.stderr)
-        return 0
+        # README "Exit codes": Ctrl-C is how a stack without a scenario ends (0); a scenario cut short is 130
+        return 130 if res.interrupted and sc is not None else 0
     if "fell" not in summary:    # the driver stopped on a fault it named (#19): no trajectory to summarise
         print(json.dumps(to_jsonable(summary)) if args.json else "stopped on a fault: " + "; ".join(
             f"{f['process']}: {f['reason']}" for f in summary["faults"]))

@@ -207,7 +207,7 @@ def run(args: argparse.Namespace) -> int:
         if "fell" not in summary:   # interrupted, or the driver stopped on a fault it named (#19): no trajectory
             print(json.dumps(to_jsonable(summary)) if args.json else "interrupted" if res.interrupted else
                   "stopped on a fault: " + "; ".join(f"{f['process']}: {f['reason']}" for f in summary["faults"]))
-            return 0 if res.interrupted else 1
+            return 130 if res.interrupted else 1     # the exit codes of README "Exit codes"
     notice.finish()
     plot = args.plot
     if plot is None and scenario.name == "demo" and not args.json:

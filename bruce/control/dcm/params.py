@@ -173,9 +173,19 @@ def load_gait(set_name: str = "bruce.walk", path: str | os.PathLike[str] | None 
     A set may name another set in ``base`` whose keys it inherits.
     """
     table = load_gait_table(path)
+    set_name = set_name_in(table, set_name)
     d = resolve_set(table, set_name, depth=0)
     g = parse_gait(d, set_name, source=os.path.basename(path) if path is not None else "gait.toml")
     return g.with_overrides(**overrides)
+
+
+def set_name_in(table: Mapping[str, Any], set_name: str) -> str:
+    """The set ``set_name`` names in ``table``: itself, or ``bruce.<name>`` when the file has no set of that name, so
+    that every command spells BRUCE's gaits alike (``--gait walk`` as ``bruce sim`` takes it, or ``bruce.walk``)."""
+    names = gait_set_names(table)
+    if set_name not in names and f"bruce.{set_name}" in names:
+        return f"bruce.{set_name}"
+    return set_name
 
 
 def _lookup(table: Mapping[str, Any], set_name: str) -> Mapping[str, Any]:
@@ -192,7 +202,7 @@ def _lookup(table: Mapping[str, Any], set_name: str) -> Mapping[str, Any]:
 def resolve_set(table: Mapping[str, Any], set_name: str, depth: int) -> dict[str, Any]:
     if depth > 8:
         raise ConfigError(f"gait set '{set_name}': 'base' chain too deep")
-    node = dict(_lookup(table, set_name))
+    node = dict(_lookup(table, set_name_in(table, set_name)))
     base = node.pop("base", None)
     if base is None:
         return node
