@@ -42,7 +42,7 @@ def test_the_config_parses_and_refuses_typos_and_bad_values(tmp_path):
     assert isinstance(beh.swing.enabled, bool) and beh.swing.max_amplitude_rad > 0
     good = (tmp_path / "ok.toml")
     good.write_text("[swing]\nenabled = true\ngain_rad_per_m = 3.0\nmax_amplitude_rad = 0.2\nlead_s = 0.0\n"
-                    "rate_limit_rad_s = 5.0\n[safe]\ntorque_off = false\n")
+                    "rate_limit_rad_s = 5.0\nmodel_tol_rad = 0.01\n[safe]\ntorque_off = false\n")
     b = load_arm_behaviour(str(good))
     assert b.swing.gain_rad_per_m == 3.0 and b.safe_torque_off is False
     for bad, why in ((good.read_text().replace("lead_s", "lead"), "lead"),
@@ -98,3 +98,19 @@ def test_the_safe_state_latches_on_the_verdict():
     hold = ArmSafety(torque_off=False)
     hold.update(True, q0)
     assert hold.torque_on and np.array_equal(hold.goals(q1), q0)         # frozen where the arms were
+
+
+def test_the_locked_arms_follow_a_posture_as_the_model_builder_would(robot):
+    from bruce.control.arm_swing import LockedArms
+    from bruce.model.pin_model import build_model, locked_arms_model
+
+    bodies = dataclasses.replace(robot, arms={**robot.arms, "model": "bodies"})
+    arms = load_arms(bodies)
+    model = build_model(bodies)
+    locked = LockedArms(bodies, arms, tol=0.01)
+    q = arms.hold + np.array([0.3, -0.2, 0.4, -0.25, 0.1, -0.3])
+    assert locked.apply(model, q)
+    ref = locked_arms_model(bodies, q).inertias[1]
+    assert np.abs(model.inertias[1].matrix() - ref.matrix()).max() < 1e-12
+    assert not locked.apply(model, q + 0.005) and locked.updates == 1        # within tol: not rewritten
+    assert locked.apply(model, q + 0.02) and locked.updates == 2
