@@ -325,6 +325,7 @@ class RuntimeConfig:
     confirm_ticks: int
     state_rate_hz: int                # [rates] state_hz: estimation and the high level [Hz]
     wbc_rates_hz: tuple[int, ...]     # [rates] wbc_hz: the low level's rates --wbc-rate accepts [Hz]
+    fast_cpus: dict[str, tuple[int, ...]]   # [rates.cpus]: [scheduling.cpus] entries replaced above state_hz
 
 
 def _keys(d: dict[str, Any], allowed: tuple[str, ...], where: str) -> None:
@@ -345,7 +346,7 @@ def parse_runtime(d: dict[str, Any], source: str = "runtime.toml") -> RuntimeCon
     _keys(d, ("scheduling", "overrun", "fall", "rates"), source)
     s, o, f = d.get("scheduling", {}), d.get("overrun", {}), d.get("fall", {})
     r = d.get("rates", {})
-    _keys(r, ("state_hz", "wbc_hz"), f"{source} rates")
+    _keys(r, ("state_hz", "wbc_hz", "cpus"), f"{source} rates")
     state_hz = _int(r, "state_hz", f"{source} rates", 1, 10_000)
     wbc = r.get("wbc_hz")
     if not isinstance(wbc, list) or not wbc or not all(isinstance(x, int) and not isinstance(x, bool)
@@ -361,10 +362,13 @@ def parse_runtime(d: dict[str, Any], source: str = "runtime.toml") -> RuntimeCon
             raise ConfigError(f"{source} scheduling.{k}: must be true or false, got {s.get(k)!r}")
     prio = {n: _int(s["priority"], n, f"{source} scheduling.priority", 1, 99) for n in s.get("priority", {})}
     cpus: dict[str, tuple[int, ...]] = {}
-    for n, v in s.get("cpus", {}).items():
-        if not isinstance(v, list) or not v or not all(isinstance(c, int) and 0 <= c < 1024 for c in v):
-            raise ConfigError(f"{source} scheduling.cpus.{n}: must be a non-empty list of CPU numbers, got {v!r}")
-        cpus[n] = tuple(v)
+    fast_cpus: dict[str, tuple[int, ...]] = {}
+    for where, table, out in (("scheduling.cpus", s.get("cpus", {}), cpus), ("rates.cpus", r.get("cpus", {}),
+                                                                               fast_cpus)):
+        for n, v in table.items():
+            if not isinstance(v, list) or not v or not all(isinstance(c, int) and 0 <= c < 1024 for c in v):
+                raise ConfigError(f"{source} {where}.{n}: must be a non-empty list of CPU numbers, got {v!r}")
+            out[n] = tuple(v)
     window = _int(o, "window", f"{source} overrun", 1, 100_000)
     late_factor = _float(o, "late_factor", f"{source} overrun", positive=True)
     if late_factor < 1.0:
@@ -375,7 +379,7 @@ def parse_runtime(d: dict[str, Any], source: str = "runtime.toml") -> RuntimeCon
         raise ConfigError(f"{source} fall: tilt_deg must be < 180 and com_height_fraction < 1")
     return RuntimeConfig(s["policy"], s["mlockall"], s["gc_freeze"], prio, cpus, late_factor, window,
                          _int(o, "late_ticks", f"{source} overrun", 1, window), tilt, frac,
-                         _int(f, "confirm_ticks", f"{source} fall", 1, 100_000), state_hz, tuple(wbc))
+                         _int(f, "confirm_ticks", f"{source} fall", 1, 100_000), state_hz, tuple(wbc), fast_cpus)
 
 
 @lru_cache(maxsize=4)

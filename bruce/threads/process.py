@@ -110,6 +110,8 @@ def run(args: argparse.Namespace) -> int:
     cfg = load_runtime()
     if args.sched_policy:
         cfg = replace(cfg, policy=args.sched_policy)
+    if args.wbc_rate is not None and args.wbc_rate > cfg.state_rate_hz:   # the placement of the fast stack (#22)
+        cfg = replace(cfg, cpus={**cfg.cpus, **cfg.fast_cpus})
     ns = args.robot
     realtime = args.runner == "realtime"
     comp = None
@@ -131,7 +133,7 @@ def run(args: argparse.Namespace) -> int:
         hyg = apply_realtime(args.name, cfg) if realtime else None
         health = LoopHealth(args.name, comp.rate_hz, cfg, ns, judge=realtime,
                             fifo=hyg is not None and hyg.policy == "fifo", priority=hyg.priority if hyg else 0)
-        gate = Gate(ns, fall_rule() if args.name == "driver" else None, health)
+        gate = Gate(ns, fall_rule(robot) if args.name == "driver" else None, health)
         health.watch([*outs.values(), *ins.values()])   # Segment.verify every 0.5 s of stack time (#19)
         if realtime:
             # before `ready`, not after RUNNING: collecting the warmed-up heap takes 30-100 ms, and after RUNNING

@@ -44,6 +44,10 @@ def test_the_rates_table_is_checked():
     with pytest.raises(ConfigError, match="wbc_hz"):
         parse_runtime(d)
     d = load_toml("runtime")
+    d["rates"]["cpus"]["low_level"] = []
+    with pytest.raises(ConfigError, match="rates.cpus.low_level"):
+        parse_runtime(d)
+    d = load_toml("runtime")
     d["rates"]["rate"] = 3
     with pytest.raises(ConfigError, match="rate"):
         parse_runtime(d)
