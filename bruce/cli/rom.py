@@ -1,8 +1,10 @@
 """``bruce rom``: reduced-order (LIP + ballistic) push-recovery experiments of dissertation section 3.5.
 
 ``push`` simulates one push; ``region`` finds the largest survived force per direction by bisection and the
-theoretical boundary (3.109-3.110 + viability kernel). Defaults: gait set ``rom`` (Table 3.2) and its
-``[rom.experiment]`` table in ``config/gait.toml``; every value can be overridden (``--set KEY=VALUE``, options below).
+theoretical boundary (3.109-3.110 + viability kernel); ``fig45`` runs the same pushes on the full robot (MuJoCo,
+the inline runner) with N = 1, 2, 3 preview steps (dissertation fig. 4.5). Defaults: gait set ``rom`` (Table 3.2)
+and its ``[rom.experiment]`` table in ``config/gait.toml``; every value can be overridden (``--set KEY=VALUE``,
+options below).
 "Fell" = the DCM offset from the stance foot exceeded fall_factor x (max step + max capture bound) on an axis (see
 ``bruce.control.rom.sim``). Angles: 0 deg = +x (forward), 90 deg = +y (left).
 """
@@ -61,6 +63,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     add_engine_args(r, "the directions in parallel; default: in this process")
     _common(r)
     r.set_defaults(func=cmd_region)
+    f = s.add_parser("fig45", help="the same pushes on the full robot with N = 1, 2, 3 preview steps (figure 4.5)",
+                     description="Run a bruce sim scenario (inline runner, the full robot in MuJoCo) once per number "
+                     "of preview steps N and plot them like the dissertation's figure 4.5 (rows N; columns: path, "
+                     "lateral positions, lateral velocity, planned step duration). Per push: survived, and how far "
+                     "the CoM was thrown off the path it walked before the push (max within 2 s) [m].")
+    f.add_argument("--scenario", default="push", help="bruce sim scenario (default push: four 12 N pushes while "
+                   "walking at 0.3 m/s)")
+    f.add_argument("--push", action="append", default=[], metavar="T:F:ANGLE[:DUR[:BODY]]",
+                   help="as bruce sim --push (repeatable; replaces the scenario's)")
+    f.add_argument("--duration", type=positive_float, default=None, help="simulated seconds (default the scenario's)")
+    f.add_argument("--previews", default="1,2,3", metavar="N,N,...", help="preview steps to compare (default 1,2,3)")
+    f.add_argument("--out", type=output_file, required=True, metavar="FILE", help="the figure (PNG/PDF/SVG)")
+    add_json_flag(f)
+    f.set_defaults(func=cmd_fig45)
 
 
 def _setup(args: argparse.Namespace) -> tuple[Any, Any]:
@@ -166,4 +182,60 @@ def cmd_region(args: argparse.Namespace) -> int:
         for a, s, t in zip(out["angles_deg"], out["max_force_sim"], out["max_force_theory"]):
             print(f"{a:7.1f} deg: sim {s:9.1f} N   theory {t:9.1f} N")
         print(f"largest disagreement: {out['max_abs_disagreement']} N ({out['max_rel_disagreement']})")
+    return 0
+
+
+def _previews(text: str) -> list[int]:
+    try:
+        ns = sorted({int(x) for x in text.split(",") if x.strip()})
+    except ValueError:
+        raise UserError(f"--previews: expected integers like 1,2,3, got {text!r}") from None
+    if not ns or ns[0] < 1 or ns[-1] > 10:
+        raise UserError(f"--previews: each N must be 1..10, got {text!r}")
+    return ns
+
+
+def cmd_fig45(args: argparse.Namespace) -> int:
+    ns = _previews(args.previews)           # before the heavy imports: a typo is one line at once
+    from bruce.analysis.fig45_plot import plot_fig45, push_deviation
+    from bruce.campaign.run import preview_hook
+    from bruce.config import load_robot
+    from bruce.threads.simrun import build_scenario, run_inline_scenario
+
+    scen = build_scenario(argparse.Namespace(scenario=args.scenario, duration=args.duration, vx=None, vy=None,
+                                             yaw_rate=None, push=args.push, terrain=None, gait=None,
+                                             sensor_fault=[]))
+    if not scen.pushes:
+        raise UserError(f"scenario {scen.name!r} has no push: give --push T:F:ANGLE")
+    robot = load_robot()
+    runs, out = {}, {"scenario": scen.name, "duration_s": scen.duration, "previews": {}}
+    for n in ns:
+        sys.stderr.write(f"rom fig45: N = {n} ({scen.duration:g} s simulated)\n")
+        sys.stderr.flush()
+        drv, summ = run_inline_scenario(robot, scen, wrap=preview_hook(n))
+        log = drv.log.arrays()
+        runs[n] = (log, summ)
+        pushes = []
+        for p in summ["pushes"]:
+            dev = push_deviation(log, p["t"], p["duration"])
+            pushes.append({"t": p["t"], "force": p["force"], "angle": p["angle"], "body": p["body"],
+                           "survived": p["survived"], "off_path_max_m": dev["max"], "off_path_end_m": dev["end"]})
+        out["previews"][str(n)] = {"fell": summ["fell"], "t_fell": summ["t_fell"], "pushes": pushes,
+                                   "survived": sum(p["survived"] for p in pushes),
+                                   "max_tilt_deg": summ["max_tilt_deg"], "steps": summ["steps"],
+                                   "mean_velocity": summ["mean_velocity"]}
+    plot_fig45(runs, args.out, f"fig. 4.5 on the simulated BRUCE: scenario {scen.name}, "
+               f"N = {', '.join(map(str, ns))} preview steps")
+    out["plot"] = args.out
+    if args.json:
+        print_json(out)
+    else:
+        for n in ns:
+            o = out["previews"][str(n)]
+            devs = ", ".join("-" if p["off_path_max_m"] is None else f"{100 * p['off_path_max_m']:.1f}"
+                             for p in o["pushes"])
+            print(f"N = {n}: {'FELL at %.2f s' % o['t_fell'] if o['fell'] else 'stayed up'}, pushes survived "
+                  f"{o['survived']}/{len(o['pushes'])}, CoM off its path per push {devs} cm, max tilt "
+                  f"{o['max_tilt_deg']:.1f} deg")
+        print(f"  plot: {args.out}")
     return 0
