@@ -182,9 +182,10 @@ def _actuator(args) -> int:
 
 def _check(args) -> int:
     from bruce.config import load_robot
+    from bruce.control.dcm.params import load_gait
     from bruce.model.check import run_check
 
-    res = run_check(load_robot(), n=args.n, seed=args.seed)
+    res = run_check(load_robot(), n=args.n, seed=args.seed, com_height=load_gait("bruce.walk").com_height)
     if args.json:
         print_json(res)
     else:
@@ -198,12 +199,10 @@ def _check(args) -> int:
 
 def _stand(args) -> int:
     from bruce.config import load_robot
-    from bruce.errors import UserError
-    from bruce.model.stand import gait_com_height, stand_metrics, stand_pose
+    from bruce.control.dcm.params import load_gait
+    from bruce.model.stand import stand_metrics, stand_pose
 
-    h = args.com_height if args.com_height is not None else gait_com_height()
-    if h is None:
-        raise UserError("--com-height not given and config/gait.toml has no bruce.walk.com_height")
+    h = args.com_height if args.com_height is not None else load_gait("bruce.walk").com_height
     r = load_robot()
     theta = stand_pose(r, h)
     out = {"theta": theta, "com_height_target": h, **stand_metrics(r, theta)}

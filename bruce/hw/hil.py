@@ -26,7 +26,6 @@ import threading
 import numpy as np
 
 from bruce.config import RobotConfig
-from bruce.control.dcm.params import load_gait
 from bruce.hw.joint_map import JointMap
 from bruce.hw.physics import MotorDrive, MotorState
 from bruce.sim.metrics import Metrics
@@ -57,7 +56,7 @@ class MujocoHil:
         self.hold_until_enabled = hold_until_enabled
         self.released = False
 
-        self.metrics = Metrics(load_gait("bruce.walk").com_height, tuple(pushes), self.sim.ground_height)
+        self.metrics = Metrics.for_robot(robot, tuple(pushes), self.sim.ground_height)
         self.walking = lambda: False  # set by the owner (e.g. from the operator's ``user`` segment)
 
     def _motor_state(self) -> MotorState:

@@ -105,8 +105,8 @@ def arm_errors(robot: RobotConfig, n: int, rng: np.random.Generator) -> dict[str
     M = np.zeros((mm.nv, mm.nv))
     jids = [full.getJointId(js.name) for js in arms.joints]
     bids = [mujoco.mj_name2id(mm, mujoco.mjtObj.mjOBJ_BODY, js.name) for js in arms.joints]
-    err = dict.fromkeys(("arms_fk_pinocchio_m", "arms_fk_mujoco_m", "arms_H_rel", "arms_Cv_G_rel",
-                         "arms_lumped_rel"), 0.0)
+    err: dict[str, float] = dict.fromkeys(
+        ("arms_fk_pinocchio_m", "arms_fk_mujoco_m", "arms_H_rel", "arms_Cv_G_rel", "arms_lumped_rel"), 0.0)
     for _ in range(n):
         th = np.r_[_random_theta(robot, rng), _random_theta(robot, rng)]
         qa = rng.uniform(arms.lower, arms.upper)
@@ -149,7 +149,9 @@ def arm_errors(robot: RobotConfig, n: int, rng: np.random.Generator) -> dict[str
     return err
 
 
-def run_check(robot: RobotConfig, n: int = 100, seed: int = 0) -> dict[str, Any]:
+def run_check(robot: RobotConfig, n: int = 100, seed: int = 0, com_height: float | None = None) -> dict[str, Any]:
+    """Every check of ``bruce model check``; ``com_height`` [m]: the walking gait's CoM height the stand pose is held
+    to (``config/gait.toml``, read by the caller: the model layer does not parse gaits; None: not checked)."""
     import mujoco
 
     from bruce.model import actuator as act
@@ -163,7 +165,7 @@ def run_check(robot: RobotConfig, n: int = 100, seed: int = 0) -> dict[str, Any]
         leg_fk_jac_dot,
     )
     from bruce.model.limits import LegLimits
-    from bruce.model.stand import gait_com_height, stand_metrics
+    from bruce.model.stand import stand_metrics
     from bruce.model.wholebody import WholeBodyKinematics
 
     rng = np.random.default_rng(seed)
@@ -273,7 +275,7 @@ def run_check(robot: RobotConfig, n: int = 100, seed: int = 0) -> dict[str, Any]
     checks["stand_com_offset_m"] = {"value": float(np.hypot(st["com_offset_x"], st["com_offset_y"])),
                                     "tol": TOLERANCES["stand_com_offset_m"]}
     checks["stand_foot_tilt_rad"] = {"value": st["foot_tilt"], "tol": TOLERANCES["stand_foot_tilt_rad"]}
-    h = gait_com_height()
+    h = com_height
     if h is not None:
         checks["stand_com_height_m"] = {"value": abs(st["com_height"] - h), "tol": TOLERANCES["stand_com_height_m"],
                                         "target": h}

@@ -13,21 +13,13 @@ derivatives; each evaluation is two IK solves and one CoM computation.
 
 from __future__ import annotations
 
+from typing import TypedDict
+
 import numpy as np
 
-from bruce.config import RobotConfig, load_toml
-from bruce.errors import ConfigError
+from bruce.config import RobotConfig
 from bruce.model.ik import ik
 from bruce.model.kinematics import fk
-
-
-def gait_com_height() -> float | None:
-    """The nominal CoM height above the stance foot [m] of ``config/gait.toml`` (``bruce.walk.com_height``), or
-    ``None`` if that file or key is absent."""
-    try:
-        return float(load_toml("gait")["bruce"]["walk"]["com_height"])
-    except (ConfigError, KeyError, TypeError, ValueError):
-        return None
 
 
 def _com_base(robot: RobotConfig, theta_r: np.ndarray, theta_l: np.ndarray) -> np.ndarray:
@@ -43,7 +35,20 @@ def _com_base(robot: RobotConfig, theta_r: np.ndarray, theta_l: np.ndarray) -> n
     return np.array(pin.centerOfMass(m, d, q))
 
 
-def stand_metrics(robot: RobotConfig, theta_r, theta_l=None) -> dict[str, float | list[float]]:
+class StandMetrics(TypedDict):
+    """What :func:`stand_metrics` returns (a plain dict, JSON-ready) [m, rad]."""
+
+    com: list[float]
+    mid_r: list[float]
+    mid_l: list[float]
+    com_height: float
+    com_offset_x: float
+    com_offset_y: float
+    foot_tilt: float
+    feet_width: float
+
+
+def stand_metrics(robot: RobotConfig, theta_r, theta_l=None) -> StandMetrics:
     """CoM and feet of a leg pose with the base upright at the origin (base frame = world axes) [m, rad].
 
     Keys: ``com`` (3), ``mid_r``, ``mid_l`` (3), ``com_height`` (CoM above the mean sole height), ``com_offset_x``,
@@ -60,6 +65,14 @@ def stand_metrics(robot: RobotConfig, theta_r, theta_l=None) -> dict[str, float 
             "com_height": float(c[2] - mid[2]), "com_offset_x": float(c[0] - mid[0]),
             "com_offset_y": float(c[1] - mid[1]), "foot_tilt": tilt,
             "feet_width": float(fl["mid"][1] - fr["mid"][1])}
+
+
+def stand_com_height(robot: RobotConfig) -> float:
+    """The robot's nominal standing CoM height above its soles [m]: the configured stand pose
+    (``config/robot.toml [joints] stand``) through the model, computed here once for every user (the fall rules of
+    the stack and of the simulator's ground truth). ``bruce model check`` holds it to the walking gait's
+    ``com_height`` within 5 mm."""
+    return stand_metrics(robot, robot.joints.stand)["com_height"]
 
 
 def stand_pose(robot: RobotConfig, com_height: float, tol: float = 1e-9, max_iter: int = 30) -> np.ndarray:

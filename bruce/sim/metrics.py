@@ -2,8 +2,10 @@
 
 Definitions (documented once, used by ``bruce sim`` and the tests):
 
-- **fell**: at any time the whole-body CoM is below 60 % of its nominal standing height above the ground, or the
-  torso tilt (angle between the base z axis and world z) exceeds 45 deg; also set when the simulation diverged
+- **fell**: at any time the whole-body CoM is below ``com_height_fraction`` (60 %) of the robot's nominal standing
+  height above the ground (:func:`bruce.model.stand.stand_com_height`), or the torso tilt (angle between the base z
+  axis and world z) exceeds ``tilt_deg`` (45 deg): the numbers of the stack's own fall rule, ``config/runtime.toml
+  [fall]``, judged here on ground truth; also set when the simulation diverged
   (the robot's state is lost, so no check that a run stayed up may pass).
 - **failure**: why the run failed when it was not a fall (``None`` otherwise): MuJoCo's divergence ("Nan, Inf or
   huge value in QACC", after which MuJoCo resets the state and time rewinds), named with its simulated time.
@@ -22,15 +24,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from bruce.config import RobotConfig, load_runtime
+from bruce.model.stand import stand_com_height
 from bruce.sim.push import Push
-
-FALL_HEIGHT_FRACTION = 0.6
-FALL_TILT_DEG = 45.0
 
 
 @dataclass
 class Metrics:
-    nominal_com_height: float
+    """The outcome of one run (module docstring); :meth:`for_robot` builds it from the configuration."""
+
+    nominal_com_height: float      # m, standing CoM height above the ground
+    tilt_deg: float                # deg, a tilt beyond this is a fall
+    com_height_fraction: float     # a CoM below this fraction of the nominal height is a fall
     pushes: tuple[Push, ...] = ()
     ground_height: float = 0.0
     fell: bool = False
@@ -45,6 +50,12 @@ class Metrics:
     _t_last: float = 0.0
     _n_ticks: int = 0
     _n_flight: int = 0
+
+    @classmethod
+    def for_robot(cls, robot: RobotConfig, pushes: tuple[Push, ...] = (), ground_height: float = 0.0) -> "Metrics":
+        """Metrics of a run of ``robot``: its standing CoM height, the fall numbers of ``config/runtime.toml``."""
+        fall = load_runtime()
+        return cls(stand_com_height(robot), fall.tilt_deg, fall.com_height_fraction, tuple(pushes), ground_height)
 
     def update(self, t: float, p_wcom: np.ndarray, R_wb: np.ndarray, v_wb: np.ndarray, w_bb: np.ndarray,
                walking: bool, contacts: np.ndarray | None = None) -> None:
@@ -61,7 +72,7 @@ class Metrics:
         tilt = float(np.degrees(np.arccos(min(max(float(R_wb[2, 2]), -1.0), 1.0))))
         self.max_tilt_deg = max(self.max_tilt_deg, tilt)
         h = p_wcom[2] - self.ground_height
-        if not self.fell and (h < FALL_HEIGHT_FRACTION * self.nominal_com_height or tilt > FALL_TILT_DEG):
+        if not self.fell and (h < self.com_height_fraction * self.nominal_com_height or tilt > self.tilt_deg):
             self.fell = True
             self.t_fell = t
         if walking:

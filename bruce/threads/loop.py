@@ -25,8 +25,8 @@ from typing import Callable
 
 import numpy as np
 
-from bruce.config import RuntimeConfig, load_runtime
-from bruce.control.dcm.params import load_gait
+from bruce.config import RobotConfig, RuntimeConfig, load_runtime
+from bruce.model.stand import stand_com_height
 from bruce.enums import ProcState
 from bruce.shm import Segment
 from bruce.shm.errors import SegmentNotFound, ShmError, segment_fault_text
@@ -274,10 +274,11 @@ def driver_step(driver, tick: int, t: float, inputs: dict, written_ns: dict[str,
     return driver.step(tick, t, inputs, written_ns=written_ns, now_ns=now_ns, force_damping=force_damping)
 
 
-def fall_rule() -> FallRule:
-    """The fall rule of ``config/runtime.toml`` for the walking gait's nominal CoM height."""
+def fall_rule(robot: RobotConfig) -> FallRule:
+    """The fall rule of ``config/runtime.toml`` for the robot's standing CoM height
+    (:func:`bruce.model.stand.stand_com_height`, the height the simulator's ground truth judges falls by too)."""
     cfg = load_runtime()
-    return FallRule(cfg.tilt_deg, cfg.com_height_fraction, load_gait("bruce.walk").com_height, cfg.confirm_ticks)
+    return FallRule(cfg.tilt_deg, cfg.com_height_fraction, stand_com_height(robot), cfg.confirm_ticks)
 
 
 def fell_fault(gate: Gate) -> dict | None:

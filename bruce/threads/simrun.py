@@ -124,7 +124,7 @@ def run_inline_scenario(robot, scenario, settings=None, gait: str = "walk",
 
         comps = make_demo_components(scenario.extra["pipeline"], robot)
     n = int(round(scenario.duration / settings.control_dt))
-    gate = Gate(None, fall_rule())          # the process driver's gate: a fall damps at the same tick
+    gate = Gate(None, fall_rule(robot))          # the process driver's gate: a fall damps at the same tick
     stepped = (drv, comps) if wrap is None else (wrap(drv), [wrap(c) for c in comps])
     t0 = time.perf_counter()
     run_inline(*stepped, n, gate=gate)

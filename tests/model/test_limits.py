@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from bruce.model.limits import ANKLE_KNEE, LegLimits, check_leg, clamp_leg, violation
-from bruce.model.stand import gait_com_height, stand_metrics, stand_pose
+from bruce.control.dcm.params import load_gait
+from bruce.model.stand import stand_com_height, stand_metrics, stand_pose
 
 
 def test_ankle_table_in_dh_angles(robot):
@@ -53,8 +54,9 @@ def test_configured_stand_pose_balances_at_the_gait_height(robot):
     th = robot.joints.stand
     assert check_leg(robot, th) == []
     m = stand_metrics(robot, th)
-    h = gait_com_height() or 0.365
+    h = load_gait("bruce.walk").com_height
     assert m["com_height"] == pytest.approx(h, abs=1e-6)
+    assert stand_com_height(robot) == m["com_height"]      # the fall rules' nominal height
     assert abs(m["com_offset_x"]) < 1e-6 and abs(m["com_offset_y"]) < 1e-3
     assert m["foot_tilt"] < 1e-6
     assert m["mid_r"][1] == pytest.approx(-robot.kin.hy, abs=1e-6)

@@ -54,13 +54,13 @@ def test_controller_from_config_knows_every_gait(robot):
 
 # ---------------------------------------------------------------------------------------------------- plumbing
 def test_flight_metric_counts_ticks_without_contact():
-    m = Metrics(0.365)
+    m = Metrics(0.365, 45.0, 0.6)
     R, z = np.eye(3), np.zeros(3)
     for k in range(10):
         c = np.zeros(4, bool) if k < 3 else np.array([True, False, False, False])
         m.update(0.002 * k, np.array([0, 0, 0.365]), R, z, z, True, contacts=c)
     assert m.summary()["flight_fraction"] == pytest.approx(0.3)
-    assert Metrics(0.365).summary()["flight_fraction"] == 0.0
+    assert Metrics(0.365, 45.0, 0.6).summary()["flight_fraction"] == 0.0
 
 
 def test_plan_record_carries_both_ankles_in_flight():

@@ -7,7 +7,7 @@ import os
 
 import numpy as np
 
-from bruce.config import load_runtime
+from bruce.config import load_robot, load_runtime
 from bruce.shm import Segment
 from bruce.shm.schemas import SCHEMAS
 from bruce.sim.scenario import parse_push, scenario, with_overrides
@@ -93,7 +93,7 @@ def test_gate_applies_the_supervisors_verdict():
 
 
 def test_gate_fall_rule_damps_from_the_tick_it_fires():
-    g = Gate(None, fall_rule())
+    g = Gate(None, fall_rule(load_robot()))
     st = SCHEMAS["state"].zeros()
     st["valid"], st["p_wcom"] = 1, (0.0, 0.0, 0.35)
     assert not any(g.apply({"state": st}) for _ in range(20))
