@@ -30,9 +30,10 @@ VERSIONED = ("bruce", "numpy", "scipy", "numba", "osqp", "pin", "mujoco")
 
 def sim_args(fixed: dict[str, Any], inputs: dict[str, Any]) -> argparse.Namespace:
     """The ``bruce sim`` arguments of a run: the file's fixed options, overridden by the run's inputs; a sampled push
-    (``push_*``) is added to the fixed ones as ``T:F:ANGLE:DUR``."""
+    (``push_*``) is added to the fixed ones as ``T:F:ANGLE:DUR[:BODY]`` (``push_body``, a ``[grid]`` key)."""
     v = {**fixed, **{k: x for k, x in inputs.items() if k not in ("push_force", "push_angle", "push_time",
-                                                                    "push_duration", "terrain_seed")}}
+                                                                    "push_duration", "push_body",
+                                                                    "terrain_seed")}}
     gait = v.get("gait")
     if gait is not None and gait.removeprefix("bruce.") not in GAIT_NAMES:
         raise UserError(f"unknown gait {gait!r} (known: {', '.join(GAIT_NAMES)})")
@@ -43,7 +44,8 @@ def sim_args(fixed: dict[str, Any], inputs: dict[str, Any]) -> argparse.Namespac
         # repr() of a float round-trips exactly: the push is the sampled one to the bit
         pushes.append(":".join(repr(float(x)) for x in (inputs["push_time"], inputs["push_force"],
                                                          inputs["push_angle"],
-                                                         inputs.get("push_duration", 0.1))))
+                                                         inputs.get("push_duration", 0.1)))
+                      + (f":{inputs['push_body']}" if "push_body" in inputs else ""))
     return argparse.Namespace(scenario=v.get("scenario"), duration=v.get("duration"), vx=v.get("vx"),
                               vy=v.get("vy"), yaw_rate=v.get("yaw_rate"), push=pushes, terrain=v.get("terrain"),
                               gait=gait.removeprefix("bruce.") if gait else None,

@@ -19,6 +19,7 @@ A campaign file is TOML::
     vx = [0.3]                    # m/s
     [grid]                    # optional: every combination of these lists (cycled over the run index)
     yaw_rate = [0.0, 0.2]
+    push_body = ["torso", "thigh_r"]   # the link the sampled push hits (bruce sim --push T:F:ANGLE:DUR:BODY)
 
 Run ``i`` draws its uniform samples from a generator seeded by ``SeedSequence([seed, i])`` (the run's own seed, kept
 in its row), so a run's inputs depend on the file and its index only: not on the worker, the order of completion or
@@ -53,7 +54,7 @@ FLOAT_SAMPLED = ("push_force", "push_angle", "push_time", "push_duration", "vx",
 INT_SAMPLED = ("terrain_seed",)
 """Integer keys (uniform integers ``lo..hi`` inclusive in ``[sample]``): the random terrain's seed."""
 
-GRID_ONLY = ("gait", "terrain", "scenario")
+GRID_ONLY = ("gait", "terrain", "scenario", "push_body")
 """String keys that may be listed in ``[grid]``."""
 
 PUSH_KEYS = ("push_force", "push_angle", "push_time", "push_duration")
@@ -197,7 +198,7 @@ def parse_campaign(text: str, path: str = "<campaign>") -> Campaign:
     for k in sorted((set(sample) | set(grid)) & set(fixed)):
         raise _err(path, k, "fixed in [campaign] and also sampled: give it in one place")
     varied = set(sample) | set(grid)
-    if varied & set(PUSH_KEYS):
+    if varied & {*PUSH_KEYS, "push_body"}:
         missing = [k for k in ("push_force", "push_angle", "push_time") if k not in varied]
         if missing:
             raise _err(path, "[sample]", f"a sampled push needs {', '.join(missing)} too")

@@ -82,6 +82,19 @@ def test_rom_campaign_bad_files(extra, what):
         parse_campaign(text)
 
 
+def test_push_body_grid_makes_leg_pushes_and_the_walker_refuses_them():
+    from bruce.campaign.run import build_run_scenario
+
+    text = ROM.format(extra="").replace('model = "rom"\n', "") + '[grid]\npush_body = ["torso", "shank_l"]\n'
+    camp = parse_campaign(text)
+    bodies = [build_run_scenario(camp.fixed, camp.run_inputs(i)).pushes[0].body for i in range(2)]
+    assert bodies == ["torso", "shank_l"]
+    with pytest.raises(UserError, match="torso only"):
+        parse_campaign(ROM.format(extra="") + '[grid]\npush_body = ["torso", "shank_l"]\n')
+    with pytest.raises(UserError, match="elbow"):
+        parse_campaign(text.replace('"shank_l"', '"elbow"'))
+
+
 def test_preview_reaches_every_gaits_planner():
     """``bruce sim --preview N``: the hook the inline runner applies to the walking controller."""
     from bruce.campaign.run import preview_hook
