@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -13,18 +13,20 @@ from bruce.errors import ConfigError
 
 @dataclass(frozen=True)
 class SimSettings:
-    timestep: float = 0.0005
-    control_rate_hz: float = 500.0
-    contact_solref: str = "0.005 1"
-    start_height_margin: float = 0.002
-    command_deadline_s: float = 0.010
-    damping_kd: float = 0.5
-    accel_noise_std: float = 0.0
-    gyro_noise_std: float = 0.0
-    accel_bias: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    gyro_bias: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    seed: int = 0
-    terrain: dict[str, Any] = field(default_factory=dict)
+    """``config/sim.toml`` as :func:`load_sim_settings` reads it (no code defaults: the file is the one source)."""
+
+    timestep: float                # s, physics step
+    control_rate_hz: float         # Hz, the driver's tick
+    contact_solref: str            # MuJoCo solref of the contacts
+    start_height_margin: float     # m, the robot starts this far above the ground
+    command_deadline_s: float      # s, a command older than this (receiver's clock) is stale: damping
+    damping_kd: float              # N m s/rad, the damping command
+    accel_noise_std: float         # m/s^2, white noise of the simulated accelerometer
+    gyro_noise_std: float          # rad/s, white noise of the simulated gyro
+    accel_bias: np.ndarray         # m/s^2 (3), base frame
+    gyro_bias: np.ndarray          # rad/s (3), base frame
+    seed: int                      # of the IMU noise
+    terrain: dict[str, Any]        # the [terrain.<name>] tables (bruce.sim.terrain reads them)
 
     @property
     def substeps(self) -> int:
