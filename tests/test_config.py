@@ -5,6 +5,7 @@ Each case edits one line of a copy of the real file (the attack the issue lists)
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import re
 import shutil
@@ -15,6 +16,7 @@ import pytest
 
 from bruce.config import config_dir, load_toml, parse_robot
 from bruce.errors import ConfigError
+from bruce.hw import settings as S
 from bruce.hw.settings import load_hardware
 from bruce.sim.settings import load_sim_settings
 
@@ -251,3 +253,17 @@ def test_sim_pushes_run_values_are_ranged(tmp_path, section, key, value, words):
     with pytest.raises(ConfigError) as e:
         load_sim_settings(str(p))
     one_line(e, *words)
+
+
+def test_hardware_settings_need_every_key(tmp_path):
+    """hardware.toml is the one source of the hardware settings: the classes have no code defaults, and a key left
+    out of the file is one line naming it (it used to fall back to a code default silently; one of them, the CAN
+    v_max, disagreed with the file)."""
+    for cls in (S.BearSettings, S.ImuSettings, S.DriverSettings, S.CanSettings, S.CalibrationSettings,
+                S.HealthSettings, S.HardwareSettings):
+        assert all(f.default is dataclasses.MISSING for f in dataclasses.fields(cls)), cls
+    text = open(os.path.join(config_dir(), "hardware.toml")).read()
+    path = tmp_path / "hardware.toml"
+    path.write_text(re.sub(r"(?m)^ramp_kd *=.*$", "", text))
+    with pytest.raises(ConfigError, match=r"\[driver\]: missing key 'ramp_kd'"):
+        S.load_hardware(str(path))

@@ -1,4 +1,7 @@
-"""``config/hardware.toml`` as typed, immutable settings (see the file for the meaning and source of each)."""
+"""``config/hardware.toml`` as typed, immutable settings (see the file for the meaning and source of each).
+
+The classes have no code defaults: every key of every section is required in the file (its one source), and each
+value's type comes from its field's annotation."""
 
 from __future__ import annotations
 
@@ -13,93 +16,93 @@ from bruce.errors import ConfigError
 
 @dataclass(frozen=True)
 class BearSettings:
-    backend: str = "bear"
-    port: str = "/dev/bruce-bear"
-    baud: int = 8_000_000
-    mode: str = "torque"
-    timeout_margin_s: float = 0.002
-    retries: int = 1
-    ping_attempts: int = 5
-    ping_interval_s: float = 0.05
-    verify_attempts: int = 3
-    watchdog_us: int = 20000
-    status_every: int = 50
-    max_consecutive_misses: int = 10
-    limit_velocity_max: float = 100.0
-    limit_acc_max: float = 1000.0
-    gains_position: tuple[float, ...] = (60.0, 0.0, 1.0)
-    gains_velocity: tuple[float, ...] = (1.0, 0.0, 0.0)
-    gains_force: tuple[float, ...] = (10.0, 0.0, 1.0)
-    gains_iq: tuple[float, ...] = (0.277, 0.061, 0.0)
-    gains_id: tuple[float, ...] = (0.277, 0.061, 0.0)
+    backend: str
+    port: str
+    baud: int
+    mode: str
+    timeout_margin_s: float
+    retries: int
+    ping_attempts: int
+    ping_interval_s: float
+    verify_attempts: int
+    watchdog_us: int
+    status_every: int
+    max_consecutive_misses: int
+    limit_velocity_max: float
+    limit_acc_max: float
+    gains_position: tuple[float, ...]
+    gains_velocity: tuple[float, ...]
+    gains_force: tuple[float, ...]
+    gains_iq: tuple[float, ...]
+    gains_id: tuple[float, ...]
 
 
 @dataclass(frozen=True)
 class ImuSettings:
-    port: str = "/dev/bruce-sense"
-    baud: int = 115200
-    cooling: int = 0
-    keepalive_s: float = 1.0
-    stale_s: float = 0.01
-    start_timeout_s: float = 3.0
-    check_frames: int = 500
-    check_max_std: float = 1.0
-    calibration_timeout_s: float = 20.0
+    port: str
+    baud: int
+    cooling: int
+    keepalive_s: float
+    stale_s: float
+    start_timeout_s: float
+    check_frames: int
+    check_max_std: float
+    calibration_timeout_s: float
 
 
 @dataclass(frozen=True)
 class DriverSettings:
-    rate_hz: float = 1000.0
-    command_deadline_s: float = 0.010
-    joint_deadline_s: float = 0.02
-    stale_latch_s: float = 0.5
-    damping_kd: float = 0.5
-    ramp_s: float = 3.0
-    ramp_kp: float = 60.0
-    ramp_kd: float = 1.0
+    rate_hz: float
+    command_deadline_s: float
+    joint_deadline_s: float
+    stale_latch_s: float
+    damping_kd: float
+    ramp_s: float
+    ramp_kp: float
+    ramp_kd: float
 
 
 @dataclass(frozen=True)
 class CanSettings:
-    variant: str = "mini-cheetah"
-    interface: str = "socketcan"
-    channel: str = "can0"
-    bitrate: int = 1_000_000
-    host_id: int = 0
-    timeout_s: float = 0.002
-    max_consecutive_misses: int = 10
-    ids: tuple[int, ...] = tuple(range(1, 11))
-    p_max: Any = 12.5
-    v_max: Any = 45.0
-    kp_max: Any = 500.0
-    kd_max: Any = 5.0
-    t_max: Any = 18.0
-    i_max: Any = 40.0
-    kt: Any = 0.35
-    force_kp: Any = 3.5
-    force_kd: Any = 0.35
+    variant: str
+    interface: str
+    channel: str
+    bitrate: int
+    host_id: int
+    timeout_s: float
+    max_consecutive_misses: int
+    ids: tuple[int, ...]
+    p_max: Any
+    v_max: Any
+    kp_max: Any
+    kd_max: Any
+    t_max: Any
+    i_max: Any
+    kt: Any
+    force_kp: Any
+    force_kd: Any
 
 
 @dataclass(frozen=True)
 class CalibrationSettings:
-    jig_right: tuple[float, ...] = (1.5707963267948966, -0.0391, 0.0391, -0.2945, 0.0)
-    jig_left: tuple[float, ...] = (1.5707963267948966, -0.0391, 0.0391, 0.2945, 0.0)
-    samples: int = 10
+    jig_right: tuple[float, ...]
+    jig_left: tuple[float, ...]
+    samples: int
 
 
 @dataclass(frozen=True)
 class HealthSettings:
     """Actuator temperature / bus voltage rules (bruce.hw.health.PowerGuard) and the bring-up torque scale."""
 
-    temp_derate_c: float = 70.0
-    temp_damp_c: float = 80.0
-    volt_derate_v: float = 14.5
-    volt_damp_v: float = 13.5
-    derate_scale: float = 0.5
-    hysteresis_c: float = 5.0
-    hysteresis_v: float = 0.3
-    confirm_cycles: int = 100
-    bringup_torque_scale: float = 0.2
+    temp_derate_c: float
+    temp_damp_c: float
+    volt_derate_v: float
+    volt_damp_v: float
+    derate_scale: float
+    hysteresis_c: float
+    hysteresis_v: float
+    confirm_cycles: int
+    bringup_torque_scale: float
 
 
 @dataclass(frozen=True)
@@ -108,8 +111,8 @@ class HardwareSettings:
     imu: ImuSettings
     driver: DriverSettings
     can: CanSettings
-    calibration: CalibrationSettings = CalibrationSettings()
-    health: HealthSettings = HealthSettings()
+    calibration: CalibrationSettings
+    health: HealthSettings
 
     def with_(self, **sections: dict[str, Any]) -> "HardwareSettings":
         """A copy with some fields of some sections replaced: ``s.with_(bear={"retries": 3})``."""
@@ -148,18 +151,19 @@ RANGES: dict[str, dict[str, tuple[float, float, bool, str]]] = {
 
 
 def _check_value(cls_field, v: Any, label: str) -> Any:
-    """Type of one value from its dataclass field's default: str, int, float, tuple of numbers, number-or-list."""
-    default = cls_field.default
-    if isinstance(default, str):
+    """One value checked against its field's annotation: ``str``, ``int``, ``float``, ``tuple[...]`` of numbers, or
+    ``Any`` (a number or a list of them, one per actuator)."""
+    kind = str(cls_field.type)
+    if kind == "str":
         if not isinstance(v, str):
             raise ConfigError(f"{label}: must be a string, got {v!r}"[:160])
         return v
-    if isinstance(default, tuple) or isinstance(v, list):
+    if kind.startswith("tuple") or isinstance(v, list):
         if not isinstance(v, list) or not v or any(isinstance(x, bool) or not isinstance(x, (int, float))
                                                    or not math.isfinite(x) for x in v):
             raise ConfigError(f"{label}: must be a list of finite numbers, got {v!r}"[:160])
-        return tuple(v) if isinstance(default, tuple) else v
-    want_int = isinstance(default, int) and not isinstance(default, bool)
+        return tuple(v) if kind.startswith("tuple") else v
+    want_int = kind == "int"
     if isinstance(v, bool) or not isinstance(v, (int, float)) or (want_int and not isinstance(v, int)):
         raise ConfigError(f"{label}: must be {'an integer' if want_int else 'a number'}, got {v!r}"[:160])
     if not math.isfinite(v):
@@ -170,6 +174,9 @@ def _check_value(cls_field, v: Any, label: str) -> Any:
 def _section(cls, data: dict[str, Any], name: str):
     known = {f.name: f for f in fields(cls)}
     check_keys(data, tuple(known), f"hardware.toml [{name}]")
+    missing = [k for k in known if k not in data]
+    if missing:
+        raise ConfigError(f"hardware.toml [{name}]: missing key '{missing[0]}' (every key is required)")
     kw = {k: _check_value(known[k], v, f"hardware.toml [{name}] {k}") for k, v in data.items()}
     for k, (lo, hi, lo_open, unit) in RANGES.get(name, {}).items():
         if k in kw:

@@ -6,6 +6,7 @@ power rules are about what the driver does with the temperature and voltage read
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -15,9 +16,9 @@ from bruce.enums import CommandMode
 from bruce.hw.backend import ActuatorCommand, ActuatorMeasurement
 from bruce.hw.driver import DriverState, HardwareDriver
 from bruce.hw.health import PowerGuard, PowerState, health_record
-from bruce.hw.settings import HealthSettings, load_hardware
+from bruce.hw.settings import load_hardware
 
-S = HealthSettings(confirm_cycles=3)
+S = replace(load_hardware().health, confirm_cycles=3)
 
 
 def test_power_guard_derates_then_damps_and_needs_confirmation():
