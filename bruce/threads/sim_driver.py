@@ -17,6 +17,7 @@ import numpy as np
 
 from bruce.config import RobotConfig
 from bruce.control.arm_swing import ArmSafety, ArmSwing, goals_from_command, load_arm_behaviour
+from bruce.control.dcm.params import load_gait
 from bruce.control.gaits import gait_id
 from bruce.enums import Source, UserMode
 from bruce.model.structure import CONTACT_POINTS
@@ -102,7 +103,8 @@ class SimDriverComponent(Component):
             beh = load_arm_behaviour()   # + the swing from the plan, the safe state on the verdict (config/arms.toml)
             self.arm_swing = ArmSwing(beh.swing, self.drv.arms.arms)
             self.arm_safety = ArmSafety(beh.safe_torque_off)
-        self.metrics = Metrics.for_robot(robot, scenario.pushes if scenario else (), self.drv.ground_height)
+        gait = load_gait("bruce.walk")
+        self.metrics = Metrics(gait.com_height, scenario.pushes if scenario else (), self.drv.ground_height)
         self.log = TrajectoryLog()
         self.log_every = max(1, int(log_every))
         self._mid_sites = [self.drv.data.site(f"mid_{leg}") for leg in "rl"]
@@ -181,7 +183,7 @@ class SimDriverComponent(Component):
             a = seesaw_profile(tilt, d.t)
             d.seesaw_target = a
             d.data.mocap_quat[0] = (np.cos(0.5 * a), 0.0, np.sin(0.5 * a), 0.0)   # pitch about world y
-        if d.arms is not None:
+        if d.arms is not None and self.arm_swing is not None:   # arm_swing: set whenever there are arm servos
             sw = self.arm_swing.step(inputs.get("plan"), self.settings.control_dt)
             wanted = goals_from_command(inputs.get("arms_command"), d.arms.arms.hold) + sw
             self.arm_safety.update(force_damping, d.data.qpos[d.arms.qadr])   # the verdict: safe state, latched

@@ -88,7 +88,10 @@ def test_the_component_slews_to_the_goals_publishes_the_sim_units_and_faults_on_
         # an operator goal beyond the limits is clamped (r_shoulder_roll lower limit -pi/2)
         for _ in range(2000):
             rec = comp.step(_cmd(r_shoulder_roll=-3.0, r_elbow=1.2, l_elbow=-0.8))
-            if np.abs(rec["q"] - rec["q_goal"]).max() < 0.01 and rec["q_goal"][2] == 1.2:
+            # every slew done (the roll's 3.1 rad takes longest): under load the emulator's wall-clock lag can
+            # catch up with a goal still slewing
+            if np.abs(rec["q"] - rec["q_goal"]).max() < 0.01 and rec["q_goal"][2] == 1.2 and \
+                    rec["q_goal"][1] == cfg.lower[1]:
                 break
         assert rec["q_goal"][1] == cfg.lower[1] and rec["q"][2] == pytest.approx(1.2, abs=0.01)
         assert rec["q"][5] == pytest.approx(-0.8, abs=0.01)
