@@ -17,7 +17,6 @@ import numpy as np
 
 from bruce.config import RobotConfig
 from bruce.control.arm_swing import ArmSafety, ArmSwing, goals_from_command, load_arm_behaviour
-from bruce.control.dcm.params import load_gait
 from bruce.control.gaits import gait_id
 from bruce.enums import Source, UserMode
 from bruce.model.structure import CONTACT_POINTS
@@ -103,8 +102,7 @@ class SimDriverComponent(Component):
             beh = load_arm_behaviour()   # + the swing from the plan, the safe state on the verdict (config/arms.toml)
             self.arm_swing = ArmSwing(beh.swing, self.drv.arms.arms)
             self.arm_safety = ArmSafety(beh.safe_torque_off)
-        gait = load_gait("bruce.walk")
-        self.metrics = Metrics(gait.com_height, scenario.pushes if scenario else (), self.drv.ground_height)
+        self.metrics = Metrics.for_robot(robot, scenario.pushes if scenario else (), self.drv.ground_height)
         self.log = TrajectoryLog()
         self.log_every = max(1, int(log_every))
         self._mid_sites = [self.drv.data.site(f"mid_{leg}") for leg in "rl"]
