@@ -12,7 +12,7 @@ from bruce.control.walking_params import load_walking_params
 from bruce.enums import UserMode
 from bruce.shm.schemas import PLAN, USER, RecordGuard
 from bruce.threads.component import Component
-from bruce.threads.records import StateView, user_to_command, walking_to_plan
+from bruce.threads.records import PlanWriter, StateView, user_to_command
 
 class HighLevelComponent(Component):
     name = "high_level"
@@ -25,6 +25,7 @@ class HighLevelComponent(Component):
         self.view = StateView()
         self.cmd = OperatorCommand()
         self.rec = PLAN.zeros()
+        self.write_plan = PlanWriter()   # walking_to_plan through views of self.rec (#22)
         self.user_guard = RecordGuard(USER)  # a NaN or out-of-range user record never reaches the planner (#19)
 
     def step(self, tick: int, t: float, inputs: Mapping[str, np.void]) -> dict[str, np.void]:
@@ -36,6 +37,6 @@ class HighLevelComponent(Component):
         if int(rec["imu_lost"]):
             self.cmd.mode = int(UserMode.DAMPING)  # orientation unknown: damp
         w = self.walk.step(t, st, self.cmd)
-        walking_to_plan(w, self.rec)
+        self.write_plan(w, self.rec)
         self.rec["input_faults"] = self.user_guard.faults
         return {"plan": self.rec}

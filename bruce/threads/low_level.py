@@ -14,7 +14,7 @@ from bruce.enums import WalkMode
 from bruce.model.arms import load_arms
 from bruce.shm.schemas import COMMAND_JOINTS
 from bruce.threads.component import Component
-from bruce.threads.records import StateView, command_to_record, plan_to_references
+from bruce.threads.records import PlanReferences, StateView, command_to_record
 
 
 class LowLevelComponent(Component):
@@ -27,6 +27,7 @@ class LowLevelComponent(Component):
         self.wbc = WholeBodyController(robot, load_wbc_params())
         self.view = StateView()
         self.ref = WbcReferences()
+        self.plan_to_references = PlanReferences()   # records.plan_to_references, bit for bit (#22)
         self.rec = COMMAND_JOINTS.zeros()
         self.deadline_ns = int(deadline_s * 1e9)
         # arm bodies with the swing on (#25): the WBC's locked arms follow the swing posture the driver asks of the
@@ -52,7 +53,7 @@ class LowLevelComponent(Component):
     def step(self, tick: int, t: float, inputs: Mapping[str, np.void]) -> dict[str, np.void]:
         st = self.view.load(inputs["state"])
         plan = inputs["plan"]
-        plan_to_references(plan, st, self.ref)
+        self.plan_to_references(plan, st, self.ref)
         self.follow_arms(t, plan)
         c = self.wbc.step(t, st, self.ref)
         command_to_record(c, self.rec, int(t * 1e9) + self.deadline_ns)

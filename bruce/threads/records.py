@@ -143,6 +143,114 @@ def walking_to_plan(w: WalkingOutput, rec: np.void) -> None:
     rec["foot_yaw_ref"] = r.foot_yaw
 
 
+class PlanWriter:
+    """:func:`walking_to_plan` through views of the record's fields, made once per record object (the high level
+    fills its own record every tick): the same values in the same fields, bit for bit, without a field lookup per
+    write (an ``np.void`` field assignment costs several times a view's). A record that is not a view of a 0-d
+    array goes through :func:`walking_to_plan`."""
+
+    def __init__(self) -> None:
+        self._rec: np.void | None = None
+        self._f: dict[str, np.ndarray] = {}
+
+    def __call__(self, w: WalkingOutput, rec: np.void) -> None:
+        if rec is not self._rec:
+            base = rec.base
+            if not isinstance(base, np.ndarray) or base.shape != () or base.dtype != PLAN.dtype:
+                walking_to_plan(w, rec)
+                return
+            self._rec, self._f = rec, {n: base[n] for n in PLAN.dtype.names}
+        f, r = self._f, w.refs
+        f["phase"][()] = r.phase
+        f["stance_leg"][()] = w.stance_leg
+        f["step_count"][()] = w.step_count
+        f["t_in_step"][()] = w.t_in_step
+        f["T_step"][()] = w.T_step
+        f["p_w_stance"][...] = w.p_w_stance
+        f["p_w_target"][...] = w.p_w_target
+        f["yaw_target"][()] = w.yaw_target
+        sw = 1 - w.stance_leg if w.stance_leg >= 0 else 0
+        f["p_w_swing_ref"][...] = r.p_ankle[sw]
+        f["v_w_swing_ref"][...] = r.v_ankle[sw]
+        f["a_w_swing_ref"][...] = r.a_ankle[sw]
+        f["p_wcom_ref"][...] = r.p_com
+        f["v_wcom_ref"][...] = r.v_com
+        f["a_wcom_ref"][...] = r.a_com
+        f["dcm_ref"][...] = w.dcm_ref
+        f["yaw_ref"][()] = w.yaw_ref
+        f["torso_rpy_ref"][...] = w.torso_rpy
+        f["foot_pitch_ref"][()] = r.foot_pitch[sw]
+        f["yaw_rate_target"][()] = r.foot_yaw_rate[sw]
+        f["mode"][()] = w.mode
+        f["T_flight"][()] = w.T_flight
+        f["qp_failures"][()] = w.qp_failures
+        f["gait"][()] = w.gait
+        f["p_w_ankle_ref"][...] = r.p_ankle
+        f["v_w_ankle_ref"][...] = r.v_ankle
+        f["a_w_ankle_ref"][...] = r.a_ankle
+        f["foot_yaw_ref"][...] = r.foot_yaw
+
+
+_PLAN_AT = {name: i for i, name in enumerate(PLAN.dtype.names)}   # field -> position in ``rec.item()``
+
+
+class PlanReferences:
+    """:func:`plan_to_references` with the record read in one ``rec.item()`` (Python numbers, and copies of the
+    array fields: the values the field lookups gave) and the torso rotation kept while the bits of
+    ``torso_rpy_ref`` stay the same (the same three rotations of the same numbers): the same references, bit for
+    bit, for a record that may be a fresh copy each tick (the process runners read one)."""
+
+    def __init__(self) -> None:
+        self._rpy: bytes | None = None
+        self._R = np.eye(3)
+
+    def __call__(self, rec: np.void, st: StateView, ref: WbcReferences) -> WbcReferences:
+        v, at = rec.item(), _PLAN_AT
+        ref.phase = int(v[at["phase"]])
+        ref.gait = int(v[at["gait"]])
+        ref.p_com[:] = v[at["p_wcom_ref"]]
+        ref.v_com[:] = v[at["v_wcom_ref"]]
+        ref.a_com[:] = v[at["a_wcom_ref"]]
+        rpy = v[at["torso_rpy_ref"]]
+        key = rpy.tobytes()
+        if key != self._rpy:
+            roll, pitch, yaw = rpy
+            self._R = rot_z(float(yaw)) @ rot_y(float(pitch)) @ rot_x(float(roll))
+            self._rpy = key
+        ref.R_torso[:] = self._R
+        ref.w_torso[:] = 0.0
+        ref.dw_torso[:] = 0.0
+        ref.p_ankle[:] = st.p_wa
+        ref.v_ankle[:] = 0.0
+        ref.a_ankle[:] = 0.0
+        for i in range(2):
+            ref.foot_yaw[i] = yaw_of(st.R_wf[i])
+        ref.foot_yaw_rate[:] = 0.0
+        ref.foot_pitch[:] = 0.0
+        leg = int(v[at["stance_leg"]])
+        if ref.phase == _FLIGHT:          # both legs swing: per-leg references
+            pa, va, aa, fy = (v[at[n]] for n in ("p_w_ankle_ref", "v_w_ankle_ref", "a_w_ankle_ref", "foot_yaw_ref"))
+            for sw in range(2):
+                ref.p_ankle[sw] = pa[sw]
+                ref.v_ankle[sw] = va[sw]
+                ref.a_ankle[sw] = aa[sw]
+                ref.foot_yaw[sw] = fy[sw]
+                ref.foot_yaw_rate[sw] = v[at["yaw_rate_target"]]
+                ref.foot_pitch[sw] = v[at["foot_pitch_ref"]]
+        elif leg >= 0:
+            sw = 1 - leg
+            ref.p_ankle[sw] = v[at["p_w_swing_ref"]]
+            ref.v_ankle[sw] = v[at["v_w_swing_ref"]]
+            ref.a_ankle[sw] = v[at["a_w_swing_ref"]]
+            ref.foot_yaw[sw] = v[at["yaw_target"]]
+            ref.foot_yaw_rate[sw] = v[at["yaw_rate_target"]]
+            ref.foot_pitch[sw] = v[at["foot_pitch_ref"]]
+        return ref
+
+
+_FLIGHT = int(Phase.FLIGHT)
+
+
 def plan_to_references(rec: np.void, st: StateView, ref: WbcReferences) -> WbcReferences:
     """Rebuild the WBC references from a ``plan`` record and the current state (stance rows from the state)."""
     ref.phase = int(rec["phase"])
@@ -195,4 +303,4 @@ def command_to_record(c: WbcCommand, rec: np.void, deadline_ns: int) -> None:
 
 
 __all__ = ["StateView", "state_to_record", "user_to_command", "walking_to_plan", "plan_to_references",
-           "command_to_record", "STATE", "PLAN", "USER", "COMMAND_JOINTS"]
+           "PlanWriter", "PlanReferences", "command_to_record", "STATE", "PLAN", "USER", "COMMAND_JOINTS"]

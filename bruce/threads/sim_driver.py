@@ -60,6 +60,13 @@ def seesaw_profile(p: dict, t: float) -> float:
     return float(np.deg2rad(p["amp_deg"]) * s * np.sin(2.0 * np.pi * float(p["freq_hz"]) * (t - t0)))
 
 
+def _field_views(rec: np.void) -> dict[str, np.ndarray]:
+    """Views of every field of a record made by :meth:`bruce.shm.schemas.Schema.zeros` (a 0-d array's item)."""
+    base = rec.base
+    assert isinstance(base, np.ndarray) and base.shape == () and base.dtype == rec.dtype
+    return {n: base[n] for n in rec.dtype.names}
+
+
 class SimDriverComponent(Component):
     """The MuJoCo driver as a component (the driver contract, shared with
     :class:`bruce.hw.driver_component.HardwareDriverComponent` and :class:`bruce.threads.hil_driver.HilDriverComponent`):
@@ -94,6 +101,9 @@ class SimDriverComponent(Component):
         self.joints = JOINTS.zeros()
         self.sense = SENSE.zeros()
         self.user = USER.zeros()
+        self._jf, self._sf, self._uf = (_field_views(r) for r in (self.joints, self.sense, self.user))
+        self._cmd_t: float | None = None
+        self._cmd = None
         self.arms = ARMS.zeros()
         self.arm_tracking_max = 0.0   # max |q - q_goal| of any arm joint over the published ticks [rad]
         self.arm_swing: ArmSwing | None = None
@@ -134,12 +144,14 @@ class SimDriverComponent(Component):
                     con[self._point_index[f.target]] = True
         if fresh:
             self._imu_last = (acc, gyr, t_ns)
-        j, s = self.joints, self.sense
-        j["tick"], j["t_ns"], j["t_sample_ns"] = tick, t_ns, t_ns
-        j["q"], j["dq"], j["tau"] = q, dq, tau
-        s["tick"], s["t_ns"], s["t_sample_ns"] = tick, t_ns, t_imu
-        s["accel"], s["gyro"], s["contacts"], s["imu_fresh"] = acc, gyr, con, fresh
-        out = {"joints": j, "sense": s}
+        # through views of the records' fields, made once (the records live as long as the component): the same
+        # values in the same fields as the record assignments, several times cheaper each (#22)
+        j, s = self._jf, self._sf
+        j["tick"][()], j["t_ns"][()], j["t_sample_ns"][()] = tick, t_ns, t_ns
+        j["q"][...], j["dq"][...], j["tau"][...] = q, dq, tau
+        s["tick"][()], s["t_ns"][()], s["t_sample_ns"][()] = tick, t_ns, t_imu
+        s["accel"][...], s["gyro"][...], s["contacts"][...], s["imu_fresh"][()] = acc, gyr, con, fresh
+        out = {"joints": self.joints, "sense": self.sense}
         if d.arms is not None:
             a = self.arms
             a["tick"], a["t_ns"], a["torque_on"] = tick, t_ns, int(d.arms.torque_on)
@@ -148,13 +160,20 @@ class SimDriverComponent(Component):
             out["arms"] = a
             self.arm_tracking_max = max(self.arm_tracking_max, float(np.abs(a["q"] - a["q_goal"]).max()))
         if self.scenario is not None:
-            c = self.scenario.command_at(d.t)
-            u = self.user
-            u["t_ns"], u["source"], u["mode"] = t_ns, int(Source.SCRIPT), int(UserMode.STAND)
-            u["walk"], u["vx"], u["vy"], u["yaw_rate"] = int(c.walk), c.vx, c.vy, c.yaw_rate
-            u["gait"] = gait_id(c.gait) if self._gait_switching else 0
-            out["user"] = u
+            c = self._command_at(d.t)
+            u = self._uf
+            u["t_ns"][()], u["source"][()], u["mode"][()] = t_ns, int(Source.SCRIPT), int(UserMode.STAND)
+            u["walk"][()], u["vx"][()], u["vy"][()], u["yaw_rate"][()] = int(c.walk), c.vx, c.vy, c.yaw_rate
+            u["gait"][()] = gait_id(c.gait) if self._gait_switching else 0
+            out["user"] = self.user
         return out
+
+    def _command_at(self, t: float):
+        """The scenario's command at ``t`` [s], kept for the last ``t`` (the step and the publication of a tick
+        ask it at the same time)."""
+        if t != self._cmd_t:
+            self._cmd_t, self._cmd = t, self.scenario.command_at(t)
+        return self._cmd
 
     def start(self) -> dict[str, np.void]:
         """The records of tick 0 (before any command)."""
@@ -194,7 +213,7 @@ class SimDriverComponent(Component):
         self._was_damping = damping
         p, R = d.base_pose()
         v, w = d.base_twist()
-        walking = self.scenario is not None and self.scenario.command_at(d.t).walk
+        walking = self.scenario is not None and self._command_at(d.t).walk
         self.metrics.update(d.t, d.com(), R, v, w, walking, contacts=d.contact_forces() > 0.0)
         if d.diverged is not None:
             self.metrics.diverge(*d.diverged)

@@ -16,7 +16,7 @@ from bruce.sim.settings import load_sim_settings
 from bruce.threads.inline import run_inline
 from bruce.threads.sim_driver import SimDriverComponent
 from bruce.threads.simrun import run_inline_scenario
-from bruce.threads.stack import PIPELINE, Rates, apply_rates, driver_settings, make_component, stack_rates
+from bruce.threads.stack import PIPELINE, Rates, driver_settings, make_component, stack_rates
 from bruce.threads.supervisor import StackSpec, Supervisor
 
 

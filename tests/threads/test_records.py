@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+from dataclasses import fields
+
 import numpy as np
 
-from bruce.control.walking import OperatorCommand
-from bruce.shm.schemas import STATE, USER
-from bruce.threads.records import StateView, user_to_command
+from bruce.control.walking import OperatorCommand, WalkingOutput
+from bruce.control.wbc import WbcReferences
+from bruce.shm.schemas import PLAN, STATE, USER
+from bruce.threads.records import (PlanReferences, PlanWriter, StateView, plan_to_references, user_to_command,
+                                   walking_to_plan)
 
 _ATTRS = ("p_wb", "R_wb", "v_wb", "w_bb", "p_com", "v_com", "dcm", "p_wm", "v_wm", "p_wa", "v_wa", "p_wc", "v_wc",
           "R_wf", "contacts", "q", "v", "q_joints", "dq_joints", "omega", "t")
@@ -71,3 +75,69 @@ def test_state_to_record_equals_the_per_point_fill():
         _state_to_record_per_point(o, a, 2)
         state_to_record(o, b, 2)
         assert a.tobytes() == b.tobytes()
+
+
+def _walking_output(rng, stance: int, phase: int) -> WalkingOutput:
+    w = WalkingOutput(mode=int(rng.integers(0, 4)), stance_leg=stance, step_count=int(rng.integers(0, 99)),
+                      t_in_step=float(rng.normal()), T_step=float(rng.normal()), yaw_target=float(rng.normal()),
+                      yaw_ref=float(rng.normal()), qp_failures=int(rng.integers(0, 9)), T_flight=float(rng.normal()),
+                      gait=int(rng.integers(0, 5)))
+    for a in ("p_w_stance", "p_w_target", "dcm_ref", "torso_rpy"):
+        getattr(w, a)[:] = rng.normal(size=3)
+    r = w.refs
+    r.phase = phase
+    for a in ("p_com", "v_com", "a_com"):
+        getattr(r, a)[:] = rng.normal(size=3)
+    for a in ("p_ankle", "v_ankle", "a_ankle"):
+        getattr(r, a)[:] = rng.normal(size=(2, 3))
+    for a in ("foot_yaw", "foot_yaw_rate", "foot_pitch"):
+        getattr(r, a)[:] = rng.normal(size=2)
+    return w
+
+
+def _fields_bytes(rec: np.void) -> list[bytes]:
+    """Every field's bytes (the padding between fields of the aligned dtype is not data)."""
+    return [np.asarray(rec[n]).tobytes() for n in rec.dtype.names]
+
+
+def _ref_bytes(ref: WbcReferences) -> list[tuple[str, bytes]]:
+    return [(f.name, np.asarray(getattr(ref, f.name)).tobytes()) for f in fields(ref)]
+
+
+def test_plan_writer_and_plan_references_equal_the_plain_conversions_bit_for_bit():
+    """The views of PlanWriter and the one-item read and kept torso rotation of PlanReferences give the bytes of
+    walking_to_plan and plan_to_references: every stance (double, right, left), flight, a repeated and a changed torso
+    reference, -0.0 and NaN in it, a plan record that is a fresh copy each time (the process runners)."""
+    rng = np.random.default_rng(22)
+    writer, reader = PlanWriter(), PlanReferences()
+    rec = PLAN.zeros()
+    ref, plain_ref = WbcReferences(), WbcReferences()
+    view = StateView()
+    st = STATE.zeros()
+    rpy_cases = [None, None, (0.0, -0.0, 0.3), (-0.0, 0.0, 0.3), (np.nan, 0.0, 0.1), (np.nan, 0.0, 0.1)]
+    prev_rpy = np.zeros(3)
+    for i in range(24):
+        stance, phase = [(-1, 0), (0, 1), (1, 2), (-1, 3)][i % 4]
+        w = _walking_output(rng, stance, phase)
+        if i % 6 == 1:
+            w.torso_rpy[:] = prev_rpy                      # the same torso reference as last time
+        case = rpy_cases[i % 6]
+        if case is not None:
+            w.torso_rpy[:] = case
+        prev_rpy = w.torso_rpy.copy()
+        plain = rec.copy()
+        walking_to_plan(w, plain)
+        writer(w, rec)
+        assert _fields_bytes(rec) == _fields_bytes(plain)
+        for name in ("p_w_foot", "R_wf"):
+            st[name] = rng.normal(size=st[name].shape)
+        view.load(st)
+        for plan in (rec, np.array(rec, copy=True)[()]):   # the high level's own record, and a read copy
+            plan_to_references(plan, view, plain_ref)
+            assert _ref_bytes(reader(plan, view, ref)) == _ref_bytes(plain_ref)
+    copy = np.array(rec, copy=True)[()]                    # not a view of a 0-d array of its own: the plain path
+    w = _walking_output(rng, 0, 1)
+    plain = copy.copy()
+    walking_to_plan(w, plain)
+    PlanWriter()(w, copy)
+    assert _fields_bytes(copy) == _fields_bytes(plain)
