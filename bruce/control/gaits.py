@@ -42,7 +42,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Mapping
 
-from bruce.control.dcm.params import load_gait_table, resolve_set
+from bruce.control.dcm.params import load_gait_table, set_node
 from bruce.enums import GAIT_NAMES, Gait, gait_id, gait_name  # noqa: F401 (this module's vocabulary)
 from bruce.errors import ConfigError
 
@@ -51,29 +51,40 @@ KINDS = ("biped", "hop1", "hop2")
 
 @dataclass(frozen=True)
 class GaitStyle:
-    kind: str = "biped"
-    hop_leg: str = "r"
-    feet_width: float = 0.10
-    hold_height: float = 0.06
-    hold_time: float = 0.3
-    liftoff_speed: float = 0.0
-    push_time: float = 0.06
-    liftoff_vfoot: float = 0.0       # lifting foot's initial upward velocity, fraction of the planned lift-off speed
-    flight_relative: bool = False
-    calib_from_velocity: bool = False
-    min_open_time: float = 0.0
-    stop_both_feet: bool = False
-    shift_fraction: float | None = None
-    shift_time: float | None = None
+    """The ``style`` of a gait set (module docstring for each key). Every key but the two shifts is required: the
+    walking set's style table lists them all, and a set's own table changes its base's (:func:`load_style`)."""
+
+    kind: str
+    hop_leg: str
+    feet_width: float                  # m
+    hold_height: float                 # m
+    hold_time: float                   # s
+    liftoff_speed: float               # m/s
+    push_time: float                   # s
+    liftoff_vfoot: float               # fraction of the planned lift-off CoM speed
+    flight_relative: bool
+    calib_from_velocity: bool
+    min_open_time: float               # s
+    stop_both_feet: bool
+    shift_fraction: float | None = None   # None: absent from the file, config/walking.toml's shift applies
+    shift_time: float | None = None       # s; None as shift_fraction
+
+
+OPTIONAL_STYLE_KEYS = ("shift_fraction", "shift_time")
+"""The style keys a gait file may leave out (the walking state machine's own shift applies)."""
 
 
 def parse_style(d: Mapping[str, Any] | None, where: str = "") -> GaitStyle:
-    """A :class:`GaitStyle` from a ``style`` sub-table (missing keys: defaults); :class:`ConfigError` on bad keys."""
+    """A :class:`GaitStyle` from a complete ``style`` table; :class:`ConfigError` (one line) on an unknown or a
+    missing key or a bad value."""
     d = dict(d or {})
     known = set(GaitStyle.__dataclass_fields__)
     bad = sorted(set(d) - known)
     if bad:
         raise ConfigError(f"{where}.style: unknown keys {', '.join(bad)}")
+    missing = [k for k in GaitStyle.__dataclass_fields__ if k not in d and k not in OPTIONAL_STYLE_KEYS]
+    if missing:
+        raise ConfigError(f"{where}.style: missing key '{missing[0]}' (the walking set's style lists every key)")
     s = GaitStyle(**d)
     if s.kind not in KINDS:
         raise ConfigError(f"{where}.style.kind must be one of {', '.join(KINDS)}, got {s.kind!r}")
@@ -84,7 +95,18 @@ def parse_style(d: Mapping[str, Any] | None, where: str = "") -> GaitStyle:
     return s
 
 
+def style_table(table: Mapping[str, Any], set_name: str, depth: int = 0) -> dict[str, Any]:
+    """The ``style`` of ``set_name`` in ``table``: its ``base`` set's style (recursively) changed by its own
+    ``style`` sub-table, key by key (the gait parameters inherit whole keys the same way)."""
+    if depth > 8:
+        raise ConfigError(f"gait set '{set_name}': 'base' chain too deep")
+    node = set_node(table, set_name)
+    base = node.get("base")
+    d = style_table(table, str(base), depth + 1) if base is not None else {}
+    d.update(node.get("style") or {})
+    return d
+
+
 def load_style(set_name: str) -> GaitStyle:
-    """The style of gait set ``set_name`` (e.g. ``"bruce.hop1"``), following ``base`` like the gait parameters."""
-    d = resolve_set(load_gait_table(), set_name, depth=0)
-    return parse_style(d.get("style"), set_name)
+    """The style of gait set ``set_name`` (e.g. ``"bruce.hop1"``): :func:`style_table`, checked."""
+    return parse_style(style_table(load_gait_table(), set_name), set_name)

@@ -122,11 +122,11 @@ class WalkingController:
     names to ``(GaitParams, GaitStyle)`` the operator may switch to (:meth:`from_config` loads every known set)."""
 
     def __init__(self, gait: GaitParams, params: WalkingParams, *, a5: float,
-                 style: GaitStyle | None = None, name: str = "walk",
+                 style: GaitStyle, name: str = "walk",
                  gaits: Mapping[str, tuple[GaitParams, GaitStyle]] | None = None) -> None:
         self.params = params
         self.a5 = float(a5)           # ankle axis above the sole [m] (config/robot.toml kinematics.a5)
-        self._gaits: dict[str, _Gait] = {name: _gait_entry(name, gait, style or GaitStyle())}
+        self._gaits: dict[str, _Gait] = {name: _gait_entry(name, gait, style)}
         for n, (gp, gs) in (gaits or {}).items():
             if n not in self._gaits:
                 self._gaits[n] = _gait_entry(n, gp, gs)

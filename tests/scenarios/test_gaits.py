@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bruce.control.dcm.params import load_gait
-from bruce.control.gaits import GAIT_NAMES, gait_id, gait_name, load_style, parse_style
+from bruce.control.dcm.params import load_gait, load_gait_table
+from bruce.control.gaits import GAIT_NAMES, gait_id, gait_name, load_style, parse_style, style_table
 from bruce.control.walking import WalkingController, WalkingOutput
 from bruce.control.walking_params import load_walking_params
 from bruce.enums import Phase
@@ -32,12 +32,16 @@ def test_gait_sets_load_and_ids_round_trip():
     assert load_gait("bruce.hop1").d_y == 0.0                 # hopping: one virtual foothold per cycle
     with pytest.raises(ConfigError):
         gait_id("moonwalk")
+    walk = style_table(load_gait_table(), "bruce.walk")
     with pytest.raises(ConfigError):
-        parse_style({"kind": "crawl"}, "x")
+        parse_style({**walk, "kind": "crawl"}, "x")
     with pytest.raises(ConfigError):
-        parse_style({"hop_leg": "x"}, "x")
+        parse_style({**walk, "hop_leg": "x"}, "x")
     with pytest.raises(ConfigError):
-        parse_style({"unknown_key": 1}, "x")
+        parse_style({**walk, "unknown_key": 1}, "x")
+    with pytest.raises(ConfigError, match="missing key 'push_time'"):    # the file is the style's one source
+        parse_style({k: v for k, v in walk.items() if k != "push_time"}, "x")
+    assert style_table(load_gait_table(), "bruce.hop2")["kind"] == "hop2"   # its own table over hop1's
 
 
 def test_walk_set_unchanged():

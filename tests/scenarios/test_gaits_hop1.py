@@ -11,7 +11,7 @@ import pytest
 from bruce.config import load_toml
 from bruce.enums import Phase
 from bruce.control.dcm.params import load_gait
-from bruce.control.gaits import gait_id, load_style, parse_style
+from bruce.control.gaits import gait_id, load_style
 from bruce.control.wbc.params import ROWS, load_wbc_params, parse_wbc_params
 from bruce.errors import ConfigError
 from bruce.sim.scenario import CommandStep, Scenario, parse_push, scenario, with_overrides
@@ -60,7 +60,8 @@ def test_hop1_style_and_hop2_keeps_its_values():
     s = load_style("bruce.hop1")
     assert s.kind == "hop1" and s.flight_relative and s.calib_from_velocity and s.min_open_time > 0
     assert s.hop_leg == "r"                       # the [gait.hop1.phase.*] WBC tables are written for the right leg
-    assert parse_style({}, "x").min_open_time == 0.0 and not parse_style({}, "x").flight_relative  # off by default
+    w = load_style("bruce.walk")
+    assert w.min_open_time == 0.0 and not w.flight_relative   # off in walking
     g = load_gait("bruce.hop1")
     assert g.T_f >= 0.08 and g.T_g == 0.05
     h2 = load_gait("bruce.hop2")                   # hop2 inherits hop1's timing, keeps its own limits and swing

@@ -199,6 +199,11 @@ def _lookup(table: Mapping[str, Any], set_name: str) -> Mapping[str, Any]:
     return node
 
 
+def set_node(table: Mapping[str, Any], set_name: str) -> Mapping[str, Any]:
+    """The table of set ``set_name`` itself (its own keys, ``base`` not followed; :func:`set_name_in` spelling)."""
+    return _lookup(table, set_name_in(table, set_name))
+
+
 def resolve_set(table: Mapping[str, Any], set_name: str, depth: int) -> dict[str, Any]:
     if depth > 8:
         raise ConfigError(f"gait set '{set_name}': 'base' chain too deep")
