@@ -267,3 +267,20 @@ def test_hardware_settings_need_every_key(tmp_path):
     path.write_text(re.sub(r"(?m)^ramp_kd *=.*$", "", text))
     with pytest.raises(ConfigError, match=r"\[driver\]: missing key 'ramp_kd'"):
         S.load_hardware(str(path))
+
+
+def test_sensor_health_numbers_come_from_estimator_toml(tmp_path):
+    """The stale-IMU and stuck-switch rules have their numbers in estimator.toml [sensor_health] (they were code
+    defaults): loaded, range-checked with the file, a missing key is one line."""
+    from bruce.control.sensor_health import SensorHealthParams, load_sensor_health_params
+
+    assert all(f.default is dataclasses.MISSING for f in dataclasses.fields(SensorHealthParams))
+    assert load_sensor_health_params().imu_timeout_s == load_toml("estimator")["sensor_health"]["imu_timeout_s"]
+    text = open(os.path.join(config_dir(), "estimator.toml")).read()
+    path = tmp_path / "estimator.toml"
+    path.write_text(re.sub(r"(?m)^stuck_time_s *=.*$", "", text))
+    with pytest.raises(ConfigError, match="missing key 'stuck_time_s'"):
+        load_sensor_health_params(str(path))
+    path.write_text(re.sub(r"(?m)^imu_timeout_s *=.*$", "imu_timeout_s = -1.0", text))
+    with pytest.raises(ConfigError, match="imu_timeout_s"):
+        load_sensor_health_params(str(path))

@@ -104,6 +104,8 @@ ESTIMATOR_TABLES: dict[str, dict[str, tuple[float, float] | None]] = {
     "position": {"alpha_position": (0.0, 1.0), "alpha_velocity": (0.0, 1.0)},
     "contact": {"debounce_ticks": (0, 1000), "use_phase_hint": None},
     "limits": {"dt_max": (1e-4, 1.0)},
+    "sensor_health": {"imu_timeout_s": (1e-4, 10.0), "imu_damp_s": (1e-4, 60.0), "stuck_height_m": (1e-4, 1.0),
+                      "stuck_time_s": (1e-4, 10.0)},
     "kalman": {k: (0.0, 1e6) for k in ("accel_noise", "gyro_noise", "accel_bias_walk", "gyro_bias_walk",
                                        "foot_slip", "kin_position_std", "kin_velocity_std", "gravity_std",
                                        "init_velocity_std", "init_tilt_std", "init_accel_bias_std",

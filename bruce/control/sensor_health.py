@@ -13,9 +13,14 @@ the IMU has been stale for ``imu_damp_s`` (orientation is then unknown).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import os
+from dataclasses import dataclass, fields
 
 import numpy as np
+
+from bruce.config import load_toml
+from bruce.control.estimator import check_estimator_table
+from bruce.errors import ConfigError
 
 IMU_STALE = 1
 SWITCH_STUCK = (2, 4, 8, 16)     # toe_r, heel_r, toe_l, heel_l
@@ -23,19 +28,33 @@ SWITCH_STUCK = (2, 4, 8, 16)     # toe_r, heel_r, toe_l, heel_l
 
 @dataclass(frozen=True)
 class SensorHealthParams:
-    imu_timeout_s: float = 0.02
-    imu_damp_s: float = 0.5
-    stuck_height_m: float = 0.015
-    stuck_time_s: float = 0.1
+    """``[sensor_health]`` of ``config/estimator.toml`` (:func:`load_sensor_health_params`; no code defaults)."""
+
+    imu_timeout_s: float           # s without a fresh IMU sample -> IMU stale
+    imu_damp_s: float              # s stale -> the orientation is unknown (imu_lost: the low level damps)
+    stuck_height_m: float          # m above the lowest stance foot point with the switch closed -> stuck ...
+    stuck_time_s: float            # s ... for this long
+
+
+def load_sensor_health_params(path: str | None = None) -> SensorHealthParams:
+    """``[sensor_health]`` of ``config/estimator.toml`` (or ``path``), checked with the rest of that file."""
+    d = load_toml(path or "estimator")
+    check_estimator_table(d, os.path.basename(path) if path else "estimator.toml")
+    t = d.get("sensor_health")
+    names = [f.name for f in fields(SensorHealthParams)]
+    if not isinstance(t, dict) or any(k not in t for k in names):
+        missing = names if not isinstance(t, dict) else [k for k in names if k not in t]
+        raise ConfigError(f"estimator.toml [sensor_health]: missing key '{missing[0]}'")
+    return SensorHealthParams(**{k: float(t[k]) for k in names})
 
 
 class SensorHealth:
-    def __init__(self, params: SensorHealthParams | None = None) -> None:
-        self.p = params or SensorHealthParams()
+    def __init__(self, params: SensorHealthParams) -> None:
+        self.p = params
         self.flags = 0
         self._t_imu: float | None = None
         self._t_sample_prev: int | None = None
-        self._stuck_since = [None] * 4
+        self._stuck_since: list[float | None] = [None] * 4
         self.imu_stale_s = 0.0
 
     def reset(self) -> None:
@@ -59,9 +78,10 @@ class SensorHealth:
         for i in range(4):
             high = c[i] and z[i] - ground > self.p.stuck_height_m
             if high:
-                if self._stuck_since[i] is None:
+                since = self._stuck_since[i]
+                if since is None:
                     self._stuck_since[i] = t
-                elif t - self._stuck_since[i] >= self.p.stuck_time_s:
+                elif t - since >= self.p.stuck_time_s:
                     self.flags |= SWITCH_STUCK[i]
             else:
                 self._stuck_since[i] = None

@@ -8,7 +8,7 @@ import numpy as np
 
 from bruce.config import RobotConfig
 from bruce.control.kalman import make_estimator
-from bruce.control.sensor_health import SensorHealth
+from bruce.control.sensor_health import SensorHealth, load_sensor_health_params
 from bruce.shm.schemas import STATE
 from bruce.threads.component import Component
 from bruce.threads.records import state_to_record
@@ -23,7 +23,7 @@ class EstimationComponent(Component):
     def __init__(self, robot: RobotConfig, gait: str) -> None:
         # config/estimator.toml kind: complementary (default) or kalman; the gait gives the DCM's LIP height
         self.est = make_estimator(robot, gait)
-        self.health = SensorHealth()
+        self.health = SensorHealth(load_sensor_health_params())
         self._zero3 = np.zeros(3)
         self.rec = STATE.zeros()
 
