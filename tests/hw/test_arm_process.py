@@ -265,8 +265,10 @@ def test_launch_robot_emulated_holds_moves_and_reports_the_arms(cli):
 
     res = Supervisor.run(StackSpec(ns, None, "lockstep", "hil", on_running=on_running))
     threads[0].join(30)
-    if "error" in seen:
-        raise seen["error"]
+    if "error" in seen:   # with what the stack saw (a fall's verdict turns the arms' torque off: they never move)
+        arms_run = (res.summary.get("hw_faults") or {}).get("arms") or {}
+        raise AssertionError(f"{seen['error']!r}; faults {res.summary.get('faults')}; arms safe "
+                             f"{arms_run.get('safe')}, fault {arms_run.get('fault')}") from seen["error"]
     assert seen["moved"]["torque_on"] == 1 and seen["off"]["torque_on"] == 0
     assert seen["ls"] == [{"process": "arms", "kind": "device", "text": "hardware error: r_elbow (id 13) overload"}]
     s = res.summary
