@@ -7,18 +7,21 @@ variable, or ``config/`` next to the package (the repository checkout installed 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import tomllib
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
 from bruce.enums import LEGS
 from bruce.errors import ConfigError
+
+T = TypeVar("T")
 
 """Leg suffixes, right first (see the package docstring)."""
 
@@ -187,6 +190,30 @@ def number(d: dict[str, Any], key: str, where: str, *, lo: float | None = None, 
         rng = f"{'(' if lo_open or lo is None else '['}{lo_t}, {hi_t}{']' if hi is not None else ')'}"
         raise ConfigError(f"{label}: {v!r}{' ' + unit if unit else ''} is out of range {rng}")
     return v
+
+
+def dataclass_from_table(cls: type[T], d: Any, where: str, ranges: dict[str, tuple[float, float]],
+                         optional: tuple[str, ...] = ()) -> T:
+    """The frozen dataclass ``cls`` from TOML table ``d``, every field required but those in ``optional``: unknown
+    and missing keys refused, ``bool`` fields true/false, every other field a finite number in its ``ranges`` entry
+    (``int`` fields integers). One ConfigError line naming ``where.key`` (the file is the one source of the values:
+    the class has no defaults to fall back on)."""
+    names = [f.name for f in dataclasses.fields(cls)]   # type: ignore[arg-type]
+    d = check_keys(d, names, where)
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):   # type: ignore[arg-type]
+        if f.name not in d:
+            if f.name in optional:
+                continue
+            raise ConfigError(f"{where}: missing key '{f.name}'")
+        if str(f.type) == "bool":
+            if not isinstance(d[f.name], bool):
+                raise ConfigError(f"{where}.{f.name}: must be true or false, got {d[f.name]!r}")
+            out[f.name] = d[f.name]
+        else:
+            lo, hi = ranges[f.name]
+            out[f.name] = number(d, f.name, where, lo=lo, hi=hi, integer=str(f.type) == "int")
+    return cls(**out)
 
 
 def _vec(d: dict[str, Any], key: str, n: int, where: str) -> np.ndarray:

@@ -284,3 +284,25 @@ def test_sensor_health_numbers_come_from_estimator_toml(tmp_path):
     path.write_text(re.sub(r"(?m)^imu_timeout_s *=.*$", "imu_timeout_s = -1.0", text))
     with pytest.raises(ConfigError, match="imu_timeout_s"):
         load_sensor_health_params(str(path))
+
+
+def test_the_demos_parameters_come_from_demos_toml(tmp_path):
+    """The chapter 2 demos' numbers (open-loop walking, the seesaw balancer) live in config/demos.toml: no code
+    defaults, a typo or a missing key is one line (bruce.config.dataclass_from_table)."""
+    from bruce.control.openloop import OpenLoopParams, load_openloop_params
+    from bruce.control.seesaw import SeesawGains, load_seesaw_gains
+
+    for cls in (OpenLoopParams, SeesawGains):
+        assert sum(f.default is dataclasses.MISSING for f in dataclasses.fields(cls)) >= len(dataclasses.fields(cls)) - 1
+    assert load_openloop_params().com_height is None and load_seesaw_gains().gravity_ff is True
+    text = open(os.path.join(config_dir(), "demos.toml")).read()
+    path = tmp_path / "demos.toml"
+    path.write_text(text.replace("swing_height =", "swing_hieght ="))
+    with pytest.raises(ConfigError, match="unknown key 'swing_hieght'"):
+        load_openloop_params(str(path))
+    path.write_text(re.sub(r"(?m)^ki = .*$", "", text))
+    with pytest.raises(ConfigError, match=r"\[seesaw\]: missing key 'ki'"):
+        load_seesaw_gains(str(path))
+    path.write_text(text.replace("gravity_ff = true", "gravity_ff = 1"))
+    with pytest.raises(ConfigError, match="gravity_ff: must be true or false"):
+        load_seesaw_gains(str(path))

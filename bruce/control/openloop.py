@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bruce import GRAVITY
-from bruce.config import RobotConfig
+from bruce.config import RobotConfig, dataclass_from_table, load_toml
 from bruce.control.lip_pattern import LipPattern, _ds, _lip, lip_pattern
 from bruce.control.rotations import rot_z
 from bruce.model.pin_model import build_model
@@ -33,26 +33,37 @@ class OpenLoopParams:
     """Figure 2.8's command (0.1 m/s forward, 0.1 rad/s yaw) with BRUCE's timing; ``com_height`` None = the standing
     pose's own CoM height (the LIP frequency follows from it)."""
 
-    vx: float = 0.1                # m/s
-    yaw_rate: float = 0.1          # rad/s
-    T_s: float = 0.30              # s, single stance per step
-    T_d: float = 0.20              # s, double stance per step (shorter: the first CoP u_0 leaves the feet)
-    n_steps: int = 16              # body references after the first
-    swing_height: float = 0.03     # m
-    start_delay: float = 0.5       # s standing before the pattern starts
-    com_height: float | None = None
-    joint_kp: float = 300.0        # N m/rad: stiff (no gravity feed-forward; with 60 the legs sag and BRUCE
-    joint_kd: float = 5.0          # N m s/rad  falls backwards within two steps)
+    vx: float                      # m/s
+    yaw_rate: float                # rad/s
+    T_s: float                     # s, single stance per step
+    T_d: float                     # s, double stance per step
+    n_steps: int                   # body references after the first
+    swing_height: float            # m
+    start_delay: float             # s standing before the pattern starts
+    joint_kp: float                # N m/rad
+    joint_kd: float                # N m s/rad
+    com_height: float | None = None   # m; None: absent from the file (the standing pose's own)
+
+
+OPENLOOP_RANGES = {"vx": (-1.0, 1.0), "yaw_rate": (-2.0, 2.0), "T_s": (0.05, 2.0), "T_d": (0.0, 2.0),
+                   "n_steps": (1, 1000), "swing_height": (0.0, 0.2), "start_delay": (0.0, 60.0),
+                   "joint_kp": (0.0, 5000.0), "joint_kd": (0.0, 500.0), "com_height": (0.1, 1.0)}
+
+
+def load_openloop_params(path: str | None = None) -> OpenLoopParams:
+    """``[openloop]`` of ``config/demos.toml`` (or ``path``)."""
+    return dataclass_from_table(OpenLoopParams, load_toml(path or "demos").get("openloop"), "demos.toml [openloop]",
+                                OPENLOOP_RANGES, optional=("com_height",))
 
 
 class OpenLoopWalker:
     """:meth:`reset` with the standing joint angles, then :meth:`step` every tick."""
 
-    def __init__(self, robot: RobotConfig, params: OpenLoopParams | None = None) -> None:
+    def __init__(self, robot: RobotConfig, params: OpenLoopParams) -> None:
         from bruce.model.ik import LegIK
 
         self.robot = robot
-        self.params = params or OpenLoopParams()
+        self.params = params
         self.ik = [LegIK(robot, leg, check_limits=True) for leg in "rl"]
         self.q_ref = np.zeros(10)
         self.dq_ref = np.zeros(10)
@@ -164,6 +175,7 @@ class OpenLoopWalker:
     def _last_foot(self, leg: int, k: int) -> np.ndarray:
         """Where foot ``leg`` is before single stance ``k``: its body-reference position when it last moved."""
         pat = self.pattern
+        assert pat is not None                # built by reset(), before any step()
         src = pat.foot_r if leg == 0 else pat.foot_l
         sw = 0 if k % 2 == 0 else 1
         if leg == sw:                        # it last moved in step k - 2 (to body k - 1), or never (body 0)
@@ -171,6 +183,7 @@ class OpenLoopWalker:
         return src[k]                        # the stance foot moved in step k - 1 to body k (or is at body 0)
 
     def _last_yaw(self, leg: int, k: int) -> float:
+        assert self.pattern is not None
         body = self.pattern.body
         sw = 0 if k % 2 == 0 else 1
         return float(body[max(k - 1, 0), 2] if leg == sw else body[k, 2])

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bruce import GRAVITY
-from bruce.config import RobotConfig
+from bruce.config import RobotConfig, dataclass_from_table, load_toml
 from bruce.control.rotations import exp3, log3, rot_z, yaw_of
 
 
@@ -37,23 +37,33 @@ from bruce.control.rotations import exp3, log3, rot_z, yaw_of
 class SeesawGains:
     """Diagonal PID gains of (2.150)-(2.151) (the same on the three axes) and the joint PD of the IK tracking."""
 
-    kp: float = 0.5
-    ki: float = 15.0
-    kd: float = 0.4            # s (K_i K_d > ~8 oscillates; lower lags the board)
-    joint_kp: float = 300.0        # N m/rad: stiff legs with the weight fed forward behave like the kinematic model
-    joint_kd: float = 5.0          # N m s/rad
-    max_correction: float = 0.5    # rad, bound of |Exp argument| (keeps the IK reachable)
-    gravity_ff: bool = True        # feed-forward of the weight on the joints (SeesawBalancer.gravity_torques)
+    kp: float                  # 1
+    ki: float                  # 1/s
+    kd: float                  # s
+    joint_kp: float            # N m/rad
+    joint_kd: float            # N m s/rad
+    max_correction: float      # rad, bound of |Exp argument|
+    gravity_ff: bool           # feed-forward of the weight on the joints (SeesawBalancer.gravity_torques)
+
+
+SEESAW_RANGES = {"kp": (0.0, 100.0), "ki": (0.0, 1000.0), "kd": (0.0, 100.0), "joint_kp": (0.0, 5000.0),
+                 "joint_kd": (0.0, 500.0), "max_correction": (0.0, 3.2)}
+
+
+def load_seesaw_gains(path: str | None = None) -> SeesawGains:
+    """``[seesaw]`` of ``config/demos.toml`` (or ``path``)."""
+    return dataclass_from_table(SeesawGains, load_toml(path or "demos").get("seesaw"), "demos.toml [seesaw]",
+                                SEESAW_RANGES)
 
 
 class SeesawBalancer:
     """The kinematic balancer: :meth:`reset` once with the standing pose, then :meth:`step` every tick."""
 
-    def __init__(self, robot: RobotConfig, gains: SeesawGains | None = None) -> None:
+    def __init__(self, robot: RobotConfig, gains: SeesawGains) -> None:
         from bruce.model.ik import LegIK
 
         self.robot = robot
-        self.gains = gains or SeesawGains()
+        self.gains = gains
         self.ik = [LegIK(robot, leg, check_limits=True) for leg in "rl"]
         self.q_ref = np.zeros(10)
         self.R_s = np.eye(3)

@@ -14,8 +14,8 @@ from typing import Mapping
 import numpy as np
 
 from bruce.config import RobotConfig
-from bruce.control.openloop import OpenLoopWalker
-from bruce.control.seesaw import SeesawBalancer
+from bruce.control.openloop import OpenLoopWalker, load_openloop_params
+from bruce.control.seesaw import SeesawBalancer, load_seesaw_gains
 from bruce.control.wbc.command import MODE_PD
 from bruce.shm.schemas import COMMAND_JOINTS
 from bruce.threads.component import Component
@@ -57,7 +57,7 @@ class SeesawComponent(_IKComponent):
 
     def __init__(self, robot: RobotConfig) -> None:
         super().__init__()
-        self.bal = SeesawBalancer(robot)
+        self.bal = SeesawBalancer(robot, load_seesaw_gains())
 
     def step(self, tick: int, t: float, inputs: Mapping[str, np.void]) -> dict[str, np.void]:
         st, j = inputs["state"], inputs["joints"]
@@ -75,7 +75,7 @@ class OpenLoopComponent(_IKComponent):
 
     def __init__(self, robot: RobotConfig) -> None:
         super().__init__()
-        self.walker = OpenLoopWalker(robot)
+        self.walker = OpenLoopWalker(robot, load_openloop_params())
 
     def step(self, tick: int, t: float, inputs: Mapping[str, np.void]) -> dict[str, np.void]:
         j = inputs["joints"]

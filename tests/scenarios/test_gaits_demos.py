@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from bruce.control.openloop import OpenLoopWalker
-from bruce.control.seesaw import SeesawBalancer
+from bruce.control.openloop import OpenLoopWalker, load_openloop_params
+from bruce.control.seesaw import SeesawBalancer, load_seesaw_gains
 from bruce.sim.scenario import scenario, with_overrides
 from bruce.sim.settings import load_sim_settings
 from bruce.threads.demos import make_demo_components
@@ -25,7 +25,7 @@ def test_seesaw_profile():
 
 def test_seesaw_balancer_holds_pose_when_level(robot):
     q = np.r_[robot.joints.stand, robot.joints.stand]
-    b = SeesawBalancer(robot)
+    b = SeesawBalancer(robot, load_seesaw_gains())
     b.reset(q, np.eye(3))
     assert np.allclose(b.step(0.002, np.eye(3), np.zeros(3)), q, atol=1e-9)
     # a torso pitched forward makes the board estimate (and the feet) rotate the other way than the printed sign
@@ -36,7 +36,7 @@ def test_seesaw_balancer_holds_pose_when_level(robot):
 
 
 def test_openloop_pattern_references(robot):
-    w = OpenLoopWalker(robot)
+    w = OpenLoopWalker(robot, load_openloop_params())
     q = np.r_[robot.joints.stand, robot.joints.stand]
     w.reset(0.0, q)
     q0, _ = w.step(0.0)
