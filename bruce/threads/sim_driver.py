@@ -158,7 +158,8 @@ class SimDriverComponent(Component):
             a["q"], a["dq"], a["current"], a["tau"] = d.arms.read(d.data)
             a["q_goal"] = d.arms.goal
             out["arms"] = a
-            self.arm_tracking_max = max(self.arm_tracking_max, float(np.abs(a["q"] - a["q_goal"]).max()))
+            if d.arms.torque_on:   # limp after the verdict: nothing to track
+                self.arm_tracking_max = max(self.arm_tracking_max, float(np.abs(a["q"] - a["q_goal"]).max()))
         if self.scenario is not None:
             c = self._command_at(d.t)
             u = self._uf
