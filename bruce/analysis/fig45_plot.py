@@ -86,10 +86,10 @@ def plot_fig45(runs: dict[int, tuple[dict[str, np.ndarray], dict[str, Any]]], pa
                 a.annotate("", xy=(com[k, 0], com[k, 1]),
                            xytext=(com[k, 0] - 0.08 * np.cos(ang), com[k, 1] - 0.08 * np.sin(ang)),
                            arrowprops=dict(arrowstyle="->", color="red", lw=1.4))
-        devs = [push_deviation(log, p["t"], p["duration"])["max"] for p in summ.get("pushes", [])]
+        devs = [push_deviation(log, p["t"], p["duration"])["end"] for p in summ.get("pushes", [])]
         dev = ", ".join("-" if v is None else f"{100 * v:.1f}" for v in devs)
         verdict = f"fell at {summ['t_fell']:.2f} s" if summ.get("fell") else "stayed up"
-        a.set_title(f"N = {n}: {verdict}; CoM off its path per push: {dev} cm", fontsize=10)
+        a.set_title(f"N = {n}: {verdict}; CoM off its path {AFTER_S:g} s after each push: {dev} cm", fontsize=10)
         a.set_xlabel("x [m]")
         a.set_ylabel("y [m]")
         b.set_ylabel("y [m]")

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import math
+from dataclasses import replace
 import sys
 from typing import Any
 
@@ -72,7 +73,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "walking at 0.3 m/s)")
     f.add_argument("--push", action="append", default=[], metavar="T:F:ANGLE[:DUR[:BODY]]",
                    help="as bruce sim --push (repeatable; replaces the scenario's)")
-    f.add_argument("--duration", type=positive_float, default=None, help="simulated seconds (default the scenario's)")
+    f.add_argument("--duration", type=positive_float, default=None, help="simulated seconds (default the scenario's, "
+                   "or longer: until 2.1 s after the last push ends)")
     f.add_argument("--previews", default="1,2,3", metavar="N,N,...", help="preview steps to compare (default 1,2,3)")
     f.add_argument("--out", type=output_file, required=True, metavar="FILE", help="the figure (PNG/PDF/SVG)")
     add_json_flag(f)
@@ -197,7 +199,7 @@ def _previews(text: str) -> list[int]:
 
 def cmd_fig45(args: argparse.Namespace) -> int:
     ns = _previews(args.previews)           # before the heavy imports: a typo is one line at once
-    from bruce.analysis.fig45_plot import plot_fig45, push_deviation
+    from bruce.analysis.fig45_plot import AFTER_S, plot_fig45, push_deviation
     from bruce.campaign.run import preview_hook
     from bruce.config import load_robot
     from bruce.threads.simrun import build_scenario, run_inline_scenario
@@ -207,6 +209,9 @@ def cmd_fig45(args: argparse.Namespace) -> int:
                                              sensor_fault=[]))
     if not scen.pushes:
         raise UserError(f"scenario {scen.name!r} has no push: give --push T:F:ANGLE")
+    if args.duration is None:       # long enough to measure the last push (the push scenario ends 2 s after its last)
+        end = max(p.t + p.duration for p in scen.pushes) + AFTER_S + 0.1
+        scen = replace(scen, duration=max(scen.duration, round(end, 3)))
     robot = load_robot()
     runs, out = {}, {"scenario": scen.name, "duration_s": scen.duration, "previews": {}}
     for n in ns:
@@ -232,10 +237,10 @@ def cmd_fig45(args: argparse.Namespace) -> int:
     else:
         for n in ns:
             o = out["previews"][str(n)]
-            devs = ", ".join("-" if p["off_path_max_m"] is None else f"{100 * p['off_path_max_m']:.1f}"
-                             for p in o["pushes"])
+            devs = ", ".join("-" if p["off_path_max_m"] is None else
+                             f"{100 * p['off_path_max_m']:.1f}/{100 * p['off_path_end_m']:.1f}" for p in o["pushes"])
             print(f"N = {n}: {'FELL at %.2f s' % o['t_fell'] if o['fell'] else 'stayed up'}, pushes survived "
-                  f"{o['survived']}/{len(o['pushes'])}, CoM off its path per push {devs} cm, max tilt "
+                  f"{o['survived']}/{len(o['pushes'])}, CoM off its path per push (max/2 s after) {devs} cm, max tilt "
                   f"{o['max_tilt_deg']:.1f} deg")
         print(f"  plot: {args.out}")
     return 0
