@@ -215,10 +215,10 @@ class CommandInterpreter:
     def _offset(self, dtype: np.dtype) -> int | None:
         """Byte offset of ``tau_ff .. kd`` when they are five consecutive float64[10] fields of ``dtype``."""
         if dtype not in self._offsets:
-            f = dtype.fields
-            ok = all(k in f and f[k][0] == np.dtype((np.float64, (N_JOINTS,))) and
-                     f[k][1] == f[_ARRAYS[0]][1] + 8 * N_JOINTS * i for i, k in enumerate(_ARRAYS))
-            self._offsets[dtype] = f[_ARRAYS[0]][1] if ok else None
+            f = dtype.fields                 # None for a dtype without fields: no block
+            ok = f is not None and all(k in f and f[k][0] == np.dtype((np.float64, (N_JOINTS,))) and
+                                       f[k][1] == f[_ARRAYS[0]][1] + 8 * N_JOINTS * i for i, k in enumerate(_ARRAYS))
+            self._offsets[dtype] = f[_ARRAYS[0]][1] if f is not None and ok else None
         return self._offsets[dtype]
 
     @property

@@ -48,13 +48,13 @@ class LipPattern:
         ts, xs = [], []
         t0 = 0.0
         x = self.x[0].copy()
-        for dur, u, kind in segs:
+        for dur, u, _kind in segs:           # u is None exactly in the "ds" phases
             n = max(int(round(dur / dt)), 1)
             for i in range(n):
                 s = dur * i / n
                 ts.append(t0 + s)
-                xs.append(_lip(x, u, self.omega, s) if kind == "lip" else _ds(x, s))
-            x = _lip(x, u, self.omega, dur) if kind == "lip" else _ds(x, dur)
+                xs.append(_lip(x, u, self.omega, s) if u is not None else _ds(x, s))
+            x = _lip(x, u, self.omega, dur) if u is not None else _ds(x, dur)
             t0 += dur
         ts.append(t0)
         xs.append(x)

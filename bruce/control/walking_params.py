@@ -50,7 +50,7 @@ def load_walking_params(path: str | None = None) -> WalkingParams:
     """``config/walking.toml`` -> :class:`WalkingParams`: an unknown key, a non-number or a value out of
     :data:`WALKING_RANGES` is a ConfigError naming the file and the key (#19)."""
     where = os.path.basename(path) if path else "walking.toml"
-    names = [f.name for f in fields(WalkingParams)]
+    names = tuple(f.name for f in fields(WalkingParams))
     d = check_keys(load_toml(path or "walking"), names, where)
     missing = [k for k in names if k not in d]
     if missing:

@@ -66,6 +66,8 @@ from bruce.control.dcm.nominal import NominalGait, nominal_gait
 from bruce.control.dcm.params import GaitParams
 
 OTHER = {"l": "r", "r": "l"}
+# a world-xy point or vector given to the planner: a sequence of floats or a numpy array (read as floats)
+XY = Sequence[float] | np.ndarray
 
 DEFAULT_OSQP: dict[str, Any] = {
     "verbose": False, "polishing": False, "warm_starting": True, "eps_abs": 1e-6, "eps_rel": 1e-6,
@@ -204,7 +206,8 @@ class FootstepQP:
         As = A.copy()
         As.data = self._Ax.copy()
         self.solver.setup(Ps, self.q, As, np.full(m, -1.0), np.full(m, 1.0), **s)
-        self._SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
+        # osqp builds SolverStatus with IntEnum(name, members) at import time: a checker sees no members
+        self._SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)  # pyright: ignore[reportAttributeAccessIssue]
         ext = getattr(self.solver, "_solver", None)
         self._ext = ext if (ext is not None and hasattr(ext, "update_data_vec")
                             and hasattr(ext, "update_data_mat")) else None
@@ -410,7 +413,7 @@ class FootstepPlanner:
                         osqp_status, iters, self.fail_count, self.solve_count)
 
     # ------------------------------------------------------------------ step switching
-    def start_step(self, stance_leg: str, p_stance: Sequence[float]) -> None:
+    def start_step(self, stance_leg: str, p_stance: XY) -> None:
         """Begin a new gait cycle standing on ``stance_leg`` (``"l"``/``"r"``) at world xy ``p_stance``.
 
         The previous solution, shifted by one step, warm-starts the QP; the nominal plan is the fallback plan.
@@ -434,7 +437,7 @@ class FootstepPlanner:
         self._step = st
         st.plan = self._nominal_plan(st, 0.0, "nominal")
 
-    def touchdown(self, p_stance: Sequence[float]) -> None:
+    def touchdown(self, p_stance: XY) -> None:
         """The swing foot touched down at world xy ``p_stance``: it becomes the stance foot of the next cycle."""
         if self._step is None:
             raise RuntimeError("touchdown() before any start_step()")
@@ -446,9 +449,9 @@ class FootstepPlanner:
         return None if self._step is None else self._step.plan
 
     # ------------------------------------------------------------------ the tick
-    def update(self, t_phase: float, stance_leg: str, p_stance: Sequence[float], xi: Sequence[float],
-               yaw: float = 0.0, cmd: Sequence[float] = (0.0, 0.0, 0.0), c: Sequence[float] | None = None,
-               cd: Sequence[float] | None = None, flight: bool = False) -> StepPlan:
+    def update(self, t_phase: float, stance_leg: str, p_stance: XY, xi: XY, yaw: float = 0.0,
+               cmd: Sequence[float] = (0.0, 0.0, 0.0), c: XY | None = None, cd: XY | None = None,
+               flight: bool = False) -> StepPlan:
         """One re-plan.
 
         ``t_phase`` [s]: time since the current stance began (or since lift-off when ``flight``); ``stance_leg``:
@@ -470,12 +473,9 @@ class FootstepPlanner:
             ok = (isf(tau) and tau >= 0.0 and isf(px) and isf(py) and isf(xx) and isf(xy) and isf(yaw_f)
                   and isf(cmd_t[0]) and isf(cmd_t[1]) and isf(cmd_t[2]) and _finite(c, cd))
         except (TypeError, ValueError, IndexError):
-            ok = False
+            return self._bad_input(st)
         if not ok:
-            self.fail_count += 1
-            if st is None:
-                raise ValueError("first planner update with non-finite input")
-            return self._replace_status(st, "bad_input")
+            return self._bad_input(st)
         self._yaw, self._cmd = yaw_f, cmd_t
         if st is None or st.leg != stance_leg:
             self.start_step(stance_leg, (px, py))
@@ -496,6 +496,13 @@ class FootstepPlanner:
             return self._replace_status(st, "frozen", tau)
         self._solve(st, tau, px, py, xx, xy, c, cd)
         return st.plan  # type: ignore[return-value]
+
+    def _bad_input(self, st: _StepState | None) -> StepPlan:
+        """The update's inputs are not finite numbers: the last plan with status "bad_input" (none yet: an error)."""
+        self.fail_count += 1
+        if st is None:  # (from None: also called from an except block, whose error this one replaces)
+            raise ValueError("first planner update with non-finite input") from None
+        return self._replace_status(st, "bad_input")
 
     def _replace_status(self, st: _StepState, status: str, tau: float | None = None,
                         osqp_status: int | None = None) -> StepPlan:

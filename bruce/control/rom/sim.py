@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bruce.control.dcm.footstep_qp import OTHER, FootstepPlanner, StepPlan
+from bruce.control.dcm.footstep_qp import OTHER, FootstepPlanner
 from bruce.control.dcm.lip import dcm, flight_step, lip_step
 from bruce.control.dcm.nominal import nominal_gait, nominal_state
 from bruce.control.dcm.params import GaitParams
@@ -116,7 +116,7 @@ def simulate(params: GaitParams, velocity: tuple[float, float] = (0.0, 0.0), pus
     for k in range(n):
         t = k * dt
         xi = dcm(c, cd, om)
-        plan: StepPlan = pl.update(t_phase, leg, p, xi, 0.0, cmd, c, cd, flight)
+        plan = pl.update(t_phase, leg, p, xi, 0.0, cmd, c, cd, flight)
         T[k], C[k], CD[k], XI[k], PP[k] = t, c, cd, xi, p
         LEG[k], FL[k], TS[k], TF[k] = (1 if leg == "l" else 0), flight, plan.T_s, plan.T_f
         status.append(plan.status)

@@ -60,8 +60,9 @@ class WholeBodyController:
         self._fzmin = tab.fz_min.copy()
         self._fzmax = tab.fz_max.copy()
         # blended (ungated) phase values; the working arrays above are these times the contact gate
-        self._blend = [a.copy() for a in (self._w, self._kp, self._kd, self._fzmin, self._fzmax)]
-        self._from = [a.copy() for a in self._blend]
+        # (five-tuples: blend_tables takes the 3 x 5 arrays as separate arguments)
+        self._blend = (self._w.copy(), self._kp.copy(), self._kd.copy(), self._fzmin.copy(), self._fzmax.copy())
+        self._from = (self._w.copy(), self._kp.copy(), self._kd.copy(), self._fzmin.copy(), self._fzmax.copy())
         self._mu_from = self._mu = tab.mu     # friction coefficient, blended like the tables
         self._ramp = 1.0
         self._phase = int(Phase.DOUBLE)
@@ -253,8 +254,9 @@ class WholeBodyController:
         s = c.status
         s.ticks += 1
         c.t = float(t)
-        first = self._t_prev is None
-        self._dt = 0.0 if first else float(min(max(t - self._t_prev, 0.0), _DT_MAX))   # np.clip of a scalar: ~5 us
+        t_prev = self._t_prev
+        first = t_prev is None
+        self._dt = 0.0 if t_prev is None else float(min(max(t - t_prev, 0.0), _DT_MAX))  # np.clip of a scalar: ~5 us
         self._t_prev = float(t)
         phase = int(ref.phase)
         if phase not in p.phases:

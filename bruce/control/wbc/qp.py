@@ -95,7 +95,9 @@ class WbcQP:
         ext = getattr(self.solver, "_solver", None)
         self._ext = ext if (ext is not None and hasattr(ext, "update_data_vec")
                             and hasattr(ext, "update_data_mat")) else None
-        self._ok_status = (int(osqp.SolverStatus.OSQP_SOLVED), int(osqp.SolverStatus.OSQP_SOLVED_INACCURATE))
+        # osqp builds SolverStatus with IntEnum(name, members) at import time: a checker sees no members
+        self._ok_status = (int(osqp.SolverStatus.OSQP_SOLVED),  # pyright: ignore[reportAttributeAccessIssue]
+                           int(osqp.SolverStatus.OSQP_SOLVED_INACCURATE))  # pyright: ignore[reportAttributeAccessIssue]
         self._res = np.zeros(4)
         self.solves = 0
         self.failures = 0

@@ -35,10 +35,12 @@ class SwingLegIK(Protocol):
         """Joint angles (5, DH) of leg ``leg`` (0 right, 1 left) into ``out`` with ankle centre ``p_ab`` (base
         frame) and foot orientation ``R_bf`` (base frame; pitch and yaw matched, roll free), starting from
         ``theta0``. Returns False (``out`` = best effort, finite) when not converged."""
+        ...
 
     def velocity(self, leg: int, theta: np.ndarray, v_ab: np.ndarray, w_bf: np.ndarray, out: np.ndarray) -> bool:
         """Joint velocities (5) realising ankle velocity ``v_ab`` and foot angular velocity ``w_bf`` (both relative
         to the base, base axes; the foot-roll component of ``w_bf`` is ignored)."""
+        ...
 
 
 class PinocchioSwingIK:
