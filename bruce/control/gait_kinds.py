@@ -137,7 +137,7 @@ class Biped(GaitKind):
         T_i = plan.T_f + g.T_s + g.T_f
         r.p_ankle[i], r.v_ankle[i], r.a_ankle[i] = c.swings[i].update(t - c._t_sw0[i], nxt, T_i, z_apex, z_land)
         r.foot_yaw[j] = yaw_next
-        r.foot_yaw[i] = float(c._yaw_ref)
+        r.foot_yaw[i] = float(c._yaw)
         c.out.stance_leg = i
 
     def next_leg(self, c: "WalkingController") -> str:
@@ -180,7 +180,7 @@ class Hop1(GaitKind):
             target = p_wa[i] + c._hold_offset(i)
             s = _smooth((t - c._t_hold0) / c.style.hold_time)
             r.p_ankle[sw] = c._hold_from + s * (target - c._hold_from)
-            r.foot_yaw[sw] = float(c._yaw_ref)
+            r.foot_yaw[sw] = float(c._yaw)
 
     def lift_off(self, c: "WalkingController", est) -> None:
         # relative to the CoM: the foot rests on the ground at lift-off

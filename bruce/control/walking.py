@@ -213,6 +213,13 @@ class WalkingController:
         """The swing trajectory of the current swing leg (biped gaits)."""
         return self.swings[1 - LEG_INDEX[self._leg]]
 
+    @property
+    def _yaw(self) -> float:
+        """The heading reference [rad, world z]: ``_yaw_ref``, set by the first :meth:`update` (None before), which
+        every reader follows."""
+        assert self._yaw_ref is not None, "heading reference read before the first update()"
+        return self._yaw_ref
+
     def _set_mode(self, mode: WalkMode, t: float, est) -> None:
         if mode != WalkMode.WALK:                # leaving locomotion (a stop, or damping) ends in double support
             self.state = next_state(self.state, Event.HALT)
@@ -225,7 +232,7 @@ class WalkingController:
 
     def _torso(self, cmd: OperatorCommand) -> None:
         r = self.out.refs
-        yaw = float(self._yaw_ref) + cmd.yaw
+        yaw = float(self._yaw) + cmd.yaw
         r.R_torso[:] = rot_z(yaw) @ rot_y(cmd.pitch) @ rot_x(cmd.roll)
         r.w_torso[:] = 0.0
         r.w_torso[2] = cmd.yaw_rate if self.mode == WalkMode.WALK else 0.0
@@ -287,7 +294,7 @@ class WalkingController:
             self._double_support(t, est, cmd)
         self._torso(cmd)
         o.mode = int(self.mode)
-        o.yaw_ref = float(self._yaw_ref)
+        o.yaw_ref = float(self._yaw)
         o.qp_failures = sum(g.planner.fail_count for g in self._gaits.values())
         o.gait = gait_id(self.gait_name)
         o.refs.gait = o.gait
@@ -413,7 +420,7 @@ class WalkingController:
             xi, cd = self._filtered_dcm(est)
         elif self._landing and not flight:
             xi = self._landing_dcm(tau, xi)
-        return self.planner.update(tau, self._vleg, self._p_st[:2], xi, float(self._yaw_ref), self._vel_plan(vel),
+        return self.planner.update(tau, self._vleg, self._p_st[:2], xi, float(self._yaw), self._vel_plan(vel),
                                    np.asarray(est.p_com, float)[:2], cd, flight=flight)
 
     def _landing_dcm(self, tau: float, xi: np.ndarray) -> np.ndarray:
@@ -456,14 +463,14 @@ class WalkingController:
     def _hold_offset(self, i_st: int) -> np.ndarray:
         """hop1: the held ankle relative to the stance ankle (world): beside it at the nominal width, raised."""
         side = 1.0 if i_st == 0 else -1.0            # right stance: held (left) foot to the left
-        off = rot_z(float(self._yaw_ref)) @ np.array([0.0, side * self.style.feet_width, 0.0])
+        off = rot_z(float(self._yaw)) @ np.array([0.0, side * self.style.feet_width, 0.0])
         off[2] = self.style.hold_height
         return off
 
     def _foot_offset(self, i: int) -> np.ndarray:
         """hop2: mid-foot of leg ``i`` relative to the feet midpoint (world xy)."""
         side = -0.5 if i == 0 else 0.5
-        return (rot_z(float(self._yaw_ref)) @ np.array([0.0, side * self.style.feet_width, 0.0]))[:2]
+        return (rot_z(float(self._yaw)) @ np.array([0.0, side * self.style.feet_width, 0.0]))[:2]
 
     def _z_ankle(self) -> float:
         return self._stance_z + self.a5
@@ -490,9 +497,9 @@ class WalkingController:
         r.foot_pitch[:] = 0.0
         for k in range(2):
             r.foot_yaw[k] = yaw_of(np.asarray(est.R_wf[k]))
-        yaw_next = float(plan.yaw[0]) if len(plan.yaw) else float(self._yaw_ref)
+        yaw_next = float(plan.yaw[0]) if len(plan.yaw) else float(self._yaw)
         self.kind.stance_feet(self, t, est, plan, tau, z_ankle, p_wa, yaw_next)
-        c = rot_z(float(self._yaw_ref))
+        c = rot_z(float(self._yaw))
         r.p_com[:2] = np.asarray(est.p_com, float)[:2]
         r.p_com[2] = self._stance_z + g.com_height
         r.v_com[:2] = (c @ np.array([vel[0], vel[1], 0.0]))[:2]
@@ -558,7 +565,7 @@ class WalkingController:
         r.phase = int(Phase.FLIGHT)
         r.foot_yaw_rate[:] = 0.0
         r.foot_pitch[:] = 0.0
-        yaw_next = float(plan.yaw[0]) if len(plan.yaw) else float(self._yaw_ref)
+        yaw_next = float(plan.yaw[0]) if len(plan.yaw) else float(self._yaw)
         self.kind.flight_feet(self, t, est, plan, tf, z_apex, z_land, yaw_next)
         r.p_com[:] = np.asarray(est.p_com, float)
         r.v_com[:] = np.asarray(est.v_com, float)
@@ -595,7 +602,7 @@ class WalkingController:
             v_w = (com - self._com_td) / (t - self._t_td)
             if self.style.calib_from_velocity and v_mean is not None:
                 v_w = v_mean
-            c, s = np.cos(self._yaw_ref), np.sin(self._yaw_ref)
+            c, s = np.cos(self._yaw), np.sin(self._yaw)
             v_h = np.array([c * v_w[0] + s * v_w[1], -s * v_w[0] + c * v_w[1]])
             # bounded per-step error: a push or a recovery step moves the calibration only a little
             gate = self.params.velocity_err_gate
