@@ -7,7 +7,8 @@ from typing import Mapping
 import numpy as np
 
 from bruce.config import RobotConfig
-from bruce.control.arm_swing import ArmSwing, LockedArms, load_arm_behaviour
+from bruce.control.arm_swing import ArmSwing, load_arm_behaviour
+from bruce.control.locked_arms import LockedArms
 from bruce.control.wbc import WbcReferences, WholeBodyController, load_wbc_params
 from bruce.control.wbc.command import MODE_DAMPING
 from bruce.enums import WalkMode

@@ -7,7 +7,8 @@ import dataclasses
 
 import numpy as np
 
-from bruce.control.arm_swing import ArmSwing, LockedArms, load_arm_behaviour
+from bruce.control.arm_swing import ArmSwing, load_arm_behaviour
+from bruce.control.locked_arms import LockedArms
 from bruce.model.arms import load_arms
 from bruce.model.pin_model import locked_arms_model
 from bruce.shm.schemas import PLAN
