@@ -14,7 +14,7 @@ import tomllib
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, Collection, TypeVar
 
 import numpy as np
 
@@ -156,7 +156,7 @@ class RobotConfig:
 _REQUIRED = object()
 
 
-def check_keys(d: Any, allowed: tuple[str, ...] | set[str], where: str) -> dict[str, Any]:
+def check_keys(d: Any, allowed: Collection[str], where: str) -> dict[str, Any]:
     """``d`` if it is a table whose keys are all in ``allowed``; else ConfigError naming the first unknown key (a
     typo such as ``positon`` must never leave a parameter at its default silently)."""
     if not isinstance(d, dict):
