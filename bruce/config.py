@@ -167,6 +167,16 @@ def check_keys(d: Any, allowed: Collection[str], where: str) -> dict[str, Any]:
     return d
 
 
+def require_keys(d: Any, keys: tuple[str, ...], where: str) -> dict[str, Any]:
+    """``d`` if it is a table with exactly ``keys``: an unknown key or a missing one is a ConfigError naming it (the
+    file is then the one source of every value: no code default is there to fall back on)."""
+    d = check_keys(d, keys, where)
+    missing = [k for k in keys if k not in d]
+    if missing:
+        raise ConfigError(f"{where}: missing key '{missing[0]}'")
+    return d
+
+
 def number(d: dict[str, Any], key: str, where: str, *, lo: float | None = None, hi: float | None = None,
            lo_open: bool = False, integer: bool = False, unit: str = "", default: Any = _REQUIRED) -> Any:
     """``d[key]`` checked: a number (not a string, not a bool), finite, an integer if ``integer``, within

@@ -91,16 +91,16 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _settings():
-    from bruce.config import load_toml
+    from bruce.sysid.settings import load_sysid_settings
 
-    return load_toml("sysid")
+    return load_sysid_settings()
 
 
 def _plan(args) -> int:
     import dataclasses
 
     from bruce.config import load_robot
-    from bruce.sysid.excitation import (ExcitationSettings, condition_number, feasibility_report,
+    from bruce.sysid.excitation import (condition_number, feasibility_report,
                                         optimize_excitation, random_trajectory)
     from bruce.sysid.files import write_plan
 
@@ -108,7 +108,7 @@ def _plan(args) -> int:
         raise UserError("--iters must be >= 0 and --starts >= 1")
     robot = load_robot()
     cfg = _settings()
-    s = ExcitationSettings.from_dict(cfg["excitation"])
+    s = cfg.excitation
     if args.base_frequency is not None:
         s = dataclasses.replace(s, f0=args.base_frequency)
     # the optimization takes tens of seconds (finite-difference L-BFGS-B per start): say so before it starts
@@ -155,7 +155,7 @@ def _run(args) -> int:
     from bruce.config import load_robot
     from bruce.sysid.files import read_plan, save_record
     from bruce.sysid.perturb import perturb_robot
-    from bruce.sysid.run import RunSettings, simulate
+    from bruce.sysid.run import simulate
 
     if args.robot:
         raise UserError("--robot: executing on the hardware is not implemented yet; use --sim")
@@ -167,16 +167,16 @@ def _run(args) -> int:
     truth = perturb_robot(robot, seed) if seed is not None else robot
     cfg = _settings()
     if args.stand:
-        from bruce.sysid.standing import StandSettings, simulate_standing
+        from bruce.sysid.standing import simulate_standing
 
-        rec = simulate_standing(truth, robot, StandSettings.from_dict(cfg.get("standing", {})), noise_tau=args.noise,
+        rec = simulate_standing(truth, robot, cfg.standing, noise_tau=args.noise,
                                 noise_seed=0 if seed is None else seed)
         rec["plan"] = np.array("")
     else:
         if args.plan is None:
             raise UserError("a plan file is required (or --stand)")
         exc, val, meta = read_plan(args.plan)
-        s = RunSettings.from_dict(cfg["run"])
+        s = cfg.run
         if "excitation_periods" in meta:
             s = dataclasses.replace(s, excitation_periods=int(meta["excitation_periods"]))
         from bruce.sysid.perturb import perturb_joints
@@ -200,17 +200,19 @@ def _run(args) -> int:
 
 
 def _fit(args) -> int:
+    import dataclasses
+
     from bruce.config import load_robot
     from bruce.sysid.files import load_record, save_fit
-    from bruce.sysid.fit import FitSettings, fit_record, fit_records
+    from bruce.sysid.fit import fit_record, fit_records
 
     recs = [load_record(f) for f in args.record]
     if args.holdout and len(recs) > 1:
         raise UserError("--holdout works with one record only")
     hold = load_record(args.holdout) if args.holdout else None
-    s = FitSettings.from_dict(_settings().get("fit", {}), reg_weight=args.reg_weight, accel=args.accel,
-                                use_wrench=False if args.no_wrench else None,
-                                joint_params=True if args.joint_params else None)
+    over = {"reg_weight": args.reg_weight, "accel": args.accel, "use_wrench": False if args.no_wrench else None,
+            "joint_params": True if args.joint_params else None}
+    s = dataclasses.replace(_settings().fit, **{k: v for k, v in over.items() if v is not None})
     robot = load_robot()
     res = fit_record(robot, recs[0], s, hold) if len(recs) == 1 else fit_records(robot, recs, s)
     rep = res.report

@@ -18,11 +18,11 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from bruce.config import RobotConfig
+from bruce.config import RobotConfig, require_keys
 from bruce.errors import UserError
 from bruce.sysid.params import robot_params
 from bruce.sysid.regressor import (
@@ -82,22 +82,25 @@ class FourierTrajectory:
 class ExcitationSettings:
     """``[excitation]`` of ``config/sysid.toml``."""
 
-    f0: float = 0.2
-    harmonics: int = 4
-    position_margin: float = 0.1
-    range_about_stand: np.ndarray = field(default_factory=lambda: np.array([0.35, 0.25, 0.8, 0.8, 0.6]))
-    max_velocity: float = 5.0
-    torque_fraction: float = 0.5
-    samples: int = 50
-    check_samples: int = 200
+    f0: float                      # Hz, fundamental
+    harmonics: int
+    position_margin: float         # rad
+    range_about_stand: np.ndarray  # rad (5)
+    max_velocity: float            # rad/s
+    torque_fraction: float
+    samples: int
+    check_samples: int
+
+    KEYS = ("base_frequency_hz", "harmonics", "position_margin", "range_about_stand", "max_velocity",
+            "torque_fraction", "samples_per_period", "check_samples_per_period")
 
     @classmethod
     def from_dict(cls, d: dict) -> "ExcitationSettings":
-        return cls(float(d.get("base_frequency_hz", 0.2)), int(d.get("harmonics", 4)),
-                   float(d.get("position_margin", 0.1)),
-                   np.asarray(d.get("range_about_stand", [0.35, 0.25, 0.8, 0.8, 0.6]), float),
-                   float(d.get("max_velocity", 5.0)), float(d.get("torque_fraction", 0.5)),
-                   int(d.get("samples_per_period", 50)), int(d.get("check_samples_per_period", 200)))
+        """Every key of the table required (:func:`bruce.config.require_keys`)."""
+        d = require_keys(d, cls.KEYS, "sysid.toml [excitation]")
+        return cls(float(d["base_frequency_hz"]), int(d["harmonics"]), float(d["position_margin"]),
+                   np.asarray(d["range_about_stand"], float), float(d["max_velocity"]), float(d["torque_fraction"]),
+                   int(d["samples_per_period"]), int(d["check_samples_per_period"]))
 
 
 def leg_bounds(robot: RobotConfig, s: ExcitationSettings) -> tuple[np.ndarray, np.ndarray]:

@@ -25,8 +25,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bruce.config import RobotConfig
-from bruce.errors import UserError
+from bruce.config import RobotConfig, require_keys
+from bruce.errors import ConfigError, UserError
 from bruce.sysid.params import (
     BODY_NAMES,
     N_PARAMS,
@@ -48,22 +48,29 @@ from bruce.sysid.standing import condition_standing, projected_rows
 class FitSettings:
     """``[fit]`` of ``config/sysid.toml``."""
 
-    sample_hz: float = 200.0
-    filter_cutoff_hz: float = 12.0
-    filter_order: int = 4
-    reg_weight: float = 1e-8
-    accel: str = "diff"
-    use_wrench: bool = True
-    wrench_weight: float = 0.1
-    joint_params: bool = False
-    joint_reg_weight: float = 1e-8
+    sample_hz: float
+    filter_cutoff_hz: float
+    filter_order: int
+    reg_weight: float
+    accel: str                     # "diff" | "sim"
+    use_wrench: bool
+    wrench_weight: float           # m
+    joint_params: bool
+    joint_reg_weight: float
+
+    KEYS = ("sample_hz", "filter_cutoff_hz", "filter_order", "reg_weight", "accel", "use_wrench", "wrench_weight",
+            "joint_params", "joint_reg_weight")
 
     @classmethod
     def from_dict(cls, d: dict, **override) -> "FitSettings":
-        base = cls(float(d.get("sample_hz", 200.0)), float(d.get("filter_cutoff_hz", 12.0)),
-                   int(d.get("filter_order", 4)), float(d.get("reg_weight", 1e-8)), str(d.get("accel", "diff")),
-                   bool(d.get("use_wrench", True)), float(d.get("wrench_weight", 0.1)),
-                   bool(d.get("joint_params", False)), float(d.get("joint_reg_weight", 1e-8)))
+        """Every key of the table required (:func:`bruce.config.require_keys`); ``override``: the CLI's options
+        (None: the file's value)."""
+        d = require_keys(d, cls.KEYS, "sysid.toml [fit]")
+        if d["accel"] not in ("diff", "sim"):
+            raise ConfigError(f"sysid.toml [fit].accel: must be \"diff\" or \"sim\", got {d['accel']!r}")
+        base = cls(float(d["sample_hz"]), float(d["filter_cutoff_hz"]), int(d["filter_order"]),
+                   float(d["reg_weight"]), str(d["accel"]), bool(d["use_wrench"]), float(d["wrench_weight"]),
+                   bool(d["joint_params"]), float(d["joint_reg_weight"]))
         return cls(**{**base.__dict__, **{k: v for k, v in override.items() if v is not None}})
 
 

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bruce.config import RobotConfig
+from bruce.config import RobotConfig, require_keys
 from bruce.model.mjcf import TIMESTEP, build_mjcf
 from bruce.model.structure import all_joints
 from bruce.sysid.excitation import FourierTrajectory
@@ -34,20 +34,23 @@ from bruce.sysid.regressor import FixedBaseRegressor
 class RunSettings:
     """``[run]`` of ``config/sysid.toml``."""
 
-    kp: np.ndarray
-    kd: np.ndarray
-    ramp_s: float = 1.5
-    record_decimation: int = 2
-    excitation_periods: int = 2
-    validation_periods: int = 1
-    hang_height: float = 0.6
+    kp: np.ndarray                 # N m/rad (5)
+    kd: np.ndarray                 # N m s/rad (5)
+    ramp_s: float
+    record_decimation: int
+    excitation_periods: int
+    validation_periods: int
+    hang_height: float             # m
+
+    KEYS = ("kp", "kd", "ramp_s", "record_decimation", "excitation_periods", "validation_periods", "hang_height")
 
     @classmethod
     def from_dict(cls, d: dict) -> "RunSettings":
-        return cls(np.asarray(d.get("kp", [30.0] * 5), float), np.asarray(d.get("kd", [0.5] * 5), float),
-                   float(d.get("ramp_s", 1.5)), int(d.get("record_decimation", 2)),
-                   int(d.get("excitation_periods", 2)), int(d.get("validation_periods", 1)),
-                   float(d.get("hang_height", 0.6)))
+        """Every key of the table required (:func:`bruce.config.require_keys`)."""
+        d = require_keys(d, cls.KEYS, "sysid.toml [run]")
+        return cls(np.asarray(d["kp"], float), np.asarray(d["kd"], float), float(d["ramp_s"]),
+                   int(d["record_decimation"]), int(d["excitation_periods"]), int(d["validation_periods"]),
+                   float(d["hang_height"]))
 
 
 def _set_joint_attrs(xml: str, names: list[str], joints: dict[str, np.ndarray]) -> str:

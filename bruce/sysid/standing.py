@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bruce.config import RobotConfig
+from bruce.config import RobotConfig, require_keys
 from bruce.enums import LEGS
 from bruce.errors import UserError
 from bruce.model.mjcf import build_mujoco_model
@@ -39,21 +39,23 @@ class StandSettings:
     freq_validation: np.ndarray
     kp: np.ndarray
     kd: np.ndarray
-    excitation_s: float = 10.0
-    validation_s: float = 6.0
-    settle_s: float = 1.0
-    ramp_s: float = 1.0
-    record_decimation: int = 2
+    excitation_s: float
+    validation_s: float
+    settle_s: float
+    ramp_s: float
+    record_decimation: int
+
+    KEYS = ("amplitude", "freq_excitation_hz", "freq_validation_hz", "kp", "kd", "excitation_s", "validation_s",
+            "settle_s", "ramp_s", "record_decimation")
 
     @classmethod
     def from_dict(cls, d: dict) -> "StandSettings":
-        a = lambda k, dflt: np.asarray(d.get(k, dflt), float)  # noqa: E731
-        return cls(a("amplitude", [0.008, 0.015, 0.025, 0.04, 0.05, 0.06]),
-                   a("freq_excitation_hz", [0.28, 0.4, 0.52, 0.36, 0.44, 0.24]),
-                   a("freq_validation_hz", [0.21, 0.33, 0.45, 0.27, 0.5, 0.3]),
-                   a("kp", [80.0, 80.0, 80.0, 80.0, 40.0]), a("kd", [1.5, 1.5, 1.5, 1.5, 0.5]),
-                   float(d.get("excitation_s", 10.0)), float(d.get("validation_s", 6.0)),
-                   float(d.get("settle_s", 1.0)), float(d.get("ramp_s", 1.0)), int(d.get("record_decimation", 2)))
+        """Every key of the table required (:func:`bruce.config.require_keys`)."""
+        d = require_keys(d, cls.KEYS, "sysid.toml [standing]")
+        a = lambda k: np.asarray(d[k], float)  # noqa: E731
+        return cls(a("amplitude"), a("freq_excitation_hz"), a("freq_validation_hz"), a("kp"), a("kd"),
+                   float(d["excitation_s"]), float(d["validation_s"]), float(d["settle_s"]), float(d["ramp_s"]),
+                   int(d["record_decimation"]))
 
 
 def _rpy(a: np.ndarray) -> np.ndarray:

@@ -40,11 +40,12 @@ def test_rom_region_through_an_executor_is_the_same():
 
 
 def test_sysid_excitation_starts_through_an_executor_are_the_same():
-    from bruce.config import load_robot, load_toml
-    from bruce.sysid.excitation import ExcitationSettings, optimize_excitation
+    from bruce.config import load_robot
+    from bruce.sysid.excitation import optimize_excitation
+    from bruce.sysid.settings import load_sysid_settings
 
     robot = load_robot()
-    s = ExcitationSettings.from_dict(load_toml("sysid")["excitation"])
+    s = load_sysid_settings().excitation
     a = optimize_excitation(robot, s, seed=1, iterations=1, starts=2)
     b = optimize_excitation(robot, s, seed=1, iterations=1, starts=2, map_fn=pickling_map)
     assert a[1:] == b[1:] and np.array_equal(a[0].a, b[0].a) and np.array_equal(a[0].b, b[0].b)

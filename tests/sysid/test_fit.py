@@ -2,18 +2,21 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
-from bruce.sysid.excitation import ExcitationSettings, random_trajectory
-from bruce.sysid.fit import FitResult, FitSettings, Signals, identifiable_error, identify, torque_rms
+from bruce.sysid.excitation import random_trajectory
+from bruce.sysid.fit import FitResult, Signals, identifiable_error, identify, torque_rms
 from bruce.sysid.params import BODY_NAMES, N_PARAMS, link_to_params, params_to_link, pseudo_inertia, robot_params
 from bruce.sysid.perturb import perturb_robot
 from bruce.sysid.regressor import FixedBaseRegressor
+from bruce.sysid.settings import load_sysid_settings
 
 
 def _signals(robot, truth, seed, n=120):
-    tr = random_trajectory(robot, ExcitationSettings(f0=0.5), seed=seed, f0=0.5)
+    tr = random_trajectory(robot, dataclasses.replace(load_sysid_settings().excitation, f0=0.5), seed=seed, f0=0.5)
     q, dq, ddq = tr.evaluate(np.linspace(0, tr.period, n, endpoint=False))
     tau = FixedBaseRegressor.from_robot(robot).torques(robot_params(truth), q, dq, ddq)
     return Signals(q, dq, ddq, tau)
@@ -34,7 +37,7 @@ def synthetic(robot):
 
 def test_fit_recovers_identifiable_dynamics(robot, synthetic):
     truth, fit_sig, val_sig = synthetic
-    res = identify(robot, fit_sig, FitSettings(reg_weight=1e-8))
+    res = identify(robot, fit_sig, dataclasses.replace(load_sysid_settings().fit, reg_weight=1e-8))
     _assert_consistent(res)
     rms_nom = torque_rms(robot, res.nominal, val_sig)
     rms_id = torque_rms(robot, res.params, val_sig)
@@ -54,7 +57,7 @@ def test_hanger_wrench_identifies_total_mass(robot, synthetic):
     rows = reg.stack(fit_sig.q, fit_sig.dq, fit_sig.ddq, wrench=True) @ pi_t
     wrench = rows.reshape(-1, 16)[:, :6]
     sig = Signals(fit_sig.q, fit_sig.dq, fit_sig.ddq, fit_sig.tau, wrench)
-    res = identify(robot, sig, FitSettings(reg_weight=1e-8))
+    res = identify(robot, sig, dataclasses.replace(load_sysid_settings().fit, reg_weight=1e-8))
     assert "body" in res.bodies
     _assert_consistent(res)
     m_id = sum(res.params[BODY_NAMES.index(b) * N_PARAMS] for b in res.bodies)
@@ -77,26 +80,26 @@ def test_joint_friction_and_armature(robot, synthetic):
         return Signals(sig.q, sig.dq, sig.ddq, tau)
 
     fit_f, val_f = with_friction(fit_sig), with_friction(val_sig)
-    res = identify(robot, fit_f, FitSettings(reg_weight=1e-8, joint_params=True))
+    res = identify(robot, fit_f, dataclasses.replace(load_sysid_settings().fit, reg_weight=1e-8, joint_params=True))
     _assert_consistent(res)
     assert res.joint is not None and np.all(res.joint >= 0)
     assert np.allclose(res.joint[10:], theta[10:], rtol=0.05, atol=5e-4)  # viscous and Coulomb
     assert torque_rms(robot, res.params, val_f, res.joint) < torque_rms(robot, res.nominal, val_f) / 20
     # without the joint model the same data are explained much worse
-    plain = identify(robot, fit_f, FitSettings(reg_weight=1e-8))
+    plain = identify(robot, fit_f, dataclasses.replace(load_sysid_settings().fit, reg_weight=1e-8))
     assert torque_rms(robot, plain.params, val_f) > 5 * torque_rms(robot, res.params, val_f, res.joint)
 
 
 def test_strong_regularization_stays_nominal(robot, synthetic):
     _, fit_sig, _ = synthetic
-    res = identify(robot, fit_sig, FitSettings(reg_weight=1e3))
+    res = identify(robot, fit_sig, dataclasses.replace(load_sysid_settings().fit, reg_weight=1e3))
     _assert_consistent(res)
     assert np.allclose(res.params, res.nominal, rtol=1e-3, atol=1e-7)
 
 
 def test_nominal_data_gives_nominal_dynamics(robot):
     sig = _signals(robot, robot, 4, n=60)
-    res = identify(robot, sig, FitSettings(reg_weight=1e-8))
+    res = identify(robot, sig, dataclasses.replace(load_sysid_settings().fit, reg_weight=1e-8))
     assert res.report["divergence"] < 1e-3
     assert torque_rms(robot, res.params, sig) < 1e-4
 

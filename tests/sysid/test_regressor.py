@@ -8,12 +8,13 @@ import pytest
 
 from bruce.config import LinkInertia
 from bruce.model.pin_model import build_model
-from bruce.sysid.excitation import ExcitationSettings, FourierTrajectory, both_legs, random_trajectory
+from bruce.sysid.excitation import FourierTrajectory, both_legs, random_trajectory
 from bruce.sysid.params import (BODY_NAMES, N_PARAMS, is_consistent, link_to_params, params_from_pseudo,
                                 params_to_link, pseudo_inertia, robot_bodies, robot_params)
 from bruce.sysid.perturb import perturb_robot
 from bruce.sysid.regressor import FixedBaseRegressor, body_columns, identifiable_basis, identified_bodies
 from bruce.sysid.run import quintic_blend
+from bruce.sysid.settings import load_sysid_settings
 
 
 def _states(robot, n, seed=0):
@@ -131,7 +132,7 @@ def test_fourier_derivatives_and_periodicity(robot):
 def test_random_validation_trajectory_within_limits(robot):
     from bruce.model.limits import LegLimits
 
-    s = ExcitationSettings()
+    s = load_sysid_settings().excitation
     tr = random_trajectory(robot, s, seed=3)
     q, dq, _ = tr.evaluate(np.linspace(0, tr.period, 300))
     lim = LegLimits.from_robot(robot)
