@@ -15,7 +15,9 @@ the torque of every arm servo off in the driver; :attr:`ArmsComponent.fault` the
 the process's fault, :mod:`bruce.threads.arms`) and it stays latched: the servos need a REBOOT, i.e. a restart.
 
 :func:`open_arms` opens the robot's port (``[dynamixel] port``) or, ``emulated``, starts the emulated chain in a
-process of its own (``python -m bruce.hw.dynamixel_emulator``, on a pty) and opens that: the same driver code.
+process of its own (``python -m bruce.hw.dynamixel_emulator``, on a pty) and opens that: the same driver code. With
+``ports_file`` the emulated chain is someone else's: the HIL driver's, backed by MuJoCo's arms (arm bodies,
+:meth:`bruce.hw.hil.MujocoHil.arm_chain`), whose pty it names in that file once it is up.
 This module knows only the hardware; the loop is :mod:`bruce.threads.arms` (layers import downwards).
 """
 
@@ -43,7 +45,7 @@ from bruce.hw.dynamixel_driver import DynamixelArms, DynamixelSettings, load_dyn
 from bruce.model.arms import ArmsConfig, load_arms
 from bruce.shm.schemas import ARMS
 
-__all__ = ["ArmSetup", "ArmsComponent", "emulated_dynamixel", "goals_from_command", "open_arms",
+__all__ = ["ArmSetup", "ArmsComponent", "emulated_dynamixel", "goals_from_command", "open_arms", "wait_ports_file",
            "start_dynamixel_emulator"]   # goals_from_command: the one rule, bruce.control.arm_swing
 
 
@@ -107,15 +109,32 @@ def start_dynamixel_emulator(s: DynamixelSettings, workdir: str, inject: list[st
     return proc, json.loads(Path(pf).read_text())["dynamixel"]
 
 
+def wait_ports_file(path: str, timeout_s: float, stop=lambda: False) -> str:
+    """The ``dynamixel`` pty named in ``path`` (JSON, written atomically by the HIL driver), waited for up to
+    ``timeout_s`` or until ``stop()``; HardwareError when it does not come."""
+    t_end = time.monotonic() + timeout_s
+    while not os.path.exists(path):
+        if stop() or time.monotonic() > t_end:
+            raise HardwareError(f"no emulated Dynamixel chain: {path} was not written")
+        time.sleep(0.05)
+    return json.loads(Path(path).read_text())["dynamixel"]
+
+
 def open_arms(emulated: bool = False, port: str | None = None, inject: tuple[str, ...] = (),
-              robot: RobotConfig | None = None) -> ArmSetup:
-    """The arm driver on the robot's port (``port`` or config), or on an emulated chain it starts; opened, not
-    started. Raises HardwareError when the port cannot be opened (nothing left behind)."""
+              robot: RobotConfig | None = None, ports_file: str | None = None, stop=lambda: False,
+              wait_s: float = 300.0) -> ArmSetup:
+    """The arm driver on the robot's port (``port`` or config), or on an emulated chain it starts, or (``emulated``
+    with ``ports_file``) on the running emulated chain that file names, waited for up to ``wait_s`` or until
+    ``stop()`` (the HIL driver builds its physics first); opened, not started. Raises HardwareError when the port
+    cannot be opened (nothing left behind)."""
     robot = robot if robot is not None else load_robot()
     s = load_dynamixel(robot=robot)
     proc = tmpdir = None
     try:
-        if emulated:
+        if emulated and ports_file:
+            port = wait_ports_file(ports_file, wait_s, stop)
+            s = emulated_dynamixel(s)
+        elif emulated:
             tmpdir = tempfile.mkdtemp(prefix="bruce-arms-")
             proc, port = start_dynamixel_emulator(s, tmpdir, inject)
             s = emulated_dynamixel(s)

@@ -18,7 +18,11 @@ answers as the protocol 2.0 manual describes:
   carries the alert bit (0x80) until REBOOT;
 - position mode (operating mode 3): the servo moves toward the goal as a first-order lag whose rate follows the
   position P gain (800 -> 20 ms), at most ``velocity_limit``; present current is proportional to the position error
-  (a stand-in: the real current depends on the load).
+  (a stand-in: the real current depends on the load);
+- or a :class:`ServoPhysics` moves the servos (``physics=``; hardware-in-the-loop: MuJoCo's arms behind the
+  simulated servo model, :class:`bruce.hw.hil.HilArmPhysics`): every change of a servo's torque enable, goal,
+  operating mode or hardware error is handed to it as ``drive(k, on, goal)``, and the present position, velocity and
+  current come from its :meth:`ServoPhysics.state`, taken when instructions arrive (nothing runs between packets).
 
 Faults (:class:`bruce.hw.faults.Faults`): ``drop`` (a status packet not sent), ``corrupt`` (bit flips in sent bytes),
 ``missing`` servos, ``dead`` chain, ``delay``.
@@ -43,6 +47,9 @@ import struct
 import threading
 import time
 from pathlib import Path
+from typing import Protocol
+
+import numpy as np
 
 from bruce.hw import dynamixel_protocol as dp
 from bruce.hw.faults import Faults
@@ -57,8 +64,24 @@ RAD_PER_TICK = 2 * math.pi / TICKS_PER_REV
 RAD_S_PER_UNIT = 0.229 * 2 * math.pi / 60
 
 
+class ServoPhysics(Protocol):
+    """What moves the servos of a chain instead of the emulator's own first-order lag, in raw servo units and chain
+    order ``k`` (the order of the chain's ``ids``)."""
+
+    def drive(self, k: int, on: bool, goal_ticks: int) -> None:
+        """Servo ``k``'s position loop: ``on`` (torque enabled in position mode) toward ``goal_ticks`` (the goal
+        clamped into the position limits), or no drive."""
+        ...
+
+    def state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Every servo's ``(present position [ticks, float], velocity [ticks/s], current [present-current
+        units])``."""
+        ...
+
+
 class EmulatedServo:
-    """One servo's control table and motion state (position in ticks, float)."""
+    """One servo's control table and motion state (position in ticks, float); with :attr:`physics` set (by the
+    chain) its motion is the physics' (:class:`ServoPhysics`)."""
 
     def __init__(self, ident: int, position_ticks: float, model: int) -> None:
         self.mem = bytearray(dp.TABLE_SIZE)
@@ -83,6 +106,9 @@ class EmulatedServo:
         self._set("present_temperature", 30)
         self.pos = float(position_ticks)
         self.vel = 0.0  # ticks/s
+        self.physics: ServoPhysics | None = None
+        self.k = 0                 # index in the chain (the physics' order)
+        self.current = 0.0         # present-current units, from the physics
         self._set("goal_position", int(round(position_ticks)))
         self._publish()
         self.packets = 0
@@ -101,12 +127,28 @@ class EmulatedServo:
     def _publish(self) -> None:
         self._set("present_position", int(round(self.pos)))
         self._set("present_velocity", int(round(self.vel * RAD_PER_TICK / RAD_S_PER_UNIT)))
-        err = self.get("goal_position") - self.pos if self.get("torque_enable") else 0.0
-        self._set("present_current", int(max(-self.get("current_limit"), min(self.get("current_limit"), 2.0 * err))))
+        if self.physics is not None:
+            cur = self.current
+        else:
+            cur = 2.0 * (self.get("goal_position") - self.pos) if self.get("torque_enable") else 0.0
+        self._set("present_current", int(round(max(-self.get("current_limit"), min(self.get("current_limit"), cur)))))
         self._set("moving", int(abs(self.vel) > 1.0))
 
+    def drive_physics(self) -> None:
+        """Hand the position loop's state (torque, mode, goal within the position limits) to the physics."""
+        if self.physics is not None:
+            goal = min(max(self.get("goal_position"), self.get("min_position_limit")), self.get("max_position_limit"))
+            self.physics.drive(self.k, bool(self.get("torque_enable")) and self.get("operating_mode") == 3, goal)
+
+    def sense(self, pos_ticks: float, vel_ticks_s: float, current_units: float) -> None:
+        """The physics' reading becomes the present position, velocity and current."""
+        self.pos, self.vel, self.current = float(pos_ticks), float(vel_ticks_s), float(current_units)
+        self._publish()
+
     def step(self, dt: float) -> None:
-        """Advance the position loop by ``dt`` [s]."""
+        """Advance the position loop by ``dt`` [s] (with a physics: nothing, the physics moves the servo)."""
+        if self.physics is not None:
+            return
         if self.get("torque_enable") and self.get("operating_mode") == 3:
             goal = min(max(self.get("goal_position"), self.get("min_position_limit")), self.get("max_position_limit"))
             tau = 0.02 * 800.0 / max(self.get("position_p_gain"), 1)
@@ -126,6 +168,7 @@ class EmulatedServo:
         self._set("hardware_error_status", self.get("hardware_error_status") | bits)
         if bits & self.get("shutdown"):
             self._set("torque_enable", 0)
+            self.drive_physics()
 
     def check_range(self, addr: int, n: int) -> int:
         """Result code for accessing ``n`` bytes at ``addr`` (0 when allowed for reading)."""
@@ -149,6 +192,7 @@ class EmulatedServo:
                 and self.alert:
             return dp.Result.ACCESS  # a servo with a hardware error refuses the torque until rebooted
         self.mem[addr: addr + len(data)] = data
+        self.drive_physics()
         if addr <= T["torque_enable"].addr < addr + len(data):
             self._publish()
         return dp.Result.OK
@@ -156,13 +200,14 @@ class EmulatedServo:
 
 class DynamixelChainEmulator(PtyDevice):
     """``ids`` servos on one emulated RS-485 chain. ``positions_rad`` [rad, raw servo angle, 0..2 pi] start them
-    (default the centre, 2048 ticks)."""
+    (default the centre, 2048 ticks). ``physics``: what moves them (:class:`ServoPhysics`; default the emulator's
+    own first-order lag); the servos start from its state, torque off."""
 
     idle_s = 0.002
 
     def __init__(self, ids: list[int] | tuple[int, ...], faults: Faults | None = None,
                  positions_rad: list[float] | None = None, model: int = MODEL_XM430_W210,
-                 rt_priority: int | None = None) -> None:
+                 rt_priority: int | None = None, physics: ServoPhysics | None = None) -> None:
         super().__init__(rt_priority=rt_priority)
         pos = positions_rad if positions_rad is not None else [math.pi] * len(ids)
         self.servos = [EmulatedServo(i, p / RAD_PER_TICK, model) for i, p in zip(ids, pos)]
@@ -171,6 +216,16 @@ class DynamixelChainEmulator(PtyDevice):
         self.requests = 0
         self._out = bytearray()
         self._t_ns = time.monotonic_ns()
+        self.physics = physics
+        self._pending_hw: list[tuple[int, int]] = []   # hardware errors asked for from a signal handler
+        if physics is not None:
+            self.idle_s = 0.05      # nothing moves between packets: the idle wake-up only applies pending errors
+            for k, s in enumerate(self.servos):
+                s.physics, s.k = physics, k
+            self._sense()
+            for s in self.servos:
+                s._set("goal_position", int(round(s.pos)))
+                s.drive_physics()
 
     # ------------------------------------------------------------------ control from tests
     def servo(self, ident: int) -> EmulatedServo:
@@ -180,6 +235,11 @@ class DynamixelChainEmulator(PtyDevice):
         with self._lock:
             self.servo(ident).raise_hw_error(bits)
 
+    def request_hw_error(self, ident: int, bits: int) -> None:
+        """:meth:`inject_hw_error` from a signal handler: applied by the device thread at its next wake-up (the
+        handler may interrupt a thread that holds the physics' lock, which the device thread may be waiting for)."""
+        self._pending_hw.append((ident, bits))
+
     def set_temperature(self, ident: int, celsius: int) -> None:
         with self._lock:
             s = self.servo(ident)
@@ -188,7 +248,23 @@ class DynamixelChainEmulator(PtyDevice):
                 s.raise_hw_error(dp.HwError.OVERHEATING)
 
     # ------------------------------------------------------------------ the firmware
+    def _sense(self) -> None:
+        """Every servo's present state from the physics (one call for the chain)."""
+        assert self.physics is not None
+        pos, vel, cur = self.physics.state()
+        for k, s in enumerate(self.servos):
+            s.sense(pos[k], vel[k], cur[k])
+
+    def _apply_pending(self) -> None:
+        while self._pending_hw:
+            ident, bits = self._pending_hw.pop(0)
+            self.servo(ident).raise_hw_error(bits)
+
     def _advance(self, t_ns: int) -> None:
+        self._apply_pending()
+        if self.physics is not None:
+            self._sense()
+            return
         dt = min((t_ns - self._t_ns) * 1e-9, 0.05)
         self._t_ns = t_ns
         if dt > 0:
@@ -196,6 +272,9 @@ class DynamixelChainEmulator(PtyDevice):
                 s.step(dt)
 
     def on_idle(self, t_ns: int) -> None:
+        if self.physics is not None:
+            self._apply_pending()
+            return
         self._advance(t_ns)
 
     def on_bytes(self, data: bytes, t_ns: int) -> None:
@@ -297,6 +376,7 @@ class DynamixelChainEmulator(PtyDevice):
             self._status(s, 0)
             s._set("hardware_error_status", 0)
             s._set("torque_enable", 0)
+            s.drive_physics()
             s._publish()
         else:
             self._status(s, dp.Result.INSTRUCTION)

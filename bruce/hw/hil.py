@@ -17,19 +17,32 @@ Until the emulated actuators are first enabled (``hold_until_enabled``), the sim
 is "held in its stand" while the driver configures the devices, as an operator holds the real robot. A MuJoCo
 divergence is detected as in the MuJoCo driver (:attr:`bruce.sim.driver.MujocoDriver.diverged`) and stops the
 physics.
+
+With arm bodies (``robot.toml [arms] model = "bodies"``), :meth:`MujocoHil.arm_chain` is the emulated Dynamixel chain
+of the arms (:class:`bruce.hw.dynamixel_emulator.DynamixelChainEmulator`, protocol 2.0 on a pty) backed by MuJoCo's
+arms (:class:`HilArmPhysics`): the arms process's SYNC_WRITE goals are the goals of the simulated servos
+(:class:`bruce.sim.arm_servos.ArmServos`), its SYNC_READ returns MuJoCo's arm joints, and a servo's torque off (a
+write, a hardware error's shutdown, a REBOOT) removes that servo's drive. The chain's servos start torque off, as
+real ones power up: the arms hang in the physics until the arms process enables them.
 """
 
 from __future__ import annotations
 
 import threading
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from bruce.config import RobotConfig
+from bruce.hw.dynamixel_emulator import DynamixelChainEmulator
+from bruce.hw.faults import Faults
 from bruce.hw.joint_map import JointMap
 from bruce.hw.physics import MotorDrive, MotorState
 from bruce.sim.metrics import Metrics
 from bruce.sim.settings import load_sim_settings
+
+if TYPE_CHECKING:
+    from bruce.hw.dynamixel_driver import DynamixelSettings
 
 
 class MujocoHil:
@@ -58,6 +71,7 @@ class MujocoHil:
 
         self.metrics = Metrics.for_robot(robot, tuple(pushes), self.sim.ground_height)
         self.walking = lambda: False  # set by the owner (e.g. from the operator's ``user`` segment)
+        self.arm_off: np.ndarray | None = None   # arm motors whose servo has its torque off (HilArmPhysics)
 
     def _motor_state(self) -> MotorState:
         q, dq, _ = self.sim.read_joints()
@@ -81,7 +95,12 @@ class MujocoHil:
                 d.ctrl[10] = self.sim.seesaw_target
             d.xfrc_applied[self.sim._base, :3] = self.sim._push_force(d.time)
             if self.sim.arms is not None:      # arm bodies (#25): the simulated servos hold them here too
-                self.sim.arms.apply(d)
+                arms = self.sim.arms
+                arms.apply(d)
+                if self.arm_off is not None:   # some servos of the emulated chain torque off: no drive on them
+                    arms.pwm[self.arm_off] = 0.0
+                    arms.tau_drive[self.arm_off] = 0.0
+                    d.ctrl[arms.aid[self.arm_off]] = 0.0
             self._mj.mj_step(m, d)
             self.sim.check_divergence(t_before)
         self.steps += n
@@ -129,3 +148,56 @@ class MujocoHil:
     def base(self) -> tuple[np.ndarray, np.ndarray]:
         with self.lock:
             return self.sim.base_pose()
+
+    def arm_chain(self, s: DynamixelSettings, faults: Faults | None = None) -> DynamixelChainEmulator:
+        """The arms' emulated Dynamixel chain (``s.ids`` on a pty, not started) backed by MuJoCo's arms
+        (:class:`HilArmPhysics`); needs arm bodies."""
+        return DynamixelChainEmulator(s.ids, faults, physics=HilArmPhysics(self, s))
+
+
+class HilArmPhysics:
+    """MuJoCo's arm joints behind an emulated Dynamixel chain (:class:`bruce.hw.dynamixel_emulator.ServoPhysics`):
+    the servo model of :class:`bruce.sim.arm_servos.ArmServos` in the physics steps of :class:`MujocoHil`.
+
+    Units: the driver's joint convention inverted (``config/hardware.toml [dynamixel]``, servo order = joint order
+    of ``robot.toml [arms]``): raw servo angle ``sign * q + offset`` [rad] -> ticks (``rad_per_tick``), velocity
+    ``sign * dq`` -> ticks/s, current ``sign * I`` [A] -> present-current units (``amp_per_unit``), so the driver's
+    readings are MuJoCo's joints to one tick. Every call takes the physics' lock (the chain's device thread beside
+    the thread that steps the physics)."""
+
+    def __init__(self, hil: MujocoHil, s: DynamixelSettings) -> None:
+        servos = hil.sim.arms
+        if servos is None:
+            raise ValueError("the HIL model has no arm bodies (robot.toml [arms] model = 'lumped')")
+        if len(s.ids) != len(servos.goal):
+            raise ValueError(f"{len(s.ids)} Dynamixel ids for {len(servos.goal)} arm joints")
+        self.hil = hil
+        self.servos = servos
+        self.sign = np.asarray(s.signs, float)
+        self.offset = np.asarray(s.offsets_rad, float)
+        self.rad_per_tick = float(s.rad_per_tick)
+        self.amp_per_unit = float(s.amp_per_unit)
+        self.on = np.zeros(len(s.ids), bool)
+        self._goal = np.full(len(s.ids), np.nan)
+        with hil.lock:
+            self._set_drive()
+
+    def _set_drive(self) -> None:
+        self.servos.torque_on = bool(self.on.any())
+        self.hil.arm_off = None if self.on.all() else ~self.on
+
+    def drive(self, k: int, on: bool, goal_ticks: int) -> None:
+        with self.hil.lock:
+            g = self._goal
+            g[:] = np.nan                      # ArmServos.set_goal keeps a NaN joint's goal: only servo k changes
+            g[k] = self.sign[k] * (goal_ticks * self.rad_per_tick - self.offset[k])
+            self.servos.set_goal(g)
+            if bool(on) != bool(self.on[k]):
+                self.on[k] = on
+                self._set_drive()
+
+    def state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        with self.hil.lock:
+            q, dq, current, _tau = self.servos.read(self.hil.sim.data)
+        return ((self.sign * q + self.offset) / self.rad_per_tick, self.sign * dq / self.rad_per_tick,
+                self.sign * current / self.amp_per_unit)

@@ -122,7 +122,7 @@ def run(args: argparse.Namespace) -> int:
     ns = args.robot
     robot = load_robot()
     try:
-        setup = open_arms(args.emulated, args.port, tuple(args.inject), robot)
+        setup = open_arms(args.emulated, args.port, tuple(args.inject), robot, ports_file=args.ports_file, stop=stop)
     except (UserError, HardwareError) as e:   # no port, a bad config: one line, as every bruce command
         sys.stderr.write(f"bruce arms process: error: {e}\n")
         return 2
@@ -183,6 +183,8 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--robot", required=True, help="blackboard namespace")
     ap.add_argument("--emulated", action="store_true", help="start an emulated Dynamixel chain (a process, on a pty)")
     ap.add_argument("--port", help="the Dynamixel port (default: config/hardware.toml [dynamixel] port)")
+    ap.add_argument("--ports-file", help="with --emulated: the running chain named in this JSON file (the HIL "
+                    "driver's, MuJoCo's arms behind it), waited for")
     ap.add_argument("--inject", action="append", default=[], metavar="KIND:RATE",
                     help="with --emulated: fault injection into the emulated chain (drop, corrupt, delay)")
     ap.add_argument("--duration", type=float, help="stop (torque off) after this many seconds")

@@ -15,15 +15,31 @@ Time: command freshness is the robot's rule (``config/hardware.toml`` ``command_
 the stack's clock: the receiver's simulated time at each bus cycle minus the tick time the blackboard recorded at the
 command's write (the driver contract of :class:`bruce.threads.sim_driver.SimDriverComponent`), so the emulated walk
 exercises the robot's stale-command rule. Device deadlines stay in wall time.
+
+Arm bodies (``robot.toml [arms] model = "bodies"``, issue 25): the arms' emulated Dynamixel chain runs here, backed
+by MuJoCo's arms (:meth:`bruce.hw.hil.MujocoHil.arm_chain`), and its pty reaches the arms process
+(:mod:`bruce.threads.arms` ``--ports-file``) through ``arm_ports_file`` (``{"dynamixel": "/dev/pts/N", "pid": ...}``),
+as the BEAR and IMU ptys reach the hardware driver. The arms process, not this component, then publishes ``arms``
+(the Dynamixel readings of MuJoCo's joints); SIGUSR1 (SIGUSR2) to this process injects an overload (overheating)
+into the right elbow's servo (id 13), as to the standalone chain's process. Lumped arms: no chain (the arms process
+runs its own emulated chain).
 """
 
 from __future__ import annotations
 
+import json
+import os
+import signal
+import threading
+from pathlib import Path
 from typing import Mapping
 
 import numpy as np
 
 from bruce.config import RobotConfig
+from bruce.hw import dynamixel_protocol as dp
+from bruce.hw.dynamixel_driver import load_dynamixel
+from bruce.hw.dynamixel_emulator import DynamixelChainEmulator
 from bruce.hw.faults import Faults
 from bruce.hw.health import health_record
 from bruce.hw.hil import MujocoHil
@@ -45,7 +61,8 @@ def hil_settings(s: HardwareSettings) -> HardwareSettings:
 
 class HilDriverComponent(SimDriverComponent):
     def __init__(self, robot: RobotConfig, settings, scenario, hw: HardwareSettings | None = None,
-                 inject: tuple[str, ...] = (), seed: int = 0, bringup: bool = False) -> None:
+                 inject: tuple[str, ...] = (), seed: int = 0, bringup: bool = False,
+                 arm_ports_file: str | None = None) -> None:
         super().__init__(robot, settings, scenario)
         self.hw_settings = hil_settings(hw or load_hardware())
         self.hil = MujocoHil(robot, sim=self.drv, lockstep=True)
@@ -62,6 +79,27 @@ class HilDriverComponent(SimDriverComponent):
         self._damping = True
         self._closed = False
         self.bus_cycles_per_tick = max(1, int(round(settings.control_dt * self.hw_settings.driver.rate_hz)))
+        self.arm_chain: DynamixelChainEmulator | None = None
+        self.arm_faults = Faults.parse(list(inject), seed=seed + 2)
+        self.arm_ports_file = arm_ports_file
+        if self.drv.arms is not None:   # arm bodies: the Dynamixel chain behind MuJoCo's arms (module docstring)
+            dxl = load_dynamixel(robot=robot)
+            try:
+                self.arm_chain = self.hil.arm_chain(dxl, self.arm_faults)
+                self.arm_chain.start()
+            except BaseException:
+                self.rig.close()
+                raise
+            self.outputs = tuple(n for n in self.outputs if n != "arms")   # the arms process's segment
+            if arm_ports_file:     # the stack's driver process: the arms process waits for this file
+                tmp = Path(arm_ports_file).with_suffix(".tmp")
+                tmp.write_text(json.dumps({"dynamixel": self.arm_chain.port, "pid": os.getpid()}))
+                os.replace(tmp, arm_ports_file)
+                if threading.current_thread() is threading.main_thread():
+                    target = dxl.ids[min(2, len(dxl.ids) - 1)]
+                    chain = self.arm_chain
+                    signal.signal(signal.SIGUSR1, lambda *_: chain.request_hw_error(target, dp.HwError.OVERLOAD))
+                    signal.signal(signal.SIGUSR2, lambda *_: chain.request_hw_error(target, dp.HwError.OVERHEATING))
 
     def start(self) -> dict[str, np.void]:
         self.hwd.start(skip_ramp=True)  # the simulated robot starts standing: hold the measured pose
@@ -81,6 +119,8 @@ class HilDriverComponent(SimDriverComponent):
                     s[k] = v
         if tick % HEALTH_EVERY == 0:   # the hardware process's cadence (every 100 bus cycles at 1 kHz)
             out["hw_health"] = health_record(self.hwd)
+        if self.arm_chain is not None:   # the arms process publishes the arms (read through the chain)
+            out.pop("arms", None)
         return out
 
     def step(self, tick: int, t: float, inputs: Mapping[str, np.void], *, written_ns: Mapping[str, int],
@@ -113,6 +153,13 @@ class HilDriverComponent(SimDriverComponent):
             self.metrics.diverge(*self.drv.diverged)
         return self._publish(tick)
 
+    def arms_summary(self) -> dict[str, float] | None:
+        """With the Dynamixel chain: MuJoCo's arm tracking error against the goals the arms process wrote through
+        it (the swing and the safe state are the arms process's: ``hw_faults.arms``); otherwise None."""
+        if self.arm_chain is None:
+            return None
+        return {"max_tracking_error_rad": self.arm_tracking_max, "dynamixel_chain": True}
+
     def command_counters(self) -> dict[str, object]:
         """The hardware driver's command interpretation (the MuJoCo driver's own is not used here)."""
         return self.hwd.commands.counters.as_dict()
@@ -121,6 +168,11 @@ class HilDriverComponent(SimDriverComponent):
         h = self.hwd.health()
         h["injected"] = {"bear": dict(self.faults.injected), "imu": dict(self.imu_faults.injected)}
         h["emulator_errors"] = [repr(e) for e in self.rig.emulator_errors()]
+        if self.arm_chain is not None:
+            h["injected"]["dynamixel"] = dict(self.arm_faults.injected)
+            h["arm_chain_requests"] = self.arm_chain.requests
+            if self.arm_chain.error is not None:
+                h["emulator_errors"].append(repr(self.arm_chain.error))
         return h
 
     def close(self) -> None:
@@ -132,3 +184,10 @@ class HilDriverComponent(SimDriverComponent):
             self.hwd.stop()
         finally:
             self.rig.close()
+            if self.arm_chain is not None:
+                self.arm_chain.stop()
+                if self.arm_ports_file:
+                    try:
+                        os.unlink(self.arm_ports_file)
+                    except OSError:
+                        pass

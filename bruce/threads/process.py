@@ -84,7 +84,7 @@ def _build(args: argparse.Namespace, robot: RobotConfig):
             from bruce.threads.hil_driver import HilDriverComponent
 
             return HilDriverComponent(robot, settings, sc, inject=tuple(args.inject), seed=args.seed,
-                                      bringup=args.bringup)
+                                      bringup=args.bringup, arm_ports_file=args.arm_ports_file)
         from bruce.threads.sim_driver import SimDriverComponent
 
         return SimDriverComponent(robot, settings, sc)
@@ -452,6 +452,7 @@ def main(argv: list[str] | None = None) -> int:
                    "(fault injection)")
     p.add_argument("--inject", action="append", default=[], metavar="KIND:RATE", help="HIL driver: device faults")
     p.add_argument("--seed", type=int, default=0, help="HIL driver: fault injection seed")
+    p.add_argument("--arm-ports-file", help="HIL driver with arm bodies: write the arms' emulated Dynamixel pty here")
     p.add_argument("--bringup", action="store_true", help="HIL driver: bring-up mode (torque limits x hardware.toml "
                    "[health] bringup_torque_scale, shown in `bruce shm ls`)")
     p.add_argument("--pause-at", default="", help="driver: comma-separated simulated times at which to hold the "

@@ -470,13 +470,21 @@ def _arms_argv(spec: StackSpec, sup: Supervisor) -> list[str]:
     summary (``arms``: health, faults), read before the run folder goes."""
     argv = child_argv("bruce.threads.arms", "--robot", spec.namespace, "--stats",
                       os.path.join(sup.workdir, "arms.stats.json"), "--parent", str(os.getpid()))
-    if spec.driver == "hil":
+    if spec.driver == "hil" and _hil_arm_chain():   # the chain is the HIL driver's, MuJoCo's arms behind it
+        argv += ["--emulated", "--ports-file", os.path.join(sup.workdir, "dynamixel-port.json")]
+    elif spec.driver == "hil":
         argv.append("--emulated")
         for x in spec.inject:    # --inject reaches every emulator: the arm chain drops/corrupts/delays too
             argv += ["--inject", x]
     if spec.policy:
         argv += ["--sched-policy", spec.policy]
     return argv
+
+
+def _hil_arm_chain() -> bool:
+    """Arm bodies: the HIL driver runs the arms' emulated Dynamixel chain, backed by MuJoCo's arms (#25)."""
+    robot = load_robot()
+    return bool(robot.arms) and load_arms(robot).bodies
 
 
 def _driver_argv(spec: StackSpec, sup: Supervisor, duration: float, scen_path: str | None,
@@ -502,6 +510,8 @@ def _driver_argv(spec: StackSpec, sup: Supervisor, duration: float, scen_path: s
         argv += ["--inject", x]
     if spec.bringup:
         argv += ["--bringup"]
+    if spec.driver == "hil" and _hil_arm_chain():
+        argv += ["--arm-ports-file", os.path.join(sup.workdir, "dynamixel-port.json")]
     if scen_path is not None:
         argv += ["--scenario", scen_path]
     if pauses:

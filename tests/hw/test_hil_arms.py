@@ -1,0 +1,110 @@
+"""Hardware-in-the-loop arms (issue 25): the arms' emulated Dynamixel chain backed by MuJoCo's arms
+(:meth:`bruce.hw.hil.MujocoHil.arm_chain`), driven over a real pty by the arms process's component and driver
+(dynamixel-sdk's own packet handler). A goal written through it moves MuJoCo's arm joint and the reading comes back
+from MuJoCo; a hardware error's shutdown and the driver's torque off release the arms. Lockstep physics: the test
+advances it between the arm cycles (a few hundred physics steps). The waits are hang guards, never timed."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from bruce.hw import dynamixel_protocol as dp
+from bruce.hw.arm_process import ArmsComponent, emulated_dynamixel
+from bruce.hw.dynamixel_driver import DynamixelArms, load_dynamixel
+from bruce.hw.dynamixel_emulator import DynamixelChainEmulator
+from bruce.hw.hil import MujocoHil
+from bruce.hw.physics import MotorDrive
+from bruce.model.arms import load_arms
+from bruce.shm.schemas import ARM_JOINTS, ARMS_COMMAND
+
+
+@pytest.fixture(scope="module")
+def bodies(robot):
+    return dataclasses.replace(robot, arms={**robot.arms, "model": "bodies"})
+
+
+def _hil(bodies) -> MujocoHil:
+    """Lockstep HIL physics with the legs held where they stand (a stiff PD on the emulated motors' drive: the
+    BEAR path is not under test here)."""
+    hil = MujocoHil(bodies, lockstep=True)
+    p = hil._motor_state().p
+    z = np.zeros(10)
+    hil._drive = MotorDrive(z.copy(), p.copy(), z.copy(), np.full(10, 60.0), np.full(10, 2.0), np.full(10, 30.0))
+    return hil
+
+
+def _cmd(goals: np.ndarray) -> np.void:
+    rec = ARMS_COMMAND.zeros()
+    rec["active"] = 1
+    for n, g in zip(ARM_JOINTS, goals):
+        rec[n] = g
+    return rec
+
+
+def test_the_arms_process_moves_mujocos_arms_through_the_dynamixel_chain_and_torque_off_releases_them(bodies):
+    cfg = load_arms(bodies)
+    s = emulated_dynamixel(load_dynamixel(robot=bodies))
+    hil = _hil(bodies)
+    servos = hil.sim.arms
+    assert servos is not None
+    with hil.arm_chain(s) as emu:
+        assert not servos.torque_on    # the chain's servos power up torque off: no drive in the physics
+        comp = ArmsComponent(DynamixelArms(s, emu.port), cfg)
+        comp.start()                   # ping, configure, enable holding where the arms are (MuJoCo's hold)
+        assert servos.torque_on and hil.arm_off is None
+        np.testing.assert_allclose(comp.report["q_enable"], cfg.hold, atol=s.rad_per_tick)
+
+        target = cfg.hold.copy()
+        target[2] += 0.3               # right elbow
+        target[3] -= 0.2               # left shoulder pitch
+        rec = None
+        for _ in range(40):            # 0.15 s of slew at goal_speed_rad_s, then settling (800 physics steps)
+            rec = comp.step(_cmd(target))
+            hil.advance(1.0 / s.rate_hz)
+        rec = comp.step(_cmd(target))
+        q_mj = hil.sim.data.qpos[servos.qadr].copy()
+        np.testing.assert_allclose(servos.goal, target, atol=s.rad_per_tick)    # the goal ticks reached MuJoCo
+        np.testing.assert_allclose(q_mj, target, atol=0.005)                     # ... and moved its joints
+        np.testing.assert_allclose(rec["q"], q_mj, atol=s.rad_per_tick)          # the reading is MuJoCo's
+        assert int(rec["torque_on"]) == 1
+
+        emu.inject_hw_error(13, dp.HwError.OVERLOAD)    # the servo's own shutdown, before the driver reacts:
+        assert hil.arm_off is not None and hil.arm_off.tolist() == [False, False, True, False, False, False]
+        hil.advance(2 * hil.dt)                          # ... only its own drive goes
+        assert hil.sim.data.ctrl[servos.aid[2]] == 0.0
+        assert np.all(hil.sim.data.ctrl[servos.aid[[0, 1, 3, 4, 5]]] != 0.0)
+        rec = comp.step(_cmd(target))                    # its status alert -> the driver turns every servo off
+        assert comp.fault == "hardware error: r_elbow (id 13) overload"
+        assert int(rec["torque_on"]) == 0 and not servos.torque_on
+        q0 = hil.sim.data.qpos[servos.qadr].copy()
+        for _ in range(30):
+            hil.advance(1.0 / s.rate_hz)
+            rec = comp.step(None)
+        q1 = hil.sim.data.qpos[servos.qadr].copy()
+        np.testing.assert_array_equal(hil.sim.data.ctrl[servos.aid], 0.0)       # no drive on any arm motor
+        assert np.abs(q1 - q0).max() > 3 * s.rad_per_tick                       # released: the arms sag
+        np.testing.assert_allclose(rec["q"], q1, atol=s.rad_per_tick)
+        assert emu.error is None
+    assert comp.arms.health()["bus"].get("ok", 0) > 100
+
+
+def test_a_hardware_error_asked_for_from_a_signal_handler_reaches_the_next_status(bodies):
+    """:meth:`DynamixelChainEmulator.request_hw_error` (the HIL driver's SIGUSR1/SIGUSR2) is applied by the chain's
+    own thread: the handler never waits for the physics' lock."""
+    s = emulated_dynamixel(load_dynamixel(robot=bodies))
+    with DynamixelChainEmulator(s.ids) as emu:
+        arms = DynamixelArms(s, emu.port)
+        arms.start()
+        arms.enable()
+        emu.request_hw_error(13, dp.HwError.OVERLOAD)
+        m = None
+        for _ in range(50):                      # hang guard: applied at the chain's next wake-up
+            m = arms.cycle(None)
+            if m.faulted:
+                break
+        assert m is not None and m.fault_reason == "hardware error: r_elbow (id 13) overload"
+        assert not arms.enabled and emu.servo(13).get("torque_enable") == 0
+        arms.close()
