@@ -22,7 +22,11 @@ The rule (one place, one test: ``tests/control/test_joint_command.py``; every dr
 - **Damping** (stale, no valid command yet, ``MODE_DAMPING``, or ``force_damping`` from the supervisor verdict /
   latched e-stop): ``tau = -damping_kd dq``.
 - **Modes.** ``TORQUE``: ``tau = tau_ff``; ``PD_TORQUE``: ``tau = tau_ff + kp (q_ref - q) + kd (dq_ref - dq)``.
-- **Limits.** Every torque is clamped to ``+-tau_max`` [N m] per joint (``robot.toml`` ``actuators.torque_max``).
+- **Limits.** Every torque is clamped to ``+-tau_max`` [N m] per joint (``robot.toml`` ``actuators.torque_max``),
+  and an accepted command's ``q_ref`` is clipped into the joints' box ``[q_min, q_max]`` (``robot.toml`` ``joints``
+  ``lower``/``upper``, the same for both legs; counted in ``q_ref_clipped``): a PD reference past a mechanical stop
+  would drive the joint into it. The stack's controllers keep their references inside (measured on the walk, push,
+  backward, demo, hop1 and run scenarios: never clipped), so the clip is the receiver's guard, not a control law.
 """
 
 from __future__ import annotations
@@ -113,15 +117,22 @@ class Reason(IntEnum):
 @dataclass(frozen=True)
 class CommandRules:
     """The receiver's parameters: ``deadline_ns`` (config ``command_deadline_s``), ``damping_kd`` [N m s/rad]
-    (config ``damping_kd``), ``tau_max`` [N m] per joint (``robot.toml`` ``actuators.torque_max``)."""
+    (config ``damping_kd``), ``tau_max`` [N m] per joint (``robot.toml`` ``actuators.torque_max``), ``q_min``,
+    ``q_max`` [rad] (10,) the joint box (``robot.toml`` ``joints.lower/upper``, right leg then left)."""
 
     deadline_ns: int
     damping_kd: float
     tau_max: float
+    q_min: np.ndarray
+    q_max: np.ndarray
 
     @classmethod
-    def from_settings(cls, command_deadline_s: float, damping_kd: float, tau_max: float) -> "CommandRules":
-        return cls(int(round(command_deadline_s * 1e9)), float(damping_kd), float(tau_max))
+    def from_settings(cls, command_deadline_s: float, damping_kd: float, tau_max: float, joint_lower: np.ndarray,
+                      joint_upper: np.ndarray) -> "CommandRules":
+        """``joint_lower``/``joint_upper``: one leg's five limits (both legs have the same)."""
+        lo, hi = np.asarray(joint_lower, float), np.asarray(joint_upper, float)
+        return cls(int(round(command_deadline_s * 1e9)), float(damping_kd), float(tau_max), np.r_[lo, lo],
+                   np.r_[hi, hi])
 
 
 @dataclass
@@ -186,12 +197,13 @@ class CommandCounters:
     damping_cycles: int = 0
     stale_cycles: int = 0
     forced_cycles: int = 0
+    q_ref_clipped: int = 0            # accepted records whose q_ref was clipped into the joint box
 
     def as_dict(self) -> dict[str, Any]:
         return {"received": self.received, "accepted": self.accepted, "rejected": dict(self.rejected),
                 "cycles": self.cycles, "commanded_cycles": self.commanded_cycles,
                 "damping_cycles": self.damping_cycles, "stale_cycles": self.stale_cycles,
-                "forced_cycles": self.forced_cycles}
+                "forced_cycles": self.forced_cycles, "q_ref_clipped": self.q_ref_clipped}
 
 
 class CommandInterpreter:
@@ -275,6 +287,10 @@ class CommandInterpreter:
             self.last_reject = why
             self.counters.rejected[why.name] = self.counters.rejected.get(why.name, 0) + 1
             return why
+        r = self.rules
+        if (c.q_ref < r.q_min).any() or (c.q_ref > r.q_max).any():   # the joint box (module docstring)
+            np.minimum(np.maximum(c.q_ref, r.q_min, out=c.q_ref), r.q_max, out=c.q_ref)
+            self.counters.q_ref_clipped += 1
         self._cmd = c
         self._ci ^= 1
         self._written_ns = int(written_ns)

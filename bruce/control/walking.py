@@ -191,14 +191,6 @@ class WalkingController:
             g.planner = FootstepPlanner(g.params)
         self._use(self.gait_name)
 
-    def set_preview(self, n: int) -> None:
-        """Plan ``n`` preview steps in every gait (``bruce sim --preview``, fig. 4.5): fresh planners, so call it
-        before the first tick."""
-        for g in self._gaits.values():
-            g.params = g.params.with_overrides(preview=int(n))
-            g.planner = FootstepPlanner(g.params)
-        self._use(self.gait_name)
-
     # ------------------------------------------------------------------ helpers
     def _use(self, name: str) -> None:
         g = self._gaits[name]

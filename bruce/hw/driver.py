@@ -87,7 +87,8 @@ class HardwareDriver:
         self.counters = DriverCounters()
         self.stand = np.concatenate([robot.joints.stand, robot.joints.stand])
         self.commands = CommandInterpreter(CommandRules.from_settings(self.s.command_deadline_s, self.s.damping_kd,
-                                                                      robot.actuators.torque_max))
+                                                                      robot.actuators.torque_max, robot.joints.lower,
+                                                                      robot.joints.upper))
         self.action: Action = self.commands.decide(0)
         self._ramp_t0 = 0
         self._ramp_q0 = self.stand.copy()

@@ -46,7 +46,8 @@ _DIVERGED = {int(mujoco.mjtWarning.mjWARN_BADQPOS): "QPOS", int(mujoco.mjtWarnin
 
 def command_rules(robot: RobotConfig, settings: SimSettings) -> CommandRules:
     """The MuJoCo driver's command rules (``config/sim.toml`` ``[driver]``, ``robot.toml`` torque limit)."""
-    return CommandRules.from_settings(settings.command_deadline_s, settings.damping_kd, robot.actuators.torque_max)
+    return CommandRules.from_settings(settings.command_deadline_s, settings.damping_kd, robot.actuators.torque_max,
+                                      robot.joints.lower, robot.joints.upper)
 
 
 class MujocoDriver:

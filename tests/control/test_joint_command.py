@@ -11,7 +11,8 @@ from bruce.control.joint_command import (MODE_DAMPING, MODE_PD, MODE_TORQUE, Com
 from bruce.shm.schemas import COMMAND_JOINTS
 
 MS = 1_000_000
-RULES = CommandRules(deadline_ns=10 * MS, damping_kd=0.5, tau_max=10.5)
+RULES = CommandRules(deadline_ns=10 * MS, damping_kd=0.5, tau_max=10.5, q_min=np.full(10, -10.0),
+                     q_max=np.full(10, 10.0))
 
 
 def rec(mode=MODE_PD, tau=0.0, q=0.0, kp=20.0, kd=0.5, t_ns=0, **kw):
@@ -145,3 +146,22 @@ def test_torque_into_buffers_equals_the_expression_bit_for_bit(mode):
         assert got is out
         for x in (got, a.torque(q, dq)):
             assert np.array_equal(x, want, equal_nan=True) and np.array_equal(np.signbit(x), np.signbit(want))
+
+
+def test_q_ref_is_clipped_into_the_joint_box(robot):
+    """A PD reference past a joint's limit (robot.toml joints lower/upper) is applied at the limit and counted; a
+    reference inside is untouched (bit for bit)."""
+    rules = CommandRules.from_settings(0.010, 0.5, 10.5, robot.joints.lower, robot.joints.upper)
+    ci = CommandInterpreter(rules)
+    inside = np.r_[robot.joints.stand, robot.joints.stand]
+    r = rec(MODE_PD)
+    r["q_ref"] = inside
+    a = ci.step(r, written_ns=100, now_ns=100)
+    assert np.array_equal(a.q_ref, inside) and ci.counters.q_ref_clipped == 0
+    far = inside.copy()
+    far[3], far[8] = 3.0, -3.0                       # right knee past its upper limit, left knee past its lower
+    r["q_ref"] = far
+    a = ci.step(r, written_ns=200, now_ns=200)
+    assert a.q_ref[3] == robot.joints.upper[3] and a.q_ref[8] == robot.joints.lower[3]
+    assert np.array_equal(np.delete(a.q_ref, [3, 8]), np.delete(far, [3, 8]))
+    assert ci.counters.q_ref_clipped == 1 and ci.counters.as_dict()["q_ref_clipped"] == 1
