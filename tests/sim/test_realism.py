@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from bruce.config import config_dir, load_toml
+from bruce.control.joint_command import MODE_TORQUE
 from bruce.errors import ConfigError, UserError
 from bruce.model.actuator import actuator_from_joint_torque
 from bruce.sim.driver import MujocoDriver
@@ -169,3 +170,22 @@ def test_cli_realism_switch_reaches_the_driver_of_any_runner(cli, robot):
         back = scenario_from_json(scenario_to_json(replace(sc, extra={**sc.extra, "realism": sw})))
         assert SimDriverComponent(robot, load_sim_settings(), back).drv.realism.on is on
     assert SimDriverComponent(robot, load_sim_settings(), sc).drv.realism.on is load_realism().enabled
+
+
+def test_driver_applies_the_motor_limits_in_its_torque_path(robot):
+    """A torque command within the per-joint clamp that asks one motor for too much: the applied torques (the driver's
+    ``tau_applied``) are the clipped ones, in actuator space, and without realism the per-joint clamp alone."""
+    tau = np.zeros(10)
+    tau[3:5] = [-10.0, 10.0]          # right knee, ankle: kappa4 = -(tau3 - tau4) = 20 N m, kappa5 = 10 N m
+    for sw, lim in (("on", motor_torque_max(robot)), ("off", None)):
+        drv = MujocoDriver(robot, load_sim_settings(),
+                           realism=load_realism(switch=sw, latency=False, perturbed_plant=False))
+        a = drv.commands.decide(0)
+        drv.apply(replace(a, damping=False, mode=MODE_TORQUE, tau_ff=tau))
+        drv.step()
+        k = np.zeros(10)
+        actuator_from_joint_torque(drv.tau_applied.copy(), k)
+        if lim is None:
+            assert np.array_equal(drv.tau_applied, tau) and drv.motor_clipped == 0
+        else:
+            assert k[3] == pytest.approx(lim) and k[4] == pytest.approx(10.0) and drv.motor_clipped == 4
