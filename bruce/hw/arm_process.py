@@ -59,12 +59,19 @@ def emulated_dynamixel(s: DynamixelSettings) -> DynamixelSettings:
 
 @dataclass
 class ArmSetup:
-    """The opened arm driver and the emulator process it talks to (None on the robot)."""
+    """The opened arm driver and the emulator process it talks to (None on the robot), or the ports file of the
+    HIL driver's chain it talks to (``ports_file``)."""
 
     arms: DynamixelArms
     emulated: bool
     emu_proc: subprocess.Popen | None = None
     tmpdir: str | None = None
+    ports_file: str | None = None
+
+    def chain_ended(self) -> bool:
+        """The HIL driver's chain was ended by its owner (it removes the ports file before it closes the pty: the
+        end of the run, not a fault)."""
+        return self.ports_file is not None and not os.path.exists(self.ports_file)
 
     @property
     def emulator_pid(self) -> int | None:
@@ -142,15 +149,17 @@ def open_arms(emulated: bool = False, port: str | None = None, inject: tuple[str
     except BaseException:
         ArmSetup(None, emulated, proc, tmpdir).close()  # type: ignore[arg-type]
         raise
-    return ArmSetup(arms, emulated, proc, tmpdir)
+    return ArmSetup(arms, emulated, proc, tmpdir, ports_file if emulated else None)
 
 
 class ArmsComponent:
     """The arm cycle between ``arms_command`` and ``arms`` (module docstring). :meth:`start` once (ping, configure,
     torque on holding where the arms are), then :meth:`step` every cycle, :meth:`stop` at the end (torque off)."""
 
-    def __init__(self, arms: DynamixelArms, cfg: ArmsConfig) -> None:
+    def __init__(self, arms: DynamixelArms, cfg: ArmsConfig, chain_ended=lambda: False) -> None:
         self.arms = arms
+        self.chain_ended = chain_ended    # ArmSetup.chain_ended: a port error after it is the run's end
+        self.ended = False
         self.cfg = cfg
         self.hold = cfg.hold.copy()
         self.rate_hz = float(arms.s.rate_hz)
@@ -176,6 +185,20 @@ class ArmsComponent:
         return self.report
 
     def step(self, cmd: np.void | None, plan: np.void | None = None, verdict: bool = False) -> np.void:
+        """:meth:`_cycle`; once the HIL driver has ended its chain (``chain_ended``: the stack's end), a port error
+        ends the arm cycles quietly: the last record, torque_on 0, until the process is stopped."""
+        if self.ended:
+            return self.rec
+        try:
+            return self._cycle(cmd, plan, verdict)
+        except HardwareError:
+            if not self.chain_ended():
+                raise
+            self.ended = True
+            self.rec["torque_on"] = 0
+            return self.rec
+
+    def _cycle(self, cmd: np.void | None, plan: np.void | None = None, verdict: bool = False) -> np.void:
         """One cycle: goals from ``cmd`` (an ``arms_command`` record or None), rate-limited, plus the swing offsets
         from ``plan`` (the walking plan or None, :class:`~bruce.control.arm_swing.ArmSwing`; not rate-limited: the
         swing has its own slew), written; the state read back as the ``arms`` record (``tick`` -1: real time;
@@ -206,13 +229,14 @@ class ArmsComponent:
         return r
 
     def stop(self) -> None:
-        self.arms.torque_off()
+        if not self.ended:
+            self.arms.torque_off()
 
     def summary(self) -> dict[str, object]:
         """The process's part of the run summary: start report, health (bus counters, misses, hardware errors,
         temperatures, fault), cycles, incomplete cycles, the largest |q - q_goal| after the first second."""
         return {"start": self.report, "health": self.arms.health(), "cycles": self.cycles,
                 "incomplete_cycles": self.incomplete, "fault": self.fault or None, "swing": self.swing.p.enabled,
-                "swing_max_rad": self.swing.max_abs, "safe": self.safety.safe,
+                "swing_max_rad": self.swing.max_abs, "safe": self.safety.safe, "chain_ended": self.ended,
                 "max_tracking_error_rad": self.tracking_max if self.cycles else math.nan}
 

@@ -126,7 +126,7 @@ def run(args: argparse.Namespace) -> int:
     except (UserError, HardwareError) as e:   # no port, a bad config: one line, as every bruce command
         sys.stderr.write(f"bruce arms process: error: {e}\n")
         return 2
-    comp = ArmsComponent(setup.arms, load_arms(robot))
+    comp = ArmsComponent(setup.arms, load_arms(robot), setup.chain_ended)
     out = None
     ins: dict[str, Segment] = {}
     health = None

@@ -185,9 +185,9 @@ class HilDriverComponent(SimDriverComponent):
         finally:
             self.rig.close()
             if self.arm_chain is not None:
-                self.arm_chain.stop()
-                if self.arm_ports_file:
+                if self.arm_ports_file:    # first: the arms process then takes the closed pty for the run's end
                     try:
                         os.unlink(self.arm_ports_file)
                     except OSError:
                         pass
+                self.arm_chain.stop()

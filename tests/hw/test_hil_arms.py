@@ -7,12 +7,15 @@ advances it between the arm cycles (a few hundred physics steps). The waits are 
 from __future__ import annotations
 
 import dataclasses
+import json
+import os
 
 import numpy as np
 import pytest
 
 from bruce.hw import dynamixel_protocol as dp
-from bruce.hw.arm_process import ArmsComponent, emulated_dynamixel
+from bruce.hw.arm_process import ArmsComponent, emulated_dynamixel, open_arms
+from bruce.hw.backend import HardwareError
 from bruce.hw.dynamixel_driver import DynamixelArms, load_dynamixel
 from bruce.hw.dynamixel_emulator import DynamixelChainEmulator
 from bruce.hw.hil import MujocoHil
@@ -108,3 +111,37 @@ def test_a_hardware_error_asked_for_from_a_signal_handler_reaches_the_next_statu
         assert m is not None and m.fault_reason == "hardware error: r_elbow (id 13) overload"
         assert not arms.enabled and emu.servo(13).get("torque_enable") == 0
         arms.close()
+
+
+def test_the_arms_process_opens_the_chain_its_ports_file_names_and_ends_quietly_when_its_owner_ends_it(
+        bodies, tmp_path):
+    """``open_arms(emulated, ports_file=F)`` (the arms process's ``--ports-file``, the HIL driver's chain): the pty F
+    names; a port error once the owner removed F (the HIL driver does, then closes the pty) ends the cycles
+    quietly, torque_on 0; the same error with F still there is raised (a lost chain mid-run)."""
+    pf = str(tmp_path / "dynamixel-port.json")
+    s = load_dynamixel(robot=bodies)
+    for owner_ends in (True, False):
+        emu = DynamixelChainEmulator(s.ids).start()
+        with open(pf, "w") as fh:
+            json.dump({"dynamixel": emu.port, "pid": os.getpid()}, fh)
+        setup = open_arms(True, robot=bodies, ports_file=pf, wait_s=5.0)
+        try:
+            assert setup.arms.port_name == emu.port and setup.emu_proc is None
+            comp = ArmsComponent(setup.arms, load_arms(bodies), setup.chain_ended)
+            comp.start()
+            assert int(comp.step(None)["torque_on"]) == 1
+            if owner_ends:
+                os.unlink(pf)
+            emu.stop()
+            if owner_ends:
+                assert int(comp.step(None)["torque_on"]) == 0 and comp.ended
+                assert comp.step(None) is comp.rec
+                comp.stop()
+                assert comp.summary()["chain_ended"] is True
+            else:
+                with pytest.raises(HardwareError):
+                    comp.step(None)
+        finally:
+            setup.close()
+            if os.path.exists(pf):
+                os.unlink(pf)
