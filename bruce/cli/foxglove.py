@@ -31,7 +31,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run_foxglove(args: argparse.Namespace) -> int:
+    import sys
     import threading
+    import time
+
+    from bruce.cli.common import print_json
 
     from bruce.cli.view import lower_priority, require_viz, wait_until_stopped
     from bruce.config import load_robot
@@ -52,8 +56,13 @@ def run_foxglove(args: argparse.Namespace) -> int:
     if args.urdf_out:
         with open(args.urdf_out, "w") as f:
             f.write(fs.urdf)
-    print(f"bruce foxglove: ws://{args.host}:{fs.port} (robot {ns!r}); Ctrl-C stops", flush=True)
+    url = f"ws://{args.host}:{fs.port}"
+    print(f"bruce foxglove: {url} (robot {ns!r}); Ctrl-C stops", file=sys.stderr if args.json else sys.stdout,
+          flush=True)
     stop = threading.Event()
+    t0 = time.monotonic()
     wait_until_stopped(stop, args.duration)
     fs.stop()
+    if args.json:   # records forwarded per segment topic while it ran
+        print_json({"url": url, "robot": ns, "seconds": round(time.monotonic() - t0, 3), "records": dict(fs.counts)})
     return 0

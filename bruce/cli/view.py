@@ -20,6 +20,9 @@ def add_viz_arguments(p: argparse.ArgumentParser, default_port: int, default_nic
     p.add_argument("--nice", type=int, default=default_nice,
                    help="raise this process's nice value by N so it yields the CPU to the control loops "
                    f"(default {default_nice})")
+    p.add_argument("--json", action="store_true",
+                   help="when it stops, print one JSON object (its URL, what it showed, for how long, what it sent) "
+                   "on stdout; the start line goes to stderr")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -71,9 +74,13 @@ def wait_until_stopped(stop, duration: float | None) -> None:
 
 
 def run_view(args: argparse.Namespace) -> int:
+    import contextlib
     import os
     import sys
     import threading
+    import time
+
+    from bruce.cli.common import print_json
 
     from bruce.config import load_robot
     from bruce.viz.fields import parse_field
@@ -93,8 +100,11 @@ def run_view(args: argparse.Namespace) -> int:
     from bruce.viz.source import LiveSource, ReplaySource
 
     source = ReplaySource(args.replay) if args.replay else None
+    # viser writes its own banner on stdout: with --json stdout carries only the JSON object
+    quiet = contextlib.redirect_stdout(sys.stderr) if args.json else contextlib.nullcontext()
     try:
-        server = viser.ViserServer(host=args.host, port=args.port, verbose=False)
+        with quiet:
+            server = viser.ViserServer(host=args.host, port=args.port, verbose=False)
     except OSError as e:
         raise UserError(f"cannot listen on {args.host}:{args.port}: {e}") from None
     app = view.ViewApp(robot, server, plots, args.window, source.duration if source else None)
@@ -107,10 +117,16 @@ def run_view(args: argparse.Namespace) -> int:
     stop = threading.Event()
     th = threading.Thread(target=loop, args=(app, source, args.rate, stop), daemon=True, name="view-update")
     th.start()
-    print(f"bruce view: http://{args.host}:{server.get_port()}/ ({what}); Ctrl-C stops", flush=True)
+    url = f"http://{args.host}:{server.get_port()}/"
+    print(f"bruce view: {url} ({what}); Ctrl-C stops", file=sys.stderr if args.json else sys.stdout, flush=True)
+    t0 = time.monotonic()
     wait_until_stopped(stop, args.duration)
     th.join(timeout=2.0)
     source.close()
-    server.stop()
+    with contextlib.redirect_stdout(sys.stderr) if args.json else contextlib.nullcontext():
+        server.stop()
+    if args.json:
+        print_json({"url": url, "source": what, "seconds": round(time.monotonic() - t0, 3),
+                    "clients_at_end": len(server.get_clients())})
     sys.stdout.flush()
     return 0
