@@ -124,7 +124,10 @@ def wait_ports_file(path: str, timeout_s: float, stop=lambda: False) -> str:
         if stop() or time.monotonic() > t_end:
             raise HardwareError(f"no emulated Dynamixel chain: {path} was not written")
         time.sleep(0.05)
-    return json.loads(Path(path).read_text())["dynamixel"]
+    port = json.loads(Path(path).read_text()).get("dynamixel")
+    if not port:
+        raise HardwareError(f"{path} names no emulated Dynamixel chain (robot.toml [arms] model = 'lumped'?)")
+    return str(port)
 
 
 def open_arms(emulated: bool = False, port: str | None = None, inject: tuple[str, ...] = (),

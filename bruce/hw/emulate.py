@@ -3,7 +3,10 @@ MuJoCo (hardware-in-the-loop) or by simple rotors, until SIGTERM/SIGINT.
 
 The process writes ``{"bear": "/dev/pts/N", "imu": "/dev/pts/M", "pid": ...}`` to ``ports_file`` once the devices
 are up; the hardware driver (``bruce.hw.process --ports-file F``) opens those ports exactly like the robot's USB
-devices. Running the emulators in a separate process keeps their Python work out of the driver's interpreter, as
+devices. With arm bodies (``robot.toml [arms] model = "bodies"``) and MuJoCo, the arms' Dynamixel chain backed by
+MuJoCo's arms is there too (``"dynamixel"``, :meth:`bruce.hw.hil.MujocoHil.arm_chain`), for the arms process
+(``python -m bruce.threads.arms --emulated --ports-file F``); SIGUSR1 (SIGUSR2) then injects an overload
+(overheating) into its right elbow (id 13). Running the emulators in a separate process keeps their Python work out of the driver's interpreter, as
 on the real robot.
 
     python -m bruce.hw.emulate --ports-file /tmp/bruce-ports.json [--no-hil] [--inject corrupt:0.005 ...]
@@ -21,7 +24,9 @@ from pathlib import Path
 
 from bruce.config import load_robot
 from bruce.enums import UserMode
+from bruce.hw import dynamixel_protocol as dp
 from bruce.hw.bear_emulator import BearChainEmulator
+from bruce.hw.dynamixel_driver import load_dynamixel
 from bruce.hw.faults import Faults
 from bruce.hw.imu_emulator import ImuBoardEmulator
 from bruce.hw.rig import actuator_ids
@@ -74,9 +79,19 @@ def run(ports_file: str, hil: bool = True, inject: tuple[str, ...] = (), duratio
                              enforce_limits=hil,  # free rotors (--no-hil) drift past the joint limits
                              rt_priority=rt_priority, reply_first=rt_priority is not None).start()
     imu = ImuBoardEmulator(source, imu_faults, nominal_cmd_period_s=1.0).start()
+    ports = {"bear": bear.port, "imu": imu.port, "pid": os.getpid()}
+    arm_chain, arm_faults = None, Faults.parse(list(inject), seed=seed + 2)
+    if sim is not None and sim.sim.arms is not None:    # arm bodies: the Dynamixel chain behind MuJoCo's arms
+        dxl = load_dynamixel(robot=robot)
+        arm_chain = sim.arm_chain(dxl, arm_faults)
+        arm_chain.start()
+        ports["dynamixel"] = arm_chain.port
+        target, chain = dxl.ids[min(2, len(dxl.ids) - 1)], arm_chain
+        signal.signal(signal.SIGUSR1, lambda *_: chain.request_hw_error(target, dp.HwError.OVERLOAD))
+        signal.signal(signal.SIGUSR2, lambda *_: chain.request_hw_error(target, dp.HwError.OVERHEATING))
     try:
         tmp = Path(ports_file).with_suffix(".tmp")
-        tmp.write_text(json.dumps({"bear": bear.port, "imu": imu.port, "pid": os.getpid()}))
+        tmp.write_text(json.dumps(ports))
         os.replace(tmp, ports_file)
         t_end = time.monotonic() + duration if duration else None
         while not stop.is_set() and (t_end is None or time.monotonic() < t_end):
@@ -84,7 +99,10 @@ def run(ports_file: str, hil: bool = True, inject: tuple[str, ...] = (), duratio
         out: dict[str, object] = {"injected_bear": dict(faults.injected), "injected_imu": dict(imu_faults.injected),
                                   "bear_requests": bear.requests, "imu_frames": imu.frames_sent,
                                   "watchdog_trips": bear.watchdog_trips, "bear_rt_error": bear.rt_error,
-                                  "errors": [repr(e) for e in (bear.error, imu.error) if e]}
+                                  "errors": [repr(e) for e in (bear.error, imu.error,
+                                                               arm_chain.error if arm_chain else None) if e]}
+        if arm_chain is not None:
+            out.update({"injected_dynamixel": dict(arm_faults.injected), "dynamixel_requests": arm_chain.requests})
         if sim is not None:
             p, R = sim.base()
             out.update({"sim_t": sim.sim.t, "p_wb": p.tolist(), "upright": float(R[2, 2]),
@@ -93,12 +111,14 @@ def run(ports_file: str, hil: bool = True, inject: tuple[str, ...] = (), duratio
             Path(summary_file).write_text(json.dumps(out))
         return out
     finally:
-        bear.stop()
-        imu.stop()
         try:
-            os.unlink(ports_file)
+            os.unlink(ports_file)   # first: an arms process then takes the closed pty for the end (chain_ended)
         except OSError:
             pass
+        bear.stop()
+        imu.stop()
+        if arm_chain is not None:
+            arm_chain.stop()
 
 
 def main(argv: list[str] | None = None) -> int:
