@@ -9,6 +9,8 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import shutil
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -22,6 +24,7 @@ from bruce.hw.hil import MujocoHil
 from bruce.hw.physics import MotorDrive
 from bruce.model.arms import load_arms
 from bruce.shm.schemas import ARM_JOINTS, ARMS_COMMAND
+from bruce.threads.supervisor import StackSpec, _arms_argv, _driver_argv
 
 
 @pytest.fixture(scope="module")
@@ -145,3 +148,28 @@ def test_the_arms_process_opens_the_chain_its_ports_file_names_and_ends_quietly_
             setup.close()
             if os.path.exists(pf):
                 os.unlink(pf)
+
+
+def test_the_supervisor_wires_the_hil_drivers_chain_to_the_arms_process_only_with_arm_bodies(tmp_path, monkeypatch):
+    """``launch robot --emulated``: with arm bodies the HIL driver gets ``--arm-ports-file F`` and the arms process
+    ``--emulated --ports-file F`` (no chain of its own, no --inject: the faults are the driver's chain's); lumped
+    arms: the arms process starts its own chain and takes the faults (unchanged)."""
+    src = os.path.join(os.path.dirname(__file__), "../../config")
+    spec = StackSpec("t", None, "lockstep", "hil", inject=("drop:0.01",))
+    sup = SimpleNamespace(workdir=str(tmp_path))
+    pf = os.path.join(str(tmp_path), "dynamixel-port.json")
+    argv = {}
+    for model in ("lumped", "bodies"):      # two folders: the robot config is cached by its path
+        cfg = tmp_path / model
+        shutil.copytree(src, cfg)
+        text = (cfg / "robot.toml").read_text()
+        assert text.count('\nmodel = "lumped"') == 1
+        (cfg / "robot.toml").write_text(text.replace('\nmodel = "lumped"', f'\nmodel = "{model}"'))
+        monkeypatch.setenv("BRUCE_CONFIG_DIR", str(cfg))
+        argv[model] = _arms_argv(spec, sup), _driver_argv(spec, sup, 1.0, None, [])   # type: ignore[arg-type]
+    arms, drv = argv["lumped"]
+    assert "--ports-file" not in arms and arms[arms.index("--inject") + 1] == "drop:0.01"
+    assert "--arm-ports-file" not in drv
+    arms, drv = argv["bodies"]
+    assert arms[arms.index("--ports-file") + 1] == pf and "--emulated" in arms and "--inject" not in arms
+    assert drv[drv.index("--arm-ports-file") + 1] == pf
