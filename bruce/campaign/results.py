@@ -111,7 +111,15 @@ class ResultsDir:
             os.replace(tmp, meta_path)
         if self.rows_path.exists():
             with open(self.rows_path) as f:
-                lines = f.read().split("\n")
+                text = f.read()
+            if text and not text.endswith("\n"):
+                # a torn last line (a crash mid-write): end it, so that the next row appended starts a line of its
+                # own instead of joining the torn one (which the next resume would then drop with it)
+                with open(self.rows_path, "a") as f:
+                    f.write("\n")
+                    f.flush()
+                    os.fsync(f.fileno())
+            lines = text.split("\n")
             for ln in lines:
                 if not ln.strip():
                     continue

@@ -64,7 +64,11 @@ class SerialLink:
         self.bytes_out += len(data)
 
     def read_until(self, deadline_ns: int) -> bytes:
-        """Bytes available now, or the first to arrive before ``deadline_ns``; ``b""`` when none arrived."""
+        """Bytes available now, or the first to arrive before ``deadline_ns``; ``b""`` when none arrived.
+        LinkError when the device hung up: poll reports the hang-up and a read then finds nothing (a pty whose other
+        end closed reads end-of-file with POLLIN set too; an empty read alone is not the test, a raw tty with
+        VMIN = 0 reads empty whenever no byte is there)."""
+        hung_up = False
         while True:
             try:
                 data = os.read(self._fd, 4096)
@@ -75,14 +79,18 @@ class SerialLink:
             if data:
                 self.bytes_in += len(data)
                 return data
+            if hung_up:
+                raise LinkError(f"{self.port}: device hung up")
             left_ms = (deadline_ns - time.monotonic_ns()) / 1e6
             if left_ms <= 0:
                 return b""
             ev = self._poll.poll(max(left_ms, 0.05))
             if not ev:
                 return b""
-            if ev[0][1] & (select.POLLERR | select.POLLHUP | select.POLLNVAL) and not ev[0][1] & select.POLLIN:
-                raise LinkError(f"{self.port}: device hung up")
+            if ev[0][1] & (select.POLLERR | select.POLLHUP | select.POLLNVAL):
+                if not ev[0][1] & select.POLLIN:
+                    raise LinkError(f"{self.port}: device hung up")
+                hung_up = True       # read what is left; nothing left is the hang-up
 
     def flush_input(self) -> int:
         """Discard buffered input; returns the number of bytes discarded."""

@@ -57,9 +57,6 @@ def test_a_torn_last_line_is_not_a_finished_run(camp, tmp_path):
     assert ResultsDir(camp, out).done() == {0}
 
 
-@pytest.mark.xfail(strict=True, reason="ResultsDir appends after a torn last line without ending it first: the "
-                   "first row written after the resume joins the torn line and is lost at the next resume "
-                   "(docs/dev/issue-24-tests-mirror.md)")
 def test_the_first_row_after_a_torn_line_survives_the_next_resume(camp, tmp_path):
     out = tmp_path / "out"
     ResultsDir(camp, out).add(_row(0))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -11,10 +12,11 @@ from bruce.hw.faults import Faults
 from bruce.hw.imu_driver import ImuBoard
 from bruce.hw.imu_emulator import ImuBoardEmulator, wait_until
 from bruce.hw.link import SerialLink
-from bruce.hw.settings import ImuSettings
+from bruce.hw.settings import load_hardware
 from bruce.hw.pty_device import PtyDevice
 
-SET = ImuSettings(check_frames=50, stale_s=0.2, start_timeout_s=5.0, keepalive_s=0.2, calibration_timeout_s=10.0)
+SET = replace(load_hardware().imu, check_frames=50, stale_s=0.2, start_timeout_s=5.0, keepalive_s=0.2,
+              calibration_timeout_s=10.0)
 
 
 def source(t_ns):
@@ -82,7 +84,7 @@ def test_missing_board_and_legacy_firmware():
             b.start()
         b.close()
     with ImuBoardEmulator(source, faults=Faults(dead=True)) as emu:
-        b = ImuBoard(SerialLink(emu.port, 115200), ImuSettings(start_timeout_s=0.3))
+        b = ImuBoard(SerialLink(emu.port, 115200), replace(load_hardware().imu, start_timeout_s=0.3))
         with pytest.raises(HardwareError, match="no valid frame"):
             b.start()
         b.close()

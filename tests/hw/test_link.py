@@ -78,9 +78,6 @@ def test_exclusive_open_refuses_a_second_user(pty):
             SerialLink(name, 115200)
 
 
-@pytest.mark.xfail(strict=True, reason="a hung-up pty reads b'' (EOF) with POLLIN|POLLHUP set: read_until takes it "
-                   "for 'no data yet', spins on poll until the deadline and returns b'' instead of LinkError "
-                   "(docs/dev/issue-24-tests-mirror.md)")
 def test_a_hung_up_device_is_a_link_error(pty):
     master, name = pty
     link = SerialLink(name, 115200)
