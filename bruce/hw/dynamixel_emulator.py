@@ -128,10 +128,10 @@ class EmulatedServo:
         self._set("present_position", int(round(self.pos)))
         self._set("present_velocity", int(round(self.vel * RAD_PER_TICK / RAD_S_PER_UNIT)))
         if self.physics is not None:
-            cur = self.current
+            cur = float(round(self.current))
         else:
             cur = 2.0 * (self.get("goal_position") - self.pos) if self.get("torque_enable") else 0.0
-        self._set("present_current", int(round(max(-self.get("current_limit"), min(self.get("current_limit"), cur)))))
+        self._set("present_current", int(max(-self.get("current_limit"), min(self.get("current_limit"), cur))))
         self._set("moving", int(abs(self.vel) > 1.0))
 
     def drive_physics(self) -> None:
