@@ -62,7 +62,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--pose", help="named pose: stand, straight, or one of config/gains.toml [bruce.poses]")
     g.add_argument("--q", help="joint angles (DH, rad): 5 (both legs) or 10 (right then left) comma-separated")
     r.add_argument("--quat", help="base orientation quaternion x,y,z,w (default identity)")
-    r.add_argument("--stance", choices=("r", "l", "both"), default="both")
+    r.add_argument("--stance", choices=("right", "left", "both"), default="both",
+                   help="stance foot (the passive contact): right, left or both in turn (default both); the same "
+                   "leg names as bruce model --leg and bruce plan --stance")
     add_json_flag(r)
     r.set_defaults(func=_cmd_bruce)
 
@@ -193,7 +195,7 @@ def _cmd_bruce(args) -> int:
     lower = np.tile(robot.joints.lower, 2)
     upper = np.tile(robot.joints.upper, 2)
     outside = [i for i in range(10) if not lower[i] - 1e-9 <= q[7 + i] <= upper[i] + 1e-9]
-    legs = LEGS if args.stance == "both" else (args.stance,)
+    legs = LEGS if args.stance == "both" else (args.stance[0],)     # "right" -> "r" (bruce.enums.LEGS)
     res = BruceGains(robot).compute(q, legs)
     if args.json:
         print_json({"pose": name, "q": q[7:], "quat_xyzw": q[3:7], "outside_joint_limits": outside,
