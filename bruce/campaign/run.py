@@ -33,7 +33,7 @@ def sim_args(fixed: dict[str, Any], inputs: dict[str, Any]) -> argparse.Namespac
     (``push_*``) is added to the fixed ones as ``T:F:ANGLE:DUR[:BODY]`` (``push_body``, a ``[grid]`` key)."""
     v = {**fixed, **{k: x for k, x in inputs.items() if k not in ("push_force", "push_angle", "push_time",
                                                                     "push_duration", "push_body",
-                                                                    "terrain_seed")}}
+                                                                    "terrain_seed", "push_seed")}}
     gait = v.get("gait")
     if gait is not None and gait.removeprefix("bruce.") not in GAIT_NAMES:
         raise UserError(f"unknown gait {gait!r} (known: {', '.join(GAIT_NAMES)})")
@@ -49,7 +49,8 @@ def sim_args(fixed: dict[str, Any], inputs: dict[str, Any]) -> argparse.Namespac
     return argparse.Namespace(scenario=v.get("scenario"), duration=v.get("duration"), vx=v.get("vx"),
                               vy=v.get("vy"), yaw_rate=v.get("yaw_rate"), push=pushes, terrain=v.get("terrain"),
                               gait=gait.removeprefix("bruce.") if gait else None,
-                              sensor_fault=list(v.get("sensor_fault") or []))
+                              sensor_fault=list(v.get("sensor_fault") or []),
+                              random_pushes=v.get("random_pushes"), seed=int(inputs.get("push_seed", 0)))
 
 
 def build_run_scenario(fixed: dict[str, Any], inputs: dict[str, Any]):

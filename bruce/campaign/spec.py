@@ -45,14 +45,16 @@ from bruce.campaign.rom_run import MODELS, rom_setup
 from bruce.campaign.run import build_run_scenario, sim_args
 from bruce.errors import UserError
 
-FIXED_KEYS = ("scenario", "duration", "gait", "vx", "vy", "yaw_rate", "terrain", "push", "sensor_fault", "preview")
+FIXED_KEYS = ("scenario", "duration", "gait", "vx", "vy", "yaw_rate", "terrain", "push", "sensor_fault", "preview",
+              "random_pushes")
 """``bruce sim`` options a campaign may fix in ``[campaign]`` (``push``/``sensor_fault``: lists of the CLI specs)."""
 
 FLOAT_SAMPLED = ("push_force", "push_angle", "push_time", "push_duration", "vx", "vy", "yaw_rate", "duration")
 """Keys sampled uniformly in ``[sample]`` (or listed in ``[grid]``); units N, deg, s, s, m/s, m/s, rad/s, s."""
 
-INT_SAMPLED = ("terrain_seed",)
-"""Integer keys (uniform integers ``lo..hi`` inclusive in ``[sample]``): the random terrain's seed."""
+INT_SAMPLED = ("terrain_seed", "push_seed")
+"""Integer keys (uniform integers ``lo..hi`` inclusive in ``[sample]``): the random terrain's seed, the seed of
+``random_pushes`` (``bruce sim --random-pushes SPEC --seed S``)."""
 
 GRID_ONLY = ("gait", "terrain", "scenario", "push_body")
 """String keys that may be listed in ``[grid]``."""
@@ -113,7 +115,7 @@ def _number(path: str, where: str, v: Any) -> float:
 
 
 def _check_fixed(path: str, key: str, v: Any) -> Any:
-    if key in ("scenario", "gait", "terrain"):
+    if key in ("scenario", "gait", "terrain", "random_pushes"):
         if not isinstance(v, str):
             raise _err(path, f"[campaign] {key}", f"expected a string, got {v!r}")
         return v
@@ -202,6 +204,9 @@ def parse_campaign(text: str, path: str = "<campaign>") -> Campaign:
         missing = [k for k in ("push_force", "push_angle", "push_time") if k not in varied]
         if missing:
             raise _err(path, "[sample]", f"a sampled push needs {', '.join(missing)} too")
+    if "push_seed" in varied and "random_pushes" not in fixed:
+        raise _err(path, "push_seed", "seeds random_pushes: set [campaign] random_pushes = "
+                   "\"N:FMIN-FMAX:DURMIN-DURMAX\"")
     if "terrain_seed" in varied and "slats" not in ([fixed.get("terrain")] + grid.get("terrain", [])):
         raise _err(path, "terrain_seed", "only the random terrain has a seed: set terrain = \"slats\"")
 

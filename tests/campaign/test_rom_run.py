@@ -95,6 +95,30 @@ def test_push_body_grid_makes_leg_pushes_and_the_walker_refuses_them():
         parse_campaign(text.replace('"shank_l"', '"elbow"'))
 
 
+def test_random_push_sequences_are_seeded_per_run():
+    from bruce.campaign.run import build_run_scenario
+
+    text = """
+[campaign]
+name = "seq"
+seed = 3
+runs = 2
+scenario = "walk"
+duration = 6.0
+random_pushes = "3:10-15:0.05-0.15"
+[sample]
+push_seed = [0, 1000000]
+"""
+    camp = parse_campaign(text)
+    runs = [build_run_scenario(camp.fixed, camp.run_inputs(i)).pushes for i in range(2)]
+    assert all(len(p) == 3 for p in runs) and runs[0] != runs[1]
+    assert build_run_scenario(camp.fixed, camp.run_inputs(0)).pushes == runs[0]
+    with pytest.raises(UserError, match="random_pushes"):
+        parse_campaign(text.replace('random_pushes = "3:10-15:0.05-0.15"\n', ""))
+    with pytest.raises(UserError, match="random"):
+        parse_campaign(text.replace("3:10-15", "3:10-1e9"))
+
+
 def test_preview_reaches_every_gaits_planner():
     """``bruce sim --preview N``: the hook the inline runner applies to the walking controller."""
     from bruce.campaign.run import preview_hook
