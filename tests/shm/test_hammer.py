@@ -107,12 +107,14 @@ def _hammer(ns: str, reads_per_reader: int, n_raw: int, env: dict[str, str]) -> 
     return results, int(w_out.strip())
 
 
-@pytest.mark.parametrize("backend,reads", [("c", 500_000), ("python", 100_000)])
+# reads per reader (two readers): 200 000 with the C backend keeps the suite's budget (500 000 took 23 s); the
+# unprotected control copies below still tear, so the writer and the readers do overlap at that count
+@pytest.mark.parametrize("backend,reads", [("c", 200_000), ("python", 100_000)])
 def test_hammer_no_torn_reads(ns, backend, reads):
     assert HAMMER_DTYPE.itemsize > 4000
     results, writes = _hammer(ns, reads, 50_000, {"BRUCE_SHM_BACKEND": backend})
     print(f"\nbackend {backend}: writes {writes}, readers {results}")
-    assert sum(r["reads"] for r in results) >= (1_000_000 if backend == "c" else 200_000)
+    assert sum(r["reads"] for r in results) >= 2 * reads
     for r in results:
         assert r["torn"] == 0
         assert r["backwards"] == 0  # a reader never sees an older record after a newer one

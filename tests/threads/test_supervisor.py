@@ -102,9 +102,10 @@ def test_double_ctrl_c_leaks_nothing_and_says_the_truth():
     assert _wait_gone(ns) == []
 
 
-@pytest.mark.parametrize("delay_s", [0.5, 3.0, 8.0, 20.0])
+@pytest.mark.parametrize("delay_s", [0.5, 3.0, 8.0])
 def test_supervisor_killed_at_any_point_of_start_up_leaves_nothing(delay_s):
-    """SIGKILL during imports, spawning, children's warm-up / attach waits, or the running stack."""
+    """SIGKILL during imports, spawning, children's warm-up / attach waits. (The supervisor of a running stack killed:
+    tests/threads/test_faults.py::test_killing_the_supervisor_stops_everything_and_restart_is_clean.)"""
     ns = f"sk{int(delay_s * 10)}x{os.getpid()}"
     p = subprocess.Popen([BRUCE, "launch", "sim", "--runner", "realtime", "--robot", ns],
                          stderr=subprocess.DEVNULL, stdout=subprocess.DEVNULL, start_new_session=True, cwd="/")
