@@ -91,7 +91,19 @@ def drive_arms(comp: ArmsComponent, ns: str, health: LoopHealth, stop, duration:
                 if seg is not None:
                     rec, seq, _ = seg.read()
                     got[name] = rec if seq else None
-            rec = comp.step(got["arms_command"], got["plan"], _verdict(ins, latch))
+            try:
+                rec = comp.step(got["arms_command"], got["plan"], _verdict(ins, latch))
+            except HardwareError as e:
+                # the port went away. At a stop (Ctrl-C reaches the emulated chain's process as it reaches this
+                # one, and may end it first) that is the end of the run; otherwise a named device fault, one line,
+                # and out through the clean-up (torque off) rather than a traceback
+                end = time.monotonic() + 0.5
+                while not stop() and time.monotonic() < end:
+                    time.sleep(0.01)
+                if not stop() and health.fault == FaultKind.NONE:
+                    health.raise_fault(FaultKind.DEVICE, time.monotonic_ns() - t_start, f"port lost: {e}"[:48])
+                    sys.stderr.write(f"bruce arms process: {e}\n")
+                break
             out.write(rec, t_ns=int(rec["t_ns"]))
             if comp.fault and health.fault == FaultKind.NONE:
                 health.raise_fault(FaultKind.DEVICE, time.monotonic_ns() - t_start, comp.fault)

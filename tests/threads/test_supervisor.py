@@ -438,3 +438,17 @@ def test_a_name_held_by_another_user_refuses_the_launch_in_one_line():
         assert _ns_files(ns) == [f"bruce.{ns}.state"]
     finally:
         os.unlink(path)
+
+
+def test_a_segment_gone_at_the_last_tick_of_a_completed_run_is_not_a_fault():
+    """The driver ends its clock and removes its outputs while a control loop finishes that last tick: its check
+    finds them gone at the run's end time. That is teardown, not an attack; the same removal earlier in the run, a
+    replaced segment's other causes, or a run without a result stay faults."""
+    from bruce.threads.supervisor import _teardown_artifact
+
+    gone = {"process": "high_level", "kind": "segment", "reason": "segment user replaced/removed", "t": 0.5}
+    assert _teardown_artifact(gone, {"fell": False}, int(0.5e9))
+    assert not _teardown_artifact({**gone, "t": 0.25}, {"fell": False}, int(0.5e9))          # during the run
+    assert not _teardown_artifact(gone, None, int(0.5e9))                                     # no completed run
+    assert not _teardown_artifact({**gone, "reason": "segment user owner/mode changed"}, {}, int(0.5e9))
+    assert not _teardown_artifact({**gone, "kind": "overrun"}, {}, int(0.5e9))
