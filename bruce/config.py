@@ -345,7 +345,7 @@ class RuntimeConfig:
     """``config/runtime.toml``: scheduling of the stack's processes and the overload / fall rules.
 
     ``priority``: SCHED_FIFO priority (1..99) per process name; ``cpus``: allowed CPUs per process name;
-    ``late_factor`` [1], ``window``/``late_ticks`` [ticks]: the overrun rule; ``tilt_deg`` [deg],
+    ``late_factor`` [1], ``window``/``late_ticks``/``stall_ticks`` [ticks]: the overrun rule; ``tilt_deg`` [deg],
     ``com_height_fraction`` [1], ``confirm_ticks`` [ticks]: the fall rule.
     """
 
@@ -357,6 +357,7 @@ class RuntimeConfig:
     late_factor: float
     window: int
     late_ticks: int
+    stall_ticks: int
     tilt_deg: float
     com_height_fraction: float
     confirm_ticks: int
@@ -390,7 +391,7 @@ def parse_runtime(d: dict[str, Any], source: str = "runtime.toml") -> RuntimeCon
                                                        and x > 0 and x % state_hz == 0 for x in wbc):
         raise ConfigError(f"{source} rates.wbc_hz: must be a non-empty list of multiples of state_hz, got {wbc!r}")
     _keys(s, ("policy", "mlockall", "gc_freeze", "priority", "cpus"), f"{source} scheduling")
-    _keys(o, ("late_factor", "window", "late_ticks"), f"{source} overrun")
+    _keys(o, ("late_factor", "window", "late_ticks", "stall_ticks"), f"{source} overrun")
     _keys(f, ("tilt_deg", "com_height_fraction", "confirm_ticks"), f"{source} fall")
     if s.get("policy") not in ("fifo", "other"):
         raise ConfigError(f"{source} scheduling.policy: must be \"fifo\" or \"other\", got {s.get('policy')!r}")
@@ -414,8 +415,9 @@ def parse_runtime(d: dict[str, Any], source: str = "runtime.toml") -> RuntimeCon
     frac = _float(f, "com_height_fraction", f"{source} fall", positive=True)
     if tilt >= 180.0 or frac >= 1.0:
         raise ConfigError(f"{source} fall: tilt_deg must be < 180 and com_height_fraction < 1")
-    return RuntimeConfig(s["policy"], s["mlockall"], s["gc_freeze"], prio, cpus, late_factor, window,
-                         _int(o, "late_ticks", f"{source} overrun", 1, window), tilt, frac,
+    late_ticks = _int(o, "late_ticks", f"{source} overrun", 1, window)
+    return RuntimeConfig(s["policy"], s["mlockall"], s["gc_freeze"], prio, cpus, late_factor, window, late_ticks,
+                         _int(o, "stall_ticks", f"{source} overrun", 1, late_ticks), tilt, frac,
                          _int(f, "confirm_ticks", f"{source} fall", 1, 100_000), state_hz, tuple(wbc), fast_cpus)
 
 

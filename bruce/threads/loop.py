@@ -98,7 +98,7 @@ class LoopHealth:
         self.name = name
         self.period_ns = int(round(1e9 / rate_hz))
         self._pct_every = max(1, int(rate_hz))
-        self.rule = OverrunRule(self.period_ns, cfg.late_factor, cfg.window, cfg.late_ticks)
+        self.rule = OverrunRule(self.period_ns, cfg.late_factor, cfg.window, cfg.late_ticks, cfg.stall_ticks)
         self.judge = judge              # lockstep: the simulator is the clock, lateness means nothing
         self.period = Histogram()
         self.work = Histogram()

@@ -3,9 +3,19 @@
 Overrun (``config/runtime.toml [overrun]``): a tick of a loop with nominal period P is *late* when its period (start
 to start) exceeds ``late_factor`` x P or its work time (start of the step to the end of the publication) exceeds P.
 The fault ``overrun`` is raised when ``late_ticks`` of the last ``window`` ticks were late (10 of 50 at 500 Hz: a
-loop that is late 20 % of the time over 100 ms, or one that stops for 10 periods (20 ms: a period of n nominal
-periods counts as n late ticks, the deadlines it missed), is overloaded; an isolated late tick, e.g. a page fault,
-is not). The rule latches: once raised it stays raised until the loop restarts.
+loop that is late 20 % of the time over 100 ms is overloaded; an isolated late tick, e.g. a page fault, is not).
+
+A *stall* (one period of n nominal periods: the loop was off its CPU and skipped the deadlines it missed) counts as
+min(n, ``stall_ticks``) late ticks, and as a whole window when n reaches ``window``:
+- one stall shorter than a window (under 100 ms) is not an overrun on its own. While the loop is away its receivers
+  judge its outputs stale and damp (the driver's command deadline is 10 ms), and they take them again once fresh.
+  A robot the stall dropped is a fall (:class:`FallRule`). Latching damping on such a stall is what ended the
+  20-minute soak at 817 s: one 24 ms stall of the low level (host steal time), 10 of 50 late, a walking robot damped
+  to the floor;
+- two stalls in a window, or one stall plus a few late ticks, are (``stall_ticks`` = 5 of ``late_ticks`` = 10);
+- a loop away for a whole window has been uncontrolled for longer than the robot can recover from: overrun.
+
+The rule latches: once raised it stays raised until the loop restarts.
 
 Fall (``[fall]``): the estimated torso tilts more than ``tilt_deg`` from upright, or the estimated CoM drops below
 ``com_height_fraction`` of its nominal height, for ``confirm_ticks`` consecutive ticks of a converged estimate.
@@ -65,12 +75,14 @@ def safe_action(faults: list[tuple[str, FaultKind]]) -> Action:
 
 @dataclass
 class OverrunRule:
-    """N (``late_ticks``) of the last M (``window``) ticks late -> overrun. Feed it every tick with :meth:`tick`."""
+    """N (``late_ticks``) of the last M (``window``) ticks late -> overrun; a stall counts at most ``stall_ticks``
+    late ticks unless it lasts a whole window. Feed it every tick with :meth:`tick`."""
 
     period_ns: int
     late_factor: float
     window: int
     late_ticks: int
+    stall_ticks: int
 
     def __post_init__(self) -> None:
         self._late: deque[bool] = deque(maxlen=self.window)
@@ -82,11 +94,12 @@ class OverrunRule:
         return work_ns > self.period_ns or (period_ns is not None and period_ns > self.late_factor * self.period_ns)
 
     def missed(self, period_ns: int | None, work_ns: int) -> int:
-        """How many late ticks one tick stands for: 0 on time, 1 late, and a period of n nominal periods also the
-        n - 1 ticks that never ran (a loop that stopped for 100 ms missed 50 deadlines, not one)."""
+        """How many late ticks one tick stands for: 0 on time, 1 late; a period of n nominal periods (a stall that
+        skipped n - 1 deadlines) min(n, ``stall_ticks``), or the whole window once n reaches it."""
         if not self.is_late(period_ns, work_ns):
             return 0
-        return max(1, int(period_ns // self.period_ns)) if period_ns is not None else 1
+        n = max(1, int(period_ns // self.period_ns)) if period_ns is not None else 1
+        return self.window if n >= self.window else min(n, self.stall_ticks)
 
     def tick(self, period_ns: int | None, work_ns: int) -> bool:
         """Account one tick; True on the tick that raises the fault (once)."""

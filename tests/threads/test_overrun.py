@@ -13,7 +13,7 @@ P = 2_000_000   # 500 Hz [ns]
 
 def _rule() -> OverrunRule:
     cfg = load_runtime()
-    return OverrunRule(P, cfg.late_factor, cfg.window, cfg.late_ticks)
+    return OverrunRule(P, cfg.late_factor, cfg.window, cfg.late_ticks, cfg.stall_ticks)
 
 
 def test_a_tick_is_late_by_its_period_or_its_work():
@@ -46,15 +46,38 @@ def test_missed_deadlines_count_as_late_ticks():
     assert fired.index(True) == -(-r.late_ticks // 2) - 1
 
 
-def test_a_loop_that_stops_for_late_ticks_periods_is_an_overrun():
+def _on_time(r: OverrunRule, n: int) -> None:
+    for _ in range(n):
+        assert not r.tick(P, P // 4)
+
+
+def test_one_stall_shorter_than_a_window_is_no_overrun():
+    """The 20-minute soak's end: one 24 ms stall (12 periods) of the low level latched damping under a walking
+    robot. A stall counts at most stall_ticks late ticks: the receivers' freshness rule covers the gap."""
     r = _rule()
-    for _ in range(60):
-        r.tick(P, P // 4)
-    assert not r.tick((r.late_ticks - 1) * P, P // 4)      # 9 periods without a tick: not yet
+    _on_time(r, 60)
+    assert not r.tick(12 * P, P // 4)                          # 24 ms
+    assert r.n_late == r.stall_ticks < r.late_ticks
+    _on_time(r, 5 * r.window)
+    assert not r.tick((r.window - 1) * P, P // 4)              # 98 ms: still one stall
+    assert not r.fired
+
+
+def test_two_stalls_in_a_window_are_an_overrun():
+    r = _rule()
+    _on_time(r, 60)
+    assert not r.tick(12 * P, P // 4)
+    _on_time(r, r.window // 2)
+    assert r.tick(12 * P, P // 4)
+
+
+def test_a_loop_away_for_a_whole_window_is_an_overrun():
+    r = _rule()
+    _on_time(r, 60)
+    assert r.tick(r.window * P, P // 4)                        # 100 ms without a tick
     r2 = _rule()
-    for _ in range(60):
-        r2.tick(P, P // 4)
-    assert r2.tick(100 * P, P // 4)                           # 200 ms without a tick
+    _on_time(r2, 60)
+    assert r2.tick(100 * P, P // 4)                            # 200 ms
 
 
 def test_actions():

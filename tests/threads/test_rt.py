@@ -47,6 +47,10 @@ def test_config_is_checked():
     d["overrun"]["windw"] = 3
     with pytest.raises(ConfigError, match="windw"):
         parse_runtime(d)
+    d = load_toml("runtime")
+    d["overrun"]["stall_ticks"] = d["overrun"]["late_ticks"] + 1     # one stall would be an overrun by itself
+    with pytest.raises(ConfigError, match="stall_ticks"):
+        parse_runtime(d)
 
 
 @pytest.mark.skipif(os.geteuid() != 0, reason="dropping privileges needs root")
