@@ -3,6 +3,7 @@ here, not in :mod:`bruce.control.rom`, so that the controllers' package stays pu
 
 ``plot_push``: figure 3.7 style, CoM/DCM/feet in the plane, lateral positions over time with stance shading (amber
 left, green right, darker in stance than in flight; gray = push), lateral velocity, solved T_s* and T_f* over time.
+``plot_push_rows``: the same, one row per run (figure 3.7: N = 1, 2, 3).
 ``plot_region``: figure 3.6 style polar plot of the maximum force per push direction, simulated (shaded) and
 theoretical (dashed).
 """
@@ -44,8 +45,26 @@ def _shade(ax: Any, res: RomResult, push: tuple[float, float] | None) -> None:
 
 def plot_push(res: RomResult, path: str, title: str = "", push: tuple[float, float] | None = None) -> None:
     """Write the four-panel push-recovery figure to ``path``."""
+    plot_push_rows({"": res}, path, title, push)
+
+
+def plot_push_rows(rows: dict[str, RomResult], path: str, title: str = "",
+                   push: tuple[float, float] | None = None) -> None:
+    """Figure 3.7: one four-panel row (:func:`plot_push`) per run, e.g. ``{"N = 1": res1, ...}``; the key labels the
+    row (its first panel's y axis)."""
     plt = _mpl()
-    fig, axs = plt.subplots(1, 4, figsize=(18, 4.2))
+    fig, axs = plt.subplots(len(rows), 4, figsize=(18, 4.2 * len(rows)), squeeze=False)
+    for row, (label, res) in zip(axs, rows.items()):
+        _push_row(row, res, push)
+        if label:
+            row[0].set_ylabel(f"{label}\ny [m]")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _push_row(axs: Any, res: RomResult, push: tuple[float, float] | None) -> None:
     ax = axs[0]
     ax.plot(res.c[:, 0], res.c[:, 1], label="CoM")
     ax.plot(res.xi[:, 0], res.xi[:, 1], "--", label="DCM")
@@ -85,10 +104,6 @@ def plot_push(res: RomResult, path: str, title: str = "", push: tuple[float, flo
     if res.fell and res.t_fell is not None:
         for a in axs[1:]:
             a.axvline(res.t_fell, color="r", lw=1)
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def plot_region(angles_deg: Sequence[float], series: dict[str, tuple[Sequence[float], Sequence[float]]],

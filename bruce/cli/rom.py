@@ -2,7 +2,8 @@
 
 ``push`` simulates one push; ``region`` finds the largest survived force per direction by bisection and the
 theoretical boundary (3.109-3.110 + viability kernel); ``fig45`` runs the same pushes on the full robot (MuJoCo,
-the inline runner) with N = 1, 2, 3 preview steps (dissertation fig. 4.5). Defaults: gait set ``rom`` (Table 3.2)
+the inline runner) with N = 1, 2, 3 preview steps (dissertation fig. 4.5); ``fig28``, ``fig33``, ``fig34``, ``fig35``,
+``fig37`` plot the figures 2.8, 3.3, 3.4, 3.5 and 3.7 (at 370 N) from the planner's and the gait's own code. Defaults: gait set ``rom`` (Table 3.2)
 and its ``[rom.experiment]`` table in ``config/gait.toml``; every value can be overridden (``--set KEY=VALUE``,
 options below).
 "Fell" = the DCM offset from the stance foot exceeded fall_factor x (max step + max capture bound) on an axis (see
@@ -17,8 +18,12 @@ from dataclasses import replace
 import sys
 from typing import Any
 
+import numpy as np
+
+from bruce import GRAVITY
 from bruce.cli.campaign import add_engine_args, engine_map
-from bruce.cli.common import add_json_flag, finite_float, output_file, positive_float, positive_int, print_json
+from bruce.cli.common import (add_json_flag, finite_float, float_list, output_file, positive_float, positive_int,
+                              print_json, require)
 from bruce.cli.plan import add_gait_args, gait_from_args
 from bruce.errors import UserError
 
@@ -79,6 +84,187 @@ def register(sub: argparse._SubParsersAction) -> None:
     f.add_argument("--out", type=output_file, required=True, metavar="FILE", help="the figure (PNG/PDF/SVG)")
     add_json_flag(f)
     f.set_defaults(func=cmd_fig45)
+    _register_figures(s)
+
+
+def _figure_parser(s: argparse._SubParsersAction, name: str, help: str, description: str) -> argparse.ArgumentParser:
+    q = s.add_parser(name, help=help, description=description)
+    q.add_argument("--out", type=output_file, required=True, metavar="FILE", help="the figure (PNG/PDF/SVG)")
+    add_json_flag(q)
+    return q
+
+
+def _register_figures(s: argparse._SubParsersAction) -> None:
+    """The figures of chapters 2 and 3 (``bruce.analysis.dissertation_figs``): one subcommand per figure."""
+    q = _figure_parser(s, "fig28", "the open-loop LIP walking pattern (figure 2.8)",
+                       "The open-loop walking pattern of dissertation 2.3.3 (eqs 2.152-2.165, the pattern generator of "
+                       "bruce sim --scenario openloop): equal steps of (vx T, 0, yaw_rate T), T = T_s + T_d, from rest "
+                       "to rest. Defaults: the figure's stated values (0.1 m/s, 0.1 rad/s, CoM height 0.3 m, d = "
+                       "0.1 m, T_s 0.3 s, T_d 0.1 s); the number of steps (not stated) from config/demos.toml "
+                       "[openloop] n_steps.")
+    q.add_argument("--vx", type=finite_float, default=0.1, help="average forward velocity [m/s] (default 0.1)")
+    q.add_argument("--yaw-rate", type=finite_float, default=0.1, help="yaw rate [rad/s] (default 0.1)")
+    q.add_argument("--com-height", type=positive_float, default=0.3, help="CoM height [m] (default 0.3)")
+    q.add_argument("--width", type=_nonneg, default=0.1, help="lateral foot distance d [m] (default 0.1)")
+    q.add_argument("--ts", type=positive_float, default=0.3, help="single-stance duration T_s [s] (default 0.3)")
+    q.add_argument("--td", type=positive_float, default=0.1, help="double-stance duration T_d [s] (default 0.1)")
+    q.add_argument("--steps", type=positive_int, default=None, help="body changes N (default config/demos.toml "
+                   "[openloop] n_steps; at most 200)")
+    q.set_defaults(func=cmd_fig28)
+    q = _figure_parser(s, "fig33", "the nominal initial DCM offset b_x against v_x, T_s and T_f (figure 3.3)",
+                       "b_x of the nominal gait (eq. 3.58, bruce.control.dcm.nominal): (a) against T_s without flight, "
+                       "(b) over (T_s, T_f), one curve/surface per v_x. omega from the gait set's CoM height (default "
+                       "set rom, Table 3.2: c_z 0.8 m, omega 3.50 1/s); T_s and T_f span the set's [T_s_min, "
+                       "T_s_max] and [T_f_min, T_f_max].")
+    add_gait_args(q, "rom")
+    q.add_argument("--vx", type=float_list(name="--vx"), default=np.array([0.25, 0.75]), metavar="V,V,...",
+                   help="average forward velocities [m/s] (default 0.25,0.75: the figure's bottom and top layers)")
+    q.set_defaults(func=cmd_fig33)
+    q = _figure_parser(s, "fig34", "nominal walking patterns for several stance durations (figure 3.4)",
+                       "The nominal periodic gait (eqs 3.51-3.73) propagated by the LIP, without flight, one row per "
+                       "stance duration: CoM, DCM and footholds in the plane. Defaults: the figure's 0.1 m/s, CoM "
+                       "height 0.3 m and step width 0.1 m; the T_s values (not stated in the figure) 0.2,0.3,0.4,0.5.")
+    q.add_argument("--ts", type=float_list(name="--ts"), default=np.array([0.2, 0.3, 0.4, 0.5]), metavar="T,T,...",
+                   help="stance durations [s] (default 0.2,0.3,0.4,0.5; 1-8 values in (0, 2])")
+    q.add_argument("--vx", type=finite_float, default=0.1, help="average forward velocity [m/s] (default 0.1)")
+    q.add_argument("--com-height", type=positive_float, default=0.3, help="CoM height [m] (default 0.3)")
+    q.add_argument("--width", type=_nonneg, default=0.1, help="step width d_y [m] (default 0.1)")
+    q.add_argument("--duration", type=positive_float, default=3.0, help="walked time [s] (default 3, at most 60)")
+    q.set_defaults(func=cmd_fig34)
+    q = _figure_parser(s, "fig35", "the gait viability condition: next-footstep region and DCM kernel (figure 3.5)",
+                       "For a nominal left-stance cycle of the gait set (default rom, Table 3.2) at the velocity of "
+                       "[rom.experiment]: the next (right) footstep region p_0 + [L_min, L_max] (green), the DCM "
+                       "viability kernel (gray; bruce.control.dcm.viability, eta at T_s_min, or T_s with "
+                       "--fixed-timing), the nominal DCM path and xi_T at the next touchdown.")
+    add_gait_args(q, "rom")
+    q.add_argument("--vx", type=finite_float, default=None, help="forward velocity [m/s] (default [rom.experiment])")
+    q.add_argument("--vy", type=finite_float, default=None, help="lateral velocity [m/s] (default [rom.experiment])")
+    q.add_argument("--fixed-timing", action="store_true", help="the kernel of fixed timing (eta at the nominal T_s)")
+    q.set_defaults(func=cmd_fig35)
+    q = _figure_parser(s, "fig37", "the reduced-order push with N = 1, 2, 3 preview steps (figure 3.7)",
+                       "bruce rom push once per N with optimized timing, one row each like the dissertation's figure "
+                       "3.7 (plane, lateral positions, lateral velocity, solved T_s* and T_f*), and once with fixed "
+                       "timing (reported, not plotted: the dissertation says it falls). Defaults: 370 N (the issue's "
+                       "value; the dissertation's copy withholds it) at 90 deg, gait set rom and [rom.experiment].")
+    add_gait_args(q, "rom")
+    q.add_argument("--force", type=_nonneg, default=370.0, help="push magnitude [N] (default 370)")
+    q.add_argument("--angle", type=finite_float, default=90.0, help="push direction [deg] (default 90 = +y)")
+    q.add_argument("--previews", default="1,2,3", metavar="N,N,...", help="preview steps, one row each (default 1,2,3)")
+    q.set_defaults(func=cmd_fig37, vx=None, vy=None, push_time=None, push_duration=None, dt=None, duration=None,
+                   preview=None)
+
+
+def _done(args: argparse.Namespace, out: dict[str, Any], text: str) -> int:
+    from bruce.analysis.dissertation_figs import round_floats
+
+    out["plot"] = args.out
+    if args.json:
+        print_json(round_floats(out))
+    else:
+        print(f"{text}\n  plot: {args.out}")
+    return 0
+
+
+def cmd_fig28(args: argparse.Namespace) -> int:
+    from bruce.analysis.dissertation_figs import openloop_summary, openloop_walk, plot_openloop
+    from bruce.control.openloop import load_openloop_params
+
+    n = args.steps if args.steps is not None else load_openloop_params().n_steps
+    require(n <= 200, f"--steps must be at most 200, got {n}")
+    omega = math.sqrt(GRAVITY / args.com_height)
+    pat, t, x = openloop_walk(args.vx, args.yaw_rate, omega, args.width, args.ts, args.td, n)
+    out = openloop_summary(pat, t, x)
+    out.update({"vx": args.vx, "yaw_rate": args.yaw_rate, "com_height": args.com_height, "width": args.width,
+                "T_s": args.ts, "T_d": args.td})
+    plot_openloop(pat, t, x, args.out, f"fig. 2.8: open-loop LIP walking, {args.vx:g} m/s, {args.yaw_rate:g} rad/s, "
+                  f"c_z {args.com_height:g} m, d {args.width:g} m, T_s {args.ts:g} s, T_d {args.td:g} s")
+    fb = out["final_body"]
+    return _done(args, out, f"{out['steps']} steps in {out['duration_s']:.2f} s: body ends at ({fb[0]:.3f}, "
+                 f"{fb[1]:.3f}) m, yaw {math.degrees(fb[2]):.1f} deg; max CoM speed {out['max_com_speed']:.3f} m/s")
+
+
+def cmd_fig33(args: argparse.Namespace) -> int:
+    from bruce.analysis.dissertation_figs import bx_grid, plot_bx
+
+    g = gait_from_args(args)
+    vxs = [float(v) for v in args.vx]
+    require(1 <= len(vxs) <= 6, f"--vx: 1 to 6 velocities, got {len(vxs)}")
+    ts = np.linspace(g.T_s_min, g.T_s_max, 31)
+    tf = np.linspace(g.T_f_min, max(g.T_f_max, g.T_f_min + 0.1), 21)
+    plot_bx(g.omega, ts, tf, vxs, args.out, f"fig. 3.3: nominal initial DCM offset b_x, gait set {g.name}, "
+            f"omega {g.omega:.2f} 1/s (c_z {g.com_height:g} m)")
+    per: dict[str, Any] = {}
+    for vx in vxs:
+        grid = bx_grid(g.omega, ts, tf, vx)
+        per[f"{vx:g}"] = {"b_x_T_f0_at_T_s_min": grid[0, 0], "b_x_T_f0_at_T_s_max": grid[0, -1],
+                          "b_x_T_f_max_at_T_s_min": grid[-1, 0], "b_x_T_f_max_at_T_s_max": grid[-1, -1],
+                          "T_f_effect_max_rel": float(np.max(np.abs(grid / grid[0] - 1.0))) if vx else 0.0}
+    out = {"gait": g.name, "omega": g.omega, "T_s_range": [ts[0], ts[-1]], "T_f_range": [tf[0], tf[-1]], "vx": per}
+    lines = [f"v_x {k} m/s: b_x {v['b_x_T_f0_at_T_s_min']:.4f} m at T_s {ts[0]:g} s -> "
+             f"{v['b_x_T_f0_at_T_s_max']:.4f} m at {ts[-1]:g} s (T_f = 0); T_f changes it by at most "
+             f"{100 * v['T_f_effect_max_rel']:.1f} %" for k, v in per.items()]
+    return _done(args, out, "\n".join(lines))
+
+
+def cmd_fig34(args: argparse.Namespace) -> int:
+    from bruce.analysis.dissertation_figs import lateral_sway, nominal_walk, plot_nominal_walks
+
+    tss = [float(v) for v in args.ts]
+    require(1 <= len(tss) <= 8 and all(0 < v <= 2 for v in tss), f"--ts: 1 to 8 values in (0, 2], got {tss}")
+    require(args.duration <= 60, f"--duration must be at most 60 s, got {args.duration:g}")
+    omega = math.sqrt(GRAVITY / args.com_height)
+    walks = {ts: nominal_walk(omega, ts, 0.0, args.vx, 0.0, args.width, args.duration) for ts in tss}
+    plot_nominal_walks(walks, args.out, f"fig. 3.4: nominal gait, {args.vx:g} m/s, c_z {args.com_height:g} m, step "
+                       f"width {args.width:g} m, T_f = 0")
+    sway = {f"{ts:g}": lateral_sway(w) for ts, w in walks.items()}
+    out = {"vx": args.vx, "com_height": args.com_height, "width": args.width, "omega": omega,
+           "duration_s": args.duration, "lateral_sway_m": sway,
+           "step_length_m": {f"{ts:g}": args.vx * ts for ts in tss}}
+    return _done(args, out, "lateral CoM sway: " + ", ".join(f"T_s {k} s: {100 * v:.1f} cm" for k, v in sway.items()))
+
+
+def cmd_fig35(args: argparse.Namespace) -> int:
+    from bruce.analysis.dissertation_figs import plot_viability, viability_picture
+
+    g, exp = _setup(argparse.Namespace(**{**vars(args), "push_time": None, "push_duration": None, "dt": None,
+                                          "duration": None, "preview": None}))
+    pic = viability_picture(g, exp.velocity, args.fixed_timing)
+    timing = "fixed timing (T_s)" if args.fixed_timing else "optimized timing (T_s_min)"
+    plot_viability(pic, args.out, f"fig. 3.5: gait viability, set {g.name}, v = ({exp.velocity[0]:g}, "
+                   f"{exp.velocity[1]:g}) m/s, {timing}: {'viable' if pic['viable'] else 'not viable'}")
+    out = {"gait": g.name, "velocity": list(exp.velocity), "fixed_timing": args.fixed_timing,
+           "p0": pic["p0"], "p1": pic["p1"], "footstep_region": {"lo": pic["region"][0], "hi": pic["region"][1]},
+           "viability_kernel": {"lo": pic["kernel"][0], "hi": pic["kernel"][1]}, "T_s_kernel": pic["T_s_kernel"],
+           "xi_T": pic["xi_T"], "viable": pic["viable"]}
+    klo, khi = pic["kernel"]
+    return _done(args, out, f"kernel x [{klo[0]:.3f}, {khi[0]:.3f}] m, y [{klo[1]:.3f}, {khi[1]:.3f}] m; xi_T "
+                 f"({pic['xi_T'][0]:.3f}, {pic['xi_T'][1]:.3f}) m: {'viable' if pic['viable'] else 'NOT viable'}")
+
+
+def cmd_fig37(args: argparse.Namespace) -> int:
+    from bruce.analysis.rom_plot import plot_push_rows
+    from bruce.control.rom.experiments import run_push, summarize
+
+    ns = _previews(args.previews)
+    g, exp = _setup(args)
+    rows, per = {}, {}
+    for n in ns:
+        res = run_push(g, exp, args.force, args.angle, n, False, exp.duration)
+        rows[f"N = {n}"] = res
+        per[str(n)] = summarize(res, exp)
+    fixed = summarize(run_push(g, exp, args.force, args.angle, None, True, exp.duration), exp)
+    plot_push_rows(rows, args.out, f"fig. 3.7: push {args.force:g} N at {args.angle:g} deg, {exp.push_duration:g} s "
+                   f"at {exp.push_time:g} s, gait set {g.name}, optimized timing; rows N = "
+                   f"{', '.join(map(str, ns))}", (exp.push_time, exp.push_duration))
+    out = {"gait": g.name, "force": args.force, "angle_deg": args.angle, "previews": per,
+           "fixed_timing": {"preview": g.preview, **fixed}}
+    lines = [f"N = {n}: {'survived' if o['survived'] else 'FELL at %.2f s' % o['t_fell']}, recovery "
+             f"{_opt(o['recovery_time'], '.2f', 's', 'not within the run')}, max DCM offset "
+             f"{o['max_dcm_offset']:.3f} m, shortest flight after the push {_opt(o['min_T_f_after_push'], '.3f', 's')}"
+             for n, o in per.items()]
+    lines.append(f"fixed timing (N = {g.preview}): "
+                 f"{'survived' if fixed['survived'] else 'FELL at %.2f s' % fixed['t_fell']}")
+    return _done(args, out, "\n".join(lines))
 
 
 def _setup(args: argparse.Namespace) -> tuple[Any, Any]:

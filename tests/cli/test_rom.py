@@ -45,3 +45,39 @@ def test_rom_bad_input_exits_2(cli, args):
     r = cli(*args)
     assert r.returncode == 2
     assert len([ln for ln in r.stderr.splitlines() if ln.strip()]) == 1, r.stderr
+
+
+
+def _main(argv: list[str]) -> int:
+    from bruce.cli.main import main
+
+    try:
+        return main(argv)
+    except SystemExit as e:       # argparse's errors
+        return int(e.code or 0)
+
+
+def test_rom_fig35_writes_the_figure_and_its_json(capsys, tmp_path):
+    png = tmp_path / "fig35.png"
+    assert _main(["rom", "fig35", "--out", str(png), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["viable"] is True and d["gait"] == "rom" and d["plot"] == str(png)
+    lo, hi = d["viability_kernel"]["lo"], d["viability_kernel"]["hi"]
+    assert all(a <= x <= b for a, x, b in zip(lo, d["xi_T"], hi))
+    assert png.exists() and png.stat().st_size > 10000
+
+
+@pytest.mark.parametrize("args", [
+    ["fig34", "--ts", "0,0.3"],
+    ["fig28", "--td", "0"],
+    ["fig28", "--steps", "500"],
+    ["fig33", "--vx", "a"],
+    ["fig37", "--previews", "0"],
+    ["fig35", "--out", "/nonexistent/x.png"],
+])
+def test_rom_figure_bad_input_exits_2(capsys, args, tmp_path):
+    out = tmp_path / "x.png"
+    assert _main(["rom", *args] + ([] if "--out" in args else ["--out", str(out)])) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+    assert not out.exists()
