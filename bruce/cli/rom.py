@@ -251,7 +251,7 @@ def cmd_fig37(args: argparse.Namespace) -> int:
     for n in ns:
         res = run_push(g, exp, args.force, args.angle, n, False, exp.duration)
         rows[f"N = {n}"] = res
-        per[str(n)] = summarize(res, exp)
+        per[str(n)] = {**summarize(res, exp), "com_y_end_m": float(res.c[-1, 1])}   # how far the push moved it
     fixed = summarize(run_push(g, exp, args.force, args.angle, None, True, exp.duration), exp)
     plot_push_rows(rows, args.out, f"fig. 3.7: push {args.force:g} N at {args.angle:g} deg, {exp.push_duration:g} s "
                    f"at {exp.push_time:g} s, gait set {g.name}, optimized timing; rows N = "
@@ -261,7 +261,7 @@ def cmd_fig37(args: argparse.Namespace) -> int:
     lines = [f"N = {n}: {'survived' if o['survived'] else 'FELL at %.2f s' % o['t_fell']}, recovery "
              f"{_opt(o['recovery_time'], '.2f', 's', 'not within the run')}, max DCM offset "
              f"{o['max_dcm_offset']:.3f} m, shortest flight after the push {_opt(o['min_T_f_after_push'], '.3f', 's')}"
-             for n, o in per.items()]
+             f", CoM ends at y = {o['com_y_end_m']:.3f} m" for n, o in per.items()]
     lines.append(f"fixed timing (N = {g.preview}): "
                  f"{'survived' if fixed['survived'] else 'FELL at %.2f s' % fixed['t_fell']}")
     return _done(args, out, "\n".join(lines))
