@@ -209,32 +209,31 @@ class Estimator:
         prm[K.P_GYRO_BIAS:K.P_GYRO_BIAS + 3] = p.gyro_bias
         prm[K.P_ACCEL_BIAS:K.P_ACCEL_BIAS + 3] = p.accel_bias
         self._prm = prm
-        self._misc = np.zeros(K.N_MISC)
-        self._f = np.zeros(3)
         self._streak = np.zeros(4, dtype=np.int64)
-        self._lp = np.zeros((2, 4, 3))
-        self._lR = np.zeros((2, 3, 3))
-        self._lJv = np.zeros((2, 4, 3, 5))
-        self._lJw = np.zeros((2, 3, 5))
-        self._bvel = np.zeros((2, 4, 3))
-        self._raw = np.zeros(4, dtype=np.bool_)
-        self._allow = np.ones(2, dtype=np.bool_)
-        self._acc = np.zeros(3)
-        self._gyr = np.zeros(3)
-        self._qj = np.zeros(10)
-        self._dqj = np.zeros(10)
+        # every float array of the tick (input copies, filter state, scratch, the output record's arrays) is a view
+        # of one buffer and every bool array of another: the kernels take the two buffers (K.WS_LAYOUT)
+        self._ws = np.zeros(K.N_WS)
+        self._bws = np.zeros(K.N_BWS, dtype=np.bool_)
+        v = K.ws_views(self._ws, self._bws)
+        o = self.out
+        for name in ("R_wb", "p_wb", "v_wb", "a_wb", "w_bb", "dq_joints", "anchors", "p_wc", "v_wc", "p_wa", "v_wa",
+                     "p_wm", "v_wm", "R_wf", "quat_wb", "q", "v", "q_joints", "p_com", "v_com", "dcm", "contacts",
+                     "stance"):
+            v[name][...] = getattr(o, name)      # the record's initial values (identity rotations, unit quaternion)
+            setattr(o, name, v[name])
+        self._misc = v["misc"]
+        self._raw, self._allow = v["raw"], v["allow"]
+        self._allow[:] = True
+        self._acc, self._gyr, self._qj, self._dqj = v["acc"], v["gyr"], v["qj"], v["dqj"]
         # base-frame CoM: q with identity base, v with the base angular velocity only
-        self._qb = np.zeros(NQ)
+        self._qb, self._vb = v["qb"], v["vb"]
         self._qb[6] = 1.0
-        self._vb = np.zeros(NV)
+        self._Rc, self._Rv, self._vb3 = v["Rc"], v["Rv"], v["vb3"]
         self._th = np.zeros(10)
         self._thd = np.zeros(10)
         self._stance = {int(ph): stance_legs(ph) for ph in Phase}
         # pinocchio's CoM results as numpy views (eigenpy references; each attribute read costs ~1 us)
         self._com0, self._vcom0 = self.data.com[0], self.data.vcom[0]
-        self._Rc = np.zeros(3)
-        self._Rv = np.zeros(3)
-        self._vb3 = np.zeros(3)
         K.warm_up()
 
     def step_actuator(self, t: float, imu_acc: np.ndarray, imu_gyro: np.ndarray, phi: np.ndarray,
@@ -263,28 +262,26 @@ class Estimator:
             self._allow[:] = stance_legs(phase_hint) if legs is None else legs
         else:
             self._allow[:] = True
-        ok = K.cf_step(float(t), self._acc, self._gyr, self._qj, self._dqj, self._raw, self._allow, self._prm,
-                       self._kin, self._misc, self._f, self._streak, self._lp, self._lR, self._lJv, self._lJw,
-                       self._bvel, o.R_wb, o.p_wb, o.v_wb, o.a_wb, o.w_bb, o.dq_joints, o.contacts, o.stance,
-                       o.anchors, o.p_wc, o.v_wc, o.p_wa, o.v_wa, o.p_wm, o.v_wm, o.R_wf)
-        m = self._misc
+        # cf_step, then (if the input was accepted) the unnormalised quaternion of the new orientation
+        ok = K.cf_tick(float(t), self._ws, self._bws, self._streak, self._prm, self._kin)
+        m = self._misc.tolist()                         # one conversion for the four scalars
         o.bad_input = int(m[K.M_BAD_INPUT])
         if not ok:
             return o
         o.t = float(t)
-        o.dt = float(m[K.M_DT])
+        o.dt = m[K.M_DT]
         o.ticks = int(m[K.M_TICKS])
         o.dt_clamped = int(m[K.M_DT_CLAMPED])
         R = o.R_wb
         qt = o.quat_wb
-        K.quat_unnormalised(R, qt)                      # quat_xyzw(R, qt) in two kernels around its BLAS dot
-        K.pack_model_state(o.p_wb, o.w_bb, self._qj, o.dq_joints, qt, math.sqrt(qt @ qt), o.q, o.v, o.q_joints,
-                           self._qb, self._vb)
-        np.matmul(o.v_wb, R, out=self._vb3)             # numpy (BLAS) products kept: same bits as before
-        o.v[:3] = self._vb3
+        ws = self._ws
+        # quat_xyzw(R, qt) in two kernels around its BLAS dot (ndarray.dot: the same ddot as ``@``, ~1.5 us less)
+        K.pack_model_state_ws(ws, math.sqrt(qt.dot(qt)))
+        np.dot(o.v_wb, R, out=self._vb3)                # numpy (BLAS) products kept: same bits as before (np.dot
+        # is the dgemv of np.matmul: equal on 2e5 random cases of these shapes)
         # CoM: base-frame position and velocity (incl. w x c) from pinocchio, then to world
         pin.centerOfMass(self.model, self.data, self._qb, self._vb, False)
-        np.matmul(R, self._com0, out=self._Rc)
-        np.matmul(R, self._vcom0, out=self._Rv)
-        K.com_outputs(o.p_wb, o.v_wb, self._Rc, self._Rv, o.omega, o.p_com, o.v_com, o.dcm)
+        np.dot(R, self._com0, out=self._Rc)
+        np.dot(R, self._vcom0, out=self._Rv)
+        K.com_outputs_ws(ws, o.omega)                   # also o.v[:3] = v_wb R
         return o

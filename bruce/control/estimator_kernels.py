@@ -28,6 +28,34 @@ N_MISC = 6
 # leg-kinematics point rows (bruce.model.kinematics.POINT_INDEX)
 _TOE, _MID, _HEEL, _ANKLE = 0, 1, 2, 3
 
+# The estimator's float arrays (input copies, state, scratch, outputs) are views of one buffer and its bool arrays of
+# another, so the per-tick kernels take a handful of arguments: numba unboxes every array argument on each call
+# (~0.2-0.4 us each), which was most of the 33-argument cf_step call. Order: cf_step's arguments, then the model
+# state and CoM arrays of the output kernels.
+WS_LAYOUT = (("acc", (3,)), ("gyr", (3,)), ("qj", (10,)), ("dqj", (10,)), ("misc", (N_MISC,)), ("f", (3,)),
+             ("lp", (2, 4, 3)), ("lR", (2, 3, 3)), ("lJv", (2, 4, 3, 5)), ("lJw", (2, 3, 5)), ("bvel", (2, 4, 3)),
+             ("R_wb", (3, 3)), ("p_wb", (3,)), ("v_wb", (3,)), ("a_wb", (3,)), ("w_bb", (3,)), ("dq_joints", (10,)),
+             ("anchors", (2, 3)), ("p_wc", (4, 3)), ("v_wc", (4, 3)), ("p_wa", (2, 3)), ("v_wa", (2, 3)),
+             ("p_wm", (2, 3)), ("v_wm", (2, 3)), ("R_wf", (2, 3, 3)), ("quat_wb", (4,)), ("q", (17,)), ("v", (16,)),
+             ("q_joints", (10,)), ("qb", (17,)), ("vb", (16,)), ("vb3", (3,)), ("Rc", (3,)), ("Rv", (3,)),
+             ("p_com", (3,)), ("v_com", (3,)), ("dcm", (3,)))
+BWS_LAYOUT = (("raw", (4,)), ("allow", (2,)), ("contacts", (4,)), ("stance", (2,)))
+
+
+def _starts(layout) -> tuple[int, ...]:
+    """Start offsets of the packed arrays, and the total size last."""
+    out, n = [], 0
+    for _, shape in layout:
+        out.append(n)
+        n += int(np.prod(shape))
+    return tuple(out + [n])
+
+
+_W = _starts(WS_LAYOUT)            # a tuple global: numba freezes it (constant offsets in the kernels)
+_B = _starts(BWS_LAYOUT)
+N_WS = _W[-1]
+N_BWS = _B[-1]
+
 
 @njit(cache=True)
 def exp3(w, out):
@@ -365,6 +393,54 @@ def com_outputs(p_wb, v_wb, Rc, Rv, omega, p_com, v_com, dcm):
         dcm[i] = pc + vc / omega
 
 
+@njit(cache=True)
+def _ws(ws, k):
+    """1-D view of array ``k`` of the float buffer (``WS_LAYOUT`` order)."""
+    return ws[_W[k]:_W[k + 1]]
+
+
+@njit(cache=True)
+def cf_tick(t, ws, bws, streak, prm, kin):
+    """:func:`cf_step` on the packed buffers (``WS_LAYOUT``, ``BWS_LAYOUT``), then, if it accepted the input,
+    :func:`quat_unnormalised` of the new orientation. Same arithmetic as the 33-argument call."""
+    R = _ws(ws, 11).reshape((3, 3))
+    ok = cf_step(t, _ws(ws, 0), _ws(ws, 1), _ws(ws, 2), _ws(ws, 3), bws[_B[0]:_B[1]], bws[_B[1]:_B[2]], prm, kin,
+                 _ws(ws, 4), _ws(ws, 5), streak, _ws(ws, 6).reshape((2, 4, 3)), _ws(ws, 7).reshape((2, 3, 3)),
+                 _ws(ws, 8).reshape((2, 4, 3, 5)), _ws(ws, 9).reshape((2, 3, 5)), _ws(ws, 10).reshape((2, 4, 3)),
+                 R, _ws(ws, 12), _ws(ws, 13), _ws(ws, 14), _ws(ws, 15), _ws(ws, 16), bws[_B[2]:_B[3]],
+                 bws[_B[3]:_B[4]], _ws(ws, 17).reshape((2, 3)), _ws(ws, 18).reshape((4, 3)),
+                 _ws(ws, 19).reshape((4, 3)), _ws(ws, 20).reshape((2, 3)), _ws(ws, 21).reshape((2, 3)),
+                 _ws(ws, 22).reshape((2, 3)), _ws(ws, 23).reshape((2, 3)), _ws(ws, 24).reshape((2, 3, 3)))
+    if ok:
+        quat_unnormalised(R, _ws(ws, 25))
+    return ok
+
+
+@njit(cache=True)
+def pack_model_state_ws(ws, norm):
+    """:func:`pack_model_state` on the packed buffer."""
+    pack_model_state(_ws(ws, 12), _ws(ws, 15), _ws(ws, 2), _ws(ws, 16), _ws(ws, 25), norm, _ws(ws, 26), _ws(ws, 27),
+                     _ws(ws, 28), _ws(ws, 29), _ws(ws, 30))
+
+
+@njit(cache=True)
+def com_outputs_ws(ws, omega):
+    """``v[:3] = vb3`` (the numpy product ``v_wb R``), then :func:`com_outputs` on the packed buffer."""
+    v, vb3 = _ws(ws, 27), _ws(ws, 31)
+    for i in range(3):
+        v[i] = vb3[i]
+    com_outputs(_ws(ws, 12), _ws(ws, 13), _ws(ws, 32), _ws(ws, 33), omega, _ws(ws, 34), _ws(ws, 35), _ws(ws, 36))
+
+
+def ws_views(ws: np.ndarray, bws: np.ndarray) -> dict[str, np.ndarray]:
+    """``{name: view}`` of every array of the two packed buffers, shaped as ``WS_LAYOUT``/``BWS_LAYOUT`` say."""
+    out = {}
+    for layout, starts, buf in ((WS_LAYOUT, _W, ws), (BWS_LAYOUT, _B, bws)):
+        for k, (name, shape) in enumerate(layout):
+            out[name] = buf[starts[k]:starts[k + 1]].reshape(shape)
+    return out
+
+
 def warm_up() -> None:
     """Compile (or load from the cache) :func:`cf_step` and the output kernels with the argument types the
     estimator uses."""
@@ -386,3 +462,12 @@ def warm_up() -> None:
     pack_model_state(z3, z3, z10, z10.copy(), quat, 1.0, np.zeros(17), np.zeros(16), z10.copy(), np.zeros(17),
                      np.zeros(16))
     com_outputs(z3, z3, z3, z3, 1.0, z3.copy(), z3.copy(), z3.copy())
+    ws, bws = np.zeros(N_WS), np.zeros(N_BWS, dtype=np.bool_)
+    v = ws_views(ws, bws)
+    v["acc"][2] = GRAVITY
+    v["qj"][:] = q
+    v["R_wb"][:] = np.eye(3)
+    bws[:] = True
+    cf_tick(0.0, ws, bws, np.zeros(4, dtype=np.int64), prm, kin)
+    pack_model_state_ws(ws, 1.0)
+    com_outputs_ws(ws, 1.0)

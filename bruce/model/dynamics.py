@@ -30,13 +30,68 @@ from numba import njit
 from bruce import GRAVITY
 from bruce.config import RobotConfig
 from bruce.enums import LEGS
+from bruce.model.kinematics import N_POINTS, POINT_INDEX
 from bruce.model.pin_model import NQ, NV, build_model
-from bruce.model.kinematics import POINT_INDEX
 from bruce.model.structure import CONTACT_POINTS
 from bruce.model.wholebody import WholeBodyKinematics, wholebody
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _ANKLE, _MID = POINT_INDEX["ankle"], POINT_INDEX["mid"]
+
+
+# The outputs of the closed-form path live in one float64 buffer (``RobotDynamics._buf``; the attributes are views of
+# it) and the whole-body kinematics' scratch in another, so the per-tick kernel takes 6 arguments instead of 31:
+# numba unboxes every array argument on each call (~0.2-0.4 us each), more than the copies themselves cost.
+_OUT_LAYOUT = (("q", (NQ,)), ("v", (NV,)), ("H", (NV, NV)), ("Cv_G", (NV,)), ("A_G", (6, NV)), ("A_G_dot_v", (6,)),
+               ("p_com", (3,)), ("v_com", (3,)), ("p_wb", (3,)), ("R_wb", (3, 3)), ("p_c", (4, 3)),
+               ("J_c", (4, 3, NV)), ("Jdv_c", (4, 3)), ("p_a", (2, 3)), ("J_a", (2, 3, NV)), ("Jdv_a", (2, 3)),
+               ("p_m", (2, 3)), ("R_f", (2, 3, 3)), ("J_w_f", (2, 3, NV)), ("Jdw_f", (2, 3)))
+_WB_LAYOUT = (("p", (2, N_POINTS, 3)), ("J", (2, N_POINTS, 3, NV)), ("Jdv", (2, N_POINTS, 3)), ("R", (2, 3, 3)),
+              ("Jw", (2, 3, NV)), ("Jdw", (2, 3)))
+
+
+def _offsets(layout):
+    """``{name: (start, stop, shape)}`` of the arrays packed one after the other, and the total size."""
+    off, n = {}, 0
+    for name, shape in layout:
+        size = int(np.prod(shape))
+        off[name] = (n, n + size, shape)
+        n += size
+    return off, n
+
+
+_OUT, _N_OUT = _offsets(_OUT_LAYOUT)
+_WB, _N_WB = _offsets(_WB_LAYOUT)
+# compile-time constants of the kernel (numba freezes module globals)
+_Q0, _Q1 = _OUT["q"][:2]
+_V0, _V1 = _OUT["v"][:2]
+_H0, _H1 = _OUT["H"][:2]
+_C0, _C1 = _OUT["Cv_G"][:2]
+_AG0, _AG1 = _OUT["A_G"][:2]
+_AGD0, _AGD1 = _OUT["A_G_dot_v"][:2]
+_PCOM0, _PCOM1 = _OUT["p_com"][:2]
+_VCOM0, _VCOM1 = _OUT["v_com"][:2]
+_PWB0, _PWB1 = _OUT["p_wb"][:2]
+_RWB0, _RWB1 = _OUT["R_wb"][:2]
+_PC0, _PC1 = _OUT["p_c"][:2]
+_JC0, _JC1 = _OUT["J_c"][:2]
+_JDVC0, _JDVC1 = _OUT["Jdv_c"][:2]
+_PA0, _PA1 = _OUT["p_a"][:2]
+_JA0, _JA1 = _OUT["J_a"][:2]
+_JDVA0, _JDVA1 = _OUT["Jdv_a"][:2]
+_PM0, _PM1 = _OUT["p_m"][:2]
+_RF0, _RF1 = _OUT["R_f"][:2]
+_JWF0, _JWF1 = _OUT["J_w_f"][:2]
+_JDWF0, _JDWF1 = _OUT["Jdw_f"][:2]
+_WP0, _WP1 = _WB["p"][:2]
+_WJ0, _WJ1 = _WB["J"][:2]
+_WJDV0, _WJDV1 = _WB["Jdv"][:2]
+_WR0, _WR1 = _WB["R"][:2]
+_WJW0, _WJW1 = _WB["Jw"][:2]
+_WJDW0, _WJDW1 = _WB["Jdw"][:2]
+_NP = N_POINTS
+_C_LEG = tuple(LEGS.index(leg) for _, leg in CONTACT_POINTS)
+_C_PT = tuple(POINT_INDEX[p] for p, _ in CONTACT_POINTS)
 
 
 @njit(cache=True)
@@ -62,7 +117,7 @@ def _closed_form_terms(M, nle, Ag, com, q, v, kin, c_leg, c_pt, H, Cv_G, A_G, p_
         p_com[r] = com[r]
         p_wb[r] = q[r]
     wholebody(R_wb, p_wb, v, q[7:], kin, wp, wJ, wJdv, wR, wJw, wJdw)
-    for i in range(c_leg.size):
+    for i in range(len(c_leg)):
         leg, k = c_leg[i], c_pt[i]
         for r in range(3):
             p_c[i, r] = wp[leg, k, r]
@@ -80,6 +135,39 @@ def _closed_form_terms(M, nle, Ag, com, q, v, kin, c_leg, c_pt, H, Cv_G, A_G, p_
             for j in range(n):
                 J_a[leg, r, j] = wJ[leg, _ANKLE, r, j]
                 J_w_f[leg, r, j] = wJw[leg, r, j]
+
+
+@njit(cache=True)
+def closed_form_update(M, nle, Ag, com, kin, buf, wbuf):
+    """:func:`_closed_form_terms` on the packed outputs ``buf`` (layout ``_OUT_LAYOUT``, inputs ``q``/``v`` at its
+    start) and the kinematics scratch ``wbuf`` (``_WB_LAYOUT``): the views are cut here, the arithmetic is the
+    kernel's own (same bits as the 31-argument call)."""
+    _closed_form_terms(M, nle, Ag, com, buf[_Q0:_Q1], buf[_V0:_V1], kin, _C_LEG, _C_PT,
+                       buf[_H0:_H1].reshape((NV, NV)), buf[_C0:_C1], buf[_AG0:_AG1].reshape((6, NV)),
+                       buf[_PCOM0:_PCOM1], buf[_PWB0:_PWB1], buf[_RWB0:_RWB1].reshape((3, 3)),
+                       wbuf[_WP0:_WP1].reshape((2, _NP, 3)), wbuf[_WJ0:_WJ1].reshape((2, _NP, 3, NV)),
+                       wbuf[_WJDV0:_WJDV1].reshape((2, _NP, 3)), wbuf[_WR0:_WR1].reshape((2, 3, 3)),
+                       wbuf[_WJW0:_WJW1].reshape((2, 3, NV)), wbuf[_WJDW0:_WJDW1].reshape((2, 3)),
+                       buf[_PC0:_PC1].reshape((4, 3)), buf[_JC0:_JC1].reshape((4, 3, NV)),
+                       buf[_JDVC0:_JDVC1].reshape((4, 3)), buf[_PA0:_PA1].reshape((2, 3)),
+                       buf[_JA0:_JA1].reshape((2, 3, NV)), buf[_JDVA0:_JDVA1].reshape((2, 3)),
+                       buf[_PM0:_PM1].reshape((2, 3)), buf[_RF0:_RF1].reshape((2, 3, 3)),
+                       buf[_JWF0:_JWF1].reshape((2, 3, NV)), buf[_JDWF0:_JDWF1].reshape((2, 3)))
+
+
+@njit(cache=True)
+def output_views(buf):
+    """The closed-form outputs as views of the packed buffer, in ``_OUT_LAYOUT`` order: ``(q, v, H, Cv_G, A_G,
+    A_G_dot_v, p_com, v_com, p_wb, R_wb, p_c, J_c, Jdv_c, p_a, J_a, Jdv_a, p_m, R_f, J_w_f, Jdw_f)`` (for the
+    controller's kernels, which take ``RobotDynamics._buf`` instead of 20 arrays)."""
+    return (buf[_Q0:_Q1], buf[_V0:_V1], buf[_H0:_H1].reshape((NV, NV)), buf[_C0:_C1],
+            buf[_AG0:_AG1].reshape((6, NV)), buf[_AGD0:_AGD1], buf[_PCOM0:_PCOM1], buf[_VCOM0:_VCOM1],
+            buf[_PWB0:_PWB1], buf[_RWB0:_RWB1].reshape((3, 3)), buf[_PC0:_PC1].reshape((4, 3)),
+            buf[_JC0:_JC1].reshape((4, 3, NV)), buf[_JDVC0:_JDVC1].reshape((4, 3)), buf[_PA0:_PA1].reshape((2, 3)),
+            buf[_JA0:_JA1].reshape((2, 3, NV)), buf[_JDVA0:_JDVA1].reshape((2, 3)), buf[_PM0:_PM1].reshape((2, 3)),
+            buf[_RF0:_RF1].reshape((2, 3, 3)), buf[_JWF0:_JWF1].reshape((2, 3, NV)),
+            buf[_JDWF0:_JDWF1].reshape((2, 3)))
+
 
 class RobotDynamics:
     """Preallocated pinocchio wrapper; see the module docstring for the outputs and their frames."""
@@ -102,39 +190,22 @@ class RobotDynamics:
         self.mass = float(pin.computeTotalMass(self.model))
         self.gravity = GRAVITY
         self.contact_names = tuple(f"{p}_{leg}" for p, leg in CONTACT_POINTS)
-        self._c_rows = [(LEGS.index(leg), POINT_INDEX[p]) for p, leg in CONTACT_POINTS]
         self._wb = WholeBodyKinematics(robot)
         self._fid_c = [self.model.getFrameId(n) for n in self.contact_names]
         self._fid_a = [self.model.getFrameId(f"ankle_{leg}") for leg in LEGS]
         self._fid_m = [self.model.getFrameId(f"mid_{leg}") for leg in LEGS]
         self._zero_v = np.zeros(NV)
-        self._c_leg = np.array([leg for leg, _ in self._c_rows], dtype=np.int64)
-        self._c_pt = np.array([k for _, k in self._c_rows], dtype=np.int64)
         # pinocchio's data arrays as numpy views (eigenpy returns references to the Eigen members; reading an
         # attribute costs ~0.5-1.5 us per access, so they are taken once; their storage does not move)
         d = self.data
         self._M, self._nle, self._Ag, self._dAg, self._com0 = d.M, d.nle, d.Ag, d.dAg, d.com[0]
-        self.q = np.zeros(NQ)
+        # every output (and the q/v inputs) is a view of one buffer, the closed-form kernel's one output argument
+        self._buf = np.zeros(_N_OUT)
+        self._wbuf = np.zeros(_N_WB)
+        for name, (a, b, shape) in _OUT.items():
+            setattr(self, name, self._buf[a:b].reshape(shape))
         self.q[6] = 1.0
-        self.v = np.zeros(NV)
-        self.H = np.zeros((NV, NV))
-        self.Cv_G = np.zeros(NV)
-        self.A_G = np.zeros((6, NV))
-        self.A_G_dot_v = np.zeros(6)
-        self.p_com = np.zeros(3)
-        self.v_com = np.zeros(3)
-        self.p_wb = np.zeros(3)
-        self.R_wb = np.eye(3)
-        self.p_c = np.zeros((4, 3))
-        self.J_c = np.zeros((4, 3, NV))
-        self.Jdv_c = np.zeros((4, 3))
-        self.p_a = np.zeros((2, 3))
-        self.J_a = np.zeros((2, 3, NV))
-        self.Jdv_a = np.zeros((2, 3))
-        self.p_m = np.zeros((2, 3))
-        self.R_f = np.zeros((2, 3, 3))
-        self.J_w_f = np.zeros((2, 3, NV))
-        self.Jdw_f = np.zeros((2, 3))
+        self.R_wb[:] = np.eye(3)
         self._A_G_lin = self.A_G[:3]
 
     def update(self, q: np.ndarray, v: np.ndarray) -> None:
@@ -182,23 +253,21 @@ class RobotDynamics:
         """pinocchio for H (crba), C v + G (nonLinearEffects), A_G, A_G_dot and the CoM (dccrba); the closed-form
         whole-body kinematics (:mod:`bruce.model.wholebody`, numba) for the point and foot terms. pinocchio's frame
         placements (``data.oMf``) are NOT updated on this path."""
-        m, d = self.model, self.data
-        self.q[:] = q
-        self.v[:] = v
+        m, d, q_, v_ = self.model, self.data, self.q, self.v
+        q_[:] = q
+        v_[:] = v
         # the three passes write data.M (made symmetric by the binding), data.nle, data.Ag / dAg / com[0], read
         # below through the views cached in __init__ (the returned copies are dropped)
-        pin.crba(m, d, self.q)
-        pin.nonLinearEffects(m, d, self.q, self.v)
-        pin.computeCentroidalMapTimeVariation(m, d, self.q, self.v)
-        wb = self._wb
-        _closed_form_terms(self._M, self._nle, self._Ag, self._com0, self.q, self.v, wb.kin, self._c_leg,
-                           self._c_pt, self.H, self.Cv_G, self.A_G, self.p_com, self.p_wb, self.R_wb,
-                           wb.p, wb.J, wb.Jdv, wb.R, wb.Jw, wb.Jdw, self.p_c, self.J_c, self.Jdv_c, self.p_a,
-                           self.J_a, self.Jdv_a, self.p_m, self.R_f, self.J_w_f, self.Jdw_f)
-        # BLAS products kept as numpy calls (a hand loop would sum in another order: not bit-identical)
-        np.matmul(self._dAg, self.v, out=self.A_G_dot_v)
-        np.matmul(self._A_G_lin, self.v, out=self.v_com)
-        self.v_com /= self.mass
+        pin.crba(m, d, q_)
+        pin.nonLinearEffects(m, d, q_, v_)
+        pin.computeCentroidalMapTimeVariation(m, d, q_, v_)
+        closed_form_update(self._M, self._nle, self._Ag, self._com0, self._wb.kin, self._buf, self._wbuf)
+        # BLAS products kept (a hand loop would sum in another order: not bit-identical); np.dot calls the same
+        # dgemv as np.matmul (equal on 2e5 random cases of these shapes and layouts) at ~1 us less per call
+        np.dot(self._dAg, v_, out=self.A_G_dot_v)
+        vc = self.v_com
+        np.dot(self._A_G_lin, v_, out=vc)
+        vc /= self.mass
 
     @property
     def weight(self) -> float:

@@ -64,3 +64,45 @@ def test_tilt_rotation_is_identity_without_a_measurement_or_a_gain():
     np.testing.assert_array_equal(out, np.eye(3))
     K.tilt_rotation(np.eye(3), np.array([1.0, 0.0, 9.8]), 0.0, out)
     np.testing.assert_array_equal(out, np.eye(3))
+
+
+def test_cf_tick_on_the_packed_buffers_equals_cf_step():
+    """Session 6: cf_tick (the packed-buffer call) gives cf_step's outputs and the unnormalised quaternion, bit for
+    bit, over a few ticks with contact changes."""
+    rng = np.random.default_rng(7)
+    prm = np.zeros(K.N_PARAMS)
+    prm[[K.P_ALPHA_GYRO, K.P_ALPHA_ACCEL, K.P_ALPHA_DQ, K.P_ALPHA_TILT]] = 0.5, 0.3, 0.4, 0.02
+    prm[[K.P_TILT_GATE, K.P_ALPHA_P, K.P_ALPHA_V, K.P_G, K.P_DT_MAX, K.P_DEBOUNCE]] = 0.2, 0.1, 0.2, 9.81, 0.01, 2
+    kin = np.array([0.03, 0.075, 0.04, 0.0, 0.2, 0.2, 0.024, 0.05, 0.035])
+    ws, bws = np.zeros(K.N_WS), np.zeros(K.N_BWS, dtype=np.bool_)
+    v = K.ws_views(ws, bws)
+    v["R_wb"][:] = np.eye(3)
+    v["allow"][:] = True
+    sep = {name: a.copy() for name, a in v.items()}            # the same state as separate arrays
+    s1, s2 = np.zeros(4, dtype=np.int64), np.zeros(4, dtype=np.int64)
+    names = ("misc", "f")
+    for k in range(6):
+        acc, gyr = np.array([0.1, -0.2, 9.8]) + rng.normal(scale=0.1, size=3), rng.normal(scale=0.2, size=3)
+        qj = np.tile([0.0, 0.05, 0.45, -0.95, 0.5], 2) + rng.normal(scale=0.02, size=10)
+        dqj, raw = rng.normal(size=10), rng.random(4) > 0.3
+        for d in (v, sep):
+            d["acc"][:], d["gyr"][:], d["qj"][:], d["dqj"][:], d["raw"][:] = acc, gyr, qj, dqj, raw
+        ok = K.cf_tick(0.002 * k, ws, bws, s1, prm, kin)
+        ok_ref = K.cf_step(0.002 * k, sep["acc"], sep["gyr"], sep["qj"], sep["dqj"], sep["raw"], sep["allow"], prm,
+                           kin, *(sep[n] for n in names), s2,
+                           *(sep[n] for n in ("lp", "lR", "lJv", "lJw", "bvel", "R_wb", "p_wb", "v_wb", "a_wb", "w_bb",
+                                              "dq_joints", "contacts", "stance", "anchors", "p_wc", "v_wc", "p_wa",
+                                              "v_wa", "p_wm", "v_wm", "R_wf")))
+        K.quat_unnormalised(sep["R_wb"], sep["quat_wb"])
+        assert ok == ok_ref and np.array_equal(s1, s2)
+        for name in sep:
+            assert np.array_equal(v[name], sep[name]), (k, name)
+    K.pack_model_state_ws(ws, 1.5)
+    K.pack_model_state(sep["p_wb"], sep["w_bb"], sep["qj"], sep["dq_joints"], sep["quat_wb"], 1.5, sep["q"], sep["v"],
+                       sep["q_joints"], sep["qb"], sep["vb"])
+    v["vb3"][:] = sep["vb3"][:] = [0.1, 0.2, 0.3]
+    K.com_outputs_ws(ws, 5.0)
+    sep["v"][:3] = sep["vb3"]
+    K.com_outputs(sep["p_wb"], sep["v_wb"], sep["Rc"], sep["Rv"], 5.0, sep["p_com"], sep["v_com"], sep["dcm"])
+    for name in sep:
+        assert np.array_equal(v[name], sep[name]), name

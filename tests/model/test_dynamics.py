@@ -99,3 +99,28 @@ def test_outputs_are_preallocated(robot):
     assert abs(dyn.mass - robot.mass_total) < 1e-12
     with pytest.raises(ValueError):
         RobotDynamics(robot, points="nope")
+
+
+def test_packed_closed_form_update_equals_the_31_argument_kernel(robot):
+    """Session 6: closed_form_update on the packed buffers writes what _closed_form_terms writes into separate
+    arrays, bit for bit."""
+    from bruce.model.dynamics import _OUT_LAYOUT, _WB_LAYOUT, RobotDynamics, _closed_form_terms
+
+    rng = np.random.default_rng(8)
+    dyn = RobotDynamics(robot, points="closed_form")
+    q = np.r_[0.01, -0.02, 0.4, rng.normal(size=4), np.tile([0.0, 0.1, 0.4, -0.9, 0.5], 2)]
+    q[3:7] /= np.linalg.norm(q[3:7])
+    dyn.update(q, rng.normal(size=16))
+    out = {name: np.zeros(shape) for name, shape in _OUT_LAYOUT}
+    wb = {name: np.zeros(shape) for name, shape in _WB_LAYOUT}
+    out["q"][:], out["v"][:] = dyn.q, dyn.v
+    c_leg = np.array([0, 0, 1, 1], dtype=np.int64)            # CONTACT_POINTS: toe_r, heel_r, toe_l, heel_l
+    c_pt = np.array([0, 2, 0, 2], dtype=np.int64)
+    o = out
+    _closed_form_terms(dyn._M, dyn._nle, dyn._Ag, dyn._com0, o["q"], o["v"], dyn._wb.kin, c_leg, c_pt, o["H"],
+                       o["Cv_G"], o["A_G"], o["p_com"], o["p_wb"], o["R_wb"], wb["p"], wb["J"], wb["Jdv"], wb["R"],
+                       wb["Jw"], wb["Jdw"], o["p_c"], o["J_c"], o["Jdv_c"], o["p_a"], o["J_a"], o["Jdv_a"], o["p_m"],
+                       o["R_f"], o["J_w_f"], o["Jdw_f"])
+    for name in out:
+        if name not in ("A_G_dot_v", "v_com"):                # the two BLAS products, outside the kernel
+            assert np.array_equal(getattr(dyn, name), out[name]), name

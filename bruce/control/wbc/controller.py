@@ -25,8 +25,9 @@ from bruce.config import RobotConfig
 from bruce.control.contact import stance_legs
 from bruce.enums import Phase
 from bruce.control.rotations import rot_y, rot_z
-from bruce.control.wbc.kernels import (all_finite, any_true, assemble_tasks, blend_tables, clamp_actuator_torques, fill_qp,
-                                       joint_torques, pd_references)
+from bruce.control.wbc.kernels import (N_TABLES, TABLE_OFFSETS, all_finite, any_true, assemble_tasks, blend_packed,
+                                       clamp_actuator_torques, fill_qp, joint_references, joint_torques, pd_references,
+                                       solution_outputs, table_views, tasks_and_qp)
 from bruce.control.wbc.command import MODE_DAMPING, MODE_PD, WbcCommand
 from bruce.control.wbc.params import N_ROWS, ROWS, WbcParams, torque_limit
 from bruce.control.wbc.qp import NQDD, WbcQP
@@ -54,15 +55,15 @@ class WholeBodyController:
         self.J = np.zeros((N_ROWS, NQDD))      # stacked task Jacobian
         self.e = np.zeros(N_ROWS)              # desired task acceleration minus drift
         tab = self._table = p.phases[int(Phase.DOUBLE)]
-        self._w = tab.w.copy()
-        self._kp = tab.kp.copy()
-        self._kd = tab.kd.copy()
-        self._fzmin = tab.fz_min.copy()
-        self._fzmax = tab.fz_max.copy()
-        # blended (ungated) phase values; the working arrays above are these times the contact gate
-        # (five-tuples: blend_tables takes the 3 x 5 arrays as separate arguments)
-        self._blend = (self._w.copy(), self._kp.copy(), self._kd.copy(), self._fzmin.copy(), self._fzmax.copy())
-        self._from = (self._w.copy(), self._kp.copy(), self._kd.copy(), self._fzmin.copy(), self._fzmax.copy())
+        # the working tables (weights, kp, kd, fz_min, fz_max) are views of one packed array (the kernels take it
+        # as one argument: bruce.control.wbc.kernels.TABLE_OFFSETS)
+        self._tables = np.zeros(N_TABLES)
+        self._w, self._kp, self._kd, self._fzmin, self._fzmax = table_views(self._tables)
+        for o, src in zip(TABLE_OFFSETS, (tab.w, tab.kp, tab.kd, tab.fz_min, tab.fz_max)):
+            self._tables[o:o + src.size] = src
+        # blended (ungated) phase values, packed the same way; the working tables are these times the contact gate
+        self._blend_buf = self._tables.copy()
+        self._from_buf = self._tables.copy()
         self._mu_from = self._mu = tab.mu     # friction coefficient, blended like the tables
         self._ramp = 1.0
         self._phase = int(Phase.DOUBLE)
@@ -80,8 +81,13 @@ class WholeBodyController:
         self._eye16 = np.eye(NQDD)
         self._gate = np.ones(1)               # contact gate (any foot switch closed), ramped like the phases
         self._stance = {int(ph): stance_legs(ph) for ph in Phase}
-        self._work = (self._w, self._kp, self._kd, self._fzmin, self._fzmax)
+        self._stance_arr = {ph: np.array(st, dtype=np.bool_) for ph, st in self._stance.items()}
         self._qdd_zero = np.zeros(NQDD)
+        # the joint-reference kernel (closed-form swing IK only; another IK keeps the Python loop): PD gain rows
+        # stance kp, stance kd, swing kp, swing kd (copies of the parameters, which are frozen)
+        self._cf_ik = type(self.ik) is ClosedFormSwingIK
+        self._gains = np.array([p.stance_kp, p.stance_kd, p.swing_kp, p.swing_kd], dtype=float)
+        self._refs = [np.zeros(0)] * 12        # the tick's references as contiguous float arrays (_contiguous_refs)
 
     def reset(self) -> None:
         """Clear the latched safety stop and the timers (e.g. after the robot is put back on its feet)."""
@@ -96,14 +102,12 @@ class WholeBodyController:
     # ------------------------------------------------------------------ phase blending (4.4.6)
     def _update_phase(self, phase: int, gait: int, first: bool) -> None:
         p = self.params
-        cur = self._blend
         tab = p.table(gait, phase)
         if first:                       # the first tick starts in the requested phase, no blend
             self._phase = phase
             self._ramp = 1.0
         elif phase != self._phase or tab is not self._table:   # a new phase, or the same phase of another gait
-            for src, dst in zip(cur, self._from):
-                dst[:] = src
+            self._from_buf[:] = self._blend_buf
             self._mu_from = self._mu
             self._phase = phase
             self._ramp = 0.0
@@ -116,7 +120,7 @@ class WholeBodyController:
         s = self._ramp
         self._mu = tab.mu if first else (1.0 - s) * self._mu_from + s * tab.mu
         self.qp.set_mu(self._mu)
-        blend_tables(s, *self._from, *tgt, *cur, *self._work)       # one kernel for the 2 x 5 array updates
+        blend_packed(s, self._from_buf, *tgt, self._blend_buf, self._tables)   # the 2 x 5 array updates
 
     def _apply_contact_gate(self, est, first: bool) -> None:
         """When NO foot switch is closed (robot lifted or airborne while the phase says stance), the contact rows'
@@ -161,6 +165,26 @@ class WholeBodyController:
     def _r3(x) -> np.ndarray:
         return np.ascontiguousarray(x, dtype=float)
 
+    def _contiguous_refs(self, ref: WbcReferences) -> list:
+        """The 12 reference arrays as C-contiguous float arrays (the kernels' argument types), in
+        :func:`bruce.control.wbc.kernels.tasks_and_qp` order."""
+        c = np.ascontiguousarray
+        r = self._refs
+        r[0], r[1], r[2] = c(ref.p_com, dtype=float), c(ref.v_com, dtype=float), c(ref.a_com, dtype=float)
+        r[3], r[4], r[5] = c(ref.R_torso, dtype=float), c(ref.w_torso, dtype=float), c(ref.dw_torso, dtype=float)
+        r[6], r[7], r[8] = c(ref.p_ankle, dtype=float), c(ref.v_ankle, dtype=float), c(ref.a_ankle, dtype=float)
+        r[9], r[10] = c(ref.foot_yaw, dtype=float), c(ref.foot_yaw_rate, dtype=float)
+        r[11] = c(ref.foot_pitch, dtype=float)
+        return r
+
+    def _tasks_and_qp(self, r: list) -> bool:
+        """:meth:`_assemble_tasks`, :meth:`_fill_qp` and the QP's validation/packing in one kernel; returns the
+        validity for :meth:`WbcQP.solve_packed`."""
+        d, p, qp = self.dyn, self.params, self.qp
+        return bool(tasks_and_qp(d.mass, d._buf, r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[9], r[10],
+                                 r[11], self._tables, p.w_qdd, p.w_f, self.J, self.e, qp._buf, qp._p_idx,
+                                 qp._a_idx, qp._Px, qp._Ax))
+
     def _fill_qp(self) -> None:
         d, p, qp = self.dyn, self.params, self.qp
         fill_qp(self.J, self.e, self._w, p.w_qdd, p.w_f, d.H, d.Cv_G, d.J_c, self._fzmin, self._fzmax, qp.P, qp.q,
@@ -189,6 +213,17 @@ class WholeBodyController:
         current limit binds on the motor torques kappa = V^T tau), then map back. Returns the number of clamped
         actuators."""
         return int(clamp_actuator_torques(tau, float(self.tau_max), self._kappa))
+
+    def _joint_references_cf(self, est, r: list, qdd: np.ndarray) -> None:
+        """:meth:`_joint_references` for the closed-form swing IK in one kernel
+        (:func:`bruce.control.wbc.kernels.joint_references`; ``r``: :meth:`_contiguous_refs`)."""
+        c, ik = self.cmd, self.ik
+        cc = np.ascontiguousarray
+        joint_references(est.q_joints, est.dq_joints, qdd, self._dt, self._stance_arr[self._phase], self._gains,
+                         self.params.swing_ik, cc(est.R_wb, dtype=float), cc(est.p_wb, dtype=float),
+                         cc(est.v_wb, dtype=float), cc(est.w_bb, dtype=float), r[6], r[7], r[9], r[10], r[11],
+                         ik._kinp, ik._limp, ik._lo, ik._hi, ik.damping, self._theta_ik, self._dtheta_ik,
+                         self._ik_valid, c.q_ref, c.dq_ref, c.kp, c.kd)
 
     def _joint_references(self, est, ref: WbcReferences, qdd: np.ndarray) -> None:
         p, c = self.params, self.cmd
@@ -272,23 +307,20 @@ class WholeBodyController:
         self.dyn.update(est.q, est.v)
         self._update_phase(phase, int(ref.gait), first)
         self._apply_contact_gate(est, first)
-        self._assemble_tasks(ref)
-        self._fill_qp()
-        res = self.qp.solve()
+        r = self._contiguous_refs(ref)
+        res = self.qp.solve_packed(self._tasks_and_qp(r))
         s.solver_ok = res.ok
         s.solver_status = res.status
         s.solver_iterations = res.iterations
         tau = self._tau
-        if res.ok:
-            x = self.qp.x
-            c.qdd[:] = x[:NQDD]
-            c.forces[:] = x[NQDD:].reshape(4, 3)
-            self._torques_from(c.qdd, x[NQDD:], tau)
-        if res.ok and all_finite(tau, tau):
+        # torques from the solution; the last good torque is kept when they are finite
+        if res.ok and solution_outputs(self.qp.x, self.dyn._buf, c.qdd, c.forces, tau, self._last_good_tau):
             self._fail_streak = 0
             s.fallback = False
-            self._last_good_tau[:] = tau
-            self._joint_references(est, ref, c.qdd)
+            if self._cf_ik:
+                self._joint_references_cf(est, r, c.qdd)
+            else:
+                self._joint_references(est, ref, c.qdd)
             c.mode = MODE_PD
         else:
             s.solver_failures += 1

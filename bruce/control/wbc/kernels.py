@@ -12,7 +12,25 @@ import math
 import numpy as np
 from numba import njit
 
+from bruce.control.wbc.swing_ik import swing_references
 from bruce.model.actuator import actuator_from_joint_torque, joint_from_actuator_torque
+from bruce.model.dynamics import output_views
+
+# Packed arrays (session 6, #22): numba unboxes every array argument on each call (~0.2-0.4 us each), so the
+# per-tick kernels take a few buffers and cut the views inside. The arithmetic is that of the kernels they call.
+N_ROWS = 33
+# the five phase tables (weights, kp, kd: 33 rows each; fz_min, fz_max: 4 contact points) in one array
+TABLE_SIZES = (N_ROWS, N_ROWS, N_ROWS, 4, 4)
+TABLE_OFFSETS = (0, N_ROWS, 2 * N_ROWS, 3 * N_ROWS, 3 * N_ROWS + 4)
+N_TABLES = 3 * N_ROWS + 8
+# the QP's dense data P (NX x NX), q (NX), A (NC x NX), l (NC), u (NC) in one array (bruce.control.wbc.qp)
+QP_NX = 28
+QP_NC = 26
+_QP_P1 = QP_NX * QP_NX
+_QP_Q1 = _QP_P1 + QP_NX
+_QP_A1 = _QP_Q1 + QP_NC * QP_NX
+_QP_L1 = _QP_A1 + QP_NC
+QP_BUF_SIZE = _QP_L1 + QP_NC
 
 NV = 16
 NQDD = 16
@@ -347,3 +365,125 @@ def any_true(a):
         if a[i]:
             return True
     return False
+
+
+@njit(cache=True)
+def table_views(buf):
+    """``(w, kp, kd, fz_min, fz_max)``: views of the packed tables (layout :data:`TABLE_OFFSETS`)."""
+    return (buf[0:N_ROWS], buf[N_ROWS:2 * N_ROWS], buf[2 * N_ROWS:3 * N_ROWS], buf[3 * N_ROWS:3 * N_ROWS + 4],
+            buf[3 * N_ROWS + 4:3 * N_ROWS + 8])
+
+
+@njit(cache=True)
+def qp_views(buf):
+    """``(P, q, A, l, u)``: views of the packed QP data (layout ``QP_*``)."""
+    return (buf[0:_QP_P1].reshape((QP_NX, QP_NX)), buf[_QP_P1:_QP_Q1],
+            buf[_QP_Q1:_QP_A1].reshape((QP_NC, QP_NX)), buf[_QP_A1:_QP_L1], buf[_QP_L1:QP_BUF_SIZE])
+
+
+@njit(cache=True)
+def blend_packed(s, frm, t0, t1, t2, t3, t4, cur, work):
+    """:func:`blend_tables` on the packed tables: ``frm``, ``cur``, ``work`` are (:data:`N_TABLES`) arrays, the
+    targets the table's five arrays. Same expression per element as :func:`_blend1`."""
+    t = 1.0 - s
+    tabs = (t0, t1, t2, t3, t4)
+    for k in range(5):
+        b = tabs[k]
+        o = TABLE_OFFSETS[k]
+        for i in range(TABLE_SIZES[k]):
+            x = frm[o + i] * t + s * b[i]
+            cur[o + i] = x
+            work[o + i] = x
+
+
+@njit(cache=True)
+def tasks_and_qp(mass, dbuf, r_p_com, r_v_com, r_a_com, r_R_torso, r_w_torso, r_dw_torso, r_p_ankle, r_v_ankle,
+                 r_a_ankle, r_foot_yaw, r_foot_yaw_rate, r_foot_pitch, tables, w_qdd, w_f, J, e, qbuf, p_idx, a_idx,
+                 Px, Ax):
+    """:func:`assemble_tasks`, :func:`fill_qp` and :func:`pack_qp` in one call, on the packed model terms ``dbuf``
+    (:class:`bruce.model.dynamics.RobotDynamics`), the packed working tables and the packed QP data. Returns
+    :func:`pack_qp`'s validity."""
+    d = output_views(dbuf)    # (q, v, H, Cv_G, A_G, A_G_dot_v, p_com, v_com, p_wb, R_wb, p_c, J_c, Jdv_c, p_a, J_a,
+    #                           Jdv_a, p_m, R_f, J_w_f, Jdw_f)
+    v, H, Cv_G, A_G, A_G_dot_v, p_com, v_com, R_wb, J_c, Jdv_c = d[1], d[2], d[3], d[4], d[5], d[6], d[7], d[9], d[11], d[12]
+    p_a, J_a, Jdv_a, R_f, J_w_f, Jdw_f = d[13], d[14], d[15], d[17], d[18], d[19]
+    w, kp, kd, fzmin, fzmax = table_views(tables)
+    P, q, A, l, u = qp_views(qbuf)
+    assemble_tasks(mass, v, A_G, A_G_dot_v, p_com, v_com, R_wb, J_c, Jdv_c, p_a, J_a, Jdv_a, R_f, J_w_f, Jdw_f,
+                   r_p_com, r_v_com, r_a_com, r_R_torso, r_w_torso, r_dw_torso, r_p_ankle, r_v_ankle, r_a_ankle,
+                   r_foot_yaw, r_foot_yaw_rate, r_foot_pitch, kp, kd, J, e)
+    fill_qp(J, e, w, w_qdd, w_f, H, Cv_G, J_c, fzmin, fzmax, P, q, A, l, u)
+    return pack_qp(P, A, q, l, u, p_idx, a_idx, Px, Ax)
+
+
+@njit(cache=True)
+def pack_qp_packed(qbuf, p_idx, a_idx, Px, Ax):
+    """:func:`pack_qp` on the packed QP data."""
+    P, q, A, l, u = qp_views(qbuf)
+    return pack_qp(P, A, q, l, u, p_idx, a_idx, Px, Ax)
+
+
+@njit(cache=True)
+def check_solution(qbuf, x, y, res, check, x_keep, y_keep):
+    """:func:`kkt_residuals` of the solver's ``x``/``y`` against the packed QP data, then the residual test:
+    returns 0 (non-finite solution), 1 (``res[0] > check res[2]`` or ``res[1] > check res[3]``) or 2 (accepted:
+    ``x``/``y`` copied into ``x_keep``/``y_keep``)."""
+    P, q, A, l, u = qp_views(qbuf)
+    if not kkt_residuals(P, A, q, l, u, x, y, res):
+        return 0
+    if res[0] > check * res[2] or res[1] > check * res[3]:
+        return 1
+    for i in range(x.size):
+        x_keep[i] = x[i]
+    for i in range(y.size):
+        y_keep[i] = y[i]
+    return 2
+
+
+@njit(cache=True)
+def solution_outputs(x, dbuf, qdd, forces, tau, last_good):
+    """From the QP solution ``x`` (28): ``qdd`` (16), ``forces`` (4x3) and the joint torques (:func:`joint_torques`)
+    into ``tau``; if every torque is finite it is also kept in ``last_good``. Returns that finiteness."""
+    d = output_views(dbuf)
+    H, Cv_G, J_c = d[2], d[3], d[11]
+    for i in range(NQDD):
+        qdd[i] = x[i]
+    for j in range(4):
+        for c in range(3):
+            forces[j, c] = x[NQDD + 3 * j + c]
+    joint_torques(H, Cv_G, J_c, qdd, x[NQDD:], tau)
+    for i in range(tau.size):
+        if not math.isfinite(tau[i]):
+            return False
+    for i in range(tau.size):
+        last_good[i] = tau[i]
+    return True
+
+
+@njit(cache=True)
+def joint_references(q, dq, qdd, dt, stance, gains, swing_ik, R_wb, p_wb, v_wb, w_bb, p_ankle, v_ankle, foot_yaw,
+                     foot_yaw_rate, foot_pitch, kin, lim, lo, hi, damping, theta_ik, dtheta_ik, ik_valid, q_ref,
+                     dq_ref, kp, kd):
+    """The joint references of a tick with the closed-form swing IK (:class:`ClosedFormSwingIK`), as the
+    controller's Python loop computes them: :func:`pd_references`, then per leg the stance gains (``gains`` rows
+    0, 1: stance kp, kd; ``ik_valid`` cleared) or the swing gains (rows 2, 3) and, if ``swing_ik``, the leg's
+    :func:`swing_references`, whose solution replaces the leg's references when it succeeds."""
+    pd_references(q, dq, qdd, dt, q_ref, dq_ref)
+    for i in range(2):
+        o = 5 * i
+        if stance[i]:
+            for j in range(5):
+                kp[o + j] = gains[0, j]
+                kd[o + j] = gains[1, j]
+            ik_valid[i] = False
+            continue
+        for j in range(5):
+            kp[o + j] = gains[2, j]
+            kd[o + j] = gains[3, j]
+        if not swing_ik:
+            continue
+        if swing_references(i, R_wb, p_wb, v_wb, w_bb, p_ankle[i], v_ankle[i], foot_yaw[i], foot_yaw_rate[i],
+                            foot_pitch[i], kin, lim, lo, hi, damping, theta_ik[i], dtheta_ik[i]):
+            for j in range(5):
+                q_ref[o + j] = theta_ik[i, j]
+                dq_ref[o + j] = dtheta_ik[i, j]

@@ -21,7 +21,7 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from bruce.control.wbc.kernels import kkt_residuals, pack_qp
+from bruce.control.wbc.kernels import QP_BUF_SIZE, QP_NC, QP_NX, check_solution, pack_qp_packed, qp_views
 
 NQDD = 16
 NF = 12
@@ -29,6 +29,8 @@ NX = NQDD + NF
 N_DYN = 6
 N_FRIC = 20
 NC = N_DYN + N_FRIC
+assert (NX, NC) == (QP_NX, QP_NC)       # the packed layout of the kernels
+_F8 = np.dtype(np.float64)
 _INF = 1e30          # OSQP_INFTY: bounds at or beyond it are infinite (the extension takes them as they are)
 
 
@@ -52,12 +54,10 @@ class WbcQP:
     def __init__(self, mu: float, settings: dict, residual_check: float):
         self.mu = float(mu)
         self.residual_check = float(residual_check)
-        # dense working matrices (the caller writes into them)
-        self.P = np.zeros((NX, NX))
-        self.q = np.zeros(NX)
-        self.A = np.zeros((NC, NX))
-        self.l = np.zeros(NC)
-        self.u = np.zeros(NC)
+        # dense working matrices (the caller writes into them): views of one packed array, which the kernels
+        # take as one argument
+        self._buf = np.zeros(QP_BUF_SIZE)
+        self.P, self.q, self.A, self.l, self.u = qp_views(self._buf)
         self.x = np.zeros(NX)
         self.y = np.zeros(NC)
         # constant friction rows
@@ -99,6 +99,7 @@ class WbcQP:
         self._ok_status = (int(osqp.SolverStatus.OSQP_SOLVED),  # pyright: ignore[reportAttributeAccessIssue]
                            int(osqp.SolverStatus.OSQP_SOLVED_INACCURATE))  # pyright: ignore[reportAttributeAccessIssue]
         self._res = np.zeros(4)
+        self._status_str: dict[int, str] = {}      # str(info.status) per status value (~1 us per conversion)
         self.solves = 0
         self.failures = 0
         self.rejected_updates = 0
@@ -122,8 +123,13 @@ class WbcQP:
 
     def solve(self) -> QPResult:
         """Push the current dense values and solve. Never raises; check ``ok``."""
+        return self.solve_packed(bool(pack_qp_packed(self._buf, self._p_idx, self._a_idx, self._Px, self._Ax)))
+
+    def solve_packed(self, valid: bool) -> QPResult:
+        """:meth:`solve` after the caller validated and packed the data itself (``valid``: :func:`pack_qp`'s result
+        on the current values, e.g. from :func:`bruce.control.wbc.kernels.tasks_and_qp`)."""
         self.solves += 1
-        if not pack_qp(self.P, self.A, self.q, self.l, self.u, self._p_idx, self._a_idx, self._Px, self._Ax):
+        if not valid:
             self.rejected_updates += 1
             self.failures += 1
             return QPResult(False, "invalid data (non-finite or l > u)", -1, 0, np.inf, np.inf)
@@ -143,21 +149,24 @@ class WbcQP:
             sol = ext.solution                  # one binding object for both vectors (each access builds one)
             x, y = sol.x, sol.y
         st = int(info.status_val)
+        status = self._status_str.get(st)
+        if status is None:
+            status = self._status_str[st] = str(info.status)
         if st not in self._ok_status or x is None:
             self.failures += 1
-            return QPResult(False, str(info.status), st, int(info.iter), np.inf, np.inf)
-        if x.dtype != np.float64 or y.dtype != np.float64:    # the extension returns float64 arrays
+            return QPResult(False, status, st, int(info.iter), np.inf, np.inf)
+        if x.dtype is not _F8 or y.dtype is not _F8:    # the extension returns float64 arrays
             x = np.asarray(x, dtype=float)
             y = np.asarray(y, dtype=float)
         r = self._res
-        if not kkt_residuals(self.P, self.A, self.q, self.l, self.u, x, y, r):
+        # residuals, the residual test and the copies into self.x / self.y in one kernel
+        code = check_solution(self._buf, x, y, r, self.residual_check, self.x, self.y)
+        if code == 0:
             self.failures += 1
             return QPResult(False, "non-finite solution", st, int(info.iter), np.inf, np.inf)
         r_prim, r_dual = float(r[0]), float(r[1])
-        if r_prim > self.residual_check * r[2] or r_dual > self.residual_check * r[3]:
+        if code == 1:
             self.failures += 1
             return QPResult(False, "residual check failed (stale or rejected update?)", st, int(info.iter),
                             r_prim, r_dual)
-        self.x[:] = x
-        self.y[:] = y
-        return QPResult(True, str(info.status), st, int(info.iter), r_prim, r_dual)
+        return QPResult(True, status, st, int(info.iter), r_prim, r_dual)

@@ -104,8 +104,8 @@ def test_solver_failure_falls_back(robot):
     o = _state(robot)
     ref = WbcReferences.hold(o)
     good = wbc.step(0.0, o, ref).tau_ff.copy()
-    real_solve = wbc.qp.solve
-    wbc.qp.solve = lambda: QPResult(False, "maximum iterations reached", 7, 1000, np.inf, np.inf)
+    real_solve = wbc.qp.solve_packed       # the controller packs the QP in its task kernel, then solve_packed
+    wbc.qp.solve_packed = lambda valid: QPResult(False, "maximum iterations reached", 7, 1000, np.inf, np.inf)
     hold = wbc.params.max_solver_fail_hold
     for k in range(1, hold + 3):
         cmd = wbc.step(0.002 * k, _state(robot, t=0.002 * k), ref)
@@ -116,7 +116,7 @@ def test_solver_failure_falls_back(robot):
     # gravity compensation: close to the standing solution's torques
     assert np.abs(cmd.tau_ff - good).max() < 1.0
     assert cmd.status.solver_failures == hold + 2
-    wbc.qp.solve = real_solve
+    wbc.qp.solve_packed = real_solve
     cmd = wbc.step(0.002 * (hold + 3), o, ref)
     assert cmd.status.solver_ok and not cmd.status.fallback
 
