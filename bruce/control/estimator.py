@@ -39,7 +39,7 @@ from bruce.enums import Phase
 from bruce.errors import ConfigError
 from bruce.model.actuator import joint_from_actuator_pos, joint_from_actuator_vel
 from bruce.model.kinematics import kin_params
-from bruce.model.pin_model import NQ, NV, build_model
+from bruce.model.pin_model import NV, build_model
 
 
 @dataclass(frozen=True)
@@ -231,7 +231,7 @@ class Estimator:
         self._Rc, self._Rv, self._vb3 = v["Rc"], v["Rv"], v["vb3"]
         self._th = np.zeros(10)
         self._thd = np.zeros(10)
-        self._stance = {int(ph): stance_legs(ph) for ph in Phase}
+        self._stance = {int(ph): np.array(stance_legs(ph), dtype=np.bool_) for ph in Phase}
         # pinocchio's CoM results as numpy views (eigenpy references; each attribute read costs ~1 us)
         self._com0, self._vcom0 = self.data.com[0], self.data.vcom[0]
         K.warm_up()
@@ -258,7 +258,7 @@ class Estimator:
         self._dqj[:] = dq_joints
         self._raw[:] = contacts
         if p.use_phase_hint and phase_hint is not None:
-            legs = self._stance.get(phase_hint)
+            legs = self._stance.get(phase_hint)     # bool arrays (a tuple's assignment costs ~0.5 us more)
             self._allow[:] = stance_legs(phase_hint) if legs is None else legs
         else:
             self._allow[:] = True

@@ -26,7 +26,7 @@ from bruce.control.contact import stance_legs
 from bruce.enums import Phase
 from bruce.control.rotations import rot_y, rot_z
 from bruce.control.wbc.kernels import (N_TABLES, TABLE_OFFSETS, all_finite, any_true, assemble_tasks, blend_packed,
-                                       clamp_actuator_torques, fill_qp, joint_references, joint_torques, pd_references,
+                                       clamp_actuator_torques, clamp_into, fill_qp, joint_references, joint_torques, pd_references,
                                        solution_outputs, table_views, tasks_and_qp)
 from bruce.control.wbc.command import MODE_DAMPING, MODE_PD, WbcCommand
 from bruce.control.wbc.params import N_ROWS, ROWS, WbcParams, torque_limit
@@ -340,8 +340,7 @@ class WholeBodyController:
             c.dq_ref[:] = 0.0
             c.kp[:] = 0.0
             c.kd[:] = p.fallback_kd
-        sat = self._clamp(tau)
-        c.tau_ff[:] = tau
+        sat = int(clamp_into(tau, float(self.tau_max), self._kappa, c.tau_ff))    # _clamp, then tau_ff = tau
         s.saturated = sat
         if sat:
             s.saturation_ticks += 1

@@ -487,3 +487,13 @@ def joint_references(q, dq, qdd, dt, stance, gains, swing_ik, R_wb, p_wb, v_wb, 
             for j in range(5):
                 q_ref[o + j] = theta_ik[i, j]
                 dq_ref[o + j] = dtheta_ik[i, j]
+
+
+@njit(cache=True)
+def clamp_into(tau, lim, kappa, out):
+    """:func:`clamp_actuator_torques`, then ``out = tau`` (the command's feed-forward torque); returns the number of
+    clamped actuators."""
+    sat = clamp_actuator_torques(tau, lim, kappa)
+    for i in range(tau.size):
+        out[i] = tau[i]
+    return sat
