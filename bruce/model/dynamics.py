@@ -174,6 +174,28 @@ class RobotDynamics:
 
     nq = NQ
     nv = NV
+    # the outputs (and the q/v inputs): views of ``_buf`` made in ``__init__`` from ``_OUT_LAYOUT`` (frames and units:
+    # the module docstring); declared here because ``setattr`` hides them from the type checker
+    q: np.ndarray
+    v: np.ndarray
+    H: np.ndarray
+    Cv_G: np.ndarray
+    A_G: np.ndarray
+    A_G_dot_v: np.ndarray
+    p_com: np.ndarray
+    v_com: np.ndarray
+    p_wb: np.ndarray
+    R_wb: np.ndarray
+    p_c: np.ndarray
+    J_c: np.ndarray
+    Jdv_c: np.ndarray
+    p_a: np.ndarray
+    J_a: np.ndarray
+    Jdv_a: np.ndarray
+    p_m: np.ndarray
+    R_f: np.ndarray
+    J_w_f: np.ndarray
+    Jdw_f: np.ndarray
 
     def __init__(self, robot: RobotConfig, points: str = "pinocchio"):
         """``points`` selects the source of the point/foot terms: ``"pinocchio"`` (frame Jacobians and classical

@@ -18,6 +18,7 @@ Per tick (:meth:`WholeBodyController.step`):
 from __future__ import annotations
 
 import math
+from typing import cast
 
 import numpy as np
 
@@ -217,7 +218,7 @@ class WholeBodyController:
     def _joint_references_cf(self, est, r: list, qdd: np.ndarray) -> None:
         """:meth:`_joint_references` for the closed-form swing IK in one kernel
         (:func:`bruce.control.wbc.kernels.joint_references`; ``r``: :meth:`_contiguous_refs`)."""
-        c, ik = self.cmd, self.ik
+        c, ik = self.cmd, cast(ClosedFormSwingIK, self.ik)     # only called when it is (``_cf_ik``)
         cc = np.ascontiguousarray
         joint_references(est.q_joints, est.dq_joints, qdd, self._dt, self._stance_arr[self._phase], self._gains,
                          self.params.swing_ik, cc(est.R_wb, dtype=float), cc(est.p_wb, dtype=float),
