@@ -40,7 +40,7 @@ from bruce.shm import Segment
 from bruce.shm.errors import ShmError
 from bruce.shm.estop import EstopMonitor
 from bruce.shm.schemas import JOINTS, SENSE, get_schema
-from bruce.threads.loop import LoopHealth, RealtimeClock, parent_alive
+from bruce.threads.loop import LoopHealth, RealtimeClock, parent_alive, removes_own_outputs, supervisor_gone
 from bruce.threads.overrun import FaultKind
 from bruce.threads.process import set_parent_death_signal
 from bruce.threads.rt import apply_realtime, freeze_gc, normal_scheduling, thaw_gc
@@ -186,8 +186,9 @@ def run(args: argparse.Namespace) -> int:
             loop = health.summary() if health is not None else {}
             summary = hardware_summary(setup, comp.report, loop.get("work_p50_us"), loop.get("work_p99_us"),
                                        loop.get("overruns", 0))
+            unlink = removes_own_outputs(args.parent is not None, supervisor_gone(ns, parent), seg_fault=False)
             for seg in outs.values():
-                seg.close(unlink=True)
+                seg.close(unlink=unlink)
             for seg in ins.values():
                 seg.close()
             if health is not None:

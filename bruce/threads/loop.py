@@ -367,6 +367,34 @@ def parent_alive(parent: int) -> bool:
     return os.getppid() == parent
 
 
+def removes_own_outputs(supervised: bool, gone: bool, seg_fault: bool) -> bool:
+    """Whether a process ending removes its output segments. A supervised one leaves them (closed, stale: their
+    readers damp) for the supervisor, which removes the whole namespace once every process has stopped: a loop
+    still finishing the run's last tick must not find its inputs gone (it named a segment fault at the run's end
+    time). After a segment fault they stay too: no reader may take their removal for a second attack. Only a dead
+    supervisor (``gone``) leaves the clean-up to its children; an unsupervised process cleans up after itself."""
+    return not seg_fault and (not supervised or gone)
+
+
+def supervisor_gone(ns: str, parent: int) -> bool:
+    """Whether the supervisor died instead of stopping the stack (it marks the stack STOPPED before its SIGTERM).
+    A dying multi-threaded parent first re-parents its children to one of its own threads (same pid), so the death
+    is waited for, up to a second."""
+    try:
+        sup = Segment.attach("supervisor", SCHEMAS["supervisor"], namespace=ns)
+    except ShmError:
+        return False
+    try:
+        if int(sup.read()[0]["stack_state"]) == int(ProcState.STOPPED):
+            return False
+        deadline = time.monotonic() + 1.0
+        while parent_alive(parent) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        return not parent_alive(parent)
+    finally:
+        sup.close()
+
+
 def stack_running(namespace: str, stop: Callable[[], bool], timeout: float = 60.0) -> None:
     """Block until the supervisor segment says RUNNING; SystemExit(0) on ``stop()`` (a stop request or a dead
     parent), checked at least every 0.2 s, also while the supervisor segment does not exist yet."""

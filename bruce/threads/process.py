@@ -43,7 +43,8 @@ from bruce.shm.schemas import SCHEMAS
 from bruce.enums import ProcState
 from bruce.threads.inline import stamp
 from bruce.threads.loop import (Gate, LockstepClock, LoopHealth, RealtimeClock, SlowInjection, attach_inputs,
-                                driver_step, fall_rule, fell_fault, parent_alive, stack_running)
+                                driver_step, fall_rule, fell_fault, parent_alive, stack_running,
+                                removes_own_outputs, supervisor_gone)
 from bruce.threads.overrun import FaultKind
 from bruce.threads.rt import apply_realtime, freeze_gc, normal_scheduling, thaw_gc
 
@@ -186,9 +187,10 @@ def run(args: argparse.Namespace) -> int:
                     seg.write(last)
             except Exception:  # noqa: BLE001 - best effort on the way out
                 pass
-            # after a segment fault the outputs stay linked (closed, stale: their readers damp) so that no reader
-            # takes their removal for a second attack; the supervisor removes the namespace when it stops
-            seg.close(unlink=not seg_fault)
+        gone = supervisor_gone(ns, parent)
+        unlink = removes_own_outputs(args.parent is not None, gone, seg_fault)
+        for seg in outs.values():
+            seg.close(unlink=unlink)
         for seg in ins.values():
             seg.close()
         if health is not None:
@@ -197,7 +199,7 @@ def run(args: argparse.Namespace) -> int:
             gate.close()
         if comp is not None and hasattr(comp, "close"):
             comp.close()               # the HIL driver ends in damping
-        _clean_after_supervisor(ns, parent)
+        _clean_after_supervisor(ns, parent, gone)
     return 0
 
 
@@ -207,10 +209,10 @@ def _segment_of(e: ShmError, ins: dict[str, Segment], outs: dict[str, Segment]) 
     return segment_fault_text(name, e)
 
 
-def _clean_after_supervisor(ns: str, parent: int) -> None:
+def _clean_after_supervisor(ns: str, parent: int, gone: bool | None = None) -> None:
     """The supervisor died (SIGKILL), at any point of the start-up or the run: nobody else will remove its own
-    segments (every child tries; the first one does it)."""
-    if not _supervisor_gone(ns, parent):
+    segments (every child tries; the first one does it). ``gone``: :func:`supervisor_gone`, if already asked."""
+    if not (supervisor_gone(ns, parent) if gone is None else gone):
         return
     import posix_ipc
 
@@ -219,25 +221,6 @@ def _clean_after_supervisor(ns: str, parent: int) -> None:
             posix_ipc.unlink_shared_memory(f"/bruce.{ns}.{n}")
         except posix_ipc.ExistentialError:
             pass
-
-
-def _supervisor_gone(ns: str, parent: int) -> bool:
-    """Whether the supervisor died instead of stopping the stack (it marks the stack STOPPED before its SIGTERM).
-    A dying multi-threaded parent first re-parents its children to one of its own threads (same pid), so the death
-    is waited for, up to a second."""
-    try:
-        sup = Segment.attach("supervisor", SCHEMAS["supervisor"], namespace=ns)
-    except ShmError:
-        return False
-    try:
-        if int(sup.read()[0]["stack_state"]) == int(ProcState.STOPPED):
-            return False
-        deadline = time.monotonic() + 1.0
-        while parent_alive(parent) and time.monotonic() < deadline:
-            time.sleep(0.01)
-        return not parent_alive(parent)
-    finally:
-        sup.close()
 
 
 def _jsonable(x: Any) -> Any:

@@ -523,15 +523,6 @@ def _driver_argv(spec: StackSpec, sup: Supervisor, duration: float, scen_path: s
     return argv
 
 
-def _teardown_artifact(fault: dict, result: dict | None, t_end_ns: int) -> bool:
-    """A loop's "segment ... replaced/removed" at the driver's last stack time of a completed run: the driver ended
-    its clock and removed its outputs while a control loop was finishing that last tick, whose segment check then
-    found them gone (seen once in a lockstep run of 0.5 s, which ends on a check's 0.5 s mark). Not an attack: a
-    removal during the run has an earlier time and stays a fault."""
-    return (result is not None and fault.get("kind") == "segment" and "replaced/removed" in fault.get("reason", "")
-            and fault.get("t", -1.0) * 1e9 >= t_end_ns - 1)
-
-
 class _OneInterrupt:
     """SIGINT handler for one run: the first Ctrl-C raises :class:`KeyboardInterrupt` (the run stops and cleans
     up), every later one is only counted. A terminal sends Ctrl-C to the whole process group, so the driver may
@@ -682,8 +673,7 @@ def _run(spec: StackSpec, ctrl_c: _OneInterrupt) -> RunResult:
                 user.close(unlink=True)
     stats = sup.stats()
     arms_run = (stats.get("arms") or {}).pop("arms", None)   # the arms process's health and faults (#25)
-    faults = [{k: f[k] for k in ("process", "kind", "t", "reason") if k in f} for f in sup.faults
-              if not _teardown_artifact(f, result, sup.t_stack_ns)]
+    faults = [{k: f[k] for k in ("process", "kind", "t", "reason") if k in f} for f in sup.faults]
     if spec.driver == "hardware" or result is None:
         summary: dict[str, Any] = {"scenario": spec.scenario.name if spec.scenario else None, "faults": faults,
                                    "timing": {"wall_s": wall, "total_wall_s": time.perf_counter() - t0,

@@ -20,6 +20,7 @@ from pathlib import Path
 import pytest
 
 from bruce.errors import UserError
+from bruce.threads.loop import removes_own_outputs
 
 BRUCE = shutil.which("bruce") or str(Path(sys.executable).parent / "bruce")
 
@@ -440,15 +441,13 @@ def test_a_name_held_by_another_user_refuses_the_launch_in_one_line():
         os.unlink(path)
 
 
-def test_a_segment_gone_at_the_last_tick_of_a_completed_run_is_not_a_fault():
-    """The driver ends its clock and removes its outputs while a control loop finishes that last tick: its check
-    finds them gone at the run's end time. That is teardown, not an attack; the same removal earlier in the run, a
-    replaced segment's other causes, or a run without a result stay faults."""
-    from bruce.threads.supervisor import _teardown_artifact
-
-    gone = {"process": "high_level", "kind": "segment", "reason": "segment user replaced/removed", "t": 0.5}
-    assert _teardown_artifact(gone, {"fell": False}, int(0.5e9))
-    assert not _teardown_artifact({**gone, "t": 0.25}, {"fell": False}, int(0.5e9))          # during the run
-    assert not _teardown_artifact(gone, None, int(0.5e9))                                     # no completed run
-    assert not _teardown_artifact({**gone, "reason": "segment user owner/mode changed"}, {}, int(0.5e9))
-    assert not _teardown_artifact({**gone, "kind": "overrun"}, {}, int(0.5e9))
+def test_a_supervised_process_leaves_its_outputs_to_the_supervisor():
+    """The driver ended its clock and removed its outputs while a control loop finished that last tick, whose check
+    then named a segment fault at the run's end time. A supervised process leaves its outputs (the supervisor
+    removes the namespace after every process stopped); only a dead supervisor leaves the clean-up to the children
+    (its SIGKILL mid-run: tests/threads/test_faults.py), and after a segment fault the outputs always stay."""
+    assert not removes_own_outputs(supervised=True, gone=False, seg_fault=False)
+    assert removes_own_outputs(supervised=True, gone=True, seg_fault=False)
+    assert removes_own_outputs(supervised=False, gone=False, seg_fault=False)
+    assert not removes_own_outputs(supervised=True, gone=True, seg_fault=True)
+    assert not removes_own_outputs(supervised=False, gone=False, seg_fault=True)
