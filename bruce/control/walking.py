@@ -146,6 +146,7 @@ class WalkingController:
         self._v_corr = np.zeros(2)    # velocity calibration (heading frame) added to the planner's command
         self._com_td: np.ndarray | None = None
         self._t_td = 0.0
+        self._t_calib_hold = -np.inf  # no step ending before this time is integrated (after a disturbed step)
         self.swings = [SwingTrajectory(self.gait.swing_t_apex, self.gait.swing_descent_speed) for _ in LEGS]
         self._t_sw0 = np.zeros(2)     # lift-off time of each leg's current swing
         self.state = WalkState.DOUBLE_SUPPORT  # locomotion state (bruce.control.gait_fsm)
@@ -596,11 +597,20 @@ class WalkingController:
                 v_w = v_mean
             c, s = np.cos(self._yaw), np.sin(self._yaw)
             v_h = np.array([c * v_w[0] + s * v_w[1], -s * v_w[0] + c * v_w[1]])
-            # bounded per-step error: a push or a recovery step moves the calibration only a little
-            gate = self.params.velocity_err_gate
-            err = np.clip(np.array(vel[:2]) - v_h, -gate, gate)
-            self._v_corr += self.params.velocity_ki * err
-            np.clip(self._v_corr, -self.params.velocity_corr_max, self.params.velocity_corr_max, out=self._v_corr)
+            err = np.array(vel[:2]) - v_h
+            # a disturbed step (a push: 0.3-0.7 m/s of error, against at most 0.16 when a walk starts) and the
+            # recovery steps after it measure the push, not a model error: they are not integrated, and neither is
+            # any step ending within velocity_hold of it. Integrating them moved the command by up to 0.09 m/s
+            # while the robot was still recovering, and the planner moved its footholds for it (issue 23,
+            # docs/dev/issue-23-push-gap.md)
+            if float(np.max(np.abs(err))) > self.params.velocity_err_reject:
+                self._t_calib_hold = t + self.params.velocity_hold
+            if t >= self._t_calib_hold:
+                # bounded per-step error: a start or a turn moves the calibration only a little per step
+                gate = self.params.velocity_err_gate
+                self._v_corr += self.params.velocity_ki * np.clip(err, -gate, gate)
+                np.clip(self._v_corr, -self.params.velocity_corr_max, self.params.velocity_corr_max,
+                        out=self._v_corr)
         self._com_td, self._t_td = com, t
 
     def _touchdown(self, t: float, est) -> None:

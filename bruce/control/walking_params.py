@@ -29,6 +29,8 @@ class WalkingParams:
     velocity_ki: float  # per step: integral gain of the velocity calibration (0 disables it)
     velocity_corr_max: float  # m/s, bound of the calibration term
     velocity_err_gate: float  # m/s, per-step velocity error is clipped to this before integration
+    velocity_err_reject: float  # m/s, a step whose error exceeds this (a push) is not integrated ...
+    velocity_hold: float  # s, ... nor any step ending within this time after it
     flight_timeout: float  # s past the planned flight: a landing-foot contact counts even if never seen open
     dcm_filter_tc: float  # s, gaits with flight: low-pass time constant of the CoM velocity in the DCM
     landing_blank: float  # s after a touchdown in gaits with flight: no re-planning
@@ -39,9 +41,9 @@ class WalkingParams:
 WALKING_RANGES: dict[str, tuple[float, float]] = {
     "shift_time": (0.0, 5.0), "shift_fraction": (0.0, 1.0), "settle_time": (0.0, 5.0), "vx_max": (0.0, 2.0),
     "vy_max": (0.0, 2.0), "yaw_rate_max": (0.0, 10.0), "early_touchdown": (0.0, 0.5), "velocity_ki": (0.0, 2.0),
-    "velocity_corr_max": (0.0, 2.0), "velocity_err_gate": (0.0, 2.0), "flight_timeout": (0.0, 1.0),
-    "dcm_filter_tc": (0.0, 1.0), "landing_blank": (0.0, 1.0), "landing_predict": (0.0, 1.0),
-    "landing_predict_speed": (0.0, 10.0)}
+    "velocity_corr_max": (0.0, 2.0), "velocity_err_gate": (0.0, 2.0), "velocity_err_reject": (0.0, 5.0),
+    "velocity_hold": (0.0, 10.0), "flight_timeout": (0.0, 1.0), "dcm_filter_tc": (0.0, 1.0),
+    "landing_blank": (0.0, 1.0), "landing_predict": (0.0, 1.0), "landing_predict_speed": (0.0, 10.0)}
 """Accepted range of each number of ``config/walking.toml`` [s, m/s, rad/s, 1]: what the state machine can run
 with (a negative time or a 1e9 m/s clamp is a typo, not a tuning)."""
 
