@@ -167,3 +167,30 @@ def test_hop2_double_stance_and_halt_in_flight():
     cmd.estop = True                            # damping in flight: straight to double support
     o = w.step(t, est, cmd)
     assert w.state == S.DOUBLE_SUPPORT and o.mode == WalkMode.DAMPING and not o.flight
+
+
+def test_calibration_skips_a_disturbed_step_and_holds_after_it():
+    """A step whose velocity error exceeds velocity_err_reject (a push) is not integrated, nor are the steps ending
+    within velocity_hold of it; an ordinary step's error is integrated, clipped to velocity_err_gate (issue 23)."""
+    w = controller("walk")
+    p = w.params
+    assert p.velocity_err_gate < p.velocity_err_reject
+    est, vel = Est(), (0.3, 0.0, 0.0)
+    w._yaw_ref = 0.0                                 # heading: world x (set by the first tick otherwise)
+
+    def step_end(t: float, v_achieved: float) -> np.ndarray:
+        """The touchdown at ``t`` ending a step walked at ``v_achieved`` since the last one."""
+        est.p_com = est.p_com + np.array([v_achieved * (t - w._t_td), 0.0, 0.0])
+        w._calibrate(t, est, vel)
+        return w._v_corr.copy()
+
+    w._calibrate(0.0, est, vel)                      # the first touchdown: no step to measure yet
+    c1 = step_end(0.2, 0.25)                         # ordinary step: 0.05 m/s short
+    assert c1[0] == pytest.approx(p.velocity_ki * 0.05)
+    c2 = step_end(0.4, 0.3 - p.velocity_err_reject - 0.1)   # pushed step
+    assert c2[0] == c1[0]
+    t_hold = 0.4 + p.velocity_hold
+    c3 = step_end(t_hold - 0.05, 0.25)               # ordinary step ending inside the hold
+    assert c3[0] == c1[0]
+    c4 = step_end(t_hold + 0.15, 0.3 - 0.5 * (p.velocity_err_gate + p.velocity_err_reject))  # after it: clipped
+    assert c4[0] == pytest.approx(c1[0] + p.velocity_ki * p.velocity_err_gate)
