@@ -7,7 +7,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from bruce.model.dynamics import RobotDynamics, q_from_mujoco, v_from_mujoco
+from bruce.model.dynamics import _OUT_LAYOUT, RobotDynamics, q_from_mujoco, v_from_mujoco
 from bruce.model.mjcf import build_mujoco_model
 from bruce.model.structure import R_5F
 
@@ -87,6 +87,15 @@ def test_drift_terms_by_finite_differences(robot, points):
         fd = [(a - b) / (2 * eps) for a, b in zip(res[1], res[-1])]
         for got, want in zip((dyn.Jdv_c, dyn.Jdv_a, dyn.Jdw_f, dyn.A_G_dot_v), fd):
             np.testing.assert_allclose(got, want, atol=1e-5 * (1 + np.abs(want).max()))
+
+
+def test_declared_outputs_are_the_packed_layout(robot):
+    """The outputs are views made by setattr from ``_OUT_LAYOUT``; the class declares them for the type checker. The
+    two lists must stay one: a declared name missing from the layout would be an AttributeError in the loop."""
+    declared = {n for n, t in RobotDynamics.__annotations__.items() if "ndarray" in str(t)}
+    assert declared == {n for n, _ in _OUT_LAYOUT}
+    dyn = RobotDynamics(robot, points="closed_form")
+    assert all(getattr(dyn, n).shape == shape for n, shape in _OUT_LAYOUT)
 
 
 def test_outputs_are_preallocated(robot):
