@@ -112,6 +112,12 @@ class SessionSpec:
         c.insert_json5("connect/endpoints", json.dumps(con))
         if self.mode == "peer":
             c.insert_json5("listen/endpoints", json.dumps(lis))
+        if self.config_file is None:
+            # Zenoh 1.x enables its shared-memory transport by default: a 16 MB pool in /dev/shm per session that
+            # sends a large sample, which a crashed session or a reader that outlived it leaves behind
+            # (eclipse-zenoh/zenoh#2787; 16 MB of *.zenoh files per test-suite run here). The bridge's peers are on
+            # other machines, and on the robot the blackboard is the shared memory: off unless a config file says
+            c.insert_json5("transport/shared_memory/enabled", "false")
         for k, v in self.extra.items():
             c.insert_json5(k, json.dumps(v))
         return c

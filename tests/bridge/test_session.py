@@ -224,3 +224,13 @@ def test_router_acl_keeps_fake_state_samples_from_remote_viewers(ns, tmp_path):
             rogue.close()
         router.close()
         w.close(unlink=True)
+
+
+def test_zenoh_shared_memory_is_off_unless_a_config_file_turns_it_on(tmp_path):
+    """Zenoh's SHM transport leaves 16 MB pools in /dev/shm (eclipse-zenoh/zenoh#2787); the stack's sessions do not
+    open it by default. A user's config file keeps Zenoh's own settings."""
+    off = json.loads(SessionSpec().config().get_json("transport/shared_memory/enabled"))
+    assert off is False
+    f = tmp_path / "z.json5"
+    f.write_text('{transport: {shared_memory: {enabled: true}}}')
+    assert json.loads(SessionSpec(config_file=str(f)).config().get_json("transport/shared_memory/enabled")) is True
