@@ -226,6 +226,7 @@ class RobotDynamics:
         self._wbuf = np.zeros(_N_WB)
         for name, (a, b, shape) in _OUT.items():
             setattr(self, name, self._buf[a:b].reshape(shape))
+        self.packed = self._buf     # every output in ``_OUT_LAYOUT`` order: the controller's kernels' one argument
         self.q[6] = 1.0
         self.R_wb[:] = np.eye(3)
         self._A_G_lin = self.A_G[:3]

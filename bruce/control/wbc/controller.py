@@ -182,9 +182,8 @@ class WholeBodyController:
         """:meth:`_assemble_tasks`, :meth:`_fill_qp` and the QP's validation/packing in one kernel; returns the
         validity for :meth:`WbcQP.solve_packed`."""
         d, p, qp = self.dyn, self.params, self.qp
-        return bool(tasks_and_qp(d.mass, d._buf, r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[9], r[10],
-                                 r[11], self._tables, p.w_qdd, p.w_f, self.J, self.e, qp._buf, qp._p_idx,
-                                 qp._a_idx, qp._Px, qp._Ax))
+        return bool(tasks_and_qp(d.mass, d.packed, r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[9],
+                                 r[10], r[11], self._tables, p.w_qdd, p.w_f, self.J, self.e, *qp.packed_data))
 
     def _fill_qp(self) -> None:
         d, p, qp = self.dyn, self.params, self.qp
@@ -223,7 +222,7 @@ class WholeBodyController:
         joint_references(est.q_joints, est.dq_joints, qdd, self._dt, self._stance_arr[self._phase], self._gains,
                          self.params.swing_ik, cc(est.R_wb, dtype=float), cc(est.p_wb, dtype=float),
                          cc(est.v_wb, dtype=float), cc(est.w_bb, dtype=float), r[6], r[7], r[9], r[10], r[11],
-                         ik._kinp, ik._limp, ik._lo, ik._hi, ik.damping, self._theta_ik, self._dtheta_ik,
+                         *ik.kernel_args, self._theta_ik, self._dtheta_ik,
                          self._ik_valid, c.q_ref, c.dq_ref, c.kp, c.kd)
 
     def _joint_references(self, est, ref: WbcReferences, qdd: np.ndarray) -> None:
@@ -315,7 +314,7 @@ class WholeBodyController:
         s.solver_iterations = res.iterations
         tau = self._tau
         # torques from the solution; the last good torque is kept when they are finite
-        if res.ok and solution_outputs(self.qp.x, self.dyn._buf, c.qdd, c.forces, tau, self._last_good_tau):
+        if res.ok and solution_outputs(self.qp.x, self.dyn.packed, c.qdd, c.forces, tau, self._last_good_tau):
             self._fail_streak = 0
             s.fallback = False
             if self._cf_ik:

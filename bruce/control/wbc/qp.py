@@ -81,6 +81,9 @@ class WbcQP:
         self._a_idx = self._csc_flat_index(a_mask)
         self._Px = np.zeros(self._p_idx.size)
         self._Ax = np.zeros(self._a_idx.size)
+        # what a kernel that fills and packs this QP in place takes (bruce.control.wbc.kernels.tasks_and_qp): the
+        # dense buffer (P, q, A, l, u), the CSC indices of P's and A's entries, and their packed values
+        self.packed_data = (self._buf, self._p_idx, self._a_idx, self._Px, self._Ax)
         # set up with a placeholder that has every pattern entry non-zero (so scipy keeps the pattern)
         P0 = np.where(p_mask, 1.0, 0.0) + np.eye(NX)
         A0 = np.where(a_mask, np.where(self.A != 0.0, self.A, 1.0), 0.0)
@@ -123,7 +126,7 @@ class WbcQP:
 
     def solve(self) -> QPResult:
         """Push the current dense values and solve. Never raises; check ``ok``."""
-        return self.solve_packed(bool(pack_qp_packed(self._buf, self._p_idx, self._a_idx, self._Px, self._Ax)))
+        return self.solve_packed(bool(pack_qp_packed(*self.packed_data)))
 
     def solve_packed(self, valid: bool) -> QPResult:
         """:meth:`solve` after the caller validated and packed the data itself (``valid``: :func:`pack_qp`'s result

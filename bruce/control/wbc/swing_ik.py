@@ -136,6 +136,9 @@ class ClosedFormSwingIK:
         self._x = np.zeros(3)
         self._kinp = kin_params(robot)
         self._limp = limit_params(robot)
+        # what the whole-body controller's one-kernel joint references take of this IK
+        # (bruce.control.wbc.kernels.joint_references): kinematic and limit parameters, joint box, damping
+        self.kernel_args = (self._kinp, self._limp, self._lo, self._hi, self.damping)
 
     def references(self, leg: int, R_wb: np.ndarray, p_wb: np.ndarray, v_wb: np.ndarray, w_bb: np.ndarray,
                    p_ref: np.ndarray, v_ref: np.ndarray, yaw: float, yaw_rate: float, pitch: float,
