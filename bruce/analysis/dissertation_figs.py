@@ -35,6 +35,15 @@ def _mpl():
     return plt
 
 
+def _finish(plt, fig, path: str, title: str | None = None) -> None:
+    """Every figure's ending: the suptitle (if any), the layout, the file (PNG/PDF/SVG by extension), closed."""
+    if title is not None:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 # ----------------------------------------------------------------------------------------------------- fig. 2.8
 def openloop_walk(vx: float, yaw_rate: float, omega: float, d: float, T_s: float, T_d: float, n_steps: int,
                   dt: float = 0.005) -> tuple[LipPattern, np.ndarray, np.ndarray]:
@@ -85,10 +94,7 @@ def plot_openloop(pat: LipPattern, t: np.ndarray, x: np.ndarray, path: str, titl
     ax.set_ylabel("[m], [m/s]")
     ax.legend(fontsize=7)
     ax.set_title("(b) CoM over time")
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _finish(plt, fig, path, title)
 
 
 # ----------------------------------------------------------------------------------------------------- fig. 3.3
@@ -124,10 +130,7 @@ def plot_bx(omega: float, T_s: np.ndarray, T_f: np.ndarray, vxs: Sequence[float]
     ax.set_zlabel("b_x [m]")
     ax.legend(fontsize=8)
     ax.set_title("(b) with flight")
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _finish(plt, fig, path, title)
 
 
 # ----------------------------------------------------------------------------------------------------- fig. 3.4
@@ -191,10 +194,7 @@ def plot_nominal_walks(walks: dict[float, dict[str, np.ndarray]], path: str, tit
         ax.grid(alpha=0.3)
     axs[0, 0].legend(fontsize=7, loc="upper left", ncol=4)
     axs[-1, 0].set_xlabel("x [m]")
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _finish(plt, fig, path, title)
 
 
 # ----------------------------------------------------------------------------------------------------- fig. 3.5
@@ -245,9 +245,7 @@ def plot_viability(pic: dict[str, Any], path: str, title: str = "") -> None:
     ax.set_ylabel("y [m]")
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0))
     ax.set_title(title or ("viable" if pic["viable"] else "not viable"), fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _finish(plt, fig, path)
 
 
 def round_floats(v: Any, nd: int = 6) -> Any:

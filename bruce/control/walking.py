@@ -598,8 +598,9 @@ class WalkingController:
             c, s = np.cos(self._yaw), np.sin(self._yaw)
             v_h = np.array([c * v_w[0] + s * v_w[1], -s * v_w[0] + c * v_w[1]])
             err = np.array(vel[:2]) - v_h
-            # a disturbed step (a push: 0.3-0.7 m/s of error, against at most 0.16 when a walk starts) and the
-            # recovery steps after it measure the push, not a model error: they are not integrated, and neither is
+            # a disturbed step (error above velocity_err_reject: a push; the start of a walk stays below it, see
+            # config/walking.toml) and the recovery steps after it measure the push, not a model error: they are
+            # not integrated, and neither is
             # any step ending within velocity_hold of it. Integrating them moved the command by up to 0.09 m/s
             # while the robot was still recovering, and the planner moved its footholds for it (issue 23,
             # docs/dev/issue-23-push-gap.md)

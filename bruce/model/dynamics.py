@@ -39,7 +39,7 @@ _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 _ANKLE, _MID = POINT_INDEX["ankle"], POINT_INDEX["mid"]
 
 
-# The outputs of the closed-form path live in one float64 buffer (``RobotDynamics._buf``; the attributes are views of
+# The outputs of the closed-form path live in one float64 buffer (``RobotDynamics.packed``; the attributes are views of
 # it) and the whole-body kinematics' scratch in another, so the per-tick kernel takes 6 arguments instead of 31:
 # numba unboxes every array argument on each call (~0.2-0.4 us each), more than the copies themselves cost.
 _OUT_LAYOUT = (("q", (NQ,)), ("v", (NV,)), ("H", (NV, NV)), ("Cv_G", (NV,)), ("A_G", (6, NV)), ("A_G_dot_v", (6,)),
@@ -159,7 +159,7 @@ def closed_form_update(M, nle, Ag, com, kin, buf, wbuf):
 def output_views(buf):
     """The closed-form outputs as views of the packed buffer, in ``_OUT_LAYOUT`` order: ``(q, v, H, Cv_G, A_G,
     A_G_dot_v, p_com, v_com, p_wb, R_wb, p_c, J_c, Jdv_c, p_a, J_a, Jdv_a, p_m, R_f, J_w_f, Jdw_f)`` (for the
-    controller's kernels, which take ``RobotDynamics._buf`` instead of 20 arrays)."""
+    controller's kernels, which take ``RobotDynamics.packed`` instead of 20 arrays)."""
     return (buf[_Q0:_Q1], buf[_V0:_V1], buf[_H0:_H1].reshape((NV, NV)), buf[_C0:_C1],
             buf[_AG0:_AG1].reshape((6, NV)), buf[_AGD0:_AGD1], buf[_PCOM0:_PCOM1], buf[_VCOM0:_VCOM1],
             buf[_PWB0:_PWB1], buf[_RWB0:_RWB1].reshape((3, 3)), buf[_PC0:_PC1].reshape((4, 3)),
@@ -174,7 +174,7 @@ class RobotDynamics:
 
     nq = NQ
     nv = NV
-    # the outputs (and the q/v inputs): views of ``_buf`` made in ``__init__`` from ``_OUT_LAYOUT`` (frames and units:
+    # the outputs (and the q/v inputs): views of ``packed`` made in ``__init__`` from ``_OUT_LAYOUT`` (frames and units:
     # the module docstring); declared here because ``setattr`` hides them from the type checker
     q: np.ndarray
     v: np.ndarray
@@ -221,12 +221,12 @@ class RobotDynamics:
         # attribute costs ~0.5-1.5 us per access, so they are taken once; their storage does not move)
         d = self.data
         self._M, self._nle, self._Ag, self._dAg, self._com0 = d.M, d.nle, d.Ag, d.dAg, d.com[0]
-        # every output (and the q/v inputs) is a view of one buffer, the closed-form kernel's one output argument
-        self._buf = np.zeros(_N_OUT)
+        # every output (and the q/v inputs) is a view of one buffer, ``packed`` (``_OUT_LAYOUT`` order): the
+        # closed-form kernel's one output argument, and what the controller's kernels take
+        self.packed = np.zeros(_N_OUT)
         self._wbuf = np.zeros(_N_WB)
         for name, (a, b, shape) in _OUT.items():
-            setattr(self, name, self._buf[a:b].reshape(shape))
-        self.packed = self._buf     # every output in ``_OUT_LAYOUT`` order: the controller's kernels' one argument
+            setattr(self, name, self.packed[a:b].reshape(shape))
         self.q[6] = 1.0
         self.R_wb[:] = np.eye(3)
         self._A_G_lin = self.A_G[:3]
@@ -284,7 +284,7 @@ class RobotDynamics:
         pin.crba(m, d, q_)
         pin.nonLinearEffects(m, d, q_, v_)
         pin.computeCentroidalMapTimeVariation(m, d, q_, v_)
-        closed_form_update(self._M, self._nle, self._Ag, self._com0, self._wb.kin, self._buf, self._wbuf)
+        closed_form_update(self._M, self._nle, self._Ag, self._com0, self._wb.kin, self.packed, self._wbuf)
         # BLAS products kept (a hand loop would sum in another order: not bit-identical); np.dot calls the same
         # dgemv as np.matmul (equal on 2e5 random cases of these shapes and layouts) at ~1 us less per call
         np.dot(self._dAg, v_, out=self.A_G_dot_v)

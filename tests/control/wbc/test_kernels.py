@@ -102,7 +102,7 @@ def test_tasks_and_qp_equals_the_three_kernels():
     l[:] = -np.abs(l)
     u[:] = np.abs(u)
     ref_qbuf = qbuf.copy()
-    ok = tasks_and_qp(d.mass, d._buf, *refs, tables, 0.01, 0.001, J, e, qbuf, p_idx, a_idx, Px, Ax)
+    ok = tasks_and_qp(d.mass, d.packed, *refs, tables, 0.01, 0.001, J, e, qbuf, p_idx, a_idx, Px, Ax)
     rJ, re, rPx, rAx = np.zeros((33, 16)), np.zeros(33), np.zeros(p_idx.size), np.zeros(a_idx.size)
     w, kp, kd, fzmin, fzmax = table_views(tables)
     assemble_tasks(d.mass, d.v, d.A_G, d.A_G_dot_v, d.p_com, d.v_com, d.R_wb, d.J_c, d.Jdv_c, d.p_a, d.J_a, d.Jdv_a,
@@ -135,13 +135,13 @@ def test_check_solution_and_solution_outputs():
     assert check_solution(qbuf, np.r_[x[:27], np.nan], y, np.zeros(4), 1e9, np.zeros(28), np.zeros(26)) == 0
     d = _random_dynamics(rng)
     qdd, forces, tau, keep = np.zeros(16), np.zeros((4, 3)), np.zeros(10), np.zeros(10)
-    assert solution_outputs(x, d._buf, qdd, forces, tau, keep)
+    assert solution_outputs(x, d.packed, qdd, forces, tau, keep)
     ref = np.zeros(10)
     joint_torques(d.H, d.Cv_G, d.J_c, x[:16].copy(), x[16:].copy(), ref)
     assert np.array_equal(qdd, x[:16]) and np.array_equal(forces, x[16:].reshape(4, 3))
     assert np.array_equal(tau, ref) and np.array_equal(keep, ref)
     keep[:] = 7.0
-    assert not solution_outputs(np.r_[x[:16], np.inf, x[17:]], d._buf, qdd, forces, tau, keep)
+    assert not solution_outputs(np.r_[x[:16], np.inf, x[17:]], d.packed, qdd, forces, tau, keep)
     assert np.all(keep == 7.0)                                # the last good torque is kept
 
 
